@@ -1,0 +1,1 @@
+"""oomech.datasets — sampled FOM campaigns and synthetic experiments (issue 4; not built yet)."""

@@ -1,0 +1,312 @@
+"""Constitutive law of the zona pellucida solid matrix (Eq. 8-12 of Stracuzzi et al.).
+
+Pure, vectorised functions of arrays at quadrature points:
+
+* ``F``  (..., 3, 3) deformation gradient,
+* ``M``  (..., n, 3) reference fibre directions (``oomech.fom.fibres``),
+* ``w``  (n,) weights of the (1/N) sums (1/N, or 2/N for the paired half-set),
+* ``s``  (..., n) non-equilibrium fibre variables: m_fd = s F M (MODEL.md §3), so
+  lambda_fd = s lambda_f; s = 1 in the reference state and ds/dt = -Gamma s.
+
+The energy is per unit reference volume of the mixture and the stresses are those of
+the solid matrix (the total stress subtracts the fluid chemical potential). All
+quantities in solver units (MPa, MPa s, ...).
+
+Derivation notes. With h = dg/dC (g of Eq. 8b),
+    h = c1 (I - J^{-2c2} C^{-1}) + sum_i w_i omega_i M_i (x) M_i,
+    omega_i = [c_f <lam_i - 1>^{2c3-1} + c_fd s_i <s_i lam_i - 1>^{2c3-1}] / lam_i,
+the second Piola stress is S = phi c0 e^{qg} h + phi J U'(J) C^{-1}, which pushes
+forward to Eq. 10-11. The material tangent 2 dS/dC follows by differentiating h, and
+the algorithmic tangent of the implicit (backward Euler) fibre update adds
+2 sum_i dS/ds_i (x) ds_i/dC with ds/dC from the implicit function theorem.
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+import numpy as np
+
+from oomech import tolerances
+from oomech.fom import tensors as T
+from oomech.fom.barrier import barrier
+
+
+def _mpow(x, e):
+    """Macaulay power <x>^e, zero for x <= 0 (complex-safe: the branch uses Re x)."""
+    pos = np.real(x) > 0.0
+    return np.where(pos, np.where(pos, x, 1.0) ** e, 0.0)
+
+
+class Kinematics(NamedTuple):
+    C: np.ndarray
+    J: np.ndarray
+    Cinv: np.ndarray
+    I1: np.ndarray
+    lam: np.ndarray     # fibre stretches (..., n)
+    mm: np.ndarray      # Voigt of M (x) M, (..., n, 6)
+
+
+class Stress(NamedTuple):
+    S: np.ndarray        # second Piola-Kirchhoff (..., 3, 3)
+    P: np.ndarray        # first Piola-Kirchhoff (..., 3, 3)
+    sigma: np.ndarray    # Cauchy (..., 3, 3)
+    g: np.ndarray
+    J: np.ndarray
+
+
+class ViscousUpdate(NamedTuple):
+    s: np.ndarray          # updated internal variables (..., n)
+    ds_dC: np.ndarray      # (..., n, 6) Voigt components of ds_i/dC (symmetric tensors)
+    converged: np.ndarray  # (...) bool
+    iterations: int
+
+
+class Response(NamedTuple):
+    """Stress and algorithmic tangent after the implicit update over a step dt."""
+
+    S: np.ndarray
+    P: np.ndarray
+    sigma: np.ndarray
+    Cv: np.ndarray         # 2 dS/dC incl. the viscous update, Voigt (..., 6, 6)
+    A: np.ndarray          # dP/dF (..., 3, 3, 3, 3)
+    s: np.ndarray
+    converged: np.ndarray
+    iterations: int
+
+
+@dataclasses.dataclass(frozen=True)
+class ZonaPellucida:
+    phi: float = 0.1
+    q: float = 0.49558
+    c0: float = 16.45e-3
+    c1: float = 0.60281
+    c2: float = 0.26454
+    c3: float = 1.0523
+    c_f: float = 113.68
+    c_fd: float = 142.5
+    nu: float = 2.1978
+    beta: float = -156.0
+    N: int = 32
+    c_U: float = 16.45e-3
+    xi_U: float = 0.05
+
+    # ------------------------------------------------------------------ kinematics
+    def kinematics(self, F, M) -> Kinematics:
+        C = T.right_cauchy_green(F)
+        J = T.det3(F)
+        Cinv = T.inv3(C)
+        I1 = C[..., 0, 0] + C[..., 1, 1] + C[..., 2, 2]
+        lam = np.sqrt(np.einsum("...ni,...ij,...nj->...n", M, C, M))
+        mm = M[..., T.VOIGT[:, 0]] * M[..., T.VOIGT[:, 1]]
+        return Kinematics(C, J, Cinv, I1, lam, mm)
+
+    def _g(self, kin, w, s):
+        p = 2.0 * self.c3
+        a = kin.lam - 1.0
+        b = s * kin.lam - 1.0
+        g_s = self.c1 * ((kin.I1 - 3.0) + (kin.J ** (-2.0 * self.c2) - 1.0) / self.c2)
+        g_f = self.c_f / self.c3 * np.sum(w * _mpow(a, p), axis=-1)
+        g_fd = self.c_fd / self.c3 * np.sum(w * _mpow(b, p), axis=-1)
+        return g_s + g_f + g_fd
+
+    # ------------------------------------------------------------------ energy
+    def energy(self, F, M, w, s):
+        """Psi_m per unit reference volume (Eq. 8a); complex-safe for complex-step checks."""
+        kin = self.kinematics(F, M)
+        g = self._g(kin, w, s)
+        U = barrier(kin.J, self.phi, self.c_U, self.xi_U)[0]
+        return self.phi * (self.c0 / (2.0 * self.q) * (np.exp(self.q * g) - 1.0) + U)
+
+    # ------------------------------------------------------------------ stresses
+    def _h(self, kin, w, s):
+        p = 2.0 * self.c3
+        A = self.c_f * _mpow(kin.lam - 1.0, p - 1.0) + self.c_fd * s * _mpow(s * kin.lam - 1.0, p - 1.0)
+        omega = A / kin.lam
+        h_v = self.c1 * (T.to_voigt(np.broadcast_to(np.eye(3), kin.C.shape))
+                         - kin.J[..., None] ** (-2.0 * self.c2) * T.to_voigt(kin.Cinv))
+        h_v = h_v + np.einsum("n,...n,...na->...a", w, omega, kin.mm)
+        return h_v
+
+    def _second_piola(self, kin, w, s):
+        g = self._g(kin, w, s)
+        E = np.exp(self.q * g)
+        h_v = self._h(kin, w, s)
+        _, dU, d2U = barrier(kin.J, self.phi, self.c_U, self.xi_U)
+        S_v = (self.phi * self.c0 * E)[..., None] * h_v + (self.phi * kin.J * dU)[..., None] * T.to_voigt(kin.Cinv)
+        return S_v, h_v, g, E, dU, d2U
+
+    def stress(self, F, M, w, s) -> Stress:
+        """Matrix stresses at fixed internal variables."""
+        kin = self.kinematics(F, M)
+        S_v, _, g, _, _, _ = self._second_piola(kin, w, s)
+        S = T.from_voigt(S_v)
+        P = F @ S
+        sigma = P @ np.swapaxes(F, -1, -2) / kin.J[..., None, None]
+        return Stress(S, P, sigma, g, kin.J)
+
+    def material_tangent(self, F, M, w, s):
+        """S (..., 3, 3) and 2 dS/dC at fixed s in Voigt form (..., 6, 6)."""
+        kin = self.kinematics(F, M)
+        S_v, h_v, g, E, dU, d2U = self._second_piola(kin, w, s)
+        return T.from_voigt(S_v), self._material_tangent(kin, w, s, h_v, E, dU, d2U)
+
+    def _material_tangent(self, kin, w, s, h_v, E, dU, d2U):
+        p = 2.0 * self.c3
+        lam = kin.lam
+        a = lam - 1.0
+        b = s * lam - 1.0
+        A = self.c_f * _mpow(a, p - 1.0) + self.c_fd * s * _mpow(b, p - 1.0)
+        dA = (p - 1.0) * (self.c_f * _mpow(a, p - 2.0) + self.c_fd * s**2 * _mpow(b, p - 2.0))
+        domega = dA / lam - A / lam**2
+        ci = T.to_voigt(kin.Cinv)
+        cici = T.outer_voigt(ci, ci)
+        codot = T.sym_product_voigt(kin.Cinv)
+        Jm = kin.J ** (-2.0 * self.c2)
+        H = (self.c1 * Jm)[..., None, None] * (2.0 * self.c2 * cici + 2.0 * codot)
+        H = H + np.einsum("n,...n,...na,...nb->...ab", w, domega / lam, kin.mm, kin.mm, optimize=True)
+        Cv = (self.phi * self.c0 * E)[..., None, None] * (2.0 * self.q * T.outer_voigt(h_v, h_v) + H)
+        J = kin.J
+        Cv = Cv + (self.phi * (d2U * J + dU) * J)[..., None, None] * cici \
+            - (2.0 * self.phi * dU * J)[..., None, None] * codot
+        return Cv
+
+    # ------------------------------------------------------------------ viscosity
+    def _viscous_terms(self, kin, w, s, s_n, g):
+        """Pieces of r_i = s_i (1 + dt K_i e^{qg}) - s_n,i, Gamma_i = K_i e^{qg} (Eq. 12).
+
+        K_i = phi c0 X_i tr(sigma_fd^i) / (N nu) with X_i = exp(-beta (1/s_n,i - 1)) taken
+        at the start of the step (see :meth:`update`).
+        """
+        p = 2.0 * self.c3
+        lam = kin.lam
+        b = s * lam - 1.0
+        bp1 = _mpow(b, p - 1.0)
+        bp2 = _mpow(b, p - 2.0)
+        pref = self.phi * self.c0 / (self.N * self.nu)
+        X = np.exp(np.minimum(-self.beta * (1.0 / s_n - 1.0), 700.0))
+        Tfd = self.c_fd * s * lam * bp1                    # tr sigma_fd (Eq. 12)
+        K = pref * X * Tfd
+        dK_ds = pref * X * self.c_fd * lam * (bp1 + s * (p - 1.0) * bp2 * lam)
+        dK_dlam = pref * X * self.c_fd * s * (bp1 + (p - 1.0) * bp2 * s * lam)
+        dg_ds = 2.0 * self.c_fd * w * bp1 * lam
+        E = np.exp(self.q * g)
+        return K, dK_ds, dK_dlam, dg_ds, E
+
+    def update(self, F, M, w, s_n, dt) -> ViscousUpdate:
+        """Implicit update of s over dt at the end-of-step F (MODEL.md §3, Eq. 7, 12).
+
+        Scheme: backward Euler, s_i (1 + dt Gamma_i) = s_n,i, with Gamma_i evaluated at the
+        end of the step except for its stretch-ratio factor exp(-beta (1/s - 1)), which is
+        taken at the start of the step. Why: with beta = -156 that factor grows by e every
+        0.6 % of relaxation, and the fully implicit equation then has up to three roots
+        per family for moderate dt (the continued root vanishes in a fold, so s(C) jumps
+        and Newton's method has no consistent target). With the factor lagged, dt Gamma s
+        is increasing and convex in every s_j (tr sigma_fd ~ s^2 <s lam - 1>^{2c3-1} and
+        e^{qg} with g convex in s), so the root is unique, lies in [min(s_n, 1/lam), s_n],
+        and Newton's method started from s_n decreases monotonically onto it. The scheme is
+        first-order accurate like backward Euler (the lag is O(dt)) and unconditionally
+        bounded. The families of a point couple through e^{qg}: the Jacobian is diagonal
+        plus rank one and is solved by Sherman-Morrison. Non-converged points are flagged,
+        never NaN.
+        """
+        tol = tolerances.get()
+        kin = self.kinematics(F, M)
+        s_n = np.broadcast_to(np.asarray(s_n, dtype=float), kin.lam.shape)
+        shape = kin.J.shape
+        converged = np.ones(shape, dtype=bool)
+        iterations = 0
+        s = s_n.copy()
+        if dt > 0.0 and np.isfinite(self.nu) and self.c_fd > 0.0:
+            flat = lambda a: a.reshape((-1,) + a.shape[len(shape):])  # noqa: E731
+            kin_f = Kinematics(*(flat(x) for x in kin))
+            sn_f = flat(s_n)
+            s_f = sn_f.copy()
+            lo_f = np.minimum(sn_f, 1.0 / kin_f.lam)
+            active = np.nonzero(np.any(sn_f * kin_f.lam > 1.0, axis=-1))[0]
+            conv_f = converged.reshape(-1).copy()
+            conv_f[active] = False
+            def residual(ka, sa, sna):
+                g = self._g(ka, w, sa)
+                K, dK_ds, _, dg_ds, E = self._viscous_terms(ka, w, sa, sna, g)
+                return sa * (1.0 + dt * K * E[..., None]) - sna, K, dK_ds, dg_ds, E
+
+            for it in range(tol.viscous_maxiter):
+                if active.size == 0:
+                    break
+                iterations = it + 1
+                ka = Kinematics(*(x[active] for x in kin_f))
+                sa, sna, lo = s_f[active], sn_f[active], lo_f[active]
+                r, K, dK_ds, dg_ds, E = residual(ka, sa, sna)
+                Ee = E[..., None]
+                D = 1.0 + dt * Ee * (K + sa * dK_ds)
+                u = sa * dt * K * Ee * self.q
+                step = -_sherman_morrison(D, u, dg_ds, r)
+                s_new = np.clip(sa + step, lo, sna)
+                done = np.all(np.abs(s_new - sa) <= tol.viscous_rtol * sna, axis=-1)
+                s_f[active] = s_new
+                conv_f[active[done]] = True
+                active = active[~done]
+            s = s_f.reshape(kin.lam.shape)
+            converged = conv_f.reshape(shape)
+        ds_dC = self._ds_dC(kin, w, s, s_n, dt)
+        return ViscousUpdate(s, ds_dC, converged, iterations)
+
+    def _ds_dC(self, kin, w, s, s_n, dt):
+        if not (dt > 0.0 and np.isfinite(self.nu) and self.c_fd > 0.0):
+            return np.zeros(kin.lam.shape + (6,))
+        g = self._g(kin, w, s)
+        K, dK_ds, dK_dlam, dg_ds, E = self._viscous_terms(kin, w, s, s_n, g)
+        h_v = self._h(kin, w, s)
+        Ee = E[..., None]
+        D = 1.0 + dt * Ee * (K + s * dK_ds)
+        u = s * dt * K * Ee * self.q
+        # dr_i/dC = s_i dt [E dK_i/dlam_i M_i(x)M_i / (2 lam_i) + K_i E q h]
+        dr_dC = (s * dt * Ee * dK_dlam / (2.0 * kin.lam))[..., None] * kin.mm \
+            + (s * dt * K * Ee * self.q)[..., None] * h_v[..., None, :]
+        return -_sherman_morrison(D[..., None], u[..., None], dg_ds[..., None], dr_dC, axis=-2)
+
+    def response(self, F, M, w, s_n, dt) -> Response:
+        """Update s over dt, then return stresses and the consistent algorithmic tangent."""
+        upd = self.update(F, M, w, s_n, dt)
+        kin = self.kinematics(F, M)
+        s = upd.s
+        S_v, h_v, g, E, dU, d2U = self._second_piola(kin, w, s)
+        Cv = self._material_tangent(kin, w, s, h_v, E, dU, d2U)
+        if np.isfinite(self.nu) and dt > 0.0 and self.c_fd > 0.0:
+            p = 2.0 * self.c3
+            lam = kin.lam
+            b = s * lam - 1.0
+            bp1, bp2 = _mpow(b, p - 1.0), _mpow(b, p - 2.0)
+            dg_ds = 2.0 * self.c_fd * w * bp1 * lam
+            domega_ds = self.c_fd * (bp1 + s * (p - 1.0) * bp2 * lam) / lam
+            dS_ds = (self.phi * self.c0 * E)[..., None, None] * (
+                self.q * dg_ds[..., None] * h_v[..., None, :] + (w * domega_ds)[..., None] * kin.mm)
+            Cv = Cv + 2.0 * np.einsum("...na,...nb->...ab", dS_ds, upd.ds_dC)
+        S = T.from_voigt(S_v)
+        P = F @ S
+        sigma = P @ np.swapaxes(F, -1, -2) / kin.J[..., None, None]
+        A = T.first_piola_tangent(F, S, Cv)
+        return Response(S, P, sigma, Cv, A, s, upd.converged, upd.iterations)
+
+
+def _sherman_morrison(D, u, v, y, axis=-1):
+    """Solve (diag(D) + u v^T) x = y along ``axis`` (the family axis)."""
+    Dinv_y = y / D
+    Dinv_u = u / D
+    num = np.sum(v * Dinv_y, axis=axis, keepdims=True)
+    den = 1.0 + np.sum(v * Dinv_u, axis=axis, keepdims=True)
+    return Dinv_y - Dinv_u * (num / den)
+
+
+def zona_pellucida(phi_s_ref, q, c0, c1, c2, c3, c_f, c_fd, nu, beta, N, c_U=None, xi_U=0.05) -> ZonaPellucida:
+    """Factory capturing the ZP material data (solver units)."""
+    return ZonaPellucida(float(phi_s_ref), float(q), float(c0), float(c1), float(c2), float(c3),
+                         float(c_f), float(c_fd), float(nu), float(beta), int(N),
+                         float(c0 if c_U is None else c_U), float(xi_U))
+
+
+def from_params(p) -> ZonaPellucida:
+    """From a solver-unit parameter dict (``Parameters.solver()``)."""
+    return zona_pellucida(p["phi_s_ref"], p["q"], p["c0"], p["c1"], p["c2"], p["c3"], p["c_f"],
+                          p["c_fd"], p["nu"], p["beta"], p["N"], p["c_U"], p["xi_U"])

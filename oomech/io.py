@@ -1,0 +1,57 @@
+"""File writing without half-written results: write to a temporary name, then rename."""
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import tempfile
+from pathlib import Path
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike, suffix: str | None = None):
+    """Yield a temporary path beside ``path``; rename it onto ``path`` only on success."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix or path.suffix + ".tmp",
+                               dir=path.parent)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def write_json(obj, path) -> Path:
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(obj, indent=2, sort_keys=True, default=_json_default) + "\n")
+    return Path(path)
+
+
+def write_netcdf(ds, path) -> Path:
+    """Write an xarray Dataset to netCDF4 atomically; every data variable must carry units."""
+    missing = [n for n, v in ds.variables.items() if "units" not in v.attrs]
+    if missing:
+        raise ValueError(f"variables without a 'units' attribute: {missing}")
+    with atomic_path(path, suffix=".nc.tmp") as tmp:
+        ds.to_netcdf(tmp, format="NETCDF4", engine="netcdf4")
+    return Path(path)
+
+
+def save_figure(fig, path, **kw) -> Path:
+    with atomic_path(path, suffix=Path(path).suffix) as tmp:
+        fig.savefig(tmp, format=Path(path).suffix.lstrip(".") or "png", **kw)
+    return Path(path)
+
+
+def _json_default(o):
+    import numpy as np
+
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serialisable: {type(o)}")

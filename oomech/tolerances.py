@@ -1,0 +1,42 @@
+"""Numerical tolerances in one overridable place.
+
+Every algorithm reads its defaults from :data:`defaults`; a caller may override them
+for a block of code with :func:`override`::
+
+    with override(viscous_rtol=1e-14):
+        ...
+"""
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+
+
+@dataclasses.dataclass(frozen=True)
+class Tolerances:
+    #: relative tolerance of the implicit fibre-viscosity update (on the residual, scaled by s_n)
+    viscous_rtol: float = 1e-13
+    #: maximum Newton iterations of the local viscous update
+    viscous_maxiter: int = 100
+    #: tolerance of scalar material-point equilibrium solves (e.g. sigma_rr = 0 in the strip)
+    point_rtol: float = 1e-12
+    point_maxiter: int = 100
+
+
+defaults = Tolerances()
+
+
+def get() -> Tolerances:
+    return defaults
+
+
+@contextlib.contextmanager
+def override(**changes):
+    """Temporarily replace some tolerances (restored on exit, also on error)."""
+    global defaults
+    old = defaults
+    defaults = dataclasses.replace(old, **changes)
+    try:
+        yield defaults
+    finally:
+        defaults = old

@@ -1,0 +1,1 @@
+"""oomech.reports — figures, tables and reports built from result Datasets."""

@@ -1,0 +1,1 @@
+"""oomech.surrogate — neural surrogate of force and volume responses (issue 6; not built yet)."""
