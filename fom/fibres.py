@@ -16,6 +16,9 @@ class FibreFamilies:
 
     ``paired=True`` keeps one family of each pair (phi, pi - phi), which always has the
     same stretch when F has no hoop-meridian shear (axisymmetry), with weight 2/N.
+    Passed to the ZP law as ``w``, it makes the pair's hoop-meridian stress entries cancel;
+    stresses and the tangent components an axisymmetric formulation uses (meridian block
+    and hoop-hoop) are then identical to the full set (tested).
     """
 
     N: int

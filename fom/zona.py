@@ -92,13 +92,19 @@ class ZonaPellucida:
     xi_U: float = 0.05
 
     # ------------------------------------------------------------------ kinematics
-    def kinematics(self, F, M) -> Kinematics:
+    def kinematics(self, F, M, w=None) -> Kinematics:
+        """Kinematic quantities. If ``w`` is a paired :class:`FibreFamilies` (axisymmetry,
+        hoop = component 2), each kept family stands for itself and its partner with the
+        hoop component of M flipped, so the hoop-meridian entries of M (x) M cancel."""
         C = T.right_cauchy_green(F)
         J = T.det3(F)
         Cinv = T.inv3(C)
         I1 = C[..., 0, 0] + C[..., 1, 1] + C[..., 2, 2]
         lam = np.sqrt(np.einsum("...ni,...ij,...nj->...n", M, C, M))
         mm = M[..., T.VOIGT[:, 0]] * M[..., T.VOIGT[:, 1]]
+        if getattr(w, "paired", False):
+            mm = mm.copy()
+            mm[..., 4:6] = 0.0
         return Kinematics(C, J, Cinv, I1, lam, mm)
 
     def _g(self, kin, w, s):
@@ -113,7 +119,8 @@ class ZonaPellucida:
     # ------------------------------------------------------------------ energy
     def energy(self, F, M, w, s):
         """Psi_m per unit reference volume (Eq. 8a); complex-safe for complex-step checks."""
-        kin = self.kinematics(F, M)
+        kin = self.kinematics(F, M, w)
+        w = _weights(w)
         g = self._g(kin, w, s)
         U = barrier(kin.J, self.phi, self.c_U, self.xi_U)[0]
         return self.phi * (self.c0 / (2.0 * self.q) * (np.exp(self.q * g) - 1.0) + U)
@@ -138,7 +145,8 @@ class ZonaPellucida:
 
     def stress(self, F, M, w, s) -> Stress:
         """Matrix stresses at fixed internal variables."""
-        kin = self.kinematics(F, M)
+        kin = self.kinematics(F, M, w)
+        w = _weights(w)
         S_v, _, g, _, _, _ = self._second_piola(kin, w, s)
         S = T.from_voigt(S_v)
         P = F @ S
@@ -147,7 +155,8 @@ class ZonaPellucida:
 
     def material_tangent(self, F, M, w, s):
         """S (..., 3, 3) and 2 dS/dC at fixed s in Voigt form (..., 6, 6)."""
-        kin = self.kinematics(F, M)
+        kin = self.kinematics(F, M, w)
+        w = _weights(w)
         S_v, h_v, g, E, dU, d2U = self._second_piola(kin, w, s)
         return T.from_voigt(S_v), self._material_tangent(kin, w, s, h_v, E, dU, d2U)
 
@@ -211,7 +220,8 @@ class ZonaPellucida:
         never NaN.
         """
         tol = tolerances.get()
-        kin = self.kinematics(F, M)
+        kin = self.kinematics(F, M, w)
+        w = _weights(w)
         s_n = np.broadcast_to(np.asarray(s_n, dtype=float), kin.lam.shape)
         shape = kin.J.shape
         converged = np.ones(shape, dtype=bool)
@@ -269,7 +279,8 @@ class ZonaPellucida:
     def response(self, F, M, w, s_n, dt) -> Response:
         """Update s over dt, then return stresses and the consistent algorithmic tangent."""
         upd = self.update(F, M, w, s_n, dt)
-        kin = self.kinematics(F, M)
+        kin = self.kinematics(F, M, w)
+        w = _weights(w)
         s = upd.s
         S_v, h_v, g, E, dU, d2U = self._second_piola(kin, w, s)
         Cv = self._material_tangent(kin, w, s, h_v, E, dU, d2U)
@@ -288,6 +299,11 @@ class ZonaPellucida:
         sigma = P @ np.swapaxes(F, -1, -2) / kin.J[..., None, None]
         A = T.first_piola_tangent(F, S, Cv)
         return Response(S, P, sigma, Cv, A, s, upd.converged, upd.iterations)
+
+
+def _weights(w):
+    """Accept a FibreFamilies or a plain weight array."""
+    return getattr(w, "weights", w)
 
 
 def _sherman_morrison(D, u, v, y, axis=-1):

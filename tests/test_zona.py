@@ -1,0 +1,183 @@
+"""The ZP law at material points: each test fails if the law is wrong."""
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from conftest import random_states
+from oomech.fom import fibres, tensors as T
+
+
+def complex_step_P(law, F, M, w, s, h=1e-30):
+    P = np.zeros(F.shape)
+    for i in range(3):
+        for j in range(3):
+            Fc = F.astype(complex)
+            Fc[..., i, j] += 1j * h
+            P[..., i, j] = law.energy(Fc, M, w, s).imag / h
+    return P
+
+
+def fd_tangent(fun, F, eps=1e-7):
+    A = np.zeros(F.shape + (3, 3))
+    for k in range(3):
+        for l in range(3):
+            Fp, Fm = F.copy(), F.copy()
+            Fp[..., k, l] += eps
+            Fm[..., k, l] -= eps
+            A[..., k, l] = (fun(Fp) - fun(Fm)) / (2 * eps)
+    return A
+
+
+def rel(a, b):
+    scale = np.abs(b).reshape(len(b), -1).max(axis=1)
+    return (np.abs(a - b).reshape(len(b), -1).max(axis=1) / scale).max()
+
+
+def test_stress_is_energy_derivative(law):
+    F, M, fam, s = random_states(40, seed=1, s_low=0.8)
+    assert np.all(np.linalg.det(F) > law.phi)
+    P = law.stress(F, M, fam.weights, s).P
+    assert rel(P, complex_step_P(law, F, M, fam.weights, s)) < 1e-8
+
+
+def test_material_tangent_vs_finite_differences(law):
+    F, M, fam, s = random_states(20, seed=2, s_low=0.85)
+    S, Cv = law.material_tangent(F, M, fam.weights, s)
+    A = T.first_piola_tangent(F, S, Cv)
+    Afd = fd_tangent(lambda G: law.stress(G, M, fam.weights, s).P, F)
+    assert rel(A, Afd) < 1e-6
+
+
+@pytest.mark.parametrize("dt", [0.01, 1.0, 100.0])
+def test_algorithmic_tangent_of_viscous_update(law, dt):
+    F, M, fam, s = random_states(12, seed=3, s_low=0.97)
+    R = law.response(F, M, fam.weights, s, dt)
+    assert R.converged.all()
+    assert np.any(np.abs(R.s - s) > 1e-6)        # the update did something
+    Afd = fd_tangent(lambda G: law.response(G, M, fam.weights, s, dt).P, F)
+    assert rel(R.A, Afd) < 1e-6
+
+
+def test_reference_state_is_stress_free(law):
+    fam = fibres.fibre_families(32)
+    M = fibres.fibre_directions(np.linspace(0, np.pi / 2, 7), np.broadcast_to(np.eye(3), (7, 3, 3)), fam)
+    F = np.broadcast_to(np.eye(3), (7, 3, 3)).copy()
+    st = law.stress(F, M, fam.weights, np.ones((7, 32)))
+    assert np.abs(st.sigma).max() < 1e-15
+    assert np.all(np.isfinite(law.material_tangent(F, M, fam.weights, np.ones((7, 32)))[1]))
+
+
+def test_symmetry_and_objectivity(law):
+    F, M, fam, s = random_states(20, seed=4, s_low=0.9)
+    sig = law.stress(F, M, fam.weights, s).sigma
+    assert np.abs(sig - np.swapaxes(sig, -1, -2)).max() < 1e-14 * np.abs(sig).max()
+    Q = np.linalg.qr(np.random.default_rng(5).standard_normal((20, 3, 3)))[0]
+    sigQ = law.stress(Q @ F, M, fam.weights, s).sigma
+    assert np.abs(sigQ - Q @ sig @ np.swapaxes(Q, -1, -2)).max() < 1e-12 * np.abs(sig).max()
+
+
+def test_fibres_in_compression_carry_nothing(law, params):
+    import dataclasses
+    fam = fibres.fibre_families(32)
+    rng = np.random.default_rng(6)
+    n = 10
+    frame = np.linalg.qr(rng.standard_normal((n, 3, 3)))[0]
+    M = fibres.fibre_directions(rng.uniform(0, np.pi / 2, n), frame, fam)
+    # pure contraction: every fibre direction shortens
+    F = np.einsum("n,ij->nij", rng.uniform(0.7, 0.95, n), np.eye(3)) @ frame
+    s = rng.uniform(0.9, 1.0, (n, 32))
+    lam = law.kinematics(F, M).lam
+    assert np.all(lam < 1)
+    matrix_only = dataclasses.replace(law, c_f=0.0, c_fd=0.0)
+    np.testing.assert_allclose(law.stress(F, M, fam.weights, s).sigma,
+                               matrix_only.stress(F, M, fam.weights, s).sigma, rtol=0, atol=1e-16)
+    # the matrix alone does respond (the test can fail)
+    assert np.abs(matrix_only.stress(F, M, fam.weights, s).sigma).max() > 1e-4
+
+
+def test_macaulay_edges_stay_finite(law):
+    fam = fibres.fibre_families(32)
+    M = fibres.fibre_directions(np.array([0.0]), np.eye(3)[None], fam)    # all fibres along e3
+    for lam3 in (1.0, 1.0 + 1e-14, 1.0 - 1e-14):
+        F = np.diag([1.0, 1.0, lam3])[None]
+        for s in (np.ones((1, 32)), np.full((1, 32), 1.0 / lam3)):
+            R = law.response(F, M, fam.weights, s, 0.1)
+            assert np.all(np.isfinite(R.A)) and np.all(np.isfinite(R.P))
+
+
+def test_axisymmetric_shear_cancels_and_paired_set_is_exact(law):
+    rng = np.random.default_rng(7)
+    n = 25
+    R, Z = rng.uniform(1, 60, n), rng.uniform(-60, 60, n)
+    frame = fibres.spherical_frame_axisym(R, Z)
+    theta = fibres.inclination(rng.uniform(0, 1, n))
+    F = np.zeros((n, 3, 3))
+    F[:, :2, :2] = np.eye(2) + 0.2 * rng.standard_normal((n, 2, 2))
+    F[:, 2, 2] = rng.uniform(0.8, 1.3, n)
+    full, half = fibres.fibre_families(32), fibres.fibre_families(32, paired=True)
+    Mf, Mh = fibres.fibre_directions(theta, frame, full), fibres.fibre_directions(theta, frame, half)
+    sig = law.stress(F, Mf, full.weights, np.ones((n, 32))).sigma
+    assert np.abs(sig[:, :2, 2]).max() < 1e-14 * np.abs(sig).max()
+    sn_f, sn_h = np.full((n, 32), 0.99), np.full((n, 16), 0.99)
+    Rf = law.response(F, Mf, full, sn_f, 0.5)
+    Rh = law.response(F, Mh, half, sn_h, 0.5)
+    np.testing.assert_allclose(Rh.P, Rf.P, rtol=0, atol=1e-13 * np.abs(Rf.P).max())
+    # the axisymmetric formulation uses F_rr, F_rz, F_zr, F_zz, F_tt only
+    ax = [(0, 0), (0, 1), (1, 0), (1, 1), (2, 2)]
+    Af = np.array([[Rf.A[:, i, J, k, L] for (k, L) in ax] for (i, J) in ax])
+    Ah = np.array([[Rh.A[:, i, J, k, L] for (k, L) in ax] for (i, J) in ax])
+    np.testing.assert_allclose(Ah, Af, rtol=0, atol=1e-11 * np.abs(Af).max())
+
+
+def _held_stretch_point(law):
+    fam = fibres.fibre_families(32, paired=False)
+    M = fibres.fibre_directions(np.array([np.deg2rad(60.0)]), np.eye(3)[None], fam)
+    F = np.diag([1.1, 1.1, 0.85])[None]
+    return F, M, fam
+
+
+def _exact_rate(law, F, M, w):
+    kin = law.kinematics(F, M)
+
+    def rhs(t, s):
+        s = s[None]
+        g = law._g(kin, w, s)
+        K, *_, E = law._viscous_terms(kin, w, s, s, g)      # X at the current s: the true rate
+        return (-K * E[..., None] * s)[0]
+    return rhs
+
+
+def test_viscous_update_converges_to_ode_at_first_order(law):
+    F, M, fam = _held_stretch_point(law)
+    T_end = 50.0
+    ref = solve_ivp(_exact_rate(law, F, M, fam.weights), (0, T_end), np.ones(32), method="Radau",
+                    rtol=1e-12, atol=1e-14).y[:, -1]
+    assert ref.min() < 0.995             # a real relaxation over the interval
+    errs, steps = [], [25, 50, 100, 200, 400]
+    for n in steps:
+        s = np.ones((1, 32))
+        for _ in range(n):
+            upd = law.update(F, M, fam.weights, s, T_end / n)
+            assert upd.converged.all()
+            s = upd.s
+        errs.append(np.abs(s[0] - ref).max())
+    order = -np.polyfit(np.log(steps), np.log(errs), 1)[0]
+    assert errs[-1] < 1e-3
+    assert 0.85 < order < 1.15, (order, errs)
+
+
+def test_update_is_bounded_and_never_nan(law):
+    F, M, fam, s = random_states(300, seed=8, s_low=0.85)
+    for dt in (1e-4, 1.0, 1e4):
+        U = law.update(F, M, fam.weights, s, dt)
+        lam = law.kinematics(F, M).lam
+        assert np.all(np.isfinite(U.s)) and np.all(np.isfinite(U.ds_dC))
+        assert np.all(U.s <= s + 1e-15)
+        assert np.all(U.s >= np.minimum(s, 1 / lam) - 1e-15)
+
+
+def test_inputs_not_modified(law):
+    F, M, fam, s = random_states(5, seed=9)
+    F0, M0, s0 = F.copy(), M.copy(), s.copy()
+    law.response(F, M, fam.weights, s, 1.0)
+    assert np.array_equal(F, F0) and np.array_equal(M, M0) and np.array_equal(s, s0)
