@@ -1,6 +1,7 @@
 import numpy as np
 
 from oomech.fom import ooplasm
+from oomech.fom.tensors import det3
 from oomech.fom.parameters import Parameters
 from test_zona import fd_tangent, rel
 
@@ -27,7 +28,6 @@ def test_deviatoric_stress_and_tangent():
     assert rel(P, _cs(op.energy_iso, F)) < 1e-10
     assert rel(A, fd_tangent(lambda G: op.deviatoric(G)[0], F)) < 1e-6
     # isochoric: invariant under dilatation of F
-    P2, _ = op.deviatoric(1.3 * F)
     np.testing.assert_allclose(op.energy_iso(1.3 * F), op.energy_iso(F), rtol=1e-12)
 
 
@@ -42,6 +42,5 @@ def test_pressure_terms_and_elimination_recover_eq15():
     assert rel(Pd + Pv, _cs(op.energy, F)) < 1e-9
     r, dr_dF, dr_dp = op.constraint(F, p)
     assert np.abs(r).max() < 1e-12
-    assert rel(dr_dF, _cs(lambda G: np.linalg.det(G) if not np.iscomplexobj(G) else
-                          __import__("oomech.fom.tensors", fromlist=["det3"]).det3(G), F)) < 1e-10
+    assert rel(dr_dF, _cs(det3, F)) < 1e-10
     assert dr_dp == -1.0 / op.kappa
