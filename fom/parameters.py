@@ -46,8 +46,9 @@ class Spec:
             raise InputError(self.name, f"must be a number in {self.range_text()}, got {value!r}")
         if math.isnan(v) or (math.isinf(v) and not self.allow_inf):
             raise InputError(self.name, f"must be finite and in {self.range_text()}, got {value!r}")
+        allowed_inf = self.allow_inf and v == math.inf
         bad_lo = v < self.lower or (self.lower_open and v == self.lower)
-        bad_hi = v > self.upper or (self.upper_open and v == self.upper and not (self.allow_inf and math.isinf(v)))
+        bad_hi = not allowed_inf and (v > self.upper or (self.upper_open and v == self.upper))
         if bad_lo or bad_hi:
             raise InputError(self.name, f"allowed range is {self.range_text()}, got {value!r}")
         if self.integer:

@@ -181,6 +181,10 @@ class ZonaPellucida:
         return Cv
 
     # ------------------------------------------------------------------ viscosity
+    def _viscous(self, dt) -> bool:
+        """Whether the fibres relax over a step dt at all."""
+        return dt > 0.0 and np.isfinite(self.nu) and self.c_fd > 0.0
+
     def _viscous_terms(self, kin, w, s, s_n, g):
         """Pieces of r_i = s_i (1 + dt K_i e^{qg}) - s_n,i, Gamma_i = K_i e^{qg} (Eq. 12).
 
@@ -212,22 +216,29 @@ class ZonaPellucida:
         per family for moderate dt (the continued root vanishes in a fold, so s(C) jumps
         and Newton's method has no consistent target). With the factor lagged, dt Gamma s
         is increasing and convex in every s_j (tr sigma_fd ~ s^2 <s lam - 1>^{2c3-1} and
-        e^{qg} with g convex in s), so the root is unique, lies in [min(s_n, 1/lam), s_n],
-        and Newton's method started from s_n decreases monotonically onto it. The scheme is
+        e^{qg} with g convex in s), so the root is unique and lies in
+        [min(s_n, 1/lam), s_n]; Newton's method starts from s_n and is clipped to that box.
+        (Each family alone would converge monotonically from above; the positive rank-one
+        coupling spoils that guarantee, and families collapsing onto lam_fd -> 1 after
+        large stretches can cycle until ``viscous_maxiter``; such points are flagged.) The scheme is
         first-order accurate like backward Euler (the lag is O(dt)) and unconditionally
         bounded. The families of a point couple through e^{qg}: the Jacobian is diagonal
         plus rank one and is solved by Sherman-Morrison. Non-converged points are flagged,
         never NaN.
         """
-        tol = tolerances.get()
         kin = self.kinematics(F, M, w)
         w = _weights(w)
         s_n = np.broadcast_to(np.asarray(s_n, dtype=float), kin.lam.shape)
+        s, converged, iterations = self._update(kin, w, s_n, dt)
+        return ViscousUpdate(s, self._ds_dC(kin, w, s, s_n, dt), converged, iterations)
+
+    def _update(self, kin, w, s_n, dt):
+        tol = tolerances.get()
         shape = kin.J.shape
         converged = np.ones(shape, dtype=bool)
         iterations = 0
         s = s_n.copy()
-        if dt > 0.0 and np.isfinite(self.nu) and self.c_fd > 0.0:
+        if self._viscous(dt):
             flat = lambda a: a.reshape((-1,) + a.shape[len(shape):])  # noqa: E731
             kin_f = Kinematics(*(flat(x) for x in kin))
             sn_f = flat(s_n)
@@ -259,15 +270,14 @@ class ZonaPellucida:
                 active = active[~done]
             s = s_f.reshape(kin.lam.shape)
             converged = conv_f.reshape(shape)
-        ds_dC = self._ds_dC(kin, w, s, s_n, dt)
-        return ViscousUpdate(s, ds_dC, converged, iterations)
+        return s, converged, iterations
 
-    def _ds_dC(self, kin, w, s, s_n, dt):
-        if not (dt > 0.0 and np.isfinite(self.nu) and self.c_fd > 0.0):
+    def _ds_dC(self, kin, w, s, s_n, dt, g=None, h_v=None):
+        if not self._viscous(dt):
             return np.zeros(kin.lam.shape + (6,))
-        g = self._g(kin, w, s)
+        g = self._g(kin, w, s) if g is None else g
         K, dK_ds, dK_dlam, dg_ds, E = self._viscous_terms(kin, w, s, s_n, g)
-        h_v = self._h(kin, w, s)
+        h_v = self._h(kin, w, s) if h_v is None else h_v
         Ee = E[..., None]
         D = 1.0 + dt * Ee * (K + s * dK_ds)
         u = s * dt * K * Ee * self.q
@@ -278,13 +288,14 @@ class ZonaPellucida:
 
     def response(self, F, M, w, s_n, dt) -> Response:
         """Update s over dt, then return stresses and the consistent algorithmic tangent."""
-        upd = self.update(F, M, w, s_n, dt)
         kin = self.kinematics(F, M, w)
         w = _weights(w)
-        s = upd.s
+        s_n = np.broadcast_to(np.asarray(s_n, dtype=float), kin.lam.shape)
+        s, converged, iterations = self._update(kin, w, s_n, dt)
         S_v, h_v, g, E, dU, d2U = self._second_piola(kin, w, s)
         Cv = self._material_tangent(kin, w, s, h_v, E, dU, d2U)
-        if np.isfinite(self.nu) and dt > 0.0 and self.c_fd > 0.0:
+        if self._viscous(dt):
+            ds_dC = self._ds_dC(kin, w, s, s_n, dt, g=g, h_v=h_v)
             p = 2.0 * self.c3
             lam = kin.lam
             b = s * lam - 1.0
@@ -293,12 +304,12 @@ class ZonaPellucida:
             domega_ds = self.c_fd * (bp1 + s * (p - 1.0) * bp2 * lam) / lam
             dS_ds = (self.phi * self.c0 * E)[..., None, None] * (
                 self.q * dg_ds[..., None] * h_v[..., None, :] + (w * domega_ds)[..., None] * kin.mm)
-            Cv = Cv + 2.0 * np.einsum("...na,...nb->...ab", dS_ds, upd.ds_dC)
+            Cv = Cv + 2.0 * np.einsum("...na,...nb->...ab", dS_ds, ds_dC)
         S = T.from_voigt(S_v)
         P = F @ S
         sigma = P @ np.swapaxes(F, -1, -2) / kin.J[..., None, None]
         A = T.first_piola_tangent(F, S, Cv)
-        return Response(S, P, sigma, Cv, A, s, upd.converged, upd.iterations)
+        return Response(S, P, sigma, Cv, A, s, converged, iterations)
 
 
 def _weights(w):

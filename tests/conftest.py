@@ -25,3 +25,32 @@ def random_states(n, seed=0, spread=0.15, s_low=0.97, N=32):
     M = fibres.fibre_directions(rng.uniform(0.0, np.pi / 2, n), frame, fam)
     s = rng.uniform(s_low, 1.0, (n, fam.n))
     return F, M, fam, s
+
+
+def complex_step(fun, F, h=1e-30):
+    """dfun/dF (..., 3, 3) of a complex-safe scalar function by the complex step."""
+    D = np.zeros(F.shape)
+    for i in range(3):
+        for j in range(3):
+            Fc = F.astype(complex)
+            Fc[..., i, j] += 1j * h
+            D[..., i, j] = fun(Fc).imag / h
+    return D
+
+
+def fd_tangent(fun, F, eps=1e-7):
+    """d fun/dF (..., 3, 3, 3, 3) of a tensor-valued function by central differences."""
+    A = np.zeros(F.shape + (3, 3))
+    for k in range(3):
+        for l in range(3):
+            Fp, Fm = F.copy(), F.copy()
+            Fp[..., k, l] += eps
+            Fm[..., k, l] -= eps
+            A[..., k, l] = (fun(Fp) - fun(Fm)) / (2 * eps)
+    return A
+
+
+def rel(a, b):
+    """Largest per-point relative error, scaled by each point's largest entry of b."""
+    scale = np.abs(b).reshape(len(b), -1).max(axis=1)
+    return (np.abs(a - b).reshape(len(b), -1).max(axis=1) / scale).max()

@@ -3,22 +3,12 @@ import numpy as np
 from oomech.fom import ooplasm
 from oomech.fom.tensors import det3
 from oomech.fom.parameters import Parameters
-from test_zona import fd_tangent, rel
+from conftest import complex_step as _cs, fd_tangent, rel
 
 
 def _F(n=15, seed=0):
     rng = np.random.default_rng(seed)
     return np.eye(3) + 0.2 * rng.standard_normal((n, 3, 3))
-
-
-def _cs(fun, F, h=1e-30):
-    P = np.zeros(F.shape)
-    for i in range(3):
-        for j in range(3):
-            Fc = F.astype(complex)
-            Fc[..., i, j] += 1j * h
-            P[..., i, j] = fun(Fc).imag / h
-    return P
 
 
 def test_deviatoric_stress_and_tangent():

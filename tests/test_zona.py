@@ -3,41 +3,15 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from conftest import random_states
+from conftest import complex_step, fd_tangent, random_states, rel
 from oomech.fom import fibres, tensors as T
-
-
-def complex_step_P(law, F, M, w, s, h=1e-30):
-    P = np.zeros(F.shape)
-    for i in range(3):
-        for j in range(3):
-            Fc = F.astype(complex)
-            Fc[..., i, j] += 1j * h
-            P[..., i, j] = law.energy(Fc, M, w, s).imag / h
-    return P
-
-
-def fd_tangent(fun, F, eps=1e-7):
-    A = np.zeros(F.shape + (3, 3))
-    for k in range(3):
-        for l in range(3):
-            Fp, Fm = F.copy(), F.copy()
-            Fp[..., k, l] += eps
-            Fm[..., k, l] -= eps
-            A[..., k, l] = (fun(Fp) - fun(Fm)) / (2 * eps)
-    return A
-
-
-def rel(a, b):
-    scale = np.abs(b).reshape(len(b), -1).max(axis=1)
-    return (np.abs(a - b).reshape(len(b), -1).max(axis=1) / scale).max()
 
 
 def test_stress_is_energy_derivative(law):
     F, M, fam, s = random_states(40, seed=1, s_low=0.8)
     assert np.all(np.linalg.det(F) > law.phi)
     P = law.stress(F, M, fam.weights, s).P
-    assert rel(P, complex_step_P(law, F, M, fam.weights, s)) < 1e-8
+    assert rel(P, complex_step(lambda G: law.energy(G, M, fam.weights, s), F)) < 1e-8
 
 
 def test_material_tangent_vs_finite_differences(law):
