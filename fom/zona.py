@@ -217,13 +217,12 @@ class ZonaPellucida:
         and Newton's method has no consistent target). With the factor lagged, dt Gamma s
         is increasing and convex in every s_j (tr sigma_fd ~ s^2 <s lam - 1>^{2c3-1} and
         e^{qg} with g convex in s), so the root is unique and lies in
-        [min(s_n, 1/lam), s_n]; Newton's method starts from s_n and is clipped to that box.
-        (Each family alone would converge monotonically from above; the positive rank-one
-        coupling spoils that guarantee, and families collapsing onto lam_fd -> 1 after
-        large stretches can cycle until ``viscous_maxiter``; such points are flagged.) The scheme is
-        first-order accurate like backward Euler (the lag is O(dt)) and unconditionally
-        bounded. The families of a point couple through e^{qg}: the Jacobian is diagonal
-        plus rank one and is solved by Sherman-Morrison. Non-converged points are flagged,
+        [min(s_n, 1/lam), s_n]. It is found by nesting two monotone scalar problems
+        (see :meth:`_update`), which converges for every state tried, including families
+        collapsing onto lam_fd -> 1 in long holds after large stretches. The scheme is first-order accurate like
+        backward Euler (the lag is O(dt)) and unconditionally bounded. The families of a
+        point couple through e^{qg}; in the tangent (implicit function theorem) the
+        Jacobian is diagonal plus rank one and is solved by Sherman-Morrison. Non-converged points are flagged,
         never NaN.
         """
         kin = self.kinematics(F, M, w)
@@ -233,44 +232,89 @@ class ZonaPellucida:
         return ViscousUpdate(s, self._ds_dC(kin, w, s, s_n, dt), converged, iterations)
 
     def _update(self, kin, w, s_n, dt):
+        """Solve r_i(s) = 0 of :meth:`update` by nesting two monotone scalar problems.
+
+        For a frozen g each family's equation s_i (1 + dt K_i(s_i) e^{qg}) = s_n,i is
+        increasing and convex in s_i alone, so Newton's method started at s_n (where the
+        residual is >= 0) converges monotonically to its unique root s_i(g). Every s_i(g)
+        decreases with g and the model's g increases with every s_i, so
+        phi(g) = g - G(s(g)) is strictly increasing with phi' >= 1: its root is bracketed
+        by [G(lo), G(s_n)] and found by safeguarded Newton steps (bisection as fallback).
+        """
         tol = tolerances.get()
         shape = kin.J.shape
         converged = np.ones(shape, dtype=bool)
         iterations = 0
         s = s_n.copy()
-        if self._viscous(dt):
-            flat = lambda a: a.reshape((-1,) + a.shape[len(shape):])  # noqa: E731
-            kin_f = Kinematics(*(flat(x) for x in kin))
-            sn_f = flat(s_n)
-            s_f = sn_f.copy()
-            lo_f = np.minimum(sn_f, 1.0 / kin_f.lam)
-            active = np.nonzero(np.any(sn_f * kin_f.lam > 1.0, axis=-1))[0]
-            conv_f = converged.reshape(-1).copy()
-            conv_f[active] = False
-            def residual(ka, sa, sna):
-                g = self._g(ka, w, sa)
-                K, dK_ds, _, dg_ds, E = self._viscous_terms(ka, w, sa, sna, g)
-                return sa * (1.0 + dt * K * E[..., None]) - sna, K, dK_ds, dg_ds, E
-
+        if not self._viscous(dt):
+            return s, converged, iterations
+        flat = lambda a: a.reshape((-1,) + a.shape[len(shape):])  # noqa: E731
+        kin_f = Kinematics(*(flat(x) for x in kin))
+        sn_f = flat(s_n)
+        s_f = sn_f.copy()
+        conv_f = converged.reshape(-1).copy()
+        idx = np.nonzero(np.any(sn_f * kin_f.lam > 1.0, axis=-1))[0]
+        if idx.size:
+            kin_a = Kinematics(*(x[idx] for x in kin_f))
+            sn_a = sn_f[idx]
+            lo_a = np.minimum(sn_a, 1.0 / kin_a.lam)
+            g_hi = self._g(kin_a, w, sn_a)
+            g_lo = self._g(kin_a, w, lo_a)
+            g = g_hi.copy()
+            s_a = sn_a.copy()
+            ok_a = np.zeros(idx.size, dtype=bool)
+            act = np.arange(idx.size)          # points still iterating
             for it in range(tol.viscous_maxiter):
-                if active.size == 0:
-                    break
                 iterations = it + 1
-                ka = Kinematics(*(x[active] for x in kin_f))
-                sa, sna, lo = s_f[active], sn_f[active], lo_f[active]
-                r, K, dK_ds, dg_ds, E = residual(ka, sa, sna)
+                ka = Kinematics(*(x[act] for x in kin_a))
+                sna, ga = sn_a[act], g[act]
+                sa, inner_ok = self._families_at_g(ka, w, sna, lo_a[act], ga, dt, s_a[act])
+                s_a[act] = sa
+                phi_g = ga - self._g(ka, w, sa)
+                ok = inner_ok & (np.abs(phi_g) <= tol.viscous_rtol * np.maximum(1.0, np.abs(ga)))
+                ok_a[act] = ok
+                lo_g = np.where(phi_g < 0.0, ga, g_lo[act])
+                hi_g = np.where(phi_g > 0.0, ga, g_hi[act])
+                K, dK_ds, _, dg_ds, E = self._viscous_terms(ka, w, sa, sna, ga)
                 Ee = E[..., None]
                 D = 1.0 + dt * Ee * (K + sa * dK_ds)
-                u = sa * dt * K * Ee * self.q
-                step = -_sherman_morrison(D, u, dg_ds, r)
-                s_new = np.clip(sa + step, lo, sna)
-                done = np.all(np.abs(s_new - sa) <= tol.viscous_rtol * sna, axis=-1)
-                s_f[active] = s_new
-                conv_f[active[done]] = True
-                active = active[~done]
-            s = s_f.reshape(kin.lam.shape)
-            converged = conv_f.reshape(shape)
-        return s, converged, iterations
+                dphi = 1.0 + np.sum(dg_ds * sa * dt * K * Ee * self.q / D, axis=-1)
+                g_new = ga - phi_g / dphi
+                outside = (g_new <= lo_g) | (g_new >= hi_g)
+                g_new = np.where(outside, 0.5 * (lo_g + hi_g), g_new)
+                # a bracket collapsed to round-off is converged as far as g can be
+                tight = (hi_g - lo_g) <= 4.0 * np.finfo(float).eps * np.maximum(1.0, np.abs(ga))
+                ok_a[act] |= inner_ok & tight
+                g_lo[act], g_hi[act], g[act] = lo_g, hi_g, g_new
+                act = act[~ok_a[act]]
+                if act.size == 0:
+                    break
+            s_f[idx] = s_a
+            conv_f[idx] = ok_a
+        return s_f.reshape(kin.lam.shape), conv_f.reshape(shape), iterations
+
+    def _families_at_g(self, kin, w, s_n, lo, g, dt, s_prev):
+        """Per-family roots of s (1 + dt K(s) e^{qg}) = s_n at frozen g (monotone Newton)."""
+        tol = tolerances.get()
+        E = np.exp(self.q * g)[..., None]
+
+        def res(s):
+            K, dK_ds, _, _, _ = self._viscous_terms(kin, w, s, s_n, g)
+            return s * (1.0 + dt * K * E) - s_n, 1.0 + dt * E * (K + s * dK_ds)
+
+        r_prev, _ = res(s_prev)
+        s = np.where(r_prev >= 0.0, s_prev, s_n)     # start right of the root
+        done = np.zeros(s.shape, dtype=bool)
+        for _ in range(tol.viscous_maxiter):
+            r, d = res(s)
+            # monotone from the right: never step up (at the Macaulay kink, at lo, the
+            # residual's derivative jumps and an unguarded step would bounce to s_n)
+            s_new = np.clip(s - r / d, lo, s)
+            done = np.abs(s_new - s) <= tol.viscous_rtol * s_n
+            s = s_new
+            if np.all(done):
+                break
+        return s, np.all(done, axis=-1)
 
     def _ds_dC(self, kin, w, s, s_n, dt, g=None, h_v=None):
         if not self._viscous(dt):

@@ -155,3 +155,27 @@ def test_inputs_not_modified(law):
     F0, M0, s0 = F.copy(), M.copy(), s.copy()
     law.response(F, M, fam.weights, s, 1.0)
     assert np.array_equal(F, F0) and np.array_equal(M, M0) and np.array_equal(s, s0)
+
+
+def test_update_converges_in_long_holds_after_large_stretch(law):
+    """Families collapsing onto lambda_fd -> 1 (the lagged factor reaches e^100 and more)
+    used to make the coupled Newton cycle; the nested monotone scheme must converge at
+    every point and step, and satisfy the backward-Euler equation it claims to solve."""
+    F1, M, fam, _ = random_states(150, seed=3, spread=0.25)
+    s = np.ones((150, fam.n))
+    steps = [(k / 10, 1.6) for k in range(1, 11)] + [(1.0, 0.2)] * 30 + [(1.0, 30.0)] * 10
+    for a, dt in steps:
+        F = np.eye(3) + a * (F1 - np.eye(3))
+        r = law.response(F, M, fam, s, dt)
+        assert r.converged.all() and np.isfinite(r.s).all() and np.isfinite(r.A).all()
+        # each family's residual changes sign within a relative 1e-10 of s (r is
+        # increasing in s_i at frozen g), and g is consistent with s
+        kin = law.kinematics(F, M, fam)
+        g = law._g(kin, fam.weights, r.s)
+        E = np.exp(law.q * g)[:, None]
+        def resid(x):
+            K = law._viscous_terms(kin, fam.weights, x, s, g)[0]
+            return x * (1.0 + dt * K * E) - s
+        assert np.all(resid(r.s * (1 + 1e-10)) >= 0.0) and np.all(resid(r.s * (1 - 1e-10)) <= 0.0)
+        s = r.s
+    assert s.min() < 0.6          # the hold did drive families far into relaxation
