@@ -49,6 +49,46 @@ def cmd_strip(args) -> int:
     return 0
 
 
+class _Progress:
+    """A one-line progress bar on stderr: time reached, percentage, ETA."""
+
+    def __init__(self, stream=sys.stderr, every=0.5):
+        self.stream, self.every, self.last = stream, every, -1.0
+
+    def __call__(self, t, t_end, wall):
+        if wall - self.last < self.every and t < t_end:
+            return
+        self.last = wall
+        frac = t / t_end if t_end > 0 else 1.0
+        eta = wall * (1.0 - frac) / frac if frac > 0 else float("nan")
+        bar = "#" * int(30 * frac)
+        self.stream.write(f"\r[{bar:<30}] t = {t:8.2f} / {t_end:.1f} s  {100 * frac:5.1f} %  ETA {eta:6.1f} s")
+        if t >= t_end:
+            self.stream.write("\n")
+        self.stream.flush()
+
+
+def cmd_simulate(args) -> int:
+    from oomech import io
+    from oomech.fom import mesh as mesh_mod
+    from oomech.fom import protocol as protocol_mod
+    from oomech.fom.simulate import simulate, summary
+
+    params = _load_params(args)
+    geo = mesh_mod.Geometry(args.D, args.t_zp).check()
+    prot = protocol_mod.named(args.protocol, geo.D)
+    out = Path(args.out)
+    ds = simulate(args.case, prot, params, mesh=args.mesh, fields=args.fields, geometry=geo,
+                  penalty=args.penalty, progress=None if args.quiet else _Progress())
+    io.write_netcdf(ds, out)
+    s = summary(ds)
+    print(f"{args.case} {prot.name}: {s.line()}; status {ds.attrs['status']}; wrote {out}")
+    if ds.attrs["status"] != "ok":
+        print(f"oomech: error: solver failed: {ds.attrs['reason']} (converged part kept in {out})", file=sys.stderr)
+        return 3
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from oomech import __version__
 
@@ -63,6 +103,21 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--set", action="append", metavar="NAME=VALUE", help="override one parameter (SI)")
     s.add_argument("--out", default="out/strip.nc", help="netCDF output; .json and .png beside it")
     s.set_defaults(func=cmd_strip)
+
+    s = sub.add_parser("simulate", help="full-order FE model of a compression or indentation test")
+    s.add_argument("--case", choices=["compression", "indentation"], default="compression")
+    s.add_argument("--protocol", default="relaxation",
+                   help="relaxation, cyclic, or a file of (time s, delta) breakpoints")
+    s.add_argument("--params", help="TOML file of parameters (SI units)")
+    s.add_argument("--set", action="append", metavar="NAME=VALUE", help="override one parameter (SI)")
+    s.add_argument("--mesh", choices=["coarse", "default", "fine"], default="default")
+    s.add_argument("--D", type=float, default=142.71, help="outer diameter, um")
+    s.add_argument("--t-zp", dest="t_zp", type=float, default=14.43, help="zona thickness, um")
+    s.add_argument("--penalty", type=float, default=1.0, help="contact penalty, MPa/um")
+    s.add_argument("--fields", action="store_true", help="store field snapshots (u, mu, p)")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.add_argument("--out", default="out/run.nc", help="netCDF output")
+    s.set_defaults(func=cmd_simulate)
     return p
 
 
@@ -71,6 +126,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
                         format="%(levelname)s %(name)s: %(message)s")
+    logging.getLogger("skfem").setLevel(logging.WARNING)
     try:
         return args.func(args)
     except OomechError as exc:

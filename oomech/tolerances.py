@@ -21,6 +21,14 @@ class Tolerances:
     #: tolerance of scalar material-point equilibrium solves (e.g. sigma_rr = 0 in the strip)
     point_rtol: float = 1e-12
     point_maxiter: int = 100
+    #: Newton's method of the FE step: residual tolerance relative to the internal-force scale
+    newton_rtol: float = 1e-9
+    #: absolute floors of the momentum (µN) and fluid/pressure (µm³) residuals
+    newton_atol_force: float = 1e-10
+    newton_atol_volume: float = 1e-10
+    newton_maxiter: int = 25
+    #: halvings of the backtracking line search
+    linesearch_max: int = 8
 
 
 defaults = Tolerances()

@@ -1,0 +1,197 @@
+"""The discrete coupled problem of one time step: residual and consistent Jacobian.
+
+Unknowns x = [u, mu, p] (see :mod:`oomech.fom.spaces`). With w = 2 pi R dA, the
+residuals are (MODEL.md §3-5; backward Euler over dt)
+
+* momentum  R_u = int (P_m - mu J F^{-T}) : dF w  [ZP]
+              + int (P_iso + p J F^{-T}) : dF w  [OP] + int eps <pen> dpen . du w_s,
+* fluid     R_mu = -int N (J - J_n) w - dt int Grad N . (k J C^{-1} Grad mu) w,
+  i.e. -dt times the weak form of J' + Div Q = 0 with Q = -k J C^{-1} Grad mu, so the
+  Jacobian is symmetric where the physics is (saddle-point form),
+* ooplasm   R_p = int N ((J - 1) - p / kappa) w.
+
+Boundary conditions: u_r = 0 on the axis, u_z = 0 on z = 0 (compression), mu = 0 on
+the free ZP surface (switching to no flux at vertices in contact), no flux elsewhere
+and across the ZP-OP interface (mu and p are separate fields there).
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from oomech.fom import contact as contact_law
+from oomech.fom import fibres, forms, ooplasm, permeability, zona
+from oomech.fom.assembly import Scatter, scatter_vector
+from oomech.fom.spaces import Spaces
+
+
+@dataclasses.dataclass(frozen=True)
+class State:
+    """Converged state at a time: unknowns and the ZP internal variables."""
+
+    time: float
+    x: np.ndarray
+    s: np.ndarray          # (ne, nq, n_families) fibre variables at ZP points
+    J: np.ndarray          # (ne, nq) J at ZP points (for the fluid balance)
+    in_contact: np.ndarray  # (n_surface_vertices,) bool, sets the mu boundary condition
+
+
+@dataclasses.dataclass
+class Evaluation:
+    residual: np.ndarray
+    coo: np.ndarray | None
+    s: np.ndarray
+    J: np.ndarray
+    viscous_ok: bool
+    forces: tuple
+    scale_u: float
+    scale_q: float
+
+
+class CellProblem:
+    """Materials, fibres and spaces of one specimen; evaluates steps. Holds no time state."""
+
+    def __init__(self, spaces: Spaces, params, penalty: float, obstacles_at, smoothing: float = 0.0):
+        sp = params.solver()
+        self.spaces = spaces
+        self.params = params
+        self.zona = zona.from_params(sp)
+        self.ooplasm = ooplasm.from_params(sp)
+        self.perm = permeability.from_params(sp)
+        self.penalty = float(penalty)
+        self.smoothing = float(smoothing)
+        self.obstacles_at = obstacles_at          # callable(time) -> tuple of obstacles
+        self.families = fibres.fibre_families(int(sp["N"]), paired=True)
+        zp = spaces.zp
+        geo = spaces.mesh.geometry
+        t_hat = (np.hypot(zp.R, zp.Z) - geo.R_in) / geo.t_zp
+        theta = fibres.inclination_from_params(np.clip(t_hat, 0.0, 1.0), sp)
+        frame = fibres.spherical_frame_axisym(zp.R, zp.Z)
+        self.M = fibres.fibre_directions(theta, frame, self.families)      # (ne, nq, n, 3)
+        surf = spaces.surface
+        self.surface_vertices = np.unique(surf.mu_vertices)   # local mu indices on the surface
+        self.scatter = Scatter(spaces.n_dofs, [np.concatenate([zp.udofs, zp.qdofs], axis=1),
+                                               np.concatenate([spaces.op.udofs, spaces.op.qdofs], axis=1),
+                                               surf.udofs])
+        self._fixed_u = spaces.dirichlet_u()
+        if spaces.mesh.case == "indentation":
+            # rigid-body mode along z: the support holds the lower pole (documented choice)
+            pole = np.nonzero((spaces.node_xy[0] == 0.0)
+                              & np.isclose(spaces.node_xy[1], -geo.R_out))[0]
+            self._fixed_u = np.unique(np.concatenate([self._fixed_u, 2 * pole + 1]))
+
+    # ------------------------------------------------------------------ state
+    def initial_state(self) -> State:
+        zp = self.spaces.zp
+        s = np.ones(zp.shape + (self.families.n,))
+        return State(0.0, np.zeros(self.spaces.n_dofs), s, np.ones(zp.shape),
+                     np.zeros(self.surface_vertices.size, dtype=bool))
+
+    def free_mask(self, state: State) -> np.ndarray:
+        free = np.ones(self.spaces.n_dofs, dtype=bool)
+        free[self._fixed_u] = False
+        drained = self.surface_vertices[~state.in_contact]
+        free[self.spaces.mu_offset + drained] = False
+        return free
+
+    def contact_status(self, x, time) -> np.ndarray:
+        """Surface vertices in contact with any obstacle at configuration x."""
+        sp = self.spaces
+        verts = sp.mu_vertices[self.surface_vertices]            # global vertex ids
+        pos = sp.node_xy[:, verts].T + x[: sp.n_u].reshape(-1, 2)[verts]
+        on = np.zeros(verts.size, dtype=bool)
+        for ob in self.obstacles_at(time):
+            on |= ob.penetration(pos)[0] > 0.0
+        return on
+
+    # ------------------------------------------------------------------ evaluation
+    def evaluate(self, x, state: State, time: float, jacobian: bool = True) -> Evaluation:
+        sp = self.spaces
+        dt = time - state.time
+        n = sp.n_dofs
+        res = np.zeros(n)
+        absres = np.zeros(n)
+        blocks = []
+        # ---- ZP
+        zp = sp.zp
+        u_loc, q_loc = x[zp.udofs], x[zp.qdofs]
+        F5, F = forms.deformation_gradient(zp.Bu, u_loc)
+        ne, nq = zp.shape
+        nf = self.families.n
+        r = self.zona.response(F.reshape(-1, 3, 3), self.M.reshape(-1, nf, 3), self.families,
+                               state.s.reshape(-1, nf), dt)
+        shp = (ne, nq)
+        J, cof5, dcof = forms.volume_map(F)
+        mu = np.einsum("eqa,ea->eq", zp.Nq, q_loc)
+        G = np.einsum("eqad,ea->eqd", zp.Gq, q_loc)
+        P5 = forms.to5(r.P.reshape(shp + (3, 3))) - mu[..., None] * cof5
+        k, dk = self.perm.k_and_derivative(J)
+        Q, dQ5, dQG = forms.darcy(F, J, k, dk, G)
+        w = zp.w
+        ru = np.einsum("eq,eqai,eqi->ea", w, zp.Bu, P5)
+        rq = -np.einsum("eq,eqa->ea", w * (J - state.J), zp.Nq) - dt * np.einsum("eq,eqad,eqd->ea", w, zp.Gq, Q)
+        res += scatter_vector(n, zp.udofs, ru) + scatter_vector(n, zp.qdofs, rq)
+        absres += scatter_vector(n, zp.udofs, np.einsum("eq,eqai,eqi->ea", w, np.abs(zp.Bu), np.abs(P5)))
+        absres += scatter_vector(n, zp.qdofs, np.einsum("eq,eqa->ea", w * np.abs(J - state.J), zp.Nq)
+                                 + dt * np.einsum("eq,eqad,eqd->ea", w, np.abs(zp.Gq), np.abs(Q)))
+        if jacobian:
+            A = forms.to55(r.A.reshape(shp + (3, 3, 3, 3))) - mu[..., None, None] * dcof
+            wB = zp.Bu * w[..., None, None]
+            Kuu = np.einsum("eqai,eqij,eqbj->eab", wB, A, zp.Bu, optimize=True)
+            Kuq = -np.einsum("eqai,eqi,eqb->eab", wB, cof5, zp.Nq, optimize=True)
+            Kqu = Kuq.transpose(0, 2, 1) - dt * np.einsum("eq,eqad,eqdj,eqbj->eab", w, zp.Gq, dQ5, zp.Bu, optimize=True)
+            Kqq = -dt * np.einsum("eq,eqad,eqdc,eqbc->eab", w, zp.Gq, dQG, zp.Gq, optimize=True)
+            blocks.append(np.block([[Kuu, Kuq], [Kqu, Kqq]]).reshape(ne, -1))
+        # ---- OP
+        op = sp.op
+        u_loc, p_loc = x[op.udofs], x[op.qdofs]
+        F5o, Fo = forms.deformation_gradient(op.Bu, u_loc)
+        Jo, cof5o, dcofo = forms.volume_map(Fo)
+        pr = np.einsum("eqa,ea->eq", op.Nq, p_loc)
+        Pdev, Adev = self.ooplasm.deviatoric(Fo)
+        P5o = forms.to5(Pdev) + pr[..., None] * cof5o
+        w = op.w
+        ru = np.einsum("eq,eqai,eqi->ea", w, op.Bu, P5o)
+        rp = np.einsum("eq,eqa->ea", w * ((Jo - 1.0) - pr / self.ooplasm.kappa), op.Nq)
+        res += scatter_vector(n, op.udofs, ru) + scatter_vector(n, op.qdofs, rp)
+        absres += scatter_vector(n, op.udofs, np.einsum("eq,eqai,eqi->ea", w, np.abs(op.Bu), np.abs(P5o)))
+        absres += scatter_vector(n, op.qdofs, np.einsum("eq,eqa->ea", w * (np.abs(Jo - 1.0) + np.abs(pr) / self.ooplasm.kappa), op.Nq))
+        if jacobian:
+            A = forms.to55(Adev) + pr[..., None, None] * dcofo
+            wB = op.Bu * w[..., None, None]
+            Kuu = np.einsum("eqai,eqij,eqbj->eab", wB, A, op.Bu, optimize=True)
+            Kup = np.einsum("eqai,eqi,eqb->eab", wB, cof5o, op.Nq, optimize=True)
+            Kpp = -np.einsum("eq,eqa,eqb->eab", w / self.ooplasm.kappa, op.Nq, op.Nq)
+            blocks.append(np.block([[Kuu, Kup], [Kup.transpose(0, 2, 1), Kpp]]).reshape(op.shape[0], -1))
+        # ---- contact
+        surf = sp.surface
+        un = x[: sp.n_u].reshape(-1, 2)[surf.nodes]                      # (nf, 3, 2)
+        xs = surf.X + np.einsum("fqa,fac->fqc", surf.N, un)
+        rs = np.zeros((surf.nodes.shape[0], 6))
+        Ks = np.zeros((surf.nodes.shape[0], 6, 6))
+        forces = []
+        for ob in self.obstacles_at(time):
+            pc, rc, Kc = contact_law.penalty(ob, xs, self.penalty, self.smoothing)
+            rs += np.einsum("fq,fqa,fqc->fac", surf.w, surf.N, rc).reshape(-1, 6)
+            forces.append(float(np.sum(surf.w * rc[..., 1])))
+            if jacobian:
+                Ks += np.einsum("fq,fqa,fqcd,fqb->facbd", surf.w, surf.N, Kc, surf.N, optimize=True).reshape(-1, 6, 6)
+        res += scatter_vector(n, surf.udofs, rs)
+        absres += scatter_vector(n, surf.udofs, np.abs(rs))
+        if jacobian:
+            blocks.append(Ks.reshape(Ks.shape[0], -1))
+        coo = np.concatenate([b.ravel() for b in blocks]) if jacobian else None
+        s_new = r.s.reshape(state.s.shape)
+        nu = sp.n_u
+        return Evaluation(res, coo, s_new, J, bool(np.all(r.converged)), tuple(forces),
+                          float(np.max(absres[:nu])), float(np.max(absres[nu:])) if n > nu else 0.0)
+
+    # ------------------------------------------------------------------ observables
+    def volumes(self, x):
+        """Current volumes (2 pi int J R dA) of ZP and OP and their reference volumes."""
+        out = []
+        for blk in (self.spaces.zp, self.spaces.op):
+            _, F = forms.deformation_gradient(blk.Bu, x[blk.udofs])
+            out.append((float(np.sum(blk.w * forms.volume_map(F)[0])), float(np.sum(blk.w))))
+        return out

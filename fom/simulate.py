@@ -1,0 +1,161 @@
+"""``simulate(case, protocol, params, ...)``: run the full-order model, return a Dataset.
+
+The Dataset schema is the one the reduced and surrogate models share:
+
+* coordinate ``time`` (s), the experiment's 10 Hz grid over the converged part;
+* ``delta`` (1), ``displacement`` (µm, total approach u = delta D), ``force`` (µN,
+  reaction on the loading plate/sphere), ``volume_zp`` and ``volume_op`` (V/V0);
+* the raw converged steps on ``step_time`` (``*_step`` variables, Newton iterations);
+* optional field snapshots on ``step_time`` x ``node`` / ``zp_vertex`` / ``op_vertex``;
+* attributes: parameters (``param_<name>``, SI), geometry, mesh, solver statistics,
+  ``status`` ("ok" or "failed") and ``reason``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time as _time
+
+import numpy as np
+
+from oomech.fom import contact, mesh as mesh_mod, protocol as protocol_mod
+from oomech.fom.parameters import SPECS, Parameters
+
+log = logging.getLogger(__name__)
+
+SPHERE_RADIUS = 25.0          # µm (Ø 50 µm indenter)
+#: default contact penalty, MPa/µm (see the penalty convergence check)
+DEFAULT_PENALTY = 1.0
+
+
+def obstacles(case: str, geometry: mesh_mod.Geometry):
+    """delta -> rigid bodies. Compression: the upper plate moves down by delta D/2 (the
+    quarter model's symmetry plane stands for the lower plate). Indentation: the sphere
+    moves down by delta D towards a fixed support plate under the lower pole."""
+    Ro, D = geometry.R_out, geometry.D
+    if case == "compression":
+        return lambda d: (contact.Plate(Ro - 0.5 * d * D, 1),)
+    return lambda d: (contact.Sphere(Ro + SPHERE_RADIUS - d * D, SPHERE_RADIUS), contact.Plate(-Ro, -1))
+
+
+def simulate(case="compression", protocol="relaxation", params=None, mesh="default", fields=False,
+             geometry=None, penalty=DEFAULT_PENALTY, stepping=None, sample_rate=10.0, progress=None):
+    """Run the FOM and return an :class:`xarray.Dataset` (see module docstring)."""
+    import xarray as xr
+
+    from oomech import __version__
+    from oomech.errors import InputError
+    from oomech.fom import problem, solver, spaces
+
+    params = Parameters() if params is None else params
+    if not isinstance(params, Parameters):
+        params = Parameters(params)
+    if isinstance(mesh, mesh_mod.CellMesh):
+        cm = mesh
+        if cm.case != case:
+            raise InputError("mesh", f"was built for case {cm.case!r}, not {case!r}")
+    else:
+        cm = mesh_mod.build(case, geometry, mesh)
+    geo = cm.geometry
+    if isinstance(protocol, str):
+        protocol = protocol_mod.named(protocol, geo.D)
+    if not (np.isfinite(penalty) and penalty > 0):
+        raise InputError("penalty", f"allowed range is (0, inf) MPa/um, got {penalty!r}")
+    if not (np.isfinite(sample_rate) and sample_rate > 0):
+        raise InputError("sample_rate", f"allowed range is (0, inf) Hz, got {sample_rate!r}")
+    wall0 = _time.perf_counter()
+    S = spaces.build_spaces(cm)
+    P = problem.CellProblem(S, params, penalty, None)
+    traj = solver.integrate(P, protocol, obstacles(case, geo), stepping or solver.Stepping(),
+                            keep_fields=fields, progress=progress)
+    wall = _time.perf_counter() - wall0
+    rec = traj.records
+    t_step = np.array([r.time for r in rec])
+    force_step = np.array([r.forces[0] for r in rec])
+    vzp = np.array([r.volumes[0][0] / r.volumes[0][1] for r in rec])
+    vop = np.array([r.volumes[1][0] / r.volumes[1][1] for r in rec])
+    its = np.array([r.iterations for r in rec])
+    t_end = t_step[-1]
+    n_samples = int(np.floor(t_end * sample_rate + 1e-9)) + 1
+    time = np.arange(n_samples) / sample_rate
+    delta = protocol(time)
+
+    def var(dims, data, units, long_name):
+        return (dims, np.asarray(data, dtype=float), {"units": units, "long_name": long_name})
+
+    data_vars = {
+        "delta": var("time", delta, "1", "global strain u/D"),
+        "displacement": var("time", delta * geo.D, "um", "total approach of the rigid bodies u = delta D"),
+        "force": var("time", np.interp(time, t_step, force_step), "uN", "reaction force on the loading body"),
+        "volume_zp": var("time", np.interp(time, t_step, vzp), "1", "relative zona volume V/V0"),
+        "volume_op": var("time", np.interp(time, t_step, vop), "1", "relative ooplasm volume V/V0"),
+        "delta_step": var("step_time", [r.delta for r in rec], "1", "global strain at converged steps"),
+        "force_step": var("step_time", force_step, "uN", "reaction force at converged steps"),
+        "volume_zp_step": var("step_time", vzp, "1", "relative zona volume at converged steps"),
+        "volume_op_step": var("step_time", vop, "1", "relative ooplasm volume at converged steps"),
+        "newton_iterations": var("step_time", its, "1", "Newton iterations of each converged step"),
+    }
+    if case == "indentation":
+        data_vars["support_force_step"] = var("step_time", [-r.forces[1] for r in rec], "uN",
+                                              "reaction force on the support plate")
+    coords = {
+        "time": ("time", time, {"units": "s", "long_name": "time"}),
+        "step_time": ("step_time", t_step, {"units": "s", "long_name": "time of converged solver steps"}),
+    }
+    if fields:
+        X = np.stack([r.x for r in rec])
+        u = X[:, : S.n_u].reshape(len(rec), -1, 2)
+        coords["node_r"] = ("node", S.node_xy[0], {"units": "um", "long_name": "reference radius of P2 nodes"})
+        coords["node_z"] = ("node", S.node_xy[1], {"units": "um", "long_name": "reference height of P2 nodes"})
+        data_vars["u_r"] = var(("step_time", "node"), u[..., 0], "um", "radial displacement")
+        data_vars["u_z"] = var(("step_time", "node"), u[..., 1], "um", "axial displacement")
+        data_vars["mu"] = var(("step_time", "zp_vertex"), X[:, S.mu_offset:S.p_offset], "MPa",
+                              "fluid chemical potential in the zona")
+        data_vars["p"] = var(("step_time", "op_vertex"), X[:, S.p_offset:], "MPa", "ooplasm pressure")
+        coords["zp_vertex_node"] = ("zp_vertex", S.mu_vertices.astype(float), {"units": "1", "long_name": "P2 node of each mu dof"})
+        coords["op_vertex_node"] = ("op_vertex", S.p_vertices.astype(float), {"units": "1", "long_name": "P2 node of each p dof"})
+    attrs = {f"param_{k}": v for k, v in params.items()}
+    attrs.update({f"param_{k}_units": SPECS[k].unit for k in params})
+    attrs.update({
+        "model": "fom", "case": case, "protocol": protocol.name,
+        "protocol_times": protocol.times, "protocol_delta": protocol.delta,
+        "D_um": geo.D, "t_zp_um": geo.t_zp, "mesh_level": cm.level,
+        "n_elements": int(cm.t.shape[1]), "n_dofs": int(S.n_dofs), "penalty_MPa_per_um": float(penalty),
+        "n_steps": int(len(rec) - 1), "n_step_cuts": int(traj.n_cuts),
+        "newton_iterations_per_step": float(its[1:].mean()) if len(rec) > 1 else 0.0,
+        "wall_time_s": wall, "time_evaluate_s": traj.timings["evaluate"], "time_solve_s": traj.timings["solve"],
+        "status": traj.status, "reason": traj.reason, "version": __version__,
+    })
+    return xr.Dataset(data_vars, coords=coords, attrs=attrs)
+
+
+def volume_overshoot(ds) -> float:
+    """xi = (v_peak - v_end)/v_end of the ZP volume; peak at the end of the first ramp."""
+    times = np.asarray(ds.attrs["protocol_times"])
+    t_peak, t_end = float(times[1]), float(times[-1])
+    v_peak = float(np.interp(t_peak, ds.step_time, ds.volume_zp_step))
+    v_end = float(np.interp(t_end, ds.step_time, ds.volume_zp_step))
+    return (v_peak - v_end) / v_end
+
+
+def dissipated_work(ds) -> float:
+    """Work F du over the whole history, µN µm = pJ (the hysteresis loop area for cycles)."""
+    u = np.asarray(ds.delta_step) * ds.attrs["D_um"]
+    F = np.asarray(ds.force_step)
+    return float(np.sum(0.5 * (F[1:] + F[:-1]) * np.diff(u)))
+
+
+@dataclasses.dataclass(frozen=True)
+class Summary:
+    peak_force: float
+    final_force: float
+    xi: float
+    wall_time: float
+
+    def line(self) -> str:
+        return (f"peak force {self.peak_force:.4g} uN, final force {self.final_force:.4g} uN, "
+                f"xi {100 * self.xi:+.2f} %, wall time {self.wall_time:.1f} s")
+
+
+def summary(ds) -> Summary:
+    return Summary(float(ds.force_step.max()), float(ds.force_step[-1]), volume_overshoot(ds), ds.attrs["wall_time_s"])

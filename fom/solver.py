@@ -1,0 +1,218 @@
+"""Newton's method with line search and adaptive backward-Euler time stepping.
+
+Internal variables are committed only on converged steps; a step that fails (Newton
+not converged, a local viscous update not converged, a non-finite residual) is cut and
+retried; after ``max_cuts`` cuts the run stops with ``status = failed`` and keeps
+everything that converged.
+
+Linear solver: SuperLU with the COLAMD column ordering (scipy's default). Other
+orderings were measured much slower on these saddle-point matrices, and the sparse
+direct solve is robust for the indefinite [u, mu, p] system.
+"""
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time as _time
+
+import numpy as np
+import scipy.sparse.linalg as spla
+
+from oomech import tolerances
+from oomech.fom.problem import CellProblem, State
+
+log = logging.getLogger(__name__)
+
+
+@dataclasses.dataclass(frozen=True)
+class Stepping:
+    """Adaptive time-step control (s, unless stated)."""
+
+    max_delta_step: float = 0.02     # largest change of delta per step on moving segments
+    dt_hold_initial: float = 0.05    # first step after a change of direction / into a hold
+    dt_max: float = 30.0
+    growth: float = 1.5              # after an easy step (<= easy_iterations)
+    easy_iterations: int = 5
+    cut: float = 0.25
+    max_cuts: int = 10
+
+
+@dataclasses.dataclass
+class NewtonResult:
+    x: np.ndarray
+    converged: bool
+    iterations: int
+    history: list          # (|R_u|, |R_q|) per iteration
+    evaluation: object
+    reason: str = ""
+    timings: dict = dataclasses.field(default_factory=dict)
+
+
+def newton(problem: CellProblem, state: State, time: float, x0=None) -> NewtonResult:
+    tol = tolerances.get()
+    free = problem.free_mask(state)
+    pattern = problem.scatter.reduced(free)
+    sp = problem.spaces
+    nu = sp.n_u
+    x = (state.x if x0 is None else x0).copy()
+    x[~free] = 0.0
+    fu = free.copy()
+    fu[nu:] = False
+    fq = free.copy()
+    fq[:nu] = False
+    history = []
+    t_eval = t_solve = 0.0
+
+    def norms(ev):
+        return (float(np.max(np.abs(ev.residual[fu]), initial=0.0)),
+                float(np.max(np.abs(ev.residual[fq]), initial=0.0)))
+
+    t0 = _time.perf_counter()
+    ev = problem.evaluate(x, state, time)
+    t_eval += _time.perf_counter() - t0
+    for it in range(tol.newton_maxiter + 1):
+        if not np.all(np.isfinite(ev.residual)):
+            return NewtonResult(state.x, False, it, history, ev, "non-finite residual", {"evaluate": t_eval, "solve": t_solve})
+        if not ev.viscous_ok:
+            return NewtonResult(state.x, False, it, history, ev, "local viscous update did not converge", {"evaluate": t_eval, "solve": t_solve})
+        ru, rq = norms(ev)
+        history.append((ru, rq))
+        if it == 0:
+            # floors: the scales at which the absolute tolerances take over
+            ref_u = tol.newton_atol_force / tol.newton_rtol
+            ref_q = tol.newton_atol_volume / tol.newton_rtol
+        ref_u, ref_q = max(ref_u, ev.scale_u), max(ref_q, ev.scale_q)
+        if ru <= max(tol.newton_rtol * ref_u, tol.newton_atol_force) and \
+                rq <= max(tol.newton_rtol * ref_q, tol.newton_atol_volume):
+            return NewtonResult(x, True, it, history, ev, "", {"evaluate": t_eval, "solve": t_solve})
+        if it == tol.newton_maxiter:
+            break
+        t0 = _time.perf_counter()
+        K = pattern.matrix(ev.coo)
+        try:
+            lu = spla.splu(K, permc_spec="COLAMD")
+            dx_f = lu.solve(-ev.residual[pattern.free])
+        except RuntimeError as exc:
+            return NewtonResult(state.x, False, it, history, ev, f"linear solve failed: {exc}", {"evaluate": t_eval, "solve": t_solve})
+        t_solve += _time.perf_counter() - t0
+        dx = np.zeros_like(x)
+        dx[pattern.free] = dx_f
+        merit0 = ru / ref_u + rq / ref_q
+        alpha, best = 1.0, None
+        t0 = _time.perf_counter()
+        for _ in range(tol.linesearch_max + 1):
+            trial = problem.evaluate(x + alpha * dx, state, time)
+            if np.all(np.isfinite(trial.residual)) and trial.viscous_ok:
+                tu, tq = norms(trial)
+                merit = tu / ref_u + tq / ref_q
+                if best is None or merit < best[0]:
+                    best = (merit, alpha, trial)
+                if merit < (1.0 - 1e-4 * alpha) * merit0:
+                    break
+            alpha *= 0.5
+        if best is None:
+            t_eval += _time.perf_counter() - t0
+            return NewtonResult(state.x, False, it, history, ev, "no finite trial point in the line search",
+                                {"evaluate": t_eval, "solve": t_solve})
+        _, alpha, trial = best
+        log.debug("newton it %d alpha %.3g", it, alpha)
+        x = x + alpha * dx
+        ev = trial
+        t_eval += _time.perf_counter() - t0
+    return NewtonResult(state.x, False, tol.newton_maxiter, history, ev,
+                        f"Newton did not converge in {tol.newton_maxiter} iterations "
+                        f"(|R_u| = {history[-1][0]:.3g}, |R_q| = {history[-1][1]:.3g})",
+                        {"evaluate": t_eval, "solve": t_solve})
+
+
+@dataclasses.dataclass
+class StepRecord:
+    time: float
+    delta: float
+    forces: tuple
+    volumes: list
+    iterations: int
+    dt: float
+    x: np.ndarray | None = None
+
+
+@dataclasses.dataclass
+class Trajectory:
+    records: list
+    status: str
+    reason: str
+    n_cuts: int
+    timings: dict
+    final_state: State
+
+
+def _next_time(t, seg, dt, protocol, stepping):
+    t0, t1, moving = seg
+    if moving:
+        rate = abs(protocol.delta[np.searchsorted(protocol.times, t1)] - protocol(t0)) / (t1 - t0)
+        dt = min(dt, stepping.max_delta_step / rate)
+    dt = min(dt, stepping.dt_max)
+    t_next = t + dt
+    if t_next > t1 - 1e-9 * max(1.0, t1) or t1 - t_next < 0.2 * dt:
+        t_next = t1
+    return t_next
+
+
+def integrate(problem: CellProblem, protocol, delta_to_obstacles, stepping: Stepping = Stepping(),
+              keep_fields: bool = False, progress=None) -> Trajectory:
+    """Integrate the protocol; ``delta_to_obstacles(delta)`` places the rigid bodies."""
+    problem.obstacles_at = lambda t: delta_to_obstacles(float(protocol(t)))
+    state = problem.initial_state()
+    state = dataclasses.replace(state, in_contact=problem.contact_status(state.x, 0.0))
+    records = [StepRecord(0.0, 0.0, tuple(0.0 for _ in delta_to_obstacles(0.0)),
+                          problem.volumes(state.x), 0, 0.0, state.x.copy() if keep_fields else None)]
+    timings = {"evaluate": 0.0, "solve": 0.0}
+    n_cuts = 0
+    status, reason = "ok", ""
+    prev_dir = 0.0
+    dt = stepping.dt_hold_initial
+    wall0 = _time.perf_counter()
+    for seg in protocol.segments():
+        t0, t1, moving = seg
+        direction = np.sign(protocol(t1) - protocol(t0))
+        if direction != prev_dir:
+            dt = stepping.dt_hold_initial if not moving else (t1 - t0)
+        prev_dir = direction
+        t = t0
+        cuts_here = 0
+        prev_x, prev_dt = None, 0.0
+        while t < t1 - 1e-12 * max(1.0, t1):
+            t_next = _next_time(t, seg, dt, protocol, stepping)
+            x0 = None
+            if moving and prev_x is not None and prev_dt > 0:
+                # linear extrapolation along the loading path (same segment only)
+                x0 = state.x + (t_next - t) / prev_dt * (state.x - prev_x)
+            res = newton(problem, state, t_next, x0=x0)
+            if not res.converged and x0 is not None:
+                res = newton(problem, state, t_next)
+            for k in timings:
+                timings[k] += res.timings.get(k, 0.0)
+            if not res.converged:
+                cuts_here += 1
+                n_cuts += 1
+                log.info("step to t=%.4g s failed (%s); cutting dt %.3g -> %.3g", t_next, res.reason,
+                         t_next - t, (t_next - t) * stepping.cut)
+                if cuts_here > stepping.max_cuts:
+                    status, reason = "failed", f"at t = {t:.6g} s: {res.reason} after {stepping.max_cuts} step cuts"
+                    break
+                dt = (t_next - t) * stepping.cut
+                continue
+            ev = res.evaluation
+            step_dt = t_next - t
+            prev_x, prev_dt = state.x, step_dt
+            state = State(t_next, res.x, ev.s, ev.J, problem.contact_status(res.x, t_next))
+            records.append(StepRecord(t_next, float(protocol(t_next)), ev.forces, problem.volumes(res.x),
+                                      res.iterations, step_dt, res.x.copy() if keep_fields else None))
+            if progress is not None:
+                progress(t_next, protocol.duration, _time.perf_counter() - wall0)
+            t = t_next
+            cuts_here = 0
+            dt = step_dt * (stepping.growth if res.iterations <= stepping.easy_iterations else 1.0)
+        if status != "ok":
+            break
+    return Trajectory(records, status, reason, n_cuts, timings, state)

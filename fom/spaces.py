@@ -1,0 +1,169 @@
+"""Finite-element spaces of the axisymmetric oocyte model and their quadrature arrays.
+
+* displacement u = (u_r, u_z): continuous P2 on the whole section (isoparametric);
+* fluid chemical potential mu: continuous P1 on the ZP;
+* ooplasm pressure p: continuous P1 on the OP (Taylor-Hood P2/P1, inf-sup stable).
+
+mu and p live on separate vertex sets: at the ZP-OP interface the two fields are
+independent, which is the no-flux interface condition. The global unknown vector is
+[u (node-major: u_r, u_z per P2 node), mu, p].
+
+Everything the assembly needs is precomputed once as arrays at quadrature points
+(scikit-fem supplies the basis values, gradients and the isoparametric Jacobians).
+Axisymmetric "5-component" deformation gradient: index c -> (i, J) in components
+(r, z, theta): (r,R) (r,Z) (z,R) (z,Z) (theta,Theta); F_thetatheta = 1 + u_r/R.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from oomech.fom.mesh import CellMesh
+
+#: position (i, J) in the 3x3 F of each of the five axisymmetric components
+F5_INDEX = np.array([(0, 0), (0, 1), (1, 0), (1, 1), (2, 2)])
+I5 = np.array([1.0, 0.0, 0.0, 1.0, 1.0])
+
+
+@dataclasses.dataclass(frozen=True)
+class CellBlock:
+    """Quadrature data of one subdomain (ZP or OP)."""
+
+    elements: np.ndarray     # triangle indices
+    R: np.ndarray            # (ne, nq) reference radius
+    Z: np.ndarray            # (ne, nq)
+    w: np.ndarray            # (ne, nq) 2 pi R dA weights
+    Bu: np.ndarray           # (ne, nq, 12, 5) d F5 / d u_local
+    Nu: np.ndarray           # (ne, nq, 6) P2 values (for u at points)
+    udofs: np.ndarray        # (ne, 12) global u dofs
+    Nq: np.ndarray           # (ne, nq, 3) P1 values of mu or p
+    Gq: np.ndarray           # (ne, nq, 3, 2) P1 reference gradients (d/dR, d/dZ)
+    qdofs: np.ndarray        # (ne, 3) global dofs of mu or p
+
+    @property
+    def shape(self):
+        return self.R.shape
+
+
+@dataclasses.dataclass(frozen=True)
+class SurfaceBlock:
+    """Quadrature data on the outer ZP surface (contact and fluid outflow)."""
+
+    facets: np.ndarray       # skfem facet indices
+    X: np.ndarray            # (nf, nq, 2) reference positions
+    w: np.ndarray            # (nf, nq) 2 pi R dS weights
+    N: np.ndarray            # (nf, nq, 3) P2 trace values (vertex, vertex, mid)
+    nodes: np.ndarray        # (nf, 3) P2 nodes
+    udofs: np.ndarray        # (nf, 6) global u dofs, node-major
+    mu_vertices: np.ndarray  # (nf, 2) local mu indices of the facet's vertices
+
+
+@dataclasses.dataclass(frozen=True)
+class Spaces:
+    mesh: CellMesh
+    n_nodes: int                 # P2 nodes
+    node_xy: np.ndarray          # (2, n_nodes)
+    zp: CellBlock
+    op: CellBlock
+    surface: SurfaceBlock
+    mu_vertices: np.ndarray      # global vertex id of each mu dof
+    p_vertices: np.ndarray       # global vertex id of each p dof
+    axis_nodes: np.ndarray       # P2 nodes on r = 0
+    symmetry_nodes: np.ndarray   # P2 nodes on z = 0 (compression)
+    intorder: int
+
+    @property
+    def n_u(self) -> int:
+        return 2 * self.n_nodes
+
+    @property
+    def mu_offset(self) -> int:
+        return self.n_u
+
+    @property
+    def p_offset(self) -> int:
+        return self.n_u + len(self.mu_vertices)
+
+    @property
+    def n_dofs(self) -> int:
+        return self.p_offset + len(self.p_vertices)
+
+    def dirichlet_u(self) -> np.ndarray:
+        """u_r = 0 on the axis; u_z = 0 on the symmetry plane (compression)."""
+        d = [2 * self.axis_nodes]
+        if self.mesh.case == "compression":
+            d.append(2 * self.symmetry_nodes + 1)
+        return np.unique(np.concatenate(d))
+
+    def split(self, x):
+        return x[: self.n_u].reshape(-1, 2), x[self.mu_offset:self.p_offset], x[self.p_offset:]
+
+
+def build_spaces(cm: CellMesh, intorder: int = 4, surface_points: int = 6) -> Spaces:
+    from skfem import Basis, ElementTriP1, ElementTriP2
+
+    m = cm.skfem()
+    full = Basis(m, ElementTriP2(), intorder=1)
+    n_nodes = full.N
+    node_xy = full.doflocs
+    blocks = {}
+    qverts = {}
+    for name, elems in (("zp", cm.zp), ("op", cm.op)):
+        b2 = Basis(m, ElementTriP2(), intorder=intorder, elements=elems)
+        b1 = Basis(m, ElementTriP1(), intorder=intorder, elements=elems)
+        xy = b2.global_coordinates().value          # (2, ne, nq)
+        R, Z = xy[0], xy[1]
+        N = np.stack([b2.basis[a][0].value for a in range(6)], axis=-1)           # (ne,nq,6)
+        G = np.stack([b2.basis[a][0].grad for a in range(6)], axis=-1)            # (2,ne,nq,6)
+        G = np.moveaxis(G, 0, -1)                                                  # (ne,nq,6,2)
+        ne, nq = R.shape
+        Bu = np.zeros((ne, nq, 12, 5))
+        Bu[:, :, 0::2, 0] = G[..., 0]
+        Bu[:, :, 0::2, 1] = G[..., 1]
+        Bu[:, :, 0::2, 4] = N / R[..., None]
+        Bu[:, :, 1::2, 2] = G[..., 0]
+        Bu[:, :, 1::2, 3] = G[..., 1]
+        ed = b2.element_dofs.T                                                     # (ne, 6)
+        udofs = np.empty((ne, 12), dtype=int)
+        udofs[:, 0::2] = 2 * ed
+        udofs[:, 1::2] = 2 * ed + 1
+        Nq = np.stack([b1.basis[a][0].value for a in range(3)], axis=-1)
+        Gq = np.moveaxis(np.stack([b1.basis[a][0].grad for a in range(3)], axis=-1), 0, -1)
+        verts = np.unique(b1.element_dofs)
+        qverts[name] = verts
+        local = np.searchsorted(verts, b1.element_dofs.T)
+        blocks[name] = (elems, R, Z, 2.0 * np.pi * R * b2.dx, Bu, N, udofs, Nq, Gq, local)
+    mu_vertices, p_vertices = qverts["zp"], qverts["op"]
+    n_u = 2 * n_nodes
+    zp = CellBlock(*blocks["zp"][:9], blocks["zp"][9] + n_u)
+    op = CellBlock(*blocks["op"][:9], blocks["op"][9] + n_u + len(mu_vertices))
+
+    surface = _surface(m, full, cm, mu_vertices, surface_points)
+    tol = 1e-9 * cm.geometry.R_out
+    axis_nodes = np.nonzero(np.abs(node_xy[0]) < tol)[0]
+    sym_nodes = np.nonzero(np.abs(node_xy[1]) < tol)[0] if cm.case == "compression" else np.zeros(0, int)
+    return Spaces(cm, n_nodes, node_xy, zp, op, surface, mu_vertices, p_vertices,
+                  axis_nodes, sym_nodes, intorder)
+
+
+def _surface(m, full, cm, mu_vertices, npts):
+    f = m.boundaries["outer"]
+    verts = m.facets[:, f].T                                  # (nf, 2)
+    mids = full.facet_dofs[0, f]                              # P2 mid-node per facet
+    nodes = np.concatenate([verts, mids[:, None]], axis=1)    # (nf, 3)
+    xg, wg = np.polynomial.legendre.leggauss(npts)
+    t = 0.5 * (xg + 1.0)
+    wt = 0.5 * wg
+    N = np.stack([(1 - t) * (1 - 2 * t), t * (2 * t - 1), 4 * t * (1 - t)], axis=-1)   # (nq, 3)
+    dN = np.stack([4 * t - 3, 4 * t - 1, 4 - 8 * t], axis=-1)
+    Xn = full.doflocs[:, nodes]                               # (2, nf, 3)
+    X = np.einsum("dfa,qa->fqd", Xn, N)
+    dX = np.einsum("dfa,qa->fqd", Xn, dN)
+    w = 2.0 * np.pi * X[..., 0] * np.linalg.norm(dX, axis=-1) * wt
+    udofs = np.empty((len(f), 6), dtype=int)
+    udofs[:, 0::2] = 2 * nodes
+    udofs[:, 1::2] = 2 * nodes + 1
+    mu_local = np.searchsorted(mu_vertices, verts)
+    Nf = np.broadcast_to(N, (len(f),) + N.shape).copy()
+    return SurfaceBlock(f, X, w, Nf, nodes, udofs, mu_local)
