@@ -138,7 +138,7 @@ class CellProblem:
         if jacobian:
             A = forms.to55(r.A.reshape(shp + (3, 3, 3, 3))) - mu[..., None, None] * dcof
             wB = zp.Bu * w[..., None, None]
-            Kuu = np.einsum("eqai,eqij,eqbj->eab", wB, A, zp.Bu, optimize=True)
+            Kuu = ((wB @ A) @ np.swapaxes(zp.Bu, -1, -2)).sum(axis=1)
             Kuq = -np.einsum("eqai,eqi,eqb->eab", wB, cof5, zp.Nq, optimize=True)
             Kqu = Kuq.transpose(0, 2, 1) - dt * np.einsum("eq,eqad,eqdj,eqbj->eab", w, zp.Gq, dQ5, zp.Bu, optimize=True)
             Kqq = -dt * np.einsum("eq,eqad,eqdc,eqbc->eab", w, zp.Gq, dQG, zp.Gq, optimize=True)
@@ -160,7 +160,7 @@ class CellProblem:
         if jacobian:
             A = forms.to55(Adev) + pr[..., None, None] * dcofo
             wB = op.Bu * w[..., None, None]
-            Kuu = np.einsum("eqai,eqij,eqbj->eab", wB, A, op.Bu, optimize=True)
+            Kuu = ((wB @ A) @ np.swapaxes(op.Bu, -1, -2)).sum(axis=1)
             Kup = np.einsum("eqai,eqi,eqb->eab", wB, cof5o, op.Nq, optimize=True)
             Kpp = -np.einsum("eq,eqa,eqb->eab", w / self.ooplasm.kappa, op.Nq, op.Nq)
             blocks.append(np.block([[Kuu, Kup], [Kup.transpose(0, 2, 1), Kpp]]).reshape(op.shape[0], -1))
@@ -186,6 +186,15 @@ class CellProblem:
         nu = sp.n_u
         return Evaluation(res, coo, s_new, J, bool(np.all(r.converged)), tuple(forces),
                           float(np.max(absres[:nu])), float(np.max(absres[nu:])) if n > nu else 0.0)
+
+    def outflow(self, ev: Evaluation, state: State) -> float:
+        """Fluid volume that left the ZP over the step (µm³): the sum of the fluid
+        residuals at the drained (mu = 0) dofs, i.e. their consistent reactions."""
+        sp = self.spaces
+        drained = ~self.free_mask(state)
+        drained[: sp.mu_offset] = False
+        drained[sp.p_offset:] = False
+        return float(np.sum(ev.residual[drained]))
 
     # ------------------------------------------------------------------ observables
     def volumes(self, x):

@@ -48,6 +48,36 @@ class NewtonResult:
     timings: dict = dataclasses.field(default_factory=dict)
 
 
+def linear_solve(K, b):
+    """Solve K x = b for the step's Jacobian.
+
+    The matrix is symmetrically scaled to unit diagonal. Its blocks are quasi-definite
+    (the u block positive, the mu and p blocks negative definite), so an LU without
+    pivoting in a symmetric fill-reducing order (SuperLU, MMD on A^T + A) is stable; it
+    had a third of the fill of COLAMD with partial pivoting and factorised 2-2.5x faster
+    at 5k dofs (benchmarks/fom_speed.py). One step of iterative refinement follows. If
+    that factorisation breaks down, partial pivoting with COLAMD is the fallback.
+    """
+    import scipy.sparse as sp
+
+    d = 1.0 / np.sqrt(np.maximum(np.abs(K.diagonal()), 1e-300))
+    Dm = sp.diags(d)
+    Ks = (Dm @ K @ Dm).tocsc()
+    bs = d * b
+    try:
+        lu = spla.splu(Ks, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                       options={"SymmetricMode": True})
+        y = lu.solve(bs)
+        y += lu.solve(bs - Ks @ y)
+        if np.all(np.isfinite(y)) and np.linalg.norm(Ks @ y - bs) <= 1e-6 * max(np.linalg.norm(bs), 1e-300):
+            return d * y
+    except RuntimeError:
+        pass
+    lu = spla.splu(Ks, permc_spec="COLAMD")
+    y = lu.solve(bs)
+    return d * y
+
+
 def newton(problem: CellProblem, state: State, time: float, x0=None) -> NewtonResult:
     tol = tolerances.get()
     free = problem.free_mask(state)
@@ -90,24 +120,25 @@ def newton(problem: CellProblem, state: State, time: float, x0=None) -> NewtonRe
         t0 = _time.perf_counter()
         K = pattern.matrix(ev.coo)
         try:
-            lu = spla.splu(K, permc_spec="COLAMD")
-            dx_f = lu.solve(-ev.residual[pattern.free])
+            dx_f = linear_solve(K, -ev.residual[pattern.free])
         except RuntimeError as exc:
             return NewtonResult(state.x, False, it, history, ev, f"linear solve failed: {exc}", {"evaluate": t_eval, "solve": t_solve})
         t_solve += _time.perf_counter() - t0
         dx = np.zeros_like(x)
         dx[pattern.free] = dx_f
         merit0 = ru / ref_u + rq / ref_q
+        # full Newton step unless it is unusable or clearly diverging; then backtrack
         alpha, best = 1.0, None
         t0 = _time.perf_counter()
-        for _ in range(tol.linesearch_max + 1):
+        for k in range(tol.linesearch_max + 1):
             trial = problem.evaluate(x + alpha * dx, state, time)
             if np.all(np.isfinite(trial.residual)) and trial.viscous_ok:
                 tu, tq = norms(trial)
                 merit = tu / ref_u + tq / ref_q
                 if best is None or merit < best[0]:
                     best = (merit, alpha, trial)
-                if merit < (1.0 - 1e-4 * alpha) * merit0:
+                limit = tol.linesearch_growth if k == 0 else 1.0 - 1e-4 * alpha
+                if merit < limit * merit0:
                     break
             alpha *= 0.5
         if best is None:
@@ -133,6 +164,7 @@ class StepRecord:
     volumes: list
     iterations: int
     dt: float
+    outflow: float = 0.0       # fluid volume leaving the ZP over the step (µm³), from reactions
     x: np.ndarray | None = None
 
 
@@ -165,7 +197,7 @@ def integrate(problem: CellProblem, protocol, delta_to_obstacles, stepping: Step
     state = problem.initial_state()
     state = dataclasses.replace(state, in_contact=problem.contact_status(state.x, 0.0))
     records = [StepRecord(0.0, 0.0, tuple(0.0 for _ in delta_to_obstacles(0.0)),
-                          problem.volumes(state.x), 0, 0.0, state.x.copy() if keep_fields else None)]
+                          problem.volumes(state.x), 0, 0.0, 0.0, state.x.copy() if keep_fields else None)]
     timings = {"evaluate": 0.0, "solve": 0.0}
     n_cuts = 0
     status, reason = "ok", ""
@@ -205,9 +237,10 @@ def integrate(problem: CellProblem, protocol, delta_to_obstacles, stepping: Step
             ev = res.evaluation
             step_dt = t_next - t
             prev_x, prev_dt = state.x, step_dt
+            outflow = problem.outflow(ev, state)
             state = State(t_next, res.x, ev.s, ev.J, problem.contact_status(res.x, t_next))
             records.append(StepRecord(t_next, float(protocol(t_next)), ev.forces, problem.volumes(res.x),
-                                      res.iterations, step_dt, res.x.copy() if keep_fields else None))
+                                      res.iterations, step_dt, outflow, res.x.copy() if keep_fields else None))
             if progress is not None:
                 progress(t_next, protocol.duration, _time.perf_counter() - wall0)
             t = t_next

@@ -112,9 +112,9 @@ def build_spaces(cm: CellMesh, intorder: int = 4, surface_points: int = 6) -> Sp
     for name, elems in (("zp", cm.zp), ("op", cm.op)):
         b2 = Basis(m, ElementTriP2(), intorder=intorder, elements=elems)
         b1 = Basis(m, ElementTriP1(), intorder=intorder, elements=elems)
-        xy = b2.global_coordinates().value          # (2, ne, nq)
+        xy = np.asarray(b2.global_coordinates())          # (2, ne, nq)
         R, Z = xy[0], xy[1]
-        N = np.stack([b2.basis[a][0].value for a in range(6)], axis=-1)           # (ne,nq,6)
+        N = np.stack([np.asarray(b2.basis[a][0]) for a in range(6)], axis=-1)           # (ne,nq,6)
         G = np.stack([b2.basis[a][0].grad for a in range(6)], axis=-1)            # (2,ne,nq,6)
         G = np.moveaxis(G, 0, -1)                                                  # (ne,nq,6,2)
         ne, nq = R.shape
@@ -128,7 +128,7 @@ def build_spaces(cm: CellMesh, intorder: int = 4, surface_points: int = 6) -> Sp
         udofs = np.empty((ne, 12), dtype=int)
         udofs[:, 0::2] = 2 * ed
         udofs[:, 1::2] = 2 * ed + 1
-        Nq = np.stack([b1.basis[a][0].value for a in range(3)], axis=-1)
+        Nq = np.stack([np.asarray(b1.basis[a][0]) for a in range(3)], axis=-1)
         Gq = np.moveaxis(np.stack([b1.basis[a][0].grad for a in range(3)], axis=-1), 0, -1)
         verts = np.unique(b1.element_dofs)
         qverts[name] = verts

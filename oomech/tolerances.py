@@ -27,8 +27,10 @@ class Tolerances:
     newton_atol_force: float = 1e-10
     newton_atol_volume: float = 1e-10
     newton_maxiter: int = 25
-    #: halvings of the backtracking line search
+    #: halvings of the backtracking line search, which starts only when the full Newton
+    #: step is unusable or raises the scaled residual more than ``linesearch_growth`` times
     linesearch_max: int = 8
+    linesearch_growth: float = 10.0
 
 
 defaults = Tolerances()

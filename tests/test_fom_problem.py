@@ -1,0 +1,102 @@
+"""The discrete problem: consistent Jacobian, patch test, Newton's quadratic convergence."""
+import dataclasses
+
+import numpy as np
+import pytest
+
+from oomech.fom import contact, mesh, problem, protocol, solver, spaces
+from oomech.fom.parameters import Parameters
+
+
+@pytest.fixture(scope="module")
+def setup():
+    cm = mesh.build("compression", level="coarse")
+    S = spaces.build_spaces(cm)
+    geo = cm.geometry
+    prot = protocol.relaxation(geo.D)
+    P = problem.CellProblem(S, Parameters(), 1.0, lambda t: (contact.Plate(geo.R_out - 0.5 * float(prot(t)) * geo.D, 1),))
+    st = P.initial_state()
+    for t in (0.2, 0.6, 1.2):                 # a few converged steps: contact, flow, fibres relaxing
+        r = solver.newton(P, st, t)
+        assert r.converged
+        st = problem.State(t, r.x, r.evaluation.s, r.evaluation.J, P.contact_status(r.x, t))
+    return S, P, st
+
+
+def _blocks(S):
+    return {"u": slice(0, S.n_u), "mu": slice(S.mu_offset, S.p_offset), "p": slice(S.p_offset, S.n_dofs)}
+
+
+def test_jacobian_matches_finite_differences(setup):
+    S, P, st = setup
+    t = 2.0
+    rng = np.random.default_rng(1)
+    x = st.x.copy()
+    ev = P.evaluate(x, st, t)
+    assert ev.forces[0] > 0 and ev.viscous_ok
+    K = P.scatter.reduced(np.ones(S.n_dofs, dtype=bool)).matrix(ev.coo)
+    d = rng.standard_normal(S.n_dofs)
+    d[S.n_u:] *= 1e-3                      # mu, p in MPa; u in um
+    errs = []
+    for h in (1e-6, 1e-7):
+        fd = (P.evaluate(x + h * d, st, t, False).residual - P.evaluate(x - h * d, st, t, False).residual) / (2 * h)
+        an = K @ d
+        errs.append({k: np.abs(fd[s] - an[s]).max() / np.abs(an[s]).max() for k, s in _blocks(S).items()})
+    for k in errs[1]:
+        assert errs[1][k] < 1e-5, (k, errs)
+    # the error is the FD truncation error: it falls like h^2 where it is not round-off
+    assert errs[0]["u"] / errs[1]["u"] > 30
+
+
+def test_patch_test_on_distorted_mesh():
+    """Affine deformation u_r = a R, u_z = b Z of the ooplasm with the exact constant
+    pressure p = kappa (J - 1): the residual at OP-interior dofs vanishes to round-off,
+    on a mesh whose interior vertices are randomly displaced."""
+    cm = mesh.build("compression", level="coarse")
+    rng = np.random.default_rng(3)
+    p = cm.p.copy()
+    rad = np.hypot(*p)
+    interior = (rad < cm.geometry.R_in - 1e-6) & (p[0] > 1e-9) & (p[1] > 1e-9)
+    p[:, interior] += rng.uniform(-0.25, 0.25, (2, interior.sum())) * 3.0
+    cmd = dataclasses.replace(cm, p=p)
+    S = spaces.build_spaces(cmd)
+    P = problem.CellProblem(S, Parameters(), 1.0, lambda t: ())
+    a, b = 0.03, -0.05
+    x = np.zeros(S.n_dofs)
+    x[0:S.n_u:2] = a * S.node_xy[0]
+    x[1:S.n_u:2] = b * S.node_xy[1]
+    J = (1 + a) ** 2 * (1 + b)
+    x[S.p_offset:] = P.ooplasm.kappa * (J - 1)
+    st = P.initial_state()
+    ev = P.evaluate(x, dataclasses.replace(st, x=x), 0.0)
+    # dofs touched only by OP elements and not on the symmetry/axis boundaries
+    op_nodes = np.unique(S.op.udofs // 2)
+    zp_nodes = np.unique(S.zp.udofs // 2)
+    nodes = np.setdiff1d(op_nodes, zp_nodes)
+    nodes = nodes[(S.node_xy[0, nodes] > 1e-9) & (S.node_xy[1, nodes] > 1e-9)]
+    ru = ev.residual[np.concatenate([2 * nodes, 2 * nodes + 1])]
+    scale = np.abs(P.ooplasm.kappa * (J - 1)) * S.op.w.sum() ** (2 / 3)
+    assert np.abs(ru).max() / scale < 1e-12
+    assert np.abs(ev.residual[S.p_offset:]).max() < 1e-9 * S.op.w.sum()
+    assert interior.sum() > 10
+
+
+def test_rigid_translation_is_stress_free(setup):
+    S, P, st = setup
+    x = np.zeros(S.n_dofs)
+    x[1:S.n_u:2] = -3.0                    # translate along the axis, away from the plate
+    P0 = problem.CellProblem(S, Parameters(), 1.0, lambda t: ())
+    ev = P0.evaluate(x, P0.initial_state(), 0.0)
+    assert np.abs(ev.residual).max() < 1e-12
+
+
+def test_newton_converges_quadratically(setup):
+    S, P, st = setup
+    r = solver.newton(P, st, 2.0)
+    assert r.converged
+    res = np.array([h[0] / r.history[0][0] for h in r.history])
+    # observed order of the last Newton steps, log(r_k+1/r_k) / log(r_k/r_k-1)
+    k = len(res) - 1
+    order = np.log(res[k] / res[k - 1]) / np.log(res[k - 1] / res[k - 2])
+    assert order > 1.6, res
+    assert res[-1] < 1e-8
