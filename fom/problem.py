@@ -107,6 +107,12 @@ class CellProblem:
 
     # ------------------------------------------------------------------ evaluation
     def evaluate(self, x, state: State, time: float, jacobian: bool = True) -> Evaluation:
+        # trial points of a diverging iteration may overflow; the caller rejects
+        # non-finite residuals, so the floating-point warnings carry no information
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            return self._evaluate(x, state, time, jacobian)
+
+    def _evaluate(self, x, state: State, time: float, jacobian: bool) -> Evaluation:
         sp = self.spaces
         dt = time - state.time
         n = sp.n_dofs

@@ -32,7 +32,8 @@ class Stepping:
     dt_hold_initial: float = 0.05    # first step after a change of direction / into a hold
     dt_max: float = 30.0
     growth: float = 1.5              # after an easy step (<= easy_iterations)
-    easy_iterations: int = 5
+    easy_iterations: int = 6
+    hard_iterations: int = 12        # shrink the next step after a step this hard
     cut: float = 0.25
     max_cuts: int = 10
 
@@ -208,7 +209,8 @@ def integrate(problem: CellProblem, protocol, delta_to_obstacles, stepping: Step
         t0, t1, moving = seg
         direction = np.sign(protocol(t1) - protocol(t0))
         if direction != prev_dir:
-            dt = stepping.dt_hold_initial if not moving else (t1 - t0)
+            # a start, a reversal or a hold: rates jump, so restart with a small step
+            dt = stepping.dt_hold_initial
         prev_dir = direction
         t = t0
         cuts_here = 0
@@ -245,7 +247,12 @@ def integrate(problem: CellProblem, protocol, delta_to_obstacles, stepping: Step
                 progress(t_next, protocol.duration, _time.perf_counter() - wall0)
             t = t_next
             cuts_here = 0
-            dt = step_dt * (stepping.growth if res.iterations <= stepping.easy_iterations else 1.0)
+            if res.iterations <= stepping.easy_iterations:
+                dt = step_dt * stepping.growth
+            elif res.iterations >= stepping.hard_iterations:
+                dt = step_dt * 0.7
+            else:
+                dt = step_dt
         if status != "ok":
             break
     return Trajectory(records, status, reason, n_cuts, timings, state)
