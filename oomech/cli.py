@@ -89,6 +89,55 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def cmd_fields(args) -> int:
+    import numpy as np
+    import xarray as xr
+
+    from oomech import export, io
+    from oomech.errors import InputError
+    from oomech.fom import mesh as mesh_mod
+    from oomech.fom import postprocess, spaces
+    from oomech.reports.fields import j_figure
+
+    path = Path(args.run)
+    if not path.is_file():
+        raise InputError("run", f"file not found: {path}")
+    with xr.open_dataset(path) as ds:
+        ds = ds.load()
+    if "u_r" not in ds:
+        raise InputError("run", f"{path} has no field snapshots; rerun 'oomech simulate' with --fields")
+    a = ds.attrs
+    cm = mesh_mod.build(a["case"], mesh_mod.Geometry(float(a["D_um"]), float(a["t_zp_um"])), a["mesh_level"])
+    S = spaces.build_spaces(cm)
+    if S.n_nodes != ds.sizes["node"]:
+        raise InputError("run", "mesh of the run does not match the rebuilt mesh (different oomech version?)")
+    from skfem import Basis, ElementTriP2
+    cells = Basis(cm.skfem(), ElementTriP2(), intorder=1).element_dofs.T
+    snaps, xs = [], []
+    for k in range(ds.sizes["step_time"]):
+        x = np.zeros(S.n_dofs)
+        x[0:S.n_u:2] = ds.u_r.values[k]
+        x[1:S.n_u:2] = ds.u_z.values[k]
+        x[S.mu_offset:S.p_offset] = ds.mu.values[k]
+        x[S.p_offset:] = ds.p.values[k]
+        xs.append(x)
+        u = np.column_stack([ds.u_r.values[k], ds.u_z.values[k], np.zeros(S.n_nodes)])
+        mu = np.nan_to_num(postprocess.nodal_mu(S, x))
+        snaps.append(({"displacement": u, "mu": mu},
+                      {"J": postprocess.element_J(S, x), "zona": np.isin(np.arange(cm.t.shape[1]), cm.zp).astype(float)}))
+    out = Path(args.out)
+    pvd, xdmf = export.write_series(out, S.node_xy.T, cells, snaps, ds.step_time.values)
+    t_plot = float(a["protocol_times"][1]) if args.time is None else args.time
+    k = int(np.argmin(np.abs(ds.step_time.values - t_plot)))
+    u = np.column_stack([ds.u_r.values[k], ds.u_z.values[k]])[: cm.n_vertices]
+    fig = j_figure(cm.p.T, cm.t.T, u, postprocess.element_J(S, xs[k]),
+                   f"{a['case']}, t = {ds.step_time.values[k]:.1f} s, delta = {float(ds.delta_step[k]):.2f}")
+    png = out / "J.png"
+    io.save_figure(fig, png, dpi=130)
+    print(f"wrote {pvd}, {xdmf} ({len(snaps)} snapshots) and {png}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from oomech import __version__
 
@@ -118,6 +167,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.add_argument("--out", default="out/run.nc", help="netCDF output")
     s.set_defaults(func=cmd_simulate)
+
+    s = sub.add_parser("fields", help="export field snapshots of a run (--fields) to VTU/XDMF and plot J")
+    s.add_argument("run", help="netCDF written by 'oomech simulate --fields'")
+    s.add_argument("--out", default="out/fields", help="output folder")
+    s.add_argument("--time", type=float, default=None, help="time of the J plot, s (default: end of ramp)")
+    s.set_defaults(func=cmd_fields)
     return p
 
 

@@ -33,3 +33,66 @@ def test_bad_input_exit_2_and_nothing_written(tmp_path, args, field):
     assert proc.returncode == 2
     assert field in proc.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+def _short_protocol(tmp_path):
+    f = tmp_path / "ramp.csv"
+    f.write_text("0, 0\n2, 0.15\n3, 0.15\n")
+    return f
+
+
+def test_simulate_and_fields_commands(tmp_path, capsys):
+    import xarray as xr
+
+    out = tmp_path / "run.nc"
+    prot = _short_protocol(tmp_path)
+    assert main(["simulate", "--mesh", "coarse", "--protocol", str(prot), "--fields", "--quiet",
+                 "--out", str(out)]) == 0
+    line = capsys.readouterr().out
+    assert "peak force" in line and "xi" in line and "wall time" in line
+    with xr.open_dataset(out) as ds:
+        assert ds.attrs["status"] == "ok" and "u_r" in ds
+        assert float(ds.force.max()) > 0
+    assert main(["fields", str(out), "--out", str(tmp_path / "f")]) == 0
+    files = {p.name for p in (tmp_path / "f").iterdir()}
+    assert {"fields.pvd", "fields.xdmf", "J.png", "fields_0000.vtu"} <= files
+    import meshio
+    m = meshio.read(tmp_path / "f" / "fields_0003.vtu")
+    assert m.cells[0].type == "triangle6" and "J" in m.cell_data and "displacement" in m.point_data
+
+
+@pytest.mark.parametrize("args,field", [
+    (["--set", "c0=-1"], "c0"), (["--D", "-3"], "D"), (["--protocol", "missing.csv"], "protocol"),
+    (["--penalty", "0"], "penalty"),
+])
+def test_simulate_bad_input_exit_2_and_nothing_written(tmp_path, args, field):
+    out = tmp_path / "x.nc"
+    proc = subprocess.run([sys.executable, "-m", "oomech.cli", "simulate", "--mesh", "coarse", "--quiet",
+                           "--out", str(out), *args], capture_output=True, text=True, cwd=tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    assert field in proc.stderr
+    assert not out.exists()
+
+
+def test_simulate_bad_protocol_file(tmp_path):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("0, 0\n1, 1.2\n")
+    out = tmp_path / "x.nc"
+    proc = subprocess.run([sys.executable, "-m", "oomech.cli", "simulate", "--mesh", "coarse", "--quiet",
+                           "--protocol", str(bad), "--out", str(out)], capture_output=True, text=True)
+    assert proc.returncode == 2 and "protocol.delta" in proc.stderr and not out.exists()
+
+
+def test_simulate_failure_exit_3_keeps_converged_part(tmp_path):
+    import xarray as xr
+
+    from oomech import tolerances
+
+    out = tmp_path / "run.nc"
+    with tolerances.override(newton_maxiter=1):
+        code = main(["simulate", "--mesh", "coarse", "--protocol", str(_short_protocol(tmp_path)),
+                     "--quiet", "--out", str(out)])
+    assert code == 3
+    with xr.open_dataset(out) as ds:
+        assert ds.attrs["status"] == "failed" and ds.attrs["reason"]
+        assert all(bool(ds[v].notnull().all()) for v in ds.data_vars)

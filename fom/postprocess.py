@@ -1,0 +1,85 @@
+"""Derived fields and observables of a solution vector (physics only; no file formats).
+
+* element-mean J of ZP and OP (reference and deformed plots, Figs. 2c/3c);
+* the deformed fibre angle along the scan line perpendicular to the load (MODEL.md §7),
+  theta_def = acos((1/N) sum_i (m^i . e_R) / lambda_f^i), m^i = F M^i;
+* the deformed outline of a tracked nucleus sector (radius 12.5 µm at the loaded pole).
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from oomech.fom import fibres, forms
+from oomech.fom.spaces import Spaces
+
+
+def element_J(spaces: Spaces, x) -> np.ndarray:
+    """Volume-weighted element mean of J, indexed by triangle."""
+    nel = spaces.mesh.t.shape[1]
+    J = np.empty(nel)
+    for blk in (spaces.zp, spaces.op):
+        _, F = forms.deformation_gradient(blk.Bu, x[blk.udofs])
+        Jq = forms.volume_map(F)[0]
+        J[blk.elements] = np.sum(Jq * blk.w, axis=1) / np.sum(blk.w, axis=1)
+    return J
+
+
+def nodal_mu(spaces: Spaces, x) -> np.ndarray:
+    """mu on the P2 nodes of the ZP (vertices exact, mid-nodes linear), NaN elsewhere."""
+    mu = np.full(spaces.n_nodes, np.nan)
+    mu[spaces.mu_vertices] = x[spaces.mu_offset:spaces.p_offset]
+    return mu
+
+
+@dataclasses.dataclass(frozen=True)
+class ScanLine:
+    t_hat: np.ndarray         # normalised reference thickness coordinate
+    theta_ref: np.ndarray     # degrees, reference inclination (Eq. 6)
+    theta_def: np.ndarray     # degrees, deformed mean angle to e_R
+
+    def radial_zone(self, limit=45.0):
+        """Thickness fraction in which fibres are closer to radial than ``limit``."""
+        return float(np.mean(self.theta_ref < limit)), float(np.mean(self.theta_def < limit))
+
+
+def scan_line(spaces: Spaces, params, x, max_angle_deg=6.0) -> ScanLine:
+    """theta_def at the ZP quadrature points next to the plane perpendicular to the load
+    (the equator z = 0, within ``max_angle_deg`` of it), sorted through the thickness."""
+    zp = spaces.zp
+    geo = spaces.mesh.geometry
+    sp = params.solver()
+    ang = np.degrees(np.abs(np.arctan2(zp.Z, zp.R)))
+    sel = ang < max_angle_deg
+    R, Z = zp.R[sel], zp.Z[sel]
+    _, F = forms.deformation_gradient(zp.Bu, x[zp.udofs])
+    F = F[sel]
+    t_hat = np.clip((np.hypot(R, Z) - geo.R_in) / geo.t_zp, 0.0, 1.0)
+    fam = fibres.fibre_families(int(sp["N"]))
+    theta = fibres.inclination_from_params(t_hat, sp)
+    frame = fibres.spherical_frame_axisym(R, Z)
+    M = fibres.fibre_directions(theta, frame, fam)
+    m = np.einsum("pij,pnj->pni", F, M)
+    lam = np.linalg.norm(m, axis=-1)
+    e_R = frame[:, 2, :]
+    c = np.mean(np.abs(np.einsum("pni,pi->pn", m, e_R)) / lam, axis=-1)
+    order = np.argsort(t_hat)
+    return ScanLine(t_hat[order], np.degrees(theta[order]), np.degrees(np.arccos(np.clip(c[order], -1, 1))))
+
+
+def nucleus_outline(spaces: Spaces, x, n=64):
+    """Reference and deformed outline (2, n) of the tracked nucleus sector: a disc of
+    radius ``geometry.nucleus_radius`` on the axis touching the ZP at the loaded pole."""
+    from skfem import Basis, ElementTriP2
+
+    geo = spaces.mesh.geometry
+    rn = geo.nucleus_radius
+    zc = geo.R_in - rn
+    phi = np.linspace(-np.pi / 2, np.pi / 2, n)
+    pts = np.stack([rn * np.cos(phi), zc + rn * np.sin(phi)])
+    pts[0] = np.maximum(pts[0], 0.0)
+    basis = Basis(spaces.mesh.skfem(), ElementTriP2())
+    P = basis.probes(pts)
+    u = x[: spaces.n_u].reshape(-1, 2)
+    return pts, pts + np.stack([P @ u[:, 0], P @ u[:, 1]])

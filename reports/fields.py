@@ -1,0 +1,27 @@
+"""Plots of FE fields: J in the reference and deformed configurations (Figs. 2c/3c)."""
+from __future__ import annotations
+
+import numpy as np
+
+
+def j_figure(points, triangles, u, J, title=""):
+    """points (n, 2) reference vertices, triangles (ne, 3), u (n, 2), J (ne,) element values."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.tri import Triangulation
+
+    fig, axes = plt.subplots(1, 2, figsize=(9, 4.5), sharey=True)
+    vmin, vmax = float(np.min(J)), float(np.max(J))
+    for ax, pts, label in ((axes[0], points, "reference"), (axes[1], points + u, "deformed")):
+        tri = Triangulation(pts[:, 0], pts[:, 1], triangles)
+        pc = ax.tripcolor(tri, facecolors=J, vmin=vmin, vmax=vmax, cmap="viridis", edgecolors="none")
+        ax.set_aspect("equal")
+        ax.set_xlabel("r [um]")
+        ax.set_title(label)
+    axes[0].set_ylabel("z [um]")
+    fig.colorbar(pc, ax=axes, label="J = dv/dV", shrink=0.85)
+    if title:
+        fig.suptitle(title)
+    return fig
