@@ -17,6 +17,7 @@ and across the ZP-OP interface (mu and p are separate fields there).
 from __future__ import annotations
 
 import dataclasses
+import time as _time
 
 import numpy as np
 
@@ -60,6 +61,8 @@ class CellProblem:
         self.ooplasm = ooplasm.from_params(sp)
         self.perm = permeability.from_params(sp)
         self.penalty = float(penalty)
+        #: accumulated wall time of the constitutive updates and of the rest of assembly
+        self.timers = {"constitutive": 0.0, "assembly": 0.0}
         self.smoothing = float(smoothing)
         self.obstacles_at = obstacles_at          # callable(time) -> tuple of obstacles
         self.families = fibres.fibre_families(int(sp["N"]), paired=True)
@@ -113,6 +116,7 @@ class CellProblem:
             return self._evaluate(x, state, time, jacobian)
 
     def _evaluate(self, x, state: State, time: float, jacobian: bool) -> Evaluation:
+        t_start = _time.perf_counter()
         sp = self.spaces
         dt = time - state.time
         n = sp.n_dofs
@@ -125,8 +129,10 @@ class CellProblem:
         F5, F = forms.deformation_gradient(zp.Bu, u_loc)
         ne, nq = zp.shape
         nf = self.families.n
+        tc = _time.perf_counter()
         r = self.zona.response(F.reshape(-1, 3, 3), self.M.reshape(-1, nf, 3), self.families,
                                state.s.reshape(-1, nf), dt)
+        t_const = _time.perf_counter() - tc
         shp = (ne, nq)
         J, cof5, dcof = forms.volume_map(F)
         mu = np.einsum("eqa,ea->eq", zp.Nq, q_loc)
@@ -155,7 +161,9 @@ class CellProblem:
         F5o, Fo = forms.deformation_gradient(op.Bu, u_loc)
         Jo, cof5o, dcofo = forms.volume_map(Fo)
         pr = np.einsum("eqa,ea->eq", op.Nq, p_loc)
+        tc = _time.perf_counter()
         Pdev, Adev = self.ooplasm.deviatoric(Fo)
+        t_const += _time.perf_counter() - tc
         P5o = forms.to5(Pdev) + pr[..., None] * cof5o
         w = op.w
         ru = np.einsum("eq,eqai,eqi->ea", w, op.Bu, P5o)
@@ -190,6 +198,8 @@ class CellProblem:
         coo = np.concatenate([b.ravel() for b in blocks]) if jacobian else None
         s_new = r.s.reshape(state.s.shape)
         nu = sp.n_u
+        self.timers["constitutive"] += t_const
+        self.timers["assembly"] += _time.perf_counter() - t_start - t_const
         return Evaluation(res, coo, s_new, J, bool(np.all(r.converged)), tuple(forces),
                           float(np.max(absres[:nu])), float(np.max(absres[nu:])) if n > nu else 0.0)
 

@@ -128,6 +128,8 @@ def simulate(case="compression", protocol="relaxation", params=None, mesh="defau
         "n_steps": int(len(rec) - 1), "n_step_cuts": int(traj.n_cuts),
         "newton_iterations_per_step": float(its[1:].mean()) if len(rec) > 1 else 0.0,
         "wall_time_s": wall, "time_evaluate_s": traj.timings["evaluate"], "time_solve_s": traj.timings["solve"],
+        "time_constitutive_s": P.timers["constitutive"], "time_assembly_s": P.timers["assembly"],
+        "n_newton_iterations": int(its.sum()), "linear_solver": "SuperLU, scaled, MMD(A^T+A), no pivoting; COLAMD fallback",
         "status": traj.status, "reason": traj.reason, "version": __version__,
     })
     return xr.Dataset(data_vars, coords=coords, attrs=attrs)

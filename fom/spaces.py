@@ -100,7 +100,7 @@ class Spaces:
         return x[: self.n_u].reshape(-1, 2), x[self.mu_offset:self.p_offset], x[self.p_offset:]
 
 
-def build_spaces(cm: CellMesh, intorder: int = 4, surface_points: int = 6) -> Spaces:
+def build_spaces(cm: CellMesh, intorder: int = 4, surface_points: int = 6, zp_intorder: int | None = None) -> Spaces:
     from skfem import Basis, ElementTriP1, ElementTriP2
 
     m = cm.skfem()
@@ -110,8 +110,9 @@ def build_spaces(cm: CellMesh, intorder: int = 4, surface_points: int = 6) -> Sp
     blocks = {}
     qverts = {}
     for name, elems in (("zp", cm.zp), ("op", cm.op)):
-        b2 = Basis(m, ElementTriP2(), intorder=intorder, elements=elems)
-        b1 = Basis(m, ElementTriP1(), intorder=intorder, elements=elems)
+        order = intorder if (name == "op" or zp_intorder is None) else zp_intorder
+        b2 = Basis(m, ElementTriP2(), intorder=order, elements=elems)
+        b1 = Basis(m, ElementTriP1(), intorder=order, elements=elems)
         xy = np.asarray(b2.global_coordinates())          # (2, ne, nq)
         R, Z = xy[0], xy[1]
         N = np.stack([np.asarray(b2.basis[a][0]) for a in range(6)], axis=-1)           # (ne,nq,6)

@@ -294,27 +294,48 @@ class ZonaPellucida:
         return s_f.reshape(kin.lam.shape), conv_f.reshape(shape), iterations
 
     def _families_at_g(self, kin, w, s_n, lo, g, dt, s_prev):
-        """Per-family roots of s (1 + dt K(s) e^{qg}) = s_n at frozen g (monotone Newton)."""
+        """Per-family roots of s (1 + dt K(s) e^{qg}) = s_n at frozen g (monotone Newton).
+
+        K(s) = C s <s lam - 1>^{p-1} with C = phi c0 X c_fd lam / (N nu) fixed over the
+        step; iterates only on the (point, family) entries not yet converged.
+        """
         tol = tolerances.get()
-        E = np.exp(self.q * g)[..., None]
+        p = 2.0 * self.c3
+        pref = self.phi * self.c0 / (self.N * self.nu)
+        X = np.exp(np.minimum(-self.beta * (1.0 / s_n - 1.0), 700.0))
+        C = (pref * self.c_fd) * X * kin.lam
+        aC = (dt * np.exp(self.q * g))[..., None] * C
+        lam = kin.lam
 
-        def res(s):
-            K, dK_ds, _, _, _ = self._viscous_terms(kin, w, s, s_n, g)
-            return s * (1.0 + dt * K * E) - s_n, 1.0 + dt * E * (K + s * dK_ds)
+        def res(s, lam, aC, s_n):
+            b = s * lam - 1.0
+            pos = b > 0.0
+            bp2 = np.where(pos, np.where(pos, b, 1.0) ** (p - 2.0), 0.0)
+            bp1 = np.where(pos, b, 0.0) * bp2
+            r = s + aC * s * s * bp1 - s_n
+            d = 1.0 + aC * s * (2.0 * bp1 + s * (p - 1.0) * bp2 * lam)
+            return r, d
 
-        r_prev, _ = res(s_prev)
-        s = np.where(r_prev >= 0.0, s_prev, s_n)     # start right of the root
-        done = np.zeros(s.shape, dtype=bool)
+        r_prev, _ = res(s_prev, lam, aC, s_n)
+        s = np.where(r_prev >= 0.0, s_prev, s_n).ravel().copy()      # start right of the root
+        lam_f, aC_f, sn_f, lo_f = lam.ravel(), aC.ravel(), s_n.ravel(), lo.ravel()
+        act = np.nonzero(s * lam_f > 1.0)[0]         # others: K = 0, s = s_n is the root
+        s[s * lam_f <= 1.0] = sn_f[s * lam_f <= 1.0]
+        done = np.ones(s.size, dtype=bool)
+        done[act] = False
         for _ in range(tol.viscous_maxiter):
-            r, d = res(s)
+            if act.size == 0:
+                break
+            sa = s[act]
+            r, d = res(sa, lam_f[act], aC_f[act], sn_f[act])
             # monotone from the right: never step up (at the Macaulay kink, at lo, the
             # residual's derivative jumps and an unguarded step would bounce to s_n)
-            s_new = np.clip(s - r / d, lo, s)
-            done = np.abs(s_new - s) <= tol.viscous_rtol * s_n
-            s = s_new
-            if np.all(done):
-                break
-        return s, np.all(done, axis=-1)
+            s_new = np.clip(sa - r / d, lo_f[act], sa)
+            fin = np.abs(s_new - sa) <= tol.viscous_rtol * sn_f[act]
+            s[act] = s_new
+            done[act[fin]] = True
+            act = act[~fin]
+        return s.reshape(lam.shape), np.all(done.reshape(lam.shape), axis=-1)
 
     def _ds_dC(self, kin, w, s, s_n, dt, g=None, h_v=None):
         if not self._viscous(dt):
