@@ -77,6 +77,9 @@ class CellMesh:
         from skfem import MeshTri, MeshTri2
         m1 = MeshTri(self.p, self.t, sort_t=False)
         m = MeshTri2.from_mesh(m1)
+        if self.case == "column":
+            bnd = _classify_boundary(m, self)
+            return m.with_subdomains({"zp": self.zp, "op": self.op}).with_boundaries(bnd)
         rad = np.hypot(self.p[0], self.p[1])
         f = m.facets
         on_circle = np.abs(rad[f[0]] - rad[f[1]]) < 1e-9 * self.geometry.R_out
@@ -119,6 +122,30 @@ def build(case: str = "compression", geometry: Geometry | None = None, level: st
     if case == "indentation":
         p, t, zp, op = _mirror(p, t, zp, op)
     return CellMesh(case, level, geometry, p, t, zp, op)
+
+
+def column(radius: float = 10.0, height: float = 14.43, base: float = 2.0, nr: int = 2, nz: int = 16) -> CellMesh:
+    """A confined-compression column for verification (Terzaghi): ZP on 0 <= z <= height,
+    a thin ooplasm layer on -base <= z <= 0 which, confined and incompressible, acts as
+    the rigid impermeable base. Boundaries: ``outer`` = top (z = height), ``symmetry`` =
+    bottom (z = -base), ``axis`` (r = 0), ``interface`` (z = 0). Geometry D = height."""
+    r = np.linspace(0.0, radius, nr + 1)
+    z_op = np.linspace(-base, 0.0, 3)
+    z_zp = np.linspace(0.0, height, nz + 1)
+    zs = np.concatenate([z_op, z_zp[1:]])
+    R, Z = np.meshgrid(r, zs, indexing="ij")
+    ids = np.arange(R.size).reshape(R.shape)
+    tris, in_zp = [], []
+    for i in range(nr):
+        for j in range(len(zs) - 1):
+            v00, v10, v01, v11 = ids[i, j], ids[i + 1, j], ids[i, j + 1], ids[i + 1, j + 1]
+            tris += [(v00, v10, v11), (v00, v11, v01)]
+            in_zp += [zs[j] >= 0.0] * 2
+    p = np.stack([R.ravel(), Z.ravel()])
+    t = _ccw(p, np.array(tris, dtype=int).T)
+    in_zp = np.array(in_zp)
+    geo = Geometry(D=float(height), t_zp=float(height) * 0.39)
+    return CellMesh("column", f"column-{nr}x{nz}", geo, p, t, np.nonzero(in_zp)[0], np.nonzero(~in_zp)[0])
 
 
 def _quarter(geo: Geometry, n: int, m: int):
@@ -198,6 +225,14 @@ def _mirror(p, t, zp, op):
 def _classify_boundary(m, cm: CellMesh):
     geo = cm.geometry
     f = m.boundary_facets()
+    if cm.case == "column":
+        mid = m.p[:, m.facets[:, f]].mean(axis=1)
+        zmax, zmin = m.p[1].max(), m.p[1].min()
+        tol = 1e-9 * (zmax - zmin)
+        inner = np.nonzero(m.f2t[1] >= 0)[0]
+        midi = m.p[:, m.facets[:, inner]].mean(axis=1)
+        return {"outer": f[np.abs(mid[1] - zmax) < tol], "symmetry": f[np.abs(mid[1] - zmin) < tol],
+                "axis": f[np.abs(mid[0]) < tol], "interface": inner[np.abs(midi[1]) < tol]}
     mid = m.p[:, m.facets[:, f]].mean(axis=1)
     vrad = np.hypot(m.p[0], m.p[1])[m.facets[:, f]]
     tol = 1e-9 * geo.R_out

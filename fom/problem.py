@@ -94,7 +94,10 @@ class CellProblem:
     def free_mask(self, state: State) -> np.ndarray:
         free = np.ones(self.spaces.n_dofs, dtype=bool)
         free[self._fixed_u] = False
-        drained = self.surface_vertices[~state.in_contact]
+        if self.spaces.mesh.case == "column":      # porous platen: the top always drains
+            drained = self.surface_vertices
+        else:
+            drained = self.surface_vertices[~state.in_contact]
         free[self.spaces.mu_offset + drained] = False
         return free
 

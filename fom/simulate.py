@@ -35,6 +35,8 @@ def obstacles(case: str, geometry: mesh_mod.Geometry):
     Ro, D = geometry.R_out, geometry.D
     if case == "compression":
         return lambda d: (contact.Plate(Ro - 0.5 * d * D, 1),)
+    if case == "column":                        # verification column: D is its height
+        return lambda d: (contact.Plate(D - d * D, 1),)
     return lambda d: (contact.Sphere(Ro + SPHERE_RADIUS - d * D, SPHERE_RADIUS), contact.Plate(-Ro, -1))
 
 

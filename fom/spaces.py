@@ -92,8 +92,10 @@ class Spaces:
     def dirichlet_u(self) -> np.ndarray:
         """u_r = 0 on the axis; u_z = 0 on the symmetry plane (compression)."""
         d = [2 * self.axis_nodes]
-        if self.mesh.case == "compression":
+        if self.mesh.case in ("compression", "column"):
             d.append(2 * self.symmetry_nodes + 1)
+        if self.mesh.case == "column":          # confined: no radial motion anywhere
+            d.append(2 * np.arange(self.n_nodes))
         return np.unique(np.concatenate(d))
 
     def split(self, x):
@@ -143,7 +145,12 @@ def build_spaces(cm: CellMesh, intorder: int = 4, surface_points: int = 6, zp_in
     surface = _surface(m, full, cm, mu_vertices, surface_points)
     tol = 1e-9 * cm.geometry.R_out
     axis_nodes = np.nonzero(np.abs(node_xy[0]) < tol)[0]
-    sym_nodes = np.nonzero(np.abs(node_xy[1]) < tol)[0] if cm.case == "compression" else np.zeros(0, int)
+    if cm.case == "compression":
+        sym_nodes = np.nonzero(np.abs(node_xy[1]) < tol)[0]
+    elif cm.case == "column":
+        sym_nodes = np.nonzero(np.abs(node_xy[1] - node_xy[1].min()) < tol)[0]
+    else:
+        sym_nodes = np.zeros(0, int)
     return Spaces(cm, n_nodes, node_xy, zp, op, surface, mu_vertices, p_vertices,
                   axis_nodes, sym_nodes, intorder)
 

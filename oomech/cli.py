@@ -138,6 +138,24 @@ def cmd_fields(args) -> int:
     return 0
 
 
+def cmd_verify(args) -> int:
+    from oomech import io
+    from oomech.fom.verification import run_suite
+    from oomech.reports.verification import markdown
+
+    t0 = time.perf_counter()
+    result = run_suite(quick=args.quick, progress=lambda msg: log.info("verify: %s (%.0f s)", msg, time.perf_counter() - t0))
+    result["wall_time_s"] = time.perf_counter() - t0
+    out = Path(args.out)
+    io.write_json(result, out / "verification.json")
+    with io.atomic_path(out / "verification.md") as tmp:
+        tmp.write_text(markdown(result))
+    failed = [c["name"] for c in result["checks"] if not c["passed"]]
+    print(f"verification {'passed' if not failed else 'FAILED: ' + ', '.join(failed)}; "
+          f"{len(result['checks'])} checks in {result['wall_time_s']:.0f} s; wrote {out}/verification.md")
+    return 0 if not failed else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     from oomech import __version__
 
@@ -173,6 +191,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default="out/fields", help="output folder")
     s.add_argument("--time", type=float, default=None, help="time of the J plot, s (default: end of ramp)")
     s.set_defaults(func=cmd_fields)
+
+    s = sub.add_parser("verify", help="FOM verification suite; writes verification.json and .md")
+    s.add_argument("--quick", action="store_true", help="coarse meshes and small studies")
+    s.add_argument("--out", default="out/verify", help="output folder")
+    s.set_defaults(func=cmd_verify)
     return p
 
 
