@@ -71,7 +71,7 @@ def scan_line(spaces: Spaces, params, x, max_angle_deg=6.0) -> ScanLine:
 def nucleus_outline(spaces: Spaces, x, n=64):
     """Reference and deformed outline (2, n) of the tracked nucleus sector: a disc of
     radius ``geometry.nucleus_radius`` on the axis touching the ZP at the loaded pole."""
-    from skfem import Basis, ElementTriP2
+    from skfem import Basis, ElementTriP2, MeshTri
 
     geo = spaces.mesh.geometry
     rn = geo.nucleus_radius
@@ -79,7 +79,10 @@ def nucleus_outline(spaces: Spaces, x, n=64):
     phi = np.linspace(-np.pi / 2, np.pi / 2, n)
     pts = np.stack([rn * np.cos(phi), zc + rn * np.sin(phi)])
     pts[0] = np.maximum(pts[0], 0.0)
-    basis = Basis(spaces.mesh.skfem(), ElementTriP2())
+    # point location on the straight-sided mesh (same P2 dof numbering; the nucleus lies
+    # in the OP, where only the element edges on the ZP interface are curved)
+    cm = spaces.mesh
+    basis = Basis(MeshTri(cm.p, cm.t, sort_t=False), ElementTriP2())
     P = basis.probes(pts)
     u = x[: spaces.n_u].reshape(-1, 2)
     return pts, pts + np.stack([P @ u[:, 0], P @ u[:, 1]])

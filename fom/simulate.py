@@ -153,6 +153,22 @@ def dissipated_work(ds) -> float:
     return float(np.sum(0.5 * (F[1:] + F[:-1]) * np.diff(u)))
 
 
+def work_per_cycle(ds) -> list[float]:
+    """Dissipated work (loop area, pJ) of each cycle: between successive returns to delta = 0."""
+    times = np.asarray(ds.attrs["protocol_times"])
+    dl = np.asarray(ds.attrs["protocol_delta"])
+    zeros = times[dl == 0.0]
+    t = np.asarray(ds.step_time)
+    u = np.asarray(ds.delta_step) * ds.attrs["D_um"]
+    F = np.asarray(ds.force_step)
+    out = []
+    for a, b in zip(zeros[:-1], zeros[1:]):
+        sel = (t >= a - 1e-9) & (t <= b + 1e-9)
+        if sel.sum() > 1 and t[sel][-1] >= b - 1e-9:
+            out.append(float(np.sum(0.5 * (F[sel][1:] + F[sel][:-1]) * np.diff(u[sel]))))
+    return out
+
+
 @dataclasses.dataclass(frozen=True)
 class Summary:
     peak_force: float

@@ -134,7 +134,21 @@ def cmd_fields(args) -> int:
                    f"{a['case']}, t = {ds.step_time.values[k]:.1f} s, delta = {float(ds.delta_step[k]):.2f}")
     png = out / "J.png"
     io.save_figure(fig, png, dpi=130)
-    print(f"wrote {pvd}, {xdmf} ({len(snaps)} snapshots) and {png}")
+    from oomech.fom.parameters import Parameters
+    params = Parameters({n[6:]: a[n] for n in a if n.startswith("param_") and not n.endswith("_units")})
+    sl = postprocess.scan_line(S, params, xs[k])
+    ref_out, def_out = postprocess.nucleus_outline(S, xs[k])
+    derived = xr.Dataset(
+        {"theta_ref": ("scan_point", sl.theta_ref, {"units": "deg", "long_name": "reference fibre inclination"}),
+         "theta_def": ("scan_point", sl.theta_def, {"units": "deg", "long_name": "deformed mean fibre angle to e_R"}),
+         "nucleus_ref": (("coord", "outline_point"), ref_out, {"units": "um", "long_name": "nucleus sector outline, reference"}),
+         "nucleus_def": (("coord", "outline_point"), def_out, {"units": "um", "long_name": "nucleus sector outline, deformed"})},
+        coords={"t_hat": ("scan_point", sl.t_hat, {"units": "1", "long_name": "normalised ZP thickness coordinate"}),
+                "coord": ("coord", np.array(["r", "z"]), {"units": "1", "long_name": "component"})},
+        attrs={"time_s": float(ds.step_time.values[k]), "scan_line": "equator, perpendicular to the load"})
+    io.write_netcdf(derived, out / "derived.nc")
+    print(f"wrote {pvd}, {xdmf} ({len(snaps)} snapshots), {png} and {out / 'derived.nc'} "
+          f"(theta_def scan line, nucleus outline)")
     return 0
 
 

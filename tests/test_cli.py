@@ -1,5 +1,7 @@
 import json
 import subprocess
+
+import numpy as np
 import sys
 
 import pytest
@@ -55,7 +57,12 @@ def test_simulate_and_fields_commands(tmp_path, capsys):
         assert float(ds.force.max()) > 0
     assert main(["fields", str(out), "--out", str(tmp_path / "f")]) == 0
     files = {p.name for p in (tmp_path / "f").iterdir()}
-    assert {"fields.pvd", "fields.xdmf", "J.png", "fields_0000.vtu"} <= files
+    assert {"fields.pvd", "fields.xdmf", "J.png", "fields_0000.vtu", "derived.nc"} <= files
+    with xr.open_dataset(tmp_path / "f" / "derived.nc") as d:
+        # compressed: the nucleus outline is flattened along the load and widened
+        ref, dfm = d.nucleus_ref.values, d.nucleus_def.values
+        assert np.ptp(dfm[1]) < np.ptp(ref[1]) and dfm[0].max() > ref[0].max()
+        assert np.all(np.diff(d.t_hat.values) >= 0)
     import meshio
     m = meshio.read(tmp_path / "f" / "fields_0003.vtu")
     assert m.cells[0].type == "triangle6" and "J" in m.cell_data and "displacement" in m.point_data

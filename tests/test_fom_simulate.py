@@ -8,7 +8,7 @@ import pytest
 from oomech import api, tolerances
 from oomech.errors import InputError
 from oomech.fom import protocol
-from oomech.fom.simulate import dissipated_work, simulate, volume_overshoot
+from oomech.fom.simulate import dissipated_work, simulate, volume_overshoot, work_per_cycle
 from oomech.fom.solver import Stepping
 
 
@@ -65,6 +65,7 @@ def test_cyclic_dissipates_and_indentation_is_softer():
     cyc = simulate("compression", prot, mesh="coarse")
     assert cyc.attrs["status"] == "ok"
     assert dissipated_work(cyc) > 0.0
+    assert work_per_cycle(cyc) == pytest.approx([dissipated_work(cyc)])
     ind = simulate("indentation", prot, mesh="coarse")
     assert ind.attrs["status"] == "ok"
     assert float(ind.force_step.max()) < float(cyc.force_step.max())

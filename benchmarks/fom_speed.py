@@ -1,0 +1,98 @@
+"""Speed of the full-order model: compression relaxation (ramp + 300 s hold).
+
+Run: python benchmarks/fom_speed.py [--levels coarse default] [--out benchmarks/fom_speed.json]
+
+For each mesh level: wall time, steps, Newton iterations per step and the split between
+constitutive update, the rest of the assembly and the linear solves. On one Jacobian of
+the default mesh it also times the linear solver chosen (scaled, symmetric MMD order, no
+pivoting) against SuperLU's default (COLAMD, partial pivoting); ratios come from one run.
+"""
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+
+import numpy as np
+
+
+def relaxation(level):
+    from oomech.fom.simulate import simulate
+
+    ds = simulate("compression", "relaxation", mesh=level)
+    a = ds.attrs
+    return {"n_dofs": int(a["n_dofs"]), "n_steps": int(a["n_steps"]), "status": a["status"],
+            "newton_iterations_per_step": float(a["newton_iterations_per_step"]),
+            "n_newton_iterations": int(a["n_newton_iterations"]),
+            "wall_time_s": float(a["wall_time_s"]), "constitutive_s": float(a["time_constitutive_s"]),
+            "assembly_s": float(a["time_assembly_s"]), "linear_solve_s": float(a["time_solve_s"]),
+            "peak_force_uN": float(ds.force_step.max()), "final_force_uN": float(ds.force_step[-1])}
+
+
+def linear_solvers(level="default", repeat=5):
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    from oomech.fom import mesh, problem, protocol, solver, spaces
+    from oomech.fom.parameters import Parameters
+    from oomech.fom.simulate import obstacles
+
+    cm = mesh.build("compression", None, level)
+    S = spaces.build_spaces(cm)
+    prot = protocol.relaxation(cm.geometry.D)
+    place = obstacles("compression", cm.geometry)
+    P = problem.CellProblem(S, Parameters(), 1.0, lambda t: place(float(prot(t))))
+    st = P.initial_state()
+    for t in (0.5, 1.5, 3.0, 5.0):
+        r = solver.newton(P, st, t)
+        st = problem.State(t, r.x, r.evaluation.s, r.evaluation.J, P.contact_status(r.x, t))
+    ev = P.evaluate(st.x, st, 6.0)
+    pat = P.scatter.reduced(P.free_mask(st))
+    K = pat.matrix(ev.coo)
+    b = -ev.residual[pat.free]
+
+    def best(fun):
+        ts = []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            x = fun()
+            ts.append(time.perf_counter() - t0)
+        return min(ts), x
+
+    t_chosen, x1 = best(lambda: solver.linear_solve(K, b))
+    t_colamd, x2 = best(lambda: spla.splu(K.tocsc(), permc_spec="COLAMD").solve(b))
+    d = 1.0 / np.sqrt(np.abs(K.diagonal()))
+    Ks = (sp.diags(d) @ K @ sp.diags(d)).tocsc()
+    fill_chosen = spla.splu(Ks, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+    fill_colamd = spla.splu(K.tocsc(), permc_spec="COLAMD")
+    rel = lambda x: float(np.linalg.norm(K @ x - b) / np.linalg.norm(b))   # noqa: E731
+    return {"n": int(K.shape[0]), "nnz": int(K.nnz),
+            "chosen_s": t_chosen, "colamd_partial_pivoting_s": t_colamd, "speedup": t_colamd / t_chosen,
+            "fill_chosen": int(fill_chosen.L.nnz + fill_chosen.U.nnz),
+            "fill_colamd": int(fill_colamd.L.nnz + fill_colamd.U.nnz),
+            "relative_residual_chosen": rel(x1), "relative_residual_colamd": rel(x2)}
+
+
+def main():
+    from oomech.io import write_json
+
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--levels", nargs="+", default=["coarse", "default"])
+    ap.add_argument("--out", default="benchmarks/fom_speed.json")
+    args = ap.parse_args()
+    out = {"machine": platform.platform(), "python": platform.python_version(),
+           "goals": {"coarse_wall_s": 5.0, "default_wall_s": 20.0, "newton_iterations_per_step": 5.0},
+           "relaxation": {lvl: relaxation(lvl) for lvl in args.levels},
+           "linear_solver_default_mesh": linear_solvers("default")}
+    write_json(out, args.out)
+    for lvl, r in out["relaxation"].items():
+        print(f"{lvl}: {r['n_dofs']} dofs, {r['wall_time_s']:.1f} s, {r['n_steps']} steps, "
+              f"{r['newton_iterations_per_step']:.2f} it/step; constitutive {r['constitutive_s']:.1f} s, "
+              f"assembly {r['assembly_s']:.1f} s, solve {r['linear_solve_s']:.1f} s")
+    ls = out["linear_solver_default_mesh"]
+    print(f"linear solver: chosen {1e3 * ls['chosen_s']:.1f} ms vs COLAMD {1e3 * ls['colamd_partial_pivoting_s']:.1f} ms "
+          f"(x{ls['speedup']:.2f}), fill {ls['fill_chosen']} vs {ls['fill_colamd']}")
+
+
+if __name__ == "__main__":
+    main()
