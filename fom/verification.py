@@ -100,7 +100,14 @@ def relaxation_checks(ds) -> list[Check]:
     op = float(np.max(np.abs(ds.volume_op_step.values - 1.0)))
     F = lambda t: float(np.interp(t, ds.step_time, ds.force_step))   # noqa: E731
     peak = F(t_ramp)
-    return [
+    extra = []
+    if "p" in ds:
+        k = int(np.argmin(np.abs(ds.step_time.values - t_ramp)))
+        p = ds.p.values[k]
+        extra.append(_check("op_pressure_smooth", float(np.std(p) / abs(np.mean(p))), 1e-2,
+                            "std/|mean| of the OP pressure at the end of the ramp (no checkerboard)",
+                            {"mean_pressure_MPa": float(np.mean(p))}))
+    return extra + [
         _check("fluid_balance", bal, 1e-3, "|ZP volume change - integrated outflow| / max volume change"),
         _check("op_volume", op, 1e-4, "max |V_OP/V0 - 1| (locking-free mixed OP)"),
         _check("fast_then_slow_decay", F(t_ramp + 10) / peak, 0.8, "F(ramp + 10 s) / F_peak (fast drop)",

@@ -46,3 +46,6 @@ def test_newton_order_and_scan_line():
     ds = simulate("compression", protocol.relaxation(142.71, hold=1.0), mesh="coarse", fields=True)
     c = verification.scan_line_check(ds)
     assert c.passed and c.details["reference_fraction"] > 0.4
+    checks = {c.name: c for c in verification.relaxation_checks(ds)}
+    assert checks["op_pressure_smooth"].passed and checks["op_pressure_smooth"].details["mean_pressure_MPa"] < 0
+    assert checks["op_volume"].passed and checks["fluid_balance"].passed
