@@ -118,6 +118,11 @@ def simulate(case="compression", protocol="relaxation", params=None, mesh="defau
         data_vars["mu"] = var(("step_time", "zp_vertex"), X[:, S.mu_offset:S.p_offset], "MPa",
                               "fluid chemical potential in the zona")
         data_vars["p"] = var(("step_time", "op_vertex"), X[:, S.p_offset:], "MPa", "ooplasm pressure")
+        from oomech.fom import postprocess
+        data_vars["J"] = var(("step_time", "element"), [postprocess.element_J(S, x) for x in X], "1",
+                             "element-mean volume ratio J")
+        coords["element_in_zp"] = ("element", np.isin(np.arange(cm.t.shape[1]), cm.zp).astype(float),
+                                   {"units": "1", "long_name": "1 for zona elements, 0 for ooplasm"})
         coords["zp_vertex_node"] = ("zp_vertex", S.mu_vertices.astype(float), {"units": "1", "long_name": "P2 node of each mu dof"})
         coords["op_vertex_node"] = ("op_vertex", S.p_vertices.astype(float), {"units": "1", "long_name": "P2 node of each p dof"})
     attrs = {f"param_{k}": v for k, v in params.items()}

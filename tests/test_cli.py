@@ -53,7 +53,8 @@ def test_simulate_and_fields_commands(tmp_path, capsys):
     line = capsys.readouterr().out
     assert "peak force" in line and "xi" in line and "wall time" in line
     with xr.open_dataset(out) as ds:
-        assert ds.attrs["status"] == "ok" and "u_r" in ds
+        assert ds.attrs["status"] == "ok" and "u_r" in ds and "J" in ds
+        assert float(ds.J.isel(step_time=-1).where(ds.element_in_zp == 1).min()) < 0.99
         assert float(ds.force.max()) > 0
     assert main(["fields", str(out), "--out", str(tmp_path / "f")]) == 0
     files = {p.name for p in (tmp_path / "f").iterdir()}
