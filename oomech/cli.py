@@ -170,6 +170,36 @@ def cmd_verify(args) -> int:
     return 0 if not failed else 1
 
 
+def cmd_dataset_generate(args) -> int:
+    from oomech.datasets import campaign, spec as spec_mod, store
+
+    spec = spec_mod.load(args.spec)
+    if args.workers is not None and not 1 <= args.workers <= 256:
+        from oomech.errors import InputError
+        raise InputError("--workers", f"allowed range is [1, 256], got {args.workers}")
+
+    def progress(done, total, elapsed, eta, res):
+        sys.stderr.write(f"\rsamples {done}/{total}  elapsed {elapsed:6.0f} s  ETA {eta:6.0f} s  last {res['key']}: {res['status']}   ")
+        if done == total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+    path = campaign.generate(spec, args.out, scheduler=args.scheduler, workers=args.workers,
+                             progress=None if args.quiet else progress)
+    ds = store.open_campaign(path)
+    print(store.info(ds))
+    print(f"wrote {path}")
+    return 0
+
+
+def cmd_dataset_info(args) -> int:
+    from oomech.datasets import store
+
+    ds = store.open_campaign(args.file)
+    print(store.info(ds))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from oomech import __version__
 
@@ -210,6 +240,19 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--quick", action="store_true", help="coarse meshes and small studies")
     s.add_argument("--out", default="out/verify", help="output folder")
     s.set_defaults(func=cmd_verify)
+
+    d = sub.add_parser("dataset", help="FOM campaigns: generate, info")
+    dsub = d.add_subparsers(dest="dataset_command", required=True)
+    s = dsub.add_parser("generate", help="run a campaign spec (TOML) on Dask; resumable")
+    s.add_argument("spec", help="campaign TOML")
+    s.add_argument("--out", required=True, help="campaign folder (parts/, spec.json, campaign.nc)")
+    s.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
+    s.add_argument("--workers", type=int, default=None, help="worker processes of the embedded LocalCluster")
+    s.add_argument("--quiet", action="store_true")
+    s.set_defaults(func=cmd_dataset_generate)
+    s = dsub.add_parser("info", help="summarise a campaign file")
+    s.add_argument("file")
+    s.set_defaults(func=cmd_dataset_info)
     return p
 
 
@@ -219,6 +262,7 @@ def main(argv=None) -> int:
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
                         format="%(levelname)s %(name)s: %(message)s")
     logging.getLogger("skfem").setLevel(logging.WARNING)
+    logging.getLogger("distributed").setLevel(logging.WARNING)
     try:
         return args.func(args)
     except OomechError as exc:

@@ -1,0 +1,201 @@
+"""FOM campaigns on Dask distributed: resumable, idempotent, failure-tolerant.
+
+Every (sample, case, protocol) is one task whose result is written atomically to
+``DIR/parts/<task>.nc``; a rerun skips the parts already there, so a campaign can be
+killed at any moment and resumed, and every sample ends up present exactly once. A
+solver failure is a result (status and reason stored), not an error. Tasks run on an
+embedded ``LocalCluster`` of worker processes unless a scheduler address is given;
+tasks lost with a dying worker are retried.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import time
+from pathlib import Path
+
+import numpy as np
+
+from oomech.datasets import sampling
+
+log = logging.getLogger(__name__)
+
+
+@dataclasses.dataclass(frozen=True)
+class Task:
+    sample: int
+    case: str
+    protocol: int             # index into spec.protocols
+    values: tuple             # (name, value) of the sampled quantities
+
+    def key(self, spec) -> str:
+        return f"s{self.sample:06d}_{self.case}_{spec.protocols[self.protocol].label}"
+
+
+def tasks(spec) -> list[Task]:
+    dv = sampling.design(spec)
+    out = []
+    for i in range(spec.samples):
+        vals = tuple(sorted((k, float(v[i])) for k, v in dv.items()))
+        for case in spec.cases:
+            for j in range(len(spec.protocols)):
+                out.append(Task(i, case, j, vals))
+    return out
+
+
+def run_task(task: Task, spec, parts_dir: str) -> dict:
+    """Run one FOM simulation and store its curves (executed on a worker)."""
+    from oomech import io, tolerances
+    from oomech.fom import mesh as mesh_mod
+    from oomech.fom.parameters import Parameters
+    from oomech.fom.simulate import simulate
+    from oomech.fom.solver import Stepping
+
+    path = Path(parts_dir) / f"{task.key(spec)}.nc"
+    if path.exists():
+        return {"key": task.key(spec), "status": "present"}
+    values = dict(spec.fixed) | dict(task.values)
+    geo = mesh_mod.Geometry(values.pop("D", 142.71), values.pop("t_zp", 14.43))
+    solver = dict(spec.solver)
+    tol = {k: (int(v) if k in ("newton_maxiter", "linesearch_max") else v) for k, v in solver.items()
+           if k in ("newton_maxiter", "newton_rtol", "linesearch_max")}
+    step = {k: (int(v) if k == "max_cuts" else v) for k, v in solver.items()
+            if k in ("max_delta_step", "dt_hold_initial", "dt_max", "max_cuts")}
+    t0 = time.perf_counter()
+    try:
+        params = Parameters(values)
+        prot = spec.protocols[task.protocol].build(geo.check().D)
+        with tolerances.override(**tol):
+            ds = simulate(task.case, prot, params, mesh=spec.mesh, geometry=geo, stepping=Stepping(**step))
+        status, reason = ds.attrs["status"], ds.attrs["reason"]
+    except Exception as exc:       # a sample that cannot run is a result, not a crash
+        import xarray as xr
+        ds = xr.Dataset(coords={"time": ("time", np.zeros(0), {"units": "s", "long_name": "time"})})
+        status, reason = "failed", f"{type(exc).__name__}: {exc}"
+    keep = [v for v in ("delta", "force", "volume_zp", "volume_op") if v in ds]
+    part = ds[keep] if keep else ds
+    part = part.drop_vars([c for c in part.coords if c != "time"])
+    part.attrs = {"sample": task.sample, "case": task.case, "protocol": spec.protocols[task.protocol].label,
+                  "status": status, "reason": reason, "wall_time_s": time.perf_counter() - t0,
+                  "newton_iterations_per_step": float(ds.attrs.get("newton_iterations_per_step", np.nan))}
+    io.write_netcdf(part, path)
+    return {"key": task.key(spec), "status": status}
+
+
+def generate(spec, out_dir, scheduler: str | None = None, workers: int | None = None, progress=None) -> Path:
+    """Run all missing tasks of the campaign and assemble ``DIR/campaign.nc``."""
+    from oomech import io
+
+    out = Path(out_dir)
+    parts = out / "parts"
+    parts.mkdir(parents=True, exist_ok=True)
+    spec_file = out / "spec.json"
+    if spec_file.exists():
+        old = json.loads(spec_file.read_text())
+        if old.get("hash") != spec.hash:
+            from oomech.errors import InputError
+            raise InputError("out", f"{out} holds a different campaign (hash {old.get('hash')}, this spec {spec.hash})")
+    else:
+        io.write_json({"hash": spec.hash, "spec": spec.as_dict()}, spec_file)
+    all_tasks = tasks(spec)
+    todo = [t for t in all_tasks if not (parts / f"{t.key(spec)}.nc").exists()]
+    log.info("campaign %s: %d tasks, %d to run", spec.name, len(all_tasks), len(todo))
+    if todo:
+        _run_dask(todo, spec, parts, scheduler, workers, progress, len(all_tasks) - len(todo), len(all_tasks))
+    return assemble(spec, out)
+
+
+def _run_dask(todo, spec, parts, scheduler, workers, progress, done0, total):
+    from distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    if scheduler:
+        client = Client(scheduler)
+    else:
+        cluster = LocalCluster(n_workers=workers or 1, threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=logging.WARNING)
+        client = Client(cluster)
+    try:
+        t0 = time.perf_counter()
+        futures = [client.submit(run_task, t, spec, str(parts), key=f"oomech-{spec.hash}-{t.key(spec)}",
+                                 retries=2, pure=False) for t in todo]
+        done = done0
+        for fut in as_completed(futures):
+            res = fut.result()
+            done += 1
+            if progress is not None:
+                el = time.perf_counter() - t0
+                rate = (done - done0) / el if el > 0 else 0.0
+                progress(done, total, el, (total - done) / rate if rate > 0 else float("nan"), res)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def assemble(spec, out_dir) -> Path:
+    """Merge the parts into one netCDF: per (case, protocol) curves over sample x time."""
+    import xarray as xr
+
+    from oomech import __version__, io
+
+    out = Path(out_dir)
+    parts = out / "parts"
+    dv = sampling.design(spec)
+    n = spec.samples
+    data, coords = {}, {"sample": ("sample", np.arange(n), {"units": "1", "long_name": "sample index"})}
+    for name, vals in dv.items():
+        unit = "um" if name in ("D", "t_zp") else _unit(name)
+        data[f"param_{name}"] = ("sample", vals, {"units": unit, "long_name": f"sampled {name}"})
+    data["split"] = ("sample", sampling.split(n, spec.split, spec.seed), {"units": "1", "long_name": "train / validation / test"})
+    missing = []
+    for case in spec.cases:
+        for ps in spec.protocols:
+            tag = f"{case}_{ps.label}"
+            dss = []
+            for i in range(n):
+                p = parts / f"s{i:06d}_{tag}.nc"
+                if not p.exists():
+                    missing.append(p.name)
+                    dss.append(None)
+                    continue
+                with xr.open_dataset(p) as d:
+                    dss.append(d.load())
+            lengths = [d.sizes.get("time", 0) for d in dss if d is not None]
+            nt = max(lengths, default=0)
+            tdim = f"time_{tag}"
+            t = np.arange(nt) / 10.0
+            for d in dss:
+                if d is not None and d.sizes.get("time", 0) == nt and nt:
+                    t = d.time.values
+                    break
+            coords[tdim] = (tdim, t, {"units": "s", "long_name": f"time of {tag}"})
+            for var, unit, ln in (("force", "uN", "reaction force"), ("volume_zp", "1", "ZP V/V0"),
+                                  ("volume_op", "1", "OP V/V0"), ("delta", "1", "global strain")):
+                arr = np.full((n, nt), np.nan)
+                for i, d in enumerate(dss):
+                    if d is not None and var in d:
+                        arr[i, : d.sizes["time"]] = d[var].values
+                data[f"{var}_{tag}"] = (("sample", tdim), arr, {"units": unit, "long_name": f"{ln}, {tag} (NaN beyond length_{tag})"})
+            data[f"length_{tag}"] = ("sample", np.array([0 if d is None else d.sizes.get("time", 0) for d in dss]),
+                                     {"units": "1", "long_name": f"valid 10 Hz samples of {tag} (curves are NaN beyond; "
+                                      "durations differ with D at fixed approach rate)"})
+            status = np.array([("missing" if d is None else d.attrs["status"]) for d in dss])
+            reason = np.array([("" if d is None else d.attrs["reason"]) for d in dss])
+            data[f"status_{tag}"] = ("sample", status, {"units": "1", "long_name": f"solver status, {tag}"})
+            data[f"reason_{tag}"] = ("sample", reason, {"units": "1", "long_name": f"failure reason, {tag}"})
+    if missing:
+        log.warning("%d parts missing (first: %s); assembled with status 'missing'", len(missing), missing[0])
+    ds = xr.Dataset(data, coords=coords, attrs={
+        "oomech_campaign": 1, "name": spec.name, "spec": json.dumps(spec.as_dict(), sort_keys=True),
+        "spec_hash": spec.hash, "version": __version__, "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "cases": json.dumps(list(spec.cases)), "protocols": json.dumps([p.label for p in spec.protocols])})
+    path = out / "campaign.nc"
+    io.write_netcdf(ds, path)
+    return path
+
+
+def _unit(name):
+    from oomech.fom.parameters import SPECS
+    return SPECS[name].unit

@@ -1,0 +1,45 @@
+"""Design of experiments: seeded quasi-random samples (scipy.stats.qmc) and the split."""
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+SPLITS = ("train", "validation", "test")
+
+
+def unit_samples(n: int, d: int, sampler: str, seed: int) -> np.ndarray:
+    from scipy.stats import qmc
+
+    if d == 0:
+        return np.zeros((n, 0))
+    if sampler == "sobol":
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)     # balance properties need 2^m points
+            return qmc.Sobol(d, scramble=True, seed=seed).random(n)
+    return qmc.LatinHypercube(d, seed=seed).random(n)
+
+
+def design(spec) -> dict:
+    """Sampled values of every varied quantity, name -> (samples,) array (SI / um)."""
+    u = unit_samples(spec.samples, len(spec.vary), spec.sampler, spec.seed)
+    out = {}
+    for j, r in enumerate(spec.vary):
+        if r.scale == "log":
+            out[r.name] = np.exp(np.log(r.low) + u[:, j] * (np.log(r.high) - np.log(r.low)))
+        else:
+            out[r.name] = r.low + u[:, j] * (r.high - r.low)
+    return out
+
+
+def split(n: int, fractions, seed: int) -> np.ndarray:
+    """Seeded assignment of samples to train / validation / test."""
+    order = np.random.default_rng(seed + 7919).permutation(n)
+    counts = np.floor(np.asarray(fractions) * n).astype(int)
+    counts[0] += n - counts.sum()
+    labels = np.empty(n, dtype=object)
+    start = 0
+    for name, c in zip(SPLITS, counts):
+        labels[order[start:start + c]] = name
+        start += c
+    return labels.astype(str)

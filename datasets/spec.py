@@ -1,0 +1,236 @@
+"""Campaign specification: what to vary, how to sample, which load cases and protocols.
+
+A TOML file, validated on load (every error names the key and what is allowed)::
+
+    [campaign]
+    name = "reference"
+    samples = 64
+    sampler = "sobol"          # or "lhs" (scipy.stats.qmc), seeded
+    seed = 1
+    mesh = "coarse"
+    cases = ["compression", "indentation"]
+    protocols = ["relaxation", "cyclic"]     # names, files, or tables (below)
+    split = [0.8, 0.1, 0.1]   # train / validation / test, by sample, seeded
+
+    [vary.c0]                  # any Table 1 parameter, or D / t_zp (geometry, um)
+    low = 8e3
+    high = 3e4
+    scale = "log"              # or "linear"
+
+    [fixed]                    # other parameters (SI)
+    N = 32
+
+    [[protocol]]               # optional extra protocols as tables
+    kind = "relaxation"        # relaxation: rate (um/s), delta, hold (s); cyclic: rate, delta, cycles
+    rate = 5.25
+    delta = 0.3
+    hold = 20.0
+
+    [solver]                   # optional overrides of oomech.tolerances and of Stepping
+    newton_maxiter = 25
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import tomllib
+from pathlib import Path
+
+from oomech.errors import InputError
+from oomech.fom.parameters import SPECS, Parameters
+
+GEOMETRY = {"D": (10.0, 1000.0), "t_zp": (0.1, 100.0)}
+SAMPLERS = ("sobol", "lhs")
+CASES = ("compression", "indentation")
+SOLVER_KEYS = {"newton_maxiter", "newton_rtol", "linesearch_max", "max_delta_step", "dt_hold_initial",
+               "dt_max", "max_cuts"}
+
+
+@dataclasses.dataclass(frozen=True)
+class Range:
+    name: str
+    low: float
+    high: float
+    scale: str = "linear"
+
+
+@dataclasses.dataclass(frozen=True)
+class ProtocolSpec:
+    kind: str                 # relaxation | cyclic | file
+    options: tuple = ()       # sorted (key, value) pairs
+
+    @property
+    def label(self) -> str:
+        if self.kind == "file":
+            return Path(dict(self.options)["path"]).stem
+        if not self.options:
+            return self.kind
+        return self.kind + "_" + "_".join(f"{k}{v:g}" for k, v in self.options)
+
+    def build(self, D: float):
+        from oomech.fom import protocol as P
+        o = dict(self.options)
+        if self.kind == "relaxation":
+            return P.relaxation(D, **o)
+        if self.kind == "cyclic":
+            return P.cyclic(D, **o)
+        return P.from_file(o["path"])
+
+
+@dataclasses.dataclass(frozen=True)
+class CampaignSpec:
+    name: str
+    samples: int
+    sampler: str
+    seed: int
+    mesh: str
+    cases: tuple
+    protocols: tuple          # ProtocolSpec
+    vary: tuple               # Range
+    fixed: tuple              # (name, value)
+    split: tuple = (0.8, 0.1, 0.1)
+    solver: tuple = ()
+
+    def as_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        return json.loads(json.dumps(d))
+
+    @property
+    def hash(self) -> str:
+        return hashlib.sha256(json.dumps(self.as_dict(), sort_keys=True).encode()).hexdigest()[:16]
+
+    def base_parameters(self) -> Parameters:
+        return Parameters({k: v for k, v in self.fixed if k in SPECS})
+
+
+def _require(table, key, kind, where):
+    if key not in table:
+        raise InputError(f"{where}.{key}", "is required")
+    v = table[key]
+    if kind is int and (not isinstance(v, int) or isinstance(v, bool)):
+        raise InputError(f"{where}.{key}", f"must be an integer, got {v!r}")
+    if kind is str and not isinstance(v, str):
+        raise InputError(f"{where}.{key}", f"must be a string, got {v!r}")
+    return v
+
+
+def _protocol(entry, where) -> ProtocolSpec:
+    if isinstance(entry, str):
+        if entry in ("relaxation", "cyclic"):
+            return ProtocolSpec(entry)
+        if not Path(entry).is_file():
+            raise InputError(where, f"must be 'relaxation', 'cyclic', a table or an existing file, got {entry!r}")
+        return ProtocolSpec("file", (("path", str(Path(entry).resolve())),))
+    if not isinstance(entry, dict):
+        raise InputError(where, f"must be a name or a table, got {entry!r}")
+    kind = entry.get("kind")
+    allowed = {"relaxation": {"rate", "delta", "hold"}, "cyclic": {"rate", "delta", "cycles"}}
+    if kind not in allowed:
+        raise InputError(f"{where}.kind", f"must be 'relaxation' or 'cyclic', got {kind!r}")
+    extra = set(entry) - allowed[kind] - {"kind"}
+    if extra:
+        raise InputError(f"{where}.{sorted(extra)[0]}", f"unknown option; allowed: {', '.join(sorted(allowed[kind]))}")
+    opts = tuple(sorted((k, float(v) if k != "cycles" else int(v)) for k, v in entry.items() if k != "kind"))
+    ps = ProtocolSpec(kind, opts)
+    ps.build(142.71)                # validates rates and ranges now
+    return ps
+
+
+def parse(data: dict, base_dir: Path | None = None) -> CampaignSpec:
+    unknown = set(data) - {"campaign", "vary", "fixed", "protocol", "solver"}
+    if unknown:
+        raise InputError(sorted(unknown)[0], "unknown table; allowed: campaign, vary, fixed, protocol, solver")
+    c = data.get("campaign")
+    if not isinstance(c, dict):
+        raise InputError("campaign", "the [campaign] table is required")
+    known = {"name", "samples", "sampler", "seed", "mesh", "cases", "protocols", "split"}
+    extra = set(c) - known
+    if extra:
+        raise InputError(f"campaign.{sorted(extra)[0]}", f"unknown key; allowed: {', '.join(sorted(known))}")
+    name = _require(c, "name", str, "campaign")
+    samples = _require(c, "samples", int, "campaign")
+    if not 1 <= samples <= 1_000_000:
+        raise InputError("campaign.samples", f"allowed range is [1, 1000000], got {samples}")
+    sampler = c.get("sampler", "sobol")
+    if sampler not in SAMPLERS:
+        raise InputError("campaign.sampler", f"must be one of {', '.join(SAMPLERS)}, got {sampler!r}")
+    seed = c.get("seed", 0)
+    if not isinstance(seed, int) or seed < 0:
+        raise InputError("campaign.seed", f"must be an integer >= 0, got {seed!r}")
+    mesh = c.get("mesh", "coarse")
+    from oomech.fom.mesh import LEVELS
+    if mesh not in LEVELS:
+        raise InputError("campaign.mesh", f"must be one of {', '.join(LEVELS)}, got {mesh!r}")
+    cases = tuple(c.get("cases", ["compression"]))
+    for cs in cases:
+        if cs not in CASES:
+            raise InputError("campaign.cases", f"entries must be one of {', '.join(CASES)}, got {cs!r}")
+    prots = [_protocol(p if not (isinstance(p, str) and base_dir and (base_dir / p).is_file()) else str(base_dir / p),
+                       f"campaign.protocols[{i}]") for i, p in enumerate(c.get("protocols", ["relaxation"]))]
+    prots += [_protocol(p, f"protocol[{i}]") for i, p in enumerate(data.get("protocol", []))]
+    if not prots:
+        raise InputError("campaign.protocols", "at least one protocol is required")
+    labels = [p.label for p in prots]
+    if len(set(labels)) != len(labels):
+        raise InputError("campaign.protocols", f"duplicate protocols: {labels}")
+    split = tuple(float(x) for x in c.get("split", (0.8, 0.1, 0.1)))
+    if len(split) != 3 or any(x < 0 for x in split) or not math.isclose(sum(split), 1.0):
+        raise InputError("campaign.split", f"must be three fractions >= 0 summing to 1, got {list(split)}")
+    vary = []
+    for pname, tab in (data.get("vary") or {}).items():
+        where = f"vary.{pname}"
+        if pname not in SPECS and pname not in GEOMETRY:
+            raise InputError(where, "unknown parameter; vary a Table 1 name or D / t_zp")
+        if not isinstance(tab, dict) or "low" not in tab or "high" not in tab:
+            raise InputError(where, "needs low and high")
+        extra = set(tab) - {"low", "high", "scale"}
+        if extra:
+            raise InputError(f"{where}.{sorted(extra)[0]}", "unknown key; allowed: low, high, scale")
+        lo, hi = float(tab["low"]), float(tab["high"])
+        scale = tab.get("scale", "linear")
+        if scale not in ("linear", "log"):
+            raise InputError(f"{where}.scale", f"must be 'linear' or 'log', got {scale!r}")
+        if not lo < hi:
+            raise InputError(where, f"needs low < high, got [{lo:g}, {hi:g}]")
+        if scale == "log" and lo <= 0:
+            raise InputError(f"{where}.low", f"must be > 0 on a log scale, got {lo:g}")
+        if pname in SPECS:
+            if SPECS[pname].integer:
+                raise InputError(where, "integer parameters cannot be sampled; put them in [fixed]")
+            for v, side in ((lo, "low"), (hi, "high")):
+                try:
+                    SPECS[pname].check(v)
+                except InputError as exc:
+                    raise InputError(f"{where}.{side}", exc.message) from None
+        else:
+            gl, gh = GEOMETRY[pname]
+            if lo < gl or hi > gh:
+                raise InputError(where, f"allowed range is [{gl:g}, {gh:g}] um, got [{lo:g}, {hi:g}]")
+        vary.append(Range(pname, lo, hi, scale))
+    fixed = dict(data.get("fixed") or {})
+    for k in fixed:
+        if k not in SPECS and k not in GEOMETRY:
+            raise InputError(f"fixed.{k}", "unknown parameter")
+        if any(r.name == k for r in vary):
+            raise InputError(f"fixed.{k}", "is also in [vary]")
+    Parameters({k: v for k, v in fixed.items() if k in SPECS})     # validates values
+    solver = dict(data.get("solver") or {})
+    for k in solver:
+        if k not in SOLVER_KEYS:
+            raise InputError(f"solver.{k}", f"unknown key; allowed: {', '.join(sorted(SOLVER_KEYS))}")
+    return CampaignSpec(name, samples, sampler, seed, mesh, cases, tuple(prots), tuple(vary),
+                        tuple(sorted((k, float(v)) for k, v in fixed.items())), split,
+                        tuple(sorted(solver.items())))
+
+
+def load(path) -> CampaignSpec:
+    path = Path(path)
+    if not path.is_file():
+        raise InputError("spec", f"file not found: {path}")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError("spec", f"{path} is not valid TOML: {exc}") from None
+    return parse(data, path.parent)

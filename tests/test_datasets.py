@@ -1,0 +1,142 @@
+"""Campaigns: spec validation, Dask generation, resume after a kill, failures, storage."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from oomech.datasets import campaign, sampling, spec as spec_mod, store
+from oomech.errors import InputError
+
+SPEC = """
+[campaign]
+name = "tiny"
+samples = {samples}
+sampler = "lhs"
+seed = 2
+mesh = "coarse"
+cases = ["compression"]
+protocols = []
+split = [0.5, 0.25, 0.25]
+
+[[protocol]]
+kind = "relaxation"
+rate = 20.0
+delta = 0.15
+hold = 2.0
+
+[vary.c0]
+low = 1.0e4
+high = 2.5e4
+scale = "log"
+
+[vary.D]
+low = 135.0
+high = 150.0
+{extra}
+"""
+
+
+def write_spec(tmp_path, samples=4, extra=""):
+    p = tmp_path / "spec.toml"
+    p.write_text(SPEC.format(samples=samples, extra=extra))
+    return p
+
+
+def test_spec_validation_names_the_key(tmp_path):
+    good = spec_mod.load(write_spec(tmp_path))
+    assert good.samples == 4 and [r.name for r in good.vary] == ["c0", "D"]
+    bad = {
+        "vary.c0.low": "[vary.c0]\nlow = -1.0\nhigh = 2.0\n",
+        "vary.nope": "[vary.nope]\nlow = 1.0\nhigh = 2.0\n",
+        "campaign.sampler": None,
+        "solver.foo": "[solver]\nfoo = 1\n",
+    }
+    for key, extra in bad.items():
+        txt = SPEC.format(samples=4, extra="")
+        if key == "campaign.sampler":
+            txt = txt.replace('sampler = "lhs"', 'sampler = "grid"')
+        elif key == "vary.c0.low":
+            txt = txt.replace("[vary.c0]\nlow = 1.0e4\nhigh = 2.5e4\nscale = \"log\"\n", extra)
+        else:
+            txt += extra
+        (tmp_path / "b.toml").write_text(txt)
+        with pytest.raises(InputError, match=key.replace(".", r"\.")):
+            spec_mod.load(tmp_path / "b.toml")
+
+
+def test_design_is_seeded_and_in_range(tmp_path):
+    s = spec_mod.load(write_spec(tmp_path, samples=64))
+    a, b = sampling.design(s), sampling.design(s)
+    assert np.array_equal(a["c0"], b["c0"])
+    assert a["c0"].min() >= 1e4 and a["c0"].max() <= 2.5e4 and a["D"].min() >= 135
+    # LHS: one point per stratum in each dimension
+    u = (np.log(a["c0"]) - np.log(1e4)) / (np.log(2.5e4) - np.log(1e4))
+    assert sorted(np.floor(u * 64).astype(int)) == list(range(64))
+    lab = sampling.split(64, (0.5, 0.25, 0.25), 2)
+    assert [int(np.sum(lab == k)) for k in sampling.SPLITS] == [32, 16, 16]
+
+
+def test_generate_end_to_end_and_idempotent(tmp_path):
+    s = spec_mod.load(write_spec(tmp_path, samples=3))
+    path = campaign.generate(s, tmp_path / "out", workers=2)
+    ds = store.open_campaign(path)
+    tag = "compression_" + s.protocols[0].label
+    assert list(ds[f"status_{tag}"].values) == ["ok"] * 3
+    F = ds[f"force_{tag}"].values
+    L = ds[f"length_{tag}"].values
+    for i in range(3):
+        assert np.all(np.isfinite(F[i, :L[i]])) and np.all(np.isnan(F[i, L[i]:]))
+    assert np.all(np.nanmax(F, axis=1) > 0)
+    mtime = {p.name: p.stat().st_mtime for p in (tmp_path / "out" / "parts").iterdir()}
+    campaign.generate(s, tmp_path / "out", workers=1)          # nothing to redo
+    assert {p.name: p.stat().st_mtime for p in (tmp_path / "out" / "parts").iterdir()} == mtime
+    assert "3 ok" in store.info(ds)
+
+
+def test_kill_and_resume(tmp_path):
+    spec = write_spec(tmp_path, samples=4)
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "oomech.cli", "dataset", "generate", str(spec), "--out", str(out),
+           "--workers", "1", "--quiet"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    parts = out / "parts"
+    t0 = time.time()
+    while time.time() - t0 < 120 and (not parts.exists() or len(list(parts.glob("*.nc"))) < 1):
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    n_before = len(list(parts.glob("*.nc")))
+    assert 1 <= n_before < 4
+    assert not list(parts.glob("*.tmp"))            # no half-written part survives as a result
+    assert subprocess.run(cmd, capture_output=True).returncode == 0
+    ds = store.open_campaign(out / "campaign.nc")
+    tag = [v for v in ds.data_vars if v.startswith("status_")][0]
+    assert list(ds[tag].values) == ["ok"] * 4
+    assert len(list(parts.glob("*.nc"))) == 4
+
+
+def test_failed_sample_is_recorded_not_fatal(tmp_path):
+    s = spec_mod.load(write_spec(tmp_path, samples=2, extra="[solver]\nnewton_maxiter = 1\nmax_cuts = 0\n"))
+    ds = store.open_campaign(campaign.generate(s, tmp_path / "out", workers=1))
+    tag = "compression_" + s.protocols[0].label
+    assert set(ds[f"status_{tag}"].values) == {"failed"}
+    assert all("Newton" in r for r in ds[f"reason_{tag}"].values)
+
+
+def test_loading_rejects_foreign_and_truncated_files(tmp_path):
+    import xarray as xr
+    foreign = tmp_path / "foreign.nc"
+    xr.Dataset({"a": ("x", np.zeros(3), {"units": "1"})}).to_netcdf(foreign)
+    with pytest.raises(InputError, match="oomech_campaign"):
+        store.open_campaign(foreign)
+    trunc = tmp_path / "trunc.nc"
+    trunc.write_bytes(foreign.read_bytes()[:100])
+    with pytest.raises(InputError, match="truncated or corrupted"):
+        store.open_campaign(trunc)
+    with pytest.raises(InputError, match="not found"):
+        store.open_campaign(tmp_path / "none.nc")
