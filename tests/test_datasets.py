@@ -140,3 +140,34 @@ def test_loading_rejects_foreign_and_truncated_files(tmp_path):
         store.open_campaign(trunc)
     with pytest.raises(InputError, match="not found"):
         store.open_campaign(tmp_path / "none.nc")
+
+
+def test_existing_cluster_by_address(tmp_path):
+    """A real 'dask scheduler' and 'dask worker' on loopback, reached by address."""
+    import shutil
+    import socket
+
+    dask = shutil.which("dask")
+    if dask is None:
+        pytest.skip("dask command line not installed")
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    addr = f"tcp://127.0.0.1:{port}"
+    sched = subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", str(port),
+                              "--no-dashboard"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    work = subprocess.Popen([dask, "worker", addr, "--nthreads", "1", "--no-dashboard"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        from distributed import Client
+        with Client(addr, timeout=60) as c:
+            c.wait_for_workers(1, timeout=60)
+        s = spec_mod.load(write_spec(tmp_path, samples=2))
+        ds = store.open_campaign(campaign.generate(s, tmp_path / "out", scheduler=addr))
+        tag = "compression_" + s.protocols[0].label
+        assert list(ds[f"status_{tag}"].values) == ["ok", "ok"]
+    finally:
+        work.terminate()
+        sched.terminate()
+        work.wait(30)
+        sched.wait(30)
