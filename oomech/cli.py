@@ -200,6 +200,29 @@ def cmd_dataset_info(args) -> int:
     return 0
 
 
+def cmd_synth(args) -> int:
+    from oomech import io
+    from oomech.datasets import synth
+
+    if not 1 <= args.n <= 1000:
+        from oomech.errors import InputError
+        raise InputError("--n", f"allowed range is [1, 1000], got {args.n}")
+    if not 0.05 <= args.pixel <= 10.0:
+        from oomech.errors import InputError
+        raise InputError("--pixel", f"allowed range is [0.05, 10] um, got {args.pixel}")
+    params = _load_params(args)
+    spec = synth.SynthSpec(n_specimens=args.n, case=args.case, protocol=args.protocol, pixel_um=args.pixel,
+                           mesh=args.mesh, seed=args.seed, force_noise_uN=args.noise)
+    meas, record = synth.generate(spec, truth=params,
+                                  progress=lambda i, n: log.info("virtual oocyte %d/%d done", i, n))
+    io.write_netcdf(meas, args.out)
+    if args.record:
+        io.write_json(record, args.record)
+    print(f"{args.n} virtual oocytes ({args.case}, {args.protocol}); wrote {args.out}"
+          + (f" and the generator record {args.record}" if args.record else ""))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from oomech import __version__
 
@@ -253,6 +276,20 @@ def build_parser() -> argparse.ArgumentParser:
     s = dsub.add_parser("info", help="summarise a campaign file")
     s.add_argument("file")
     s.set_defaults(func=cmd_dataset_info)
+
+    s = sub.add_parser("synth", help="synthetic experiment: virtual oocytes measured like the paper's")
+    s.add_argument("--n", type=int, default=7, help="number of specimens")
+    s.add_argument("--case", choices=["compression", "indentation"], default="compression")
+    s.add_argument("--protocol", default="relaxation", help="relaxation, cyclic or a (time, delta) file")
+    s.add_argument("--params", help="TOML of the truth parameters (SI)")
+    s.add_argument("--set", action="append", metavar="NAME=VALUE")
+    s.add_argument("--pixel", type=float, default=0.5, help="image pixel size, um")
+    s.add_argument("--noise", type=float, default=0.2, help="force sensor noise sd, uN")
+    s.add_argument("--mesh", choices=["coarse", "default", "fine"], default="coarse")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--out", default="out/synth.nc")
+    s.add_argument("--record", default=None, help="JSON for the generator record (truth); kept out of --out")
+    s.set_defaults(func=cmd_synth)
     return p
 
 

@@ -1,0 +1,26 @@
+"""Synthetic experiment: measurement schema, image volumes, no truth in the output."""
+import numpy as np
+import xarray as xr
+
+from oomech.cli import main
+
+
+def test_synth_writes_a_measurement_without_the_truth(tmp_path):
+    prot = tmp_path / "ramp.csv"
+    prot.write_text("0, 0\n3, 0.3\n5, 0.3\n")
+    out, rec = tmp_path / "m.nc", tmp_path / "rec.json"
+    assert main(["synth", "--n", "2", "--protocol", str(prot), "--set", "c0=20000", "--out", str(out),
+                 "--record", str(rec)]) == 0
+    with xr.open_dataset(out) as m:
+        assert m.sizes["specimen"] == 2
+        for name, v in m.variables.items():
+            assert "units" in v.attrs, name
+        assert not any(k.startswith("param") for k in list(m.variables) + list(m.attrs))
+        assert "20000" not in str(m.attrs) and "c0" not in str(m.attrs)
+        v = m.volume_zp.values
+        assert np.allclose(v[:, 0], 1.0)                    # the first image is the reference
+        assert np.all(v[:, -1] < 0.97)                      # compressed ZP loses volume
+        assert np.all(np.abs(m.volume_op.values - 1) < 5e-3)  # OP: image noise only
+        assert np.allclose(np.diff(m.time.values), 0.1)
+        assert float(m.force.max()) > 1.0
+    assert "truth" in rec.read_text()
