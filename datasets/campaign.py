@@ -73,6 +73,9 @@ def run_task(task: Task, spec, parts_dir: str) -> dict:
         import xarray as xr
         ds = xr.Dataset(coords={"time": ("time", np.zeros(0), {"units": "s", "long_name": "time"})})
         status, reason = "failed", f"{type(exc).__name__}: {exc}"
+    stride = int(round(10.0 / spec.output_rate))
+    if ds.sizes.get("time", 0) and stride > 1:
+        ds = ds.isel(time=slice(0, None, stride))
     keep = [v for v in ("delta", "force", "volume_zp", "volume_op") if v in ds]
     part = ds[keep] if keep else ds
     part = part.drop_vars([c for c in part.coords if c != "time"])
@@ -165,7 +168,7 @@ def assemble(spec, out_dir) -> Path:
             lengths = [d.sizes.get("time", 0) for d in dss if d is not None]
             nt = max(lengths, default=0)
             tdim = f"time_{tag}"
-            t = np.arange(nt) / 10.0
+            t = np.arange(nt) / spec.output_rate
             for d in dss:
                 if d is not None and d.sizes.get("time", 0) == nt and nt:
                     t = d.time.values
@@ -192,7 +195,9 @@ def assemble(spec, out_dir) -> Path:
         "spec_hash": spec.hash, "version": __version__, "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "cases": json.dumps(list(spec.cases)), "protocols": json.dumps([p.label for p in spec.protocols])})
     path = out / "campaign.nc"
-    io.write_netcdf(ds, path)
+    enc = {v: {"dtype": "float32", "zlib": True, "complevel": 4} for v in ds.data_vars
+           if ds[v].dtype.kind == "f" and ds[v].ndim == 2}
+    io.write_netcdf(ds, path, encoding=enc)
     return path
 
 

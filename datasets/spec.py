@@ -11,6 +11,7 @@ A TOML file, validated on load (every error names the key and what is allowed)::
     cases = ["compression", "indentation"]
     protocols = ["relaxation", "cyclic"]     # names, files, or tables (below)
     split = [0.8, 0.1, 0.1]   # train / validation / test, by sample, seeded
+    output_rate = 10.0        # Hz of the stored curves: 10, 5, 2, 1, 0.5, 0.2 or 0.1
 
     [vary.c0]                  # any Table 1 parameter, or D / t_zp (geometry, um)
     low = 8e3
@@ -92,6 +93,7 @@ class CampaignSpec:
     fixed: tuple              # (name, value)
     split: tuple = (0.8, 0.1, 0.1)
     solver: tuple = ()
+    output_rate: float = 10.0     # Hz of the stored curves (the 10 Hz FOM output, thinned)
 
     def as_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -145,7 +147,7 @@ def parse(data: dict, base_dir: Path | None = None) -> CampaignSpec:
     c = data.get("campaign")
     if not isinstance(c, dict):
         raise InputError("campaign", "the [campaign] table is required")
-    known = {"name", "samples", "sampler", "seed", "mesh", "cases", "protocols", "split"}
+    known = {"name", "samples", "sampler", "seed", "mesh", "cases", "protocols", "split", "output_rate"}
     extra = set(c) - known
     if extra:
         raise InputError(f"campaign.{sorted(extra)[0]}", f"unknown key; allowed: {', '.join(sorted(known))}")
@@ -175,6 +177,9 @@ def parse(data: dict, base_dir: Path | None = None) -> CampaignSpec:
     labels = [p.label for p in prots]
     if len(set(labels)) != len(labels):
         raise InputError("campaign.protocols", f"duplicate protocols: {labels}")
+    output_rate = float(c.get("output_rate", 10.0))
+    if output_rate not in (10.0, 5.0, 2.0, 1.0, 0.5, 0.2, 0.1):
+        raise InputError("campaign.output_rate", f"must be one of 10, 5, 2, 1, 0.5, 0.2, 0.1 Hz, got {output_rate:g}")
     split = tuple(float(x) for x in c.get("split", (0.8, 0.1, 0.1)))
     if len(split) != 3 or any(x < 0 for x in split) or not math.isclose(sum(split), 1.0):
         raise InputError("campaign.split", f"must be three fractions >= 0 summing to 1, got {list(split)}")
@@ -222,7 +227,7 @@ def parse(data: dict, base_dir: Path | None = None) -> CampaignSpec:
             raise InputError(f"solver.{k}", f"unknown key; allowed: {', '.join(sorted(SOLVER_KEYS))}")
     return CampaignSpec(name, samples, sampler, seed, mesh, cases, tuple(prots), tuple(vary),
                         tuple(sorted((k, float(v)) for k, v in fixed.items())), split,
-                        tuple(sorted(solver.items())))
+                        tuple(sorted(solver.items())), output_rate)
 
 
 def load(path) -> CampaignSpec:

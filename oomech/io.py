@@ -31,13 +31,13 @@ def write_json(obj, path) -> Path:
     return Path(path)
 
 
-def write_netcdf(ds, path) -> Path:
+def write_netcdf(ds, path, encoding=None) -> Path:
     """Write an xarray Dataset to netCDF4 atomically; every data variable must carry units."""
     missing = [n for n, v in ds.variables.items() if "units" not in v.attrs]
     if missing:
         raise ValueError(f"variables without a 'units' attribute: {missing}")
     with atomic_path(path, suffix=".nc.tmp") as tmp:
-        ds.to_netcdf(tmp, format="NETCDF4", engine="netcdf4")
+        ds.to_netcdf(tmp, format="NETCDF4", engine="netcdf4", encoding=encoding)
     return Path(path)
 
 

@@ -22,6 +22,7 @@ mesh = "coarse"
 cases = ["compression"]
 protocols = []
 split = [0.5, 0.25, 0.25]
+output_rate = 5.0
 
 [[protocol]]
 kind = "relaxation"
@@ -89,6 +90,7 @@ def test_generate_end_to_end_and_idempotent(tmp_path):
     assert list(ds[f"status_{tag}"].values) == ["ok"] * 3
     F = ds[f"force_{tag}"].values
     L = ds[f"length_{tag}"].values
+    assert np.allclose(np.diff(ds[f"time_{tag}"].values), 0.2)       # output_rate = 5 Hz
     for i in range(3):
         assert np.all(np.isfinite(F[i, :L[i]])) and np.all(np.isnan(F[i, L[i]:]))
     assert np.all(np.nanmax(F, axis=1) > 0)
