@@ -156,8 +156,15 @@ def newton_residuals(level="coarse") -> Check:
         st = problem.State(t, r.x, r.evaluation.s, r.evaluation.J, P.contact_status(r.x, t))
     r = solver.newton(P, st, 4.0)
     res = [h[0] for h in r.history]
-    k = len(res) - 1
-    order = math.log(res[k] / res[k - 1]) / math.log(res[k - 1] / res[k - 2]) if k >= 2 else float("nan")
+    # observed order p = log(r_k+1/r_k) / log(r_k/r_k-1) from the last three residuals above
+    # the round-off floor (1e-13 of the first), where the asymptotic rate shows
+    floor = 1e-13 * res[0]
+    above = [i for i in range(2, len(res)) if res[i] > floor]
+    if above:
+        k = above[-1]
+        order = math.log(res[k] / res[k - 1]) / math.log(res[k - 1] / res[k - 2])
+    else:
+        order = float("nan")
     return _check("newton_order", order, 1.6, "observed order of Newton's last iterations (2 = quadratic)",
                   {"residuals_uN": res, "converged": r.converged}, smaller=False)
 
