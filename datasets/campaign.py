@@ -66,9 +66,13 @@ def run_task(task: Task, spec, parts_dir: str) -> dict:
     try:
         params = Parameters(values)
         prot = spec.protocols[task.protocol].build(geo.check().D)
+        want_fields = task.sample < spec.fields_samples
         with tolerances.override(**tol):
-            ds = simulate(task.case, prot, params, mesh=spec.mesh, geometry=geo, stepping=Stepping(**step))
+            ds = simulate(task.case, prot, params, mesh=spec.mesh, geometry=geo, stepping=Stepping(**step),
+                          fields=want_fields)
         status, reason = ds.attrs["status"], ds.attrs["reason"]
+        if want_fields:
+            _write_fields(ds, prot, spec, Path(parts_dir).parent / "parts_fields" / f"{task.key(spec)}.nc")
     except Exception as exc:       # a sample that cannot run is a result, not a crash
         import xarray as xr
         ds = xr.Dataset(coords={"time": ("time", np.zeros(0), {"units": "s", "long_name": "time"})})
@@ -84,6 +88,28 @@ def run_task(task: Task, spec, parts_dir: str) -> dict:
                   "newton_iterations_per_step": float(ds.attrs.get("newton_iterations_per_step", np.nan))}
     io.write_netcdf(part, path)
     return {"key": task.key(spec), "status": status}
+
+
+def _write_fields(ds, prot, spec, path):
+    """Unknown vectors [u, mu, p] at equally spaced times (linear in time between steps)."""
+    import xarray as xr
+
+    from oomech import io
+
+    n = ds.sizes["step_time"]
+    X = np.concatenate([np.stack([ds.u_r.values, ds.u_z.values], -1).reshape(n, -1), ds.mu.values, ds.p.values], axis=1)
+    ts = np.linspace(0.0, prot.duration, spec.fields_snapshots)
+    st = ds.step_time.values
+    ts = ts[ts <= st[-1] + 1e-9]
+    k = np.clip(np.searchsorted(st, ts), 1, max(n - 1, 1))
+    w = np.where(st[k] > st[k - 1], (ts - st[k - 1]) / np.maximum(st[k] - st[k - 1], 1e-300), 1.0)
+    Xs = (1 - w)[:, None] * X[k - 1] + w[:, None] * X[k]
+    n_u = 2 * ds.sizes["node"]
+    out = xr.Dataset({"x": (("snapshot", "dof"), Xs.astype(np.float32),
+                            {"units": "um | MPa", "long_name": f"unknowns [u (um, node-major r,z), mu, p (MPa)]; u dofs: {n_u}"})},
+                     coords={"snapshot_time": ("snapshot", ts, {"units": "s", "long_name": "snapshot time"})},
+                     attrs={"n_u": n_u, "n_mu": int(ds.sizes["zp_vertex"]), "n_p": int(ds.sizes["op_vertex"])})
+    io.write_netcdf(out, path)
 
 
 def generate(spec, out_dir, scheduler: str | None = None, workers: int | None = None, progress=None) -> Path:
@@ -194,11 +220,49 @@ def assemble(spec, out_dir) -> Path:
         "oomech_campaign": 1, "name": spec.name, "spec": json.dumps(spec.as_dict(), sort_keys=True),
         "spec_hash": spec.hash, "version": __version__, "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "cases": json.dumps(list(spec.cases)), "protocols": json.dumps([p.label for p in spec.protocols])})
+    _assemble_fields(spec, out)
     path = out / "campaign.nc"
     enc = {v: {"dtype": "float32", "zlib": True, "complevel": 4} for v in ds.data_vars
            if ds[v].dtype.kind == "f" and ds[v].ndim == 2}
     io.write_netcdf(ds, path, encoding=enc)
     return path
+
+
+def _assemble_fields(spec, out):
+    """One file per (case, protocol) with snapshots over (sample, snapshot, dof), chunked by
+    sample so POD can stream them."""
+    import xarray as xr
+
+    from oomech import io
+
+    src = out / "parts_fields"
+    if spec.fields_samples == 0 or not src.exists():
+        return
+    for case in spec.cases:
+        for ps in spec.protocols:
+            tag = f"{case}_{ps.label}"
+            files = [src / f"s{i:06d}_{tag}.nc" for i in range(spec.fields_samples)]
+            have = [(i, f) for i, f in enumerate(files) if f.exists()]
+            if not have:
+                continue
+            dss = []
+            for _, f in have:
+                with xr.open_dataset(f) as d:
+                    dss.append(d.load())
+            ns = spec.fields_snapshots
+            nd = dss[0].sizes["dof"]
+            x = np.full((len(have), ns, nd), np.nan, dtype=np.float32)
+            t = np.full((len(have), ns), np.nan)
+            for j, d in enumerate(dss):
+                m = d.sizes["snapshot"]
+                x[j, :m] = d.x.values
+                t[j, :m] = d.snapshot_time.values
+            f_ds = xr.Dataset({"x": (("sample", "snapshot", "dof"), x, dict(dss[0].x.attrs)),
+                               "snapshot_time": (("sample", "snapshot"), t, {"units": "s", "long_name": "snapshot time"})},
+                              coords={"sample": ("sample", np.array([i for i, _ in have]), {"units": "1", "long_name": "sample index"})},
+                              attrs=dict(dss[0].attrs) | {"spec_hash": spec.hash, "oomech_fields": 1})
+            io.write_netcdf(f_ds, out / f"fields_{tag}.nc",
+                            encoding={"x": {"chunksizes": (1, ns, nd), "zlib": True, "complevel": 1}})
 
 
 def _unit(name):

@@ -12,6 +12,8 @@ A TOML file, validated on load (every error names the key and what is allowed)::
     protocols = ["relaxation", "cyclic"]     # names, files, or tables (below)
     split = [0.8, 0.1, 0.1]   # train / validation / test, by sample, seeded
     output_rate = 10.0        # Hz of the stored curves: 10, 5, 2, 1, 0.5, 0.2 or 0.1
+    fields_samples = 0        # the first N samples also store the unknown vector [u, mu, p]
+    fields_snapshots = 21     # at this many equally spaced times (separate file, for POD)
 
     [vary.c0]                  # any Table 1 parameter, or D / t_zp (geometry, um)
     low = 8e3
@@ -94,6 +96,8 @@ class CampaignSpec:
     split: tuple = (0.8, 0.1, 0.1)
     solver: tuple = ()
     output_rate: float = 10.0     # Hz of the stored curves (the 10 Hz FOM output, thinned)
+    fields_samples: int = 0       # the first samples also keep field snapshots (for POD)
+    fields_snapshots: int = 21    # equally spaced snapshot times over each protocol
 
     def as_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -147,7 +151,8 @@ def parse(data: dict, base_dir: Path | None = None) -> CampaignSpec:
     c = data.get("campaign")
     if not isinstance(c, dict):
         raise InputError("campaign", "the [campaign] table is required")
-    known = {"name", "samples", "sampler", "seed", "mesh", "cases", "protocols", "split", "output_rate"}
+    known = {"name", "samples", "sampler", "seed", "mesh", "cases", "protocols", "split", "output_rate",
+             "fields_samples", "fields_snapshots"}
     extra = set(c) - known
     if extra:
         raise InputError(f"campaign.{sorted(extra)[0]}", f"unknown key; allowed: {', '.join(sorted(known))}")
@@ -180,6 +185,12 @@ def parse(data: dict, base_dir: Path | None = None) -> CampaignSpec:
     output_rate = float(c.get("output_rate", 10.0))
     if output_rate not in (10.0, 5.0, 2.0, 1.0, 0.5, 0.2, 0.1):
         raise InputError("campaign.output_rate", f"must be one of 10, 5, 2, 1, 0.5, 0.2, 0.1 Hz, got {output_rate:g}")
+    fields_samples = c.get("fields_samples", 0)
+    if not isinstance(fields_samples, int) or not 0 <= fields_samples <= samples:
+        raise InputError("campaign.fields_samples", f"must be an integer in [0, samples = {samples}], got {fields_samples!r}")
+    fields_snapshots = c.get("fields_snapshots", 21)
+    if not isinstance(fields_snapshots, int) or not 2 <= fields_snapshots <= 10000:
+        raise InputError("campaign.fields_snapshots", f"must be an integer in [2, 10000], got {fields_snapshots!r}")
     split = tuple(float(x) for x in c.get("split", (0.8, 0.1, 0.1)))
     if len(split) != 3 or any(x < 0 for x in split) or not math.isclose(sum(split), 1.0):
         raise InputError("campaign.split", f"must be three fractions >= 0 summing to 1, got {list(split)}")
@@ -227,7 +238,7 @@ def parse(data: dict, base_dir: Path | None = None) -> CampaignSpec:
             raise InputError(f"solver.{k}", f"unknown key; allowed: {', '.join(sorted(SOLVER_KEYS))}")
     return CampaignSpec(name, samples, sampler, seed, mesh, cases, tuple(prots), tuple(vary),
                         tuple(sorted((k, float(v)) for k, v in fixed.items())), split,
-                        tuple(sorted(solver.items())), output_rate)
+                        tuple(sorted(solver.items())), output_rate, fields_samples, fields_snapshots)
 
 
 def load(path) -> CampaignSpec:

@@ -83,7 +83,9 @@ def test_design_is_seeded_and_in_range(tmp_path):
 
 
 def test_generate_end_to_end_and_idempotent(tmp_path):
-    s = spec_mod.load(write_spec(tmp_path, samples=3))
+    txt = write_spec(tmp_path, samples=3).read_text().replace("output_rate = 5.0", "output_rate = 5.0\nfields_samples = 2\nfields_snapshots = 5")
+    (tmp_path / "spec.toml").write_text(txt)
+    s = spec_mod.load(tmp_path / "spec.toml")
     path = campaign.generate(s, tmp_path / "out", workers=2)
     ds = store.open_campaign(path)
     tag = "compression_" + s.protocols[0].label
@@ -98,6 +100,13 @@ def test_generate_end_to_end_and_idempotent(tmp_path):
     campaign.generate(s, tmp_path / "out", workers=1)          # nothing to redo
     assert {p.name: p.stat().st_mtime for p in (tmp_path / "out" / "parts").iterdir()} == mtime
     assert "3 ok" in store.info(ds)
+    import xarray as xr
+    with xr.open_dataset(tmp_path / "out" / f"fields_{tag}.nc") as f:
+        assert f.x.shape[:2] == (2, 5) and f.x.dtype == np.float32
+        assert f.x.encoding["chunksizes"][0] == 1                # streamable by sample
+        u_end = f.x.values[:, -1, : f.attrs["n_u"]]
+        assert np.all(np.isfinite(f.x.values)) and np.abs(u_end).max() > 1.0   # deformed snapshots
+        assert np.allclose(f.x.values[:, 0], 0.0)                                # reference state
 
 
 def test_kill_and_resume(tmp_path):
@@ -173,3 +182,46 @@ def test_existing_cluster_by_address(tmp_path):
         sched.terminate()
         work.wait(30)
         sched.wait(30)
+
+
+def _campaign_like(n, nt, statuses, seed):
+    import xarray as xr
+    rng = np.random.default_rng(seed)
+    tag = "compression_relaxation"
+    F = rng.uniform(0, 100, (n, nt))
+    L = rng.integers(0, nt + 1, n)
+    for i in range(n):
+        F[i, L[i]:] = np.nan
+    data = {f"{v}_{tag}": (("sample", f"time_{tag}"), F * (1 if v == "force" else 0.01), {"units": "1"})
+            for v in ("force", "volume_zp", "volume_op", "delta")}
+    data[f"status_{tag}"] = ("sample", np.array(statuses[:n]), {"units": "1"})
+    data[f"length_{tag}"] = ("sample", L, {"units": "1"})
+    data["param_c0"] = ("sample", rng.uniform(1e4, 2e4, n), {"units": "Pa"})
+    data["split"] = ("sample", np.array(["train"] * n), {"units": "1"})
+    return xr.Dataset(data, coords={"sample": ("sample", np.arange(n), {"units": "1"}),
+                                    f"time_{tag}": (f"time_{tag}", np.arange(nt) / 10.0, {"units": "s"})},
+                      attrs={"oomech_campaign": 1, "spec": "{}", "spec_hash": "x", "version": "0",
+                             "cases": '["compression"]', "protocols": '["relaxation"]'})
+
+
+from hypothesis import given, settings, strategies as st   # noqa: E402
+
+
+@settings(max_examples=15, deadline=None)
+@given(n=st.integers(1, 6), nt=st.integers(1, 40), seed=st.integers(0, 10_000),
+       statuses=st.lists(st.sampled_from(["ok", "failed", "missing"]), min_size=6, max_size=6))
+def test_campaign_schema_round_trip(tmp_path_factory, n, nt, seed, statuses):
+    from oomech import io
+    ds = _campaign_like(n, nt, statuses, seed)
+    p = tmp_path_factory.mktemp("rt") / "c.nc"
+    enc = {v: {"dtype": "float32", "zlib": True} for v in ds.data_vars if ds[v].ndim == 2}
+    io.write_netcdf(ds, p, encoding=enc)
+    back = store.open_campaign(p)
+    tag = "compression_relaxation"
+    np.testing.assert_allclose(back[f"force_{tag}"].values, ds[f"force_{tag}"].values.astype(np.float32), rtol=1e-7)
+    assert list(back[f"status_{tag}"].values) == list(ds[f"status_{tag}"].values)
+    assert np.array_equal(back[f"length_{tag}"].values, ds[f"length_{tag}"].values)
+    assert back.attrs["spec_hash"] == "x"
+    # a broken schema is named precisely
+    bad = ds.drop_vars(f"volume_zp_{tag}")
+    assert any(f"volume_zp_{tag}" in m for m in store.validate(bad))
