@@ -128,11 +128,50 @@ def generate(spec, out_dir, scheduler: str | None = None, workers: int | None = 
     else:
         io.write_json({"hash": spec.hash, "spec": spec.as_dict()}, spec_file)
     all_tasks = tasks(spec)
+    restore_parts(spec, out)
     todo = [t for t in all_tasks if not (parts / f"{t.key(spec)}.nc").exists()]
     log.info("campaign %s: %d tasks, %d to run", spec.name, len(all_tasks), len(todo))
     if todo:
         _run_dask(todo, spec, parts, scheduler, workers, progress, len(all_tasks) - len(todo), len(all_tasks))
     return assemble(spec, out)
+
+
+def restore_parts(spec, out) -> int:
+    """Recreate missing part files from an assembled ``campaign.nc`` of the same spec, so a
+    campaign can be resumed from the compact committed file alone. Returns the count."""
+    import xarray as xr
+
+    from oomech import io
+
+    out = Path(out)
+    path = out / "campaign.nc"
+    if not path.exists():
+        return 0
+    with xr.open_dataset(path) as ds:
+        ds = ds.load()
+    if ds.attrs.get("spec_hash") != spec.hash:
+        return 0
+    n = 0
+    for case in spec.cases:
+        for ps in spec.protocols:
+            tag = f"{case}_{ps.label}"
+            for i in range(spec.samples):
+                p = out / "parts" / f"s{i:06d}_{tag}.nc"
+                status = str(ds[f"status_{tag}"].values[i])
+                if p.exists() or status == "missing":
+                    continue
+                L = int(ds[f"length_{tag}"].values[i])
+                t = ds[f"time_{tag}"].values[:L]
+                part = xr.Dataset({v: ("time", ds[f"{v}_{tag}"].values[i, :L].astype(float),
+                                       dict(ds[f"{v}_{tag}"].attrs)) for v in ("delta", "force", "volume_zp", "volume_op")},
+                                  coords={"time": ("time", t, {"units": "s", "long_name": "time"})},
+                                  attrs={"sample": i, "case": case, "protocol": ps.label, "status": status,
+                                         "reason": str(ds[f"reason_{tag}"].values[i]), "restored_from": "campaign.nc"})
+                io.write_netcdf(part, p)
+                n += 1
+    if n:
+        log.info("restored %d parts from %s", n, path)
+    return n
 
 
 def _run_dask(todo, spec, parts, scheduler, workers, progress, done0, total):

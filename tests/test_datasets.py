@@ -100,6 +100,12 @@ def test_generate_end_to_end_and_idempotent(tmp_path):
     campaign.generate(s, tmp_path / "out", workers=1)          # nothing to redo
     assert {p.name: p.stat().st_mtime for p in (tmp_path / "out" / "parts").iterdir()} == mtime
     assert "3 ok" in store.info(ds)
+    # resume from the compact campaign file alone (parts deleted, e.g. a fresh clone)
+    import shutil
+    shutil.rmtree(tmp_path / "out" / "parts")
+    assert campaign.restore_parts(s, tmp_path / "out") == 3
+    again = store.open_campaign(campaign.assemble(s, tmp_path / "out"))
+    np.testing.assert_allclose(again[f"force_{tag}"].values, ds[f"force_{tag}"].values, rtol=1e-6)
     import xarray as xr
     with xr.open_dataset(tmp_path / "out" / f"fields_{tag}.nc") as f:
         assert f.x.shape[:2] == (2, 5) and f.x.dtype == np.float32
