@@ -185,10 +185,14 @@ def _next_time(t, seg, dt, protocol, stepping):
         rate = abs(protocol.delta[np.searchsorted(protocol.times, t1)] - protocol(t0)) / (t1 - t0)
         dt = min(dt, stepping.max_delta_step / rate)
     dt = min(dt, stepping.dt_max)
-    t_next = t + dt
-    if t_next > t1 - 1e-9 * max(1.0, t1) or t1 - t_next < 0.2 * dt:
-        t_next = t1
-    return t_next
+    remaining = t1 - t
+    if remaining <= dt * (1.0 + 1e-9):
+        return t1
+    if remaining < 2.0 * dt:
+        # split what is left into two equal steps: no sliver or stretched step at the
+        # breakpoint (the end-of-ramp values would otherwise depend on it)
+        return t + 0.5 * remaining
+    return t + dt
 
 
 def integrate(problem: CellProblem, protocol, delta_to_obstacles, stepping: Stepping = Stepping(),
