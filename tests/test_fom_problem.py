@@ -100,3 +100,17 @@ def test_newton_converges_quadratically(setup):
     order = np.log(res[k] / res[k - 1]) / np.log(res[k - 1] / res[k - 2])
     assert order > 1.6, res
     assert res[-1] < 1e-8
+
+
+def test_step_sequence_has_no_sliver_at_breakpoints():
+    prot = protocol.relaxation(142.71, hold=10.0)
+    st = solver.Stepping(max_delta_step=0.07)
+    seg = prot.segments()[0]
+    t, dts = 0.0, []
+    while t < seg[1]:
+        t_new = solver._next_time(t, seg, 1e9, prot, st)
+        dts.append(t_new - t)
+        t = t_new
+    assert t == seg[1]
+    assert min(dts) >= 0.5 * max(dts) - 1e-12           # the last two share the remainder
+    assert max(dts) * (0.6 * 142.71 / seg[1]) / 142.71 <= 0.07 + 1e-12
