@@ -33,19 +33,11 @@ def linear_solvers(level="default", repeat=5):
     import scipy.sparse as sp
     import scipy.sparse.linalg as spla
 
-    from oomech.fom import mesh, problem, protocol, solver, spaces
-    from oomech.fom.parameters import Parameters
-    from oomech.fom.simulate import obstacles
+    from oomech.fom import solver
+    from oomech.fom.simulate import relaxation_problem
 
-    cm = mesh.build("compression", None, level)
-    S = spaces.build_spaces(cm)
-    prot = protocol.relaxation(cm.geometry.D)
-    place = obstacles("compression", cm.geometry)
-    P = problem.CellProblem(S, Parameters(), 1.0, lambda t: place(float(prot(t))))
-    st = P.initial_state()
-    for t in (0.5, 1.5, 3.0, 5.0):
-        r = solver.newton(P, st, t)
-        st = problem.State(t, r.x, r.evaluation.s, r.evaluation.J, P.contact_status(r.x, t))
+    P = relaxation_problem(level)
+    st = solver.advance(P, P.initial_state(), (0.5, 1.5, 3.0, 5.0))
     ev = P.evaluate(st.x, st, 6.0)
     pat = P.scatter.reduced(P.free_mask(st))
     K = pat.matrix(ev.coo)

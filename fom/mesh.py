@@ -243,7 +243,6 @@ def _classify_boundary(m, cm: CellMesh):
     if cm.case == "compression":
         out["symmetry"] = f[np.abs(mid[1]) < tol]
     # ZP-OP interface: facets shared by one ZP and one OP triangle
-    from skfem import MeshTri  # noqa: F401  (m is a MeshTri)
     f2t = m.f2t
     inner = np.nonzero(f2t[1] >= 0)[0]
     is_zp = np.zeros(m.t.shape[1], dtype=bool)

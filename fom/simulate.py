@@ -40,6 +40,18 @@ def obstacles(case: str, geometry: mesh_mod.Geometry):
     return lambda d: (contact.Sphere(Ro + SPHERE_RADIUS - d * D, SPHERE_RADIUS), contact.Plate(-Ro, -1))
 
 
+def relaxation_problem(level="coarse", params=None, penalty=DEFAULT_PENALTY):
+    """The compression problem under the default relaxation protocol, with no time state:
+    for checks and benchmarks that drive single Newton steps (``solver.advance``)."""
+    from oomech.fom import problem, spaces
+
+    cm = mesh_mod.build("compression", None, level)
+    prot = protocol_mod.relaxation(cm.geometry.D)
+    place = obstacles("compression", cm.geometry)
+    return problem.CellProblem(spaces.build_spaces(cm), params or Parameters(), penalty,
+                               lambda t: place(float(prot(t))))
+
+
 def simulate(case="compression", protocol="relaxation", params=None, mesh="default", fields=False,
              geometry=None, penalty=DEFAULT_PENALTY, stepping=None, sample_rate=10.0, progress=None):
     """Run the FOM and return an :class:`xarray.Dataset` (see module docstring)."""

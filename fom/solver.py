@@ -157,6 +157,16 @@ def newton(problem: CellProblem, state: State, time: float, x0=None) -> NewtonRe
                         {"evaluate": t_eval, "solve": t_solve})
 
 
+def advance(problem: CellProblem, state: State, times) -> State:
+    """Converged Newton steps to each of ``times`` in turn; the state after the last."""
+    for t in times:
+        r = newton(problem, state, t)
+        if not r.converged:
+            raise RuntimeError(f"step to t = {t:g} s did not converge: {r.reason}")
+        state = State(t, r.x, r.evaluation.s, r.evaluation.J, problem.contact_status(r.x, t))
+    return state
+
+
 @dataclasses.dataclass
 class StepRecord:
     time: float

@@ -142,18 +142,11 @@ def convergence(name, runs: dict, limit=0.02) -> list[Check]:
 
 def newton_residuals(level="coarse") -> Check:
     """Residual sequence of one ramp step; the observed order of the last iterations."""
-    from oomech.fom import problem, solver, spaces
-    from oomech.fom.simulate import obstacles
+    from oomech.fom import solver
+    from oomech.fom.simulate import relaxation_problem
 
-    cm = mesh_mod.build("compression", None, level)
-    S = spaces.build_spaces(cm)
-    prot = protocol_mod.relaxation(cm.geometry.D)
-    place = obstacles("compression", cm.geometry)
-    P = problem.CellProblem(S, Parameters(), 1.0, lambda t: place(float(prot(t))))
-    st = P.initial_state()
-    for t in (0.5, 1.5, 3.0):
-        r = solver.newton(P, st, t)
-        st = problem.State(t, r.x, r.evaluation.s, r.evaluation.J, P.contact_status(r.x, t))
+    P = relaxation_problem(level)
+    st = solver.advance(P, P.initial_state(), (0.5, 1.5, 3.0))
     r = solver.newton(P, st, 4.0)
     res = [h[0] for h in r.history]
     # observed order p = log(r_k+1/r_k) / log(r_k/r_k-1) from the last three residuals above

@@ -1,5 +1,4 @@
 """Campaigns: spec validation, Dask generation, resume after a kill, failures, storage."""
-import json
 import os
 import signal
 import subprocess

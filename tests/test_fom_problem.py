@@ -4,23 +4,18 @@ import dataclasses
 import numpy as np
 import pytest
 
-from oomech.fom import contact, mesh, problem, protocol, solver, spaces
+from oomech.fom import mesh, problem, protocol, solver, spaces
 from oomech.fom.parameters import Parameters
 
 
 @pytest.fixture(scope="module")
 def setup():
-    cm = mesh.build("compression", level="coarse")
-    S = spaces.build_spaces(cm)
-    geo = cm.geometry
-    prot = protocol.relaxation(geo.D)
-    P = problem.CellProblem(S, Parameters(), 1.0, lambda t: (contact.Plate(geo.R_out - 0.5 * float(prot(t)) * geo.D, 1),))
-    st = P.initial_state()
-    for t in (0.2, 0.6, 1.2):                 # a few converged steps: contact, flow, fibres relaxing
-        r = solver.newton(P, st, t)
-        assert r.converged
-        st = problem.State(t, r.x, r.evaluation.s, r.evaluation.J, P.contact_status(r.x, t))
-    return S, P, st
+    from oomech.fom.simulate import relaxation_problem
+
+    P = relaxation_problem("coarse")
+    # a few converged steps: contact, flow, fibres relaxing
+    st = solver.advance(P, P.initial_state(), (0.2, 0.6, 1.2))
+    return P.spaces, P, st
 
 
 def _blocks(S):

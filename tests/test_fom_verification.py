@@ -2,7 +2,6 @@
 import numpy as np
 
 from oomech.fom import analytic, protocol, verification
-from oomech.fom.parameters import Parameters
 from oomech.fom.simulate import simulate
 
 
