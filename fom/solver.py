@@ -207,7 +207,13 @@ def _next_time(t, seg, dt, protocol, stepping):
 
 def integrate(problem: CellProblem, protocol, delta_to_obstacles, stepping: Stepping = Stepping(),
               keep_fields: bool = False, progress=None) -> Trajectory:
-    """Integrate the protocol; ``delta_to_obstacles(delta)`` places the rigid bodies."""
+    """Integrate the protocol; ``delta_to_obstacles(delta)`` places the rigid bodies.
+
+    Works on a shallow copy of ``problem`` (the caller's object is not modified; the
+    copy shares its spaces, sparsity patterns and timers)."""
+    import copy
+
+    problem = copy.copy(problem)
     problem.obstacles_at = lambda t: delta_to_obstacles(float(protocol(t)))
     state = problem.initial_state()
     state = dataclasses.replace(state, in_contact=problem.contact_status(state.x, 0.0))

@@ -109,3 +109,14 @@ def test_step_sequence_has_no_sliver_at_breakpoints():
     assert t == seg[1]
     assert min(dts) >= 0.5 * max(dts) - 1e-12           # the last two share the remainder
     assert max(dts) * (0.6 * 142.71 / seg[1]) / 142.71 <= 0.07 + 1e-12
+
+
+def test_integrate_does_not_modify_its_inputs():
+    from oomech.fom.simulate import obstacles, relaxation_problem
+
+    P = relaxation_problem("coarse")
+    before = P.obstacles_at
+    prot = protocol.Protocol("short", np.array([0.0, 0.5]), np.array([0.0, 0.01]))
+    tr = solver.integrate(P, prot, obstacles("compression", P.spaces.mesh.geometry))
+    assert tr.status == "ok" and P.obstacles_at is before
+    assert P.timers["constitutive"] > 0          # timing is still reported through the caller's object
