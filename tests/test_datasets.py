@@ -230,3 +230,48 @@ def test_campaign_schema_round_trip(tmp_path_factory, n, nt, seed, statuses):
     # a broken schema is named precisely
     bad = ds.drop_vars(f"volume_zp_{tag}")
     assert any(f"volume_zp_{tag}" in m for m in store.validate(bad))
+
+
+def test_a_dying_worker_is_replaced_and_its_sample_retried(tmp_path):
+    """Kill the worker process mid-campaign: its nanny restarts it, the lost task is
+    retried, and every sample ends up present exactly once."""
+    import shutil
+    import socket
+    import threading
+
+    dask = shutil.which("dask")
+    if dask is None:
+        pytest.skip("dask command line not installed")
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    addr = f"tcp://127.0.0.1:{port}"
+    sched = subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    work = subprocess.Popen([dask, "worker", addr, "--nthreads", "1", "--nworkers", "1", "--no-dashboard"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        from distributed import Client
+        spec = spec_mod.load(write_spec(tmp_path, samples=4))
+        out = tmp_path / "out"
+        result = {}
+        with Client(addr, timeout=60) as c:
+            c.wait_for_workers(1, timeout=60)
+            th = threading.Thread(target=lambda: result.setdefault("path", campaign.generate(spec, out, scheduler=addr)))
+            th.start()
+            t0 = time.time()
+            while time.time() - t0 < 120 and len(list((out / "parts").glob("*.nc"))) < 1:
+                time.sleep(0.2)
+            pids = c.run(os.getpid)
+            for pid in pids.values():
+                os.kill(pid, signal.SIGKILL)
+            th.join(300)
+        ds = store.open_campaign(result["path"])
+        tag = "compression_" + spec.protocols[0].label
+        assert list(ds[f"status_{tag}"].values) == ["ok"] * 4
+        assert len(list((out / "parts").glob("*.nc"))) == 4
+    finally:
+        work.terminate()
+        sched.terminate()
+        work.wait(30)
+        sched.wait(30)
