@@ -158,8 +158,10 @@ def test_loading_rejects_foreign_and_truncated_files(tmp_path):
         store.open_campaign(tmp_path / "none.nc")
 
 
-def test_existing_cluster_by_address(tmp_path):
-    """A real 'dask scheduler' and 'dask worker' on loopback, reached by address."""
+@pytest.fixture
+def loopback_cluster():
+    """A real 'dask scheduler' and one 'dask worker' (with its nanny) on loopback; yields
+    the scheduler address."""
     import shutil
     import socket
 
@@ -170,23 +172,28 @@ def test_existing_cluster_by_address(tmp_path):
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     addr = f"tcp://127.0.0.1:{port}"
-    sched = subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", str(port),
-                              "--no-dashboard"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    work = subprocess.Popen([dask, "worker", addr, "--nthreads", "1", "--no-dashboard"],
+    sched = subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    work = subprocess.Popen([dask, "worker", addr, "--nthreads", "1", "--nworkers", "1", "--no-dashboard"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         from distributed import Client
         with Client(addr, timeout=60) as c:
             c.wait_for_workers(1, timeout=60)
-        s = spec_mod.load(write_spec(tmp_path, samples=2))
-        ds = store.open_campaign(campaign.generate(s, tmp_path / "out", scheduler=addr))
-        tag = "compression_" + s.protocols[0].label
-        assert list(ds[f"status_{tag}"].values) == ["ok", "ok"]
+        yield addr
     finally:
         work.terminate()
         sched.terminate()
         work.wait(30)
         sched.wait(30)
+
+
+def test_existing_cluster_by_address(tmp_path, loopback_cluster):
+    """A campaign on an existing cluster, reached by its address."""
+    s = spec_mod.load(write_spec(tmp_path, samples=2))
+    ds = store.open_campaign(campaign.generate(s, tmp_path / "out", scheduler=loopback_cluster))
+    tag = "compression_" + s.protocols[0].label
+    assert list(ds[f"status_{tag}"].values) == ["ok", "ok"]
 
 
 def _campaign_like(n, nt, statuses, seed):
@@ -232,46 +239,27 @@ def test_campaign_schema_round_trip(tmp_path_factory, n, nt, seed, statuses):
     assert any(f"volume_zp_{tag}" in m for m in store.validate(bad))
 
 
-def test_a_dying_worker_is_replaced_and_its_sample_retried(tmp_path):
+def test_a_dying_worker_is_replaced_and_its_sample_retried(tmp_path, loopback_cluster):
     """Kill the worker process mid-campaign: its nanny restarts it, the lost task is
     retried, and every sample ends up present exactly once."""
-    import shutil
-    import socket
     import threading
 
-    dask = shutil.which("dask")
-    if dask is None:
-        pytest.skip("dask command line not installed")
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    addr = f"tcp://127.0.0.1:{port}"
-    sched = subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
-                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    work = subprocess.Popen([dask, "worker", addr, "--nthreads", "1", "--nworkers", "1", "--no-dashboard"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    try:
-        from distributed import Client
-        spec = spec_mod.load(write_spec(tmp_path, samples=4))
-        out = tmp_path / "out"
-        result = {}
-        with Client(addr, timeout=60) as c:
-            c.wait_for_workers(1, timeout=60)
-            th = threading.Thread(target=lambda: result.setdefault("path", campaign.generate(spec, out, scheduler=addr)))
-            th.start()
-            t0 = time.time()
-            while time.time() - t0 < 120 and len(list((out / "parts").glob("*.nc"))) < 1:
-                time.sleep(0.2)
-            pids = c.run(os.getpid)
-            for pid in pids.values():
-                os.kill(pid, signal.SIGKILL)
-            th.join(300)
-        ds = store.open_campaign(result["path"])
-        tag = "compression_" + spec.protocols[0].label
-        assert list(ds[f"status_{tag}"].values) == ["ok"] * 4
-        assert len(list((out / "parts").glob("*.nc"))) == 4
-    finally:
-        work.terminate()
-        sched.terminate()
-        work.wait(30)
-        sched.wait(30)
+    from distributed import Client
+
+    addr = loopback_cluster
+    spec = spec_mod.load(write_spec(tmp_path, samples=4))
+    out = tmp_path / "out"
+    result = {}
+    with Client(addr, timeout=60) as c:
+        th = threading.Thread(target=lambda: result.setdefault("path", campaign.generate(spec, out, scheduler=addr)))
+        th.start()
+        t0 = time.time()
+        while time.time() - t0 < 120 and len(list((out / "parts").glob("*.nc"))) < 1:
+            time.sleep(0.2)
+        for pid in c.run(os.getpid).values():
+            os.kill(pid, signal.SIGKILL)
+        th.join(300)
+    ds = store.open_campaign(result["path"])
+    tag = "compression_" + spec.protocols[0].label
+    assert list(ds[f"status_{tag}"].values) == ["ok"] * 4
+    assert len(list((out / "parts").glob("*.nc"))) == 4
