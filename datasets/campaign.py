@@ -45,7 +45,11 @@ def tasks(spec) -> list[Task]:
 
 
 def run_task(task: Task, spec, parts_dir: str) -> dict:
-    """Run one FOM simulation and store its curves (executed on a worker)."""
+    """Run one FOM simulation and store its curves on the protocol-aligned grid (executed
+    on a worker)."""
+    import xarray as xr
+
+    from oomech.datasets import grid
     from oomech import io, tolerances
     from oomech.fom import mesh as mesh_mod
     from oomech.fom.parameters import Parameters
@@ -74,16 +78,20 @@ def run_task(task: Task, spec, parts_dir: str) -> dict:
         if want_fields:
             _write_fields(ds, prot, spec, Path(parts_dir).parent / "parts_fields" / f"{task.key(spec)}.nc")
     except Exception as exc:       # a sample that cannot run is a result, not a crash
-        import xarray as xr
         ds = xr.Dataset(coords={"time": ("time", np.zeros(0), {"units": "s", "long_name": "time"})})
         status, reason = "failed", f"{type(exc).__name__}: {exc}"
-    stride = int(round(10.0 / spec.output_rate))
-    if ds.sizes.get("time", 0) and stride > 1:
-        ds = ds.isel(time=slice(0, None, stride))
-    keep = [v for v in ("delta", "force", "volume_zp", "volume_op") if v in ds]
-    part = ds[keep] if keep else ds
-    part = part.drop_vars([c for c in part.coords if c != "time"])
-    part.attrs = {"sample": task.sample, "case": task.case, "protocol": spec.protocols[task.protocol].label,
+    ps = spec.protocols[task.protocol]
+    try:
+        t_out = grid.times(ps.build(geo.D), spec.grid_nodes(ps))
+    except Exception:          # invalid geometry: the failure above already says why
+        t_out = np.zeros(0)
+    n_ok, curves = 0, {}
+    if "step_time" in ds.dims and ds.sizes["step_time"] and t_out.size:
+        for v in ("delta", "force", "volume_zp", "volume_op"):
+            curves[v], n_ok = grid.sample_steps(t_out, ds.step_time.values, ds[f"{v}_step"].values)
+    part = xr.Dataset({v: ("time", c[:n_ok], dict(ds[v].attrs)) for v, c in curves.items()},
+                      coords={"time": ("time", t_out[:n_ok], {"units": "s", "long_name": "time"})})
+    part.attrs = {"sample": task.sample, "case": task.case, "protocol": ps.label,
                   "status": status, "reason": reason, "wall_time_s": time.perf_counter() - t0,
                   "newton_iterations_per_step": float(ds.attrs.get("newton_iterations_per_step", np.nan))}
     io.write_netcdf(part, path)
@@ -161,7 +169,7 @@ def restore_parts(spec, out) -> int:
                 if p.exists() or status == "missing":
                     continue
                 L = int(ds[f"length_{tag}"].values[i])
-                t = ds[f"time_{tag}"].values[:L]
+                t = ds[f"time_{tag}"].values[i, :L].astype(float)
                 part = xr.Dataset({v: ("time", ds[f"{v}_{tag}"].values[i, :L].astype(float),
                                        dict(ds[f"{v}_{tag}"].attrs)) for v in ("delta", "force", "volume_zp", "volume_op")},
                                   coords={"time": ("time", t, {"units": "s", "long_name": "time"})},
@@ -207,6 +215,7 @@ def assemble(spec, out_dir) -> Path:
     import xarray as xr
 
     from oomech import __version__, io
+    from oomech.datasets import grid
 
     out = Path(out_dir)
     parts = out / "parts"
@@ -230,25 +239,24 @@ def assemble(spec, out_dir) -> Path:
                     continue
                 with xr.open_dataset(p) as d:
                     dss.append(d.load())
-            lengths = [d.sizes.get("time", 0) for d in dss if d is not None]
-            nt = max(lengths, default=0)
-            tdim = f"time_{tag}"
-            t = np.arange(nt) / spec.output_rate
-            for d in dss:
-                if d is not None and d.sizes.get("time", 0) == nt and nt:
-                    t = d.time.values
-                    break
-            coords[tdim] = (tdim, t, {"units": "s", "long_name": f"time of {tag}"})
-            for var, unit, ln in (("force", "uN", "reaction force"), ("volume_zp", "1", "ZP V/V0"),
+            nodes = spec.grid_nodes(ps)
+            t_ref = grid.times(ps.build(spec.reference_D), nodes)
+            nt = t_ref.size
+            pdim = f"point_{tag}"
+            coords[pdim] = (pdim, np.arange(nt), {"units": "1", "long_name": f"output point of {tag}"})
+            coords[f"phase_{tag}"] = (pdim, t_ref, {"units": "s", "long_name": f"time of each point for the reference "
+                                                    f"D = {spec.reference_D:g} um ({tag})"})
+            coords[f"breakpoint_{tag}"] = (f"breakpoint_{tag}", grid.breakpoint_index(nodes),
+                                           {"units": "1", "long_name": f"point index of each protocol breakpoint ({tag})"})
+            for var, unit, ln in (("time", "s", "time"), ("force", "uN", "reaction force"), ("volume_zp", "1", "ZP V/V0"),
                                   ("volume_op", "1", "OP V/V0"), ("delta", "1", "global strain")):
                 arr = np.full((n, nt), np.nan)
                 for i, d in enumerate(dss):
-                    if d is not None and var in d:
+                    if d is not None and d.sizes.get("time", 0):
                         arr[i, : d.sizes["time"]] = d[var].values
-                data[f"{var}_{tag}"] = (("sample", tdim), arr, {"units": unit, "long_name": f"{ln}, {tag} (NaN beyond length_{tag})"})
+                data[f"{var}_{tag}"] = (("sample", pdim), arr, {"units": unit, "long_name": f"{ln}, {tag} (NaN beyond length_{tag})"})
             data[f"length_{tag}"] = ("sample", np.array([0 if d is None else d.sizes.get("time", 0) for d in dss]),
-                                     {"units": "1", "long_name": f"valid 10 Hz samples of {tag} (curves are NaN beyond; "
-                                      "durations differ with D at fixed approach rate)"})
+                                     {"units": "1", "long_name": f"valid points of {tag} (curves are NaN beyond)"})
             status = np.array([("missing" if d is None else d.attrs["status"]) for d in dss])
             reason = np.array([("" if d is None else d.attrs["reason"]) for d in dss])
             data[f"status_{tag}"] = ("sample", status, {"units": "1", "long_name": f"solver status, {tag}"})
@@ -262,7 +270,8 @@ def assemble(spec, out_dir) -> Path:
     _assemble_fields(spec, out)
     path = out / "campaign.nc"
     enc = {v: {"dtype": "float32", "zlib": True, "complevel": 4} for v in ds.data_vars
-           if ds[v].dtype.kind == "f" and ds[v].ndim == 2}
+           if ds[v].dtype.kind == "f" and ds[v].ndim == 2 and not v.startswith("time_")}
+    enc |= {v: {"zlib": True, "complevel": 4} for v in ds.data_vars if v.startswith("time_")}
     io.write_netcdf(ds, path, encoding=enc)
     return path
 

@@ -11,7 +11,10 @@ A TOML file, validated on load (every error names the key and what is allowed)::
     cases = ["compression", "indentation"]
     protocols = ["relaxation", "cyclic"]     # names, files, or tables (below)
     split = [0.8, 0.1, 0.1]   # train / validation / test, by sample, seeded
-    output_rate = 10.0        # Hz of the stored curves: 10, 5, 2, 1, 0.5, 0.2 or 0.1
+    output_rate = 1.0         # points per second on moving segments (protocol-aligned grid)
+    min_points = 16           # at least this many intervals per moving segment
+    hold_points = 60          # intervals per hold, graded geometrically from its start
+    hold_first = 0.05         # s, first interval of a hold
     fields_samples = 0        # the first N samples also store the unknown vector [u, mu, p]
     fields_snapshots = 21     # at this many equally spaced times (separate file, for POD)
 
@@ -95,9 +98,12 @@ class CampaignSpec:
     fixed: tuple              # (name, value)
     split: tuple = (0.8, 0.1, 0.1)
     solver: tuple = ()
-    output_rate: float = 10.0     # Hz of the stored curves (the 10 Hz FOM output, thinned)
+    output_rate: float = 1.0      # points per second on moving segments (see datasets.grid)
     fields_samples: int = 0       # the first samples also keep field snapshots (for POD)
     fields_snapshots: int = 21    # equally spaced snapshot times over each protocol
+    min_points: int = 16
+    hold_points: int = 60
+    hold_first: float = 0.05
 
     def as_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -106,6 +112,23 @@ class CampaignSpec:
     @property
     def hash(self) -> str:
         return hashlib.sha256(json.dumps(self.as_dict(), sort_keys=True).encode()).hexdigest()[:16]
+
+    @property
+    def reference_D(self) -> float:
+        """Diameter whose protocol durations fix the point counts of the output grid."""
+        fixed = dict(self.fixed)
+        if "D" in fixed:
+            return fixed["D"]
+        for r in self.vary:
+            if r.name == "D":
+                return math.sqrt(r.low * r.high) if r.scale == "log" else 0.5 * (r.low + r.high)
+        from oomech.fom.mesh import Geometry
+        return Geometry().D
+
+    def grid_nodes(self, ps: "ProtocolSpec"):
+        from oomech.datasets import grid
+        rule = grid.GridRule(self.output_rate, self.min_points, self.hold_points, self.hold_first)
+        return grid.unit_nodes(ps.build(self.reference_D), rule)
 
     def base_parameters(self) -> Parameters:
         return Parameters({k: v for k, v in self.fixed if k in SPECS})
@@ -152,7 +175,7 @@ def parse(data: dict, base_dir: Path | None = None) -> CampaignSpec:
     if not isinstance(c, dict):
         raise InputError("campaign", "the [campaign] table is required")
     known = {"name", "samples", "sampler", "seed", "mesh", "cases", "protocols", "split", "output_rate",
-             "fields_samples", "fields_snapshots"}
+             "fields_samples", "fields_snapshots", "min_points", "hold_points", "hold_first"}
     extra = set(c) - known
     if extra:
         raise InputError(f"campaign.{sorted(extra)[0]}", f"unknown key; allowed: {', '.join(sorted(known))}")
@@ -182,9 +205,18 @@ def parse(data: dict, base_dir: Path | None = None) -> CampaignSpec:
     labels = [p.label for p in prots]
     if len(set(labels)) != len(labels):
         raise InputError("campaign.protocols", f"duplicate protocols: {labels}")
-    output_rate = float(c.get("output_rate", 10.0))
-    if output_rate not in (10.0, 5.0, 2.0, 1.0, 0.5, 0.2, 0.1):
-        raise InputError("campaign.output_rate", f"must be one of 10, 5, 2, 1, 0.5, 0.2, 0.1 Hz, got {output_rate:g}")
+    output_rate = c.get("output_rate", 1.0)
+    if isinstance(output_rate, bool) or not isinstance(output_rate, (int, float)) or not 0.0 < output_rate <= 100.0:
+        raise InputError("campaign.output_rate", f"allowed range is (0, 100] points per second, got {output_rate!r}")
+    grid_ints = {}
+    for key, lo, hi, default in (("min_points", 1, 100000, 16), ("hold_points", 1, 100000, 60)):
+        v = c.get(key, default)
+        if not isinstance(v, int) or isinstance(v, bool) or not lo <= v <= hi:
+            raise InputError(f"campaign.{key}", f"must be an integer in [{lo}, {hi}], got {v!r}")
+        grid_ints[key] = v
+    hold_first = c.get("hold_first", 0.05)
+    if isinstance(hold_first, bool) or not isinstance(hold_first, (int, float)) or not 0.0 < hold_first <= 1000.0:
+        raise InputError("campaign.hold_first", f"allowed range is (0, 1000] s, got {hold_first!r}")
     fields_samples = c.get("fields_samples", 0)
     if not isinstance(fields_samples, int) or not 0 <= fields_samples <= samples:
         raise InputError("campaign.fields_samples", f"must be an integer in [0, samples = {samples}], got {fields_samples!r}")
@@ -238,7 +270,8 @@ def parse(data: dict, base_dir: Path | None = None) -> CampaignSpec:
             raise InputError(f"solver.{k}", f"unknown key; allowed: {', '.join(sorted(SOLVER_KEYS))}")
     return CampaignSpec(name, samples, sampler, seed, mesh, cases, tuple(prots), tuple(vary),
                         tuple(sorted((k, float(v)) for k, v in fixed.items())), split,
-                        tuple(sorted(solver.items())), output_rate, fields_samples, fields_snapshots)
+                        tuple(sorted(solver.items())), float(output_rate), fields_samples, fields_snapshots,
+                        grid_ints["min_points"], grid_ints["hold_points"], float(hold_first))
 
 
 def load(path) -> CampaignSpec:

@@ -50,12 +50,12 @@ def validate(ds) -> list[str]:
     for c in cases:
         for p in prots:
             tag = f"{c}_{p}"
-            for var in ("force", "volume_zp", "volume_op", "delta"):
+            for var in ("time", "force", "volume_zp", "volume_op", "delta"):
                 name = f"{var}_{tag}"
                 if name not in ds:
                     out.append(f"variable {name!r} missing")
-                elif ds[name].dims != ("sample", f"time_{tag}"):
-                    out.append(f"variable {name!r} has dims {ds[name].dims}, expected ('sample', 'time_{tag}')")
+                elif ds[name].dims != ("sample", f"point_{tag}"):
+                    out.append(f"variable {name!r} has dims {ds[name].dims}, expected ('sample', 'point_{tag}')")
             if f"status_{tag}" not in ds:
                 out.append(f"variable 'status_{tag}' missing")
     if "split" in ds and not set(np.unique(ds.split.values)) <= {"train", "validation", "test"}:
@@ -80,6 +80,6 @@ def info(ds) -> str:
             st = ds[f"status_{tag}"].values
             F = ds[f"force_{tag}"].values
             lines.append(f"  {tag}: {int(np.sum(st == 'ok'))} ok, {int(np.sum(st == 'failed'))} failed, "
-                         f"{int(np.sum(st == 'missing'))} missing; {ds.sizes[f'time_{tag}']} times; "
+                         f"{int(np.sum(st == 'missing'))} missing; {ds.sizes[f'point_{tag}']} points; "
                          f"peak force {np.nanmax(F) if np.isfinite(F).any() else float('nan'):.4g} uN")
     return "\n".join(lines)

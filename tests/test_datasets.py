@@ -82,7 +82,7 @@ def test_design_is_seeded_and_in_range(tmp_path):
 
 
 def test_generate_end_to_end_and_idempotent(tmp_path):
-    txt = write_spec(tmp_path, samples=3).read_text().replace("output_rate = 5.0", "output_rate = 5.0\nfields_samples = 2\nfields_snapshots = 5")
+    txt = write_spec(tmp_path, samples=3).read_text().replace("output_rate = 5.0", "output_rate = 5.0\nfields_samples = 2\nfields_snapshots = 5\nhold_points = 10")
     (tmp_path / "spec.toml").write_text(txt)
     s = spec_mod.load(tmp_path / "spec.toml")
     path = campaign.generate(s, tmp_path / "out", workers=2)
@@ -91,7 +91,15 @@ def test_generate_end_to_end_and_idempotent(tmp_path):
     assert list(ds[f"status_{tag}"].values) == ["ok"] * 3
     F = ds[f"force_{tag}"].values
     L = ds[f"length_{tag}"].values
-    assert np.allclose(np.diff(ds[f"time_{tag}"].values), 0.2)       # output_rate = 5 Hz
+    t = ds[f"time_{tag}"].values
+    bp = ds[f"breakpoint_{tag}"].values
+    D = ds.param_D.values
+    for i in range(3):      # every breakpoint is a point: ramp end at 0.15 D / 20 um/s, hold of 2 s
+        assert t[i, bp[1]] == pytest.approx(0.15 * D[i] / 20.0, rel=1e-12)
+        assert t[i, bp[2]] == pytest.approx(0.15 * D[i] / 20.0 + 2.0, rel=1e-12)
+        assert t[i, 1] - t[i, 0] == pytest.approx((t[i, bp[1]]) / 16)               # min_points = 16
+        assert t[i, bp[1] + 1] - t[i, bp[1]] == pytest.approx(0.05, rel=1e-9)      # hold_first
+        assert np.nanargmax(F[i]) == bp[1]                                        # the peak is at the ramp end
     for i in range(3):
         assert np.all(np.isfinite(F[i, :L[i]])) and np.all(np.isnan(F[i, L[i]:]))
     assert np.all(np.nanmax(F, axis=1) > 0)
@@ -204,14 +212,14 @@ def _campaign_like(n, nt, statuses, seed):
     L = rng.integers(0, nt + 1, n)
     for i in range(n):
         F[i, L[i]:] = np.nan
-    data = {f"{v}_{tag}": (("sample", f"time_{tag}"), F * (1 if v == "force" else 0.01), {"units": "1"})
-            for v in ("force", "volume_zp", "volume_op", "delta")}
+    data = {f"{v}_{tag}": (("sample", f"point_{tag}"), F * (1 if v == "force" else 0.01), {"units": "1"})
+            for v in ("time", "force", "volume_zp", "volume_op", "delta")}
     data[f"status_{tag}"] = ("sample", np.array(statuses[:n]), {"units": "1"})
     data[f"length_{tag}"] = ("sample", L, {"units": "1"})
     data["param_c0"] = ("sample", rng.uniform(1e4, 2e4, n), {"units": "Pa"})
     data["split"] = ("sample", np.array(["train"] * n), {"units": "1"})
     return xr.Dataset(data, coords={"sample": ("sample", np.arange(n), {"units": "1"}),
-                                    f"time_{tag}": (f"time_{tag}", np.arange(nt) / 10.0, {"units": "s"})},
+                                    f"point_{tag}": (f"point_{tag}", np.arange(nt), {"units": "1"})},
                       attrs={"oomech_campaign": 1, "spec": "{}", "spec_hash": "x", "version": "0",
                              "cases": '["compression"]', "protocols": '["relaxation"]'})
 

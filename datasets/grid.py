@@ -1,0 +1,82 @@
+"""Protocol-aligned output grids: the same number of points in every protocol segment.
+
+A campaign stores each curve at points placed segment by segment: every breakpoint of
+the protocol is a point, moving segments get equally spaced points and holds get points
+graded geometrically from their start (relaxation is fast at first and slow later). The
+point count of each segment is fixed by a reference specimen, so point ``j`` means the
+same phase of the test for every sample even though the segment durations scale with D
+at a fixed approach rate. Curves of different samples therefore line up point by point:
+a peak is always at the same index, which is what POD of curves and a surrogate need.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+
+@dataclasses.dataclass(frozen=True)
+class GridRule:
+    rate: float = 1.0          # points per second on moving segments (at the reference specimen)
+    min_points: int = 16       # at least this many intervals per moving segment
+    hold_points: int = 60      # intervals per hold
+    hold_first: float = 0.05   # s, first interval of a hold
+
+
+def _geometric(n: int, T: float, h0: float) -> np.ndarray:
+    """n intervals over [0, 1] whose first is h0/T and which grow geometrically."""
+    a = h0 / T
+    if n * a >= 1.0:
+        return np.linspace(0.0, 1.0, n + 1)
+    # sum_{i<n} a r^i = 1  ->  a (r^n - 1) / (r - 1) = 1, r > 1
+    lo, hi = 1.0 + 1e-12, 2.0
+    while a * (hi ** n - 1.0) / (hi - 1.0) < 1.0:
+        hi *= 2.0
+    f = lambda r: a * math.expm1(n * math.log(r)) / (r - 1.0) - 1.0   # noqa: E731
+    from scipy.optimize import brentq
+    r = brentq(f, lo, hi, xtol=1e-15)
+    h = a * r ** np.arange(n)
+    u = np.concatenate([[0.0], np.cumsum(h)])
+    return u / u[-1]
+
+
+def unit_nodes(reference, rule: GridRule) -> list[np.ndarray]:
+    """Point positions in [0, 1] for each segment of the reference protocol."""
+    out = []
+    for t0, t1, moving in reference.segments():
+        T = t1 - t0
+        if moving:
+            n = max(rule.min_points, math.ceil(rule.rate * T - 1e-9))
+            out.append(np.linspace(0.0, 1.0, n + 1))
+        else:
+            out.append(_geometric(rule.hold_points, T, rule.hold_first))
+    return out
+
+
+def times(protocol, nodes: list[np.ndarray]) -> np.ndarray:
+    """Output times of ``protocol`` (same segment structure as the reference)."""
+    segs = protocol.segments()
+    if len(segs) != len(nodes):
+        raise ValueError(f"protocol has {len(segs)} segments, the grid {len(nodes)}")
+    parts = [np.zeros(1)]
+    for (t0, t1, _), u in zip(segs, nodes):
+        parts.append(t0 + (t1 - t0) * u[1:])
+    t = np.concatenate(parts)
+    t[-1] = protocol.duration
+    return t
+
+
+def breakpoint_index(nodes: list[np.ndarray]) -> np.ndarray:
+    """Point index of every protocol breakpoint (0, end of segment 1, ...)."""
+    return np.concatenate([[0], np.cumsum([len(u) - 1 for u in nodes])])
+
+
+def sample_steps(t_out, t_step, values_step):
+    """Curves at the output times from the converged steps (linear in time between steps).
+    Points after the last converged step are NaN (a failed run keeps what converged)."""
+    t_out = np.asarray(t_out, float)
+    ok = t_out <= t_step[-1] + 1e-9 * max(1.0, abs(t_step[-1]))
+    out = np.full(t_out.shape, np.nan)
+    out[ok] = np.interp(t_out[ok], t_step, values_step)
+    return out, int(ok.sum())

@@ -1,0 +1,38 @@
+"""Protocol-aligned output grids."""
+import numpy as np
+import pytest
+
+from oomech.datasets import grid
+from oomech.fom import protocol
+
+
+def test_points_per_segment_do_not_depend_on_the_diameter():
+    rule = grid.GridRule(rate=1.0, min_points=16, hold_points=60, hold_first=0.05)
+    nodes = grid.unit_nodes(protocol.relaxation(142.71), rule)
+    assert [len(u) - 1 for u in nodes] == [17, 60]          # ceil(0.6 * 142.71 / 5.25) = 17
+    for D in (120.0, 142.71, 160.0):
+        p = protocol.relaxation(D)
+        t = grid.times(p, nodes)
+        bp = grid.breakpoint_index(nodes)
+        np.testing.assert_allclose(t[bp], p.times, rtol=1e-13)
+        assert np.all(np.diff(t) > 0)
+        assert t[bp[1] + 1] - t[bp[1]] == pytest.approx(0.05, rel=1e-10)   # the hold's first interval
+        h = np.diff(t[bp[1]:])
+        np.testing.assert_allclose(h[1:] / h[:-1], h[1] / h[0], rtol=1e-8)  # geometric grading
+
+
+def test_cyclic_grid_and_uniform_fallback():
+    rule = grid.GridRule(rate=0.5, min_points=4, hold_points=3, hold_first=10.0)
+    nodes = grid.unit_nodes(protocol.cyclic(100.0, rate=1.0, delta=0.2), rule)
+    assert [len(u) - 1 for u in nodes] == [10, 10]
+    # a hold too short for geometric grading falls back to equal intervals
+    np.testing.assert_allclose(grid._geometric(3, 20.0, 10.0), [0, 1 / 3, 2 / 3, 1])
+
+
+def test_sampling_steps_is_exact_for_piecewise_linear_data_and_stops_at_the_last_step():
+    ts = np.array([0.0, 0.3, 1.0, 1.7, 2.0])
+    vs = 2.0 * ts + 1.0
+    out, n = grid.sample_steps(np.linspace(0, 3, 7), ts, vs)
+    assert n == 5
+    np.testing.assert_allclose(out[:5], 2 * np.linspace(0, 3, 7)[:5] + 1)
+    assert np.all(np.isnan(out[5:]))
