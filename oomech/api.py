@@ -15,6 +15,29 @@ def simulate(case="compression", protocol="relaxation", params=None, model="fom"
     if model == "fom":
         from oomech.fom.simulate import simulate as fom_simulate
         return fom_simulate(case, protocol, params, **options)
+    if model == "surrogate":
+        return _surrogate(options.pop("surrogate", None), options).to_dataset(case, protocol, _values(params), **options)
     if model in MODELS:
         raise InputError("model", f"{model!r} is not available yet in this version; use 'fom'")
     raise InputError("model", f"must be one of {', '.join(MODELS)}, got {model!r}")
+
+
+def _surrogate(which, options):
+    from oomech.errors import InputError
+    from oomech.surrogate import modelfile
+    from oomech.surrogate.model import Surrogate
+
+    if which is None:
+        raise InputError("surrogate", "model='surrogate' needs surrogate=PATH (a file from 'oomech surrogate train') or a loaded model")
+    m = which if isinstance(which, Surrogate) else modelfile.load(which)
+    if "out_of_box" in options:
+        m = m.with_out_of_box(options.pop("out_of_box"))
+    return m
+
+
+def _values(params):
+    if params is None:
+        return {}
+    if hasattr(params, "as_dict"):
+        return params.as_dict()
+    return dict(params)

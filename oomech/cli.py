@@ -223,6 +223,93 @@ def cmd_synth(args) -> int:
     return 0
 
 
+def _epoch_progress(stream=sys.stderr):
+    t0 = time.perf_counter()
+
+    def progress(epoch, total, train_loss, val_loss):
+        el = time.perf_counter() - t0
+        eta = el / epoch * (total - epoch)
+        stream.write(f"\repoch {epoch}/{total}  train {train_loss:.3e}  validation {val_loss:.3e}  "
+                     f"elapsed {el:5.0f} s  ETA (at most) {eta:5.0f} s   ")
+        stream.flush()
+    return progress
+
+
+def cmd_surrogate_train(args) -> int:
+    import json
+
+    from oomech import io
+    from oomech.datasets import store
+    from oomech.errors import InputError
+    from oomech.reports import learning
+    from oomech.surrogate import curves, modelfile, network, train
+
+    try:
+        hidden = tuple(int(h) for h in args.hidden.split(","))
+    except ValueError:
+        raise InputError("--hidden", f"comma-separated layer widths, e.g. 128,128,128; got {args.hidden!r}") from None
+    cfg = network.TrainConfig(members=args.members, hidden=hidden, max_epochs=args.epochs, seed=args.seed,
+                              lr=args.lr).check()
+    out = Path(args.out)
+    if out.suffix != ".npz":
+        raise InputError("--out", f"the model file must end in .npz, got {out.name!r}")
+    cs = curves.from_campaign(store.open_campaign(args.dataset))
+    tr = train.train(cs, train.TrainOptions(train_size=args.train_size, config=cfg),
+                     progress=None if args.quiet else _epoch_progress())
+    if not args.quiet:
+        sys.stderr.write("\n")
+    lc = learning.learning_dataset(tr.result)
+    stem = out.with_suffix("")
+    io.write_netcdf(lc, f"{stem}_learning.nc")
+    learning.learning_figure(lc, f"{stem}_learning.png")
+    modelfile.save(tr.model, out)
+    m = tr.model.meta
+    print(f"trained {cfg.members} members on {m['n_train']} samples ({m['dropped_samples']} left out), "
+          f"{m['epochs']} epochs, {tr.result.seconds:.1f} s")
+    for split, res in (("validation", tr.validation), ("test", tr.test)):
+        if res:
+            print(f"  {split}: force NRMSE {100 * res['force_nrmse']:.3f} %, force max error "
+                  f"{100 * res['force_max_error']:.3f} %, ZP volume max error {res['volume_zp_max_error_pp']:.3f} pp")
+    print(f"wrote {out}, {stem}_learning.nc and .png")
+    if args.metrics:
+        io.write_json(json.loads(json.dumps(m)), args.metrics)
+    return 0
+
+
+def cmd_surrogate_predict(args) -> int:
+    import numpy as np
+
+    from oomech import io
+    from oomech.errors import InputError
+    from oomech.surrogate import modelfile
+
+    model = modelfile.load(args.model).with_out_of_box(args.out_of_box)
+    values = {}
+    for item in args.set or []:
+        if "=" not in item:
+            raise InputError("--set", f"expected NAME=VALUE, got {item!r}")
+        k, v = item.split("=", 1)
+        try:
+            values[k.strip()] = float(v)
+        except ValueError:
+            raise InputError(k.strip(), f"must be a number, got {v!r}") from None
+    tags = [model.tag_for(args.case, args.protocol)] if args.protocol else model.tags
+    for tag in tags:
+        c, p = model.protocols[tag]["case"], model.protocols[tag]["label"]
+        ds = model.to_dataset(c, p, values)
+        F, s = ds.force_step.values, ds.force_std.values
+        i = int(np.argmax(ds.force.values))
+        print(f"{tag}: peak force {ds.force_step.values.max():.4g} uN (spread {s[i]:.2g}), final force {F[-1]:.4g} uN, "
+              f"ZP V/V0 at end {ds.volume_zp_step.values[-1]:.4f}" + (f"  [FLAGGED: {ds.attrs['out_of_box']}]"
+                                                                     if ds.attrs["out_of_box"] else ""))
+        if args.out:
+            if len(tags) > 1:
+                raise InputError("--out", "writes one case/protocol; give --case and --protocol")
+            io.write_netcdf(ds, args.out)
+            print(f"wrote {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from oomech import __version__
 
@@ -290,6 +377,29 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default="out/synth.nc")
     s.add_argument("--record", default=None, help="JSON for the generator record (truth); kept out of --out")
     s.set_defaults(func=cmd_synth)
+
+    d = sub.add_parser("surrogate", help="neural surrogate of the force and volume curves: train, predict")
+    ssub = d.add_subparsers(dest="surrogate_command", required=True)
+    s = ssub.add_parser("train", help="train an MLP ensemble on a campaign's curves")
+    s.add_argument("dataset", help="campaign.nc")
+    s.add_argument("--out", required=True, help="model file (.npz); learning curves beside it")
+    s.add_argument("--members", type=int, default=5, help="ensemble members, [1, 100]")
+    s.add_argument("--epochs", type=int, default=6000, help="maximum epochs (early stopping on validation)")
+    s.add_argument("--hidden", default="128,128,128", help="hidden layer widths")
+    s.add_argument("--lr", type=float, default=3e-3, help="initial learning rate")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--train-size", dest="train_size", type=int, default=None, help="use the first N training samples")
+    s.add_argument("--metrics", default=None, help="also write the model's metadata and metrics as JSON")
+    s.add_argument("--quiet", action="store_true")
+    s.set_defaults(func=cmd_surrogate_train)
+    s = ssub.add_parser("predict", help="curves for one parameter set, with ensemble spread")
+    s.add_argument("model")
+    s.add_argument("--set", action="append", metavar="NAME=VALUE", help="an input (SI; D and t_zp in um)")
+    s.add_argument("--case", choices=["compression", "indentation"], default="compression")
+    s.add_argument("--protocol", default=None, help="one protocol label (default: all, summary only)")
+    s.add_argument("--out-of-box", dest="out_of_box", choices=["refuse", "flag"], default="refuse")
+    s.add_argument("--out", default=None, help="netCDF of the prediction (one case/protocol)")
+    s.set_defaults(func=cmd_surrogate_predict)
     return p
 
 

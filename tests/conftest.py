@@ -54,3 +54,80 @@ def rel(a, b):
     """Largest per-point relative error, scaled by each point's largest entry of b."""
     scale = np.abs(b).reshape(len(b), -1).max(axis=1)
     return (np.abs(a - b).reshape(len(b), -1).max(axis=1) / scale).max()
+
+
+TOY_SPEC = """
+[campaign]
+name = "toy"
+samples = {samples}
+sampler = "sobol"
+seed = 3
+mesh = "coarse"
+cases = ["compression"]
+protocols = ["relaxation", "cyclic"]
+split = [0.7, 0.15, 0.15]
+output_rate = 0.2
+min_points = 20
+hold_points = 30
+
+[vary.c0]
+low = 1.0e4
+high = 4.0e4
+scale = "log"
+
+[vary.k_ref]
+low = 3.0e-13
+high = 1.2e-12
+scale = "log"
+
+[vary.D]
+low = {D_low}
+high = 150.0
+"""
+
+
+def toy_response(ps_kind, t, delta, c0, k_ref, D):
+    """An analytic stand-in for the FOM: Hertz-like loading, relaxation with a
+    permeability-controlled time, ZP volume loss with the same time."""
+    A = 60.0 * (c0 / 2e4) ** 0.8 * (D / 140.0) ** 1.5
+    tau = 8.0 * np.sqrt(6e-13 / k_ref)
+    F = np.empty_like(t)
+    memory = np.zeros_like(t)
+    for i in range(1, t.size):                     # first-order relaxation of the force
+        dt = t[i] - t[i - 1]
+        memory[i] = memory[i - 1] * np.exp(-dt / tau) + A * (delta[i] ** 1.5 - delta[i - 1] ** 1.5)
+    F = 0.55 * A * delta ** 1.5 + 0.45 * memory
+    vzp = 1.0 - 0.35 * delta + 0.1 * delta * np.exp(-t / (3 * tau))
+    vop = 1.0 - 2e-3 * delta ** 2
+    return F, vzp, vop
+
+
+def make_toy_campaign(out, samples=48, D_low=130.0):
+    """A campaign in the real schema, with curves from :func:`toy_response` (no FOM)."""
+    import xarray as xr
+
+    from oomech import io
+    from oomech.datasets import campaign, grid, spec as spec_mod
+
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "spec.toml").write_text(TOY_SPEC.format(samples=samples, D_low=D_low))
+    spec = spec_mod.load(out / "spec.toml")
+    for task in campaign.tasks(spec):
+        v = dict(task.values)
+        ps = spec.protocols[task.protocol]
+        prot = ps.build(v["D"])
+        t = grid.times(prot, spec.grid_nodes(ps))
+        d = prot(t)
+        F, vzp, vop = toy_response(ps.kind, t, d, v["c0"], v["k_ref"], v["D"])
+        part = xr.Dataset({"delta": ("time", d, {"units": "1"}), "force": ("time", F, {"units": "uN"}),
+                           "volume_zp": ("time", vzp, {"units": "1"}), "volume_op": ("time", vop, {"units": "1"})},
+                          coords={"time": ("time", t, {"units": "s"})},
+                          attrs={"sample": task.sample, "case": task.case, "protocol": ps.label, "status": "ok",
+                                 "reason": "", "wall_time_s": 0.0, "newton_iterations_per_step": 0.0})
+        io.write_netcdf(part, out / "parts" / f"{task.key(spec)}.nc")
+    return campaign.assemble(spec, out)
+
+
+@pytest.fixture(scope="session")
+def toy_campaign(tmp_path_factory):
+    return make_toy_campaign(tmp_path_factory.mktemp("toy"))

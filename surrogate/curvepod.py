@@ -1,0 +1,51 @@
+"""POD of response curves: each output block compressed to a few coefficients.
+
+A block (samples x points) is centred by its training mean and scaled by one number, its
+RMS deviation, so that blocks of different units weigh alike; the basis is the leading
+right singular vectors, kept until the discarded energy falls below ``1 - energy``.
+Coefficients are the scaled curves projected on the orthonormal basis, so an error in
+coefficients is the same error in scaled curves (plus the truncation).
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+
+@dataclasses.dataclass(frozen=True)
+class CurvePOD:
+    mean: np.ndarray          # (points,)
+    scale: float
+    basis: np.ndarray         # (modes, points), orthonormal rows
+    singular_values: np.ndarray   # all of them, for decay plots
+
+    @property
+    def modes(self) -> int:
+        return self.basis.shape[0]
+
+    def encode(self, Y) -> np.ndarray:
+        return ((np.asarray(Y, float) - self.mean) / self.scale) @ self.basis.T
+
+    def decode(self, C) -> np.ndarray:
+        return self.mean + self.scale * (np.asarray(C, float) @ self.basis)
+
+
+def fit_curve_pod(Y, energy: float = 1.0 - 1e-7, max_modes: int | None = None) -> CurvePOD:
+    """POD basis of the rows of ``Y`` (never modified)."""
+    Y = np.asarray(Y, float)
+    if Y.ndim != 2 or Y.shape[0] < 1:
+        raise ValueError(f"need a (samples, points) matrix, got shape {Y.shape}")
+    mean = Y.mean(axis=0)
+    Z = Y - mean
+    scale = float(np.sqrt(np.mean(Z ** 2)))
+    if not scale > 0.0:                 # a constant block: the mean is exact, one zero mode
+        return CurvePOD(mean, 1.0, np.zeros((1, Y.shape[1])), np.zeros(min(Y.shape)))
+    _, s, Vt = np.linalg.svd(Z / scale, full_matrices=False)
+    e = np.cumsum(s ** 2)
+    total = e[-1] if e.size and e[-1] > 0 else 1.0
+    m = int(np.searchsorted(e / total, energy) + 1) if e.size else 0
+    m = min(m, Vt.shape[0])
+    if max_modes is not None:
+        m = min(m, max_modes)
+    return CurvePOD(mean, scale, Vt[:max(m, 1)].copy(), s)

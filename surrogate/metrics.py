@@ -1,0 +1,51 @@
+"""Accuracy of predicted curves against reference curves (held-out FOM runs or data).
+
+Per sample: force NRMSE = RMS(F_pred - F_ref) / max|F_ref| and force max error =
+max|F_pred - F_ref| / max|F_ref| over the points of the curve; volume max error in
+percentage points = 100 max|V_pred - V_ref| (V as V/V0). Reported as mean and max over
+samples.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def curve_errors(pred, ref, quantity: str) -> np.ndarray:
+    """Per-sample error of (n, points) curves: relative for force, percentage points for volumes."""
+    pred, ref = np.atleast_2d(pred), np.atleast_2d(ref)
+    d = pred - ref
+    if quantity == "force":
+        return np.max(np.abs(d), axis=1) / np.max(np.abs(ref), axis=1)
+    return 100.0 * np.max(np.abs(d), axis=1)
+
+
+def force_nrmse(pred, ref) -> np.ndarray:
+    pred, ref = np.atleast_2d(pred), np.atleast_2d(ref)
+    return np.sqrt(np.mean((pred - ref) ** 2, axis=1)) / np.max(np.abs(ref), axis=1)
+
+
+def summary(pred_blocks: dict, ref_blocks: dict) -> dict:
+    """Metrics per block (tag, quantity) and overall, as plain floats for JSON."""
+    out, per_tag = {}, {}
+    for key, ref in ref_blocks.items():
+        tag, q = key
+        pred = pred_blocks[key]
+        e = {}
+        if q == "force":
+            nr = force_nrmse(pred, ref)
+            mx = curve_errors(pred, ref, q)
+            e = {"force_nrmse_mean": float(nr.mean()), "force_nrmse_max": float(nr.max()),
+                 "force_max_error_mean": float(mx.mean()), "force_max_error_max": float(mx.max())}
+        else:
+            pp = curve_errors(pred, ref, q)
+            e = {f"{q}_max_error_pp_mean": float(pp.mean()), f"{q}_max_error_pp_max": float(pp.max())}
+        per_tag.setdefault(tag, {}).update(e)
+    out["per_protocol"] = per_tag
+    def worst(k, agg=max):
+        return float(agg(v[k] for v in per_tag.values() if k in v))
+    out["force_nrmse"] = float(np.mean([v["force_nrmse_mean"] for v in per_tag.values()]))
+    out["force_nrmse_worst_protocol"] = worst("force_nrmse_mean")
+    out["force_max_error"] = worst("force_max_error_max")
+    out["volume_zp_max_error_pp"] = worst("volume_zp_max_error_pp_max")
+    out["volume_op_max_error_pp"] = worst("volume_op_max_error_pp_max")
+    return out

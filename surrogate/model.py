@@ -1,0 +1,193 @@
+"""The trained surrogate: parameters in, force and volume curves (with ensemble spread) out.
+
+Prediction is numpy only: unit inputs -> ensemble of MLPs -> scaled POD coefficients of
+every output block -> curves on the protocol-aligned grid. Times follow from the
+queried diameter: each protocol segment's points are stretched to that specimen's
+segment durations (:mod:`oomech.datasets.grid`). Inputs outside the training box are
+refused, or flagged when the model is told to (``out_of_box="flag"``); never silently
+extrapolated.
+"""
+from __future__ import annotations
+
+import dataclasses
+import logging
+
+import numpy as np
+
+from oomech.errors import InputError
+from oomech.surrogate.curves import UNITS, InputBox
+
+log = logging.getLogger(__name__)
+OUT_OF_BOX = ("refuse", "flag")
+
+
+@dataclasses.dataclass(frozen=True)
+class Surrogate:
+    box: InputBox
+    blocks: tuple             # ((tag, quantity), ...)
+    pods: tuple               # CurvePOD per block
+    coef_scale: np.ndarray    # (k,) network outputs times this are the POD coefficients
+    ensemble: object          # network.Ensemble
+    phase: dict               # tag -> (points,) reference times, s
+    breakpoints: dict         # tag -> point index of each breakpoint
+    protocols: dict           # tag -> {"case", "label", "kind", "options"}
+    fixed: dict               # parameters held fixed in the campaign (SI / um)
+    meta: dict                # dataset hash, versions, config, held-out metrics
+    out_of_box: str = "refuse"
+
+    def with_out_of_box(self, mode: str) -> "Surrogate":
+        if mode not in OUT_OF_BOX:
+            raise InputError("out_of_box", f"must be one of {', '.join(OUT_OF_BOX)}, got {mode!r}")
+        return dataclasses.replace(self, out_of_box=mode)
+
+    @property
+    def slices(self) -> tuple:
+        out, a = [], 0
+        for p in self.pods:
+            out.append(slice(a, a + p.modes))
+            a += p.modes
+        return tuple(out)
+
+    @property
+    def tags(self) -> list:
+        return list(self.protocols)
+
+    # -- inputs ---------------------------------------------------------------------
+    def inputs(self, params) -> np.ndarray:
+        """(n, d) physical inputs from a mapping name -> value(s) or an (n, d) array."""
+        if isinstance(params, np.ndarray):
+            X = np.atleast_2d(params).astype(float)
+            if X.shape[1] != len(self.box.names):
+                raise InputError("params", f"need {len(self.box.names)} columns ({', '.join(self.box.names)}), got {X.shape[1]}")
+            return X
+        params = dict(params or {})
+        unknown = [k for k in params if k not in self.box.names]
+        for k in unknown:            # a non-input is fine where it equals what the campaign held
+            base = self.fixed[k] if k in self.fixed else _defaults([k]).get(k) if _known(k) else None
+            if base is not None and np.allclose(np.asarray(params[k], float), base, rtol=1e-12):
+                continue
+            held = f"held at {base:g} in training" if base is not None else "not an input of this surrogate"
+            raise InputError(k, f"{held}; inputs are {', '.join(self.box.names)}")
+        missing = [k for k in self.box.names if k not in params]
+        if missing:
+            defaults = _defaults(missing)
+            params |= defaults
+        cols = [np.atleast_1d(np.asarray(params[k], float)) for k in self.box.names]
+        n = max(c.size for c in cols)
+        return np.stack([np.broadcast_to(c, (n,)) for c in cols], axis=1)
+
+    def check_box(self, X) -> list[str]:
+        bad = self.box.outside(X)
+        if bad and self.out_of_box == "refuse":
+            raise InputError(bad[0].split(" = ")[0], bad[0] + " (pass out_of_box='flag' to predict anyway, flagged)")
+        for b in bad:
+            log.warning("surrogate input %s: prediction flagged as extrapolated", b)
+        return bad
+
+    # -- prediction -----------------------------------------------------------------
+    def coefficients(self, X) -> np.ndarray:
+        """(M, n, k) POD coefficients of every member."""
+        U = self.box.to_unit(X)
+        return self.ensemble(U) * self.coef_scale
+
+    def predict(self, params, spread: bool = True, check: bool = True) -> dict:
+        """Curves per block: {(tag, q): mean (n, points)} and, with ``spread``, the ensemble
+        standard deviation under ``(tag, q, "std")``."""
+        X = self.inputs(params)
+        if check:
+            self.check_box(X)
+        C = self.coefficients(X)
+        out = {}
+        Cm = C.mean(axis=0)
+        for key, pod, sl in zip(self.blocks, self.pods, self.slices):
+            out[key] = pod.decode(Cm[:, sl])
+            if spread:
+                curves = pod.decode(C[:, :, sl])             # (M, n, points)
+                out[key + ("std",)] = curves.std(axis=0, ddof=1) if C.shape[0] > 1 else np.zeros_like(out[key])
+        return out
+
+    def times(self, tag: str, D: float) -> np.ndarray:
+        """Times of the grid points of ``tag`` for a specimen of diameter D (um)."""
+        from oomech.datasets.spec import ProtocolSpec
+        p = self.protocols[tag]
+        prot = ProtocolSpec(p["kind"], tuple((k, v) for k, v in p["options"])).build(D)
+        phase, bp = self.phase[tag], self.breakpoints[tag]
+        tk = prot.times
+        if tk.size != bp.size:
+            raise InputError("protocol", f"{tag}: the protocol has {tk.size} breakpoints, the surrogate {bp.size}")
+        t = np.empty_like(phase)
+        for k in range(bp.size - 1):
+            a, b = bp[k], bp[k + 1]
+            u = (phase[a:b + 1] - phase[a]) / (phase[b] - phase[a])
+            t[a:b + 1] = tk[k] + u * (tk[k + 1] - tk[k])
+        return t
+
+    def tag_for(self, case: str, protocol) -> str:
+        label = protocol if isinstance(protocol, str) else getattr(protocol, "name", protocol)
+        tag = f"{case}_{label}"
+        if tag not in self.protocols:
+            avail = ", ".join(self.protocols)
+            raise InputError("protocol", f"{case} / {label!r} is not in this surrogate's training data; available: {avail}")
+        return tag
+
+    def to_dataset(self, case, protocol, params=None, sample_rate: float = 10.0):
+        """The FOM's Dataset schema for one parameter set (plus ``*_std`` ensemble spread)."""
+        import xarray as xr
+
+        from oomech import __version__
+
+        tag = self.tag_for(case, protocol)
+        X = self.inputs(params)
+        if X.shape[0] != 1:
+            raise InputError("params", "to_dataset takes one parameter set; use predict() for batches")
+        flagged = self.check_box(X)
+        pred = self.predict(X, spread=True, check=False)
+        vals = dict(zip(self.box.names, X[0]))
+        D = vals.get("D", self.fixed.get("D", _defaults(["D"])["D"]))
+        ts = self.times(tag, D)
+        from oomech.datasets.spec import ProtocolSpec
+        p = self.protocols[tag]
+        prot = ProtocolSpec(p["kind"], tuple((k, v) for k, v in p["options"])).build(D)
+        t = np.arange(int(np.floor(prot.duration * sample_rate + 1e-9)) + 1) / sample_rate
+        delta_t = prot(t)
+        data = {
+            "delta": ("time", delta_t, {"units": "1", "long_name": "global strain u/D"}),
+            "displacement": ("time", delta_t * D, {"units": "um", "long_name": "total approach u"}),
+            "delta_step": ("step_time", prot(ts), {"units": "1", "long_name": "global strain at grid points"}),
+        }
+        long = {"force": "reaction force", "volume_zp": "ZP volume V/V0", "volume_op": "OP volume V/V0"}
+        for q in ("force", "volume_zp", "volume_op"):
+            m, s = pred[(tag, q)][0], pred[(tag, q, "std")][0]
+            data[q] = ("time", np.interp(t, ts, m), {"units": UNITS[q], "long_name": long[q]})
+            data[f"{q}_std"] = ("time", np.interp(t, ts, s), {"units": UNITS[q], "long_name": f"ensemble spread of {q}"})
+            data[f"{q}_step"] = ("step_time", m, {"units": UNITS[q], "long_name": f"{long[q]} at grid points"})
+        ds = xr.Dataset(data, coords={"time": ("time", t, {"units": "s", "long_name": "time"}),
+                                      "step_time": ("step_time", ts, {"units": "s", "long_name": "grid point time"})})
+        ds.attrs = {"model": "surrogate", "case": case, "protocol": p["label"], "status": "ok", "reason": "",
+                    "version": __version__, "params": _json({k: float(v) for k, v in vals.items()} | self.fixed),
+                    "dataset_hash": self.meta.get("dataset_hash", ""), "members": int(self.ensemble.members),
+                    "out_of_box": "; ".join(flagged)}
+        return ds
+
+
+def _json(d):
+    import json
+    return json.dumps(d, sort_keys=True)
+
+
+def _known(name) -> bool:
+    from oomech.fom.parameters import SPECS
+    return name in SPECS or name in ("D", "t_zp")
+
+
+def _defaults(names) -> dict:
+    from oomech.fom.mesh import Geometry
+    from oomech.fom.parameters import Parameters
+    p, g = Parameters(), Geometry()
+    out = {}
+    for n in names:
+        if n in ("D", "t_zp"):
+            out[n] = getattr(g, n)
+        else:
+            out[n] = float(p[n])
+    return out

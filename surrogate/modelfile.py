@@ -1,0 +1,114 @@
+"""Surrogate model files: plain arrays in a NumPy ``.npz`` plus one JSON header.
+
+Loading uses ``numpy.load(allow_pickle=False)`` and ``json``: no code in a file is ever
+executed. The header names the format and its version; every array the model needs is
+checked for presence and shape, and a foreign, truncated or corrupted file is refused
+with a message that says what is wrong.
+"""
+from __future__ import annotations
+
+import json
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from oomech.errors import InputError
+
+FORMAT = "oomech-surrogate"
+FORMAT_VERSION = 1
+
+
+def save(model, path) -> Path:
+    from oomech.io import atomic_path
+
+    arrays = {"box_low": model.box.low, "box_high": model.box.high, "box_log": model.box.log.astype(np.int8),
+              "coef_scale": model.coef_scale}
+    for b, pod in enumerate(model.pods):
+        arrays[f"pod{b}_mean"] = pod.mean
+        arrays[f"pod{b}_basis"] = pod.basis
+        arrays[f"pod{b}_sv"] = pod.singular_values
+        arrays[f"pod{b}_scale"] = np.array(pod.scale)
+    for i, (W, bias) in enumerate(model.ensemble.layers):
+        arrays[f"layer{i}_W"], arrays[f"layer{i}_b"] = W, bias
+    tags = list(model.protocols)
+    for j, tag in enumerate(tags):
+        arrays[f"phase{j}"] = model.phase[tag]
+        arrays[f"breakpoints{j}"] = model.breakpoints[tag]
+    header = {"format": FORMAT, "format_version": FORMAT_VERSION, "names": list(model.box.names),
+              "blocks": [list(k) for k in model.blocks], "layers": len(model.ensemble.layers), "tags": tags,
+              "protocols": model.protocols, "fixed": model.fixed, "meta": model.meta}
+    arrays["header"] = np.array(json.dumps(header, sort_keys=True))
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, **arrays)
+    return path
+
+
+def load(path):
+    """Read and validate a surrogate file; raises :class:`InputError` naming the problem."""
+    from oomech.surrogate.curvepod import CurvePOD
+    from oomech.surrogate.curves import InputBox
+    from oomech.surrogate.model import Surrogate
+    from oomech.surrogate.network import Ensemble
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputError("model", f"file not found: {path}")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
+        raise InputError("model", f"{path} is not a readable surrogate file (truncated or corrupted?): "
+                                  f"{type(exc).__name__}: {exc}") from None
+    if "header" not in arrays:
+        raise InputError("model", f"{path} has no header: not an oomech surrogate file")
+    try:
+        h = json.loads(str(arrays["header"]))
+    except json.JSONDecodeError as exc:
+        raise InputError("model", f"{path}: header is not valid JSON ({exc})") from None
+    if h.get("format") != FORMAT:
+        raise InputError("model", f"{path} is a {h.get('format')!r} file, not an {FORMAT!r} file")
+    if h.get("format_version") != FORMAT_VERSION:
+        raise InputError("model", f"{path}: format version {h.get('format_version')!r}, this oomech reads {FORMAT_VERSION}")
+    try:
+        d = len(h["names"])
+        need = ["box_low", "box_high", "box_log", "coef_scale"]
+        need += [f"pod{b}_{x}" for b in range(len(h["blocks"])) for x in ("mean", "basis", "sv", "scale")]
+        need += [f"layer{i}_{x}" for i in range(h["layers"]) for x in ("W", "b")]
+        need += [f"{x}{j}" for j in range(len(h["tags"])) for x in ("phase", "breakpoints")]
+        missing = [k for k in need if k not in arrays]
+        if missing:
+            raise InputError("model", f"{path}: arrays missing: {', '.join(missing[:5])}")
+        box = InputBox(tuple(h["names"]), arrays["box_low"].astype(float), arrays["box_high"].astype(float),
+                       arrays["box_log"].astype(bool))
+        pods = tuple(CurvePOD(arrays[f"pod{b}_mean"], float(arrays[f"pod{b}_scale"]), arrays[f"pod{b}_basis"],
+                              arrays[f"pod{b}_sv"]) for b in range(len(h["blocks"])))
+        layers = tuple((arrays[f"layer{i}_W"], arrays[f"layer{i}_b"]) for i in range(h["layers"]))
+        k = sum(p.modes for p in pods)
+        problems = []
+        if any(a.shape != (d,) for a in (box.low, box.high, box.log)):
+            problems.append(f"box arrays must have shape ({d},)")
+        if layers[0][0].shape[1] != d or layers[-1][0].shape[2] != k or arrays["coef_scale"].shape != (k,):
+            problems.append(f"network maps {layers[0][0].shape[1]} -> {layers[-1][0].shape[2]}, expected {d} -> {k}")
+        for a, b in zip(layers[:-1], layers[1:]):
+            if a[0].shape[2] != b[0].shape[1] or a[1].shape != (a[0].shape[0], 1, a[0].shape[2]):
+                problems.append("layer shapes do not chain")
+                break
+        for (tag, _), pod in zip(h["blocks"], pods):
+            j = h["tags"].index(tag)
+            if pod.mean.shape != arrays[f"phase{j}"].shape or pod.basis.shape[1] != pod.mean.size:
+                problems.append(f"block {tag}: POD shapes do not match its grid")
+        finite = all(np.all(np.isfinite(v)) for kk, v in arrays.items() if kk != "header" and v.dtype.kind == "f")
+        if not finite:
+            problems.append("non-finite numbers in the weights")
+        if problems:
+            raise InputError("model", f"{path}: " + "; ".join(problems))
+    except (KeyError, TypeError, IndexError, AttributeError, ValueError) as exc:
+        if isinstance(exc, InputError):
+            raise
+        raise InputError("model", f"{path}: malformed surrogate file ({type(exc).__name__}: {exc})") from None
+    return Surrogate(box, tuple(tuple(b) for b in h["blocks"]), pods, arrays["coef_scale"].astype(float),
+                     Ensemble(layers), {t: arrays[f"phase{j}"] for j, t in enumerate(h["tags"])},
+                     {t: arrays[f"breakpoints{j}"] for j, t in enumerate(h["tags"])}, h["protocols"], h["fixed"], h["meta"])

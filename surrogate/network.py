@@ -1,0 +1,142 @@
+"""An ensemble of multilayer perceptrons, trained together in torch, evaluated in numpy.
+
+The members share the architecture and the data and differ in their seeded initial
+weights; they are stacked along a leading axis and trained as one batched network
+(``torch.baddbmm``), each with its own early stopping on the validation loss, so an
+ensemble of five costs little more than one network. After training the weights are
+plain numpy arrays: evaluation needs no torch and a model file holds only arrays.
+"""
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    members: int = 5
+    hidden: tuple = (128, 128, 128)
+    lr: float = 3e-3
+    lr_final: float = 3e-5
+    weight_decay: float = 1e-7
+    max_epochs: int = 6000
+    patience: int = 600           # epochs without a better validation loss
+    seed: int = 0
+    threads: int | None = None    # torch intra-op threads (None: torch's default)
+
+    def check(self) -> "TrainConfig":
+        from oomech.errors import InputError
+        if not (isinstance(self.members, int) and 1 <= self.members <= 100):
+            raise InputError("members", f"allowed range is [1, 100], got {self.members!r}")
+        if not (isinstance(self.max_epochs, int) and 1 <= self.max_epochs <= 10 ** 7):
+            raise InputError("epochs", f"allowed range is [1, 10000000], got {self.max_epochs!r}")
+        if not all(isinstance(h, int) and 1 <= h <= 4096 for h in self.hidden) or not self.hidden:
+            raise InputError("hidden", f"layer widths must be integers in [1, 4096], got {self.hidden!r}")
+        if not 0.0 < self.lr <= 1.0:
+            raise InputError("lr", f"allowed range is (0, 1], got {self.lr!r}")
+        return self
+
+
+@dataclasses.dataclass(frozen=True)
+class Ensemble:
+    """Stacked weights: layers[i] = (W (M, n_in, n_out), b (M, 1, n_out)); SiLU between layers."""
+    layers: tuple
+
+    @property
+    def members(self) -> int:
+        return self.layers[0][0].shape[0]
+
+    def __call__(self, U) -> np.ndarray:
+        """(n, d) unit inputs -> (M, n, k) outputs of every member."""
+        h = np.broadcast_to(np.asarray(U, float), (self.members,) + np.shape(U))
+        last = len(self.layers) - 1
+        for i, (W, b) in enumerate(self.layers):
+            h = np.matmul(h, W) + b
+            if i < last:
+                h = h / (1.0 + np.exp(-h))           # SiLU
+        return h
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainResult:
+    ensemble: Ensemble
+    train_loss: np.ndarray        # (epochs, M)
+    val_loss: np.ndarray          # (epochs, M)
+    best_epoch: np.ndarray        # (M,)
+    seconds: float
+
+
+def train_ensemble(U, C, U_val, C_val, config: TrainConfig = TrainConfig(), progress=None) -> TrainResult:
+    """Fit outputs ``C`` (n, k) from unit inputs ``U`` (n, d); inputs are never modified.
+
+    The loss is the mean squared error of the outputs as given (the caller scales them).
+    ``progress(epoch, max_epochs, train, val)`` is called every few epochs.
+    """
+    import torch
+
+    config.check()
+    if config.threads:
+        torch.set_num_threads(config.threads)
+    g = torch.Generator().manual_seed(config.seed)
+    M = config.members
+    dt = torch.float64
+    x = torch.as_tensor(np.asarray(U, float), dtype=dt)
+    y = torch.as_tensor(np.asarray(C, float), dtype=dt)
+    xv = torch.as_tensor(np.asarray(U_val, float), dtype=dt)
+    yv = torch.as_tensor(np.asarray(C_val, float), dtype=dt)
+    sizes = (x.shape[1],) + tuple(config.hidden) + (y.shape[1],)
+    params = []
+    for a, b in zip(sizes[:-1], sizes[1:]):
+        bound = np.sqrt(6.0 / (a + b))                 # Glorot-uniform, one draw per member
+        W = (torch.rand((M, a, b), generator=g, dtype=dt) * 2 - 1) * bound
+        params += [W.requires_grad_(), torch.zeros((M, 1, b), dtype=dt, requires_grad=True)]
+    opt = torch.optim.AdamW(params, lr=config.lr, weight_decay=config.weight_decay)
+    gamma = (config.lr_final / config.lr) ** (1.0 / max(config.max_epochs, 1))
+    sched = torch.optim.lr_scheduler.ExponentialLR(opt, gamma)
+
+    def fwd(inp):
+        h = inp.expand(M, *inp.shape)
+        for i in range(0, len(params), 2):
+            h = torch.baddbmm(params[i + 1], h, params[i])
+            if i + 2 < len(params):
+                h = torch.nn.functional.silu(h)
+        return h
+
+    best = torch.full((M,), float("inf"), dtype=dt)
+    best_epoch = np.zeros(M, int)
+    best_params = [p.detach().clone() for p in params]
+    tl, vl = [], []
+    t0 = time.perf_counter()
+    epoch = 0
+    for epoch in range(config.max_epochs):
+        opt.zero_grad()
+        per_member = ((fwd(x) - y) ** 2).mean(dim=(1, 2))
+        per_member.sum().backward()
+        opt.step()
+        sched.step()
+        with torch.no_grad():
+            v = ((fwd(xv) - yv) ** 2).mean(dim=(1, 2)) if xv.shape[0] else per_member.detach()
+            better = v < best
+            if better.any():
+                best = torch.where(better, v, best)
+                idx = better.nonzero().flatten()
+                for bp, p in zip(best_params, params):
+                    bp[idx] = p.detach()[idx]
+                best_epoch[idx.numpy()] = epoch
+        tl.append(per_member.detach().numpy().copy())
+        vl.append(v.numpy().copy())
+        if progress is not None and (epoch % 50 == 0 or epoch == config.max_epochs - 1):
+            progress(epoch + 1, config.max_epochs, float(per_member.mean()), float(v.mean()))
+        if epoch - best_epoch.max() > config.patience:
+            break
+    layers = tuple((best_params[i].numpy().copy(), best_params[i + 1].numpy().copy())
+                   for i in range(0, len(best_params), 2))
+    secs = time.perf_counter() - t0
+    log.info("ensemble of %d trained: %d epochs, %.1f s, best validation MSE %.3g", M, epoch + 1, secs,
+             float(best.mean()))
+    return TrainResult(Ensemble(layers), np.array(tl), np.array(vl), best_epoch, secs)

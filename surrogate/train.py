@@ -1,0 +1,132 @@
+"""Training workflow: curve POD on the training split, an MLP ensemble on the coefficients,
+early stopping on the validation split, metrics on the test split.
+
+Free functions that return named results and never modify their inputs.
+"""
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+
+import numpy as np
+
+from oomech.surrogate import curvepod, metrics, network
+from oomech.surrogate.curves import CurveSet
+
+log = logging.getLogger(__name__)
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainOptions:
+    energy: float = 1.0 - 1e-7        # POD energy kept per block
+    max_modes: int = 40
+    train_size: int | None = None     # use only the first N training samples (learning curves)
+    config: network.TrainConfig = network.TrainConfig()
+
+
+@dataclasses.dataclass(frozen=True)
+class Trained:
+    model: object                     # Surrogate
+    result: network.TrainResult
+    validation: dict                  # metrics.summary on the validation split
+    test: dict                        # metrics.summary on the test split
+    seconds: float
+
+
+def training_split(cs: CurveSet, train_size: int | None = None):
+    from oomech.errors import InputError
+
+    tr, va, te = cs.where("train"), cs.where("validation"), cs.where("test")
+    if train_size is not None:
+        if not 2 <= train_size <= tr.n:
+            raise InputError("train_size", f"allowed range is [2, {tr.n}] (training samples), got {train_size}")
+        tr = tr.subset(np.arange(tr.n) < train_size)
+    if tr.n < 2:
+        raise InputError("dataset", f"needs at least 2 usable training samples, has {tr.n} "
+                                    f"({cs.dropped} samples left out as failed or missing)")
+    return tr, va, te
+
+
+def fit_pods(tr: CurveSet, keys, energy, max_modes):
+    pods = tuple(curvepod.fit_curve_pod(tr.blocks[k], energy, max_modes) for k in keys)
+    scale = np.concatenate([np.full(p.modes, np.sqrt(p.mean.size)) for p in pods])
+    return pods, scale
+
+
+def encode(cs: CurveSet, keys, pods, scale) -> np.ndarray:
+    return np.concatenate([p.encode(cs.blocks[k]) for k, p in zip(keys, pods)], axis=1) / scale
+
+
+def decode(C, keys, pods) -> dict:
+    out, a = {}, 0
+    for k, p in zip(keys, pods):
+        out[k] = p.decode(C[:, a:a + p.modes])
+        a += p.modes
+    return out
+
+
+def train(cs: CurveSet, options: TrainOptions = TrainOptions(), progress=None) -> Trained:
+    import oomech
+    from oomech.surrogate.model import Surrogate
+
+    t0 = time.perf_counter()
+    tr, va, te = training_split(cs, options.train_size)
+    keys = tuple(cs.blocks)
+    pods, scale = fit_pods(tr, keys, options.energy, options.max_modes)
+    U, O = tr.box.to_unit(tr.X), encode(tr, keys, pods, scale)
+    Uv, Ov = (va.box.to_unit(va.X), encode(va, keys, pods, scale)) if va.n else (U, O)
+    res = network.train_ensemble(U, O, Uv, Ov, options.config, progress)
+    protocols = {}
+    for tag, (case, label) in cs.protocols.items():
+        ps = next(p for p in cs.spec["protocols"] if _label(p) == label)
+        protocols[tag] = {"case": case, "label": label, "kind": ps["kind"], "options": [list(o) for o in ps["options"]]}
+    model = Surrogate(cs.box, keys, pods, scale, res.ensemble, dict(cs.phase), dict(cs.breakpoints), protocols,
+                      {k: float(v) for k, v in cs.spec.get("fixed", [])}, {})
+    val = evaluate(model, va) if va.n else {}
+    tst = evaluate(model, te) if te.n else {}
+    import torch
+    meta = {"dataset_hash": cs.spec_hash, "campaign": cs.spec.get("name"), "versions": {
+        "oomech": oomech.__version__, "torch": torch.__version__, "numpy": np.__version__},
+        "n_train": int(tr.n), "n_validation": int(va.n), "n_test": int(te.n), "dropped_samples": int(cs.dropped),
+        "modes": {f"{t}/{q}": int(p.modes) for (t, q), p in zip(keys, pods)},
+        "config": dataclasses.asdict(options.config) | {"energy": options.energy, "max_modes": options.max_modes},
+        "epochs": int(res.train_loss.shape[0]), "best_epoch": [int(e) for e in res.best_epoch],
+        "train_seconds": res.seconds, "validation": val, "test": tst}
+    model = dataclasses.replace(model, meta=meta)
+    return Trained(model, res, val, tst, time.perf_counter() - t0)
+
+
+def evaluate(model, cs: CurveSet) -> dict:
+    """Metrics of the ensemble mean on the samples of ``cs``."""
+    pred = model.predict(cs.X, spread=False, check=False)
+    return metrics.summary({k: pred[k] for k in cs.blocks}, cs.blocks)
+
+
+def _label(p: dict) -> str:
+    from oomech.datasets.spec import ProtocolSpec
+    return ProtocolSpec(p["kind"], tuple(tuple(o) for o in p["options"])).label
+
+
+# -- baselines on the same split ------------------------------------------------------
+
+def gp_baseline(cs: CurveSet, options: TrainOptions = TrainOptions(), seed: int = 0):
+    """GP on curve-POD coefficients; returns (predict(X) -> blocks, fit seconds)."""
+    from oomech.surrogate.gp import fit_gp
+
+    tr, _, _ = training_split(cs, options.train_size)
+    keys = tuple(cs.blocks)
+    pods, scale = fit_pods(tr, keys, options.energy, options.max_modes)
+    O = encode(tr, keys, pods, scale)
+    sl, a = [], 0
+    for p in pods:
+        sl.append(slice(a, a + p.modes))
+        a += p.modes
+    t0 = time.perf_counter()
+    gp = fit_gp(tr.box.to_unit(tr.X), O, sl, seed=seed)
+    secs = time.perf_counter() - t0
+
+    def predict(X):
+        m, _ = gp(tr.box.to_unit(X))
+        return decode(m * scale, keys, pods)
+    return predict, secs

@@ -1,0 +1,167 @@
+"""Neural surrogate: train/predict round trip on a toy campaign, file safety, box, spread."""
+import json
+import zipfile
+
+import numpy as np
+import pytest
+
+from oomech.datasets import store
+from oomech.errors import InputError
+from oomech.surrogate import curvepod, curves, metrics, modelfile, network, train
+
+FAST = train.TrainOptions(config=network.TrainConfig(members=5, hidden=(64, 64), max_epochs=1500, patience=300))
+
+
+@pytest.fixture(scope="module")
+def toy(toy_campaign):
+    return curves.from_campaign(store.open_campaign(toy_campaign))
+
+
+@pytest.fixture(scope="module")
+def trained(toy):
+    return train.train(toy, FAST)
+
+
+def test_curve_pod_is_exact_on_its_span_and_leaves_the_input_alone():
+    rng = np.random.default_rng(0)
+    Y = rng.standard_normal((30, 3)) @ rng.standard_normal((3, 50)) + 5.0
+    Y0 = Y.copy()
+    p = curvepod.fit_curve_pod(Y)
+    assert np.array_equal(Y, Y0)
+    assert p.modes == 3
+    np.testing.assert_allclose(p.decode(p.encode(Y)), Y, atol=1e-10)
+    np.testing.assert_allclose(p.basis @ p.basis.T, np.eye(3), atol=1e-12)
+    const = curvepod.fit_curve_pod(np.ones((4, 7)))           # a constant block: the mean is exact
+    np.testing.assert_allclose(const.decode(const.encode(np.ones((2, 7)))), 1.0)
+
+
+def test_training_reaches_toy_accuracy_and_is_reproducible(toy, trained):
+    t = trained.test
+    assert t["force_nrmse"] < 0.01                 # held-out force NRMSE below 1 %
+    assert t["volume_zp_max_error_pp"] < 0.3
+    again = train.train(toy, FAST)
+    for (W1, b1), (W2, b2) in zip(trained.model.ensemble.layers, again.model.ensemble.layers):
+        assert np.array_equal(W1, W2) and np.array_equal(b1, b2)    # seeded: bit-identical
+
+
+def test_train_does_not_modify_its_input(toy):
+    before = {k: v.copy() for k, v in toy.blocks.items()}
+    X = toy.X.copy()
+    train.train(toy, train.TrainOptions(config=network.TrainConfig(members=2, hidden=(8,), max_epochs=5)))
+    assert np.array_equal(X, toy.X) and all(np.array_equal(before[k], toy.blocks[k]) for k in before)
+
+
+def test_save_load_gives_identical_predictions(trained, toy, tmp_path):
+    p = modelfile.save(trained.model, tmp_path / "m.npz")
+    back = modelfile.load(p)
+    a, b = trained.model.predict(toy.X[:7]), back.predict(toy.X[:7])
+    for k in a:
+        assert np.array_equal(a[k], b[k])
+    assert back.meta["dataset_hash"] == toy.spec_hash
+
+
+def test_dataset_schema_matches_the_fom(trained, toy):
+    from oomech import api
+    vals = dict(zip(toy.box.names, toy.X[0]))
+    ds = api.simulate("compression", "relaxation", vals, model="surrogate", surrogate=trained.model)
+    for v in ("delta", "displacement", "force", "volume_zp", "volume_op"):
+        assert v in ds and "units" in ds[v].attrs and "long_name" in ds[v].attrs
+    assert np.allclose(np.diff(ds.time.values), 0.1)           # 10 Hz like the FOM
+    # at a training point the grid values are the campaign's curve (to the fit accuracy)
+    ref = toy.blocks[("compression_relaxation", "force")][0]
+    assert np.max(np.abs(ds.force_step.values - ref)) < 0.02 * ref.max()
+    # breakpoint times follow D: ramp end at 0.6 D / 5.25 um/s
+    bp = trained.model.breakpoints["compression_relaxation"]
+    assert ds.step_time.values[bp[1]] == pytest.approx(0.6 * vals["D"] / 5.25)
+    assert ds.attrs["status"] == "ok" and ds.attrs["model"] == "surrogate"
+
+
+def test_out_of_box_inputs_are_refused_or_flagged(trained, toy):
+    vals = dict(zip(toy.box.names, toy.X[0])) | {"c0": 1e5}
+    with pytest.raises(InputError, match="c0 = 100000 outside the training box"):
+        trained.model.predict(vals)
+    ds = trained.model.with_out_of_box("flag").to_dataset("compression", "relaxation", vals)
+    assert "c0" in ds.attrs["out_of_box"]
+    with pytest.raises(InputError, match="held at"):
+        trained.model.predict(dict(zip(toy.box.names, toy.X[0])) | {"N": 16})
+    with pytest.raises(InputError, match="available"):
+        trained.model.to_dataset("indentation", "relaxation", dict(zip(toy.box.names, toy.X[0])))
+
+
+def test_ensemble_spread_grows_away_from_the_data(tmp_path):
+    """Train on samples with D < 140 only; the box reaches 150: the spread is larger there."""
+    from conftest import make_toy_campaign
+    cs = curves.from_campaign(store.open_campaign(make_toy_campaign(tmp_path / "c", samples=64, D_low=120.0)))
+    near = cs.X[:, 2] < 135.0
+    cs_near = cs.subset(near)
+    m = train.train(cs_near, FAST).model
+    x = np.median(cs_near.X, axis=0)
+    inside, away = x.copy(), x.copy()
+    away[2] = 150.0
+    s_in = m.predict(inside)[("compression_relaxation", "force", "std")].max()
+    s_out = m.predict(away)[("compression_relaxation", "force", "std")].max()
+    assert s_out > 3 * s_in
+
+
+def test_metrics_definitions():
+    ref = np.array([[0.0, 10.0, 5.0]])
+    pred = ref + np.array([[0.0, 1.0, 0.0]])
+    assert metrics.force_nrmse(pred, ref)[0] == pytest.approx(np.sqrt(1 / 3) / 10)
+    assert metrics.curve_errors(pred, ref, "force")[0] == pytest.approx(0.1)
+    assert metrics.curve_errors(ref / 100 + 0.002, ref / 100, "volume_zp")[0] == pytest.approx(0.2)
+
+
+def test_corrupted_or_foreign_model_files_are_rejected(trained, tmp_path):
+    good = modelfile.save(trained.model, tmp_path / "m.npz")
+    trunc = tmp_path / "trunc.npz"
+    trunc.write_bytes(good.read_bytes()[:2000])
+    with pytest.raises(InputError, match="truncated or corrupted"):
+        modelfile.load(trunc)
+    foreign = tmp_path / "foreign.npz"
+    np.savez(foreign, a=np.ones(3))
+    with pytest.raises(InputError, match="no header"):
+        modelfile.load(foreign)
+    other = tmp_path / "other.npz"
+    np.savez(other, header=np.array(json.dumps({"format": "something-else"})))
+    with pytest.raises(InputError, match="not an 'oomech-surrogate' file"):
+        modelfile.load(other)
+    # a pickled object array is never loaded (allow_pickle=False)
+    pick = tmp_path / "pickle.npz"
+    np.savez(pick, header=np.array([{"format": "oomech-surrogate"}], dtype=object))
+    with pytest.raises(InputError):
+        modelfile.load(pick)
+    # shapes that do not chain are named
+    with zipfile.ZipFile(good) as z:
+        names = z.namelist()
+    with np.load(good) as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["layer0_W"] = arrays["layer0_W"][:, :1]
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, **arrays)
+    with pytest.raises(InputError, match="network maps"):
+        modelfile.load(bad)
+    assert "header.npy" in names
+
+
+def test_gp_baseline_runs_on_the_same_split(toy):
+    predict, secs = train.gp_baseline(toy, FAST)
+    te = toy.where("test")
+    res = metrics.summary(predict(te.X), te.blocks)
+    assert res["force_nrmse"] < 0.01 and secs > 0
+
+
+def test_cli_train_and_predict(toy_campaign, tmp_path, capsys):
+    from oomech.cli import main
+    out = tmp_path / "s.npz"
+    assert main(["surrogate", "train", str(toy_campaign), "--out", str(out), "--members", "2", "--hidden", "32,32",
+                 "--epochs", "300", "--quiet", "--metrics", str(tmp_path / "m.json")]) == 0
+    assert out.exists() and (tmp_path / "s_learning.nc").exists() and (tmp_path / "s_learning.png").exists()
+    assert json.loads((tmp_path / "m.json").read_text())["n_train"] > 0
+    rc = main(["surrogate", "predict", str(out), "--set", "c0=2e4", "--set", "k_ref=6e-13", "--set", "D=140",
+               "--protocol", "cyclic", "--out", str(tmp_path / "p.nc")])
+    assert rc == 0 and "compression_cyclic: peak force" in capsys.readouterr().out
+    assert main(["surrogate", "predict", str(out), "--set", "c0=1e6"]) == 2       # outside the box
+    assert "c0 = 1e+06 outside the training box [10000, 40000]" in capsys.readouterr().err
+    assert main(["surrogate", "predict", str(out), "--set", "c0=2e4", "--out-of-box", "flag"]) == 0  # D default in box
+    assert main(["surrogate", "train", str(toy_campaign), "--out", str(tmp_path / "x.npz"), "--members", "0"]) == 2
+    assert not (tmp_path / "x.npz").exists()
