@@ -90,15 +90,16 @@ class Surrogate:
         U = self.box.to_unit(X)
         return self.ensemble(U) * self.coef_scale
 
-    def predict(self, params, spread: bool = True, check: bool = True) -> dict:
+    def predict(self, params, spread: bool = True, check: bool = True, member: int | None = None) -> dict:
         """Curves per block: {(tag, q): mean (n, points)} and, with ``spread``, the ensemble
-        standard deviation under ``(tag, q, "std")``."""
+        standard deviation under ``(tag, q, "std")``; ``member`` selects one member's curves
+        instead of the ensemble mean."""
         X = self.inputs(params)
         if check:
             self.check_box(X)
         C = self.coefficients(X)
         out = {}
-        Cm = C.mean(axis=0)
+        Cm = C.mean(axis=0) if member is None else C[member]
         for key, pod, sl in zip(self.blocks, self.pods, self.slices):
             out[key] = pod.decode(Cm[:, sl])
             if spread:
@@ -166,7 +167,8 @@ class Surrogate:
         ds.attrs = {"model": "surrogate", "case": case, "protocol": p["label"], "status": "ok", "reason": "",
                     "version": __version__, "params": _json({k: float(v) for k, v in vals.items()} | self.fixed),
                     "dataset_hash": self.meta.get("dataset_hash", ""), "members": int(self.ensemble.members),
-                    "out_of_box": "; ".join(flagged)}
+                    "out_of_box": "; ".join(flagged), "D_um": float(D),
+                    "protocol_times": prot.times.tolist(), "protocol_delta": prot.delta.tolist()}
         return ds
 
 

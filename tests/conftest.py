@@ -88,17 +88,22 @@ high = 150.0
 
 def toy_response(ps_kind, t, delta, c0, k_ref, D):
     """An analytic stand-in for the FOM: Hertz-like loading, relaxation with a
-    permeability-controlled time, ZP volume loss with the same time."""
+    permeability-controlled time, ZP volume loss with the same time. ``delta`` is a
+    callable delta(t); the hereditary integral is evaluated on a fixed fine grid, so the
+    response does not depend on the output times asked for."""
     A = 60.0 * (c0 / 2e4) ** 0.8 * (D / 140.0) ** 1.5
     tau = 8.0 * np.sqrt(6e-13 / k_ref)
-    F = np.empty_like(t)
-    memory = np.zeros_like(t)
-    for i in range(1, t.size):                     # first-order relaxation of the force
-        dt = t[i] - t[i - 1]
-        memory[i] = memory[i - 1] * np.exp(-dt / tau) + A * (delta[i] ** 1.5 - delta[i - 1] ** 1.5)
-    F = 0.55 * A * delta ** 1.5 + 0.45 * memory
-    vzp = 1.0 - 0.35 * delta + 0.1 * delta * np.exp(-t / (3 * tau))
-    vop = 1.0 - 2e-3 * delta ** 2
+    tf = np.union1d(np.linspace(0.0, float(np.max(t)), 20001), t)
+    g = delta(tf) ** 1.5
+    memory = np.zeros_like(tf)
+    for i in range(1, tf.size):                    # exact for g linear within each fine interval
+        h = tf[i] - tf[i - 1]
+        e = np.exp(-h / tau)
+        memory[i] = memory[i - 1] * e + A * (g[i] - g[i - 1]) * (tau / h) * (1 - e)
+    F = np.interp(t, tf, 0.55 * A * g + 0.45 * memory)
+    d = delta(t)
+    vzp = 1.0 - 0.35 * d + 0.1 * d * np.exp(-t / (3 * tau))
+    vop = 1.0 - 2e-3 * d ** 2
     return F, vzp, vop
 
 
@@ -118,7 +123,7 @@ def make_toy_campaign(out, samples=48, D_low=130.0):
         prot = ps.build(v["D"])
         t = grid.times(prot, spec.grid_nodes(ps))
         d = prot(t)
-        F, vzp, vop = toy_response(ps.kind, t, d, v["c0"], v["k_ref"], v["D"])
+        F, vzp, vop = toy_response(ps.kind, t, prot, v["c0"], v["k_ref"], v["D"])
         part = xr.Dataset({"delta": ("time", d, {"units": "1"}), "force": ("time", F, {"units": "uN"}),
                            "volume_zp": ("time", vzp, {"units": "1"}), "volume_op": ("time", vop, {"units": "1"})},
                           coords={"time": ("time", t, {"units": "s"})},

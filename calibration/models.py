@@ -1,0 +1,150 @@
+"""Models seen by calibration: unit parameter vectors in, curves at the data's times out.
+
+The search runs in the surrogate's box, in unit coordinates u in [-1, 1]^p of the free
+parameters (log scale where the campaign sampled on a log scale). The other inputs are
+the target's mean geometry and fixed values. :class:`SurrogateModel` evaluates whole
+batches at once; :class:`FomModel` runs the full model for each row (same interface,
+so the search, the uncertainty and the verification never care which one they hold).
+"""
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+
+from oomech.errors import InputError
+
+log = logging.getLogger(__name__)
+
+
+class ParameterSpace:
+    """Free parameters in unit coordinates of the surrogate box; the rest held."""
+
+    def __init__(self, box, free, held: dict):
+        self.box = box
+        names = list(box.names)
+        for f in free:
+            if f not in names:
+                raise InputError("free", f"{f!r} is not an input of the surrogate; inputs are {', '.join(names)}")
+            if f in ("D", "t_zp"):
+                raise InputError("free", "geometry (D, t_zp) comes from the data, it is not calibrated")
+        self.free = tuple(free)
+        self.idx = np.array([names.index(f) for f in free], int)
+        self.held = dict(held)
+        missing = [n for n in names if n not in self.free and n not in self.held and n not in ("D", "t_zp")]
+        if missing:
+            raise InputError("fixed", f"no value for the non-free input(s) {', '.join(missing)}")
+
+    @property
+    def dim(self) -> int:
+        return len(self.free)
+
+    def rows(self, U, geometry: dict) -> np.ndarray:
+        """(n, p) unit vectors -> (n, d) physical inputs of the surrogate."""
+        U = np.atleast_2d(U)
+        names = self.box.names
+        base = np.array([geometry.get(n, self.held.get(n, np.nan)) for n in names], float)
+        X = np.tile(base, (U.shape[0], 1))
+        full_u = self.box.to_unit(X)
+        full_u[:, self.idx] = U
+        X = self.box.from_unit(full_u)
+        X[:, [names.index(n) for n in names if n not in self.free]] = base[[names.index(n) for n in names if n not in self.free]]
+        return X
+
+    def values(self, u) -> dict:
+        """Physical values of the free parameters at one unit vector."""
+        X = self.rows(np.atleast_2d(u), {})
+        return {n: float(X[0, i]) for n, i in zip(self.free, self.idx)}
+
+    def unit_of(self, values: dict) -> np.ndarray:
+        x = np.array([[values.get(n, self.held.get(n, 1.0)) for n in self.box.names]], float)
+        return self.box.to_unit(x)[0, self.idx]
+
+
+def _interp_weights(t_grid, t):
+    k = np.clip(np.searchsorted(t_grid, t) , 1, t_grid.size - 1)
+    w = (t - t_grid[k - 1]) / (t_grid[k] - t_grid[k - 1])
+    return k, np.clip(w, 0.0, 1.0)
+
+
+class SurrogateModel:
+    name = "surrogate"
+
+    def __init__(self, surrogate, targets, space: ParameterSpace, member: int | None = None):
+        self.s = surrogate
+        self.member = member
+        self.targets = list(targets)
+        self.space = space
+        self.n_evals = 0
+        self._plan = []
+        for t in self.targets:
+            tag = surrogate.tag_for(t.case, t.protocol)
+            geo = {"D": t.D, "t_zp": t.t_zp}
+            bad = surrogate.box.outside(space.rows(np.zeros((1, space.dim)), geo))
+            if bad:
+                raise InputError("data", f"{t.tag}: " + "; ".join(bad))
+            tg = surrogate.times(tag, t.D)
+            self._plan.append((tag, geo, {q: _interp_weights(tg, tt) for q, tt in
+                                          (("force", t.time), ("volume_zp", t.image_time), ("volume_op", t.image_time))}))
+
+    def predict(self, U) -> list:
+        U = np.atleast_2d(U)
+        self.n_evals += U.shape[0]
+        out = []
+        for tag, geo, w in self._plan:
+            X = self.space.rows(U, geo)
+            curves = self.s.predict(X, spread=False, check=False, member=self.member)
+            d = {}
+            for q, (k, a) in w.items():
+                Y = curves[(tag, q)]
+                d[q] = (1 - a) * Y[:, k - 1] + a * Y[:, k]
+            out.append(d)
+        return out
+
+
+class FomModel:
+    """The full model at the same unit vectors (one simulation per row and target)."""
+    name = "fom"
+
+    def __init__(self, box, targets, space: ParameterSpace, mesh="coarse", progress=None):
+        self.box = box
+        self.targets = list(targets)
+        self.space = space
+        self.mesh = mesh
+        self.n_evals = 0
+        self.progress = progress
+        self.runs = []            # (u, target tag, Dataset) of every run, for the reports
+
+    def simulate(self, u, t):
+        from oomech.fom import mesh as mesh_mod
+        from oomech.fom import protocol as protocol_mod
+        from oomech.fom.parameters import Parameters
+        from oomech.fom.simulate import simulate
+
+        geo = {"D": t.D, "t_zp": t.t_zp}
+        X = self.space.rows(np.atleast_2d(u), geo)[0]
+        vals = {n: float(v) for n, v in zip(self.box.names, X) if n not in ("D", "t_zp")}
+        prot = protocol_mod.named(t.protocol, t.D)
+        ds = simulate(t.case, prot, Parameters(vals), mesh=self.mesh, geometry=mesh_mod.Geometry(t.D, t.t_zp))
+        if ds.attrs["status"] != "ok":
+            log.warning("FOM run at %s failed: %s (using what converged)", vals, ds.attrs["reason"])
+        self.runs.append((np.array(u, float), t.tag, ds))
+        return ds
+
+    def predict(self, U) -> list:
+        U = np.atleast_2d(U)
+        rows = [[] for _ in self.targets]
+        for u in U:
+            self.n_evals += 1
+            for j, t in enumerate(self.targets):
+                ds = self.simulate(u, t)
+                ts = ds.step_time.values
+                d = {}
+                for q, tt in (("force", t.time), ("volume_zp", t.image_time), ("volume_op", t.image_time)):
+                    v = np.interp(tt, ts, ds[f"{q}_step"].values)
+                    v[tt > ts[-1] + 1e-9] = np.nan         # beyond what converged
+                    d[q] = v
+                rows[j].append(d)
+                if self.progress:
+                    self.progress(self.n_evals, t.tag)
+        return [{q: np.stack([r[q] for r in rr]) for q in rr[0]} for rr in rows]

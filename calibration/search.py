@@ -1,0 +1,84 @@
+"""The search: a global method over the box, then multi-start bounded least squares.
+
+Differential evolution (``scipy.optimize.differential_evolution``, vectorised so a
+surrogate evaluates a whole population at once) finds the basin; ``least_squares``
+(trust-region reflective, bounds [-1, 1]) polishes from its best point and from a few
+Sobol starts; the best result wins. Nothing is modified in place.
+"""
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+
+@dataclasses.dataclass(frozen=True)
+class Fit:
+    u: np.ndarray             # unit coordinates of the free parameters
+    values: dict              # physical values of the free parameters
+    objective: float
+    residuals: np.ndarray
+    jacobian: np.ndarray      # d residuals / d u at the optimum
+    n_evals: int
+    seconds: float
+    method: str
+    starts: tuple             # (start u, final objective) of every local run
+
+
+def _fun(model, objective):
+    def res(u):
+        return objective.residuals(model.targets, model.predict(u[None, :]))[0]
+
+    def obj_batch(U):            # DE vectorised: U is (p, S)
+        r = objective.residuals(model.targets, model.predict(np.asarray(U).T))
+        return np.sum(r ** 2, axis=-1)
+    return res, obj_batch
+
+
+def least_squares_from(model, objective, u0, diff_step=1e-4, max_nfev=200):
+    from scipy.optimize import least_squares
+
+    res, _ = _fun(model, objective)
+    return least_squares(res, np.clip(u0, -1, 1), bounds=(-1.0, 1.0), method="trf", diff_step=diff_step,
+                         x_scale=1.0, max_nfev=max_nfev, xtol=1e-10, ftol=1e-12, gtol=1e-10)
+
+
+def calibrate(model, objective, seed: int = 0, starts: int = 4, global_method: str = "de", start=None,
+              diff_step: float = 1e-4, popsize: int = 20, maxiter: int = 200, max_nfev: int = 200) -> Fit:
+    """Calibrate ``model`` (see :mod:`oomech.calibration.models`) in its unit box."""
+    from scipy.optimize import differential_evolution
+    from scipy.stats import qmc
+
+    from oomech.errors import InputError
+
+    if global_method not in ("de", "none"):
+        raise InputError("global_method", f"must be 'de' or 'none', got {global_method!r}")
+    t0 = time.perf_counter()
+    p = model.space.dim
+    n0 = model.n_evals
+    firsts = []
+    if start is not None:
+        firsts.append(np.asarray(start, float))
+    if global_method == "de":
+        _, obj_batch = _fun(model, objective)
+        de = differential_evolution(obj_batch, [(-1.0, 1.0)] * p, seed=seed, popsize=popsize, maxiter=maxiter,
+                                    tol=1e-10, polish=False, vectorized=True, updating="deferred", init="sobol")
+        firsts.append(de.x)
+        log.info("differential evolution: objective %.4g after %d evaluations", de.fun, de.nfev)
+    if starts:
+        firsts += list(qmc.Sobol(p, seed=seed).random(starts) * 2 - 1)
+    best, runs = None, []
+    for u0 in firsts:
+        r = least_squares_from(model, objective, u0, diff_step, max_nfev)
+        val = float(np.sum(r.fun ** 2))
+        runs.append((np.asarray(u0).copy(), val))
+        if best is None or val < best[0]:
+            best = (val, r)
+    val, r = best
+    method = ("differential evolution + " if global_method == "de" else "") + f"least squares from {len(firsts)} starts"
+    return Fit(r.x.copy(), model.space.values(r.x), val, r.fun.copy(), r.jac.copy(), model.n_evals - n0,
+               time.perf_counter() - t0, method, tuple(runs))

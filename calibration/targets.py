@@ -1,0 +1,66 @@
+"""What is fitted: the mean curves of a measurement (the paper fitted mean curves, Fig. 6).
+
+A :class:`Target` holds one protocol's mean force at its sample times and mean ZP (and
+OP) volume at the image times, with the specimens' mean geometry, at which the models
+are evaluated.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from oomech.errors import InputError
+
+
+@dataclasses.dataclass(frozen=True)
+class Target:
+    case: str
+    protocol: str
+    time: np.ndarray          # (n,) s
+    force: np.ndarray         # (n,) uN
+    image_time: np.ndarray    # (m,) s
+    volume_zp: np.ndarray     # (m,) V/V0
+    volume_op: np.ndarray     # (m,) V/V0
+    D: float                  # um, mean of the specimens
+    t_zp: float
+
+    @property
+    def tag(self) -> str:
+        return f"{self.case}_{self.protocol}"
+
+
+def from_measurement(ds) -> Target:
+    """Mean curves of a measurement Dataset (``oomech synth`` or the CSV import)."""
+    for v in ("force", "volume_zp", "image_time", "D", "t_zp"):
+        if v not in ds:
+            raise InputError("data", f"variable {v!r} missing: not a measurement file (see oomech synth)")
+    for a in ("case", "protocol"):
+        if a not in ds.attrs:
+            raise InputError("data", f"attribute {a!r} missing: not a measurement file")
+    F = ds["force_mean"].values if "force_mean" in ds else np.nanmean(ds.force.values, axis=0)
+    Vz = ds["volume_zp_mean"].values if "volume_zp_mean" in ds else np.nanmean(ds.volume_zp.values, axis=0)
+    Vo = np.nanmean(ds.volume_op.values, axis=0) if "volume_op" in ds else np.full_like(Vz, np.nan)
+    ti = np.nanmean(ds.image_time.values, axis=0)
+    t = ds.time.values.astype(float)
+    ok = np.isfinite(F)
+    if ok.sum() < 2:
+        raise InputError("data", "fewer than two finite force samples")
+    return Target(str(ds.attrs["case"]), str(ds.attrs["protocol"]), t[ok], F[ok].astype(float), ti.astype(float),
+                  Vz.astype(float), Vo.astype(float), float(np.mean(ds.D.values)), float(np.mean(ds.t_zp.values)))
+
+
+def load(path) -> Target:
+    import xarray as xr
+    from pathlib import Path
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputError("data", f"file not found: {path}")
+    try:
+        with xr.open_dataset(path) as ds:
+            return from_measurement(ds.load())
+    except (OSError, ValueError) as exc:
+        if isinstance(exc, InputError):
+            raise
+        raise InputError("data", f"{path} is not a readable netCDF measurement: {exc}") from None

@@ -1,0 +1,139 @@
+"""Parameter uncertainty and identifiability at the optimum.
+
+Laplace approximation in unit coordinates, Cov = s^2 (J^T W J)^-1, with the residuals'
+serial correlation taken into account: dense force curves are strongly autocorrelated,
+so each quantity's residuals count as n_eff = n (1 - rho) / (1 + rho) independent ones
+(rho = lag-1 autocorrelation; AR(1) effective sample size), W down-weights them by
+n_eff / n, and s^2 = sum(W r^2) / (sum n_eff - p). Profiles re-optimise the other free
+parameters along a grid of each one; a parameter whose 95 % profile interval
+(Delta chi^2 = 3.84 on the same scale) reaches the box on both sides is reported as not
+identifiable, on one side as bounded on one side only.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+CHI2_95 = 3.841458820694124
+
+
+def lag1(r) -> float:
+    r = np.asarray(r, float) - np.mean(r)
+    den = np.sum(r * r)
+    return float(np.sum(r[1:] * r[:-1]) / den) if den > 0 and r.size > 2 else 0.0
+
+
+def block_sizes(objective, targets):
+    sizes = []
+    for t in targets:
+        for q in objective.quantities:
+            d = {"force": t.force, "volume_zp": t.volume_zp, "volume_op": t.volume_op}[q]
+            sizes.append(int(np.isfinite(d).sum()))
+    return sizes
+
+
+@dataclasses.dataclass(frozen=True)
+class Laplace:
+    cov_u: np.ndarray
+    sd_u: np.ndarray
+    correlation: np.ndarray
+    s2: float                     # residual variance on the W scale
+    n_eff: float
+    rho: tuple                    # lag-1 autocorrelation per residual block
+    weights: np.ndarray           # per residual
+
+
+def laplace(fit, objective, targets) -> Laplace:
+    sizes = block_sizes(objective, targets)
+    r, J = fit.residuals, fit.jacobian
+    w = np.empty_like(r)
+    rhos, n_eff, a = [], 0.0, 0
+    for n in sizes:
+        rho = min(max(lag1(r[a:a + n]), 0.0), 0.999)
+        ne = max(n * (1 - rho) / (1 + rho), 1.0)
+        w[a:a + n] = ne / n
+        rhos.append(rho)
+        n_eff += ne
+        a += n
+    p = J.shape[1]
+    s2 = float(np.sum(w * r ** 2) / max(n_eff - p, 1.0))
+    H = J.T @ (w[:, None] * J)
+    cov = s2 * np.linalg.pinv(H)
+    sd = np.sqrt(np.clip(np.diag(cov), 0, None))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(sd, sd)
+    return Laplace(cov, sd, corr, s2, n_eff, tuple(rhos), w)
+
+
+@dataclasses.dataclass(frozen=True)
+class Profile:
+    name: str
+    grid: np.ndarray              # unit coordinates
+    delta_chi2: np.ndarray        # (objective_profile - objective_min) / (s2 * scale)
+    interval_u: tuple             # 95 % interval in unit coordinates (clipped to the box)
+    status: str                   # identifiable | bounded on one side | not identifiable
+
+
+def member_spread(surrogate, targets, space, objective, fit) -> np.ndarray:
+    """Covariance (unit coordinates) of the optima of the individual ensemble members,
+    started from the ensemble optimum: the surrogate's own error carried to the parameters."""
+    from oomech.calibration.models import SurrogateModel
+    from oomech.calibration.search import least_squares_from
+
+    M = surrogate.ensemble.members
+    if M < 2:
+        return np.zeros((fit.u.size, fit.u.size))
+    U = np.array([least_squares_from(SurrogateModel(surrogate, targets, space, member=m), objective, fit.u).x
+                  for m in range(M)])
+    return np.atleast_2d(np.cov(U, rowvar=False))
+
+
+def profiles(model, objective, fit, lap: Laplace, points: int = 5, max_nfev: int = 60) -> list:
+    """Profile of each free parameter (the others re-optimised by least squares), on a grid
+    around the optimum scaled by the Laplace sd plus ``points`` spread over the box."""
+    from scipy.optimize import least_squares
+
+    p = fit.u.size
+    wbar = float(np.mean(lap.weights))
+    out = []
+    for j in range(p):
+        local = fit.u[j] + max(lap.sd_u[j], 1e-6) * np.array([-6, -4, -3, -2, -1, 0, 1, 2, 3, 4, 6])
+        grid = np.unique(np.clip(np.concatenate([np.linspace(-1.0, 1.0, points), local, [fit.u[j]]]), -1, 1))
+        vals = []
+        others = [i for i in range(p) if i != j]
+        for g in grid:
+            def res(v, g=g):
+                u = fit.u.copy()
+                u[j] = g
+                u[others] = v
+                return objective.residuals(model.targets, model.predict(u[None, :]))[0]
+            if others:
+                r = least_squares(res, fit.u[others], bounds=(-1, 1), method="trf", diff_step=1e-4, max_nfev=max_nfev)
+                vals.append(float(np.sum(r.fun ** 2)))
+            else:
+                vals.append(float(np.sum(res(np.zeros(0)) ** 2)))
+        vals = np.array(vals)
+        dchi = (vals - min(fit.objective, vals.min())) * wbar / lap.s2
+        inside = dchi <= CHI2_95
+        lo_open, hi_open = bool(inside[0]), bool(inside[-1])
+        lo = _crossing(grid, dchi, side=-1, u0=fit.u[j])
+        hi = _crossing(grid, dchi, side=+1, u0=fit.u[j])
+        status = ("not identifiable" if lo_open and hi_open else
+                  "bounded on one side" if lo_open or hi_open else "identifiable")
+        out.append(Profile(model.space.free[j], grid, dchi, (lo, hi), status))
+    return out
+
+
+def _crossing(grid, dchi, side, u0):
+    """Where the profile crosses the 95 % level on one side of the optimum (box end if never)."""
+    order = np.argsort(grid)
+    g, d = grid[order], dchi[order]
+    k0 = int(np.argmin(np.abs(g - u0)))
+    rng = range(k0, len(g) - 1) if side > 0 else range(k0, 0, -1)
+    for k in rng:
+        k2 = k + side
+        if d[k2] > CHI2_95 >= d[k]:
+            a = (CHI2_95 - d[k]) / (d[k2] - d[k])
+            return float(g[k] + a * (g[k2] - g[k]))
+    return float(g[-1] if side > 0 else g[0])

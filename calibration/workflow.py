@@ -1,0 +1,120 @@
+"""Calibration end to end: surrogate search, uncertainty, identifiability, FOM verification.
+
+:func:`run` returns a :class:`CalibrationResult`; writing it to files is
+:mod:`oomech.reports.calibration`'s job.
+"""
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+
+import numpy as np
+
+from oomech.calibration import models, objective as objective_mod, search, uncertainty
+from oomech.calibration import verify as verify_mod
+
+log = logging.getLogger(__name__)
+
+
+@dataclasses.dataclass(frozen=True)
+class ParameterEstimate:
+    name: str
+    value: float
+    sd_log: float                 # total sd of ln(value) (of value for linear inputs): data + surrogate
+    sd_log_data: float            # the Laplace (data) part
+    sd_log_surrogate: float       # the ensemble-member part
+    interval: tuple               # 95 % interval, value -/+ 1.96 sd (physical), clipped to the box
+    profile_interval: tuple       # 95 % profile-likelihood interval (physical), clipped to the box
+    status: str                   # identifiable | bounded on one side | not identifiable
+    log_scale: bool
+    box: tuple
+
+
+@dataclasses.dataclass(frozen=True)
+class CalibrationResult:
+    targets: list
+    space: object
+    fit: search.Fit
+    laplace: uncertainty.Laplace
+    cov_members: np.ndarray
+    profiles: list
+    estimates: list
+    surrogate_pred: list
+    quality_surrogate: dict
+    verification: object          # verify.Verification or None
+    seconds: dict
+
+    @property
+    def values(self) -> dict:
+        v = self.verification.values if self.verification is not None else self.fit.values
+        return dict(v)
+
+
+def default_held(surrogate, free) -> dict:
+    """Non-free inputs: Table 1 value if inside the box, else the box centre."""
+    from oomech.surrogate.model import _defaults
+    held = {}
+    for n, lo, hi, lg in zip(surrogate.box.names, surrogate.box.low, surrogate.box.high, surrogate.box.log):
+        if n in free or n in ("D", "t_zp"):
+            continue
+        v = _defaults([n])[n]
+        held[n] = v if lo <= v <= hi else (float(np.sqrt(lo * hi)) if lg else 0.5 * (lo + hi))
+    return held
+
+
+def run(surrogate, targets, free=None, held=None, objective=objective_mod.Objective(), verify: str = "fom",
+        mesh: str = "coarse", seed: int = 0, starts: int = 4, profile_points: int = 5, tol_force: float = 0.01,
+        tol_volume_pp: float = 0.3, max_refine: int = 3, progress=None) -> CalibrationResult:
+    from oomech.errors import InputError
+
+    if verify not in ("fom", "none"):
+        raise InputError("verify", f"must be 'fom' or 'none', got {verify!r}")
+    free = tuple(free) if free else tuple(n for n in surrogate.box.names if n not in ("D", "t_zp"))
+    held = dict(default_held(surrogate, free), **(held or {}))
+    space = models.ParameterSpace(surrogate.box, free, held)
+    sm = models.SurrogateModel(surrogate, targets, space)
+    t0 = time.perf_counter()
+    fit = search.calibrate(sm, objective, seed=seed, starts=starts)
+    t1 = time.perf_counter()
+    lap = uncertainty.laplace(fit, objective, sm.targets)
+    cov_m = uncertainty.member_spread(surrogate, sm.targets, space, objective, fit)
+    prof = uncertainty.profiles(sm, objective, fit, lap, points=profile_points)
+    t2 = time.perf_counter()
+    log.info("surrogate calibration: objective %.4g in %.1f s (%d evaluations); uncertainty %.1f s",
+             fit.objective, t1 - t0, fit.n_evals, t2 - t1)
+    est = estimates(space, fit, lap, cov_m, prof)
+    sur_pred = [{q: v[0] for q, v in p.items()} for p in sm.predict(fit.u[None, :])]
+    ver = None
+    if verify == "fom":
+        fm = models.FomModel(surrogate.box, targets, space, mesh=mesh, progress=progress)
+        ver = verify_mod.verify(fit, sm, fm, objective, tol_force, tol_volume_pp, max_refine)
+    t3 = time.perf_counter()
+    return CalibrationResult(list(targets), space, fit, lap, cov_m, prof, est, sur_pred,
+                             objective_mod.fit_quality(targets, sur_pred), ver,
+                             {"search": t1 - t0, "uncertainty": t2 - t1, "verification": t3 - t2, "total": t3 - t0})
+
+
+def estimates(space, fit, lap, cov_m, prof) -> list:
+    box = space.box
+    out = []
+    for j, (name, pr) in enumerate(zip(space.free, prof)):
+        i = space.idx[j]
+        lo, hi, lg = box.low[i], box.high[i], bool(box.log[i])
+        half = 0.5 * ((np.log(hi) - np.log(lo)) if lg else (hi - lo))
+        sd_d = float(lap.sd_u[j] * half)
+        sd_m = float(np.sqrt(max(cov_m[j, j], 0.0)) * half)
+        sd = float(np.hypot(sd_d, sd_m))
+        v = fit.values[name]
+        if lg:
+            iv = (max(v * np.exp(-1.96 * sd), lo), min(v * np.exp(1.96 * sd), hi))
+        else:
+            iv = (max(v - 1.96 * sd, lo), min(v + 1.96 * sd, hi))
+
+        def phys(uval):
+            z = np.array(fit.u, float)
+            z[j] = uval
+            return space.values(z)[name]
+        out.append(ParameterEstimate(name, v, sd, sd_d, sd_m, tuple(float(x) for x in iv),
+                                     (phys(pr.interval_u[0]), phys(pr.interval_u[1])), pr.status, lg, (float(lo), float(hi))))
+    return out

@@ -1,0 +1,91 @@
+"""Calibration on a toy surrogate: recovery within the reported uncertainty, identifiability,
+Eq. 16, R^2, screening indices."""
+import numpy as np
+import pytest
+
+from conftest import toy_response
+from oomech.calibration import objective, screening, targets as T, uncertainty, workflow
+from oomech.datasets import store
+from oomech.errors import InputError
+from oomech.fom import protocol
+from oomech.surrogate import curves, network, train
+
+TRUTH = {"c0": 2.3e4, "k_ref": 5e-13}
+
+
+@pytest.fixture(scope="module")
+def sur(toy_campaign):
+    cs = curves.from_campaign(store.open_campaign(toy_campaign))
+    return train.train(cs, train.TrainOptions(config=network.TrainConfig(hidden=(64, 64), max_epochs=3000))).model
+
+
+def toy_target(D=141.0, noise=0.2, seed=1, truth=TRUTH):
+    prot = protocol.relaxation(D)
+    t = np.arange(0, prot.duration, 0.1)
+    F, _, _ = toy_response("relaxation", t, prot, truth["c0"], truth["k_ref"], D)
+    tr = prot.times[1]
+    ti = np.array([0.0, tr / 3, 2 * tr / 3, tr, tr + 150, tr + 300])
+    _, vz, vo = toy_response("relaxation", ti, prot, truth["c0"], truth["k_ref"], D)
+    rng = np.random.default_rng(seed)
+    return T.Target("compression", "relaxation", t, F + rng.normal(0, noise, t.size), ti,
+                    vz + rng.normal(0, 0.002, ti.size), vo, D, 14.4)
+
+
+def test_eq16_and_r2():
+    tg = toy_target(noise=0.0)
+    ob = objective.Objective()
+    pred = {"force": tg.force + 0.01 * tg.force.max(), "volume_zp": tg.volume_zp, "volume_op": tg.volume_op}
+    # e_F = w/(n max F) sum (dF)^2 with w = 1/max F: (0.01)^2 exactly
+    assert ob.value([tg], [pred]) == pytest.approx(1e-4, rel=1e-12)
+    assert objective.r_squared(tg.force, tg.force) == 1.0
+    assert objective.r_squared(tg.force, np.full_like(tg.force, tg.force.mean())) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_recovers_identifiable_parameters_within_their_uncertainty(sur):
+    r = workflow.run(sur, [toy_target()], verify="none")
+    for e in r.estimates:
+        assert e.status == "identifiable"
+        assert e.interval[0] <= TRUTH[e.name] <= e.interval[1], e
+        assert e.sd_log < 0.05
+    q = r.quality_surrogate["compression_relaxation"]
+    assert q["r2_force"] > 0.99 and q["r2_volume_zp"] > 0.99
+    assert r.seconds["total"] < 120
+
+
+def test_a_parameter_the_data_cannot_see_is_reported_unidentifiable(sur):
+    """The toy ZP volume does not depend on c0: fitted to volumes alone, c0 is free."""
+    r = workflow.run(sur, [toy_target()], verify="none", objective=objective.Objective(quantities=("volume_zp",)))
+    st = {e.name: e.status for e in r.estimates}
+    assert st["c0"] == "not identifiable"
+    assert st["k_ref"] != "not identifiable"
+
+
+def test_lag1_effective_sample_size():
+    rng = np.random.default_rng(0)
+    e = rng.standard_normal(20000)
+    ar = np.zeros_like(e)
+    for i in range(1, e.size):
+        ar[i] = 0.9 * ar[i - 1] + e[i]
+    assert uncertainty.lag1(e) == pytest.approx(0.0, abs=0.02)
+    assert uncertainty.lag1(ar) == pytest.approx(0.9, abs=0.02)
+
+
+def test_data_outside_the_box_and_bad_free_parameters_are_refused(sur):
+    with pytest.raises(InputError, match="D = 180"):
+        workflow.run(sur, [toy_target(D=180.0)], verify="none")
+    with pytest.raises(InputError, match="not an input"):
+        workflow.run(sur, [toy_target()], free=("nu",), verify="none")
+
+
+def test_sobol_screening_ranks_the_toy_dependencies(sur):
+    ds = screening.screen(sur, "sobol", n=256, seed=1)
+    ST = ds.ST
+    assert float(ST.sel(observable="peak_force", parameter="c0")) > 0.5
+    # the toy's ZP volume does not depend on c0 at all
+    assert float(ST.sel(observable="volume_zp_ramp_end", parameter="c0")) < 0.05
+    assert float(ST.sel(observable="xi", parameter="k_ref")) > 0.5
+    assert all("units" in ds[v].attrs for v in ds.variables)
+    m = screening.screen(sur, "morris", n=40, seed=1)
+    mu = m.mu_star.sel(observable="peak_force")
+    assert float(mu.sel(parameter="c0")) > float(mu.sel(parameter="k_ref"))
+    assert "c0" in screening.influential(ds)
