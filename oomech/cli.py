@@ -310,6 +310,80 @@ def cmd_surrogate_predict(args) -> int:
     return 0
 
 
+def _held(items):
+    from oomech.errors import InputError
+    out = {}
+    for item in items or []:
+        if "=" not in item:
+            raise InputError("--hold", f"expected NAME=VALUE, got {item!r}")
+        k, v = item.split("=", 1)
+        try:
+            out[k.strip()] = float(v)
+        except ValueError:
+            raise InputError(k.strip(), f"must be a number, got {v!r}") from None
+    return out
+
+
+def cmd_calibrate(args) -> int:
+    import json
+
+    from oomech import io
+    from oomech.calibration import objective, targets, validation, workflow
+    from oomech.errors import InputError
+    from oomech.reports import calibration as report
+    from oomech.surrogate import modelfile
+
+    if args.model != "surrogate":
+        raise InputError("--model", f"the search runs on 'surrogate' (the FOM verifies: --verify fom), got {args.model!r}")
+    if not args.surrogate:
+        raise InputError("--surrogate", "a model file from 'oomech surrogate train' is required")
+    sur = modelfile.load(args.surrogate)
+    tg = [targets.load(p) for p in args.data]
+    val = [targets.load(p) for p in (args.validate or [])]
+    quantities = tuple(q.strip() for q in args.quantities.split(","))
+    for q in quantities:
+        if q not in ("force", "volume_zp", "volume_op"):
+            raise InputError("--quantities", f"entries must be force, volume_zp or volume_op; got {q!r}")
+    free = tuple(f.strip() for f in args.free.split(",")) if args.free else None
+
+    def progress(n, tag):
+        log.info("FOM run %d (%s) done", n, tag)
+    res = workflow.run(sur, tg, free=free, held=_held(args.hold), objective=objective.Objective(quantities=quantities),
+                       verify=args.verify, mesh=args.mesh, seed=args.seed, progress=progress)
+    table = report.write(res, args.out)
+    if val:
+        pv = validation.predict_protocols(res, val, mesh=args.mesh, surrogate=sur)
+        io.write_json({k: {kk: vv for kk, vv in v.items() if not kk.endswith("pred")} for k, v in pv.items()},
+                      Path(args.out) / "validation.json")
+    print(report.markdown(table))
+    if val:
+        print("validation predictions (FOM at the calibrated parameters):")
+        for k, v in pv.items():
+            print(f"  {k}: " + json.dumps({kk: round(x, 4) for kk, x in v["fom"].items()}))
+    print(f"wrote {args.out}/parameters.toml, calibration.nc, verification.md/.json, fit.png")
+    return 0
+
+
+def cmd_screen(args) -> int:
+    from oomech import io
+    from oomech.calibration import screening
+    from oomech.reports import calibration as report
+    from oomech.surrogate import modelfile
+
+    sur = modelfile.load(args.model)
+    ds = screening.screen(sur, args.method, n=args.n, seed=args.seed, case=args.case)
+    out = Path(args.out)
+    io.write_netcdf(ds, out / f"screening_{args.method}.nc")
+    report.screening_figure(ds, out / f"screening_{args.method}.png")
+    rank = screening.ranking(ds)
+    io.write_json({"ranking": rank, "influential": screening.influential(ds), "method": args.method,
+                   "samples": ds.attrs["samples"]}, out / f"screening_{args.method}.json")
+    for o, ps in rank.items():
+        print(f"{o}: {', '.join(ps) if ps else '(none above 5 %)'}")
+    print(f"{ds.attrs['samples']} surrogate evaluations; wrote {out}/screening_{args.method}.nc/.png/.json")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from oomech import __version__
 
@@ -400,6 +474,29 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out-of-box", dest="out_of_box", choices=["refuse", "flag"], default="refuse")
     s.add_argument("--out", default=None, help="netCDF of the prediction (one case/protocol)")
     s.set_defaults(func=cmd_surrogate_predict)
+
+    s = sub.add_parser("calibrate", help="calibrate against measured data: surrogate search, FOM verification")
+    s.add_argument("data", nargs="+", help="measurement netCDF(s) (oomech synth or the CSV import) to fit")
+    s.add_argument("--model", default="surrogate", help="model of the search (surrogate)")
+    s.add_argument("--surrogate", required=False, help="surrogate model file")
+    s.add_argument("--verify", choices=["fom", "none"], default="fom")
+    s.add_argument("--mesh", choices=["coarse", "default", "fine"], default="coarse", help="FOM mesh of the verification")
+    s.add_argument("--free", default=None, help="comma-separated parameters to calibrate (default: all but geometry)")
+    s.add_argument("--hold", action="append", metavar="NAME=VALUE", help="value of a non-free surrogate input")
+    s.add_argument("--quantities", default="force,volume_zp", help="fitted quantities (Eq. 16 terms)")
+    s.add_argument("--validate", nargs="*", default=None, help="measurements predicted with the calibrated parameters")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--out", default="out/calibration")
+    s.set_defaults(func=cmd_calibrate)
+
+    s = sub.add_parser("screen", help="Morris / Sobol screening of the observables on a surrogate (SALib)")
+    s.add_argument("model", help="surrogate model file")
+    s.add_argument("--method", choices=["morris", "sobol"], default="morris")
+    s.add_argument("--n", type=int, default=None, help="trajectories (Morris, default 200) or base samples (Sobol, 1024)")
+    s.add_argument("--case", choices=["compression", "indentation"], default="compression")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--out", default="out/screening")
+    s.set_defaults(func=cmd_screen)
     return p
 
 

@@ -89,3 +89,40 @@ def test_sobol_screening_ranks_the_toy_dependencies(sur):
     mu = m.mu_star.sel(observable="peak_force")
     assert float(mu.sel(parameter="c0")) > float(mu.sel(parameter="k_ref"))
     assert "c0" in screening.influential(ds)
+
+
+def write_measurement(path, tg):
+    import xarray as xr
+    ds = xr.Dataset({"force": (("specimen", "time"), tg.force[None], {"units": "uN"}),
+                     "volume_zp": (("specimen", "image"), tg.volume_zp[None], {"units": "1"}),
+                     "volume_op": (("specimen", "image"), tg.volume_op[None], {"units": "1"}),
+                     "image_time": (("specimen", "image"), tg.image_time[None], {"units": "s"}),
+                     "D": ("specimen", [tg.D], {"units": "um"}), "t_zp": ("specimen", [tg.t_zp], {"units": "um"})},
+                    coords={"time": ("time", tg.time, {"units": "s"})},
+                    attrs={"kind": "measurement", "case": tg.case, "protocol": tg.protocol})
+    ds.to_netcdf(path)
+    return path
+
+
+def test_cli_calibrate_and_screen(sur, tmp_path, capsys):
+    import json
+
+    from oomech.cli import main
+    from oomech.surrogate import modelfile
+    m = modelfile.save(sur, tmp_path / "s.npz")
+    data = write_measurement(tmp_path / "data.nc", toy_target())
+    out = tmp_path / "cal"
+    assert main(["calibrate", str(data), "--surrogate", str(m), "--verify", "none", "--out", str(out)]) == 0
+    for f in ("parameters.toml", "calibration.nc", "verification.md", "verification.json", "fit.png"):
+        assert (out / f).exists(), f
+    import tomllib
+    toml = tomllib.loads((out / "parameters.toml").read_text())
+    assert toml["parameters"]["c0"] == pytest.approx(TRUTH["c0"], rel=0.01)
+    assert toml["uncertainty"]["c0"]["status"] == "identifiable"
+    assert json.loads((out / "verification.json").read_text())["rows"][0]["surrogate.r2_force"] > 0.99
+    assert main(["screen", str(m), "--method", "morris", "--n", "20", "--out", str(tmp_path / "scr")]) == 0
+    assert (tmp_path / "scr" / "screening_morris.png").exists()
+    # bad input: exit 2, nothing written
+    assert main(["calibrate", str(data), "--surrogate", str(m), "--free", "c0,D", "--out", str(tmp_path / "bad")]) == 2
+    assert not (tmp_path / "bad").exists()
+    assert main(["calibrate", str(tmp_path / "none.nc"), "--surrogate", str(m), "--out", str(tmp_path / "bad")]) == 2

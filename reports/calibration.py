@@ -1,0 +1,173 @@
+"""Writing a calibration: parameters with uncertainties (TOML + netCDF), fit curves
+(netCDF + PNG) and the verification table (Markdown + JSON)."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+
+def parameters_toml(result) -> str:
+    lines = ["# oomech calibration: calibrated parameters (SI; D, t_zp in um).",
+             "# Values are FOM-verified where [verification] says so; sd_log is the sd of ln(value)",
+             "# (data part from the Laplace approximation, surrogate part from the ensemble members).", ""]
+    vals = result.values
+    lines.append("[parameters]")
+    for e in result.estimates:
+        lines.append(f"{e.name} = {vals[e.name]!r}")
+    for n, v in result.space.held.items():
+        lines.append(f"{n} = {float(v)!r}   # held")
+    lines.append("")
+    for e in result.estimates:
+        lines += [f"[uncertainty.{e.name}]", f"status = \"{e.status}\"", f"sd_log = {e.sd_log!r}",
+                  f"sd_log_data = {e.sd_log_data!r}", f"sd_log_surrogate = {e.sd_log_surrogate!r}",
+                  f"interval95 = [{e.interval[0]!r}, {e.interval[1]!r}]",
+                  f"profile_interval95 = [{e.profile_interval[0]!r}, {e.profile_interval[1]!r}]",
+                  f"box = [{e.box[0]!r}, {e.box[1]!r}]", ""]
+    v = result.verification
+    lines += ["[verification]", f"model = \"{'fom' if v is not None else 'none'}\""]
+    if v is not None:
+        lines.append(f"refined = {str(v.refined).lower()}")
+        lines.append(f"fom_runs_refinement = {len(v.iterations) - 1}")
+    return "\n".join(lines) + "\n"
+
+
+def verification_table(result) -> dict:
+    rows = []
+    for t in result.targets:
+        row = {"protocol": t.tag}
+        for k, val in result.quality_surrogate.get(t.tag, {}).items():
+            row[f"surrogate.{k}"] = val
+        if result.verification is not None:
+            for k, val in result.verification.quality_fom.get(t.tag, {}).items():
+                row[f"fom.{k}"] = val
+            for k, val in result.verification.gap.get(t.tag, {}).items():
+                row[f"gap.{k}"] = val
+        rows.append(row)
+    return {"rows": rows, "objective_surrogate": result.fit.objective,
+            "objective_fom": None if result.verification is None else result.verification.objective_fom,
+            "refined": None if result.verification is None else result.verification.refined,
+            "refinement": [] if result.verification is None else list(result.verification.iterations),
+            "seconds": result.seconds, "evaluations": result.fit.n_evals, "method": result.fit.method,
+            "estimates": [{"name": e.name, "value": result.values[e.name], "sd_log": e.sd_log, "status": e.status,
+                           "interval95": list(e.interval), "profile_interval95": list(e.profile_interval)}
+                          for e in result.estimates],
+            "correlation": np.nan_to_num(result.laplace.correlation).tolist(), "free": list(result.space.free),
+            "residual_lag1": list(result.laplace.rho), "n_eff": result.laplace.n_eff}
+
+
+def markdown(table) -> str:
+    out = ["# Calibration", "", f"Search: {table['method']}, {table['evaluations']} surrogate evaluations, "
+           f"{table['seconds']['search']:.1f} s; uncertainty {table['seconds']['uncertainty']:.1f} s; "
+           f"verification {table['seconds']['verification']:.1f} s.", "",
+           "| parameter | value | sd(ln) | 95 % interval | status |", "|---|---|---|---|---|"]
+    for e in table["estimates"]:
+        iv = e["interval95"] if e["status"] == "identifiable" else e["profile_interval95"]
+        val = f"{e['value']:.4g}" if e["status"] == "identifiable" else "(not determined)"
+        out.append(f"| {e['name']} | {val} | {e['sd_log']:.3g} | [{iv[0]:.4g}, {iv[1]:.4g}] | {e['status']} |")
+    out += ["", "| protocol | quantity | value |", "|---|---|---|"]
+    for r in table["rows"]:
+        for k, v in r.items():
+            if k != "protocol":
+                out.append(f"| {r['protocol']} | {k} | {v:.4g} |")
+    if table["refined"]:
+        out += ["", f"The surrogate-vs-FOM gap exceeded the tolerance: refined with {len(table['refinement']) - 1} "
+                    "FOM-in-the-loop iteration(s) (output space mapping)."]
+    return "\n".join(out) + "\n"
+
+
+def curves_dataset(result):
+    import xarray as xr
+    data, coords = {}, {}
+    for j, t in enumerate(result.targets):
+        tg = t.tag
+        coords[f"time_{tg}"] = (f"time_{tg}", t.time, {"units": "s", "long_name": f"force sample times, {tg}"})
+        coords[f"image_time_{tg}"] = (f"image_{tg}", t.image_time, {"units": "s", "long_name": f"image times, {tg}"})
+        data[f"force_data_{tg}"] = (f"time_{tg}", t.force, {"units": "uN", "long_name": "measured mean force"})
+        data[f"volume_zp_data_{tg}"] = (f"image_{tg}", t.volume_zp, {"units": "1", "long_name": "measured mean ZP V/V0"})
+        preds = [("surrogate", result.surrogate_pred[j])]
+        if result.verification is not None:
+            preds.append(("fom", result.verification.fom_pred[j]))
+        for name, p in preds:
+            data[f"force_{name}_{tg}"] = (f"time_{tg}", np.asarray(p["force"]), {"units": "uN", "long_name": f"{name} force at the optimum"})
+            data[f"volume_zp_{name}_{tg}"] = (f"image_{tg}", np.asarray(p["volume_zp"]), {"units": "1", "long_name": f"{name} ZP V/V0 at the optimum"})
+    for e in result.estimates:
+        data[f"param_{e.name}"] = ((), result.values[e.name], {"units": _unit(e.name), "long_name": f"calibrated {e.name} ({e.status})",
+                                                               "sd_log": e.sd_log})
+    return xr.Dataset(data, coords=coords, attrs={"kind": "calibration", "free": json.dumps(list(result.space.free))})
+
+
+def _unit(name):
+    from oomech.fom.parameters import SPECS
+    return SPECS[name].unit if name in SPECS else "um"
+
+
+def figure(result, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from oomech.io import atomic_path
+
+    n = len(result.targets)
+    fig, axes = plt.subplots(n, 2, figsize=(10, 3.6 * n), squeeze=False)
+    for j, t in enumerate(result.targets):
+        a, b = axes[j]
+        a.plot(t.time, t.force, color="0.6", lw=0.8, label="data (mean)")
+        b.plot(t.image_time, t.volume_zp, "ko", label="data (mean)")
+        preds = [("surrogate", result.surrogate_pred[j], "C0--")]
+        if result.verification is not None:
+            preds.append(("FOM", result.verification.fom_pred[j], "C3-"))
+        for name, p, style in preds:
+            a.plot(t.time, p["force"], style, lw=1.2, label=name)
+            b.plot(t.image_time, p["volume_zp"], style, marker=".", label=name)
+        a.set(xlabel="time (s)", ylabel="force (uN)", title=f"{t.tag}: force")
+        b.set(xlabel="time (s)", ylabel="ZP V/V0", title=f"{t.tag}: ZP volume")
+        a.legend()
+        b.legend()
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+
+
+def write(result, out_dir) -> dict:
+    from oomech import io
+    from oomech.io import atomic_path
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_path(out / "parameters.toml") as tmp:
+        Path(tmp).write_text(parameters_toml(result))
+    io.write_netcdf(curves_dataset(result), out / "calibration.nc")
+    table = verification_table(result)
+    io.write_json(table, out / "verification.json")
+    with atomic_path(out / "verification.md") as tmp:
+        Path(tmp).write_text(markdown(table))
+    figure(result, out / "fit.png")
+    return table
+
+
+def screening_figure(ds, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from oomech.io import atomic_path
+
+    key, conf = ("mu_star", "mu_star_conf") if "mu_star" in ds else ("ST", "ST_conf")
+    obs, par = list(ds.observable.values), list(ds.parameter.values)
+    fig, axes = plt.subplots(1, len(obs), figsize=(3.2 * len(obs), 3.4), squeeze=False)
+    for ax, o in zip(axes[0], obs):
+        v = ds[key].sel(observable=o).values
+        c = ds[conf].sel(observable=o).values
+        if key == "mu_star" and v.max() > 0:
+            v, c = v / v.max(), c / v.max()
+        ax.barh(par, v, xerr=c, color="C0")
+        ax.set_title(str(o), fontsize=9)
+        ax.set_xlabel("mu* (normalised)" if key == "mu_star" else "total Sobol index")
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=100, format="png")
+    plt.close(fig)
