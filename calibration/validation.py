@@ -7,17 +7,18 @@ import numpy as np
 from oomech.calibration import models, objective as objective_mod
 
 
-def predict_protocols(result, targets, mesh: str = "coarse", surrogate=None) -> dict:
-    """tag -> {"fom": quality, "surrogate": quality (if given), "pred": FOM curves}."""
-    u = result.verification.u if result.verification is not None else result.fit.u
+def predict_protocols(space, u, targets, mesh: str = "coarse", surrogate=None) -> dict:
+    """FOM (and surrogate) at unit vector ``u`` of ``space`` for each target:
+    tag -> {"fom": quality, "pred": FOM curves, "surrogate": quality, "surrogate_pred"}."""
+    u = np.asarray(u, float)
     out = {}
     for t in targets:
-        fm = models.FomModel(result.space.box, [t], result.space, mesh=mesh)
+        fm = models.FomModel(space.box, [t], space, mesh=mesh)
         pred = [{q: np.asarray(v)[0] for q, v in p.items()} for p in fm.predict(u[None, :])]
         entry = {"fom": objective_mod.fit_quality([t], pred)[t.tag], "pred": pred[0]}
         if surrogate is not None:
             try:
-                sm = models.SurrogateModel(surrogate, [t], result.space)
+                sm = models.SurrogateModel(surrogate, [t], space)
                 sp = [{q: np.asarray(v)[0] for q, v in p.items()} for p in sm.predict(u[None, :])]
                 entry["surrogate"] = objective_mod.fit_quality([t], sp)[t.tag]
                 entry["surrogate_pred"] = sp[0]

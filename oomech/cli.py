@@ -352,7 +352,8 @@ def cmd_calibrate(args) -> int:
                        verify=args.verify, mesh=args.mesh, seed=args.seed, progress=progress)
     table = report.write(res, args.out)
     if val:
-        pv = validation.predict_protocols(res, val, mesh=args.mesh, surrogate=sur)
+        u = res.verification.u if res.verification is not None else res.fit.u
+        pv = validation.predict_protocols(res.space, u, val, mesh=args.mesh, surrogate=sur)
         io.write_json({k: {kk: vv for kk, vv in v.items() if not kk.endswith("pred")} for k, v in pv.items()},
                       Path(args.out) / "validation.json")
     print(report.markdown(table))
@@ -381,6 +382,33 @@ def cmd_screen(args) -> int:
     for o, ps in rank.items():
         print(f"{o}: {', '.join(ps) if ps else '(none above 5 %)'}")
     print(f"{ds.attrs['samples']} surrogate evaluations; wrote {out}/screening_{args.method}.nc/.png/.json")
+    return 0
+
+
+def cmd_pipeline(args) -> int:
+    from oomech import pipeline
+
+    path, state = pipeline.run(args.preset, args.out, stage=args.stage, workers=args.workers)
+    m = __import__("oomech.reports.html", fromlist=["metrics"]).metrics(state)
+    for k, v in m.items():
+        if v is not None and not k.startswith("validation."):
+            print(f"  {k}: {v:.4g}" if isinstance(v, float) else f"  {k}: {v}")
+    print(f"pipeline ({args.preset}) done in {state['total_seconds']:.0f} s; report: {path}")
+    return 0
+
+
+def cmd_report(args) -> int:
+    import json
+
+    from oomech.errors import InputError
+    from oomech.reports import html
+
+    d = Path(args.dir)
+    if not (d / "pipeline.json").is_file():
+        raise InputError("dir", f"{d} holds no pipeline.json (run 'oomech pipeline --out {d}' first)")
+    state = json.loads((d / "pipeline.json").read_text())
+    path = html.write_report(d, state)
+    print(f"wrote {path} and {d / 'report.json'}")
     return 0
 
 
@@ -497,6 +525,19 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--out", default="out/screening")
     s.set_defaults(func=cmd_screen)
+
+    s = sub.add_parser("pipeline", help="the main job: dataset, surrogate, screening, calibration, verification, report")
+    s.add_argument("--preset", choices=["quick", "paper", "smoke"], default="quick",
+                   help="quick: committed campaign and model, 3 + 3 virtual oocytes (<= 10 min); paper: full campaign; "
+                        "smoke: the tests' minimal run")
+    s.add_argument("--out", default="out/pipeline")
+    s.add_argument("--stage", default=None, help="rerun this stage alone (others are reused when up to date)")
+    s.add_argument("--workers", type=int, default=2, help="Dask workers when the campaign is generated")
+    s.set_defaults(func=cmd_pipeline)
+
+    s = sub.add_parser("report", help="(re)write the HTML report of a pipeline folder")
+    s.add_argument("dir", nargs="?", default="out/pipeline")
+    s.set_defaults(func=cmd_report)
     return p
 
 

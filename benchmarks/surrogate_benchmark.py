@@ -1,0 +1,107 @@
+"""Surrogate side by side on one held-out split: neural ensemble vs GP on curve-POD
+coefficients, learning curves over the training-set size, time per prediction, and the
+speed-up against the FOM measured in the same run.
+
+Run: python benchmarks/surrogate_benchmark.py datasets/reference/run/campaign.nc \
+         [--sizes 25,50,100,full] [--fom-runs 1] [--out benchmarks/surrogate_benchmark.json]
+Every model is scored on the campaign's test split with the metrics of
+oomech.surrogate.metrics (force NRMSE and max error relative to each curve's maximum,
+ZP volume max error in percentage points).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import platform
+import time
+
+import numpy as np
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("campaign")
+    ap.add_argument("--sizes", default="25,50,100,full")
+    ap.add_argument("--members", type=int, default=5)
+    ap.add_argument("--epochs", type=int, default=6000)
+    ap.add_argument("--fom-runs", type=int, default=1, help="FOM runs (4 protocols each) timed for the speed-up")
+    ap.add_argument("--model-out", default=None, help="also save the full-size neural model here")
+    ap.add_argument("--out", default="benchmarks/surrogate_benchmark.json")
+    a = ap.parse_args(argv)
+    logging.basicConfig(level=logging.WARNING)
+
+    from oomech import io
+    from oomech.datasets import store
+    from oomech.surrogate import curves, metrics, modelfile, network, train
+
+    cs = curves.from_campaign(store.open_campaign(a.campaign))
+    n_train = int(np.sum(cs.split == "train"))
+    te = cs.where("test")
+    sizes = sorted({n_train if s == "full" else min(int(s), n_train) for s in a.sizes.split(",")})
+    rows, full = [], None
+    for n in sizes:
+        opts = train.TrainOptions(train_size=n, config=network.TrainConfig(members=a.members, max_epochs=a.epochs))
+        tr = train.train(cs, opts)
+        gp_pred, gp_secs = train.gp_baseline(cs, opts)
+        gp = metrics.summary(gp_pred(te.X), te.blocks)
+        rows.append({"n_train": n, "neural": tr.test, "gp": gp, "neural_train_seconds": tr.result.seconds,
+                     "gp_fit_seconds": gp_secs, "epochs": int(tr.result.train_loss.shape[0])})
+        print(f"n={n}: neural force NRMSE {100 * tr.test['force_nrmse']:.3f} %, max {100 * tr.test['force_max_error']:.2f} %, "
+              f"V_ZP {tr.test['volume_zp_max_error_pp']:.3f} pp | GP {100 * gp['force_nrmse']:.3f} %, "
+              f"max {100 * gp['force_max_error']:.2f} %, V_ZP {gp['volume_zp_max_error_pp']:.3f} pp", flush=True)
+        if n == n_train:
+            full = (tr, gp_pred)
+    tr, gp_pred = full
+    model = tr.model
+    if a.model_out:
+        modelfile.save(model, a.model_out)
+    x1 = te.X[:1]
+    model.predict(x1, spread=False)
+    reps = 200
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        model.predict(x1, spread=True, check=False)
+    one = (time.perf_counter() - t0) / reps
+    rng = np.random.default_rng(0)
+    X4 = model.box.from_unit(rng.uniform(-1, 1, (10_000, len(model.box.names))))
+    t0 = time.perf_counter()
+    model.predict(X4, spread=False, check=False)
+    batch = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    for _ in range(20):
+        gp_pred(x1)
+    gp_one = (time.perf_counter() - t0) / 20
+    # FOM on the same four protocols at a test sample, in this run
+    from oomech.datasets.spec import ProtocolSpec
+    from oomech.fom import mesh as mesh_mod
+    from oomech.fom.parameters import Parameters
+    from oomech.fom.simulate import simulate
+    fom_secs = []
+    for i in range(a.fom_runs):
+        vals = dict(zip(model.box.names, te.X[i]))
+        geo = mesh_mod.Geometry(vals.pop("D"), vals.pop("t_zp"))
+        t0 = time.perf_counter()
+        for tag, p in model.protocols.items():
+            prot = ProtocolSpec(p["kind"], tuple((k, v) for k, v in p["options"])).build(geo.D)
+            simulate(p["case"], prot, Parameters(vals), mesh=cs.spec["mesh"], geometry=geo)
+        fom_secs.append(time.perf_counter() - t0)
+    fom = float(np.mean(fom_secs))
+    res = {"machine": f"{platform.node()} ({platform.processor() or platform.machine()}, "
+                      f"{__import__('os').cpu_count()} CPUs)",
+           "campaign": a.campaign, "dataset_hash": cs.spec_hash, "usable_samples": int(cs.n),
+           "dropped_samples": int(cs.dropped), "test_samples": int(te.n), "learning_curve": rows,
+           "surrogate": {"force_nrmse": tr.test["force_nrmse"], "force_max_error": tr.test["force_max_error"],
+                         "volume_zp_max_error_pp": tr.test["volume_zp_max_error_pp"],
+                         "gp_force_nrmse": rows[-1]["gp"]["force_nrmse"],
+                         "gp_volume_zp_max_error_pp": rows[-1]["gp"]["volume_zp_max_error_pp"],
+                         "seconds_one_prediction_4_protocols_with_spread": one,
+                         "seconds_10000_predictions": batch, "gp_seconds_one_prediction": gp_one,
+                         "fom_seconds_4_protocols": fom, "speedup": fom / one,
+                         "modes": model.meta["modes"], "members": model.ensemble.members}}
+    io.write_json(json.loads(json.dumps(res)), a.out)
+    print(json.dumps(res["surrogate"], indent=1))
+
+
+if __name__ == "__main__":
+    main()

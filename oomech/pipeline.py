@@ -1,0 +1,312 @@
+"""The main job: dataset -> surrogate -> screening -> synthetic measurement -> calibration
+-> FOM verification -> validation predictions -> report.
+
+Every stage writes into its own folder under ``--out`` and records a key (a hash of its
+settings and of its inputs' keys) in ``pipeline.json``; a rerun skips a stage whose key
+is unchanged and whose outputs exist, so a change anywhere reruns exactly what depends
+on it. ``--stage NAME`` reruns one stage alone (its inputs must exist). Stages not
+built yet in this version (ROM, discrepancy) are reported as such, never faked.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import logging
+import time
+from pathlib import Path
+
+log = logging.getLogger(__name__)
+ROOT = Path(__file__).resolve().parent.parent
+STAGES = ("dataset", "rom", "surrogate", "screen", "synth", "calibrate", "validate", "fields", "discrepancy", "report")
+
+# the truth of the synthetic experiment: inside the reference box, not Table 1
+TRUTH = {"c0": 1.6e4, "c_f": 140.0, "c_fd": 110.0, "nu": 2.6e6, "k_ref": 8.0e-13, "beta": -150.0}
+
+
+@dataclasses.dataclass(frozen=True)
+class Preset:
+    name: str
+    campaign: str                 # committed campaign to reuse, or a spec to generate
+    generate: bool
+    surrogate: str                # committed model to reuse when it matches the campaign
+    members: int
+    epochs: int
+    fit_specimens: int
+    validation_specimens: int
+    mesh: str
+    screen_n: int
+    validation: tuple = (("compression", "cyclic"), ("indentation", "relaxation"), ("indentation", "cyclic"))
+
+
+PRESETS = {
+    "quick": Preset("quick", "datasets/reference/run/campaign.nc", False, "datasets/reference/surrogate.npz",
+                    5, 4000, 3, 1, "coarse", 100),
+    "paper": Preset("paper", "datasets/reference/spec.toml", True, "datasets/reference/surrogate.npz",
+                    5, 8000, 7, 7, "coarse", 400),
+    # the smallest end-to-end run, for the tests: one specimen, one validation protocol
+    "smoke": Preset("smoke", "datasets/reference/run/campaign.nc", False, "datasets/reference/surrogate.npz",
+                    5, 4000, 1, 1, "coarse", 20, (("indentation", "relaxation"),)),
+}
+
+
+def sha256_file(path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()[:16]
+
+
+def _key(*parts) -> str:
+    return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+class Runner:
+    def __init__(self, preset: Preset, out, workers: int = 2):
+        self.p = preset
+        self.out = Path(out)
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.state_file = self.out / "pipeline.json"
+        self.state = json.loads(self.state_file.read_text()) if self.state_file.exists() else {}
+        self.workers = workers
+        self.timing = {}
+
+    def _save(self):
+        from oomech import io
+        io.write_json(self.state, self.state_file)
+
+    def stage(self, name, key, fn, outputs, force=False):
+        d = self.out / name
+        have = all((d / o).exists() for o in outputs)
+        old = self.state.get(name, {})
+        if not force and old.get("key") == key and have:
+            log.info("[%s] up to date, skipped", name)
+            return old
+        log.info("[%s] running", name)
+        d.mkdir(parents=True, exist_ok=True)
+        t0 = time.perf_counter()
+        info = fn(d) or {}
+        info = {"key": key, "seconds": time.perf_counter() - t0, **info}
+        self.state[name] = info
+        self._save()
+        log.info("[%s] done in %.1f s", name, info["seconds"])
+        return info
+
+    # ---------------------------------------------------------------- stages
+    def dataset(self, force=False):
+        p = self.p
+        if p.generate:
+            from oomech.datasets import campaign, spec as spec_mod
+            spec = spec_mod.load(ROOT / p.campaign)
+
+            def run(d):
+                path = campaign.generate(spec, ROOT / "datasets/reference/run", workers=self.workers)
+                return {"campaign": str(path), "sha": sha256_file(path)}
+            return self.stage("dataset", _key("generate", spec.hash), run, [], force)
+        path = ROOT / p.campaign
+
+        def reuse(d):
+            from oomech.datasets import store
+            from oomech.errors import InputError
+            from oomech.surrogate import curves
+            cs = curves.from_campaign(store.open_campaign(path))
+            if int((cs.split == "train").sum()) < 20:
+                raise InputError("campaign", f"{path} has only {int((cs.split == 'train').sum())} usable training samples")
+            return {"campaign": str(path), "sha": sha256_file(path), "usable_samples": int(cs.n)}
+        if not path.exists():
+            from oomech.errors import InputError
+            raise InputError("campaign", f"{path} not found; run the 'paper' preset or 'oomech dataset generate'")
+        return self.stage("dataset", _key("reuse", sha256_file(path)), reuse, [], force)
+
+    def surrogate(self, ds_info, force=False):
+        p = self.p
+        committed = ROOT / p.surrogate
+
+        def run(d):
+            from oomech.surrogate import modelfile
+            target = d / "surrogate.npz"
+            if committed.exists():
+                m = modelfile.load(committed)
+                if m.meta.get("campaign_sha") == ds_info["sha"]:
+                    target.write_bytes(committed.read_bytes())
+                    return {"model": str(target), "reused": str(committed), "test": m.meta.get("test", {})}
+            from oomech.datasets import store
+            from oomech.surrogate import curves, network, train
+            cs = curves.from_campaign(store.open_campaign(ds_info["campaign"]))
+            tr = train.train(cs, train.TrainOptions(config=network.TrainConfig(members=p.members, max_epochs=p.epochs)))
+            model = dataclasses.replace(tr.model, meta=tr.model.meta | {"campaign_sha": ds_info["sha"]})
+            modelfile.save(model, target)
+            from oomech import io
+            from oomech.reports import learning
+            lc = learning.learning_dataset(tr.result)
+            io.write_netcdf(lc, d / "learning.nc")
+            learning.learning_figure(lc, d / "learning.png")
+            return {"model": str(target), "reused": "", "test": tr.test}
+        return self.stage("surrogate", _key(ds_info["key"], p.members, p.epochs), run, ["surrogate.npz"], force)
+
+    def screen(self, s_info, force=False):
+        def run(d):
+            from oomech import io
+            from oomech.calibration import screening
+            from oomech.reports import calibration as rep
+            from oomech.surrogate import modelfile
+            m = modelfile.load(s_info["model"])
+            ds = screening.screen(m, "morris", n=self.p.screen_n, seed=0)
+            io.write_netcdf(ds, d / "screening.nc")
+            rep.screening_figure(ds, d / "screening.png")
+            return {"ranking": screening.ranking(ds), "influential": screening.influential(ds)}
+        return self.stage("screen", _key(s_info["key"], self.p.screen_n), run, ["screening.nc"], force)
+
+    def synth(self, force=False):
+        p = self.p
+        plan = [("compression", "relaxation", p.fit_specimens, "fit")]
+        plan += [(c, pr, p.validation_specimens, "validation") for c, pr in p.validation]
+
+        def run(d):
+            from oomech import io
+            from oomech.datasets import synth
+            from oomech.fom.parameters import Parameters
+            files = []
+            for i, (case, prot, n, role) in enumerate(plan):
+                spec = synth.SynthSpec(n_specimens=n, case=case, protocol=prot, mesh=p.mesh, seed=100 + i)
+                meas, record = synth.generate(spec, truth=Parameters(TRUTH))
+                f = d / f"{role}_{case}_{prot}.nc"
+                io.write_netcdf(meas, f)
+                io.write_json(record, d / f"record_{case}_{prot}.json")       # kept apart from the data
+                files.append({"file": str(f), "role": role, "case": case, "protocol": prot})
+                log.info("[synth] %s %s: %d virtual oocytes", case, prot, n)
+            return {"files": files, "truth": TRUTH}
+        return self.stage("synth", _key(TRUTH, plan, p.mesh), run,
+                          [f"{r}_{c}_{pr}.nc" for c, pr, _, r in plan], force)
+
+    def calibrate(self, s_info, y_info, force=False):
+        def run(d):
+            from oomech.calibration import targets, workflow
+            from oomech.reports import calibration as rep
+            from oomech.surrogate import modelfile
+            m = modelfile.load(s_info["model"])
+            fit = [targets.load(f["file"]) for f in y_info["files"] if f["role"] == "fit"]
+            res = workflow.run(m, fit, verify="fom", mesh=self.p.mesh)
+            table = rep.write(res, d)
+            return {"values": res.values, "held": res.space.held, "table": table, "seconds": res.seconds}
+        return self.stage("calibrate", _key(s_info["key"], y_info["key"]), run, ["parameters.toml", "fit.png"], force)
+
+    def validate(self, s_info, y_info, c_info, force=False):
+        def run(d):
+            import numpy as np
+
+            from oomech.calibration import models, targets, validation
+            from oomech.surrogate import modelfile
+            m = modelfile.load(s_info["model"])
+            val = [targets.load(f["file"]) for f in y_info["files"] if f["role"] == "validation"]
+            space = models.ParameterSpace(m.box, tuple(c_info["values"]), c_info["held"])
+            pv = validation.predict_protocols(space, space.unit_of(c_info["values"]), val, mesh=self.p.mesh, surrogate=m)
+            _validation_figure(val, pv, d / "validation.png")
+            return {"protocols": {k: {kk: vv for kk, vv in v.items() if not kk.endswith("pred")} for k, v in pv.items()},
+                    "n": int(np.size(val))}
+        return self.stage("validate", _key(c_info["key"]), run, ["validation.png"], force)
+
+    def fields(self, c_info, force=False):
+        def run(d):
+            import numpy as np
+
+            from oomech import io
+            from oomech.fom import mesh as mesh_mod, postprocess, spaces
+            from oomech.fom.parameters import Parameters
+            from oomech.fom.simulate import simulate
+            from oomech.reports.fields import j_figure
+            vals = dict(c_info["held"]) | dict(c_info["values"])
+            cm = mesh_mod.build("compression", mesh_mod.Geometry(), self.p.mesh)
+            t0 = time.perf_counter()
+            ds = simulate("compression", "relaxation", Parameters(vals), mesh=cm, fields=True)
+            secs = time.perf_counter() - t0
+            S = spaces.build_spaces(cm)
+            k = int(np.argmin(np.abs(ds.step_time.values - float(ds.attrs["protocol_times"][1]))))
+            x = np.zeros(S.n_dofs)
+            x[0:S.n_u:2], x[1:S.n_u:2] = ds.u_r.values[k], ds.u_z.values[k]
+            x[S.mu_offset:S.p_offset], x[S.p_offset:] = ds.mu.values[k], ds.p.values[k]
+            u = np.column_stack([ds.u_r.values[k], ds.u_z.values[k]])[: cm.n_vertices]
+            fig = j_figure(cm.p.T, cm.t.T, u, postprocess.element_J(S, x),
+                           f"calibrated parameters, end of ramp (t = {ds.step_time.values[k]:.1f} s)")
+            io.save_figure(fig, d / "J.png", dpi=110)
+            return {"fom_seconds_relaxation": secs, "peak_force": float(ds.force_step.max())}
+        return self.stage("fields", _key(c_info["key"]), run, ["J.png"], force)
+
+    def speed(self, s_info):
+        """FOM vs surrogate on one compression relaxation, measured in this run."""
+        import numpy as np
+
+        from oomech.fom.simulate import simulate
+        from oomech.surrogate import modelfile
+        m = modelfile.load(s_info["model"])
+        x = np.array([[float(np.sqrt(lo * hi)) if lg else 0.5 * (lo + hi)
+                       for lo, hi, lg in zip(m.box.low, m.box.high, m.box.log)]])
+        m.predict(x)
+        t0 = time.perf_counter()
+        for _ in range(100):
+            m.predict(x, check=False)
+        sur = (time.perf_counter() - t0) / 100
+        t0 = time.perf_counter()
+        simulate("compression", "relaxation", None, mesh=self.p.mesh)
+        fom = time.perf_counter() - t0
+        return {"fom_seconds_relaxation": fom, "surrogate_seconds_4_protocols": sur, "speedup": fom / sur,
+                "mesh": self.p.mesh}
+
+
+def _validation_figure(targets, pv, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from oomech.io import atomic_path
+
+    n = len(targets)
+    fig, axes = plt.subplots(n, 2, figsize=(10, 3.4 * n), squeeze=False)
+    for (a, b), t in zip(axes, targets):
+        e = pv[t.tag]
+        a.plot(t.time, t.force, color="0.6", lw=0.8, label="data")
+        a.plot(t.time, e["pred"]["force"], "C3-", label=f"FOM (R2 {e['fom'].get('r2_force', float('nan')):.3f})")
+        if "surrogate_pred" in e:
+            a.plot(t.time, e["surrogate_pred"]["force"], "C0--", label="surrogate")
+        b.plot(t.image_time, t.volume_zp, "ko", label="data")
+        b.plot(t.image_time, e["pred"]["volume_zp"], "C3.-", label="FOM")
+        a.set(xlabel="time (s)", ylabel="force (uN)", title=f"{t.tag} (predicted)")
+        b.set(xlabel="time (s)", ylabel="ZP V/V0")
+        a.legend()
+        b.legend()
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=100, format="png")
+    plt.close(fig)
+
+
+def run(preset: str = "quick", out="out/pipeline", stage: str | None = None, workers: int = 2):
+    from oomech.errors import InputError
+
+    if preset not in PRESETS:
+        raise InputError("--preset", f"must be one of {', '.join(PRESETS)}, got {preset!r}")
+    if stage is not None and stage not in STAGES:
+        raise InputError("--stage", f"must be one of {', '.join(STAGES)}, got {stage!r}")
+    r = Runner(PRESETS[preset], out, workers)
+
+    def f(name):
+        return stage == name
+    t0 = time.perf_counter()
+    ds = r.dataset(f("dataset"))
+    r.state["rom"] = {"status": "not available in this version (issue 5)"}
+    s = r.surrogate(ds, f("surrogate"))
+    r.screen(s, f("screen"))
+    y = r.synth(f("synth"))
+    c = r.calibrate(s, y, f("calibrate"))
+    r.validate(s, y, c, f("validate"))
+    r.fields(c, f("fields"))
+    r.state["discrepancy"] = {"status": "not available in this version (issue 8)"}
+    r.state["speed"] = r.speed(s)
+    r._save()
+    from oomech.reports import html
+    path = html.write_report(r.out, r.state, preset)
+    r.state["report"] = {"file": str(path)}
+    r.state["total_seconds"] = time.perf_counter() - t0
+    r._save()
+    return path, r.state

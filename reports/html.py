@@ -1,0 +1,124 @@
+"""The self-contained HTML report of a pipeline run (figures embedded as data URIs) and
+its JSON of metrics."""
+from __future__ import annotations
+
+import base64
+import html
+import json
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+CSS = """body{font-family:sans-serif;max-width:1100px;margin:2em auto;color:#222}
+table{border-collapse:collapse;margin:0.5em 0}td,th{border:1px solid #bbb;padding:3px 8px;font-size:0.9em}
+th{background:#eee}img{max-width:100%;border:1px solid #ddd}.na{color:#a33}h2{border-bottom:1px solid #ccc}"""
+
+
+def _img(path, alt):
+    p = Path(path)
+    if not p.exists():
+        return f'<p class="na">figure {html.escape(p.name)} missing</p>'
+    data = base64.b64encode(p.read_bytes()).decode()
+    return f'<figure><img alt="{html.escape(alt)}" src="data:image/png;base64,{data}"><figcaption>{html.escape(alt)}</figcaption></figure>'
+
+
+def _table(rows, cols=None):
+    if not rows:
+        return "<p>(none)</p>"
+    cols = cols or list(rows[0])
+    head = "".join(f"<th>{html.escape(str(c))}</th>" for c in cols)
+    body = "".join("<tr>" + "".join(f"<td>{_fmt(r.get(c, ''))}</td>" for c in cols) + "</tr>" for r in rows)
+    return f"<table><tr>{head}</tr>{body}</table>"
+
+
+def _fmt(v):
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return html.escape(str(v))
+
+
+def metrics(state) -> dict:
+    """The flat metrics of a run (also written as report.json)."""
+    m = {"preset": state.get("preset")}
+    s = state.get("surrogate", {}).get("test", {})
+    m["surrogate.force_nrmse"] = s.get("force_nrmse")
+    m["surrogate.force_max_error"] = s.get("force_max_error")
+    m["surrogate.volume_zp_max_error_pp"] = s.get("volume_zp_max_error_pp")
+    c = state.get("calibrate", {}).get("table", {})
+    rows = c.get("rows", [])
+    if rows:
+        m["calibration.fom_r2_force"] = rows[0].get("fom.r2_force")
+        m["calibration.fom_r2_volume_zp"] = rows[0].get("fom.r2_volume_zp")
+        m["calibration.seconds"] = c.get("seconds", {}).get("search", 0.0) + c.get("seconds", {}).get("uncertainty", 0.0)
+    sp = state.get("speed", {})
+    m["surrogate.speedup"] = sp.get("speedup")
+    m["fom.seconds_relaxation_" + sp.get("mesh", "coarse")] = sp.get("fom_seconds_relaxation")
+    for k, v in state.get("validate", {}).get("protocols", {}).items():
+        for kk, vv in v.get("fom", {}).items():
+            m[f"validation.{k}.{kk}"] = vv
+    m["rom"] = state.get("rom", {}).get("status", "")
+    m["discrepancy"] = state.get("discrepancy", {}).get("status", "")
+    return m
+
+
+def write_report(out, state, preset="") -> Path:
+    from oomech import io
+    from oomech.io import atomic_path
+
+    out = Path(out)
+    state = dict(state, preset=preset or state.get("preset"))
+    parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>oomech report</title><style>{CSS}</style></head><body>",
+             f"<h1>oomech report ({html.escape(str(state.get('preset')))} preset)</h1>",
+             "<p>Full model (FOM) → campaign → surrogate → screening → calibration on synthetic measurements "
+             "→ FOM verification → validation predictions.</p>"]
+    ds = state.get("dataset", {})
+    parts += ["<h2>Dataset</h2>", f"<p>campaign {html.escape(str(ds.get('campaign', '?')))} "
+              f"(sha {ds.get('sha', '?')}), {ds.get('usable_samples', '?')} usable samples.</p>"]
+    parts += ["<h2>Reduced-order model</h2>", f"<p class='na'>{html.escape(state.get('rom', {}).get('status', ''))}</p>"]
+    s = state.get("surrogate", {})
+    parts += ["<h2>Surrogate (held-out test split)</h2>",
+              _table([{"metric": k, "value": v} for k, v in s.get("test", {}).items() if not isinstance(v, dict)]),
+              _table([{"protocol": k, **v} for k, v in s.get("test", {}).get("per_protocol", {}).items()])]
+    if (out / "surrogate" / "learning.png").exists():
+        parts.append(_img(out / "surrogate" / "learning.png", "surrogate learning curves"))
+    elif s.get("reused"):
+        parts.append(f"<p>Committed model reused: {html.escape(s['reused'])}.</p>")
+    sc = state.get("screen", {})
+    parts += ["<h2>Screening (Morris, surrogate)</h2>",
+              _table([{"observable": k, "influential parameters": ", ".join(v)} for k, v in sc.get("ranking", {}).items()]),
+              _img(out / "screen" / "screening.png", "Morris mu* per observable")]
+    c = state.get("calibrate", {}).get("table", {})
+    parts += ["<h2>Calibration (compression relaxation, Eq. 16)</h2>",
+              f"<p>{html.escape(c.get('method', ''))}; truth of the synthetic data: "
+              f"{html.escape(json.dumps(state.get('synth', {}).get('truth', {})))}</p>",
+              _table(c.get("estimates", []), ["name", "value", "sd_log", "interval95", "status"]),
+              _table(c.get("rows", [])), _img(out / "calibrate" / "fit.png", "fit: data, surrogate, FOM")]
+    if c.get("refined"):
+        parts.append(f"<p>The surrogate–FOM gap exceeded the tolerance; refined with {len(c.get('refinement', [])) - 1} "
+                     "FOM-in-the-loop iteration(s).</p>")
+    v = state.get("validate", {}).get("protocols", {})
+    parts += ["<h2>Validation predictions (FOM at the calibrated parameters)</h2>",
+              _table([{"protocol": k, **e.get("fom", {})} for k, e in v.items()]),
+              _img(out / "validate" / "validation.png", "validation protocols: data vs FOM prediction")]
+    sp = state.get("speed", {})
+    parts += ["<h2>Speed (measured in this run)</h2>", _table([sp]) if sp else ""]
+    parts += ["<h2>J field</h2>", _img(out / "fields" / "J.png", "J at the end of the ramp, calibrated parameters")]
+    parts += ["<h2>Discrepancy</h2>", f"<p class='na'>{html.escape(state.get('discrepancy', {}).get('status', ''))}</p>"]
+    ver = ROOT / "reports" / "verification" / "verification.json"
+    if ver.exists():
+        vj = json.loads(ver.read_text())
+        checks = vj.get("checks", vj if isinstance(vj, list) else [])
+        rows = [{"check": ch.get("name"), "value": ch.get("value"), "limit": ch.get("limit"), "passed": ch.get("passed")}
+                for ch in checks if isinstance(ch, dict)]
+        parts += ["<h2>FOM verification studies (committed report)</h2>", _table(rows)]
+    # a render check (used by the tests in headless Chromium): count the figures that decoded
+    parts.append("<script>window.addEventListener('load',function(){var im=document.images,ok=0;"
+                 "for(var i=0;i<im.length;i++){if(im[i].complete&&im[i].naturalWidth>0)ok++;}"
+                 "document.body.setAttribute('data-images-total',im.length);"
+                 "document.body.setAttribute('data-images-loaded',ok);});</script>")
+    parts.append("</body></html>")
+    path = out / "report.html"
+    with atomic_path(path) as tmp:
+        Path(tmp).write_text("\n".join(parts))
+    io.write_json(metrics(state), out / "report.json")
+    return path

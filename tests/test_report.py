@@ -1,0 +1,55 @@
+"""The HTML report: self-contained, every figure renders in headless Chromium."""
+import re
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from oomech.reports import html
+
+
+def _png(path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(2, 2))
+    ax.plot(np.arange(5))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def fake_run(tmp_path):
+    for stage, name in (("screen", "screening"), ("calibrate", "fit"), ("validate", "validation"), ("fields", "J")):
+        _png(tmp_path / stage / f"{name}.png")
+    state = {"dataset": {"campaign": "c.nc", "sha": "x", "usable_samples": 10},
+             "surrogate": {"test": {"force_nrmse": 0.01, "per_protocol": {"a": {"force_nrmse_mean": 0.01}}}},
+             "calibrate": {"table": {"rows": [{"protocol": "compression_relaxation", "fom.r2_force": 0.995}],
+                                     "estimates": [{"name": "c0", "value": 1.0, "sd_log": 0.1, "interval95": [0.9, 1.1],
+                                                    "status": "identifiable"}], "seconds": {"search": 1.0, "uncertainty": 1.0}}},
+             "speed": {"fom_seconds_relaxation": 8.0, "surrogate_seconds_4_protocols": 1e-4, "speedup": 8e4, "mesh": "coarse"},
+             "rom": {"status": "not available"}, "discrepancy": {"status": "not available"}}
+    return html.write_report(tmp_path, state, "quick")
+
+
+def test_report_is_self_contained_and_its_metrics_are_written(tmp_path):
+    path = fake_run(tmp_path)
+    text = path.read_text()
+    assert text.count("data:image/png;base64,") == 4
+    assert not re.search(r'src="(?!data:)', text)          # nothing loaded from outside
+    import json
+    m = json.loads((tmp_path / "report.json").read_text())
+    assert m["calibration.fom_r2_force"] == 0.995 and m["surrogate.speedup"] == 8e4
+
+
+@pytest.mark.skipif(shutil.which("chromium") is None, reason="Debian's chromium is not installed (.ci/run installs it)")
+def test_report_renders_in_headless_chromium_with_every_figure(tmp_path):
+    path = fake_run(tmp_path)
+    out = subprocess.run(["chromium", "--headless", "--no-sandbox", "--disable-gpu", "--virtual-time-budget=5000",
+                          "--dump-dom", path.resolve().as_uri()], capture_output=True, text=True, timeout=120)
+    dom = out.stdout
+    total = re.search(r'data-images-total="(\d+)"', dom)
+    loaded = re.search(r'data-images-loaded="(\d+)"', dom)
+    assert total and loaded, out.stderr[-2000:]
+    assert int(total.group(1)) == 4 and int(loaded.group(1)) == 4
