@@ -83,19 +83,20 @@ def run(surrogate, targets, free=None, held=None, objective=objective_mod.Object
     t2 = time.perf_counter()
     log.info("surrogate calibration: objective %.4g in %.1f s (%d evaluations); uncertainty %.1f s",
              fit.objective, t1 - t0, fit.n_evals, t2 - t1)
-    est = estimates(space, fit, lap, cov_m, prof)
     sur_pred = [{q: v[0] for q, v in p.items()} for p in sm.predict(fit.u[None, :])]
     ver = None
     if verify == "fom":
         fm = models.FomModel(surrogate.box, targets, space, mesh=mesh, progress=progress)
         ver = verify_mod.verify(fit, sm, fm, objective, tol_force, tol_volume_pp, max_refine)
+    # intervals are centred on the final (FOM-verified, possibly refined) values
+    est = estimates(space, fit.u if ver is None else ver.u, lap, cov_m, prof)
     t3 = time.perf_counter()
     return CalibrationResult(list(targets), space, fit, lap, cov_m, prof, est, sur_pred,
                              objective_mod.fit_quality(targets, sur_pred), ver,
                              {"search": t1 - t0, "uncertainty": t2 - t1, "verification": t3 - t2, "total": t3 - t0})
 
 
-def estimates(space, fit, lap, cov_m, prof) -> list:
+def estimates(space, u, lap, cov_m, prof) -> list:
     box = space.box
     out = []
     for j, (name, pr) in enumerate(zip(space.free, prof)):
@@ -105,14 +106,14 @@ def estimates(space, fit, lap, cov_m, prof) -> list:
         sd_d = float(lap.sd_u[j] * half)
         sd_m = float(np.sqrt(max(cov_m[j, j], 0.0)) * half)
         sd = float(np.hypot(sd_d, sd_m))
-        v = fit.values[name]
+        v = space.values(u)[name]
         if lg:
             iv = (max(v * np.exp(-1.96 * sd), lo), min(v * np.exp(1.96 * sd), hi))
         else:
             iv = (max(v - 1.96 * sd, lo), min(v + 1.96 * sd, hi))
 
         def phys(uval):
-            z = np.array(fit.u, float)
+            z = np.array(u, float)
             z[j] = uval
             return space.values(z)[name]
         out.append(ParameterEstimate(name, v, sd, sd_d, sd_m, tuple(float(x) for x in iv),

@@ -21,7 +21,7 @@ ROOT = Path(__file__).resolve().parent.parent
 STAGES = ("dataset", "rom", "surrogate", "screen", "synth", "calibrate", "validate", "fields", "discrepancy", "report")
 
 # the truth of the synthetic experiment: inside the reference box, not Table 1
-TRUTH = {"c0": 1.6e4, "c_f": 140.0, "c_fd": 110.0, "nu": 2.6e6, "k_ref": 8.0e-13, "beta": -150.0}
+TRUTH = {"c0": 2.0e4, "c_f": 140.0, "c_fd": 110.0, "nu": 2.6e6, "k_ref": 8.0e-13, "beta": -150.0}
 
 
 @dataclasses.dataclass(frozen=True)

@@ -28,7 +28,9 @@ class CurvePOD:
         return ((np.asarray(Y, float) - self.mean) / self.scale) @ self.basis.T
 
     def decode(self, C) -> np.ndarray:
-        return self.mean + self.scale * (np.asarray(C, float) @ self.basis)
+        C = np.asarray(C)
+        B = self.basis.astype(C.dtype, copy=False) if C.dtype == np.float32 else self.basis
+        return self.mean.astype(C.dtype, copy=False) + C.dtype.type(self.scale) * (C @ B)
 
 
 def fit_curve_pod(Y, energy: float = 1.0 - 1e-7, max_modes: int | None = None) -> CurvePOD:

@@ -88,7 +88,8 @@ class Surrogate:
     def coefficients(self, X) -> np.ndarray:
         """(M, n, k) POD coefficients of every member."""
         U = self.box.to_unit(X)
-        return self.ensemble(U) * self.coef_scale
+        C = self.ensemble(U)
+        return C * self.coef_scale.astype(C.dtype, copy=False)
 
     def predict(self, params, spread: bool = True, check: bool = True, member: int | None = None) -> dict:
         """Curves per block: {(tag, q): mean (n, points)} and, with ``spread``, the ensemble

@@ -52,11 +52,16 @@ class Ensemble:
         return self.layers[0][0].shape[0]
 
     def __call__(self, U) -> np.ndarray:
-        """(n, d) unit inputs -> (M, n, k) outputs of every member."""
-        h = np.broadcast_to(np.asarray(U, float), (self.members,) + np.shape(U))
+        """(n, d) unit inputs -> (M, n, k) outputs of every member. Batches of 512 rows
+        or more are evaluated in float32 (twice as fast; 1e-7 relative is far below the
+        model's accuracy); smaller ones, e.g. inside a least-squares search with finite-
+        difference Jacobians, in float64."""
+        U = np.asarray(U, float)
+        dt = np.float32 if U.shape[0] >= 512 else np.float64
+        h = np.ascontiguousarray(np.broadcast_to(U.astype(dt), (self.members,) + U.shape))
         last = len(self.layers) - 1
         for i, (W, b) in enumerate(self.layers):
-            h = np.matmul(h, W) + b
+            h = np.matmul(h, W.astype(dt, copy=False)) + b.astype(dt, copy=False)
             if i < last:
                 h = h / (1.0 + np.exp(-h))           # SiLU
         return h
