@@ -76,7 +76,9 @@ def run_task(task: Task, spec, parts_dir: str) -> dict:
                           fields=want_fields)
         status, reason = ds.attrs["status"], ds.attrs["reason"]
         if want_fields:
-            _write_fields(ds, prot, spec, Path(parts_dir).parent / "parts_fields" / f"{task.key(spec)}.nc")
+            nodes = spec.grid_nodes(spec.protocols[task.protocol])
+            _write_fields(ds, grid.times(prot, nodes), grid.breakpoint_index(nodes), spec,
+                          Path(parts_dir).parent / "parts_fields" / f"{task.key(spec)}.nc")
     except Exception as exc:       # a sample that cannot run is a result, not a crash
         ds = xr.Dataset(coords={"time": ("time", np.zeros(0), {"units": "s", "long_name": "time"})})
         status, reason = "failed", f"{type(exc).__name__}: {exc}"
@@ -98,15 +100,22 @@ def run_task(task: Task, spec, parts_dir: str) -> dict:
     return {"key": task.key(spec), "status": status}
 
 
-def _write_fields(ds, prot, spec, path):
-    """Unknown vectors [u, mu, p] at equally spaced times (linear in time between steps)."""
+def snapshot_points(n_points: int, breakpoints, count: int) -> np.ndarray:
+    """Indices of ``count`` points of the aligned grid, evenly spread in index (so in phase)
+    and always including every breakpoint."""
+    idx = np.round(np.linspace(0, n_points - 1, count)).astype(int)
+    return np.unique(np.concatenate([idx, np.asarray(breakpoints, int)]))
+
+
+def _write_fields(ds, t_grid, breakpoints, spec, path):
+    """Unknown vectors [u, mu, p] at points of the aligned grid (linear in time between steps)."""
     import xarray as xr
 
     from oomech import io
 
     n = ds.sizes["step_time"]
     X = np.concatenate([np.stack([ds.u_r.values, ds.u_z.values], -1).reshape(n, -1), ds.mu.values, ds.p.values], axis=1)
-    ts = np.linspace(0.0, prot.duration, spec.fields_snapshots)
+    ts = t_grid[snapshot_points(t_grid.size, breakpoints, spec.fields_snapshots)]
     st = ds.step_time.values
     ts = ts[ts <= st[-1] + 1e-9]
     k = np.clip(np.searchsorted(st, ts), 1, max(n - 1, 1))
@@ -115,7 +124,9 @@ def _write_fields(ds, prot, spec, path):
     n_u = 2 * ds.sizes["node"]
     out = xr.Dataset({"x": (("snapshot", "dof"), Xs.astype(np.float32),
                             {"units": "um | MPa", "long_name": f"unknowns [u (um, node-major r,z), mu, p (MPa)]; u dofs: {n_u}"})},
-                     coords={"snapshot_time": ("snapshot", ts, {"units": "s", "long_name": "snapshot time"})},
+                     coords={"snapshot_time": ("snapshot", ts, {"units": "s", "long_name": "snapshot time"}),
+                             "snapshot_point": ("snapshot", snapshot_points(t_grid.size, breakpoints, spec.fields_snapshots)[:ts.size],
+                                                {"units": "1", "long_name": "index of the snapshot on the aligned grid"})},
                      attrs={"n_u": n_u, "n_mu": int(ds.sizes["zp_vertex"]), "n_p": int(ds.sizes["op_vertex"])})
     io.write_netcdf(out, path)
 
@@ -297,7 +308,7 @@ def _assemble_fields(spec, out):
             for _, f in have:
                 with xr.open_dataset(f) as d:
                     dss.append(d.load())
-            ns = spec.fields_snapshots
+            ns = max(d.sizes["snapshot"] for d in dss)
             nd = dss[0].sizes["dof"]
             x = np.full((len(have), ns, nd), np.nan, dtype=np.float32)
             t = np.full((len(have), ns), np.nan)
@@ -305,8 +316,11 @@ def _assemble_fields(spec, out):
                 m = d.sizes["snapshot"]
                 x[j, :m] = d.x.values
                 t[j, :m] = d.snapshot_time.values
+            longest = max(dss, key=lambda d: d.sizes["snapshot"])
             f_ds = xr.Dataset({"x": (("sample", "snapshot", "dof"), x, dict(dss[0].x.attrs)),
-                               "snapshot_time": (("sample", "snapshot"), t, {"units": "s", "long_name": "snapshot time"})},
+                               "snapshot_time": (("sample", "snapshot"), t, {"units": "s", "long_name": "snapshot time"}),
+                               "snapshot_point": ("snapshot", longest.snapshot_point.values,
+                                                  {"units": "1", "long_name": "index of each snapshot on the aligned grid"})},
                               coords={"sample": ("sample", np.array([i for i, _ in have]), {"units": "1", "long_name": "sample index"})},
                               attrs=dict(dss[0].attrs) | {"spec_hash": spec.hash, "oomech_fields": 1})
             io.write_netcdf(f_ds, out / f"fields_{tag}.nc",

@@ -115,7 +115,9 @@ def test_generate_end_to_end_and_idempotent(tmp_path):
     np.testing.assert_allclose(again[f"force_{tag}"].values, ds[f"force_{tag}"].values, rtol=1e-6)
     import xarray as xr
     with xr.open_dataset(tmp_path / "out" / f"fields_{tag}.nc") as f:
-        assert f.x.shape[:2] == (2, 5) and f.x.dtype == np.float32
+        # 5 points evenly spread over the aligned grid plus the breakpoint at the ramp end
+        assert f.x.shape[:2] == (2, 6) and f.x.dtype == np.float32
+        assert ds[f"breakpoint_{tag}"].values[1] in f.snapshot_point.values
         assert f.x.encoding["chunksizes"][0] == 1                # streamable by sample
         u_end = f.x.values[:, -1, : f.attrs["n_u"]]
         assert np.all(np.isfinite(f.x.values)) and np.abs(u_end).max() > 1.0   # deformed snapshots
