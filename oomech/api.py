@@ -15,6 +15,13 @@ def simulate(case="compression", protocol="relaxation", params=None, model="fom"
     if model == "fom":
         from oomech.fom.simulate import simulate as fom_simulate
         return fom_simulate(case, protocol, params, **options)
+    if model == "rom":
+        from oomech.rom import modelfile, regression
+        which = options.pop("rom", None)
+        if which is None:
+            raise InputError("rom", "model='rom' needs rom=PATH (a file from 'oomech rom build') or a loaded ROM")
+        m = which if isinstance(which, regression.PODRegression) else modelfile.load(which)
+        return regression.to_dataset(m, case, protocol, _values(params), **options)
     if model == "surrogate":
         return _surrogate(options.pop("surrogate", None), options).to_dataset(case, protocol, _values(params), **options)
     if model in MODELS:

@@ -412,6 +412,37 @@ def cmd_report(args) -> int:
     return 0
 
 
+def cmd_rom_build(args) -> int:
+    import json
+
+    from oomech import io
+    from oomech.rom import modelfile, regression
+
+    snap = regression.load_snapshots(args.dataset, args.case, args.protocol)
+    t0 = time.perf_counter()
+    model = regression.build(snap, energy=1.0 - args.tolerance, max_modes=args.max_modes)
+    secs = time.perf_counter() - t0
+    res = {"offline_seconds": secs, "modes": model.meta["modes"], "n_train": model.meta["n_train"]}
+    for split in ("validation", "test"):
+        part = snap.where(split)
+        if part.X.shape[0]:
+            res[split] = regression.output_errors(model, part) | regression.field_errors(model, part)
+    model = __import__("dataclasses").replace(model, meta=model.meta | {"metrics": res})
+    modelfile.save(model, args.out)
+    print(f"POD regression ROM of {model.tag}: modes {model.meta['modes']}, {model.meta['n_train']} training samples, "
+          f"built in {secs:.2f} s")
+    for split in ("validation", "test"):
+        if split in res:
+            r = res[split]
+            print(f"  {split}: force NRMSE {100 * r['force_nrmse']:.3f} %, force max error {100 * r['force_max_error']:.2f} %, "
+                  f"ZP volume max error {r['volume_zp_max_error_pp']:.3f} pp; u error {r['u_regression']:.2e} "
+                  f"(projection {r['u_projection']:.2e})")
+    if args.metrics:
+        io.write_json(json.loads(json.dumps(res)), args.metrics)
+    print(f"wrote {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from oomech import __version__
 
@@ -502,6 +533,18 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out-of-box", dest="out_of_box", choices=["refuse", "flag"], default="refuse")
     s.add_argument("--out", default=None, help="netCDF of the prediction (one case/protocol)")
     s.set_defaults(func=cmd_surrogate_predict)
+
+    d = sub.add_parser("rom", help="POD reduced models: build")
+    rsub = d.add_subparsers(dest="rom_command", required=True)
+    s = rsub.add_parser("build", help="POD regression ROM from a campaign folder with field snapshots")
+    s.add_argument("dataset", help="campaign folder (campaign.nc and fields_<case>_<protocol>.nc)")
+    s.add_argument("--case", choices=["compression", "indentation"], default="compression")
+    s.add_argument("--protocol", default="relaxation")
+    s.add_argument("--tolerance", type=float, default=1e-8, help="POD energy left out, (0, 1)")
+    s.add_argument("--max-modes", dest="max_modes", type=int, default=None)
+    s.add_argument("--metrics", default=None, help="also write the held-out metrics as JSON")
+    s.add_argument("--out", required=True, help="ROM file (.npz)")
+    s.set_defaults(func=cmd_rom_build)
 
     s = sub.add_parser("calibrate", help="calibrate against measured data: surrogate search, FOM verification")
     s.add_argument("data", nargs="+", help="measurement netCDF(s) (oomech synth or the CSV import) to fit")

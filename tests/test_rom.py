@@ -1,0 +1,103 @@
+"""POD and the non-intrusive POD-regression ROM on a small FOM campaign with fields."""
+import numpy as np
+import pytest
+
+from oomech.errors import InputError
+from oomech.rom import modelfile, pod as pod_mod, regression
+
+SPEC = """
+[campaign]
+name = "rom-tiny"
+samples = 14
+sampler = "sobol"
+seed = 4
+mesh = "coarse"
+cases = ["compression"]
+protocols = []
+split = [0.72, 0.14, 0.14]
+output_rate = 5.0
+min_points = 8
+hold_points = 8
+hold_first = 0.05
+fields_samples = 14
+fields_snapshots = 9
+
+[[protocol]]
+kind = "relaxation"
+rate = 20.0
+delta = 0.15
+hold = 2.0
+
+[vary.c0]
+low = 1.2e4
+high = 2.2e4
+scale = "log"
+
+[vary.k_ref]
+low = 5.0e-13
+high = 9.0e-13
+scale = "log"
+"""
+
+
+@pytest.fixture(scope="module")
+def snap(tmp_path_factory):
+    from oomech.datasets import campaign, spec
+    d = tmp_path_factory.mktemp("rom")
+    (d / "spec.toml").write_text(SPEC)
+    s = spec.load(d / "spec.toml")
+    campaign.generate(s, d / "out", workers=2)
+    return regression.load_snapshots(d / "out", "compression", s.protocols[0].label)
+
+
+def test_pod_leaves_its_input_alone_and_truncates_by_energy():
+    rng = np.random.default_rng(1)
+    X = rng.standard_normal((20, 4)) @ rng.standard_normal((4, 30))
+    X0 = X.copy()
+    r = pod_mod.pod(X, energy=1 - 1e-12)
+    assert np.array_equal(X, X0) and r.k == 4
+    np.testing.assert_allclose(r.reconstruct(r.project(X)), X, atol=1e-10)
+    w = rng.uniform(0.5, 2.0, 30)
+    rw = pod_mod.pod(X, energy=1 - 1e-12, weights=w)
+    np.testing.assert_allclose((rw.modes * w) @ rw.modes.T, np.eye(rw.k), atol=1e-10)   # W-orthonormal
+    assert pod_mod.pod(X, energy=0.5).k < 4
+
+
+def test_training_parameters_come_back_to_the_projection_error(snap):
+    m = regression.build(snap)
+    tr = snap.where("train")
+    e = regression.field_errors(m, tr)
+    assert e["u_regression"] <= e["u_projection"] * (1 + 1e-6) + 1e-10
+    out = regression.output_errors(m, tr)
+    assert out["force_max_error"] < 1e-8
+
+
+def test_held_out_error_is_small_and_falls_with_the_modes(snap):
+    m = regression.build(snap)
+    te = snap.where("test")
+    errs = [regression.field_errors(regression.with_modes(m, k), te)["u_projection"] for k in (1, 2, 4)]
+    assert errs[0] > errs[1] > errs[2]
+    out = regression.output_errors(m, te)
+    assert out["force_max_error"] < 0.05 and out["volume_zp_max_error_pp"] < 0.3
+
+
+def test_rom_file_round_trip_and_fom_schema(snap, tmp_path):
+    from oomech import api
+    m = regression.build(snap)
+    p = modelfile.save(m, tmp_path / "rom.npz")
+    back = modelfile.load(p)
+    x = snap.X[:2]
+    a, b = m.predict(x), back.predict(x)
+    for k in a:
+        np.testing.assert_allclose(a[k], b[k], rtol=1e-12, atol=1e-14)
+    vals = dict(zip(m.box.names, snap.X[0]))
+    ds = api.simulate("compression", m.protocol["label"], vals, model="rom", rom=back, fields=True)
+    for v in ("delta", "displacement", "force", "volume_zp", "volume_op"):
+        assert v in ds and ds[v].attrs["units"]
+    assert ds.u_r.shape == (m.points.size, m.n_u // 2)
+    with pytest.raises(InputError, match="outside the training box"):
+        api.simulate("compression", m.protocol["label"], vals | {"c0": 1e5}, model="rom", rom=back)
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(p.read_bytes()[:500])
+    with pytest.raises(InputError, match="truncated or corrupted"):
+        modelfile.load(bad)
