@@ -41,11 +41,13 @@ def volume_map(F):
     return J, cof5, dcof
 
 
-def darcy(F, J, k, dk, grad_mu):
+def darcy(F, J, k, dk, grad_mu, N=None, ratio=1.0):
     """Referential seepage term Q = k J C^{-1} Grad mu (meridian components) and derivatives.
 
     Returns Q (..., 2), dQ/dF5 (..., 2, 5) and dQ/dGrad mu (..., 2, 2). The Darcy flux
-    in the reference configuration is -Q.
+    in the reference configuration is -Q. With a through-thickness direction ``N``
+    (..., 2) and ``ratio`` != 1 the spatial conductivity is k (I + (ratio - 1) n (x) n),
+    n = F N / |F N|, which pulls back to Q = k J [C^{-1} + (ratio - 1) N (x) N / (N.C N)] Grad mu.
     """
     Cinv = T.inv3(T.right_cauchy_green(F))
     Fit = np.swapaxes(T.inv3(F), -1, -2)
@@ -59,6 +61,21 @@ def darcy(F, J, k, dk, grad_mu):
     dQ = (dkJ * J)[..., None, None, None] * v[..., :, None, None] * Fit[..., None, :, :] \
         - kJ[..., None, None, None] * (Cinv[..., :, None, :] * wv[..., None, :, None]
                                        + np.swapaxes(Fit, -1, -2)[..., :, :, None] * v[..., None, None, :])
-    dQ5 = dQ[..., :2, _I, _J]
     Q = kJ[..., None] * v[..., :2]
-    return Q, dQ5, kJ[..., None, None] * Cinv[..., :2, :2]
+    dQG = kJ[..., None, None] * Cinv[..., :2, :2]
+    if N is not None and ratio != 1.0:
+        c = ratio - 1.0
+        N3 = np.zeros(F.shape[:-1])
+        N3[..., :2] = N
+        FN = np.einsum("...kL,...L->...k", F, N3)
+        lam2 = np.sum(FN * FN, axis=-1)
+        NG = np.sum(N3 * G, axis=-1)
+        a = c * NG / lam2
+        # Q_a = kJ c N (N.G) / lam2;  d lam2/dF_kL = 2 (F N)_k N_L
+        dQ = dQ + ((dkJ * J * a)[..., None, None, None] * N3[..., :, None, None] * Fit[..., None, :, :]
+                   - (2.0 * kJ * a / lam2)[..., None, None, None] * N3[..., :, None, None]
+                   * FN[..., None, :, None] * N3[..., None, None, :])
+        Q = Q + (kJ * a)[..., None] * N3[..., :2]
+        dQG = dQG + (kJ * c / lam2)[..., None, None] * N3[..., :2, None] * N3[..., None, :2]
+    dQ5 = dQ[..., :2, _I, _J]
+    return Q, dQ5, dQG

@@ -84,6 +84,8 @@ SPECS: dict[str, Spec] = {s.name: s for s in [
     Spec("k_ref", 6.6207e-13, "m4 N-1 s-1", 0.0, _INF, description="reference hydraulic conductivity"),
     Spec("alpha1", 0.7361, "1", 0.0, _INF, lower_open=False, description="Holmes-Mow porosity exponent"),
     Spec("alpha2", 5.4603, "1", 0.0, _INF, lower_open=False, description="Holmes-Mow exponential coefficient"),
+    Spec("k_ratio", 1.0, "1", 0.0, _INF, description="through-thickness / in-plane conductivity "
+         "(candidate effect: anisotropic permeability; 1 = isotropic, the paper)"),
     # ooplasm (Eq. 15)
     Spec("c_op", 1.0, "Pa", 0.0, _INF, lower_open=False, description="ooplasm shear-like modulus c"),
     Spec("kappa_op", 1e9, "Pa", 0.0, _INF, description="ooplasm bulk modulus kappa"),

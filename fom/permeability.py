@@ -17,6 +17,7 @@ class HolmesMow:
     phi: float
     alpha1: float
     alpha2: float
+    ratio: float = 1.0        # through-thickness / in-plane (1: isotropic, the paper)
 
     def __call__(self, J):
         return self.k_and_derivative(J)[0]
@@ -30,10 +31,13 @@ class HolmesMow:
         return np.where(open_, k, 0.0), np.where(open_, dk, 0.0)
 
 
-def holmes_mow(k_ref, phi_s_ref, alpha1, alpha2) -> HolmesMow:
-    return HolmesMow(float(k_ref), float(phi_s_ref), float(alpha1), float(alpha2))
+def holmes_mow(k_ref, phi_s_ref, alpha1, alpha2, ratio=1.0) -> HolmesMow:
+    """k(J) of Eq. 14; ``ratio`` makes the spatial conductivity transversely isotropic about
+    the convected through-thickness direction n = F N / |F N|:
+    k_sp = k(J) (I + (ratio - 1) n (x) n) (a candidate effect; see :func:`oomech.fom.forms.darcy`)."""
+    return HolmesMow(float(k_ref), float(phi_s_ref), float(alpha1), float(alpha2), float(ratio))
 
 
 def from_params(p) -> HolmesMow:
     """From a solver-unit parameter dict (``Parameters.solver()``)."""
-    return holmes_mow(p["k_ref"], p["phi_s_ref"], p["alpha1"], p["alpha2"])
+    return holmes_mow(p["k_ref"], p["phi_s_ref"], p["alpha1"], p["alpha2"], p.get("k_ratio", 1.0))

@@ -72,6 +72,12 @@ class CellProblem:
         theta = fibres.inclination_from_params(np.clip(t_hat, 0.0, 1.0), sp)
         frame = fibres.spherical_frame_axisym(zp.R, zp.Z)
         self.M = fibres.fibre_directions(theta, frame, self.families)      # (ne, nq, n, 3)
+        # through-thickness direction of the ZP (radial; along z in the column test)
+        if spaces.mesh.case == "column":
+            self.N_thick = np.broadcast_to(np.array([0.0, 1.0]), zp.R.shape + (2,))
+        else:
+            rr = np.hypot(zp.R, zp.Z)
+            self.N_thick = np.stack([zp.R / rr, zp.Z / rr], axis=-1)
         surf = spaces.surface
         self.surface_vertices = np.unique(surf.mu_vertices)   # local mu indices on the surface
         self.scatter = Scatter(spaces.n_dofs, [np.concatenate([zp.udofs, zp.qdofs], axis=1),
@@ -142,7 +148,7 @@ class CellProblem:
         G = np.einsum("eqad,ea->eqd", zp.Gq, q_loc)
         P5 = forms.to5(r.P.reshape(shp + (3, 3))) - mu[..., None] * cof5
         k, dk = self.perm.k_and_derivative(J)
-        Q, dQ5, dQG = forms.darcy(F, J, k, dk, G)
+        Q, dQ5, dQG = forms.darcy(F, J, k, dk, G, self.N_thick, self.perm.ratio)
         w = zp.w
         ru = np.einsum("eq,eqai,eqi->ea", w, zp.Bu, P5)
         rq = -np.einsum("eq,eqa->ea", w * (J - state.J), zp.Nq) - dt * np.einsum("eq,eqad,eqd->ea", w, zp.Gq, Q)

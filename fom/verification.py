@@ -49,13 +49,15 @@ def elastic_isotropic(params: Parameters | None = None, match_ooplasm=False) -> 
 
 
 # ---------------------------------------------------------------------------- analytic
-def terzaghi(nz=16, steps_per_ramp=20, strain=1e-3, limit=0.03) -> Check:
-    """Linear biphasic confined compression (ramp then hold) vs the series solution."""
-    params = elastic_isotropic().replace(kappa_op=1e12)
+def terzaghi(nz=16, steps_per_ramp=20, strain=1e-3, limit=0.03, k_ratio=1.0) -> Check:
+    """Linear biphasic confined compression (ramp then hold) vs the series solution.
+    ``k_ratio`` scales the conductivity along the column axis (the through-thickness
+    direction of the anisotropic-permeability effect), so c_v scales with it."""
+    params = elastic_isotropic().replace(kappa_op=1e12, k_ratio=k_ratio)
     m = analytic.linearised_zp_moduli(params)
     H, a = 14.43, 10.0
     H_A = m["H_A"] * 1e-6
-    c_v = H_A * params["k_ref"] * 1e18
+    c_v = H_A * params["k_ref"] * k_ratio * 1e18
     tau = H**2 / c_v
     t_ramp, t_end = 0.2 * tau, 2.0 * tau
     prot = protocol_mod.Protocol("terzaghi", np.array([0.0, t_ramp, t_end]), np.array([0.0, strain, strain]))
