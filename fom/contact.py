@@ -49,7 +49,7 @@ class Sphere:
         return dataclasses.replace(self, centre=centre)
 
 
-def penalty(obstacle, x, eps, smoothing=0.0):
+def penalty(obstacle, x, eps, smoothing=0.0, with_dp=False):
     """Contact pressure p(pen), residual density r = p d pen/dx (...,2), dr/dx (...,2,2).
 
     p = eps <pen> (the paper's penalty). With ``smoothing`` = s > 0 the kink at pen = 0
@@ -69,4 +69,31 @@ def penalty(obstacle, x, eps, smoothing=0.0):
         dp = np.where(on, eps, 0.0)
     r = p[..., None] * d
     K = dp[..., None, None] * d[..., :, None] * d[..., None, :] + p[..., None, None] * hess
+    if with_dp:
+        return p, r, K, dp, d
     return p, r, K
+
+
+def friction(p, dp, d, x, x_n, tangent_n, mu_f, slip_reg):
+    """Regularised Coulomb friction (a candidate effect, off at mu_f = 0).
+
+    The slip over the step is ds = (x - x_n) . t_n along the obstacle's tangent t_n at the
+    start of the step (plate: radial; sphere: meridian tangent); the traction on the body
+    is -mu_f p tanh(ds / slip_reg) t_n, so the dissipated work mu_f p tanh(ds/reg) ds is
+    never negative. Returns the residual density r (..., 2) (minus the traction), its
+    derivative dr/dx (..., 2, 2) and the work density over the step.
+    """
+    ds = np.sum((x - x_n) * tangent_n, axis=-1)
+    th = np.tanh(ds / slip_reg)
+    dth = (1.0 - th ** 2) / slip_reg
+    r = (mu_f * p * th)[..., None] * tangent_n
+    K = (mu_f * th * dp)[..., None, None] * tangent_n[..., :, None] * d[..., None, :] \
+        + (mu_f * p * dth)[..., None, None] * tangent_n[..., :, None] * tangent_n[..., None, :]
+    return r, K, mu_f * p * th * ds
+
+
+def tangent(obstacle, x):
+    """Unit tangent of the obstacle surface in the meridian plane at points x (..., 2)."""
+    _, d, _ = obstacle.penetration(x)
+    t = np.stack([d[..., 1], -d[..., 0]], axis=-1)
+    return t / np.linalg.norm(t, axis=-1, keepdims=True)

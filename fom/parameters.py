@@ -86,6 +86,10 @@ SPECS: dict[str, Spec] = {s.name: s for s in [
     Spec("alpha2", 5.4603, "1", 0.0, _INF, lower_open=False, description="Holmes-Mow exponential coefficient"),
     Spec("k_ratio", 1.0, "1", 0.0, _INF, description="through-thickness / in-plane conductivity "
          "(candidate effect: anisotropic permeability; 1 = isotropic, the paper)"),
+    Spec("mu_f", 0.0, "1", 0.0, _INF, lower_open=False, description="Coulomb friction coefficient at the plates "
+         "and the sphere (candidate effect; 0 = frictionless, the paper)"),
+    Spec("slip_reg", 5e-8, "m", 0.0, _INF, description="slip over which the regularised Coulomb friction "
+         "builds up (tanh law)"),
     # ooplasm (Eq. 15)
     Spec("c_op", 1.0, "Pa", 0.0, _INF, lower_open=False, description="ooplasm shear-like modulus c"),
     Spec("kappa_op", 1e9, "Pa", 0.0, _INF, description="ooplasm bulk modulus kappa"),

@@ -48,6 +48,7 @@ class Evaluation:
     forces: tuple
     scale_u: float
     scale_q: float
+    friction_work: float = 0.0     # work of the friction tractions over the step (pJ)
 
 
 class CellProblem:
@@ -61,6 +62,8 @@ class CellProblem:
         self.ooplasm = ooplasm.from_params(sp)
         self.perm = permeability.from_params(sp)
         self.penalty = float(penalty)
+        self.mu_f = float(sp.get("mu_f", 0.0))
+        self.slip_reg = float(sp.get("slip_reg", 0.05))
         #: accumulated wall time of the constitutive updates and of the rest of assembly
         self.timers = {"constitutive": 0.0, "assembly": 0.0}
         self.smoothing = float(smoothing)
@@ -194,8 +197,16 @@ class CellProblem:
         rs = np.zeros((surf.nodes.shape[0], 6))
         Ks = np.zeros((surf.nodes.shape[0], 6, 6))
         forces = []
+        w_fric = 0.0
+        if self.mu_f > 0.0:
+            xs_n = surf.X + np.einsum("fqa,fac->fqc", surf.N, state.x[: sp.n_u].reshape(-1, 2)[surf.nodes])
         for ob in self.obstacles_at(time):
-            pc, rc, Kc = contact_law.penalty(ob, xs, self.penalty, self.smoothing)
+            pc, rc, Kc, dpc, dc = contact_law.penalty(ob, xs, self.penalty, self.smoothing, with_dp=True)
+            if self.mu_f > 0.0:
+                rf, Kf, wf = contact_law.friction(pc, dpc, dc, xs, xs_n, contact_law.tangent(ob, xs_n),
+                                                  self.mu_f, self.slip_reg)
+                rc, Kc = rc + rf, Kc + Kf
+                w_fric += float(np.sum(surf.w * wf))
             rs += np.einsum("fq,fqa,fqc->fac", surf.w, surf.N, rc).reshape(-1, 6)
             forces.append(float(np.sum(surf.w * rc[..., 1])))
             if jacobian:
@@ -210,7 +221,7 @@ class CellProblem:
         self.timers["constitutive"] += t_const
         self.timers["assembly"] += _time.perf_counter() - t_start - t_const
         return Evaluation(res, coo, s_new, J, bool(np.all(r.converged)), tuple(forces),
-                          float(np.max(absres[:nu])), float(np.max(absres[nu:])) if n > nu else 0.0)
+                          float(np.max(absres[:nu])), float(np.max(absres[nu:])) if n > nu else 0.0, w_fric)
 
     def outflow(self, ev: Evaluation, state: State) -> float:
         """Fluid volume that left the ZP over the step (µm³): the sum of the fluid

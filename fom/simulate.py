@@ -109,6 +109,8 @@ def simulate(case="compression", protocol="relaxation", params=None, mesh="defau
         "volume_op_step": var("step_time", vop, "1", "relative ooplasm volume at converged steps"),
         "outflow_zp_step": var("step_time", np.cumsum([r.outflow for r in rec]), "um3",
                                "cumulative fluid volume that left the zona through its free surface"),
+        "friction_work_step": var("step_time", np.cumsum([r.friction_work for r in rec]), "pJ",
+                                  "cumulative work dissipated by contact friction (0 when frictionless)"),
         "volume_zp_abs_step": var("step_time", [r.volumes[0][0] for r in rec], "um3",
                                   "zona volume (quarter/half section revolved, 2 pi int J r dA)"),
         "newton_iterations": var("step_time", its, "1", "Newton iterations of each converged step"),

@@ -177,6 +177,7 @@ class StepRecord:
     dt: float
     outflow: float = 0.0       # fluid volume leaving the ZP over the step (µm³), from reactions
     x: np.ndarray | None = None
+    friction_work: float = 0.0  # pJ dissipated by contact friction over the step
 
 
 @dataclasses.dataclass
@@ -262,7 +263,8 @@ def integrate(problem: CellProblem, protocol, delta_to_obstacles, stepping: Step
             outflow = problem.outflow(ev, state)
             state = State(t_next, res.x, ev.s, ev.J, problem.contact_status(res.x, t_next))
             records.append(StepRecord(t_next, float(protocol(t_next)), ev.forces, problem.volumes(res.x),
-                                      res.iterations, step_dt, outflow, res.x.copy() if keep_fields else None))
+                                      res.iterations, step_dt, outflow, res.x.copy() if keep_fields else None,
+                                      ev.friction_work))
             if progress is not None:
                 progress(t_next, protocol.duration, _time.perf_counter() - wall0)
             t = t_next
