@@ -73,3 +73,35 @@ def ooplasm(c, kappa) -> Ooplasm:
 
 def from_params(p) -> Ooplasm:
     return ooplasm(p["c_op"], p["kappa_op"])
+
+
+@dataclasses.dataclass(frozen=True)
+class MaxwellBranch:
+    """A Maxwell branch on the isochoric response (a candidate effect, Simo 1987 type).
+
+    The non-equilibrium second Piola stress Q relaxes towards zero with time tau and is
+    driven by the isochoric neo-Hookean stress S_b(C) of modulus G:
+    dQ/dt + Q/tau = dS_b/dt. Over a step (exact for Q, midpoint for the drive):
+    Q = e^{-dt/tau} Q_n + e^{-dt/(2 tau)} (S_b - S_b,n). The branch adds P = F Q to the
+    first Piola stress, with tangent delta_ik h_LJ + e^{-dt/(2 tau)} A_b, h = Q - e S_b.
+    Under a held deformation Q decays exactly as exp(-t/tau).
+    """
+    G: float            # MPa
+    tau: float          # s
+
+    def branch(self, F, Q_n, S_n, dt):
+        law = Ooplasm(self.G, 1.0)
+        Pb, Ab = law.deviatoric(F)
+        Sb = np.linalg.solve(F, Pb)                           # S = F^{-1} P
+        e1, e2 = np.exp(-dt / self.tau), np.exp(-0.5 * dt / self.tau)
+        h = e1 * Q_n - e2 * S_n
+        Q = h + e2 * Sb
+        P = F @ Q
+        eye = np.eye(3)
+        A = e2 * Ab + eye[:, None, :, None] * np.swapaxes(h, -1, -2)[..., None, :, None, :]
+        return P, A, Q, Sb
+
+
+def maxwell_from_params(p):
+    G = float(p.get("op_visc_modulus", 0.0))
+    return MaxwellBranch(G, float(p.get("op_visc_time", 10.0))) if G > 0.0 else None

@@ -90,6 +90,13 @@ SPECS: dict[str, Spec] = {s.name: s for s in [
          "and the sphere (candidate effect; 0 = frictionless, the paper)"),
     Spec("slip_reg", 5e-8, "m", 0.0, _INF, description="slip over which the regularised Coulomb friction "
          "builds up (tanh law)"),
+    Spec("op_visc_modulus", 0.0, "Pa", 0.0, _INF, lower_open=False, description="shear modulus of a Maxwell "
+         "branch on the ooplasm's isochoric response (candidate effect; 0 = elastic ooplasm, the paper)"),
+    Spec("op_visc_time", 10.0, "s", 0.0, _INF, description="relaxation time of the ooplasm Maxwell branch"),
+    Spec("damage_max", 0.0, "1", 0.0, 1.0, lower_open=False, upper_open=True, description="maximum Mullins-type "
+         "softening of the zona matrix (candidate effect; 0 = no damage, the paper)"),
+    Spec("damage_energy", 1e3, "Pa", 0.0, _INF, description="energy scale of the zona damage "
+         "d = d_max (1 - exp(-Psi_max / Psi_d))"),
     # ooplasm (Eq. 15)
     Spec("c_op", 1.0, "Pa", 0.0, _INF, lower_open=False, description="ooplasm shear-like modulus c"),
     Spec("kappa_op", 1e9, "Pa", 0.0, _INF, description="ooplasm bulk modulus kappa"),

@@ -36,6 +36,7 @@ class State:
     s: np.ndarray          # (ne, nq, n_families) fibre variables at ZP points
     J: np.ndarray          # (ne, nq) J at ZP points (for the fluid balance)
     in_contact: np.ndarray  # (n_surface_vertices,) bool, sets the mu boundary condition
+    extra: dict = dataclasses.field(default_factory=dict)   # internal variables of optional effects
 
 
 @dataclasses.dataclass
@@ -49,6 +50,7 @@ class Evaluation:
     scale_u: float
     scale_q: float
     friction_work: float = 0.0     # work of the friction tractions over the step (pJ)
+    extra: dict = dataclasses.field(default_factory=dict)   # updated internal variables of effects
 
 
 class CellProblem:
@@ -64,6 +66,9 @@ class CellProblem:
         self.penalty = float(penalty)
         self.mu_f = float(sp.get("mu_f", 0.0))
         self.slip_reg = float(sp.get("slip_reg", 0.05))
+        self.op_visc = ooplasm.maxwell_from_params(sp)          # None unless the effect is on
+        self.damage = zona.damage_from_params(sp)                # None unless the effect is on
+        self._zona_eq = dataclasses.replace(self.zona, c_fd=0.0)  # drives the damage
         #: accumulated wall time of the constitutive updates and of the rest of assembly
         self.timers = {"constitutive": 0.0, "assembly": 0.0}
         self.smoothing = float(smoothing)
@@ -97,8 +102,14 @@ class CellProblem:
     def initial_state(self) -> State:
         zp = self.spaces.zp
         s = np.ones(zp.shape + (self.families.n,))
+        extra = {}
+        if self.op_visc is not None:
+            shp = self.spaces.op.shape + (3, 3)
+            extra["op_Q"], extra["op_S"] = np.zeros(shp), np.zeros(shp)
+        if self.damage is not None:
+            extra["zp_psi_max"] = np.zeros(zp.shape)
         return State(0.0, np.zeros(self.spaces.n_dofs), s, np.ones(zp.shape),
-                     np.zeros(self.surface_vertices.size, dtype=bool))
+                     np.zeros(self.surface_vertices.size, dtype=bool), extra)
 
     def free_mask(self, state: State) -> np.ndarray:
         free = np.ones(self.spaces.n_dofs, dtype=bool)
@@ -149,7 +160,16 @@ class CellProblem:
         J, cof5, dcof = forms.volume_map(F)
         mu = np.einsum("eqa,ea->eq", zp.Nq, q_loc)
         G = np.einsum("eqad,ea->eqd", zp.Gq, q_loc)
-        P5 = forms.to5(r.P.reshape(shp + (3, 3))) - mu[..., None] * cof5
+        extra = {}
+        P_m = r.P.reshape(shp + (3, 3))
+        A_m = r.A.reshape(shp + (3, 3, 3, 3)) if jacobian else None
+        if self.damage is not None:
+            eq = self._zona_eq
+            args = (F.reshape(-1, 3, 3), self.M.reshape(-1, nf, 3), self.families, r.s.reshape(-1, nf))
+            psi = eq.energy(*args).reshape(shp)
+            P_e = eq.stress(*args).P.reshape(shp + (3, 3))
+            P_m, A_m, extra["zp_psi_max"] = self.damage.apply(psi, state.extra["zp_psi_max"], P_m, A_m, P_e)
+        P5 = forms.to5(P_m) - mu[..., None] * cof5
         k, dk = self.perm.k_and_derivative(J)
         Q, dQ5, dQG = forms.darcy(F, J, k, dk, G, self.N_thick, self.perm.ratio)
         w = zp.w
@@ -160,7 +180,7 @@ class CellProblem:
         absres += scatter_vector(n, zp.qdofs, np.einsum("eq,eqa->ea", w * np.abs(J - state.J), zp.Nq)
                                  + dt * np.einsum("eq,eqad,eqd->ea", w, np.abs(zp.Gq), np.abs(Q)))
         if jacobian:
-            A = forms.to55(r.A.reshape(shp + (3, 3, 3, 3))) - mu[..., None, None] * dcof
+            A = forms.to55(A_m) - mu[..., None, None] * dcof
             wB = zp.Bu * w[..., None, None]
             Kuu = ((wB @ A) @ np.swapaxes(zp.Bu, -1, -2)).sum(axis=1)
             Kuq = -np.einsum("eqai,eqi,eqb->eab", wB, cof5, zp.Nq, optimize=True)
@@ -175,6 +195,9 @@ class CellProblem:
         pr = np.einsum("eqa,ea->eq", op.Nq, p_loc)
         tc = _time.perf_counter()
         Pdev, Adev = self.ooplasm.deviatoric(Fo)
+        if self.op_visc is not None:
+            Pb, Ab, extra["op_Q"], extra["op_S"] = self.op_visc.branch(Fo, state.extra["op_Q"], state.extra["op_S"], dt)
+            Pdev, Adev = Pdev + Pb, Adev + Ab
         t_const += _time.perf_counter() - tc
         P5o = forms.to5(Pdev) + pr[..., None] * cof5o
         w = op.w
@@ -221,7 +244,7 @@ class CellProblem:
         self.timers["constitutive"] += t_const
         self.timers["assembly"] += _time.perf_counter() - t_start - t_const
         return Evaluation(res, coo, s_new, J, bool(np.all(r.converged)), tuple(forces),
-                          float(np.max(absres[:nu])), float(np.max(absres[nu:])) if n > nu else 0.0, w_fric)
+                          float(np.max(absres[:nu])), float(np.max(absres[nu:])) if n > nu else 0.0, w_fric, extra)
 
     def outflow(self, ev: Evaluation, state: State) -> float:
         """Fluid volume that left the ZP over the step (µm³): the sum of the fluid

@@ -163,7 +163,7 @@ def advance(problem: CellProblem, state: State, times) -> State:
         r = newton(problem, state, t)
         if not r.converged:
             raise RuntimeError(f"step to t = {t:g} s did not converge: {r.reason}")
-        state = State(t, r.x, r.evaluation.s, r.evaluation.J, problem.contact_status(r.x, t))
+        state = State(t, r.x, r.evaluation.s, r.evaluation.J, problem.contact_status(r.x, t), r.evaluation.extra)
     return state
 
 
@@ -261,7 +261,7 @@ def integrate(problem: CellProblem, protocol, delta_to_obstacles, stepping: Step
             step_dt = t_next - t
             prev_x, prev_dt = state.x, step_dt
             outflow = problem.outflow(ev, state)
-            state = State(t_next, res.x, ev.s, ev.J, problem.contact_status(res.x, t_next))
+            state = State(t_next, res.x, ev.s, ev.J, problem.contact_status(res.x, t_next), ev.extra)
             records.append(StepRecord(t_next, float(protocol(t_next)), ev.forces, problem.volumes(res.x),
                                       res.iterations, step_dt, outflow, res.x.copy() if keep_fields else None,
                                       ev.friction_work))

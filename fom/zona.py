@@ -377,6 +377,37 @@ class ZonaPellucida:
         return Response(S, P, sigma, Cv, A, s, converged, iterations)
 
 
+@dataclasses.dataclass(frozen=True)
+class MullinsDamage:
+    """Mullins-type softening of the zona matrix (a candidate effect).
+
+    P = (1 - d) P_0 with d = d_max (1 - exp(-Psi_max / Psi_d)), Psi_max the largest value
+    so far (committed on converged steps) of the driving energy Psi_e, the matrix energy
+    without the non-equilibrium fibres (a function of F alone, so the tangent stays
+    consistent). Below the previous maximum d is frozen (the second cycle is softer
+    there); while loading beyond it the tangent gains -d'(Psi_e) P_0 (x) dPsi_e/dF.
+    """
+    d_max: float
+    psi_d: float        # MPa (energy per volume)
+
+    def apply(self, psi, psi_max_n, P, A=None, P_drive=None):
+        loading = psi > psi_max_n
+        m = np.where(loading, psi, psi_max_n)
+        d = self.d_max * (1.0 - np.exp(-m / self.psi_d))
+        Pd = (1.0 - d)[..., None, None] * P
+        if A is None:
+            return Pd, None, m
+        dd = np.where(loading, self.d_max / self.psi_d * np.exp(-m / self.psi_d), 0.0)
+        Ad = (1.0 - d)[..., None, None, None, None] * A \
+            - dd[..., None, None, None, None] * P[..., :, :, None, None] * P_drive[..., None, None, :, :]
+        return Pd, Ad, m
+
+
+def damage_from_params(p):
+    d = float(p.get("damage_max", 0.0))
+    return MullinsDamage(d, float(p.get("damage_energy", 1e-3))) if d > 0.0 else None
+
+
 def _weights(w):
     """Accept a FibreFamilies or a plain weight array."""
     return getattr(w, "weights", w)
