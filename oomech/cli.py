@@ -211,10 +211,16 @@ def cmd_synth(args) -> int:
         from oomech.errors import InputError
         raise InputError("--pixel", f"allowed range is [0.05, 10] um, got {args.pixel}")
     params = _load_params(args)
+    from oomech.fom.parameters import parse_assignments
+    hidden = parse_assignments(args.hidden)
+    if hidden:
+        params.replace(**hidden)                      # validates names and ranges now
     spec = synth.SynthSpec(n_specimens=args.n, case=args.case, protocol=args.protocol, pixel_um=args.pixel,
                            mesh=args.mesh, seed=args.seed, force_noise_uN=args.noise)
-    meas, record = synth.generate(spec, truth=params,
+    meas, record = synth.generate(spec, truth=params, extra_effect=(lambda p: p.replace(**hidden)) if hidden else None,
                                   progress=lambda i, n: log.info("virtual oocyte %d/%d done", i, n))
+    if hidden:
+        record["hidden_effect"] = {k: float(v) for k, v in hidden.items()}
     io.write_netcdf(meas, args.out)
     if args.record:
         io.write_json(record, args.record)
@@ -509,6 +515,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--out", default="out/synth.nc")
     s.add_argument("--record", default=None, help="JSON for the generator record (truth); kept out of --out")
+    s.add_argument("--hidden", action="append", metavar="NAME=VALUE",
+                   help="switch on an extra physical effect (e.g. op_visc_modulus=500, damage_max=0.3, mu_f=0.3, "
+                        "k_ratio=3); recorded only in --record, never in the output")
     s.set_defaults(func=cmd_synth)
 
     d = sub.add_parser("surrogate", help="neural surrogate of the force and volume curves: train, predict")

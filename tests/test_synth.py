@@ -44,3 +44,19 @@ def test_csv_import_matches_the_measurement_schema(tmp_path):
     (tmp_path / "bad.csv").write_text("specimen,time,force\n0,0,0\n")
     with pytest.raises(InputError, match="missing column"):
         from_csv(tmp_path / "bad.csv")
+
+
+def test_a_hidden_effect_changes_the_data_but_is_never_written(tmp_path):
+    import json
+    prot = tmp_path / "ramp.csv"
+    prot.write_text("0, 0\n3, 0.3\n5, 0.3\n")
+    plain, hid, rec = tmp_path / "plain.nc", tmp_path / "hidden.nc", tmp_path / "rec.json"
+    args = ["synth", "--n", "1", "--protocol", str(prot), "--noise", "0", "--seed", "3"]
+    assert main(args + ["--out", str(plain)]) == 0
+    assert main(args + ["--out", str(hid), "--hidden", "mu_f=0.5", "--record", str(rec)]) == 0
+    with xr.open_dataset(plain) as a, xr.open_dataset(hid) as b:
+        assert float(b.force.max()) > 1.005 * float(a.force.max())        # friction stiffens
+        assert "mu_f" not in str(b.attrs) and not any("mu_f" in v for v in b.variables)
+    assert json.loads(rec.read_text())["hidden_effect"] == {"mu_f": 0.5}
+    assert main(args + ["--out", str(tmp_path / "bad.nc"), "--hidden", "mu_f=-1"]) == 2
+    assert not (tmp_path / "bad.nc").exists()
