@@ -449,6 +449,30 @@ def cmd_rom_build(args) -> int:
     return 0
 
 
+def cmd_discrepancy(args) -> int:
+    from oomech.calibration import targets
+    from oomech.discrepancy import workflow
+    from oomech.errors import InputError
+    from oomech.reports import discrepancy as report
+
+    tg = [targets.load(p) for p in args.data]
+    if len({t.tag for t in tg}) != len(tg):
+        raise InputError("data", "one measurement file per (case, protocol)")
+    if len(tg) < 2:
+        raise InputError("data", "needs at least two protocols (one to calibrate, others to compare)")
+    sur = None
+    if args.surrogate:
+        from oomech.surrogate import modelfile
+        sur = modelfile.load(args.surrogate)
+    free = tuple(f.strip() for f in args.free.split(","))
+    settings = workflow.Settings(free=free, mesh=args.mesh, calibration=args.calibration)
+    res = workflow.run(tg, settings, surrogate=sur, progress=lambda n, tag: log.info("FOM run %d (%s)", n, tag))
+    f = report.write(res, args.out)
+    print(report.markdown(f))
+    print(f"{res.fom_runs} FOM runs, {res.seconds:.0f} s; wrote {args.out}/discrepancy.json, .md and gap.png")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from oomech import __version__
 
@@ -577,6 +601,15 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--out", default="out/screening")
     s.set_defaults(func=cmd_screen)
+
+    s = sub.add_parser("discrepancy", help="find where model and data disagree, name the missing effect, add it")
+    s.add_argument("data", nargs="+", help="measurement files, one per (case, protocol)")
+    s.add_argument("--calibration", default=None, help="tag of the calibration protocol (default: the first file)")
+    s.add_argument("--surrogate", default=None, help="calibrate the baseline on this surrogate (else by the FOM)")
+    s.add_argument("--free", default="c0,k_ref", help="baseline parameters refitted with each candidate")
+    s.add_argument("--mesh", choices=["coarse", "default", "fine"], default="coarse")
+    s.add_argument("--out", default="out/discrepancy")
+    s.set_defaults(func=cmd_discrepancy)
 
     s = sub.add_parser("pipeline", help="the main job: dataset, surrogate, screening, calibration, verification, report")
     s.add_argument("--preset", choices=["quick", "paper", "smoke"], default="quick",

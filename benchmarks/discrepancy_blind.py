@@ -1,0 +1,77 @@
+"""Blind tests of the discrepancy workflow: a confusion matrix (hidden vs named).
+
+Run: python benchmarks/discrepancy_blind.py [--variants 3] [--out benchmarks/discrepancy_blind.json]
+Each case synthesises one virtual oocyte per protocol (compression relaxation, compression
+cycle, indentation relaxation; short protocols, coarse mesh, 0.05 uN noise) with one
+hidden effect of the library at 0.7x, 1x and 1.4x its reference strength (different noise
+seeds), plus controls without any effect and decoys outside the library (fibre exponent
+c3 raised, compaction barrier onset moved); the workflow sees only the data.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import platform
+import tempfile
+import time
+from pathlib import Path
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--variants", type=int, default=3)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", default="benchmarks/discrepancy_blind.json")
+    a = ap.parse_args(argv)
+    logging.basicConfig(level=logging.WARNING)
+
+    from oomech import io
+    from oomech.calibration import targets as T
+    from oomech.datasets import synth
+    from oomech.discrepancy import candidates, workflow
+    from oomech.fom.parameters import Parameters
+
+    d = Path(tempfile.mkdtemp())
+    (d / "relax.txt").write_text("0 0\n3 0.4\n9 0.4\n")
+    (d / "cycle.txt").write_text("0 0\n4 0.4\n8 0\n")
+    plan = [("compression", str(d / "relax.txt")), ("compression", str(d / "cycle.txt")),
+            ("indentation", str(d / "relax.txt"))]
+    truth = Parameters({"c0": 2.0e4, "k_ref": 8e-13})
+    factors = [0.7, 1.0, 1.4][: a.variants]
+    cases = [("none", {}, 100 + i) for i in range(max(1, a.variants - 1))]
+    for c in candidates.LIBRARY:
+        for i, f in enumerate(factors):
+            cases.append((c.name, c.values(f), 200 + 10 * i))
+    cases += [("decoy: fibre exponent", {"c3": 1.3}, 300), ("decoy: barrier onset", {"xi_U": 0.3}, 310)]
+    rows = []
+    for name, hidden, seed in cases:
+        t0 = time.perf_counter()
+        tg = []
+        for i, (case, prot) in enumerate(plan):
+            spec = synth.SynthSpec(n_specimens=1, case=case, protocol=prot, mesh="coarse", seed=seed + i, scatter=(),
+                                   D_sd=0.0, t_zp_sd=0.0, force_noise_uN=0.05)
+            meas, _ = synth.generate(spec, truth=truth, extra_effect=(lambda p, h=hidden: p.replace(**h)) if hidden else None)
+            tg.append(T.from_measurement(meas))
+        res = workflow.run(tg, workflow.Settings(free=("c0", "k_ref"), workers=a.workers))
+        held = [g for g in res.gap if g["held_out"] and g["quantity"] == "force"]
+        b, af = sum(g["before"] for g in held), sum(g["after"] for g in held)
+        expected = "none needed" if name == "none" else ("unexplained" if name.startswith("decoy") else name)
+        rows.append({"hidden": name, "hidden_parameters": hidden, "named": res.answer, "expected": expected,
+                     "correct": res.answer == expected, "gap_shrink_force_held_out": (1 - af / b) if res.added and b else 0.0,
+                     "reason": res.reason, "fom_runs": res.fom_runs, "seconds": time.perf_counter() - t0})
+        print(f"{name:32s} -> {res.answer:28s} {'ok' if rows[-1]['correct'] else 'WRONG'} "
+              f"shrink {100 * rows[-1]['gap_shrink_force_held_out']:.0f} %  ({rows[-1]['seconds']:.0f} s)", flush=True)
+    labels = ["none needed"] + [c.name for c in candidates.LIBRARY] + ["unexplained"]
+    hidden_labels = ["none"] + [c.name for c in candidates.LIBRARY] + sorted({r["hidden"] for r in rows if r["hidden"].startswith("decoy")})
+    matrix = {h: {n: sum(1 for r in rows if r["hidden"] == h and r["named"] == n) for n in labels} for h in hidden_labels}
+    res = {"machine": f"{platform.node()} ({__import__('os').cpu_count()} CPUs)", "cases": rows, "confusion": matrix,
+           "accuracy": sum(r["correct"] for r in rows) / len(rows),
+           "named_cases_gap_shrink_min": min((r["gap_shrink_force_held_out"] for r in rows
+                                              if r["correct"] and r["expected"] not in ("none needed", "unexplained")), default=None)}
+    io.write_json(json.loads(json.dumps(res)), a.out)
+    print(json.dumps({"accuracy": res["accuracy"], "confusion": matrix}, indent=1))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,238 @@
+"""The discrepancy workflow: calibrate the baseline, predict every protocol, localise the
+disagreement, name the missing effect (or answer "none needed" / "unexplained"), add it,
+and show the gap before and after on the FOM.
+
+Every model evaluation here is a full-model run at the data's mean geometry (coarse mesh
+by default); the baseline may be calibrated on a surrogate first (``surrogate=``) or by
+FOM least squares over a few parameters.
+"""
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+
+import numpy as np
+
+from oomech.discrepancy import candidates as cand_mod
+from oomech.discrepancy import localise as loc_mod
+from oomech.discrepancy import naming
+
+log = logging.getLogger(__name__)
+
+
+@dataclasses.dataclass(frozen=True)
+class Settings:
+    free: tuple = ("c0", "k_ref")           # baseline parameters refitted with each candidate
+    mesh: str = "coarse"
+    step: float = 0.05                       # log step of the baseline derivatives
+    calibration: str | None = None           # tag of the calibration protocol (default: first)
+    library: tuple = cand_mod.LIBRARY
+    start: tuple = ()                        # (name, SI value) start / held values of the baseline
+    noise_factor: float = 2.0                # baseline adequate if force RMS <= this x the noise estimate
+    volume_tol_pp: float = 1.0               # ... and ZP volume RMS <= this (imaging error)
+    max_fom_fit: int = 40                    # FOM runs of the baseline least squares (no surrogate)
+    workers: int = 2                         # processes for independent FOM runs
+
+
+@dataclasses.dataclass(frozen=True)
+class DiscrepancyResult:
+    answer: str
+    reason: str
+    baseline: dict                           # calibrated baseline values
+    localisation: dict
+    scores: list                             # naming.Score, best first
+    baseline_score: naming.Score
+    gap: list                                # rows: protocol, quantity, before, after
+    added: dict                              # parameters after the addition ({} if none)
+    fom_runs: int
+    seconds: float
+
+
+def protocol_of(t):
+    from oomech.fom import protocol as protocol_mod
+    return protocol_mod.named(t.protocol, t.D)
+
+
+def fom_run(t, values, mesh) -> dict:
+    """One FOM run at the target's geometry; curves at the target's times (NaN beyond
+    what converged)."""
+    from oomech.fom import mesh as mesh_mod
+    from oomech.fom.parameters import Parameters
+    from oomech.fom.simulate import simulate
+    ds = simulate(t.case, protocol_of(t), Parameters(values), mesh=mesh, geometry=mesh_mod.Geometry(t.D, t.t_zp))
+    ts = ds.step_time.values
+    out = {}
+    for q, tt in (("force", t.time), ("volume_zp", t.image_time)):
+        v = np.interp(tt, ts, ds[f"{q}_step"].values)
+        v[tt > ts[-1] + 1e-9] = np.nan
+        out[q] = v
+    out["status"] = ds.attrs["status"]
+    return out
+
+
+class FOM:
+    """FOM predictions at the targets' times, counted; batches run on ``workers`` processes."""
+
+    def __init__(self, mesh, progress=None, workers: int = 1):
+        self.mesh, self.runs, self.progress, self.workers = mesh, 0, progress, workers
+
+    def __call__(self, t, values) -> dict:
+        return self.batch([(t, values)])[0]
+
+    def batch(self, jobs) -> list:
+        if self.workers > 1 and len(jobs) > 1:
+            from concurrent.futures import ProcessPoolExecutor
+            import multiprocessing as mp
+            with ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn")) as ex:
+                out = list(ex.map(fom_run, [t for t, _ in jobs], [v for _, v in jobs], [self.mesh] * len(jobs)))
+        else:
+            out = [fom_run(t, v, self.mesh) for t, v in jobs]
+        for (t, _), _o in zip(jobs, out):
+            self.runs += 1
+            if self.progress:
+                self.progress(self.runs, t.tag)
+        return out
+
+
+def _blocks(targets, preds):
+    """Weighted residual vector (data - model) and the protocol of each row."""
+    r, prot, sizes = [], [], []
+    for t, p in zip(targets, preds):
+        for q, data in (("force", t.force), ("volume_zp", t.volume_zp)):
+            m = np.nan_to_num(np.asarray(p[q], float), nan=0.0)
+            ok = np.isfinite(data)
+            w = 1.0 / (np.sqrt(ok.sum()) * np.max(np.abs(data[ok])))
+            r.append(w * (data[ok] - m[ok]))
+            prot += [t.tag] * int(ok.sum())
+            sizes.append(int(ok.sum()))
+    return np.concatenate(r), np.array(prot), sizes
+
+
+def _diff(targets, a, b):
+    """Weighted model difference a - b in the residual layout."""
+    out = []
+    for t, pa, pb in zip(targets, a, b):
+        for q, data in (("force", t.force), ("volume_zp", t.volume_zp)):
+            ok = np.isfinite(data)
+            w = 1.0 / (np.sqrt(ok.sum()) * np.max(np.abs(data[ok])))
+            out.append(w * (np.nan_to_num(np.asarray(pa[q])[ok]) - np.nan_to_num(np.asarray(pb[q])[ok])))
+    return np.concatenate(out)
+
+
+def _neff_weights(r, sizes):
+    from oomech.calibration.uncertainty import lag1
+    w, a = [], 0
+    for n in sizes:
+        rho = min(max(lag1(r[a:a + n]), 0.0), 0.999)
+        w.append(np.full(n, (1 - rho) / (1 + rho)))
+        a += n
+    return np.concatenate(w)
+
+
+def calibrate_baseline(targets, settings: Settings, fom: FOM, surrogate=None) -> dict:
+    """Baseline values: surrogate calibration (FOM-verified) or FOM least squares."""
+    from oomech.calibration import objective
+    cal = [t for t in targets if t.tag == (settings.calibration or targets[0].tag)]
+    if not cal:
+        from oomech.errors import InputError
+        raise InputError("calibration", f"no data for {settings.calibration!r}; have {', '.join(t.tag for t in targets)}")
+    base = dict(settings.start)
+    if surrogate is not None:
+        from oomech.calibration import workflow
+        res = workflow.run(surrogate, cal, verify="fom", mesh=settings.mesh)
+        return dict(res.space.held) | res.values | base
+    from scipy.optimize import least_squares
+
+    from oomech.fom.parameters import Parameters
+    p0 = Parameters(base)
+    v0 = np.array([p0[n] for n in settings.free], float)
+    ob = objective.Objective()
+
+    def res(x):                     # x = ln(value / start), within a factor e^1.5 of the start
+        vals = base | {n: float(v * np.exp(xi)) for n, v, xi in zip(settings.free, v0, x)}
+        return ob.residuals(cal, [fom(t, vals) for t in cal])
+    sol = least_squares(res, np.zeros(v0.size), bounds=(-1.5, 1.5), diff_step=1e-3, x_scale=1.0,
+                        max_nfev=max(2, settings.max_fom_fit // (v0.size + 1)), xtol=1e-8, ftol=1e-10)
+    return base | {n: float(v * np.exp(xi)) for n, v, xi in zip(settings.free, v0, sol.x)}
+
+
+def _noise(t) -> float:
+    return float(np.std(np.diff(t.force)) / np.sqrt(2.0))
+
+
+def gap_table(targets, preds, window: int = 21) -> list:
+    """Systematic gap per (protocol, quantity): RMS of the residual after a running mean
+    over ``window`` force samples (2 s at 10 Hz), which removes the sensor noise but keeps
+    any systematic misfit; relative to the maximum force. Volumes (a few images): the RMS
+    residual in percentage points. ``rms`` is the raw RMS of the force residual."""
+    rows = []
+    for t, p in zip(targets, preds):
+        for q, data in (("force", t.force), ("volume_zp", t.volume_zp)):
+            m = np.asarray(p[q])
+            ok = np.isfinite(data) & np.isfinite(m)
+            if q == "force":
+                scale = np.max(np.abs(data[ok]))
+                r = (m[ok] - data[ok]) / scale
+                w = min(window, r.size)
+                smooth = np.convolve(r, np.ones(w) / w, mode="valid")
+                rows.append({"protocol": t.tag, "quantity": q, "gap": float(np.sqrt(np.mean(smooth ** 2))),
+                             "rms": float(np.sqrt(np.mean(r ** 2)))})
+            else:
+                r = (m[ok] - data[ok]) / 0.01
+                rows.append({"protocol": t.tag, "quantity": q, "gap": float(np.sqrt(np.mean(r ** 2))),
+                             "rms": float(np.sqrt(np.mean(r ** 2)))})
+    return rows
+
+
+def run(targets, settings: Settings = Settings(), surrogate=None, progress=None) -> DiscrepancyResult:
+    t0 = time.perf_counter()
+    fom = FOM(settings.mesh, progress, settings.workers)
+    theta = calibrate_baseline(targets, settings, fom, surrogate)
+    log.info("baseline: %s", theta)
+    # every run the naming needs, in one batch: baseline, derivatives, signatures
+    sets = [theta] + [theta | {n: theta.get(n, _default(n)) * np.exp(settings.step)} for n in settings.free] \
+        + [theta | c.values(1.0) for c in settings.library]
+    flat = fom.batch([(t, v) for v in sets for t in targets])
+    nt = len(targets)
+    runs = [flat[i * nt:(i + 1) * nt] for i in range(len(sets))]
+    base = runs[0]
+    prots = [protocol_of(t) for t in targets]
+    loc = loc_mod.localise(targets, base, prots)
+    r, rows_prot, sizes = _blocks(targets, base)
+    # baseline parameter derivatives (log) and candidate signatures, all by the FOM
+    J = [_diff(targets, runs[1 + i], base) / settings.step for i in range(len(settings.free))]
+    J = np.column_stack(J) if J else np.zeros((r.size, 0))
+    wn = _neff_weights(r, sizes)
+    b_score = naming.score("baseline", r, J, None, rows_prot, wn)
+    scores, sigs = [], {}
+    for j, c in enumerate(settings.library):
+        S = _diff(targets, runs[1 + len(settings.free) + j], base)
+        sigs[c.name] = S
+        scores.append(naming.score(c.name, r, J, S, rows_prot, wn, c.bounds))
+        log.info("candidate %s: strength %.3g, IC %.1f (baseline %.1f)", c.name, scores[-1].strength, scores[-1].ic, b_score.ic)
+    before = gap_table(targets, base)
+    force_ok = all(row["rms"] * np.max(np.abs(t.force)) <= settings.noise_factor * _noise(t)
+                   for t in targets for row in before if row["protocol"] == t.tag and row["quantity"] == "force")
+    vol_ok = all(row["rms"] <= settings.volume_tol_pp for row in before if row["quantity"] == "volume_zp")
+    dec = naming.decide(b_score, scores, adequate=force_ok and vol_ok)
+    gap, added = [{"protocol": b["protocol"], "quantity": b["quantity"], "before": b["gap"], "after": b["gap"]}
+                  for b in before], {}
+    if dec.answer not in ("none needed", "unexplained"):
+        c = next(c for c in settings.library if c.name == dec.answer)
+        s = next(s for s in scores if s.name == c.name)
+        added = theta | {n: theta.get(n, _default(n)) * float(np.exp(d)) for n, d in zip(settings.free, s.delta)} \
+            | c.values(s.strength)
+        after = gap_table(targets, fom.batch([(t, added) for t in targets]))
+        gap = [{"protocol": b["protocol"], "quantity": b["quantity"], "before": b["gap"], "after": a["gap"]}
+               for b, a in zip(before, after)]
+    cal = settings.calibration or targets[0].tag
+    for g in gap:
+        g["held_out"] = g["protocol"] != cal
+    return DiscrepancyResult(dec.answer, dec.reason, theta, loc, dec.scores, b_score, gap, added, fom.runs,
+                             time.perf_counter() - t0)
+
+
+def _default(name):
+    from oomech.fom.parameters import Parameters
+    return float(Parameters()[name])

@@ -1,0 +1,75 @@
+"""Discrepancy workflow: the naming rule on linear problems, and blind tests on FOM data
+with a hidden effect (short protocols, coarse mesh, one virtual oocyte per protocol)."""
+import numpy as np
+import pytest
+
+from oomech.discrepancy import localise, naming
+
+
+def _linear_case(kind, seed=0):
+    rng = np.random.default_rng(seed)
+    n = 600
+    prot = np.repeat(np.array(["a", "b", "c"]), n // 3)
+    t = np.linspace(0, 1, n // 3)
+    J = np.column_stack([np.tile(t, 3), np.tile(t ** 2, 3)])
+    S = {"one": np.tile(np.sin(6 * t), 3) * np.repeat([1.0, 0.5, 2.0], n // 3),
+         "two": np.tile(np.exp(-5 * t), 3) * np.repeat([0.2, 1.0, 1.5], n // 3)}
+    noise = 1e-3 * rng.standard_normal(n)
+    r = noise + J @ np.array([0.01, -0.02])
+    if kind == "one":
+        r = r + 0.8 * S["one"]
+    if kind == "other":
+        r = r + 0.5 * np.tile(np.cos(17 * t), 3) * np.repeat([1.0, -1.0, 0.3], n // 3)
+    w = np.ones(n)
+    base = naming.score("baseline", r, J, None, prot, w)
+    scores = [naming.score(k, r, J, v, prot, w) for k, v in S.items()]
+    return naming.decide(base, scores, adequate=(kind == "none"))
+
+
+def test_naming_rule_on_linear_problems():
+    d = _linear_case("one")
+    assert d.answer == "one" and d.scores[0].strength == pytest.approx(0.8, rel=0.02)
+    assert _linear_case("none").answer == "none needed"
+    assert _linear_case("other").answer == "unexplained"
+
+
+def test_phases_of_the_protocols():
+    from oomech.fom import protocol
+    assert [p[0] for p in localise.phases(protocol.relaxation(140.0))] == ["ramp", "hold"]
+    assert [p[0] for p in localise.phases(protocol.cyclic(140.0))] == ["loading", "unloading"]
+
+
+@pytest.fixture(scope="module")
+def short_protocols(tmp_path_factory):
+    d = tmp_path_factory.mktemp("prot")
+    (d / "relax.txt").write_text("0 0\n3 0.4\n9 0.4\n")
+    (d / "cycle.txt").write_text("0 0\n4 0.4\n8 0\n")
+    return [("compression", str(d / "relax.txt")), ("compression", str(d / "cycle.txt")),
+            ("indentation", str(d / "relax.txt"))]
+
+
+def blind_data(plan, hidden, seed=10):
+    from oomech.calibration import targets as T
+    from oomech.datasets import synth
+    from oomech.fom.parameters import Parameters
+    truth = Parameters({"c0": 2.0e4, "k_ref": 8e-13})
+    out = []
+    for i, (case, prot) in enumerate(plan):
+        spec = synth.SynthSpec(n_specimens=1, case=case, protocol=prot, mesh="coarse", seed=seed + i, scatter=(),
+                               D_sd=0.0, t_zp_sd=0.0, force_noise_uN=0.05)
+        meas, _ = synth.generate(spec, truth=truth, extra_effect=(lambda p: p.replace(**hidden)) if hidden else None)
+        out.append(T.from_measurement(meas))
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("hidden, expected", [({}, "none needed"), ({"mu_f": 0.3}, "contact friction")])
+def test_blind_hidden_effect_is_named_and_the_gap_shrinks(short_protocols, hidden, expected):
+    from oomech.discrepancy import workflow
+    res = workflow.run(blind_data(short_protocols, hidden), workflow.Settings(free=("c0", "k_ref")))
+    assert res.answer == expected, res.reason
+    assert res.baseline["c0"] == pytest.approx(2.0e4, rel=0.03)
+    if hidden:
+        held = [g for g in res.gap if g["held_out"] and g["quantity"] == "force"]
+        before, after = sum(g["before"] for g in held), sum(g["after"] for g in held)
+        assert after <= 0.5 * before, res.gap
