@@ -233,6 +233,47 @@ class Runner:
             return {"fom_seconds_relaxation": secs, "peak_force": float(ds.force_step.max())}
         return self.stage("fields", _key(c_info["key"]), run, ["J.png"], force)
 
+    def rom(self):
+        """The committed POD-regression ROM (compression relaxation): held-out metrics and
+        its online time against the FOM, measured here."""
+        path = ROOT / "datasets/reference/rom_compression_relaxation.npz"
+        if not path.exists():
+            return {"status": "no ROM committed (oomech rom build datasets/reference/fields --out ...)"}
+        import numpy as np
+
+        from oomech.rom import modelfile
+        m = modelfile.load(path)
+        x = m.box.from_unit(np.zeros((1, len(m.box.names))))
+        m.predict(x)
+        t0 = time.perf_counter()
+        for _ in range(20):
+            m.predict(x, fields=True)
+        secs = (time.perf_counter() - t0) / 20
+        return {"status": "POD regression (RBF), compression relaxation; the intrusive POD-Galerkin ROM is not built yet",
+                "file": str(path), "modes": m.meta["modes"], "n_train": m.meta["n_train"],
+                "test": m.meta.get("metrics", {}).get("test", {}), "seconds_online_with_fields": secs}
+
+    def discrepancy(self, y_info, force=False):
+        """quick / smoke: a blind case (short protocols, friction hidden in the data);
+        paper: the measured protocols of the synth stage."""
+        hidden = {"mu_f": 0.3}
+
+        def run(d):
+            from oomech.calibration import targets
+            from oomech.discrepancy import workflow
+            from oomech.reports import discrepancy as rep
+            if self.p.name == "paper":
+                tg = [targets.load(f["file"]) for f in y_info["files"]]
+                label = "measured protocols"
+            else:
+                tg = _blind_demo(d, hidden)
+                label = f"blind demo: short protocols, hidden effect {hidden}"
+            res = workflow.run(tg, workflow.Settings(free=("c0", "k_ref"), workers=self.workers))
+            f = rep.write(res, d)
+            return {"answer": f["answer"], "reason": f["reason"], "gap": f["gap"], "case": label,
+                    "fom_runs": f["fom_runs"]}
+        return self.stage("discrepancy", _key(self.p.name, y_info["key"], hidden), run, ["gap.png"], force)
+
     def speed(self, s_info):
         """FOM vs surrogate on one compression relaxation, measured in this run."""
         import numpy as np
@@ -252,6 +293,23 @@ class Runner:
         fom = time.perf_counter() - t0
         return {"fom_seconds_relaxation": fom, "surrogate_seconds_4_protocols": sur, "speedup": fom / sur,
                 "mesh": self.p.mesh}
+
+
+def _blind_demo(d, hidden):
+    from oomech.calibration import targets as T
+    from oomech.datasets import synth
+    from oomech.fom.parameters import Parameters
+    (d / "relax.txt").write_text("0 0\n3 0.4\n9 0.4\n")
+    (d / "cycle.txt").write_text("0 0\n4 0.4\n8 0\n")
+    plan = [("compression", d / "relax.txt"), ("compression", d / "cycle.txt"), ("indentation", d / "relax.txt")]
+    out = []
+    for i, (case, prot) in enumerate(plan):
+        spec = synth.SynthSpec(n_specimens=1, case=case, protocol=str(prot), mesh="coarse", seed=10 + i, scatter=(),
+                               D_sd=0.0, t_zp_sd=0.0, force_noise_uN=0.05)
+        meas, _ = synth.generate(spec, truth=Parameters({"c0": 2.0e4, "k_ref": 8e-13}),
+                                 extra_effect=lambda p: p.replace(**hidden))
+        out.append(T.from_measurement(meas))
+    return out
 
 
 def _validation_figure(targets, pv, path):
@@ -294,14 +352,14 @@ def run(preset: str = "quick", out="out/pipeline", stage: str | None = None, wor
         return stage == name
     t0 = time.perf_counter()
     ds = r.dataset(f("dataset"))
-    r.state["rom"] = {"status": "not available in this version (issue 5)"}
+    r.state["rom"] = r.rom()
     s = r.surrogate(ds, f("surrogate"))
     r.screen(s, f("screen"))
     y = r.synth(f("synth"))
     c = r.calibrate(s, y, f("calibrate"))
     r.validate(s, y, c, f("validate"))
     r.fields(c, f("fields"))
-    r.state["discrepancy"] = {"status": "not available in this version (issue 8)"}
+    r.discrepancy(y, f("discrepancy"))
     r.state["speed"] = r.speed(s)
     r._save()
     from oomech.reports import html

@@ -57,7 +57,7 @@ def metrics(state) -> dict:
         for kk, vv in v.get("fom", {}).items():
             m[f"validation.{k}.{kk}"] = vv
     m["rom"] = state.get("rom", {}).get("status", "")
-    m["discrepancy"] = state.get("discrepancy", {}).get("status", "")
+    m["discrepancy"] = state.get("discrepancy", {}).get("answer", state.get("discrepancy", {}).get("status", ""))
     return m
 
 
@@ -74,7 +74,12 @@ def write_report(out, state, preset="") -> Path:
     ds = state.get("dataset", {})
     parts += ["<h2>Dataset</h2>", f"<p>campaign {html.escape(str(ds.get('campaign', '?')))} "
               f"(sha {ds.get('sha', '?')}), {ds.get('usable_samples', '?')} usable samples.</p>"]
-    parts += ["<h2>Reduced-order model</h2>", f"<p class='na'>{html.escape(state.get('rom', {}).get('status', ''))}</p>"]
+    rom = state.get("rom", {})
+    parts += ["<h2>Reduced-order model</h2>", f"<p>{html.escape(rom.get('status', ''))}</p>"]
+    if rom.get("test"):
+        parts.append(_table([{"metric": k, "value": v} for k, v in rom["test"].items() if not isinstance(v, dict)]))
+        parts.append(f"<p>modes {html.escape(json.dumps(rom.get('modes')))}, {rom.get('n_train')} training samples, "
+                     f"online time with fields {rom.get('seconds_online_with_fields', float('nan')) * 1e3:.2f} ms.</p>")
     s = state.get("surrogate", {})
     parts += ["<h2>Surrogate (held-out test split)</h2>",
               _table([{"metric": k, "value": v} for k, v in s.get("test", {}).items() if not isinstance(v, dict)]),
@@ -103,7 +108,13 @@ def write_report(out, state, preset="") -> Path:
     sp = state.get("speed", {})
     parts += ["<h2>Speed (measured in this run)</h2>", _table([sp]) if sp else ""]
     parts += ["<h2>J field</h2>", _img(out / "fields" / "J.png", "J at the end of the ramp, calibrated parameters")]
-    parts += ["<h2>Discrepancy</h2>", f"<p class='na'>{html.escape(state.get('discrepancy', {}).get('status', ''))}</p>"]
+    dsc = state.get("discrepancy", {})
+    parts += ["<h2>Discrepancy</h2>"]
+    if "answer" in dsc:
+        parts += [f"<p>{html.escape(dsc.get('case', ''))}: <b>{html.escape(dsc['answer'])}</b> — {html.escape(dsc['reason'])}</p>",
+                  _table(dsc.get("gap", [])), _img(out / "discrepancy" / "gap.png", "systematic gap before and after the addition")]
+    else:
+        parts.append(f"<p class='na'>{html.escape(dsc.get('status', 'not run'))}</p>")
     ver = ROOT / "reports" / "verification" / "verification.json"
     if ver.exists():
         vj = json.loads(ver.read_text())
