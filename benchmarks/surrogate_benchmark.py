@@ -55,7 +55,10 @@ def main(argv=None):
     tr, gp_pred = full
     model = tr.model
     if a.model_out:
-        modelfile.save(model, a.model_out)
+        import dataclasses
+
+        from oomech.pipeline import sha256_file
+        modelfile.save(dataclasses.replace(model, meta=model.meta | {"campaign_sha": sha256_file(a.campaign)}), a.model_out)
     x1 = te.X[:1]
     model.predict(x1, spread=False)
     reps = 200

@@ -264,6 +264,9 @@ def cmd_surrogate_train(args) -> int:
                      progress=None if args.quiet else _epoch_progress())
     if not args.quiet:
         sys.stderr.write("\n")
+    from oomech.pipeline import sha256_file
+    tr = __import__("dataclasses").replace(tr, model=__import__("dataclasses").replace(
+        tr.model, meta=tr.model.meta | {"campaign_sha": sha256_file(args.dataset)}))
     lc = learning.learning_dataset(tr.result)
     stem = out.with_suffix("")
     io.write_netcdf(lc, f"{stem}_learning.nc")
