@@ -293,15 +293,7 @@ def cmd_surrogate_predict(args) -> int:
     from oomech.surrogate import modelfile
 
     model = modelfile.load(args.model).with_out_of_box(args.out_of_box)
-    values = {}
-    for item in args.set or []:
-        if "=" not in item:
-            raise InputError("--set", f"expected NAME=VALUE, got {item!r}")
-        k, v = item.split("=", 1)
-        try:
-            values[k.strip()] = float(v)
-        except ValueError:
-            raise InputError(k.strip(), f"must be a number, got {v!r}") from None
+    values = _float_assignments(args.set, "--set")
     tags = [model.tag_for(args.case, args.protocol)] if args.protocol else model.tags
     for tag in tags:
         c, p = model.protocols[tag]["case"], model.protocols[tag]["label"]
@@ -319,12 +311,13 @@ def cmd_surrogate_predict(args) -> int:
     return 0
 
 
-def _held(items):
+def _float_assignments(items, option):
+    """NAME=VALUE strings to floats (names checked by the model that takes them)."""
     from oomech.errors import InputError
     out = {}
     for item in items or []:
         if "=" not in item:
-            raise InputError("--hold", f"expected NAME=VALUE, got {item!r}")
+            raise InputError(option, f"expected NAME=VALUE, got {item!r}")
         k, v = item.split("=", 1)
         try:
             out[k.strip()] = float(v)
@@ -357,7 +350,7 @@ def cmd_calibrate(args) -> int:
 
     def progress(n, tag):
         log.info("FOM run %d (%s) done", n, tag)
-    res = workflow.run(sur, tg, free=free, held=_held(args.hold), objective=objective.Objective(quantities=quantities),
+    res = workflow.run(sur, tg, free=free, held=_float_assignments(args.hold, "--hold"), objective=objective.Objective(quantities=quantities),
                        verify=args.verify, mesh=args.mesh, seed=args.seed, progress=progress)
     table = report.write(res, args.out)
     if val:

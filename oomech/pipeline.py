@@ -317,7 +317,6 @@ def _validation_figure(targets, pv, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from oomech.io import atomic_path
 
     n = len(targets)
     fig, axes = plt.subplots(n, 2, figsize=(10, 3.4 * n), squeeze=False)
@@ -334,8 +333,8 @@ def _validation_figure(targets, pv, path):
         a.legend()
         b.legend()
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=100, format="png")
+    from oomech.io import save_figure
+    save_figure(fig, path, dpi=100)
     plt.close(fig)
 
 

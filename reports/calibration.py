@@ -108,8 +108,6 @@ def figure(result, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from oomech.io import atomic_path
-
     n = len(result.targets)
     fig, axes = plt.subplots(n, 2, figsize=(10, 3.6 * n), squeeze=False)
     for j, t in enumerate(result.targets):
@@ -127,8 +125,8 @@ def figure(result, path):
         a.legend()
         b.legend()
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
+    from oomech.io import save_figure
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 
@@ -154,7 +152,6 @@ def screening_figure(ds, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from oomech.io import atomic_path
 
     key, conf = ("mu_star", "mu_star_conf") if "mu_star" in ds else ("ST", "ST_conf")
     obs, par = list(ds.observable.values), list(ds.parameter.values)
@@ -168,6 +165,6 @@ def screening_figure(ds, path):
         ax.set_title(str(o), fontsize=9)
         ax.set_xlabel("mu* (normalised)" if key == "mu_star" else "total Sobol index")
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=100, format="png")
+    from oomech.io import save_figure
+    save_figure(fig, path, dpi=100)
     plt.close(fig)

@@ -33,7 +33,6 @@ def figure(f, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from oomech.io import atomic_path
     labels = [f"{g['protocol']}\n{g['quantity']}" for g in f["gap"]]
     x = np.arange(len(labels))
     fig, ax = plt.subplots(figsize=(max(6, 1.3 * len(labels)), 3.6))
@@ -43,8 +42,8 @@ def figure(f, path):
     ax.set_ylabel("RMS gap (force: / max; volume: pp)")
     ax.legend()
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=100, format="png")
+    from oomech.io import save_figure
+    save_figure(fig, path, dpi=100)
     plt.close(fig)
 
 

@@ -19,7 +19,6 @@ def learning_figure(ds, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from oomech.io import atomic_path
 
     fig, ax = plt.subplots(figsize=(6, 4))
     for m in ds.member.values:
@@ -32,6 +31,6 @@ def learning_figure(ds, path):
     ax.legend()
     ax.set_title("surrogate ensemble: learning curves (dots: kept)")
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
+    from oomech.io import save_figure
+    save_figure(fig, path, dpi=110)
     plt.close(fig)

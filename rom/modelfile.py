@@ -3,11 +3,11 @@ code (``allow_pickle=False``) and checks the format, version and shapes."""
 from __future__ import annotations
 
 import json
-import zipfile
 from pathlib import Path
 
 import numpy as np
 
+from oomech import npzfile
 from oomech.errors import InputError
 
 FORMAT = "oomech-rom-podregression"
@@ -15,7 +15,6 @@ FORMAT_VERSION = 1
 
 
 def save(model, path) -> Path:
-    from oomech.io import atomic_path
     from oomech.rom.regression import FIELDS, header
 
     arrays = {"box_low": model.box.low, "box_high": model.box.high, "box_log": model.box.log.astype(np.int8),
@@ -23,13 +22,7 @@ def save(model, path) -> Path:
     for f in FIELDS:
         arrays[f"modes_{f}"] = model.bases[f].modes
         arrays[f"sv_{f}"] = model.bases[f].singular_values
-    h = json.loads(header(model)) | {"format": FORMAT, "format_version": FORMAT_VERSION}
-    arrays["header"] = np.array(json.dumps(h, sort_keys=True))
-    path = Path(path)
-    with atomic_path(path) as tmp:
-        with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, **arrays)
-    return path
+    return npzfile.write(path, arrays, json.loads(header(model)) | {"format": FORMAT, "format_version": FORMAT_VERSION})
 
 
 def load(path):
@@ -38,27 +31,11 @@ def load(path):
     from oomech.surrogate.curves import InputBox
 
     path = Path(path)
-    if not path.is_file():
-        raise InputError("rom", f"file not found: {path}")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            a = {k: z[k] for k in z.files}
-    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
-        raise InputError("rom", f"{path} is not a readable ROM file (truncated or corrupted?): {type(exc).__name__}: {exc}") from None
-    if "header" not in a:
-        raise InputError("rom", f"{path} has no header: not an oomech ROM file")
-    try:
-        h = json.loads(str(a["header"]))
-    except json.JSONDecodeError as exc:
-        raise InputError("rom", f"{path}: header is not valid JSON ({exc})") from None
-    if h.get("format") != FORMAT or h.get("format_version") != FORMAT_VERSION:
-        raise InputError("rom", f"{path} is a {h.get('format')!r} v{h.get('format_version')} file, not {FORMAT!r} v{FORMAT_VERSION}")
+    a, h = npzfile.read(path, "rom", FORMAT, FORMAT_VERSION, "ROM")
     try:
         need = ["box_low", "box_high", "box_log", "U", "Y", "points", "phase", "breakpoints"]
         need += [f"{x}_{f}" for f in FIELDS for x in ("modes", "sv")]
-        missing = [k for k in need if k not in a]
-        if missing:
-            raise InputError("rom", f"{path}: arrays missing: {', '.join(missing)}")
+        npzfile.require(a, need, path, "rom")
         layout = {k: tuple(v) for k, v in h["layout"].items()}
         n_u, n_mu, n_p = h["n"]
         ns = a["points"].size

@@ -7,12 +7,11 @@ with a message that says what is wrong.
 """
 from __future__ import annotations
 
-import json
-import zipfile
 from pathlib import Path
 
 import numpy as np
 
+from oomech import npzfile
 from oomech.errors import InputError
 
 FORMAT = "oomech-surrogate"
@@ -20,8 +19,6 @@ FORMAT_VERSION = 1
 
 
 def save(model, path) -> Path:
-    from oomech.io import atomic_path
-
     arrays = {"box_low": model.box.low, "box_high": model.box.high, "box_log": model.box.log.astype(np.int8),
               "coef_scale": model.coef_scale}
     for b, pod in enumerate(model.pods):
@@ -38,12 +35,7 @@ def save(model, path) -> Path:
     header = {"format": FORMAT, "format_version": FORMAT_VERSION, "names": list(model.box.names),
               "blocks": [list(k) for k in model.blocks], "layers": len(model.ensemble.layers), "tags": tags,
               "protocols": model.protocols, "fixed": model.fixed, "meta": model.meta}
-    arrays["header"] = np.array(json.dumps(header, sort_keys=True))
-    path = Path(path)
-    with atomic_path(path) as tmp:
-        with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, **arrays)
-    return path
+    return npzfile.write(path, arrays, header)
 
 
 def load(path):
@@ -54,33 +46,14 @@ def load(path):
     from oomech.surrogate.network import Ensemble
 
     path = Path(path)
-    if not path.is_file():
-        raise InputError("model", f"file not found: {path}")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
-    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
-        raise InputError("model", f"{path} is not a readable surrogate file (truncated or corrupted?): "
-                                  f"{type(exc).__name__}: {exc}") from None
-    if "header" not in arrays:
-        raise InputError("model", f"{path} has no header: not an oomech surrogate file")
-    try:
-        h = json.loads(str(arrays["header"]))
-    except json.JSONDecodeError as exc:
-        raise InputError("model", f"{path}: header is not valid JSON ({exc})") from None
-    if h.get("format") != FORMAT:
-        raise InputError("model", f"{path} is a {h.get('format')!r} file, not an {FORMAT!r} file")
-    if h.get("format_version") != FORMAT_VERSION:
-        raise InputError("model", f"{path}: format version {h.get('format_version')!r}, this oomech reads {FORMAT_VERSION}")
+    arrays, h = npzfile.read(path, "model", FORMAT, FORMAT_VERSION, "surrogate")
     try:
         d = len(h["names"])
         need = ["box_low", "box_high", "box_log", "coef_scale"]
         need += [f"pod{b}_{x}" for b in range(len(h["blocks"])) for x in ("mean", "basis", "sv", "scale")]
         need += [f"layer{i}_{x}" for i in range(h["layers"]) for x in ("W", "b")]
         need += [f"{x}{j}" for j in range(len(h["tags"])) for x in ("phase", "breakpoints")]
-        missing = [k for k in need if k not in arrays]
-        if missing:
-            raise InputError("model", f"{path}: arrays missing: {', '.join(missing[:5])}")
+        npzfile.require(arrays, need, path, "model")
         box = InputBox(tuple(h["names"]), arrays["box_low"].astype(float), arrays["box_high"].astype(float),
                        arrays["box_log"].astype(bool))
         pods = tuple(CurvePOD(arrays[f"pod{b}_mean"], float(arrays[f"pod{b}_scale"]), arrays[f"pod{b}_basis"],
@@ -100,7 +73,7 @@ def load(path):
             j = h["tags"].index(tag)
             if pod.mean.shape != arrays[f"phase{j}"].shape or pod.basis.shape[1] != pod.mean.size:
                 problems.append(f"block {tag}: POD shapes do not match its grid")
-        finite = all(np.all(np.isfinite(v)) for kk, v in arrays.items() if kk != "header" and v.dtype.kind == "f")
+        finite = all(np.all(np.isfinite(v)) for v in arrays.values() if v.dtype.kind == "f")
         if not finite:
             problems.append("non-finite numbers in the weights")
         if problems:
