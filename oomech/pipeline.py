@@ -37,6 +37,7 @@ class Preset:
     mesh: str
     screen_n: int
     validation: tuple = (("compression", "cyclic"), ("indentation", "relaxation"), ("indentation", "cyclic"))
+    discrepancy: bool = True
 
 
 PRESETS = {
@@ -46,7 +47,7 @@ PRESETS = {
                     5, 8000, 7, 7, "coarse", 400),
     # the smallest end-to-end run, for the tests: one specimen, one validation protocol
     "smoke": Preset("smoke", "datasets/reference/run/campaign.nc", False, "datasets/reference/surrogate.npz",
-                    5, 4000, 1, 1, "coarse", 20, (("indentation", "relaxation"),)),
+                    5, 4000, 1, 1, "coarse", 20, (("indentation", "relaxation"),), False),
 }
 
 
@@ -358,7 +359,10 @@ def run(preset: str = "quick", out="out/pipeline", stage: str | None = None, wor
     c = r.calibrate(s, y, f("calibrate"))
     r.validate(s, y, c, f("validate"))
     r.fields(c, f("fields"))
-    r.discrepancy(y, f("discrepancy"))
+    if r.p.discrepancy:
+        r.discrepancy(y, f("discrepancy"))
+    else:
+        r.state["discrepancy"] = {"status": f"not run in the {preset} preset (see tests/test_discrepancy.py)"}
     r.state["speed"] = r.speed(s)
     r._save()
     from oomech.reports import html

@@ -1,0 +1,37 @@
+"""The main job end to end on the smoke preset (committed campaign and surrogate), the
+skip-if-unchanged rule, and the report rendering in headless Chromium."""
+import json
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+SUR = ROOT / "datasets" / "reference" / "surrogate.npz"
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not SUR.exists(), reason="the reference surrogate is not committed yet")
+def test_smoke_pipeline_runs_reruns_nothing_and_renders(tmp_path):
+    from oomech import pipeline
+    path, state = pipeline.run("smoke", tmp_path / "p")
+    for stage in ("dataset", "surrogate", "screen", "synth", "calibrate", "validate", "fields"):
+        assert "key" in state[stage], stage
+    assert state["surrogate"]["reused"], "the committed surrogate should match the committed campaign"
+    rows = state["calibrate"]["table"]["rows"]
+    assert rows[0]["fom.r2_force"] > 0.95
+    assert state["speed"]["speedup"] > 100
+    metrics = json.loads((tmp_path / "p" / "report.json").read_text())
+    assert metrics["calibration.fom_r2_force"] == rows[0]["fom.r2_force"]
+    # a rerun with nothing changed skips every stage
+    t0 = {k: v.get("seconds") for k, v in state.items() if isinstance(v, dict) and "key" in v}
+    _, again = pipeline.run("smoke", tmp_path / "p")
+    assert {k: again[k].get("seconds") for k in t0} == t0
+    if shutil.which("chromium"):
+        out = subprocess.run(["chromium", "--headless", "--no-sandbox", "--disable-gpu", "--virtual-time-budget=5000",
+                              "--dump-dom", path.resolve().as_uri()], capture_output=True, text=True, timeout=120)
+        total = int(re.search(r'data-images-total="(\d+)"', out.stdout).group(1))
+        loaded = int(re.search(r'data-images-loaded="(\d+)"', out.stdout).group(1))
+        assert total >= 5 and loaded == total
