@@ -24,13 +24,26 @@ def lag1(r) -> float:
     return float(np.sum(r[1:] * r[:-1]) / den) if den > 0 and r.size > 2 else 0.0
 
 
+#: measurement uncertainty floor of one image volume (V/V0): outlines from pixelised
+#: images carry systematic errors of this order (0.3 pp), which the residuals of a few
+#: images cannot reveal
+VOLUME_SD = 0.003
+
+
 def block_sizes(objective, targets):
-    sizes = []
+    return [b[0] for b in _blocks(objective, targets)]
+
+
+def _blocks(objective, targets):
+    """(n, residual scale c, quantity) of each residual block (r = c (q_model - q_exp))."""
+    out = []
     for t in targets:
         for q in objective.quantities:
             d = {"force": t.force, "volume_zp": t.volume_zp, "volume_op": t.volume_op}[q]
-            sizes.append(int(np.isfinite(d).sum()))
-    return sizes
+            ok = np.isfinite(d)
+            n = int(ok.sum())
+            out.append((n, float(np.sqrt(objective.weight(q, d[ok]) / (n * np.max(np.abs(d[ok]))))), q))
+    return out
 
 
 @dataclasses.dataclass(frozen=True)
@@ -41,29 +54,36 @@ class Laplace:
     s2: float                     # residual variance on the W scale
     n_eff: float
     rho: tuple                    # lag-1 autocorrelation per residual block
-    weights: np.ndarray           # per residual
+    weights: np.ndarray           # per residual: n_eff / n of its block
+    row_weights: np.ndarray       # per residual: (n_eff / n) / s2 of its block (chi^2 = sum row_weights r^2)
 
 
-def laplace(fit, objective, targets) -> Laplace:
-    sizes = block_sizes(objective, targets)
+def laplace(fit, objective, targets, volume_sd: float = VOLUME_SD) -> Laplace:
+    """Each residual block (target x quantity) has its own variance, estimated from its
+    residuals (per point), never below the measurement floor (image volumes: ``volume_sd``)."""
     r, J = fit.residuals, fit.jacobian
     w = np.empty_like(r)
+    lam = np.empty_like(r)
     rhos, n_eff, a = [], 0.0, 0
-    for n in sizes:
-        rho = min(max(lag1(r[a:a + n]), 0.0), 0.999)
+    for n, c, q in _blocks(objective, targets):
+        rb = r[a:a + n]
+        rho = min(max(lag1(rb), 0.0), 0.999)
         ne = max(n * (1 - rho) / (1 + rho), 1.0)
+        floor = (c * volume_sd) ** 2 if q.startswith("volume") else 0.0
+        s2_b = max(float(np.mean(rb ** 2)), floor, 1e-300)
         w[a:a + n] = ne / n
+        lam[a:a + n] = (ne / n) / s2_b
         rhos.append(rho)
         n_eff += ne
         a += n
     p = J.shape[1]
     s2 = float(np.sum(w * r ** 2) / max(n_eff - p, 1.0))
-    H = J.T @ (w[:, None] * J)
-    cov = s2 * np.linalg.pinv(H)
+    H = J.T @ (lam[:, None] * J)
+    cov = np.linalg.pinv(H)
     sd = np.sqrt(np.clip(np.diag(cov), 0, None))
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(sd, sd)
-    return Laplace(cov, sd, corr, s2, n_eff, tuple(rhos), w)
+    return Laplace(cov, sd, corr, s2, n_eff, tuple(rhos), w, lam)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -95,7 +115,8 @@ def profiles(model, objective, fit, lap: Laplace, points: int = 5, max_nfev: int
     from scipy.optimize import least_squares
 
     p = fit.u.size
-    wbar = float(np.mean(lap.weights))
+    sq = np.sqrt(lap.row_weights)
+    chi2_min = float(np.sum(lap.row_weights * fit.residuals ** 2))
     out = []
     for j in range(p):
         local = fit.u[j] + max(lap.sd_u[j], 1e-6) * np.array([-6, -4, -3, -2, -1, 0, 1, 2, 3, 4, 6])
@@ -107,14 +128,14 @@ def profiles(model, objective, fit, lap: Laplace, points: int = 5, max_nfev: int
                 u = fit.u.copy()
                 u[j] = g
                 u[others] = v
-                return objective.residuals(model.targets, model.predict(u[None, :]))[0]
+                return sq * objective.residuals(model.targets, model.predict(u[None, :]))[0]
             if others:
                 r = least_squares(res, fit.u[others], bounds=(-1, 1), method="trf", diff_step=1e-4, max_nfev=max_nfev)
                 vals.append(float(np.sum(r.fun ** 2)))
             else:
                 vals.append(float(np.sum(res(np.zeros(0)) ** 2)))
         vals = np.array(vals)
-        dchi = (vals - min(fit.objective, vals.min())) * wbar / lap.s2
+        dchi = vals - min(chi2_min, vals.min())
         inside = dchi <= CHI2_95
         lo_open, hi_open = bool(inside[0]), bool(inside[-1])
         lo = _crossing(grid, dchi, side=-1, u0=fit.u[j])

@@ -190,7 +190,7 @@ class Runner:
             fit = [targets.load(f["file"]) for f in y_info["files"] if f["role"] == "fit"]
             res = workflow.run(m, fit, verify="fom", mesh=self.p.mesh)
             table = rep.write(res, d)
-            return {"values": res.values, "held": res.space.held, "table": table, "seconds": res.seconds}
+            return {"values": res.values, "held": res.space.held, "table": table, "timing": res.seconds}
         return self.stage("calibrate", _key(s_info["key"], y_info["key"]), run, ["parameters.toml", "fit.png"], force)
 
     def validate(self, s_info, y_info, c_info, force=False):
