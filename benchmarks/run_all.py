@@ -1,0 +1,101 @@
+"""One command for the benchmarks: runs each one (or reuses its JSON with --reuse) and
+writes benchmarks/results.json with the keys other tools read.
+
+Run: python benchmarks/run_all.py [--reuse] [--skip discrepancy,...]
+Sub-benchmarks (each writes its own JSON beside this file): fom_speed (coarse, default),
+campaign_throughput, surrogate_benchmark (reference campaign), calibration_benchmark,
+discrepancy_blind, and the ROM's held-out metrics and online time (from its model file,
+timed here against one FOM run of the same protocol).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+COMMANDS = {
+    "fom_speed": [sys.executable, str(HERE / "fom_speed.py"), "--out", str(HERE / "fom_speed.json")],
+    "campaign_throughput": [sys.executable, str(HERE / "campaign_throughput.py"), "--out", str(HERE / "campaign_throughput.json")],
+    "surrogate_benchmark": [sys.executable, str(HERE / "surrogate_benchmark.py"), str(ROOT / "datasets/reference/run/campaign.nc"),
+                            "--out", str(HERE / "surrogate_benchmark.json")],
+    "calibration_benchmark": [sys.executable, str(HERE / "calibration_benchmark.py"), "--fom-evals", "28",
+                              "--out", str(HERE / "calibration_benchmark.json")],
+    "discrepancy_blind": [sys.executable, str(HERE / "discrepancy_blind.py"), "--out", str(HERE / "discrepancy_blind.json")],
+}
+
+
+def rom_numbers():
+    import numpy as np
+
+    from oomech.fom.simulate import simulate
+    from oomech.rom import modelfile
+    path = ROOT / "datasets/reference/rom_compression_relaxation.npz"
+    if not path.exists():
+        return {}
+    m = modelfile.load(path)
+    x = m.box.from_unit(np.zeros((1, len(m.box.names))))
+    m.predict(x)
+    t0 = time.perf_counter()
+    for _ in range(20):
+        m.predict(x, fields=True)
+    online = (time.perf_counter() - t0) / 20
+    t0 = time.perf_counter()
+    simulate("compression", "relaxation", None, mesh="coarse")
+    fom = time.perf_counter() - t0
+    test = m.meta.get("metrics", {}).get("test", {})
+    return {"kind": "POD regression (RBF); no intrusive Galerkin ROM yet", "online_seconds": online, "fom_seconds": fom,
+            "speedup": fom / online, "force_error_max": test.get("force_max_error"),
+            "force_nrmse": test.get("force_nrmse"), "volume_zp_max_error_pp": test.get("volume_zp_max_error_pp")}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--reuse", action="store_true", help="use the sub-benchmarks' existing JSON files")
+    ap.add_argument("--skip", default="", help="comma-separated sub-benchmarks not to run")
+    ap.add_argument("--out", default=str(HERE / "results.json"))
+    a = ap.parse_args(argv)
+    skip = set(filter(None, a.skip.split(",")))
+    ran = {}
+    for name, cmd in COMMANDS.items():
+        if a.reuse or name in skip:
+            continue
+        t0 = time.perf_counter()
+        subprocess.run(cmd, check=True, cwd=ROOT)
+        ran[name] = time.perf_counter() - t0
+
+    def load(name):
+        p = HERE / f"{name}.json"
+        return json.loads(p.read_text()) if p.exists() else {}
+    fs, ct, sb, cb, db = (load(n) for n in ("fom_speed", "campaign_throughput", "surrogate_benchmark",
+                                            "calibration_benchmark", "discrepancy_blind"))
+    rom = rom_numbers()
+    rel = fs.get("relaxation", {})
+    s = sb.get("surrogate", {})
+    res = {
+        "machine": f"{platform.node()} ({platform.machine()}, {__import__('os').cpu_count()} CPUs)",
+        "ran_now_seconds": ran, "reused": sorted(set(COMMANDS) - set(ran)),
+        "fom.seconds_relaxation_coarse": rel.get("coarse", {}).get("wall_time_s"),
+        "fom.seconds_relaxation_default": rel.get("default", {}).get("wall_time_s"),
+        "rom.speedup": rom.get("speedup"), "rom.force_error_max": rom.get("force_error_max"), "rom": rom,
+        "surrogate.force_nrmse": s.get("force_nrmse"), "surrogate.gp_force_nrmse": s.get("gp_force_nrmse"),
+        "surrogate.speedup": s.get("speedup"), "surrogate.volume_zp_max_error_pp": s.get("volume_zp_max_error_pp"),
+        "calibration.fom_r2_force": cb.get("surrogate_workflow", {}).get("fom_r2_force"),
+        "calibration.seconds": cb.get("calibration.seconds"),
+        "calibration.speedup_local_vs_fom": cb.get("speedup_local"),
+        "discrepancy.accuracy": db.get("accuracy"),
+        "dataset.samples_per_hour_1": ct.get("samples_per_hour_1"), "dataset.samples_per_hour_2": ct.get("samples_per_hour_2"),
+        "dataset.parallel_efficiency_2": ct.get("parallel_efficiency_2"),
+    }
+    from oomech import io
+    io.write_json(res, a.out)
+    print(json.dumps({k: v for k, v in res.items() if k != "rom"}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
