@@ -59,9 +59,11 @@ def main(argv=None):
         expected = "none needed" if name == "none" else ("unexplained" if name.startswith("decoy") else name)
         rows.append({"hidden": name, "hidden_parameters": hidden, "named": res.answer, "expected": expected,
                      "correct": res.answer == expected, "gap_shrink_force_held_out": (1 - af / b) if res.added and b else 0.0,
-                     "reason": res.reason, "fom_runs": res.fom_runs, "seconds": time.perf_counter() - t0})
+                     "reason": res.reason, "fom_runs": res.fom_runs, "seconds": time.perf_counter() - t0,
+                     "scores": [{"name": sc.name, "strength": sc.strength, "lopo": sc.lopo, "ic": sc.ic}
+                                for sc in [res.baseline_score] + list(res.scores)]})
         print(f"{name:32s} -> {res.answer:28s} {'ok' if rows[-1]['correct'] else 'WRONG'} "
-              f"shrink {100 * rows[-1]['gap_shrink_force_held_out']:.0f} %  ({rows[-1]['seconds']:.0f} s)", flush=True)
+              f"shrink {100 * rows[-1]['gap_shrink_force_held_out']:.0f} %  ({rows[-1]['seconds']:.0f} s) | {res.reason}", flush=True)
     labels = ["none needed"] + [c.name for c in candidates.LIBRARY] + ["unexplained"]
     hidden_labels = ["none"] + [c.name for c in candidates.LIBRARY] + sorted({r["hidden"] for r in rows if r["hidden"].startswith("decoy")})
     matrix = {h: {n: sum(1 for r in rows if r["hidden"] == h and r["named"] == n) for n in labels} for h in hidden_labels}

@@ -76,7 +76,9 @@ class Decision:
 
 def decide(baseline: Score, scores: list, adequate: bool, min_dic: float = 10.0, min_gap_dic: float = 6.0,
            min_lopo_gain: float = 0.3, min_lopo_margin: float = 0.1) -> Decision:
-    """Name the best candidate only if it beats the baseline and the runner-up by the margins."""
+    """Name the best candidate (lowest IC) only if it beats the baseline (dIC >= min_dic and
+    its leave-one-protocol-out error at least min_lopo_gain lower) and the runner-up (dIC >=
+    min_gap_dic and a leave-one-protocol-out error at least min_lopo_margin lower)."""
     ranked = sorted(scores, key=lambda s: s.ic)
     best = ranked[0]
     second = ranked[1] if len(ranked) > 1 else None
@@ -84,10 +86,11 @@ def decide(baseline: Score, scores: list, adequate: bool, min_dic: float = 10.0,
     gain = 1.0 - best.lopo / baseline.lopo if baseline.lopo > 0 else 0.0
     gap = (second.ic - best.ic) if second else np.inf
     gain2 = (1.0 - second.lopo / baseline.lopo) if second and baseline.lopo > 0 else -np.inf
+    beats_second = second is None or best.lopo <= (1.0 - min_lopo_margin) * second.lopo
     why = (f"best {best.name}: dIC {dic:.1f} vs baseline, {gap:.1f} vs runner-up "
            f"{second.name if second else '-'}; leave-one-protocol-out error -{100 * gain:.0f} % "
            f"(runner-up -{100 * max(gain2, -9.99):.0f} %); strength {best.strength:.2f}")
-    if dic >= min_dic and gain >= min_lopo_gain and gap >= min_gap_dic and gain - gain2 >= min_lopo_margin \
+    if dic >= min_dic and gain >= min_lopo_gain and gap >= min_gap_dic and beats_second \
             and abs(best.strength) > 1e-3:
         return Decision(best.name, why, ranked)
     if adequate:
