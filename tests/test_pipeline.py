@@ -34,4 +34,4 @@ def test_smoke_pipeline_runs_reruns_nothing_and_renders(tmp_path):
                               "--dump-dom", path.resolve().as_uri()], capture_output=True, text=True, timeout=120)
         total = int(re.search(r'data-images-total="(\d+)"', out.stdout).group(1))
         loaded = int(re.search(r'data-images-loaded="(\d+)"', out.stdout).group(1))
-        assert total >= 5 and loaded == total
+        assert total >= 4 and loaded == total          # screening, fit, validation, J (+ learning, gap)
