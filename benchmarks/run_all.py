@@ -31,24 +31,16 @@ COMMANDS = {
 
 
 def rom_numbers():
-    import numpy as np
-
     from oomech.fom.simulate import simulate
-    from oomech.rom import modelfile
-    path = ROOT / "datasets/reference/rom_compression_relaxation.npz"
-    if not path.exists():
+    from oomech.pipeline import rom_summary
+    rom = rom_summary()
+    if "seconds_online_with_fields" not in rom:
         return {}
-    m = modelfile.load(path)
-    x = m.box.from_unit(np.zeros((1, len(m.box.names))))
-    m.predict(x)
-    t0 = time.perf_counter()
-    for _ in range(20):
-        m.predict(x, fields=True)
-    online = (time.perf_counter() - t0) / 20
     t0 = time.perf_counter()
     simulate("compression", "relaxation", None, mesh="coarse")
     fom = time.perf_counter() - t0
-    test = m.meta.get("metrics", {}).get("test", {})
+    online = rom["seconds_online_with_fields"]
+    test = rom["test"]
     return {"kind": "POD regression (RBF); no intrusive Galerkin ROM yet", "online_seconds": online, "fom_seconds": fom,
             "speedup": fom / online, "force_error_max": test.get("force_max_error"),
             "force_nrmse": test.get("force_nrmse"), "volume_zp_max_error_pp": test.get("volume_zp_max_error_pp")}

@@ -235,24 +235,7 @@ class Runner:
         return self.stage("fields", _key(c_info["key"]), run, ["J.png"], force)
 
     def rom(self):
-        """The committed POD-regression ROM (compression relaxation): held-out metrics and
-        its online time against the FOM, measured here."""
-        path = ROOT / "datasets/reference/rom_compression_relaxation.npz"
-        if not path.exists():
-            return {"status": "no ROM committed (oomech rom build datasets/reference/fields --out ...)"}
-        import numpy as np
-
-        from oomech.rom import modelfile
-        m = modelfile.load(path)
-        x = m.box.from_unit(np.zeros((1, len(m.box.names))))
-        m.predict(x)
-        t0 = time.perf_counter()
-        for _ in range(20):
-            m.predict(x, fields=True)
-        secs = (time.perf_counter() - t0) / 20
-        return {"status": "POD regression (RBF), compression relaxation; the intrusive POD-Galerkin ROM is not built yet",
-                "file": str(path), "modes": m.meta["modes"], "n_train": m.meta["n_train"],
-                "test": m.meta.get("metrics", {}).get("test", {}), "seconds_online_with_fields": secs}
+        return rom_summary()
 
     def discrepancy(self, y_info, force=False):
         """quick / smoke: a blind case (short protocols, friction hidden in the data);
@@ -294,6 +277,29 @@ class Runner:
         fom = time.perf_counter() - t0
         return {"fom_seconds_relaxation": fom, "surrogate_seconds_4_protocols": sur, "speedup": fom / sur,
                 "mesh": self.p.mesh}
+
+
+ROM_FILE = ROOT / "datasets/reference/rom_compression_relaxation.npz"
+
+
+def rom_summary(repeats: int = 20) -> dict:
+    """The committed POD-regression ROM (compression relaxation): held-out metrics and
+    its online time with fields, measured here."""
+    if not ROM_FILE.exists():
+        return {"status": "no ROM committed (oomech rom build datasets/reference/fields --out ...)"}
+    import numpy as np
+
+    from oomech.rom import modelfile
+    m = modelfile.load(ROM_FILE)
+    x = m.box.from_unit(np.zeros((1, len(m.box.names))))
+    m.predict(x)
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        m.predict(x, fields=True)
+    secs = (time.perf_counter() - t0) / repeats
+    return {"status": "POD regression (RBF), compression relaxation; the intrusive POD-Galerkin ROM is not built yet",
+            "file": str(ROM_FILE), "modes": m.meta["modes"], "n_train": m.meta["n_train"],
+            "test": m.meta.get("metrics", {}).get("test", {}), "seconds_online_with_fields": secs}
 
 
 def _blind_demo(d, hidden):
