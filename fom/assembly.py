@@ -8,24 +8,69 @@ matrix. The reduced pattern is rebuilt only when the set of constrained dofs cha
 """
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import scipy.sparse as sp
 
 
-@dataclasses.dataclass(frozen=True)
 class ReducedPattern:
-    free: np.ndarray          # global indices of the free dofs
-    sel: np.ndarray           # COO entries with free row and column
-    target: np.ndarray        # their position in the CSC data array
-    indices: np.ndarray
-    indptr: np.ndarray
-    n: int
+    """Sparsity pattern of the Jacobian restricted to the free dofs (CSC)."""
+
+    def __init__(self, free, sel, target, indices, indptr, n):
+        self.free, self.sel, self.target = free, sel, target
+        self.indices, self.indptr, self.n = indices, indptr, n
+        self._perm = None
 
     def matrix(self, coo_values):
         data = np.bincount(self.target, weights=coo_values[self.sel], minlength=len(self.indices))
         return sp.csc_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))
+
+    @property
+    def order(self):
+        """Fill-reducing symmetric order of the free dofs (METIS nested dissection via
+        pymetis), computed once per pattern; None when pymetis is not installed."""
+        if self._perm is None:
+            self._perm = _permuted(self)
+        return self._perm[0]
+
+    def permuted_matrix(self, coo_values):
+        """K[order][:, order] assembled directly in that order (see :attr:`order`)."""
+        order = self.order
+        if order is None:
+            return self.matrix(coo_values)
+        _, target, indices, indptr = self._perm
+        data = np.bincount(target, weights=coo_values[self.sel], minlength=len(indices))
+        return sp.csc_matrix((data, indices, indptr), shape=(self.n, self.n))
+
+
+def nested_dissection(indices, indptr, n):
+    """METIS nested-dissection order of a structurally symmetric CSC/CSR pattern, or
+    None if pymetis cannot be imported."""
+    try:
+        import pymetis
+    except ImportError:                                    # pragma: no cover
+        return None
+    A = sp.csr_matrix((np.ones(len(indices)), indices.copy(), indptr.copy()), shape=(n, n))   # not in place
+    A.setdiag(0.0)
+    A.eliminate_zeros()
+    perm, _ = pymetis.nested_dissection(pymetis.CSRAdjacency(A.indptr, A.indices))
+    return np.asarray(perm, dtype=np.int64)
+
+
+def _permuted(pat: ReducedPattern):
+    order = nested_dissection(pat.indices, pat.indptr, pat.n)
+    if order is None:
+        return (None, None, None, None)
+    inv = np.empty(pat.n, dtype=np.int64)
+    inv[order] = np.arange(pat.n)
+    # (row, col) of every pattern entry, mapped to the new numbering
+    cols = np.repeat(np.arange(pat.n), np.diff(pat.indptr))
+    r, c = inv[pat.indices], inv[cols]
+    key = c * pat.n + r
+    uniq, pos = np.unique(key, return_inverse=True)
+    indices = (uniq % pat.n).astype(np.int32)
+    colcount = np.bincount(uniq // pat.n, minlength=pat.n)
+    indptr = np.concatenate([[0], np.cumsum(colcount)]).astype(np.int32)
+    return (order, pos[pat.target], indices, indptr)
 
 
 class Scatter:

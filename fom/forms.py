@@ -11,6 +11,17 @@ from oomech.fom import tensors as T
 from oomech.fom.spaces import F5_INDEX, I5
 
 _I, _J = F5_INDEX[:, 0], F5_INDEX[:, 1]
+_PATHS: dict = {}
+
+
+def contract(subscripts, *operands):
+    """``np.einsum`` with an optimised contraction path computed once per subscripts and
+    operand shapes (finding the path costs more than small contractions themselves)."""
+    key = (subscripts,) + tuple(o.shape for o in operands)
+    path = _PATHS.get(key)
+    if path is None:
+        path = _PATHS[key] = np.einsum_path(subscripts, *operands, optimize="greedy")[0]
+    return np.einsum(subscripts, *operands, optimize=path)
 
 
 def deformation_gradient(Bu, u_loc):

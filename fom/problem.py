@@ -132,13 +132,17 @@ class CellProblem:
         return on
 
     # ------------------------------------------------------------------ evaluation
-    def evaluate(self, x, state: State, time: float, jacobian: bool = True) -> Evaluation:
+    def evaluate(self, x, state: State, time: float, jacobian: bool = True, s_guess=None) -> Evaluation:
+        """Residual, Jacobian (COO values) and updated internal variables at x.
+
+        ``s_guess`` (the ZP fibre variables of a nearby iterate of the same step) only
+        warm-starts the local viscous update; its root is unique."""
         # trial points of a diverging iteration may overflow; the caller rejects
         # non-finite residuals, so the floating-point warnings carry no information
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            return self._evaluate(x, state, time, jacobian)
+            return self._evaluate(x, state, time, jacobian, s_guess)
 
-    def _evaluate(self, x, state: State, time: float, jacobian: bool) -> Evaluation:
+    def _evaluate(self, x, state: State, time: float, jacobian: bool, s_guess=None) -> Evaluation:
         t_start = _time.perf_counter()
         sp = self.spaces
         dt = time - state.time
@@ -154,7 +158,8 @@ class CellProblem:
         nf = self.families.n
         tc = _time.perf_counter()
         r = self.zona.response(F.reshape(-1, 3, 3), self.M.reshape(-1, nf, 3), self.families,
-                               state.s.reshape(-1, nf), dt)
+                               state.s.reshape(-1, nf), dt,
+                               None if s_guess is None else s_guess.reshape(-1, nf))
         t_const = _time.perf_counter() - tc
         shp = (ne, nq)
         J, cof5, dcof = forms.volume_map(F)
@@ -183,9 +188,9 @@ class CellProblem:
             A = forms.to55(A_m) - mu[..., None, None] * dcof
             wB = zp.Bu * w[..., None, None]
             Kuu = ((wB @ A) @ np.swapaxes(zp.Bu, -1, -2)).sum(axis=1)
-            Kuq = -np.einsum("eqai,eqi,eqb->eab", wB, cof5, zp.Nq, optimize=True)
-            Kqu = Kuq.transpose(0, 2, 1) - dt * np.einsum("eq,eqad,eqdj,eqbj->eab", w, zp.Gq, dQ5, zp.Bu, optimize=True)
-            Kqq = -dt * np.einsum("eq,eqad,eqdc,eqbc->eab", w, zp.Gq, dQG, zp.Gq, optimize=True)
+            Kuq = -forms.contract("eqai,eqi,eqb->eab", wB, cof5, zp.Nq)
+            Kqu = Kuq.transpose(0, 2, 1) - dt * forms.contract("eq,eqad,eqdj,eqbj->eab", w, zp.Gq, dQ5, zp.Bu)
+            Kqq = -dt * forms.contract("eq,eqad,eqdc,eqbc->eab", w, zp.Gq, dQG, zp.Gq)
             blocks.append(np.block([[Kuu, Kuq], [Kqu, Kqq]]).reshape(ne, -1))
         # ---- OP
         op = sp.op
@@ -210,7 +215,7 @@ class CellProblem:
             A = forms.to55(Adev) + pr[..., None, None] * dcofo
             wB = op.Bu * w[..., None, None]
             Kuu = ((wB @ A) @ np.swapaxes(op.Bu, -1, -2)).sum(axis=1)
-            Kup = np.einsum("eqai,eqi,eqb->eab", wB, cof5o, op.Nq, optimize=True)
+            Kup = forms.contract("eqai,eqi,eqb->eab", wB, cof5o, op.Nq)
             Kpp = -np.einsum("eq,eqa,eqb->eab", w / self.ooplasm.kappa, op.Nq, op.Nq)
             blocks.append(np.block([[Kuu, Kup], [Kup.transpose(0, 2, 1), Kpp]]).reshape(op.shape[0], -1))
         # ---- contact
@@ -233,7 +238,7 @@ class CellProblem:
             rs += np.einsum("fq,fqa,fqc->fac", surf.w, surf.N, rc).reshape(-1, 6)
             forces.append(float(np.sum(surf.w * rc[..., 1])))
             if jacobian:
-                Ks += np.einsum("fq,fqa,fqcd,fqb->facbd", surf.w, surf.N, Kc, surf.N, optimize=True).reshape(-1, 6, 6)
+                Ks += forms.contract("fq,fqa,fqcd,fqb->facbd", surf.w, surf.N, Kc, surf.N).reshape(-1, 6, 6)
         res += scatter_vector(n, surf.udofs, rs)
         absres += scatter_vector(n, surf.udofs, np.abs(rs))
         if jacobian:

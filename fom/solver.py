@@ -49,15 +49,16 @@ class NewtonResult:
     timings: dict = dataclasses.field(default_factory=dict)
 
 
-def linear_solve(K, b):
+def linear_solve(K, b, permc_spec="MMD_AT_PLUS_A"):
     """Solve K x = b for the step's Jacobian.
 
     The matrix is symmetrically scaled to unit diagonal. Its blocks are quasi-definite
     (the u block positive, the mu and p blocks negative definite), so an LU without
-    pivoting in a symmetric fill-reducing order (SuperLU, MMD on A^T + A) is stable; it
-    had a third of the fill of COLAMD with partial pivoting and factorised 2-2.5x faster
-    at 5k dofs (benchmarks/fom_speed.py). One step of iterative refinement follows. If
-    that factorisation breaks down, partial pivoting with COLAMD is the fallback.
+    pivoting in a symmetric fill-reducing order is stable. ``permc_spec`` is SuperLU's
+    column order: MMD on A^T + A by default (a third of the fill of COLAMD with partial
+    pivoting), or NATURAL for a matrix already permuted (see :func:`solve_reduced`). One
+    step of iterative refinement follows. If that factorisation breaks down, partial
+    pivoting with COLAMD is the fallback.
     """
     import scipy.sparse as sp
 
@@ -66,7 +67,7 @@ def linear_solve(K, b):
     Ks = (Dm @ K @ Dm).tocsc()
     bs = d * b
     try:
-        lu = spla.splu(Ks, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+        lu = spla.splu(Ks, permc_spec=permc_spec, diag_pivot_thresh=0.0,
                        options={"SymmetricMode": True})
         y = lu.solve(bs)
         y += lu.solve(bs - Ks @ y)
@@ -77,6 +78,18 @@ def linear_solve(K, b):
     lu = spla.splu(Ks, permc_spec="COLAMD")
     y = lu.solve(bs)
     return d * y
+
+
+def solve_reduced(pattern, coo_values, b):
+    """Newton correction on the free dofs: the Jacobian assembled in the pattern's
+    nested-dissection order when available (about 1.5x faster factorisations than MMD at
+    5k dofs, benchmarks/fom_speed.py), else in the natural numbering with MMD."""
+    order = pattern.order
+    if order is None:
+        return linear_solve(pattern.matrix(coo_values), b)
+    x = np.empty_like(b)
+    x[order] = linear_solve(pattern.permuted_matrix(coo_values), b[order], permc_spec="NATURAL")
+    return x
 
 
 def newton(problem: CellProblem, state: State, time: float, x0=None) -> NewtonResult:
@@ -119,9 +132,8 @@ def newton(problem: CellProblem, state: State, time: float, x0=None) -> NewtonRe
         if it == tol.newton_maxiter:
             break
         t0 = _time.perf_counter()
-        K = pattern.matrix(ev.coo)
         try:
-            dx_f = linear_solve(K, -ev.residual[pattern.free])
+            dx_f = solve_reduced(pattern, ev.coo, -ev.residual[pattern.free])
         except RuntimeError as exc:
             return NewtonResult(state.x, False, it, history, ev, f"linear solve failed: {exc}", {"evaluate": t_eval, "solve": t_solve})
         t_solve += _time.perf_counter() - t0
@@ -132,7 +144,7 @@ def newton(problem: CellProblem, state: State, time: float, x0=None) -> NewtonRe
         alpha, best = 1.0, None
         t0 = _time.perf_counter()
         for k in range(tol.linesearch_max + 1):
-            trial = problem.evaluate(x + alpha * dx, state, time)
+            trial = problem.evaluate(x + alpha * dx, state, time, s_guess=ev.s)
             if np.all(np.isfinite(trial.residual)) and trial.viscous_ok:
                 tu, tq = norms(trial)
                 merit = tu / ref_u + tq / ref_q

@@ -351,8 +351,43 @@ class ZonaPellucida:
             + (s * dt * K * Ee * self.q)[..., None] * h_v[..., None, :]
         return -_sherman_morrison(D[..., None], u[..., None], dg_ds[..., None], dr_dC, axis=-2)
 
-    def response(self, F, M, w, s_n, dt) -> Response:
-        """Update s over dt, then return stresses and the consistent algorithmic tangent."""
+    def response(self, F, M, w, s_n, dt, s_guess=None) -> Response:
+        """Update s over dt, then return stresses and the consistent algorithmic tangent.
+
+        ``s_guess`` (same shape as s_n, optional) warm-starts the compiled viscous update;
+        the root is unique, so it changes only the number of iterations.
+
+        Real float input runs through the compiled point loop of
+        :mod:`oomech.fom.zona_kernel` (same algorithm, agrees to round-off); complex input
+        (complex-step checks), or ``OOMECH_NO_JIT=1``, takes the vectorised numpy form
+        :meth:`response_numpy`, the reference."""
+        from oomech.fom import zona_kernel
+
+        if not (np.iscomplexobj(F) or np.iscomplexobj(s_n)) and zona_kernel.enabled():
+            return self._response_compiled(F, M, w, s_n, dt, s_guess)
+        return self.response_numpy(F, M, w, s_n, dt)
+
+    def _response_compiled(self, F, M, w, s_n, dt, s_guess=None) -> Response:
+        from oomech.fom import zona_kernel
+
+        tol = tolerances.get()
+        F = np.asarray(F, dtype=float)
+        shape = F.shape[:-2]
+        M = np.asarray(M, dtype=float)
+        nf = M.shape[-2]
+        n = int(np.prod(shape, dtype=int))
+        Mf = np.broadcast_to(M, shape + (nf, 3)).reshape(n, nf, 3)
+        sf = np.broadcast_to(np.asarray(s_n, dtype=float), shape + (nf,)).reshape(n, nf)
+        S, P, sigma, Cv, A, s, conv, its = zona_kernel.response(
+            self, F.reshape(n, 3, 3), Mf, _weights(w), getattr(w, "paired", False), sf, float(dt),
+            tol.viscous_rtol, tol.viscous_maxiter,
+            None if s_guess is None else np.broadcast_to(np.asarray(s_guess, dtype=float), shape + (nf,)).reshape(n, nf))
+        return Response(S.reshape(shape + (3, 3)), P.reshape(shape + (3, 3)), sigma.reshape(shape + (3, 3)),
+                        Cv.reshape(shape + (6, 6)), A.reshape(shape + (3, 3, 3, 3)), s.reshape(shape + (nf,)),
+                        conv.reshape(shape), int(its.max(initial=0)))
+
+    def response_numpy(self, F, M, w, s_n, dt) -> Response:
+        """:meth:`response` as vectorised numpy (the reference form)."""
         kin = self.kinematics(F, M, w)
         w = _weights(w)
         s_n = np.broadcast_to(np.asarray(s_n, dtype=float), kin.lam.shape)

@@ -1,0 +1,321 @@
+"""numba-compiled point loop of the ZP response; imported only by ``zona_kernel``
+(numba is imported here, at first use of the compiled path). Compiled code is cached on
+disk next to this file."""
+import numpy as np
+from numba import njit as _njit
+
+njit = _njit(cache=True, nogil=True)
+
+
+@njit
+def pow3(b, p):
+    """<b>^(p-2), <b>^(p-1), <b>^p with one pow call (zero for b <= 0)."""
+    if b > 0.0:
+        e2 = b ** (p - 2.0)
+        e1 = b * e2
+        return e2, e1, b * e1
+    return 0.0, 0.0, 0.0
+
+
+@njit
+def g_fd(lam, s, w, c3, c_fd):
+    """The s-dependent part of g (Eq. 8b): c_fd/c3 sum_i w_i <s_i lam_i - 1>^(2 c3)."""
+    p = 2.0 * c3
+    acc = 0.0
+    for i in range(lam.shape[0]):
+        acc += w[i] * pow3(s[i] * lam[i] - 1.0, p)[2]
+    return c_fd / c3 * acc
+
+
+@njit
+def families_at_g(lam, s_n, X, lo, g, dt, s_prev, s_out, pref, c_fd, q, p, rtol, maxiter):
+    """Per-family monotone Newton at frozen g (``ZonaPellucida._families_at_g``)."""
+    ok_all = True
+    Eg = dt * np.exp(q * g)
+    for i in range(lam.shape[0]):
+        aC = Eg * (pref * c_fd) * X[i] * lam[i]
+        # start right of the root
+        s = s_prev[i]
+        b = s * lam[i] - 1.0
+        bp1 = pow3(b, p)[1]
+        r = s + aC * s * s * bp1 - s_n[i]
+        if not (r >= 0.0):
+            s = s_n[i]
+        if s * lam[i] <= 1.0:
+            s_out[i] = s_n[i]
+            continue
+        done = False
+        for _ in range(maxiter):
+            b = s * lam[i] - 1.0
+            if b > 0.0:
+                bp2 = b ** (p - 2.0)
+                bp1 = b * bp2
+            else:
+                bp2 = 0.0
+                bp1 = 0.0
+            r = s + aC * s * s * bp1 - s_n[i]
+            d = 1.0 + aC * s * (2.0 * bp1 + s * (p - 1.0) * bp2 * lam[i])
+            s_new = s - r / d
+            if s_new < lo[i]:
+                s_new = lo[i]
+            if s_new > s:
+                s_new = s
+            fin = abs(s_new - s) <= rtol * s_n[i]
+            s = s_new
+            if fin:
+                done = True
+                break
+        s_out[i] = s
+        ok_all = ok_all and done
+    return ok_all
+
+
+@njit
+def kernel(F, M, w, paired, s_n, s_guess, use_guess, dt, viscous, mat, rtol, maxiter, VI, VJ, FULL,
+           S_out, P_out, sig_out, Cv_out, A_out, s_out, conv_out, it_out):
+    phi, q, c0, c1, c2, c3, c_f, c_fd, nu, beta, N, c_U, xi_U = (
+        mat[0], mat[1], mat[2], mat[3], mat[4], mat[5], mat[6], mat[7], mat[8], mat[9],
+        mat[10], mat[11], mat[12])
+    p = 2.0 * c3
+    pref = phi * c0 / (N * nu)
+    nf = w.shape[0]
+    C = np.empty((3, 3))
+    Ci = np.empty((3, 3))
+    lam = np.empty(nf)
+    mm = np.empty((nf, 6))
+    lo = np.empty(nf)
+    s = np.empty(nf)
+    s_try = np.empty(nf)
+    h = np.empty(6)
+    ci = np.empty(6)
+    eye_v = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
+    Cv = np.empty((6, 6))
+    codot = np.empty((6, 6))
+    Sm = np.empty((3, 3))
+    ds = np.empty((nf, 6))
+    dS = np.empty((nf, 6))
+    Dv = np.empty(nf)
+    uv = np.empty(nf)
+    vv = np.empty(nf)
+    X = np.empty(nf)
+    ap1 = np.empty(nf)
+    ap2 = np.empty(nf)
+    Fc = np.empty((3, 3, 3, 3))
+    G4 = np.empty((3, 3, 3, 3))
+    for pt in range(F.shape[0]):
+        Fp = F[pt]
+        # ---- kinematics
+        for a in range(3):
+            for b in range(3):
+                C[a, b] = Fp[0, a] * Fp[0, b] + Fp[1, a] * Fp[1, b] + Fp[2, a] * Fp[2, b]
+        J = (Fp[0, 0] * (Fp[1, 1] * Fp[2, 2] - Fp[1, 2] * Fp[2, 1])
+             - Fp[0, 1] * (Fp[1, 0] * Fp[2, 2] - Fp[1, 2] * Fp[2, 0])
+             + Fp[0, 2] * (Fp[1, 0] * Fp[2, 1] - Fp[1, 1] * Fp[2, 0]))
+        detC = (C[0, 0] * (C[1, 1] * C[2, 2] - C[1, 2] * C[2, 1])
+                - C[0, 1] * (C[1, 0] * C[2, 2] - C[1, 2] * C[2, 0])
+                + C[0, 2] * (C[1, 0] * C[2, 1] - C[1, 1] * C[2, 0]))
+        Ci[0, 0] = (C[1, 1] * C[2, 2] - C[1, 2] * C[2, 1]) / detC
+        Ci[1, 0] = (C[1, 2] * C[2, 0] - C[1, 0] * C[2, 2]) / detC
+        Ci[2, 0] = (C[1, 0] * C[2, 1] - C[1, 1] * C[2, 0]) / detC
+        Ci[0, 1] = (C[0, 2] * C[2, 1] - C[0, 1] * C[2, 2]) / detC
+        Ci[1, 1] = (C[0, 0] * C[2, 2] - C[0, 2] * C[2, 0]) / detC
+        Ci[2, 1] = (C[0, 1] * C[2, 0] - C[0, 0] * C[2, 1]) / detC
+        Ci[0, 2] = (C[0, 1] * C[1, 2] - C[0, 2] * C[1, 1]) / detC
+        Ci[1, 2] = (C[0, 2] * C[1, 0] - C[0, 0] * C[1, 2]) / detC
+        Ci[2, 2] = (C[0, 0] * C[1, 1] - C[0, 1] * C[1, 0]) / detC
+        I1 = C[0, 0] + C[1, 1] + C[2, 2]
+        any_active = False
+        for i in range(nf):
+            acc = 0.0
+            for a in range(3):
+                for b in range(3):
+                    acc += M[pt, i, a] * C[a, b] * M[pt, i, b]
+            lam[i] = np.sqrt(acc)
+            for a in range(6):
+                mm[i, a] = M[pt, i, VI[a]] * M[pt, i, VJ[a]]
+            if paired:
+                mm[i, 4] = 0.0
+                mm[i, 5] = 0.0
+            s[i] = s_n[pt, i]
+            if s_n[pt, i] * lam[i] > 1.0:
+                any_active = True
+        # fixed over the point: stretch-ratio factor X (lagged), <lam - 1> powers, g without fd
+        Jm = J ** (-2.0 * c2)
+        g0 = c1 * ((I1 - 3.0) + (Jm - 1.0) / c2)
+        gf = 0.0
+        for i in range(nf):
+            X[i] = np.exp(min(-beta * (1.0 / s_n[pt, i] - 1.0), 700.0))
+            e2, e1, e0 = pow3(lam[i] - 1.0, p)
+            ap2[i] = e2
+            ap1[i] = e1
+            gf += w[i] * e0
+        g0 += c_f / c3 * gf
+        # ---- viscous update (``ZonaPellucida._update``)
+        ok = True
+        its = 0
+        if viscous and any_active:
+            ok = False
+            for i in range(nf):
+                lo[i] = min(s_n[pt, i], 1.0 / lam[i])
+            g_hi = g0 + g_fd(lam, s_n[pt], w, c3, c_fd)
+            g_lo = g0 + g_fd(lam, lo, w, c3, c_fd)
+            g = g_hi
+            if use_guess:
+                # warm start (e.g. the previous Newton iterate): any g in the bracket
+                # and any s right of the root are valid starts of the safeguarded scheme
+                for i in range(nf):
+                    s[i] = min(max(s_guess[pt, i], lo[i]), s_n[pt, i])
+                g = min(max(g0 + g_fd(lam, s, w, c3, c_fd), g_lo), g_hi)
+            for it in range(maxiter):
+                its = it + 1
+                inner_ok = families_at_g(lam, s_n[pt], X, lo, g, dt, s, s_try, pref, c_fd, q, p,
+                                         rtol, maxiter)
+                for i in range(nf):
+                    s[i] = s_try[i]
+                phi_g = g - (g0 + g_fd(lam, s, w, c3, c_fd))
+                ok = inner_ok and abs(phi_g) <= rtol * max(1.0, abs(g))
+                lo_g = g if phi_g < 0.0 else g_lo
+                hi_g = g if phi_g > 0.0 else g_hi
+                E = np.exp(q * g)
+                dphi = 1.0
+                for i in range(nf):
+                    bp2, bp1, _ = pow3(s[i] * lam[i] - 1.0, p)
+                    K = pref * X[i] * c_fd * s[i] * lam[i] * bp1
+                    dK = pref * X[i] * c_fd * lam[i] * (bp1 + s[i] * (p - 1.0) * bp2 * lam[i])
+                    D = 1.0 + dt * E * (K + s[i] * dK)
+                    dg = 2.0 * c_fd * w[i] * bp1 * lam[i]
+                    dphi += dg * s[i] * dt * K * E * q / D
+                g_new = g - phi_g / dphi
+                if g_new <= lo_g or g_new >= hi_g:
+                    g_new = 0.5 * (lo_g + hi_g)
+                tight = (hi_g - lo_g) <= 4.0 * 2.220446049250313e-16 * max(1.0, abs(g))
+                ok = ok or (inner_ok and tight)
+                g_lo, g_hi, g = lo_g, hi_g, g_new
+                if ok:
+                    break
+        conv_out[pt] = ok
+        it_out[pt] = its
+        for i in range(nf):
+            s_out[pt, i] = s[i]
+        # ---- stresses (``_second_piola``)
+        gfd = 0.0
+        for i in range(nf):
+            e2, e1, e0 = pow3(s[i] * lam[i] - 1.0, p)
+            uv[i] = e2                 # <s lam - 1>^(p-2), reused below
+            vv[i] = e1                 # <s lam - 1>^(p-1)
+            gfd += w[i] * e0
+        g = g0 + c_fd / c3 * gfd
+        E = np.exp(q * g)
+        for a in range(6):
+            ci[a] = Ci[VI[a], VJ[a]]
+            h[a] = c1 * (eye_v[a] - Jm * ci[a])
+        for i in range(nf):
+            A_i = c_f * ap1[i] + c_fd * s[i] * vv[i]
+            om = A_i / lam[i]
+            for a in range(6):
+                h[a] += w[i] * om * mm[i, a]
+        # barrier U(J)
+        scale = 1.0 / ((1.0 - phi) * xi_U)
+        t = (J - phi) * scale
+        dU = 0.0
+        d2U = 0.0
+        if t < 1.0:
+            am = 1.0 - t
+            dU = c_U * (-3.0 * am * am / t - am ** 3 / (t * t)) * scale
+            d2U = c_U * (6.0 * am / t + 6.0 * am * am / (t * t) + 2.0 * am ** 3 / t ** 3) * scale * scale
+        Sv0 = phi * c0 * E
+        Sv1 = phi * J * dU
+        # ---- material tangent (``_material_tangent``)
+        for a in range(6):
+            for b in range(6):
+                I, Jj, K_, L = VI[a], VJ[a], VI[b], VJ[b]
+                codot[a, b] = 0.5 * (Ci[I, K_] * Ci[Jj, L] + Ci[I, L] * Ci[Jj, K_])
+        for a in range(6):
+            for b in range(6):
+                cc = ci[a] * ci[b]
+                Hab = c1 * Jm * (2.0 * c2 * cc + 2.0 * codot[a, b])
+                Cv[a, b] = Hab
+        for i in range(nf):
+            A_i = c_f * ap1[i] + c_fd * s[i] * vv[i]
+            dA = (p - 1.0) * (c_f * ap2[i] + c_fd * s[i] * s[i] * uv[i])
+            dom = dA / lam[i] - A_i / (lam[i] * lam[i])
+            f = w[i] * dom / lam[i]
+            for a in range(6):
+                for b in range(6):
+                    Cv[a, b] += f * mm[i, a] * mm[i, b]
+        for a in range(6):
+            for b in range(6):
+                Cv[a, b] = Sv0 * (2.0 * q * h[a] * h[b] + Cv[a, b]) \
+                    + phi * (d2U * J + dU) * J * ci[a] * ci[b] - 2.0 * phi * dU * J * codot[a, b]
+        # ---- algorithmic tangent of the viscous update (``_ds_dC``)
+        if viscous:
+            num_den = 0.0
+            for i in range(nf):
+                bp2 = uv[i]
+                bp1 = vv[i]
+                K = pref * X[i] * c_fd * s[i] * lam[i] * bp1
+                dK_ds = pref * X[i] * c_fd * lam[i] * (bp1 + s[i] * (p - 1.0) * bp2 * lam[i])
+                dK_dl = pref * X[i] * c_fd * s[i] * (bp1 + (p - 1.0) * bp2 * s[i] * lam[i])
+                vv[i] = 2.0 * c_fd * w[i] * bp1 * lam[i]
+                Dv[i] = 1.0 + dt * E * (K + s[i] * dK_ds)
+                uv[i] = s[i] * dt * K * E * q
+                c_l = s[i] * dt * E * dK_dl / (2.0 * lam[i])
+                for a in range(6):
+                    ds[i, a] = c_l * mm[i, a] + uv[i] * h[a]      # dr_i/dC
+                dom_ds = c_fd * (bp1 + s[i] * (p - 1.0) * bp2 * lam[i]) / lam[i]
+                for a in range(6):
+                    dS[i, a] = Sv0 * (q * vv[i] * h[a] + w[i] * dom_ds * mm[i, a])
+                num_den += vv[i] * uv[i] / Dv[i]
+            den = 1.0 + num_den
+            for a in range(6):
+                num = 0.0
+                for i in range(nf):
+                    num += vv[i] * ds[i, a] / Dv[i]
+                for i in range(nf):
+                    ds[i, a] = -(ds[i, a] / Dv[i] - uv[i] / Dv[i] * (num / den))
+            for a in range(6):
+                for b in range(6):
+                    acc = 0.0
+                    for i in range(nf):
+                        acc += dS[i, a] * ds[i, b]
+                    Cv[a, b] += 2.0 * acc
+        # ---- S, P, sigma, A
+        for a in range(3):
+            for b in range(3):
+                v = FULL[a, b]
+                Sm[a, b] = Sv0 * h[v] + Sv1 * ci[v]
+        for i in range(3):
+            for jj in range(3):
+                acc = 0.0
+                for k in range(3):
+                    acc += Fp[i, k] * Sm[k, jj]
+                P_out[pt, i, jj] = acc
+                S_out[pt, i, jj] = Sm[i, jj]
+        for i in range(3):
+            for jj in range(3):
+                acc = 0.0
+                for k in range(3):
+                    acc += P_out[pt, i, k] * Fp[jj, k]
+                sig_out[pt, i, jj] = acc / J
+        for a in range(6):
+            for b in range(6):
+                Cv_out[pt, a, b] = Cv[a, b]
+        for I in range(3):
+            for Jj in range(3):
+                for K_ in range(3):
+                    for L in range(3):
+                        Fc[I, Jj, K_, L] = Cv[FULL[I, Jj], FULL[K_, L]]
+        for i in range(3):
+            for Jj in range(3):
+                for K_ in range(3):
+                    for L in range(3):
+                        G4[i, Jj, K_, L] = Fp[i, 0] * Fc[0, Jj, K_, L] + Fp[i, 1] * Fc[1, Jj, K_, L] \
+                            + Fp[i, 2] * Fc[2, Jj, K_, L]
+        for i in range(3):
+            for Jj in range(3):
+                for k in range(3):
+                    for L in range(3):
+                        acc = Fp[k, 0] * G4[i, Jj, 0, L] + Fp[k, 1] * G4[i, Jj, 1, L] + Fp[k, 2] * G4[i, Jj, 2, L]
+                        if i == k:
+                            acc += Sm[L, Jj]
+                        A_out[pt, i, Jj, k, L] = acc

@@ -1,0 +1,61 @@
+"""Compiled point loop of the zona pellucida response (same algorithm as ``zona``).
+
+:meth:`oomech.fom.zona.ZonaPellucida.response` is written as vectorised numpy over
+quadrature points; it is the reference, and it is what complex-step checks use. This
+module runs the identical algorithm (kinematics, the nested monotone viscous update,
+stresses, the material and algorithmic tangents and dP/dF) point by point in one
+numba-compiled loop, which avoids the dozens of temporary (points x families) arrays
+of the numpy form. Results agree with the reference to round-off (tested on random
+states, viscous and not). If numba cannot be imported the numpy path is used.
+"""
+from __future__ import annotations
+
+import functools
+import logging
+import os
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+#: Voigt pairs (11, 22, 33, 12, 13, 23), as in ``tensors.VOIGT``
+_VI = np.array([0, 1, 2, 0, 0, 1])
+_VJ = np.array([0, 1, 2, 1, 2, 2])
+_FULL = np.array([[0, 3, 4], [3, 1, 5], [4, 5, 2]])
+
+
+def enabled() -> bool:
+    """Whether the compiled path is used (numba importable, not switched off by
+    ``OOMECH_NO_JIT=1``)."""
+    if os.environ.get("OOMECH_NO_JIT", "") not in ("", "0"):
+        return False
+    return _kernel() is not None
+
+
+@functools.lru_cache(maxsize=None)
+def _kernel():
+    try:
+        from oomech.fom import _zona_jit
+    except ImportError:                                    # pragma: no cover
+        log.info("numba not available: the ZP response runs as vectorised numpy")
+        return None
+    return _zona_jit.kernel
+
+
+def response(law, F, M, w, paired, s_n, dt, rtol, maxiter, s_guess=None):
+    """Arrays (S, P, sigma, Cv, A, s, converged, iterations) for ``law`` at points
+    F (n, 3, 3), M (n, nf, 3), s_n (n, nf); ``w`` (nf,) family weights. ``s_guess``
+    (n, nf), e.g. the previous Newton iterate's s, warm-starts the viscous update (the
+    root is unique, so only the iteration count changes)."""
+    k = _kernel()
+    n, nf = s_n.shape
+    out = (np.empty((n, 3, 3)), np.empty((n, 3, 3)), np.empty((n, 3, 3)), np.empty((n, 6, 6)),
+           np.empty((n, 3, 3, 3, 3)), np.empty((n, nf)), np.empty(n, dtype=np.bool_), np.zeros(n, dtype=np.int64))
+    viscous = bool(dt > 0.0 and np.isfinite(law.nu) and law.c_fd > 0.0)
+    mat = np.array([law.phi, law.q, law.c0, law.c1, law.c2, law.c3, law.c_f, law.c_fd,
+                    law.nu if np.isfinite(law.nu) else 1.0, law.beta, float(law.N), law.c_U, law.xi_U])
+    k(np.ascontiguousarray(F, dtype=float), np.ascontiguousarray(M, dtype=float),
+      np.ascontiguousarray(w, dtype=float), bool(paired), np.ascontiguousarray(s_n, dtype=float),
+      np.ascontiguousarray(s_n if s_guess is None else s_guess, dtype=float), s_guess is not None,
+      float(dt), viscous, mat, float(rtol), int(maxiter), _VI, _VJ, _FULL, *out)
+    return out

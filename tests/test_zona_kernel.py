@@ -1,0 +1,57 @@
+"""The compiled ZP point loop and the nested-dissection solve agree with the references."""
+import numpy as np
+import pytest
+
+from oomech.fom import fibres, solver, zona, zona_kernel
+from oomech.fom.parameters import Parameters
+
+
+def _states(law, paired, n=400, seed=3):
+    rng = np.random.default_rng(seed)
+    fam = fibres.fibre_families(law.N, paired)
+    F = np.eye(3) + 0.2 * rng.standard_normal((n, 3, 3))
+    F[:, :2, 2] = F[:, 2, :2] = 0.0                       # axisymmetric: no hoop shear
+    F[:, 2, 2] = 1.0 + 0.15 * rng.standard_normal(n)
+    th = rng.uniform(0.0, np.pi, (n, fam.n))
+    M = np.stack([0.6 * np.cos(th), 0.6 * np.sin(th), np.full_like(th, 0.8)], axis=-1)
+    M /= np.linalg.norm(M, axis=-1, keepdims=True)
+    s_n = rng.uniform(0.6, 1.0, (n, fam.n))
+    return F, M, fam, s_n
+
+
+@pytest.mark.skipif(not zona_kernel.enabled(), reason="numba not installed")
+@pytest.mark.parametrize("paired", [False, True])
+@pytest.mark.parametrize("dt", [0.0, 0.3, 30.0])
+def test_compiled_response_matches_numpy(paired, dt):
+    law = zona.from_params(Parameters().solver())
+    F, M, fam, s_n = _states(law, paired)
+    a = law.response(F, M, fam, s_n, dt)
+    b = law.response_numpy(F, M, fam, s_n, dt)
+    for name in ("S", "P", "sigma", "Cv", "A", "s"):
+        x, y = getattr(a, name), getattr(b, name)
+        assert np.max(np.abs(x - y)) <= 1e-12 * np.max(np.abs(y)), name
+    assert np.array_equal(a.converged, b.converged) and a.converged.all()
+    if dt > 0:
+        assert np.any(np.abs(a.s - s_n) > 1e-3)            # the viscous update did act
+        # a warm start (here: the converged root itself) returns the same unique root
+        c = law.response(F, M, fam, s_n, dt, s_guess=a.s)
+        assert np.max(np.abs(c.s - a.s)) <= 1e-12
+        assert c.iterations < a.iterations
+
+
+def test_nested_dissection_solve_matches_natural_order():
+    from oomech.fom.simulate import relaxation_problem
+
+    P = relaxation_problem("coarse")
+    st = solver.advance(P, P.initial_state(), tuple(np.arange(0.25, 2.01, 0.25)))
+    ev = P.evaluate(st.x, st, 2.2)
+    pat = P.scatter.reduced(P.free_mask(st))
+    K = pat.matrix(ev.coo)
+    b = -ev.residual[pat.free]
+    if pat.order is not None:
+        o = pat.order
+        assert sorted(o) == list(range(pat.n))
+        assert abs(K[o][:, o] - pat.permuted_matrix(ev.coo)).max() == 0.0
+    x = solver.solve_reduced(pat, ev.coo, b)
+    assert np.linalg.norm(K @ x - b) <= 1e-10 * np.linalg.norm(b)
+    assert np.allclose(x, solver.linear_solve(K, b), rtol=0, atol=1e-10 * np.abs(x).max())
