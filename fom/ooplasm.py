@@ -36,7 +36,27 @@ class Ooplasm:
         return 0.5 * self.c * (J ** (-2.0 / 3.0) * I1 - 3.0)
 
     def deviatoric(self, F):
-        """P_iso = dPsi_iso/dF and A_iso = dP_iso/dF (..., 3, 3, 3, 3)."""
+        """P_iso = dPsi_iso/dF and A_iso = dP_iso/dF (..., 3, 3, 3, 3).
+
+        Real float input runs through a compiled point loop when numba is available
+        (:mod:`oomech.fom._ooplasm_jit`, same formulas); :meth:`deviatoric_numpy` is the
+        reference (and serves complex input)."""
+        from oomech.fom import zona_kernel
+
+        F = np.asarray(F)
+        if not np.iscomplexobj(F) and zona_kernel.enabled():
+            from oomech.fom import _ooplasm_jit
+
+            shape = F.shape[:-2]
+            Ff = np.ascontiguousarray(F, dtype=float).reshape(-1, 3, 3)
+            P = np.empty(Ff.shape)
+            A = np.empty((Ff.shape[0], 3, 3, 3, 3))
+            _ooplasm_jit.deviatoric(Ff, float(self.c), P, A)
+            return P.reshape(shape + (3, 3)), A.reshape(shape + (3, 3, 3, 3))
+        return self.deviatoric_numpy(F)
+
+    def deviatoric_numpy(self, F):
+        """:meth:`deviatoric` as vectorised numpy (the reference form)."""
         J = T.det3(F)
         Fit = np.swapaxes(T.inv3(F), -1, -2)
         I1 = np.einsum("...ij,...ij->...", F, F)

@@ -150,7 +150,7 @@ def simulate(case="compression", protocol="relaxation", params=None, mesh="defau
         "newton_iterations_per_step": float(its[1:].mean()) if len(rec) > 1 else 0.0,
         "wall_time_s": wall, "time_evaluate_s": traj.timings["evaluate"], "time_solve_s": traj.timings["solve"],
         "time_constitutive_s": P.timers["constitutive"], "time_assembly_s": P.timers["assembly"],
-        "n_newton_iterations": int(its.sum()), "linear_solver": "SuperLU, scaled, MMD(A^T+A), no pivoting; COLAMD fallback",
+        "n_newton_iterations": int(its.sum()), "linear_solver": "SuperLU, scaled, no pivoting, METIS nested dissection (MMD(A^T+A) without pymetis); COLAMD fallback",
         "status": traj.status, "reason": traj.reason, "version": __version__,
     })
     return xr.Dataset(data_vars, coords=coords, attrs=attrs)

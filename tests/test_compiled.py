@@ -55,3 +55,14 @@ def test_nested_dissection_solve_matches_natural_order():
     x = solver.solve_reduced(pat, ev.coo, b)
     assert np.linalg.norm(K @ x - b) <= 1e-10 * np.linalg.norm(b)
     assert np.allclose(x, solver.linear_solve(K, b), rtol=0, atol=1e-10 * np.abs(x).max())
+
+
+@pytest.mark.skipif(not zona_kernel.enabled(), reason="numba not installed")
+def test_compiled_ooplasm_matches_numpy():
+    from oomech.fom import ooplasm
+
+    law = ooplasm.ooplasm(1.3e-3, 0.5)
+    F = np.eye(3) + 0.2 * np.random.default_rng(0).standard_normal((40, 6, 3, 3))
+    for x, y in zip(law.deviatoric(F), law.deviatoric_numpy(F)):
+        assert x.shape == y.shape
+        assert np.max(np.abs(x - y)) <= 1e-13 * np.max(np.abs(y))
