@@ -29,6 +29,16 @@ class Target:
     def tag(self) -> str:
         return f"{self.case}_{self.protocol}"
 
+    def delta(self):
+        """Global strain delta(t) = u/D at :attr:`time` from the named protocol (or its
+        file), for force-vs-delta plots; None when the protocol cannot be resolved."""
+        from oomech.fom import protocol as protocol_mod
+
+        try:
+            return np.asarray(protocol_mod.named(self.protocol, self.D)(self.time), dtype=float)
+        except (OSError, ValueError, InputError):
+            return None
+
 
 def from_measurement(ds) -> Target:
     """Mean curves of a measurement Dataset (``oomech synth`` or the CSV import)."""

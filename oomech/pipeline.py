@@ -201,11 +201,21 @@ class Runner:
             from oomech.surrogate import modelfile
             m = modelfile.load(s_info["model"])
             val = [targets.load(f["file"]) for f in y_info["files"] if f["role"] == "validation"]
+            fit = [targets.load(f["file"]) for f in y_info["files"] if f["role"] == "fit"]
             space = models.ParameterSpace(m.box, tuple(c_info["values"]), c_info["held"])
-            pv = validation.predict_protocols(space, space.unit_of(c_info["values"]), val, mesh=self.p.mesh, surrogate=m)
-            _validation_figure(val, pv, d / "validation.png")
-            return {"protocols": {k: {kk: vv for kk, vv in v.items() if not kk.endswith("pred")} for k, v in pv.items()},
-                    "n": int(np.size(val))}
+            # every protocol side by side (the fitted one included): data, FOM, surrogate, ROM
+            pv = validation.predict_protocols(space, space.unit_of(c_info["values"]), fit + val, mesh=self.p.mesh,
+                                              surrogate=m)
+            rom = rom_predictions(c_info["values"], c_info["held"], fit + val)
+            from oomech.calibration import objective as objective_mod
+            for t in fit + val:
+                if t.tag in rom:
+                    pv[t.tag]["rom"] = objective_mod.fit_quality([t], [rom[t.tag]])[t.tag]
+            _validation_figure(fit + val, pv, d / "validation.png", rom)
+            role = {t.tag: "fitted" for t in fit} | {t.tag: "predicted" for t in val}
+            return {"protocols": {k: {"role": role.get(k, ""), **{kk: vv for kk, vv in v.items() if not kk.endswith("pred")}}
+                                  for k, v in pv.items()},
+                    "rom_protocols": sorted(rom), "n": int(np.size(val))}
         return self.stage("validate", _key(c_info["key"]), run, ["validation.png"], force)
 
     def fields(self, c_info, force=False):
@@ -319,30 +329,70 @@ def _blind_demo(d, hidden):
     return out
 
 
-def _validation_figure(targets, pv, path):
+def _validation_figure(targets, pv, path, rom=None):
+    """Per protocol: force vs time, force vs delta and ZP volume: data, FOM prediction,
+    surrogate and (where its protocol is covered) the POD ROM at the same parameters."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-
     n = len(targets)
-    fig, axes = plt.subplots(n, 2, figsize=(10, 3.4 * n), squeeze=False)
-    for (a, b), t in zip(axes, targets):
+    fig, axes = plt.subplots(n, 3, figsize=(14, 3.4 * n), squeeze=False)
+    for (a, c, b), t in zip(axes, targets):
         e = pv[t.tag]
-        a.plot(t.time, t.force, color="0.6", lw=0.8, label="data")
-        a.plot(t.time, e["pred"]["force"], "C3-", label=f"FOM (R2 {e['fom'].get('r2_force', float('nan')):.3f})")
+        dlt = t.delta()
+        curves = [("FOM (R2 {:.3f})".format(e["fom"].get("r2_force", float("nan"))), e["pred"], "C3-")]
         if "surrogate_pred" in e:
-            a.plot(t.time, e["surrogate_pred"]["force"], "C0--", label="surrogate")
+            curves.append(("surrogate", e["surrogate_pred"], "C0--"))
+        if rom is not None and t.tag in rom:
+            curves.append(("POD ROM", rom[t.tag], "C2:"))
+        a.plot(t.time, t.force, color="0.6", lw=0.8, label="data")
         b.plot(t.image_time, t.volume_zp, "ko", label="data")
-        b.plot(t.image_time, e["pred"]["volume_zp"], "C3.-", label="FOM")
-        a.set(xlabel="time (s)", ylabel="force (uN)", title=f"{t.tag} (predicted)")
-        b.set(xlabel="time (s)", ylabel="ZP V/V0")
-        a.legend()
-        b.legend()
+        if dlt is not None:
+            c.plot(dlt, t.force, color="0.6", lw=0.8, label="data")
+        for name, pr, style in curves:
+            a.plot(t.time, pr["force"], style, lw=1.2, label=name)
+            if dlt is not None:
+                c.plot(dlt, pr["force"], style, lw=1.2, label=name)
+            if "volume_zp" in pr:
+                b.plot(t.image_time, pr["volume_zp"], style, marker=".", label=name.split(" (")[0])
+        a.set(xlabel="time (s)", ylabel="force (uN)", title=f"{t.tag}: force")
+        c.set(xlabel="delta = u/D", ylabel="force (uN)", title=f"{t.tag}: force vs delta")
+        b.set(xlabel="time (s)", ylabel="ZP V/V0", title=f"{t.tag}: ZP volume")
+        for ax in (a, b, c):
+            ax.legend(fontsize=8)
     fig.tight_layout()
     from oomech.io import save_figure
     save_figure(fig, path, dpi=100)
     plt.close(fig)
+
+
+def rom_predictions(values, held, targets):
+    """POD-ROM curves at the given parameters for the targets whose protocol the committed
+    ROM covers (tag -> {"force", "volume_zp"} on the target's time / image grids), through
+    the common ``simulate(..., model="rom")``; parameters outside its box are skipped."""
+    if not ROM_FILE.exists():
+        return {}
+    import numpy as np
+
+    from oomech.api import simulate
+    from oomech.errors import InputError
+    from oomech.rom import modelfile
+    m = modelfile.load(ROM_FILE)
+    out = {}
+    for t in targets:
+        if t.tag != m.tag:
+            continue
+        params = dict(held) | dict(values) | {"D": t.D, "t_zp": t.t_zp}
+        try:
+            ds = simulate(t.case, t.protocol, params, model="rom", rom=m)
+        except InputError as exc:
+            log.info("ROM curves skipped for %s: %s", t.tag, exc)
+            continue
+        tt = ds.time.values
+        out[t.tag] = {"force": np.interp(t.time, tt, ds.force.values),
+                      "volume_zp": np.interp(t.image_time, tt, ds.volume_zp.values)}
+    return out
 
 
 def run(preset: str = "quick", out="out/pipeline", stage: str | None = None, workers: int = 2):

@@ -54,8 +54,9 @@ def metrics(state) -> dict:
     m["surrogate.speedup"] = sp.get("speedup")
     m["fom.seconds_relaxation_" + sp.get("mesh", "coarse")] = sp.get("fom_seconds_relaxation")
     for k, v in state.get("validate", {}).get("protocols", {}).items():
-        for kk, vv in v.get("fom", {}).items():
-            m[f"validation.{k}.{kk}"] = vv
+        for model in ("fom", "surrogate", "rom"):
+            for kk, vv in v.get(model, {}).items():
+                m[f"validation.{k}.{model}.{kk}" if model != "fom" else f"validation.{k}.{kk}"] = vv
     m["rom"] = state.get("rom", {}).get("status", "")
     m["discrepancy"] = state.get("discrepancy", {}).get("answer", state.get("discrepancy", {}).get("status", ""))
     return m
@@ -102,9 +103,18 @@ def write_report(out, state, preset="") -> Path:
         parts.append(f"<p>The surrogate–FOM gap exceeded the tolerance; refined with {len(c.get('refinement', [])) - 1} "
                      "FOM-in-the-loop iteration(s).</p>")
     v = state.get("validate", {}).get("protocols", {})
-    parts += ["<h2>Validation predictions (FOM at the calibrated parameters)</h2>",
-              _table([{"protocol": k, **e.get("fom", {})} for k, e in v.items()]),
-              _img(out / "validate" / "validation.png", "validation protocols: data vs FOM prediction")]
+    rows = []
+    for k, e in v.items():
+        row = {"protocol": k, "role": e.get("role", "")}
+        for model in ("fom", "surrogate", "rom"):
+            for q, val in e.get(model, {}).items():
+                row[f"{model}.{q}"] = val
+        rows.append(row)
+    parts += ["<h2>Every protocol at the calibrated parameters: data, FOM, surrogate, POD ROM</h2>",
+              "<p>The fitted protocol and the predicted (validation) ones; the ROM appears where its "
+              "protocol is covered. Columns: force vs time, force vs δ, ZP volume.</p>",
+              _table(rows),
+              _img(out / "validate" / "validation.png", "per protocol: data, FOM, surrogate, ROM (force vs time, force vs delta, ZP volume)")]
     sp = state.get("speed", {})
     parts += ["<h2>Speed (measured in this run)</h2>", _table([sp]) if sp else ""]
     parts += ["<h2>J field</h2>", _img(out / "fields" / "J.png", "J at the end of the ramp, calibrated parameters")]
