@@ -51,6 +51,9 @@ class Evaluation:
     scale_q: float
     friction_work: float = 0.0     # work of the friction tractions over the step (pJ)
     extra: dict = dataclasses.field(default_factory=dict)   # updated internal variables of effects
+    #: with ``element_residuals=True``: local residuals before assembly,
+    #: (ZP [ru | rq] (ne, 15), OP [ru | rp] (ne, 15)), rows in the order of the blocks
+    elements: tuple | None = None
 
 
 class CellProblem:
@@ -132,7 +135,8 @@ class CellProblem:
         return on
 
     # ------------------------------------------------------------------ evaluation
-    def evaluate(self, x, state: State, time: float, jacobian: bool = True, s_guess=None) -> Evaluation:
+    def evaluate(self, x, state: State, time: float, jacobian: bool = True, s_guess=None,
+                 element_residuals: bool = False) -> Evaluation:
         """Residual, Jacobian (COO values) and updated internal variables at x.
 
         ``s_guess`` (the ZP fibre variables of a nearby iterate of the same step) only
@@ -140,9 +144,10 @@ class CellProblem:
         # trial points of a diverging iteration may overflow; the caller rejects
         # non-finite residuals, so the floating-point warnings carry no information
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            return self._evaluate(x, state, time, jacobian, s_guess)
+            return self._evaluate(x, state, time, jacobian, s_guess, element_residuals)
 
-    def _evaluate(self, x, state: State, time: float, jacobian: bool, s_guess=None) -> Evaluation:
+    def _evaluate(self, x, state: State, time: float, jacobian: bool, s_guess=None,
+                  element_residuals: bool = False) -> Evaluation:
         t_start = _time.perf_counter()
         sp = self.spaces
         dt = time - state.time
@@ -181,6 +186,7 @@ class CellProblem:
         ru = np.einsum("eq,eqai,eqi->ea", w, zp.Bu, P5)
         rq = -np.einsum("eq,eqa->ea", w * (J - state.J), zp.Nq) - dt * np.einsum("eq,eqad,eqd->ea", w, zp.Gq, Q)
         res += scatter_vector(n, zp.udofs, ru) + scatter_vector(n, zp.qdofs, rq)
+        elem = [np.concatenate([ru, rq], axis=1)] if element_residuals else None
         absres += scatter_vector(n, zp.udofs, np.einsum("eq,eqai,eqi->ea", w, np.abs(zp.Bu), np.abs(P5)))
         absres += scatter_vector(n, zp.qdofs, np.einsum("eq,eqa->ea", w * np.abs(J - state.J), zp.Nq)
                                  + dt * np.einsum("eq,eqad,eqd->ea", w, np.abs(zp.Gq), np.abs(Q)))
@@ -209,6 +215,8 @@ class CellProblem:
         ru = np.einsum("eq,eqai,eqi->ea", w, op.Bu, P5o)
         rp = np.einsum("eq,eqa->ea", w * ((Jo - 1.0) - pr / self.ooplasm.kappa), op.Nq)
         res += scatter_vector(n, op.udofs, ru) + scatter_vector(n, op.qdofs, rp)
+        if elem is not None:
+            elem.append(np.concatenate([ru, rp], axis=1))
         absres += scatter_vector(n, op.udofs, np.einsum("eq,eqai,eqi->ea", w, np.abs(op.Bu), np.abs(P5o)))
         absres += scatter_vector(n, op.qdofs, np.einsum("eq,eqa->ea", w * (np.abs(Jo - 1.0) + np.abs(pr) / self.ooplasm.kappa), op.Nq))
         if jacobian:
@@ -249,7 +257,8 @@ class CellProblem:
         self.timers["constitutive"] += t_const
         self.timers["assembly"] += _time.perf_counter() - t_start - t_const
         return Evaluation(res, coo, s_new, J, bool(np.all(r.converged)), tuple(forces),
-                          float(np.max(absres[:nu])), float(np.max(absres[nu:])) if n > nu else 0.0, w_fric, extra)
+                          float(np.max(absres[:nu])), float(np.max(absres[nu:])) if n > nu else 0.0, w_fric, extra,
+                          None if elem is None else tuple(elem))
 
     def outflow(self, ev: Evaluation, state: State) -> float:
         """Fluid volume that left the ZP over the step (µm³): the sum of the fluid

@@ -55,9 +55,6 @@ def relaxation_problem(level="coarse", params=None, penalty=DEFAULT_PENALTY):
 def simulate(case="compression", protocol="relaxation", params=None, mesh="default", fields=False,
              geometry=None, penalty=DEFAULT_PENALTY, stepping=None, sample_rate=10.0, progress=None):
     """Run the FOM and return an :class:`xarray.Dataset` (see module docstring)."""
-    import xarray as xr
-
-    from oomech import __version__
     from oomech.errors import InputError
     from oomech.fom import problem, solver, spaces
 
@@ -83,6 +80,17 @@ def simulate(case="compression", protocol="relaxation", params=None, mesh="defau
     traj = solver.integrate(P, protocol, obstacles(case, geo), stepping or solver.Stepping(),
                             keep_fields=fields, progress=progress)
     wall = _time.perf_counter() - wall0
+    return trajectory_dataset(traj, case, protocol, params, cm, S, P.timers, penalty, sample_rate, wall, fields)
+
+
+def trajectory_dataset(traj, case, protocol, params, cm, S, timers, penalty, sample_rate, wall, fields,
+                       model="fom", extra_attrs=None):
+    """The Dataset schema of :func:`simulate` from a solver trajectory (also used by the
+    POD-Galerkin ROM, whose trajectories have the same records)."""
+    import xarray as xr
+
+    from oomech import __version__
+    geo = cm.geometry
     rec = traj.records
     t_step = np.array([r.time for r in rec])
     force_step = np.array([r.forces[0] for r in rec])
@@ -142,17 +150,18 @@ def simulate(case="compression", protocol="relaxation", params=None, mesh="defau
     attrs = {f"param_{k}": v for k, v in params.items()}
     attrs.update({f"param_{k}_units": SPECS[k].unit for k in params})
     attrs.update({
-        "model": "fom", "case": case, "protocol": protocol.name,
+        "model": model, "case": case, "protocol": protocol.name,
         "protocol_times": protocol.times, "protocol_delta": protocol.delta,
         "D_um": geo.D, "t_zp_um": geo.t_zp, "mesh_level": cm.level,
         "n_elements": int(cm.t.shape[1]), "n_dofs": int(S.n_dofs), "penalty_MPa_per_um": float(penalty),
         "n_steps": int(len(rec) - 1), "n_step_cuts": int(traj.n_cuts),
         "newton_iterations_per_step": float(its[1:].mean()) if len(rec) > 1 else 0.0,
         "wall_time_s": wall, "time_evaluate_s": traj.timings["evaluate"], "time_solve_s": traj.timings["solve"],
-        "time_constitutive_s": P.timers["constitutive"], "time_assembly_s": P.timers["assembly"],
+        "time_constitutive_s": timers["constitutive"], "time_assembly_s": timers["assembly"],
         "n_newton_iterations": int(its.sum()), "linear_solver": "SuperLU, scaled, no pivoting, METIS nested dissection (MMD(A^T+A) without pymetis); COLAMD fallback",
         "status": traj.status, "reason": traj.reason, "version": __version__,
     })
+    attrs.update(extra_attrs or {})
     return xr.Dataset(data_vars, coords=coords, attrs=attrs)
 
 

@@ -45,6 +45,17 @@ class CellBlock:
     def shape(self):
         return self.R.shape
 
+    def sampled(self, rows, weights) -> "CellBlock":
+        """A copy keeping the element rows ``rows`` with their quadrature weights scaled by
+        ``weights`` (the element sampling of hyper-reduction, e.g. ECSW)."""
+        rows = np.asarray(rows, dtype=int)
+        weights = np.asarray(weights, dtype=float)
+        if rows.shape != weights.shape:
+            raise ValueError("rows and weights must have the same shape")
+        return CellBlock(self.elements[rows], self.R[rows], self.Z[rows], self.w[rows] * weights[:, None],
+                         self.Bu[rows], self.Nu[rows], self.udofs[rows], self.Nq[rows], self.Gq[rows],
+                         self.qdofs[rows])
+
 
 @dataclasses.dataclass(frozen=True)
 class SurfaceBlock:
@@ -100,6 +111,12 @@ class Spaces:
 
     def split(self, x):
         return x[: self.n_u].reshape(-1, 2), x[self.mu_offset:self.p_offset], x[self.p_offset:]
+
+    def sampled(self, zp_rows, zp_weights, op_rows, op_weights) -> "Spaces":
+        """A copy integrating only the sampled ZP and OP elements with the given weights
+        (dofs, nodes and the surface are unchanged)."""
+        return dataclasses.replace(self, zp=self.zp.sampled(zp_rows, zp_weights),
+                                   op=self.op.sampled(op_rows, op_weights))
 
 
 def build_spaces(cm: CellMesh, intorder: int = 4, surface_points: int = 6, zp_intorder: int | None = None) -> Spaces:

@@ -20,8 +20,12 @@ def simulate(case="compression", protocol="relaxation", params=None, model="fom"
         which = options.pop("rom", None)
         if which is None:
             raise InputError("rom", "model='rom' needs rom=PATH (a file from 'oomech rom build') or a loaded ROM")
-        m = which if isinstance(which, regression.PODRegression) else modelfile.load(which)
-        return regression.to_dataset(m, case, protocol, _values(params), **options)
+        from oomech.rom import galerkin
+        if isinstance(which, (str, bytes)) or hasattr(which, "__fspath__"):
+            which = modelfile.load_galerkin(which) if modelfile.kind(which) == "galerkin" else modelfile.load(which)
+        if isinstance(which, galerkin.GalerkinROM):
+            return galerkin.simulate(which, case, protocol, _values(params), **options)
+        return regression.to_dataset(which, case, protocol, _values(params), **options)
     if model == "surrogate":
         return _surrogate(options.pop("surrogate", None), options).to_dataset(case, protocol, _values(params), **options)
     if model in MODELS:

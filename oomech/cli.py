@@ -421,6 +421,8 @@ def cmd_rom_build(args) -> int:
     from oomech.rom import modelfile, regression
 
     snap = regression.load_snapshots(args.dataset, args.case, args.protocol)
+    if args.kind == "galerkin":
+        return _rom_build_galerkin(args, snap)
     t0 = time.perf_counter()
     model = regression.build(snap, energy=1.0 - args.tolerance, max_modes=args.max_modes)
     secs = time.perf_counter() - t0
@@ -443,6 +445,41 @@ def cmd_rom_build(args) -> int:
         io.write_json(json.loads(json.dumps(res)), args.metrics)
     print(f"wrote {args.out}")
     return 0
+
+
+def _rom_build_galerkin(args, snap) -> int:
+    import numpy as np
+
+    from oomech.errors import InputError
+    from oomech.fom import mesh as mesh_mod
+    from oomech.rom import galerkin, modelfile
+
+    if not (0.0 < args.tolerance < 1.0):
+        raise InputError("--tolerance", f"allowed range is (0, 1), got {args.tolerance}")
+    t0 = time.perf_counter()
+    k = args.max_modes or 60
+    rom = galerkin.reduce(snap, level=args.level, energy=1.0 - args.tolerance, max_modes=(k, max(k // 2, 1), 10))
+    secs = time.perf_counter() - t0
+    if args.ecsw > 0:
+        tr = snap.where("train")
+        names = list(snap.box.names)
+        pl, gl = [], []
+        for x in tr.X[: args.ecsw_samples]:
+            p = dict(zip(names, x))
+            g0 = mesh_mod.Geometry()
+            gl.append(mesh_mod.Geometry(D=p.pop("D", g0.D), t_zp=p.pop("t_zp", g0.t_zp)))
+            pl.append(p)
+        rom = galerkin.train_ecsw(rom, pl, gl, tol=args.ecsw,
+                                  progress=lambda i, n: log.info("ECSW training run %d/%d", i, n))
+    rom = __import__("dataclasses").replace(rom, meta=rom.meta | {"offline_seconds": time.perf_counter() - t0,
+                                                                  "basis_seconds": secs})
+    modelfile.save_galerkin(rom, args.out)
+    e = rom.meta.get("ecsw")
+    print(f"POD-Galerkin ROM of {rom.case}: {rom.k} modes {rom.blocks} ({rom.n_supremizers} supremizers), "
+          f"inf-sup {rom.meta['inf_sup']}, offline {rom.meta['offline_seconds']:.1f} s"
+          + (f"; ECSW {e['zp_elements']} + {e['op_elements']} of {e['of_elements']} elements" if e else ""))
+    print(f"wrote {args.out}")
+    return int(not np.isfinite(rom.V).all())
 
 
 def cmd_discrepancy(args) -> int:
@@ -572,6 +609,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--tolerance", type=float, default=1e-8, help="POD energy left out, (0, 1)")
     s.add_argument("--max-modes", dest="max_modes", type=int, default=None)
     s.add_argument("--metrics", default=None, help="also write the held-out metrics as JSON")
+    s.add_argument("--kind", choices=["regression", "galerkin"], default="regression",
+                   help="non-intrusive POD regression, or the intrusive POD-Galerkin ROM")
+    s.add_argument("--level", default="coarse", help="mesh level of the snapshots (galerkin)")
+    s.add_argument("--ecsw", type=float, default=0.0, help="ECSW tolerance (galerkin; 0: no hyper-reduction)")
+    s.add_argument("--ecsw-samples", dest="ecsw_samples", type=int, default=3,
+                   help="training samples whose Galerkin runs train ECSW")
     s.add_argument("--out", required=True, help="ROM file (.npz)")
     s.set_defaults(func=cmd_rom_build)
 

@@ -12,6 +12,61 @@ from oomech.errors import InputError
 
 FORMAT = "oomech-rom-podregression"
 FORMAT_VERSION = 1
+GALERKIN_FORMAT = "oomech-rom-galerkin"
+GALERKIN_VERSION = 1
+
+
+def kind(path) -> str:
+    """"galerkin" or "regression" from a ROM file's header (nothing else is read)."""
+    import zipfile
+
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            h = json.loads(str(z["header"])) if "header" in z.files else {}
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError, json.JSONDecodeError):
+        return "regression"          # let load() report what is wrong
+    return "galerkin" if isinstance(h, dict) and h.get("format") == GALERKIN_FORMAT else "regression"
+
+
+def save_galerkin(rom, path) -> Path:
+    arrays = {"V": rom.V, "box_low": rom.box.low, "box_high": rom.box.high, "box_log": rom.box.log.astype(np.int8)}
+    if rom.hyper_reduced:
+        arrays |= {"zp_rows": rom.zp_rows, "zp_weights": rom.zp_weights, "op_rows": rom.op_rows,
+                   "op_weights": rom.op_weights}
+    header = {"format": GALERKIN_FORMAT, "format_version": GALERKIN_VERSION, "case": rom.case, "level": rom.level,
+              "protocol": rom.protocol, "blocks": rom.blocks, "n_supremizers": rom.n_supremizers,
+              "names": list(rom.box.names), "meta": rom.meta}
+    return npzfile.write(path, arrays, json.loads(json.dumps(header)))
+
+
+def load_galerkin(path):
+    from oomech.rom.galerkin import GalerkinROM
+    from oomech.surrogate.curves import InputBox
+
+    path = Path(path)
+    a, h = npzfile.read(path, "rom", GALERKIN_FORMAT, GALERKIN_VERSION, "ROM")
+    try:
+        npzfile.require(a, ["V", "box_low", "box_high", "box_log"], path, "rom")
+        blocks = {k: tuple(int(x) for x in v) for k, v in h["blocks"].items()}
+        V = np.asarray(a["V"], dtype=float)
+        if V.ndim != 2 or max(e for _, e in blocks.values()) != V.shape[1]:
+            raise InputError("rom", f"{path}: basis of shape {V.shape} does not match its blocks {blocks}")
+        if not np.all(np.isfinite(V)):
+            raise InputError("rom", f"{path}: basis contains non-finite values")
+        samp = {}
+        if "zp_rows" in a:
+            samp = {k: a[k] for k in ("zp_rows", "zp_weights", "op_rows", "op_weights")}
+            if np.any(samp["zp_weights"] <= 0) or np.any(samp["op_weights"] <= 0):
+                raise InputError("rom", f"{path}: ECSW weights must be positive")
+        box = InputBox(tuple(h["names"]), a["box_low"].astype(float), a["box_high"].astype(float),
+                       a["box_log"].astype(bool))
+        return GalerkinROM(h["case"], h["level"], h["protocol"], V, blocks, int(h["n_supremizers"]), box,
+                           meta=h.get("meta", {}), **samp)
+    except (KeyError, TypeError, ValueError) as exc:
+        if isinstance(exc, InputError):
+            raise
+        raise InputError("rom", f"{path}: malformed ROM file ({type(exc).__name__}: {exc})") from None
 
 
 def save(model, path) -> Path:

@@ -1,0 +1,117 @@
+"""Intrusive POD-Galerkin ROM (with and without ECSW) vs the FOM on held-out parameters.
+
+Run: python benchmarks/rom_galerkin.py [--fields datasets/reference/fields] [--out benchmarks/rom_galerkin.json]
+
+Needs the field snapshots of the fields campaign (regenerate: oomech dataset generate
+datasets/reference/fields.toml --out datasets/reference/fields --workers 2). In one run:
+the offline cost (basis, supremizers, ECSW training), then for every test sample the FOM
+(coarse mesh), the plain Galerkin ROM and the hyper-reduced one, each timed, with force
+error max|dF|/max F and ZP volume error (pp) against the FOM on the FOM's steps; and the
+error vs the number of modes (plain Galerkin, first test samples).
+"""
+from __future__ import annotations
+
+import argparse
+import logging
+import platform
+import time
+
+import numpy as np
+
+
+def errors(ds, ref):
+    t = ref.step_time.values
+    f = np.interp(t, ds.step_time.values, ds.force_step.values)
+    v = np.interp(t, ds.step_time.values, ds.volume_zp_step.values)
+    F = ref.force_step.values
+    return {"force_error_max": float(np.max(np.abs(f - F)) / np.max(np.abs(F))),
+            "volume_zp_error_pp": float(100 * np.max(np.abs(v - ref.volume_zp_step.values))),
+            "peak_force_rel_error": float(abs(ds.force_step.max() - F.max()) / F.max())}
+
+
+def main(argv=None):
+    from oomech.fom import mesh as mesh_mod
+    from oomech.fom.simulate import simulate
+    from oomech.io import write_json
+    from oomech.rom import galerkin, regression
+
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--fields", default="datasets/reference/fields")
+    ap.add_argument("--out", default="benchmarks/rom_galerkin.json")
+    ap.add_argument("--energy", type=float, default=1e-10, help="POD energy left out")
+    ap.add_argument("--max-modes", dest="max_modes", type=int, nargs=3, default=[60, 30, 10])
+    ap.add_argument("--ecsw-tol", dest="ecsw_tol", type=float, default=1e-2)
+    ap.add_argument("--ecsw-samples", dest="ecsw_samples", type=int, default=3)
+    ap.add_argument("--tests", type=int, default=4)
+    ap.add_argument("--modes", type=int, nargs="+", default=[5, 10, 20, 40, 60])
+    args = ap.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    log = logging.getLogger("rom_galerkin")
+
+    snap = regression.load_snapshots(args.fields)
+    names = list(snap.box.names)
+
+    def split(x):
+        p = dict(zip(names, map(float, x)))
+        return p, mesh_mod.Geometry(D=p.pop("D"), t_zp=p.pop("t_zp"))
+
+    t0 = time.perf_counter()
+    rom = galerkin.reduce(snap, energy=1.0 - args.energy, max_modes=tuple(args.max_modes))
+    t_basis = time.perf_counter() - t0
+    tr = snap.where("train")
+    pl, gl = zip(*[split(x) for x in tr.X[: args.ecsw_samples]])
+    t0 = time.perf_counter()
+    hyper = galerkin.train_ecsw(rom, list(pl), list(gl), tol=args.ecsw_tol, every=2)
+    t_ecsw = time.perf_counter() - t0
+    log.info("basis %.1f s, ECSW %.1f s: %s", t_basis, t_ecsw, hyper.meta["ecsw"])
+    te = snap.where("test")
+    rows = []
+    for i, x in enumerate(te.X[: args.tests]):
+        p, g = split(x)
+        r = {"sample": i}
+        t0 = time.perf_counter()
+        fom = simulate("compression", "relaxation", p, mesh="coarse", geometry=g)
+        r["fom_seconds"] = time.perf_counter() - t0
+        for name, m in (("galerkin", rom), ("ecsw", hyper)):
+            t0 = time.perf_counter()
+            ds = galerkin.simulate(m, params=p, geometry=g)
+            r[f"{name}_seconds"] = time.perf_counter() - t0
+            r[f"{name}_status"] = ds.attrs["status"]
+            r[f"{name}_newton_iterations_per_step"] = float(ds.attrs["newton_iterations_per_step"])
+            r |= {f"{name}_{k}": v for k, v in errors(ds, fom).items()}
+        rows.append(r)
+        log.info("test %d: %s", i, {k: round(v, 5) if isinstance(v, float) else v for k, v in r.items()})
+    modes = []
+    ku_max = rom.blocks["u"][1] - rom.n_supremizers
+    for k in args.modes:
+        if k > ku_max:
+            continue
+        m = rom.truncated(k, max(k // 2, 1), rom.blocks["p"][1] - rom.blocks["p"][0])
+        es = []
+        for x in te.X[:2]:
+            p, g = split(x)
+            fom = simulate("compression", "relaxation", p, mesh="coarse", geometry=g)
+            es.append(errors(galerkin.simulate(m, params=p, geometry=g), fom))
+        modes.append({"u_modes": k, "mu_modes": max(k // 2, 1), "total_modes": m.k,
+                      "force_error_max": max(e["force_error_max"] for e in es),
+                      "volume_zp_error_pp": max(e["volume_zp_error_pp"] for e in es)})
+        log.info("modes %s", modes[-1])
+
+    def agg(key, name):
+        return float(np.max([r[f"{name}_{key}"] for r in rows]))
+
+    out = {"machine": platform.platform(), "mesh": "coarse", "n_train": int(tr.X.shape[0]),
+           "modes": rom.blocks, "supremizers": rom.n_supremizers, "inf_sup": rom.meta["inf_sup"],
+           "offline_seconds": {"basis_and_supremizers": t_basis, "ecsw_training": t_ecsw},
+           "ecsw": hyper.meta["ecsw"], "tests": rows, "error_vs_modes": modes,
+           "summary": {name: {"force_error_max": agg("force_error_max", name),
+                              "volume_zp_error_pp": agg("volume_zp_error_pp", name),
+                              "speedup_mean": float(np.mean([r["fom_seconds"] / r[f"{name}_seconds"] for r in rows]))}
+                       for name in ("galerkin", "ecsw")},
+           "goal": {"speedup": 100.0, "force_error_max": 0.01, "volume_zp_error_pp": 0.3}}
+    write_json(out, args.out)
+    print({k: v for k, v in out["summary"].items()})
+
+
+if __name__ == "__main__":
+    main()

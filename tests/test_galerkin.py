@@ -1,0 +1,162 @@
+"""Intrusive POD-Galerkin ROM: supremizers, derivative check, reproduction of a training
+parameter, error falling with the modes, ECSW, the model file and the common interface."""
+import copy
+
+import numpy as np
+import pytest
+
+from oomech.fom import protocol as protocol_mod
+from oomech.fom.parameters import Parameters
+from oomech.fom.simulate import simulate
+from oomech.rom import galerkin, modelfile
+from oomech.rom.regression import Snapshots
+from oomech.surrogate.curves import InputBox
+
+PROT = protocol_mod.Protocol("short", np.array([0.0, 3.0, 8.0]), np.array([0.0, 0.3, 0.3]))
+C0 = (1.2e4, 2.4e4)           # training values (Pa); the held-out one lies between
+
+
+def _x(ds):
+    n = ds.sizes["step_time"]
+    return np.concatenate([np.stack([ds.u_r.values, ds.u_z.values], -1).reshape(n, -1), ds.mu.values, ds.p.values], 1)
+
+
+@pytest.fixture(scope="module")
+def fom_runs():
+    return {c0: simulate("compression", PROT, Parameters({"c0": c0}), mesh="coarse", fields=True)
+            for c0 in C0 + (1.7e4,)}
+
+
+@pytest.fixture(scope="module")
+def snap(fom_runs):
+    X = [_x(fom_runs[c]) for c in C0]
+    ns = min(x.shape[0] for x in X)
+    ds = fom_runs[C0[0]]
+    n_u, n_mu, n_p = 2 * ds.sizes["node"], ds.sizes["zp_vertex"], ds.sizes["op_vertex"]
+    box = InputBox(("c0",), np.array([1.0e4]), np.array([3.0e4]), np.array([True]))
+    return Snapshots("compression_short", np.array([[c] for c in C0]), np.array(["train"] * 2),
+                     np.stack([x[:ns] for x in X]), {}, np.arange(ns), n_u, n_mu, n_p, box,
+                     np.zeros(ns), np.array([0, ns - 1]), {"case": "compression", "label": "short", "kind": "file",
+                                                           "options": []}, "test")
+
+
+@pytest.fixture(scope="module")
+def rom(snap):
+    return galerkin.reduce(snap, energy=1.0 - 1e-12, max_modes=(80, 40, 10))
+
+
+def _force_error(ds, ref):
+    t = ref.step_time.values
+    f = np.interp(t, ds.step_time.values, ds.force_step.values)
+    return float(np.max(np.abs(f - ref.force_step.values)) / np.max(np.abs(ref.force_step.values)))
+
+
+def test_reductor_leaves_snapshots_alone_and_supremizers_restore_inf_sup(snap):
+    before = copy.deepcopy(snap.fields)
+    r = galerkin.reduce(snap, energy=1.0 - 1e-8, max_modes=(20, 10, 4))
+    assert np.array_equal(snap.fields, before)
+    b = r.meta["inf_sup"]
+    assert r.n_supremizers >= 1
+    # with supremizers the reduced inf-sup constant equals the FOM's on the pressure space
+    assert b["with_supremizers"] == pytest.approx(b["fom_on_pressure_space"], rel=1e-6)
+    assert b["without_supremizers"] <= b["with_supremizers"] * (1 + 1e-9)
+    cols = np.ptp(r.V, axis=0) > 0
+    assert cols.all()
+    assert np.allclose(r.V.T @ r.V, np.eye(r.k), atol=1e-8)   # orthonormal columns
+
+
+def test_reduced_jacobian_is_the_derivative_of_the_reduced_residual(rom):
+    from oomech.fom import mesh as mesh_mod
+    from oomech.fom.simulate import obstacles
+
+    rec = []
+    traj, R, _ = galerkin.integrate(rom, {"c0": 1.7e4}, None, PROT, record=rec)
+    assert traj.status == "ok"
+    st, x, t = rec[len(rec) // 2]
+    geo = mesh_mod.Geometry()
+    place = obstacles("compression", geo)
+    R.set_obstacles(lambda tt: place(float(PROT(tt))))
+    a = np.linalg.lstsq(rom.V, x, rcond=None)[0]
+    free = R.full.free_mask(st)
+    Vf = rom.V.copy()
+    Vf[~free] = 0.0
+
+    def rr(a):
+        return Vf.T @ R.evp.evaluate(rom.V @ a, st, t, jacobian=False).residual
+
+    ev = R.evp.evaluate(rom.V @ a, st, t)
+    K = R.reduced_jacobian(ev.coo, Vf, rom.V)
+    v = np.random.default_rng(0).standard_normal(rom.k)
+    errs = []
+    for h in (1e-4, 1e-5):
+        fd = (rr(a + h * v) - rr(a - h * v)) / (2 * h)
+        errs.append(np.linalg.norm(fd - K @ v) / np.linalg.norm(fd))
+    assert errs[1] < 1e-6 and errs[1] < errs[0]           # O(h^2): exact derivative
+
+
+def test_training_parameter_reproduced_and_error_falls_with_modes(rom, fom_runs):
+    # on the FOM's own steps, a training parameter comes back to the projection error
+    ref0 = fom_runs[C0[0]]
+    ds = galerkin.simulate(rom, protocol=PROT, params={"c0": C0[0]}, step_times=ref0.step_time.values)
+    assert ds.attrs["status"] == "ok" and ds.attrs["model"] == "rom"
+    assert np.array_equal(ds.step_time.values, ref0.step_time.values)
+    assert _force_error(ds, ref0) < 1e-4
+    assert np.max(np.abs(ds.volume_zp_step.values - ref0.volume_zp_step.values)) < 1e-5
+    # held-out parameter: error decreases as modes are added
+    ref = fom_runs[1.7e4]
+    errs = [_force_error(galerkin.simulate(rom.truncated(k, k, 2), protocol=PROT, params={"c0": 1.7e4}), ref)
+            for k in (2, 6, 20)]
+    assert errs[2] < errs[0]
+    assert errs[2] < 0.02
+
+
+def test_sparse_nnls_finds_sparse_weights():
+    rng = np.random.default_rng(1)
+    G = np.abs(rng.standard_normal((60, 40)))
+    true = np.zeros(40)
+    true[[3, 17, 29]] = [0.5, 2.0, 1.0]
+    xi, res = galerkin.sparse_nnls(G, G @ true, 1e-10)
+    assert res < 1e-8 and np.all(xi >= 0)
+    assert set(np.nonzero(xi > 1e-9)[0]) == {3, 17, 29}
+
+
+def test_sampled_spaces_with_unit_weights_reproduce_the_residual():
+    from oomech.fom import problem, solver
+    from oomech.fom.simulate import relaxation_problem
+
+    P = relaxation_problem("coarse")
+    st = solver.advance(P, P.initial_state(), (0.25, 0.5, 0.75, 1.0))
+    S = P.spaces
+    S2 = S.sampled(np.arange(S.zp.shape[0]), np.ones(S.zp.shape[0]), np.arange(S.op.shape[0]), np.ones(S.op.shape[0]))
+    P2 = problem.CellProblem(S2, P.params, P.penalty, P.obstacles_at)
+    a, b = P.evaluate(st.x, st, 1.2), P2.evaluate(st.x, st, 1.2)
+    assert np.array_equal(a.residual, b.residual)
+    half = np.arange(0, S.zp.shape[0], 2)
+    S3 = S.sampled(half, np.full(half.size, 2.0), np.arange(S.op.shape[0]), np.ones(S.op.shape[0]))
+    assert np.array_equal(S3.zp.w, 2.0 * S.zp.w[half]) and np.array_equal(S3.zp.udofs, S.zp.udofs[half])
+
+
+def test_ecsw_samples_fewer_elements_and_stays_close(rom, fom_runs, tmp_path):
+    small = rom.truncated(6, 6, 2)
+    h = galerkin.train_ecsw(small, [{"c0": C0[0]}, {"c0": C0[1]}], tol=2e-2, protocol=PROT)
+    e = h.meta["ecsw"]
+    assert e["zp_elements"] + e["op_elements"] < e["of_elements"]
+    assert np.all(h.zp_weights > 0) and np.all(h.op_weights > 0)
+    plain = galerkin.simulate(small, protocol=PROT, params={"c0": 1.7e4})
+    hyper = galerkin.simulate(h, protocol=PROT, params={"c0": 1.7e4})
+    assert hyper.attrs["status"] == "ok"
+    assert _force_error(hyper, plain) < 0.05
+    # file round trip: same model, same answer; loading executes nothing
+    path = modelfile.save_galerkin(h, tmp_path / "g.npz")
+    assert modelfile.kind(path) == "galerkin"
+    g = modelfile.load_galerkin(path)
+    assert np.array_equal(g.V, h.V) and np.array_equal(g.zp_rows, h.zp_rows)
+    from oomech.api import simulate as api_simulate
+    again = api_simulate("compression", PROT, {"c0": 1.7e4}, model="rom", rom=path)
+    assert np.allclose(again.force_step.values, hyper.force_step.values, rtol=1e-10, atol=1e-10)
+    assert set(plain.data_vars) >= {"force", "volume_zp", "volume_op", "delta", "displacement"}
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(path.read_bytes()[:200])
+    from oomech.errors import InputError
+    with pytest.raises(InputError):
+        modelfile.load_galerkin(bad)
