@@ -181,17 +181,23 @@ class Runner:
         return self.stage("synth", _key(TRUTH, plan, p.mesh), run,
                           [f"{r}_{c}_{pr}.nc" for c, pr, _, r in plan], force)
 
-    def calibrate(self, s_info, y_info, force=False):
+    def calibrate(self, s_info, y_info, force=False, sc_info=None):
+        """Calibration frees the parameters the screening found influential for at least
+        one observable (all box parameters when no screening result is given)."""
+        free = tuple((sc_info or {}).get("influential", ())) or None
+
         def run(d):
             from oomech.calibration import targets, workflow
             from oomech.reports import calibration as rep
             from oomech.surrogate import modelfile
             m = modelfile.load(s_info["model"])
             fit = [targets.load(f["file"]) for f in y_info["files"] if f["role"] == "fit"]
-            res = workflow.run(m, fit, verify="fom", mesh=self.p.mesh)
+            res = workflow.run(m, fit, free=free, verify="fom", mesh=self.p.mesh)
             table = rep.write(res, d)
-            return {"values": res.values, "held": res.space.held, "table": table, "timing": res.seconds}
-        return self.stage("calibrate", _key(s_info["key"], y_info["key"]), run, ["parameters.toml", "fit.png"], force)
+            return {"values": res.values, "held": res.space.held, "table": table, "timing": res.seconds,
+                    "free": list(res.space.free), "free_from": "screening" if free else "all box parameters"}
+        return self.stage("calibrate", _key(s_info["key"], y_info["key"], free), run, ["parameters.toml", "fit.png"],
+                          force)
 
     def validate(self, s_info, y_info, c_info, force=False):
         def run(d):
@@ -410,9 +416,9 @@ def run(preset: str = "quick", out="out/pipeline", stage: str | None = None, wor
     ds = r.dataset(f("dataset"))
     r.state["rom"] = r.rom()
     s = r.surrogate(ds, f("surrogate"))
-    r.screen(s, f("screen"))
+    sc = r.screen(s, f("screen"))
     y = r.synth(f("synth"))
-    c = r.calibrate(s, y, f("calibrate"))
+    c = r.calibrate(s, y, f("calibrate"), sc)
     r.validate(s, y, c, f("validate"))
     r.fields(c, f("fields"))
     if r.p.discrepancy:
