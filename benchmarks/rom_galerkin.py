@@ -30,7 +30,7 @@ def errors(ds, ref):
 
 
 def main(argv=None):
-    from oomech.fom import mesh as mesh_mod
+    from oomech.fom import mesh as mesh_mod, solver
     from oomech.fom.simulate import simulate
     from oomech.io import write_json
     from oomech.rom import galerkin, regression
@@ -43,7 +43,7 @@ def main(argv=None):
     ap.add_argument("--ecsw-tol", dest="ecsw_tol", type=float, default=1e-2)
     ap.add_argument("--ecsw-samples", dest="ecsw_samples", type=int, default=3)
     ap.add_argument("--tests", type=int, default=4)
-    ap.add_argument("--modes", type=int, nargs="+", default=[5, 10, 20, 40, 60])
+    ap.add_argument("--modes", type=int, nargs="+", default=[5, 10, 20, 40])
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     log = logging.getLogger("rom_galerkin")
@@ -65,13 +65,14 @@ def main(argv=None):
     t_ecsw = time.perf_counter() - t0
     log.info("basis %.1f s, ECSW %.1f s: %s", t_basis, t_ecsw, hyper.meta["ecsw"])
     te = snap.where("test")
-    rows = []
+    rows, foms = [], {}
     for i, x in enumerate(te.X[: args.tests]):
         p, g = split(x)
         r = {"sample": i}
         t0 = time.perf_counter()
         fom = simulate("compression", "relaxation", p, mesh="coarse", geometry=g)
         r["fom_seconds"] = time.perf_counter() - t0
+        foms[tuple(x)] = fom
         for name, m in (("galerkin", rom), ("ecsw", hyper)):
             t0 = time.perf_counter()
             ds = galerkin.simulate(m, params=p, geometry=g)
@@ -87,12 +88,15 @@ def main(argv=None):
         if k > ku_max:
             continue
         m = rom.truncated(k, max(k // 2, 1), rom.blocks["p"][1] - rom.blocks["p"][0])
-        es = []
+        es, status = [], []
         for x in te.X[:2]:
             p, g = split(x)
-            fom = simulate("compression", "relaxation", p, mesh="coarse", geometry=g)
-            es.append(errors(galerkin.simulate(m, params=p, geometry=g), fom))
-        modes.append({"u_modes": k, "mu_modes": max(k // 2, 1), "total_modes": m.k,
+            fom = foms.get(tuple(x)) or simulate("compression", "relaxation", p, mesh="coarse", geometry=g)
+            # a poor basis may not converge: give up after 2 cuts and report what converged
+            ds = galerkin.simulate(m, params=p, geometry=g, stepping=solver.Stepping(max_cuts=2))
+            status.append(ds.attrs["status"])
+            es.append(errors(ds, fom))
+        modes.append({"u_modes": k, "mu_modes": max(k // 2, 1), "total_modes": m.k, "status": status,
                       "force_error_max": max(e["force_error_max"] for e in es),
                       "volume_zp_error_pp": max(e["volume_zp_error_pp"] for e in es)})
         log.info("modes %s", modes[-1])

@@ -27,6 +27,7 @@ COMMANDS = {
     "calibration_benchmark": [sys.executable, str(HERE / "calibration_benchmark.py"), "--fom-evals", "28",
                               "--out", str(HERE / "calibration_benchmark.json")],
     "discrepancy_blind": [sys.executable, str(HERE / "discrepancy_blind.py"), "--out", str(HERE / "discrepancy_blind.json")],
+    "rom_galerkin": [sys.executable, str(HERE / "rom_galerkin.py"), "--out", str(HERE / "rom_galerkin.json")],
 }
 
 
@@ -41,7 +42,7 @@ def rom_numbers():
     fom = time.perf_counter() - t0
     online = rom["seconds_online_with_fields"]
     test = rom["test"]
-    return {"kind": "POD regression (RBF); no intrusive Galerkin ROM yet", "online_seconds": online, "fom_seconds": fom,
+    return {"kind": "POD regression (RBF)", "online_seconds": online, "fom_seconds": fom,
             "speedup": fom / online, "force_error_max": test.get("force_max_error"),
             "force_nrmse": test.get("force_nrmse"), "volume_zp_max_error_pp": test.get("volume_zp_max_error_pp")}
 
@@ -64,8 +65,8 @@ def main(argv=None):
     def load(name):
         p = HERE / f"{name}.json"
         return json.loads(p.read_text()) if p.exists() else {}
-    fs, ct, sb, cb, db = (load(n) for n in ("fom_speed", "campaign_throughput", "surrogate_benchmark",
-                                            "calibration_benchmark", "discrepancy_blind"))
+    fs, ct, sb, cb, db, rg = (load(n) for n in ("fom_speed", "campaign_throughput", "surrogate_benchmark",
+                                                "calibration_benchmark", "discrepancy_blind", "rom_galerkin"))
     rom = rom_numbers()
     rel = fs.get("relaxation", {})
     s = sb.get("surrogate", {})
@@ -75,6 +76,11 @@ def main(argv=None):
         "fom.seconds_relaxation_coarse": rel.get("coarse", {}).get("wall_time_s"),
         "fom.seconds_relaxation_default": rel.get("default", {}).get("wall_time_s"),
         "rom.speedup": rom.get("speedup"), "rom.force_error_max": rom.get("force_error_max"), "rom": rom,
+        "rom.galerkin.force_error_max": rg.get("summary", {}).get("galerkin", {}).get("force_error_max"),
+        "rom.galerkin.volume_zp_error_pp": rg.get("summary", {}).get("galerkin", {}).get("volume_zp_error_pp"),
+        "rom.galerkin.speedup": rg.get("summary", {}).get("galerkin", {}).get("speedup_mean"),
+        "rom.ecsw.force_error_max": rg.get("summary", {}).get("ecsw", {}).get("force_error_max"),
+        "rom.ecsw.speedup": rg.get("summary", {}).get("ecsw", {}).get("speedup_mean"),
         "surrogate.force_nrmse": s.get("force_nrmse"), "surrogate.gp_force_nrmse": s.get("gp_force_nrmse"),
         "surrogate.speedup": s.get("speedup"), "surrogate.volume_zp_max_error_pp": s.get("volume_zp_max_error_pp"),
         "calibration.fom_r2_force": cb.get("surrogate_workflow", {}).get("fom_r2_force"),

@@ -106,8 +106,13 @@ class FomModel:
     """The full model at the same unit vectors (one simulation per row and target)."""
     name = "fom"
 
-    def __init__(self, box, targets, space: ParameterSpace, mesh="coarse", progress=None):
+    def __init__(self, box, targets, space: ParameterSpace, mesh="coarse", progress=None, imaging=True):
+        """``imaging``: for targets whose volumes come from images (``pixel_um``), the FOM's
+        volumes are measured the same way (torus cubature on pixelised images), so model
+        and data share the measurement operator and its systematic error."""
         self.box = box
+        self.imaging = bool(imaging)
+        self._spaces = {}
         self.targets = list(targets)
         self.space = space
         self.mesh = mesh
@@ -125,11 +130,22 @@ class FomModel:
         X = self.space.rows(np.atleast_2d(u), geo)[0]
         vals = {n: float(v) for n, v in zip(self.box.names, X) if n not in ("D", "t_zp")}
         prot = protocol_mod.named(t.protocol, t.D)
-        ds = simulate(t.case, prot, Parameters(vals), mesh=self.mesh, geometry=mesh_mod.Geometry(t.D, t.t_zp))
+        ds = simulate(t.case, prot, Parameters(vals), mesh=self.mesh, geometry=mesh_mod.Geometry(t.D, t.t_zp),
+                      fields=self.imaging and t.pixel_um is not None)
         if ds.attrs["status"] != "ok":
             log.warning("FOM run at %s failed: %s (using what converged)", vals, ds.attrs["reason"])
         self.runs.append((np.array(u, float), t.tag, ds))
         return ds
+
+    def _imaged(self, ds, t):
+        """Image volumes of the run measured like the data (same pixel size)."""
+        from oomech.datasets import synth
+        from oomech.fom import mesh as mesh_mod, spaces
+
+        key = (t.case, t.D, t.t_zp)
+        if key not in self._spaces:
+            self._spaces[key] = spaces.build_spaces(mesh_mod.build(t.case, mesh_mod.Geometry(t.D, t.t_zp), self.mesh))
+        return synth.imaged_volumes(ds, self._spaces[key], t.image_time, t.pixel_um)
 
     def predict(self, U) -> list:
         U = np.atleast_2d(U)
@@ -144,6 +160,9 @@ class FomModel:
                     v = np.interp(tt, ts, ds[f"{q}_step"].values)
                     v[tt > ts[-1] + 1e-9] = np.nan         # beyond what converged
                     d[q] = v
+                if "u_r" in ds:
+                    iv = self._imaged(ds, t)
+                    d["volume_zp"], d["volume_op"] = iv[:, 0], iv[:, 1]
                 rows[j].append(d)
                 if self.progress:
                     self.progress(self.n_evals, t.tag)

@@ -24,6 +24,8 @@ class Target:
     volume_op: np.ndarray     # (m,) V/V0
     D: float                  # um, mean of the specimens
     t_zp: float
+    #: pixel size of the images the volumes were measured on (None: volumes are exact)
+    pixel_um: float | None = None
 
     @property
     def tag(self) -> str:
@@ -57,7 +59,8 @@ def from_measurement(ds) -> Target:
     if ok.sum() < 2:
         raise InputError("data", "fewer than two finite force samples")
     return Target(str(ds.attrs["case"]), str(ds.attrs["protocol"]), t[ok], F[ok].astype(float), ti.astype(float),
-                  Vz.astype(float), Vo.astype(float), float(np.mean(ds.D.values)), float(np.mean(ds.t_zp.values)))
+                  Vz.astype(float), Vo.astype(float), float(np.mean(ds.D.values)), float(np.mean(ds.t_zp.values)),
+                  float(ds.attrs["pixel_um"]) if "pixel_um" in ds.attrs else None)
 
 
 def load(path) -> Target:

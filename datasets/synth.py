@@ -77,6 +77,28 @@ def measure_volumes(spaces, x, pixel):
     return v_zp, v_op
 
 
+def imaged_volumes(ds, spaces, times, pixel) -> np.ndarray:
+    """(len(times), 2) relative ZP and OP volumes V/V0 measured like the experiment: the
+    torus cubature (Eq. 1) on pixelised images of the deformed outline, the fields of a
+    FOM Dataset with ``fields=True`` interpolated linearly between its steps."""
+    n = ds.sizes["step_time"]
+    X = np.concatenate([np.stack([ds.u_r.values, ds.u_z.values], -1).reshape(n, -1), ds.mu.values, ds.p.values],
+                       axis=1)
+    v0 = measure_volumes(spaces, np.zeros(spaces.n_dofs), pixel)
+    st = ds.step_time.values
+    out = []
+    for t in np.asarray(times, float):
+        if t > st[-1] + 1e-9:
+            out.append((np.nan, np.nan))
+            continue
+        k = int(np.clip(np.searchsorted(st, t), 1, n - 1))
+        t0, t1 = st[k - 1], st[k]
+        w = (t - t0) / (t1 - t0) if t1 > t0 else 1.0
+        vz, vo = measure_volumes(spaces, (1 - w) * X[k - 1] + w * X[k], pixel)
+        out.append((vz / v0[0], vo / v0[1]))
+    return np.array(out).reshape(-1, 2)
+
+
 def generate(spec: SynthSpec, truth=None, extra_effect=None, progress=None):
     """Returns (measurement Dataset, generator record dict). ``extra_effect(params)`` may
     return modified parameters (hook for hidden effects; never written to the output)."""
@@ -103,17 +125,7 @@ def generate(spec: SynthSpec, truth=None, extra_effect=None, progress=None):
         S = spaces_mod.build_spaces(cm)
         t_img = image_times(prot, D)
         t_img = t_img[t_img <= float(ds.step_time[-1]) + 1e-9]
-        X = np.concatenate([np.stack([ds.u_r.values, ds.u_z.values], -1).reshape(ds.sizes["step_time"], -1),
-                            ds.mu.values, ds.p.values], axis=1)
-        v0 = measure_volumes(S, np.zeros(S.n_dofs), spec.pixel_um)
-        vv = []
-        for t in t_img:
-            k = int(np.clip(np.searchsorted(ds.step_time.values, t), 1, ds.sizes["step_time"] - 1))
-            t0, t1 = ds.step_time.values[k - 1], ds.step_time.values[k]
-            w = (t - t0) / (t1 - t0) if t1 > t0 else 1.0
-            x = (1 - w) * X[k - 1] + w * X[k]
-            vz, vo = measure_volumes(S, x, spec.pixel_um)
-            vv.append((vz / v0[0], vo / v0[1]))
+        vv = imaged_volumes(ds, S, t_img, spec.pixel_um)
         F = ds.force.values + rng.normal(0.0, spec.force_noise_uN, ds.sizes["time"])
         forces.append((ds.time.values, F))
         vols.append(np.array(vv))

@@ -401,7 +401,7 @@ def integrate(rom: GalerkinROM, params=None, geometry=None, protocol=None, stepp
 
 
 def simulate(rom: GalerkinROM, case=None, protocol=None, params=None, geometry=None, fields=False, sample_rate=10.0,
-             progress=None, step_times=None):
+             progress=None, step_times=None, stepping=None):
     """The FOM's Dataset schema from the reduced model (``model="rom"`` of the common API)."""
     from oomech.fom import protocol as protocol_mod
     from oomech.fom.simulate import trajectory_dataset
@@ -419,7 +419,7 @@ def simulate(rom: GalerkinROM, case=None, protocol=None, params=None, geometry=N
         protocol = protocol_mod.named(protocol, (geometry or mesh_mod.Geometry()).D)
     t0 = _time.perf_counter()
     traj, R, prot = integrate(rom, params, geometry, protocol, keep_fields=fields, progress=progress,
-                              step_times=step_times)
+                              step_times=step_times, stepping=stepping)
     wall = _time.perf_counter() - t0
     return trajectory_dataset(traj, rom.case, prot, R.params, R.cm, R.S, R.evp.timers, R.full.penalty, sample_rate,
                               wall, fields, model="rom",

@@ -41,10 +41,10 @@ def test_fom_verified_fit_and_recovered_parameters(recovered):
 
 @pytest.mark.slow
 @pytest.mark.skipif(not SUR.exists(), reason="the reference surrogate is not committed yet")
-@pytest.mark.xfail(reason="known gap: the image volumes' systematic pixelisation error (about 0.4 pp) pulls "
-                          "c0 and c_f by 2-3 %, beyond the 95 % intervals (the uncertainty model treats it as "
-                          "noise with a 0.3 pp floor)", strict=False)
 def test_truth_within_the_reported_uncertainty(recovered):
+    """The FOM measures its volumes like the data (pixelised images), so the systematic
+    pixelisation error (about 0.4 pp) no longer pulls c0 and c_f (it did by 2-3 % when the
+    exact FE volumes were compared with image volumes)."""
     res, truth = recovered
     for e in res.estimates:
         if e.status == "identifiable":
