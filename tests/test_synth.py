@@ -60,3 +60,29 @@ def test_a_hidden_effect_changes_the_data_but_is_never_written(tmp_path):
     assert json.loads(rec.read_text())["hidden_effect"] == {"mu_f": 0.5}
     assert main(args + ["--out", str(tmp_path / "bad.nc"), "--hidden", "mu_f=-1"]) == 2
     assert not (tmp_path / "bad.nc").exists()
+
+
+def test_fom_model_measures_volumes_like_the_data(tmp_path):
+    """Calibration's FOM model images its volumes the way synth measured the data (same
+    pixels, same cubature): at the truth, without scatter, they coincide exactly; the exact
+    FE volumes differ by the imaging's systematic error."""
+    from oomech.calibration import models, targets
+    from oomech.datasets import synth
+    from oomech.fom.parameters import Parameters
+    from oomech.surrogate.curves import InputBox
+
+    (tmp_path / "p.txt").write_text("0 0\n3 0.4\n6 0.4\n")
+    spec = synth.SynthSpec(n_specimens=1, protocol=str(tmp_path / "p.txt"), scatter=(), D_sd=0.0, t_zp_sd=0.0,
+                           force_noise_uN=0.0, pixel_um=1.0)
+    meas, _ = synth.generate(spec, truth=Parameters({"c0": 2.0e4}))
+    t = targets.from_measurement(meas)
+    assert t.pixel_um == 1.0
+    box = InputBox(("c0",), np.array([1e4]), np.array([4e4]), np.array([True]))
+    space = models.ParameterSpace(box, ("c0",), {})
+    u = space.unit_of({"c0": 2.0e4})
+    imaged = models.FomModel(box, [t], space).predict(u[None, :])[0]
+    exact = models.FomModel(box, [t], space, imaging=False).predict(u[None, :])[0]
+    assert np.allclose(imaged["volume_zp"][0], t.volume_zp, rtol=0, atol=1e-12)
+    assert np.allclose(imaged["force"][0], t.force, rtol=0, atol=1e-9)
+    bias = np.max(np.abs(exact["volume_zp"][0] - t.volume_zp))
+    assert bias > 1e-4           # the imaging error the exact volumes would leave in the fit
