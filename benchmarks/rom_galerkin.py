@@ -92,8 +92,9 @@ def main(argv=None):
         for x in te.X[:2]:
             p, g = split(x)
             fom = foms.get(tuple(x)) or simulate("compression", "relaxation", p, mesh="coarse", geometry=g)
-            # a poor basis may not converge: give up after 2 cuts and report what converged
-            ds = galerkin.simulate(m, params=p, geometry=g, stepping=solver.Stepping(max_cuts=2))
+            # a poor basis may not converge, or crawl through contact onset: give up after 2 cuts
+            # or 60 s and report what converged
+            ds = galerkin.simulate(m, params=p, geometry=g, stepping=solver.Stepping(max_cuts=2), max_wall=60.0)
             status.append(ds.attrs["status"])
             es.append(errors(ds, fom))
         modes.append({"u_modes": k, "mu_modes": max(k // 2, 1), "total_modes": m.k, "status": status,

@@ -321,12 +321,14 @@ def _newton(R, rom, state, time, a0, kappa_rel=KAPPA_REL):
 
 
 def integrate(rom: GalerkinROM, params=None, geometry=None, protocol=None, stepping=None, keep_fields=False,
-              penalty=None, record=None, progress=None, step_times=None):
+              penalty=None, record=None, progress=None, step_times=None, max_wall=None):
     """Run the reduced model over ``protocol`` (default: the training protocol). Returns
     (trajectory, problem objects, protocol). ``record`` (a list) collects (state_n, x, time)
     of every converged step, the training data of ECSW. ``step_times`` (e.g. a FOM run's
     ``step_time``) replaces the adaptive step control by these steps (each still cut on
-    failure), for comparisons at identical time discretisation."""
+    failure), for comparisons at identical time discretisation. ``max_wall`` (s) stops a
+    run that takes longer (status failed, what converged is kept): a too small basis may
+    crawl through contact onset in ever smaller steps."""
     from oomech.datasets.spec import ProtocolSpec
     from oomech.fom import mesh as mesh_mod, solver
     from oomech.fom.problem import State
@@ -359,6 +361,9 @@ def integrate(rom: GalerkinROM, params=None, geometry=None, protocol=None, stepp
         fixed = None if step_times is None else [s for s in np.asarray(step_times, float)
                                                  if t0 + 1e-12 * max(1.0, t1) < s <= t1 + 1e-12 * max(1.0, t1)]
         while t < t1 - 1e-12 * max(1.0, t1):
+            if max_wall is not None and _time.perf_counter() - wall0 > max_wall:
+                status, reason = "failed", f"at t = {t:.6g} s: wall-time budget of {max_wall:g} s exceeded"
+                break
             t_next = solver._next_time(t, seg, dt, protocol, stepping)
             if fixed:
                 nxt = next(s for s in fixed if s > t + 1e-12 * max(1.0, t1))
@@ -401,7 +406,7 @@ def integrate(rom: GalerkinROM, params=None, geometry=None, protocol=None, stepp
 
 
 def simulate(rom: GalerkinROM, case=None, protocol=None, params=None, geometry=None, fields=False, sample_rate=10.0,
-             progress=None, step_times=None, stepping=None):
+             progress=None, step_times=None, stepping=None, max_wall=None):
     """The FOM's Dataset schema from the reduced model (``model="rom"`` of the common API)."""
     from oomech.fom import protocol as protocol_mod
     from oomech.fom.simulate import trajectory_dataset
@@ -419,7 +424,7 @@ def simulate(rom: GalerkinROM, case=None, protocol=None, params=None, geometry=N
         protocol = protocol_mod.named(protocol, (geometry or mesh_mod.Geometry()).D)
     t0 = _time.perf_counter()
     traj, R, prot = integrate(rom, params, geometry, protocol, keep_fields=fields, progress=progress,
-                              step_times=step_times, stepping=stepping)
+                              step_times=step_times, stepping=stepping, max_wall=max_wall)
     wall = _time.perf_counter() - t0
     return trajectory_dataset(traj, rom.case, prot, R.params, R.cm, R.S, R.evp.timers, R.full.penalty, sample_rate,
                               wall, fields, model="rom",
