@@ -228,19 +228,27 @@ class _Reduced:
         self.full.obstacles_at = f
         self.evp.obstacles_at = f
 
+    def gathered(self, V):
+        """The basis rows of every evaluated element block, [(ne, m, k), ...]."""
+        return [V[d] for d in self.dofs]
+
     def reduced_jacobian(self, coo, Vf, V=None):
         """Vf^T K V from the element blocks (COO values of the evaluation): test functions
         without the constrained rows, trial functions the full basis (the constrained dofs
-        move with a and the free residuals depend on them)."""
+        move with a and the free residuals depend on them). Vf and V are bases (n, k) or
+        their :meth:`gathered` element rows (cached by the caller: gathering costs more
+        than the products)."""
         V = Vf if V is None else V
-        out = np.zeros((Vf.shape[1], V.shape[1]))
+        Vfd = self.gathered(Vf) if isinstance(Vf, np.ndarray) else Vf
+        Vd = self.gathered(V) if isinstance(V, np.ndarray) else V
+        k1, k2 = Vfd[0].shape[-1], Vd[0].shape[-1]
+        out = np.zeros((k1, k2))
         pos = 0
-        for d in self.dofs:
+        for d, a, b in zip(self.dofs, Vfd, Vd):
             m = d.shape[1]
             Ke = coo[pos:pos + d.shape[0] * m * m].reshape(d.shape[0], m, m)
             pos += d.shape[0] * m * m
-            KVe = np.matmul(Ke, V[d])                              # (ne, m, k)
-            out += Vf[d].reshape(-1, Vf.shape[-1]).T @ KVe.reshape(-1, V.shape[-1])
+            out += a.reshape(-1, k1).T @ np.matmul(Ke, b).reshape(-1, k2)
         return out
 
     def mu_diagonal(self, coo):
@@ -260,6 +268,9 @@ def _newton(R, rom, state, time, a0, kappa_rel=KAPPA_REL):
     Vf[~free] = 0.0
     cons = np.nonzero(~free & np.any(V != 0.0, axis=1))[0]
     Vc = V[cons]
+    if getattr(R, "_Vd", None) is None or R._Vd[0] is not V:
+        R._Vd = (V, R.gathered(V))
+    Vd, Vfd = R._Vd[1], R.gathered(Vf)
     su, eu = rom.blocks["u"]
     a = a0.copy()
     kappa = None
@@ -295,7 +306,7 @@ def _newton(R, rom, state, time, a0, kappa_rel=KAPPA_REL):
             return a, True, it, history, ev, ""
         if it == tol.newton_maxiter:
             break
-        Kr = R.reduced_jacobian(ev.coo, Vf, V) + kappa * (Vc.T @ Vc)
+        Kr = R.reduced_jacobian(ev.coo, Vfd, Vd) + kappa * (Vc.T @ Vc)
         try:
             da = np.linalg.solve(Kr, -r)
         except np.linalg.LinAlgError as exc:
