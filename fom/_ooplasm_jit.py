@@ -4,25 +4,16 @@ imported only when the compiled path is used. Cached on disk next to this file."
 import numpy as np
 from numba import njit
 
+from oomech.fom._jit_tensors import cofactor_scaled, det3
+
 
 @njit(cache=True, nogil=True)
 def deviatoric(F, c, P_out, A_out):
     Fit = np.empty((3, 3))
     for pt in range(F.shape[0]):
         f = F[pt]
-        J = (f[0, 0] * (f[1, 1] * f[2, 2] - f[1, 2] * f[2, 1])
-             - f[0, 1] * (f[1, 0] * f[2, 2] - f[1, 2] * f[2, 0])
-             + f[0, 2] * (f[1, 0] * f[2, 1] - f[1, 1] * f[2, 0]))
-        # F^{-T} = cof(F) / J
-        Fit[0, 0] = (f[1, 1] * f[2, 2] - f[1, 2] * f[2, 1]) / J
-        Fit[0, 1] = (f[1, 2] * f[2, 0] - f[1, 0] * f[2, 2]) / J
-        Fit[0, 2] = (f[1, 0] * f[2, 1] - f[1, 1] * f[2, 0]) / J
-        Fit[1, 0] = (f[0, 2] * f[2, 1] - f[0, 1] * f[2, 2]) / J
-        Fit[1, 1] = (f[0, 0] * f[2, 2] - f[0, 2] * f[2, 0]) / J
-        Fit[1, 2] = (f[0, 1] * f[2, 0] - f[0, 0] * f[2, 1]) / J
-        Fit[2, 0] = (f[0, 1] * f[1, 2] - f[0, 2] * f[1, 1]) / J
-        Fit[2, 1] = (f[0, 2] * f[1, 0] - f[0, 0] * f[1, 2]) / J
-        Fit[2, 2] = (f[0, 0] * f[1, 1] - f[0, 1] * f[1, 0]) / J
+        J = det3(f)
+        cofactor_scaled(f, 1.0 / J, Fit)            # F^{-T}
         I1 = 0.0
         for i in range(3):
             for j in range(3):

@@ -4,6 +4,8 @@ disk next to this file."""
 import numpy as np
 from numba import njit as _njit
 
+from oomech.fom._jit_tensors import cofactor_scaled, det3
+
 njit = _njit(cache=True, nogil=True)
 
 
@@ -108,21 +110,8 @@ def kernel(F, M, w, paired, s_n, s_guess, use_guess, dt, viscous, mat, rtol, max
         for a in range(3):
             for b in range(3):
                 C[a, b] = Fp[0, a] * Fp[0, b] + Fp[1, a] * Fp[1, b] + Fp[2, a] * Fp[2, b]
-        J = (Fp[0, 0] * (Fp[1, 1] * Fp[2, 2] - Fp[1, 2] * Fp[2, 1])
-             - Fp[0, 1] * (Fp[1, 0] * Fp[2, 2] - Fp[1, 2] * Fp[2, 0])
-             + Fp[0, 2] * (Fp[1, 0] * Fp[2, 1] - Fp[1, 1] * Fp[2, 0]))
-        detC = (C[0, 0] * (C[1, 1] * C[2, 2] - C[1, 2] * C[2, 1])
-                - C[0, 1] * (C[1, 0] * C[2, 2] - C[1, 2] * C[2, 0])
-                + C[0, 2] * (C[1, 0] * C[2, 1] - C[1, 1] * C[2, 0]))
-        Ci[0, 0] = (C[1, 1] * C[2, 2] - C[1, 2] * C[2, 1]) / detC
-        Ci[1, 0] = (C[1, 2] * C[2, 0] - C[1, 0] * C[2, 2]) / detC
-        Ci[2, 0] = (C[1, 0] * C[2, 1] - C[1, 1] * C[2, 0]) / detC
-        Ci[0, 1] = (C[0, 2] * C[2, 1] - C[0, 1] * C[2, 2]) / detC
-        Ci[1, 1] = (C[0, 0] * C[2, 2] - C[0, 2] * C[2, 0]) / detC
-        Ci[2, 1] = (C[0, 1] * C[2, 0] - C[0, 0] * C[2, 1]) / detC
-        Ci[0, 2] = (C[0, 1] * C[1, 2] - C[0, 2] * C[1, 1]) / detC
-        Ci[1, 2] = (C[0, 2] * C[1, 0] - C[0, 0] * C[1, 2]) / detC
-        Ci[2, 2] = (C[0, 0] * C[1, 1] - C[0, 1] * C[1, 0]) / detC
+        J = det3(Fp)
+        cofactor_scaled(C, 1.0 / det3(C), Ci)       # C^{-1} (C symmetric)
         I1 = C[0, 0] + C[1, 1] + C[2, 2]
         any_active = False
         for i in range(nf):

@@ -244,6 +244,68 @@ def _next_time(t, seg, dt, protocol, stepping):
     return t + dt
 
 
+def march(protocol, stepping: Stepping, attempt, accept, progress=None, step_times=None, max_wall=None):
+    """The adaptive backward-Euler step control over a protocol, shared by the FOM and the
+    POD-Galerkin ROM: each segment restarts with a small step after a start, reversal or
+    hold; steps grow after easy convergence and shrink after hard; a failed step is cut
+    (``stepping.cut``) up to ``stepping.max_cuts`` times in a row, then the run stops.
+
+    ``attempt(t, t_next, moving, history) -> (converged, iterations, reason, result)`` tries
+    one step; ``accept(t, t_next, result)`` commits a converged one and returns the unknowns
+    before it, kept (with the step length, latest first, same segment only) in ``history``
+    for the predictor. ``step_times`` replaces the step control by these times (each still
+    cut on failure); ``max_wall`` (s) stops a run that takes longer. Returns (status,
+    reason, number of cuts); what converged has been accepted.
+    """
+    n_cuts = 0
+    status, reason = "ok", ""
+    prev_dir = 0.0
+    dt = stepping.dt_hold_initial
+    wall0 = _time.perf_counter()
+    for seg in protocol.segments():
+        t0, t1, moving = seg
+        eps = 1e-12 * max(1.0, t1)
+        direction = np.sign(protocol(t1) - protocol(t0))
+        if direction != prev_dir:
+            # a start, a reversal or a hold: rates jump, so restart with a small step
+            dt = stepping.dt_hold_initial
+        prev_dir = direction
+        fixed = None if step_times is None else [s for s in np.asarray(step_times, float) if t0 + eps < s <= t1 + eps]
+        t = t0
+        cuts_here = 0
+        history = []
+        while t < t1 - eps:
+            if max_wall is not None and _time.perf_counter() - wall0 > max_wall:
+                return "failed", f"at t = {t:.6g} s: wall-time budget of {max_wall:g} s exceeded", n_cuts
+            t_next = _next_time(t, seg, dt, protocol, stepping)
+            if fixed:
+                nxt = next(s for s in fixed if s > t + eps)
+                t_next = min(t_next, nxt) if cuts_here else nxt
+            ok, its, why, result = attempt(t, t_next, moving, history)
+            if not ok:
+                cuts_here += 1
+                n_cuts += 1
+                log.info("step to t=%.4g s failed (%s); cutting dt %.3g -> %.3g", t_next, why,
+                         t_next - t, (t_next - t) * stepping.cut)
+                if cuts_here > stepping.max_cuts:
+                    return "failed", f"at t = {t:.6g} s: {why} after {stepping.max_cuts} step cuts", n_cuts
+                dt = (t_next - t) * stepping.cut
+                continue
+            step_dt = t_next - t
+            history = ([(accept(t, t_next, result), step_dt)] + history)[:2]
+            if progress is not None:
+                progress(t_next, protocol.duration, _time.perf_counter() - wall0)
+            t = t_next
+            cuts_here = 0
+            if its <= stepping.easy_iterations:
+                dt = step_dt * stepping.growth
+            elif its >= stepping.hard_iterations:
+                dt = step_dt * 0.7
+            else:
+                dt = step_dt
+    return status, reason, n_cuts
+
+
 def integrate(problem: CellProblem, protocol, delta_to_obstacles, stepping: Stepping = Stepping(),
               keep_fields: bool = False, progress=None) -> Trajectory:
     """Integrate the protocol; ``delta_to_obstacles(delta)`` places the rigid bodies.
@@ -259,57 +321,26 @@ def integrate(problem: CellProblem, protocol, delta_to_obstacles, stepping: Step
     records = [StepRecord(0.0, 0.0, tuple(0.0 for _ in delta_to_obstacles(0.0)),
                           problem.volumes(state.x), 0, 0.0, 0.0, state.x.copy() if keep_fields else None)]
     timings = {"evaluate": 0.0, "solve": 0.0}
-    n_cuts = 0
-    status, reason = "ok", ""
-    prev_dir = 0.0
-    dt = stepping.dt_hold_initial
-    wall0 = _time.perf_counter()
-    for seg in protocol.segments():
-        t0, t1, moving = seg
-        direction = np.sign(protocol(t1) - protocol(t0))
-        if direction != prev_dir:
-            # a start, a reversal or a hold: rates jump, so restart with a small step
-            dt = stepping.dt_hold_initial
-        prev_dir = direction
-        t = t0
-        cuts_here = 0
-        history = []                  # (x, dt) of the last converged steps of this segment
-        while t < t1 - 1e-12 * max(1.0, t1):
-            t_next = _next_time(t, seg, dt, protocol, stepping)
-            x0 = predictor(state.x, history, t_next - t, moving)
-            res = newton(problem, state, t_next, x0=x0)
-            if not res.converged and x0 is not None:
-                res = newton(problem, state, t_next)
-            for k in timings:
-                timings[k] += res.timings.get(k, 0.0)
-            if not res.converged:
-                cuts_here += 1
-                n_cuts += 1
-                log.info("step to t=%.4g s failed (%s); cutting dt %.3g -> %.3g", t_next, res.reason,
-                         t_next - t, (t_next - t) * stepping.cut)
-                if cuts_here > stepping.max_cuts:
-                    status, reason = "failed", f"at t = {t:.6g} s: {res.reason} after {stepping.max_cuts} step cuts"
-                    break
-                dt = (t_next - t) * stepping.cut
-                continue
-            ev = res.evaluation
-            step_dt = t_next - t
-            history = ([(state.x, step_dt)] + history)[:2]
-            outflow = problem.outflow(ev, state)
-            state = State(t_next, res.x, ev.s, ev.J, problem.contact_status(res.x, t_next), ev.extra)
-            records.append(StepRecord(t_next, float(protocol(t_next)), ev.forces, problem.volumes(res.x),
-                                      res.iterations, step_dt, outflow, res.x.copy() if keep_fields else None,
-                                      ev.friction_work))
-            if progress is not None:
-                progress(t_next, protocol.duration, _time.perf_counter() - wall0)
-            t = t_next
-            cuts_here = 0
-            if res.iterations <= stepping.easy_iterations:
-                dt = step_dt * stepping.growth
-            elif res.iterations >= stepping.hard_iterations:
-                dt = step_dt * 0.7
-            else:
-                dt = step_dt
-        if status != "ok":
-            break
+
+    def attempt(t, t_next, moving, history):
+        x0 = predictor(state.x, history, t_next - t, moving)
+        res = newton(problem, state, t_next, x0=x0)
+        if not res.converged and x0 is not None:
+            res = newton(problem, state, t_next)
+        for k in timings:
+            timings[k] += res.timings.get(k, 0.0)
+        return res.converged, res.iterations, res.reason, res
+
+    def accept(t, t_next, res):
+        nonlocal state
+        ev = res.evaluation
+        before = state
+        outflow = problem.outflow(ev, before)
+        state = State(t_next, res.x, ev.s, ev.J, problem.contact_status(res.x, t_next), ev.extra)
+        records.append(StepRecord(t_next, float(protocol(t_next)), ev.forces, problem.volumes(res.x),
+                                  res.iterations, t_next - t, outflow, res.x.copy() if keep_fields else None,
+                                  ev.friction_work))
+        return before.x
+
+    status, reason, n_cuts = march(protocol, stepping, attempt, accept, progress)
     return Trajectory(records, status, reason, n_cuts, timings, state)

@@ -358,60 +358,28 @@ def integrate(rom: GalerkinROM, params=None, geometry=None, protocol=None, stepp
     a = np.zeros(rom.k)
     records = [solver.StepRecord(0.0, 0.0, tuple(0.0 for _ in place(0.0)), R.full.volumes(st.x), 0, 0.0, 0.0,
                                  st.x.copy() if keep_fields else None)]
-    status, reason, n_cuts = "ok", "", 0
-    prev_dir = 0.0
-    dt = stepping.dt_hold_initial
-    wall0 = _time.perf_counter()
-    for seg in protocol.segments():
-        t0, t1, moving = seg
-        direction = np.sign(protocol(t1) - protocol(t0))
-        if direction != prev_dir:
-            dt = stepping.dt_hold_initial
-        prev_dir = direction
-        t, cuts_here, history = t0, 0, []
-        fixed = None if step_times is None else [s for s in np.asarray(step_times, float)
-                                                 if t0 + 1e-12 * max(1.0, t1) < s <= t1 + 1e-12 * max(1.0, t1)]
-        while t < t1 - 1e-12 * max(1.0, t1):
-            if max_wall is not None and _time.perf_counter() - wall0 > max_wall:
-                status, reason = "failed", f"at t = {t:.6g} s: wall-time budget of {max_wall:g} s exceeded"
-                break
-            t_next = solver._next_time(t, seg, dt, protocol, stepping)
-            if fixed:
-                nxt = next(s for s in fixed if s > t + 1e-12 * max(1.0, t1))
-                t_next = min(t_next, nxt) if cuts_here else nxt
-            a0 = solver.predictor(a, history, t_next - t, moving)
-            a_new, ok, its, _, ev, why = _newton(R, rom, st, t_next, a if a0 is None else a0)
-            if not ok and a0 is not None:
-                a_new, ok, its, _, ev, why = _newton(R, rom, st, t_next, a)
-            if not ok:
-                cuts_here += 1
-                n_cuts += 1
-                if cuts_here > stepping.max_cuts:
-                    status, reason = "failed", f"at t = {t:.6g} s: {why} after {stepping.max_cuts} step cuts"
-                    break
-                dt = (t_next - t) * stepping.cut
-                continue
-            step_dt = t_next - t
-            history = ([(a, step_dt)] + history)[:2]
-            x = rom.V @ a_new
-            if record is not None:
-                record.append((st, x, t_next))
-            st = State(t_next, x, ev.s, ev.J, R.full.contact_status(x, t_next), ev.extra)
-            a = a_new
-            records.append(solver.StepRecord(t_next, float(protocol(t_next)), ev.forces, R.full.volumes(x), its,
-                                             step_dt, 0.0, x.copy() if keep_fields else None))
-            if progress is not None:
-                progress(t_next, protocol.duration, _time.perf_counter() - wall0)
-            t = t_next
-            cuts_here = 0
-            if its <= stepping.easy_iterations:
-                dt = step_dt * stepping.growth
-            elif its >= stepping.hard_iterations:
-                dt = step_dt * 0.7
-            else:
-                dt = step_dt
-        if status != "ok":
-            break
+
+    def attempt(t, t_next, moving, history):
+        a0 = solver.predictor(a, history, t_next - t, moving)
+        out = _newton(R, rom, st, t_next, a if a0 is None else a0)
+        if not out[1] and a0 is not None:
+            out = _newton(R, rom, st, t_next, a)
+        a_new, ok, its, _, ev, why = out
+        return ok, its, why, (a_new, its, ev)
+
+    def accept(t, t_next, result):
+        nonlocal st, a
+        a_new, its, ev = result
+        x = rom.V @ a_new
+        if record is not None:
+            record.append((st, x, t_next))
+        st = State(t_next, x, ev.s, ev.J, R.full.contact_status(x, t_next), ev.extra)
+        before, a = a, a_new
+        records.append(solver.StepRecord(t_next, float(protocol(t_next)), ev.forces, R.full.volumes(x), its,
+                                         t_next - t, 0.0, x.copy() if keep_fields else None))
+        return before
+
+    status, reason, n_cuts = solver.march(protocol, stepping, attempt, accept, progress, step_times, max_wall)
     traj = solver.Trajectory(records, status, reason, n_cuts, {"evaluate": 0.0, "solve": 0.0}, st)
     return traj, R, protocol
 
