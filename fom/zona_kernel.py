@@ -51,7 +51,7 @@ def response(law, F, M, w, paired, s_n, dt, rtol, maxiter, s_guess=None):
     n, nf = s_n.shape
     out = (np.empty((n, 3, 3)), np.empty((n, 3, 3)), np.empty((n, 3, 3)), np.empty((n, 6, 6)),
            np.empty((n, 3, 3, 3, 3)), np.empty((n, nf)), np.empty(n, dtype=np.bool_), np.zeros(n, dtype=np.int64))
-    viscous = bool(dt > 0.0 and np.isfinite(law.nu) and law.c_fd > 0.0)
+    viscous = bool(law._viscous(dt))
     mat = np.array([law.phi, law.q, law.c0, law.c1, law.c2, law.c3, law.c_f, law.c_fd,
                     law.nu if np.isfinite(law.nu) else 1.0, law.beta, float(law.N), law.c_U, law.xi_U])
     k(np.ascontiguousarray(F, dtype=float), np.ascontiguousarray(M, dtype=float),
