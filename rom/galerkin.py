@@ -223,6 +223,7 @@ class _Reduced:
         e = self.evp.spaces
         self.dofs = [np.concatenate([e.zp.udofs, e.zp.qdofs], axis=1),
                      np.concatenate([e.op.udofs, e.op.qdofs], axis=1), e.surface.udofs]
+        self.Vd = self.gathered(rom.V)         # element rows of the basis, fixed for the run
 
     def set_obstacles(self, f):
         self.full.obstacles_at = f
@@ -268,9 +269,7 @@ def _newton(R, rom, state, time, a0, kappa_rel=KAPPA_REL):
     Vf[~free] = 0.0
     cons = np.nonzero(~free & np.any(V != 0.0, axis=1))[0]
     Vc = V[cons]
-    if getattr(R, "_Vd", None) is None or R._Vd[0] is not V:
-        R._Vd = (V, R.gathered(V))
-    Vd, Vfd = R._Vd[1], R.gathered(Vf)
+    Vd, Vfd = R.Vd, R.gathered(Vf)
     su, eu = rom.blocks["u"]
     a = a0.copy()
     kappa = None
@@ -281,7 +280,7 @@ def _newton(R, rom, state, time, a0, kappa_rel=KAPPA_REL):
         x = V @ a
         return x, R.evp.evaluate(x, state, time, s_guess=guess)
 
-    def reduced(a, x, ev):
+    def reduced(x, ev):
         return Vf.T @ ev.residual + kappa * (Vc.T @ x[cons])
 
     def norms(r):
@@ -297,7 +296,7 @@ def _newton(R, rom, state, time, a0, kappa_rel=KAPPA_REL):
             kappa = kappa_rel * R.mu_diagonal(ev.coo)
             ref_u = max(tol.newton_atol_force / tol.newton_rtol, ev.scale_u)
             ref_q = max(tol.newton_atol_volume / tol.newton_rtol, ev.scale_q)
-        r = reduced(a, x, ev)
+        r = reduced(x, ev)
         ru, rq = norms(r)
         history.append((ru, rq))
         ref_u, ref_q = max(ref_u, ev.scale_u), max(ref_q, ev.scale_q)
@@ -317,7 +316,7 @@ def _newton(R, rom, state, time, a0, kappa_rel=KAPPA_REL):
         for k in range(tol.linesearch_max + 1):
             xt, trial = evaluate(a + alpha * da)
             if np.all(np.isfinite(trial.residual)) and trial.viscous_ok:
-                tu, tq = norms(reduced(a + alpha * da, xt, trial))
+                tu, tq = norms(reduced(xt, trial))
                 merit = tu / ref_u + tq / ref_q
                 if best is None or merit < best[0]:
                     best = (merit, alpha, xt, trial)
