@@ -18,11 +18,17 @@ import time
 from pathlib import Path
 
 
+DECOY_C2 = 0.8      # volumetric exponent of the ZP matrix (0.26 in the paper's fit)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--variants", type=int, default=3)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default="benchmarks/discrepancy_blind.json")
+    ap.add_argument("--only", action="append", default=[], help="run only the cases whose hidden name contains this")
+    ap.add_argument("--decoy", action="append", default=[], metavar="NAME=VALUE",
+                    help="replace the decoys by this one (repeatable), e.g. c2=0.8")
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
 
@@ -39,11 +45,16 @@ def main(argv=None):
             ("indentation", str(d / "relax.txt"))]
     truth = Parameters({"c0": 2.0e4, "k_ref": 8e-13})
     factors = [0.7, 1.0, 1.4][: a.variants]
-    cases = [("none", {}, 100 + i) for i in range(max(1, a.variants - 1))]
+    cases = [("none", {}, 100 + 10 * i) for i in range(a.variants)]
     for c in candidates.LIBRARY:
         for i, f in enumerate(factors):
             cases.append((c.name, c.values(f), 200 + 10 * i))
-    cases += [("decoy: fibre exponent", {"c3": 1.3}, 300), ("decoy: barrier onset", {"xi_U": 0.3}, 310)]
+    decoys = [("decoy: fibre exponent", {"c3": 1.3}), ("decoy: matrix compressibility", {"c2": DECOY_C2})]
+    if a.decoy:
+        decoys = [(f"decoy: {d.split('=')[0]}", {d.split("=")[0]: float(d.split("=")[1])}) for d in a.decoy]
+    cases += [(n, h, 300 + 10 * i) for i, (n, h) in enumerate(decoys)]
+    if a.only:
+        cases = [c for c in cases if any(o in c[0] for o in a.only)]
     rows = []
     for name, hidden, seed in cases:
         t0 = time.perf_counter()

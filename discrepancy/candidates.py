@@ -28,7 +28,11 @@ LIBRARY = (
     Candidate("zona damage", "damage_max", 0.3, (("damage_energy", 300.0),), (0.0, 3.0),
               description="Mullins-type softening of the zona matrix"),
     Candidate("contact friction", "mu_f", 0.3, description="regularised Coulomb friction at plates and sphere"),
-    Candidate("anisotropic permeability", "k_ratio", 3.0, (), (-2.0, 2.0), True,
+    # reference: through-thickness flow 10x harder than in-plane, along the ZP's tangential
+    # filaments (fibrous media conduct more easily along their fibres); s < 0 reverses it.
+    # At 1/3 the peak force of a short compression relaxation moves by 0.37 uN, at 1/10 by
+    # 1.4 uN, comparable to the other references (ooplasm Maxwell branch: 1.8 uN).
+    Candidate("anisotropic permeability", "k_ratio", 0.1, (), (-2.0, 2.0), True,
               description="through-thickness / in-plane hydraulic conductivity"),
 )
 

@@ -19,6 +19,7 @@ import dataclasses
 import numpy as np
 
 RIDGE = 1e-6
+BOUND_TOL = 1e-3     # a strength this close (relative) to a non-zero bound counts as pinned there
 
 
 @dataclasses.dataclass(frozen=True)
@@ -29,6 +30,7 @@ class Score:
     ssr: float
     lopo: float
     ic: float
+    at_bound: bool = False     # the fitted strength sits on an edge of the candidate's range
 
 
 def _fit(r, J, S, rows, bounds):
@@ -64,7 +66,8 @@ def score(name, r, J, S, block_protocol, n_eff_w, bounds=(0.0, 3.0)) -> Score:
     Ne = float(np.sum(n_eff_w))
     k = J.shape[1] + (S is not None)
     ic = Ne * np.log(max(ssr_w / Ne, 1e-300)) + k * np.log(max(Ne, 2.0))
-    return Score(name, float(a), d, float(np.sum(res ** 2)), lopo, float(ic))
+    at_bound = S is not None and any(b != 0.0 and abs(a - b) <= BOUND_TOL * abs(b) for b in bounds)
+    return Score(name, float(a), d, float(np.sum(res ** 2)), lopo, float(ic), bool(at_bound))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -78,7 +81,8 @@ def decide(baseline: Score, scores: list, adequate: bool, min_dic: float = 10.0,
            min_lopo_gain: float = 0.3, min_lopo_margin: float = 0.1) -> Decision:
     """Name the best candidate (lowest IC) only if it beats the baseline (dIC >= min_dic and
     its leave-one-protocol-out error at least min_lopo_gain lower) and the runner-up (dIC >=
-    min_gap_dic and a leave-one-protocol-out error at least min_lopo_margin lower)."""
+    min_gap_dic and a leave-one-protocol-out error at least min_lopo_margin lower), at a
+    strength inside its admissible range (one pinned at a bound answers "unexplained")."""
     ranked = sorted(scores, key=lambda s: s.ic)
     best = ranked[0]
     second = ranked[1] if len(ranked) > 1 else None
@@ -90,8 +94,14 @@ def decide(baseline: Score, scores: list, adequate: bool, min_dic: float = 10.0,
     why = (f"best {best.name}: dIC {dic:.1f} vs baseline, {gap:.1f} vs runner-up "
            f"{second.name if second else '-'}; leave-one-protocol-out error -{100 * gain:.0f} % "
            f"(runner-up -{100 * max(gain2, -9.99):.0f} %); strength {best.strength:.2f}")
-    if dic >= min_dic and gain >= min_lopo_gain and gap >= min_gap_dic and beats_second \
-            and abs(best.strength) > 1e-3:
+    clears = dic >= min_dic and gain >= min_lopo_gain and gap >= min_gap_dic and beats_second \
+        and abs(best.strength) > 1e-3
+    if clears and best.at_bound:
+        # the best fit wants the effect stronger than its admissible range: the candidate's
+        # signature resembles the misfit, but not at a strength the effect can have
+        return Decision("unexplained", f"the best candidate's strength is pinned at the edge of its range; {why}",
+                        ranked)
+    if clears:
         return Decision(best.name, why, ranked)
     if adequate:
         return Decision("none needed", "the baseline fits every protocol to the noise level; " + why, ranked)

@@ -33,6 +33,7 @@ class Settings:
     volume_tol_pp: float = 1.0               # ... and ZP volume RMS <= this (imaging error)
     max_fom_fit: int = 40                    # FOM runs of the baseline least squares (no surrogate)
     workers: int = 2                         # processes for independent FOM runs
+    imaging: bool = True                     # FOM volumes measured like image data (see fom_run)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -54,19 +55,29 @@ def protocol_of(t):
     return protocol_mod.named(t.protocol, t.D)
 
 
-def fom_run(t, values, mesh) -> dict:
+def fom_run(t, values, mesh, imaging: bool = True) -> dict:
     """One FOM run at the target's geometry; curves at the target's times (NaN beyond
-    what converged)."""
+    what converged). ``imaging``: where the data's volumes come from images (the target's
+    ``pixel_um``), the run's are measured the same way (torus cubature on pixelised images
+    of the deformed outline, :func:`oomech.datasets.synth.imaged_volumes`), so the
+    imaging's systematic error is shared by model and data instead of read as an effect."""
     from oomech.fom import mesh as mesh_mod
     from oomech.fom.parameters import Parameters
     from oomech.fom.simulate import simulate
-    ds = simulate(t.case, protocol_of(t), Parameters(values), mesh=mesh, geometry=mesh_mod.Geometry(t.D, t.t_zp))
+    imaged = imaging and getattr(t, "pixel_um", None) is not None
+    geo = mesh_mod.Geometry(t.D, t.t_zp)
+    ds = simulate(t.case, protocol_of(t), Parameters(values), mesh=mesh, geometry=geo, fields=imaged)
     ts = ds.step_time.values
     out = {}
     for q, tt in (("force", t.time), ("volume_zp", t.image_time)):
         v = np.interp(tt, ts, ds[f"{q}_step"].values)
         v[tt > ts[-1] + 1e-9] = np.nan
         out[q] = v
+    if imaged:
+        from oomech.datasets import synth
+        from oomech.fom import spaces
+        sp = spaces.build_spaces(mesh_mod.build(t.case, geo, mesh))
+        out["volume_zp"] = synth.imaged_volumes(ds, sp, t.image_time, t.pixel_um)[:, 0]
     out["status"] = ds.attrs["status"]
     return out
 
@@ -74,8 +85,8 @@ def fom_run(t, values, mesh) -> dict:
 class FOM:
     """FOM predictions at the targets' times, counted; batches run on ``workers`` processes."""
 
-    def __init__(self, mesh, progress=None, workers: int = 1):
-        self.mesh, self.runs, self.progress, self.workers = mesh, 0, progress, workers
+    def __init__(self, mesh, progress=None, workers: int = 1, imaging: bool = True):
+        self.mesh, self.runs, self.progress, self.workers, self.imaging = mesh, 0, progress, workers, imaging
 
     def __call__(self, t, values) -> dict:
         return self.batch([(t, values)])[0]
@@ -85,9 +96,10 @@ class FOM:
             from concurrent.futures import ProcessPoolExecutor
             import multiprocessing as mp
             with ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn")) as ex:
-                out = list(ex.map(fom_run, [t for t, _ in jobs], [v for _, v in jobs], [self.mesh] * len(jobs)))
+                out = list(ex.map(fom_run, [t for t, _ in jobs], [v for _, v in jobs], [self.mesh] * len(jobs),
+                                  [self.imaging] * len(jobs)))
         else:
-            out = [fom_run(t, v, self.mesh) for t, v in jobs]
+            out = [fom_run(t, v, self.mesh, self.imaging) for t, v in jobs]
         for (t, _), _o in zip(jobs, out):
             self.runs += 1
             if self.progress:
@@ -187,7 +199,7 @@ def gap_table(targets, preds, window: int = 21) -> list:
 
 def run(targets, settings: Settings = Settings(), surrogate=None, progress=None) -> DiscrepancyResult:
     t0 = time.perf_counter()
-    fom = FOM(settings.mesh, progress, settings.workers)
+    fom = FOM(settings.mesh, progress, settings.workers, settings.imaging)
     theta = calibrate_baseline(targets, settings, fom, surrogate)
     log.info("baseline: %s", theta)
     # every run the naming needs, in one batch: baseline, derivatives, signatures

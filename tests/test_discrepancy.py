@@ -6,7 +6,7 @@ import pytest
 from oomech.discrepancy import localise, naming
 
 
-def _linear_case(kind, seed=0):
+def _linear_case(kind, seed=0, bounds=(0.0, 3.0)):
     rng = np.random.default_rng(seed)
     n = 600
     prot = np.repeat(np.array(["a", "b", "c"]), n // 3)
@@ -22,7 +22,7 @@ def _linear_case(kind, seed=0):
         r = r + 0.5 * np.tile(np.cos(17 * t), 3) * np.repeat([1.0, -1.0, 0.3], n // 3)
     w = np.ones(n)
     base = naming.score("baseline", r, J, None, prot, w)
-    scores = [naming.score(k, r, J, v, prot, w) for k, v in S.items()]
+    scores = [naming.score(k, r, J, v, prot, w, bounds) for k, v in S.items()]
     return naming.decide(base, scores, adequate=(kind == "none"))
 
 
@@ -31,6 +31,15 @@ def test_naming_rule_on_linear_problems():
     assert d.answer == "one" and d.scores[0].strength == pytest.approx(0.8, rel=0.02)
     assert _linear_case("none").answer == "none needed"
     assert _linear_case("other").answer == "unexplained"
+
+
+def test_a_candidate_pinned_at_its_bound_is_not_named():
+    """The hidden effect at strength 0.8 but an admissible range [0, 0.5]: its signature
+    still fits best, at the bound, which is no explanation by an effect of that range."""
+    d = _linear_case("one", bounds=(0.0, 0.5))
+    assert d.scores[0].name == "one" and d.scores[0].at_bound
+    assert d.scores[0].strength == pytest.approx(0.5)
+    assert d.answer == "unexplained" and "pinned" in d.reason
 
 
 def test_phases_of_the_protocols():
@@ -73,3 +82,17 @@ def test_blind_hidden_effect_is_named_and_the_gap_shrinks(short_protocols, hidde
         held = [g for g in res.gap if g["held_out"] and g["quantity"] == "force"]
         before, after = sum(g["before"] for g in held), sum(g["after"] for g in held)
         assert after <= 0.5 * before, res.gap
+
+
+def test_fom_volumes_are_measured_like_the_image_data(short_protocols):
+    """At the truth, without noise on the volumes, the workflow's FOM run measures the
+    same image volumes as the synthetic experiment (same pixels, same cubature); the exact
+    FE volumes differ from them by the imaging error."""
+    from oomech.discrepancy import workflow
+    t = blind_data(short_protocols[:1], {})[0]
+    assert t.pixel_um is not None
+    truth = {"c0": 2.0e4, "k_ref": 8e-13}
+    imaged = workflow.fom_run(t, truth, "coarse", imaging=True)["volume_zp"]
+    exact = workflow.fom_run(t, truth, "coarse", imaging=False)["volume_zp"]
+    np.testing.assert_allclose(imaged, t.volume_zp, rtol=0, atol=1e-12)
+    assert np.max(np.abs(exact - t.volume_zp)) > 1e-5
