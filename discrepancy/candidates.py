@@ -16,10 +16,28 @@ class Candidate:
     bounds: tuple = (0.0, 3.0)    # allowed strengths
     log: bool = False             # value = reference ** s (s = 0 -> 1) instead of s * reference
     description: str = ""
+    holds: tuple = ()             # baseline parameters divided by the value, so that their
+    #                               product with it (a combination the data pin) stays put
 
     def values(self, s: float) -> dict:
         v = self.reference ** s if self.log else s * self.reference
         return {self.parameter: float(v), **dict(self.fixed)}
+
+    def apply(self, base: dict, s: float) -> dict:
+        """The baseline ``base`` (SI values; missing ones at their defaults) with the effect
+        switched on at strength s."""
+        out = dict(base) | self.values(s)
+        v = out[self.parameter]
+        for name in self.holds:
+            out[name] = _value(base, name) / v
+        return out
+
+
+def _value(values: dict, name: str) -> float:
+    if name in values:
+        return float(values[name])
+    from oomech.fom.parameters import Parameters
+    return float(Parameters()[name])
 
 
 LIBRARY = (
@@ -28,12 +46,13 @@ LIBRARY = (
     Candidate("zona damage", "damage_max", 0.3, (("damage_energy", 300.0),), (0.0, 3.0),
               description="Mullins-type softening of the zona matrix"),
     Candidate("contact friction", "mu_f", 0.3, description="regularised Coulomb friction at plates and sphere"),
-    # reference: through-thickness flow 10x harder than in-plane, along the ZP's tangential
-    # filaments (fibrous media conduct more easily along their fibres); s < 0 reverses it.
-    # At 1/3 the peak force of a short compression relaxation moves by 0.37 uN, at 1/10 by
-    # 1.4 uN, comparable to the other references (ooplasm Maxwell branch: 1.8 uN).
+    # reference: in-plane flow, along the ZP's tangential filaments, 10x easier than
+    # through the thickness (fibrous media conduct more easily along their fibres); s < 0
+    # reverses it. The FOM's k_ref is the in-plane value (k_ratio = through / in-plane), so
+    # k_ref is divided by k_ratio: the through-thickness conductivity, which the drainage
+    # of a thin shell and hence the calibration pin, stays the baseline's.
     Candidate("anisotropic permeability", "k_ratio", 0.1, (), (-2.0, 2.0), True,
-              description="through-thickness / in-plane hydraulic conductivity"),
+              description="in-plane conductivity raised over the through-thickness one", holds=("k_ref",)),
 )
 
 

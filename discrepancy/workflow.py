@@ -34,6 +34,7 @@ class Settings:
     max_fom_fit: int = 40                    # FOM runs of the baseline least squares (no surrogate)
     workers: int = 2                         # processes for independent FOM runs
     imaging: bool = True                     # FOM volumes measured like image data (see fom_run)
+    refine: int = 3                          # chord refinements of each candidate's signature (at most)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -161,10 +162,23 @@ def calibrate_baseline(targets, settings: Settings, fom: FOM, surrogate=None) ->
     v0 = np.array([p0[n] for n in settings.free], float)
     ob = objective.Objective()
 
-    def res(x):                     # x = ln(value / start), within a factor e^1.5 of the start
-        vals = base | {n: float(v * np.exp(xi)) for n, v, xi in zip(settings.free, v0, x)}
-        return ob.residuals(cal, [fom(t, vals) for t in cal])
-    sol = least_squares(res, np.zeros(v0.size), bounds=(-1.5, 1.5), diff_step=1e-3, x_scale=1.0,
+    def vals(x):                    # x = ln(value / start), within a factor e^1.5 of the start
+        return base | {n: float(v * np.exp(xi)) for n, v, xi in zip(settings.free, v0, x)}
+
+    last = {}
+
+    def res(x):
+        last["x"], last["r"] = np.array(x, float), ob.residuals(cal, [fom(t, vals(x)) for t in cal])
+        return last["r"]
+
+    def jac(x):                     # forward differences, the perturbed runs in one parallel batch
+        x = np.asarray(x, float)
+        f0 = last["r"] if "x" in last and np.array_equal(last["x"], x) else res(x)
+        h = 1e-3
+        out = fom.batch([(t, vals(x + h * e)) for e in np.eye(x.size) for t in cal])
+        n = len(cal)
+        return np.column_stack([(ob.residuals(cal, out[i * n:(i + 1) * n]) - f0) / h for i in range(x.size)])
+    sol = least_squares(res, np.zeros(v0.size), jac=jac, bounds=(-1.5, 1.5), x_scale=1.0,
                         max_nfev=max(2, settings.max_fom_fit // (v0.size + 1)), xtol=1e-8, ftol=1e-10)
     return base | {n: float(v * np.exp(xi)) for n, v, xi in zip(settings.free, v0, sol.x)}
 
@@ -204,7 +218,7 @@ def run(targets, settings: Settings = Settings(), surrogate=None, progress=None)
     log.info("baseline: %s", theta)
     # every run the naming needs, in one batch: baseline, derivatives, signatures
     sets = [theta] + [theta | {n: theta.get(n, _default(n)) * np.exp(settings.step)} for n in settings.free] \
-        + [theta | c.values(1.0) for c in settings.library]
+        + [c.apply(theta, 1.0) for c in settings.library]
     flat = fom.batch([(t, v) for v in sets for t in targets])
     nt = len(targets)
     runs = [flat[i * nt:(i + 1) * nt] for i in range(len(sets))]
@@ -223,6 +237,27 @@ def run(targets, settings: Settings = Settings(), surrogate=None, progress=None)
         sigs[c.name] = S
         scores.append(naming.score(c.name, r, J, S, rows_prot, wn, c.bounds))
         log.info("candidate %s: strength %.3g, IC %.1f (baseline %.1f)", c.name, scores[-1].strength, scores[-1].ic, b_score.ic)
+    # chord refinement: the effects are nonlinear in their strength, so each candidate's
+    # signature is replaced by the chord to the FOM run at its fitted point (baseline
+    # shift and strength), and the fit repeated; at that point the model is then exact
+    # (candidates the linear fit finds some use for: non-zero strength, IC below the baseline's;
+    # until the strengths settle to 2 %)
+    todo = [j for j, sc in enumerate(scores) if abs(sc.strength) > 1e-3 and sc.ic < b_score.ic]
+    for _ in range(settings.refine):
+        if not todo:
+            break
+        points = [settings.library[j].apply(_shifted(theta, settings.free, scores[j].delta), scores[j].strength)
+                  for j in todo]
+        flat = fom.batch([(t, v) for v in points for t in targets])
+        scores_before = {j: scores[j].strength for j in todo}
+        for k, j in enumerate(todo):
+            c, sc = settings.library[j], scores[j]
+            S = (_diff(targets, flat[k * nt:(k + 1) * nt], base) - J @ sc.delta) / sc.strength
+            sigs[c.name] = S
+            scores[j] = naming.score(c.name, r, J, S, rows_prot, wn, c.bounds)
+            log.info("candidate %s refined: strength %.3g, IC %.1f", c.name, scores[j].strength, scores[j].ic)
+        todo = [j for j, old in zip(todo, [scores_before[j] for j in todo])
+                if abs(scores[j].strength - old) > 0.02 * abs(old) and abs(scores[j].strength) > 1e-3]
     before = gap_table(targets, base)
     force_ok = all(row["rms"] * np.max(np.abs(t.force)) <= settings.noise_factor * _noise(t)
                    for t in targets for row in before if row["protocol"] == t.tag and row["quantity"] == "force")
@@ -233,8 +268,7 @@ def run(targets, settings: Settings = Settings(), surrogate=None, progress=None)
     if dec.answer not in ("none needed", "unexplained"):
         c = next(c for c in settings.library if c.name == dec.answer)
         s = next(s for s in scores if s.name == c.name)
-        added = theta | {n: theta.get(n, _default(n)) * float(np.exp(d)) for n, d in zip(settings.free, s.delta)} \
-            | c.values(s.strength)
+        added = c.apply(_shifted(theta, settings.free, s.delta), s.strength)
         after = gap_table(targets, fom.batch([(t, added) for t in targets]))
         gap = [{"protocol": b["protocol"], "quantity": b["quantity"], "before": b["gap"], "after": a["gap"]}
                for b, a in zip(before, after)]
@@ -243,6 +277,11 @@ def run(targets, settings: Settings = Settings(), surrogate=None, progress=None)
         g["held_out"] = g["protocol"] != cal
     return DiscrepancyResult(dec.answer, dec.reason, theta, loc, dec.scores, b_score, gap, added, fom.runs,
                              time.perf_counter() - t0)
+
+
+def _shifted(theta: dict, free, delta) -> dict:
+    """theta with the free parameters scaled by exp(delta) (log changes)."""
+    return theta | {n: theta.get(n, _default(n)) * float(np.exp(d)) for n, d in zip(free, delta)}
 
 
 def _default(name):

@@ -96,3 +96,21 @@ def test_fom_volumes_are_measured_like_the_image_data(short_protocols):
     exact = workflow.fom_run(t, truth, "coarse", imaging=False)["volume_zp"]
     np.testing.assert_allclose(imaged, t.volume_zp, rtol=0, atol=1e-12)
     assert np.max(np.abs(exact - t.volume_zp)) > 1e-5
+
+
+def test_anisotropy_candidate_keeps_the_through_thickness_conductivity():
+    """Switched on, the candidate raises the in-plane conductivity (the FOM's k_ref) by
+    1 / k_ratio and leaves the through-thickness one (k_ref k_ratio) at the baseline's;
+    at strength 0 it is the baseline."""
+    from oomech.discrepancy import candidates
+    c = candidates.by_name("anisotropic permeability")
+    base = {"c0": 2.0e4, "k_ref": 8e-13}
+    on = c.apply(base, 1.0)
+    assert on["k_ratio"] == pytest.approx(0.1)
+    assert on["k_ref"] * on["k_ratio"] == pytest.approx(8e-13, rel=1e-12)
+    assert on["k_ref"] == pytest.approx(8e-12) and on["c0"] == 2.0e4
+    off = c.apply(base, 0.0)
+    assert off["k_ratio"] == 1.0 and off["k_ref"] == pytest.approx(8e-13)
+    assert base == {"c0": 2.0e4, "k_ref": 8e-13}                    # input not modified
+    friction = candidates.by_name("contact friction").apply(base, 1.0)
+    assert friction == base | {"mu_f": 0.3}
