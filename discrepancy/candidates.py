@@ -29,11 +29,12 @@ class Candidate:
         out = dict(base) | self.values(s)
         v = out[self.parameter]
         for name in self.holds:
-            out[name] = _value(base, name) / v
+            out[name] = value_of(base, name) / v
         return out
 
 
-def _value(values: dict, name: str) -> float:
+def value_of(values: dict, name: str) -> float:
+    """values[name], or the parameter's default (SI) where it is not given."""
     if name in values:
         return float(values[name])
     from oomech.fom.parameters import Parameters

@@ -217,7 +217,7 @@ def run(targets, settings: Settings = Settings(), surrogate=None, progress=None)
     theta = calibrate_baseline(targets, settings, fom, surrogate)
     log.info("baseline: %s", theta)
     # every run the naming needs, in one batch: baseline, derivatives, signatures
-    sets = [theta] + [theta | {n: theta.get(n, _default(n)) * np.exp(settings.step)} for n in settings.free] \
+    sets = [theta] + [theta | {n: cand_mod.value_of(theta, n) * np.exp(settings.step)} for n in settings.free] \
         + [c.apply(theta, 1.0) for c in settings.library]
     flat = fom.batch([(t, v) for v in sets for t in targets])
     nt = len(targets)
@@ -256,7 +256,7 @@ def run(targets, settings: Settings = Settings(), surrogate=None, progress=None)
             sigs[c.name] = S
             scores[j] = naming.score(c.name, r, J, S, rows_prot, wn, c.bounds)
             log.info("candidate %s refined: strength %.3g, IC %.1f", c.name, scores[j].strength, scores[j].ic)
-        todo = [j for j, old in zip(todo, [scores_before[j] for j in todo])
+        todo = [j for j, old in scores_before.items()
                 if abs(scores[j].strength - old) > 0.02 * abs(old) and abs(scores[j].strength) > 1e-3]
     before = gap_table(targets, base)
     force_ok = all(row["rms"] * np.max(np.abs(t.force)) <= settings.noise_factor * _noise(t)
@@ -281,9 +281,4 @@ def run(targets, settings: Settings = Settings(), surrogate=None, progress=None)
 
 def _shifted(theta: dict, free, delta) -> dict:
     """theta with the free parameters scaled by exp(delta) (log changes)."""
-    return theta | {n: theta.get(n, _default(n)) * float(np.exp(d)) for n, d in zip(free, delta)}
-
-
-def _default(name):
-    from oomech.fom.parameters import Parameters
-    return float(Parameters()[name])
+    return theta | {n: cand_mod.value_of(theta, n) * float(np.exp(d)) for n, d in zip(free, delta)}
