@@ -36,6 +36,7 @@ class Stepping:
     hard_iterations: int = 12        # shrink the next step after a step this hard
     cut: float = 0.25
     max_cuts: int = 10
+    blas_threads: int | None = 1     # BLAS threads while marching (oomech.threads; None: unchanged)
 
 
 @dataclasses.dataclass
@@ -257,6 +258,13 @@ def march(protocol, stepping: Stepping, attempt, accept, progress=None, step_tim
     cut on failure); ``max_wall`` (s) stops a run that takes longer. Returns (status,
     reason, number of cuts); what converged has been accepted.
     """
+    from oomech.threads import limited
+
+    with limited(stepping.blas_threads):
+        return _march(protocol, stepping, attempt, accept, progress, step_times, max_wall)
+
+
+def _march(protocol, stepping, attempt, accept, progress, step_times, max_wall):
     n_cuts = 0
     status, reason = "ok", ""
     prev_dir = 0.0

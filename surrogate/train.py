@@ -23,6 +23,18 @@ class TrainOptions:
     max_modes: int = 40
     train_size: int | None = None     # use only the first N training samples (learning curves)
     config: network.TrainConfig = network.TrainConfig()
+    #: per quantity (name, scale floor, RMS truncation tolerance) in the curves' units
+    #: (curvepod.fit_curve_pod): volumes V/V0 vary by a few percent in the ZP and by about
+    #: 1e-6 in the incompressible OP, which is fitted to 1e-5 (0.001 pp) and no further
+    floors: tuple = (("volume_zp", 1e-3, 1e-5), ("volume_op", 1e-3, 1e-5))
+    #: per quantity (name, w): its blocks' outputs are multiplied by w, their loss by w**2 (default 1)
+    weights: tuple = ()
+
+    def weight(self, quantity) -> float:
+        return float(next((w for q, w in self.weights if q == quantity), 1.0))
+
+    def floor(self, quantity):
+        return next(((f, a) for q, f, a in self.floors if q == quantity), (0.0, 0.0))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -48,9 +60,11 @@ def training_split(cs: CurveSet, train_size: int | None = None):
     return tr, va, te
 
 
-def fit_pods(tr: CurveSet, keys, energy, max_modes):
-    pods = tuple(curvepod.fit_curve_pod(tr.blocks[k], energy, max_modes) for k in keys)
-    scale = np.concatenate([np.full(p.modes, np.sqrt(p.mean.size)) for p in pods])
+def fit_pods(tr: CurveSet, keys, options: TrainOptions):
+    pods = tuple(curvepod.fit_curve_pod(tr.blocks[k], options.energy, options.max_modes, *options.floor(k[1]))
+                 for k in keys)
+    # coefficients / scale are the network's outputs: per block, its scaled curves times its weight
+    scale = np.concatenate([np.full(p.modes, np.sqrt(p.mean.size) / options.weight(k[1])) for k, p in zip(keys, pods)])
     return pods, scale
 
 
@@ -73,7 +87,7 @@ def train(cs: CurveSet, options: TrainOptions = TrainOptions(), progress=None) -
     t0 = time.perf_counter()
     tr, va, te = training_split(cs, options.train_size)
     keys = tuple(cs.blocks)
-    pods, scale = fit_pods(tr, keys, options.energy, options.max_modes)
+    pods, scale = fit_pods(tr, keys, options)
     U, O = tr.box.to_unit(tr.X), encode(tr, keys, pods, scale)
     Uv, Ov = (va.box.to_unit(va.X), encode(va, keys, pods, scale)) if va.n else (U, O)
     res = network.train_ensemble(U, O, Uv, Ov, options.config, progress)
@@ -90,7 +104,9 @@ def train(cs: CurveSet, options: TrainOptions = TrainOptions(), progress=None) -
         "oomech": oomech.__version__, "torch": torch.__version__, "numpy": np.__version__},
         "n_train": int(tr.n), "n_validation": int(va.n), "n_test": int(te.n), "dropped_samples": int(cs.dropped),
         "modes": {f"{t}/{q}": int(p.modes) for (t, q), p in zip(keys, pods)},
-        "config": dataclasses.asdict(options.config) | {"energy": options.energy, "max_modes": options.max_modes},
+        "config": dataclasses.asdict(options.config) | {"energy": options.energy, "max_modes": options.max_modes,
+                                                         "floors": [list(f) for f in options.floors],
+                                                         "weights": [list(w) for w in options.weights]},
         "epochs": int(res.train_loss.shape[0]), "best_epoch": [int(e) for e in res.best_epoch],
         "train_seconds": res.seconds, "validation": val, "test": tst}
     model = dataclasses.replace(model, meta=meta)
@@ -116,7 +132,7 @@ def gp_baseline(cs: CurveSet, options: TrainOptions = TrainOptions(), seed: int 
 
     tr, _, _ = training_split(cs, options.train_size)
     keys = tuple(cs.blocks)
-    pods, scale = fit_pods(tr, keys, options.energy, options.max_modes)
+    pods, scale = fit_pods(tr, keys, options)
     O = encode(tr, keys, pods, scale)
     sl, a = [], 0
     for p in pods:

@@ -35,6 +35,24 @@ def test_curve_pod_is_exact_on_its_span_and_leaves_the_input_alone():
     np.testing.assert_allclose(const.decode(const.encode(np.ones((2, 7)))), 1.0)
 
 
+def test_curve_pod_floor_and_absolute_truncation():
+    """A block varying by 1e-6 (an incompressible OP's volume) is scaled by the floor, not
+    by its own tiny RMS, and truncated at the absolute tolerance: what is discarded has
+    an RMS below atol, and the modes kept are those above it."""
+    rng = np.random.default_rng(1)
+    t = np.linspace(0.0, 1.0, 60)
+    amp = rng.standard_normal((40, 3)) * np.array([1e-4, 1e-5, 1e-8])
+    Y = 1.0 + amp @ np.vstack([np.sin(2 * np.pi * t), np.cos(2 * np.pi * t), np.sin(6 * np.pi * t)])
+    p = curvepod.fit_curve_pod(Y, max_modes=40, floor=1e-3, atol=1e-6)
+    assert p.scale == 1e-3
+    assert p.modes == 2                              # the 1e-8 mode is below atol, the 1e-5 one is not
+    assert np.sqrt(np.mean((p.decode(p.encode(Y)) - Y) ** 2)) <= 1e-6
+    plain = curvepod.fit_curve_pod(Y, 1.0 - 1e-12, max_modes=40)   # relative criterion only: all 3 kept
+    assert plain.modes == 3 and plain.scale < 1e-3
+    with pytest.raises(ValueError, match="floor and atol"):
+        curvepod.fit_curve_pod(Y, floor=-1.0)
+
+
 def test_training_reaches_toy_accuracy_and_is_reproducible(toy, trained):
     t = trained.test
     assert t["force_nrmse"] < 0.01                 # held-out force NRMSE below 1 %
