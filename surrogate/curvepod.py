@@ -49,9 +49,10 @@ def fit_curve_pod(Y, energy: float = 1.0 - 1e-7, max_modes: int | None = None, f
         raise ValueError(f"floor and atol must be >= 0, got {floor}, {atol}")
     mean = Y.mean(axis=0)
     Z = Y - mean
-    scale = max(float(np.sqrt(np.mean(Z ** 2))), float(floor))
-    if not scale > 0.0:                 # a constant block: the mean is exact, one zero mode
+    rms = float(np.sqrt(np.mean(Z ** 2)))
+    if not rms > 0.0:                   # a constant block: the mean is exact, one zero mode
         return CurvePOD(mean, 1.0, np.zeros((1, Y.shape[1])), np.zeros(min(Y.shape)))
+    scale = max(rms, float(floor))
     _, s, Vt = np.linalg.svd(Z / scale, full_matrices=False)
     e = np.cumsum(s ** 2)
     total = e[-1] if e.size and e[-1] > 0 else 1.0

@@ -24,9 +24,9 @@ class TrainOptions:
     train_size: int | None = None     # use only the first N training samples (learning curves)
     config: network.TrainConfig = network.TrainConfig()
     #: per quantity (name, scale floor, RMS truncation tolerance) in the curves' units
-    #: (curvepod.fit_curve_pod): volumes V/V0 vary by a few percent in the ZP and by about
-    #: 1e-6 in the incompressible OP, which is fitted to 1e-5 (0.001 pp) and no further
-    floors: tuple = (("volume_zp", 1e-3, 1e-5), ("volume_op", 1e-3, 1e-5))
+    #: (curvepod.fit_curve_pod): the ZP volume V/V0 varies by tens of percent, the OP's of
+    #: the incompressible ooplasm by about 1e-6, which is fitted to 1e-5 (0.001 pp) and no further
+    floors: tuple = (("volume_op", 1e-3, 1e-5),)
     #: per quantity (name, w): its blocks' outputs are multiplied by w, their loss by w**2 (default 1)
     weights: tuple = ()
 
