@@ -9,6 +9,7 @@ of an incompressible ooplasm varies by about 1e-6) from being fitted down to its
 round-off: ``floor`` bounds the scale from below, so a block whose variation is below
 the floor weighs less in the network's loss, and modes are kept only until the RMS of
 what is discarded falls below ``atol``.
+
 Coefficients are the scaled curves projected on the orthonormal basis, so an error in
 coefficients is the same error in scaled curves (plus the truncation).
 """
