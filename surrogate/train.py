@@ -27,11 +27,6 @@ class TrainOptions:
     #: (curvepod.fit_curve_pod): the ZP volume V/V0 varies by tens of percent, the OP's of
     #: the incompressible ooplasm by about 1e-6, which is fitted to 1e-5 (0.001 pp) and no further
     floors: tuple = (("volume_op", 1e-3, 1e-5),)
-    #: per quantity (name, w): its blocks' outputs are multiplied by w, their loss by w**2 (default 1)
-    weights: tuple = ()
-
-    def weight(self, quantity) -> float:
-        return float(next((w for q, w in self.weights if q == quantity), 1.0))
 
     def floor(self, quantity):
         return next(((f, a) for q, f, a in self.floors if q == quantity), (0.0, 0.0))
@@ -63,8 +58,7 @@ def training_split(cs: CurveSet, train_size: int | None = None):
 def fit_pods(tr: CurveSet, keys, options: TrainOptions):
     pods = tuple(curvepod.fit_curve_pod(tr.blocks[k], options.energy, options.max_modes, *options.floor(k[1]))
                  for k in keys)
-    # coefficients / scale are the network's outputs: per block, its scaled curves times its weight
-    scale = np.concatenate([np.full(p.modes, np.sqrt(p.mean.size) / options.weight(k[1])) for k, p in zip(keys, pods)])
+    scale = np.concatenate([np.full(p.modes, np.sqrt(p.mean.size)) for p in pods])
     return pods, scale
 
 
@@ -105,8 +99,7 @@ def train(cs: CurveSet, options: TrainOptions = TrainOptions(), progress=None) -
         "n_train": int(tr.n), "n_validation": int(va.n), "n_test": int(te.n), "dropped_samples": int(cs.dropped),
         "modes": {f"{t}/{q}": int(p.modes) for (t, q), p in zip(keys, pods)},
         "config": dataclasses.asdict(options.config) | {"energy": options.energy, "max_modes": options.max_modes,
-                                                         "floors": [list(f) for f in options.floors],
-                                                         "weights": [list(w) for w in options.weights]},
+                                                         "floors": [list(f) for f in options.floors]},
         "epochs": int(res.train_loss.shape[0]), "best_epoch": [int(e) for e in res.best_epoch],
         "train_seconds": res.seconds, "validation": val, "test": tst}
     model = dataclasses.replace(model, meta=meta)
