@@ -22,7 +22,7 @@ ROOT = HERE.parent
 COMMANDS = {
     "fom_speed": [sys.executable, str(HERE / "fom_speed.py"), "--out", str(HERE / "fom_speed.json")],
     "campaign_throughput": [sys.executable, str(HERE / "campaign_throughput.py"), "--out", str(HERE / "campaign_throughput.json")],
-    "surrogate_benchmark": [sys.executable, str(HERE / "surrogate_benchmark.py"), str(ROOT / "datasets/reference/run/campaign.nc"),
+    "surrogate_benchmark": [sys.executable, str(HERE / "surrogate_benchmark.py"), "datasets/reference/run/campaign.nc",
                             "--out", str(HERE / "surrogate_benchmark.json")],
     "calibration_benchmark": [sys.executable, str(HERE / "calibration_benchmark.py"), "--fom-evals", "28",
                               "--out", str(HERE / "calibration_benchmark.json")],

@@ -120,6 +120,10 @@ class FomModel:
         self.progress = progress
         self.runs = []            # (u, target tag, Dataset) of every run, for the reports
 
+    def with_exact_volumes(self) -> "FomModel":
+        """A copy whose volumes are the exact FE ones (no imaging), sharing nothing mutable."""
+        return FomModel(self.box, self.targets, self.space, mesh=self.mesh, progress=self.progress, imaging=False)
+
     def simulate(self, u, t):
         from oomech.fom import mesh as mesh_mod
         from oomech.fom import protocol as protocol_mod

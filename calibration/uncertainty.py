@@ -58,10 +58,20 @@ class Laplace:
     row_weights: np.ndarray       # per residual: (n_eff / n) / s2 of its block (chi^2 = sum row_weights r^2)
 
 
-def laplace(fit, objective, targets, volume_sd: float = VOLUME_SD) -> Laplace:
+@dataclasses.dataclass(frozen=True)
+class NoiseModel:
+    """Per-residual weights of the likelihood: chi^2 = sum(row_weights r^2)."""
+    weights: np.ndarray           # per residual: n_eff / n of its block
+    row_weights: np.ndarray       # per residual: (n_eff / n) / s2 of its block
+    rho: tuple                    # lag-1 autocorrelation per residual block
+    n_eff: float
+
+
+def noise_model(r, objective, targets, volume_sd: float = VOLUME_SD) -> NoiseModel:
     """Each residual block (target x quantity) has its own variance, estimated from its
-    residuals (per point), never below the measurement floor (image volumes: ``volume_sd``)."""
-    r, J = fit.residuals, fit.jacobian
+    residuals ``r`` (per point), never below the measurement floor (image volumes:
+    ``volume_sd``), and counts as its AR(1) effective number of independent points."""
+    r = np.asarray(r, float)
     w = np.empty_like(r)
     lam = np.empty_like(r)
     rhos, n_eff, a = [], 0.0, 0
@@ -76,14 +86,21 @@ def laplace(fit, objective, targets, volume_sd: float = VOLUME_SD) -> Laplace:
         rhos.append(rho)
         n_eff += ne
         a += n
+    return NoiseModel(w, lam, tuple(rhos), n_eff)
+
+
+def laplace(fit, objective, targets, volume_sd: float = VOLUME_SD) -> Laplace:
+    """Cov = (J^T Lambda J)^-1 with the weights of :func:`noise_model` at the fit's residuals."""
+    r, J = fit.residuals, fit.jacobian
+    nm = noise_model(r, objective, targets, volume_sd)
     p = J.shape[1]
-    s2 = float(np.sum(w * r ** 2) / max(n_eff - p, 1.0))
-    H = J.T @ (lam[:, None] * J)
+    s2 = float(np.sum(nm.weights * r ** 2) / max(nm.n_eff - p, 1.0))
+    H = J.T @ (nm.row_weights[:, None] * J)
     cov = np.linalg.pinv(H)
     sd = np.sqrt(np.clip(np.diag(cov), 0, None))
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(sd, sd)
-    return Laplace(cov, sd, corr, s2, n_eff, tuple(rhos), w, lam)
+    return Laplace(cov, sd, corr, s2, nm.n_eff, nm.rho, nm.weights, nm.row_weights)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -6,6 +6,19 @@ space mapping follow: the surrogate is corrected by the current FOM-minus-surrog
 difference (a fixed curve), the corrected surrogate is re-optimised from the current
 point, the FOM is run there, and the loop stops when the gap is within tolerance or the
 FOM fit stops improving. Every step is reported.
+
+Output space mapping with a fixed (zero-order) correction stops where the corrected
+surrogate's gradient vanishes, which is not the FOM's optimum when the surrogate's slope
+is off along a weakly determined direction (a correlated pair such as nu and beta moves
+far for a small change of the curves). :func:`polish` then takes Gauss-Newton steps on
+the FOM itself, with a forward-difference Jacobian in the unit box (one FOM run per free
+parameter and target), bounded to the box, each kept only if it lowers the likelihood's
+chi^2 (the weights the Laplace approximation uses, re-estimated from the FOM residuals
+before each step); its last Jacobian and residuals are the FOM's own Laplace
+approximation at the final point. Minimising Eq. 16 instead would weigh the few image
+volumes, whose pixelisation makes them step functions of the parameters, like hundreds
+of force samples, while the uncertainty counts them at their measurement floor: the
+estimate and its interval would describe different criteria.
 """
 from __future__ import annotations
 
@@ -31,6 +44,9 @@ class Verification:
     objective_fom: float
     refined: bool
     iterations: tuple             # per refinement iteration: dict of numbers
+    polish: tuple = ()            # per Gauss-Newton step on the FOM: dict of numbers
+    fom_residuals: np.ndarray | None = None   # FOM residuals and Jacobian (unit coordinates) at
+    fom_jacobian: np.ndarray | None = None    # the final point, when polished
 
 
 def gap_of(fom_pred, sur_pred, targets) -> dict:
@@ -48,7 +64,7 @@ def _first(pred):
 
 
 def verify(fit, sur_model, fom_model, objective, tol_force: float = 0.01, tol_volume_pp: float = 0.3,
-           max_refine: int = 3) -> Verification:
+           max_refine: int = 3, polish_steps: int = 0) -> Verification:
     targets = sur_model.targets
     u = fit.u.copy()
     fom = _first(fom_model.predict(u[None, :]))
@@ -84,8 +100,90 @@ def verify(fit, sur_model, fom_model, objective, tol_force: float = 0.01, tol_vo
         else:
             break
     obj_fom, u, fom, sur = best
+    steps, r_f, J_f = (), None, None
+    if polish_steps > 0:
+        u, fom, obj_fom, steps, r_f, J_f = polish(fom_model, objective, u, fom, polish_steps, surrogate=sur_model)
+        sur = _first(sur_model.predict(u[None, :]))
     return Verification(u, sur_model.space.values(u), fom, sur, objective_mod.fit_quality(targets, fom),
-                        objective_mod.fit_quality(targets, sur), gap_of(fom, sur, targets), obj_fom, refined, tuple(iters))
+                        objective_mod.fit_quality(targets, sur), gap_of(fom, sur, targets), obj_fom, refined,
+                        tuple(iters), steps, r_f, J_f)
+
+
+def polish(fom_model, objective, u, fom, steps: int = 3, h: float = 0.02, halvings: int = 3,
+           chi2_tol: float = 0.1, surrogate=None):
+    """Steps on the FOM from ``u`` (unit coordinates; ``fom`` its predictions) on the
+    likelihood's chi^2, sum(Lambda r^2), with the weights of :func:`uncertainty.noise_model`
+    re-estimated from the FOM residuals before each step (feasible generalised least
+    squares), so the point estimate and its Laplace uncertainty describe the same criterion.
+
+    Each step takes J_f, the FOM residuals' Jacobian, by forward differences of step ``h``
+    (backward at the upper bound) with exact FE volumes (image volumes are step functions of
+    the parameters); the residuals themselves are those of ``fom_model`` (volumes as
+    measured). Without ``surrogate`` the step is Gauss-Newton: the bounded linear least
+    squares min |L^1/2 (J_f du + r)| with -1 <= u + du <= 1. With it, the step minimises
+    chi^2 of the first-order corrected surrogate, r_s(v) + (r_f - r_s)(u) + (J_f - J_s)(v - u),
+    which matches the FOM's residuals and Jacobian at u and keeps the surrogate's curvature,
+    so it follows a curved valley that a linear model leaves after one step (first-order
+    output space mapping; its fixed points are the FOM's stationary points). Either step is
+    halved up to ``halvings`` times until the FOM's chi^2 falls; the loop stops when chi^2
+    falls by less than ``chi2_tol``. Returns (u, fom, Eq. 16 objective, per-step records,
+    residuals, Jacobian at the last linearisation)."""
+    from scipy.optimize import least_squares, lsq_linear
+
+    from oomech.calibration import uncertainty
+
+    targets = fom_model.targets
+    smooth = fom_model.with_exact_volumes()
+    u = np.array(u, float)
+    r = objective.residuals(targets, fom)
+    records, J = [], None
+    for k in range(steps):
+        lam = uncertainty.noise_model(r, objective, targets).row_weights
+        sq = np.sqrt(lam)
+        chi2 = float(np.sum(lam * r ** 2))
+        hs = np.where(u + h <= 1.0, h, -h)
+        U = np.vstack([u[None, :], u[None, :] + np.diag(hs)])
+        pred = smooth.predict(U)
+        r0 = objective.residuals(targets, _first_at(pred, 0))
+        J = np.column_stack([(objective.residuals(targets, _first_at(pred, i + 1)) - r0) / hs[i]
+                             for i in range(u.size)])
+        ok = np.isfinite(r) & np.all(np.isfinite(J), axis=1)
+        if surrogate is None:
+            du = lsq_linear(sq[ok, None] * J[ok], -sq[ok] * r[ok], bounds=(-1.0 - u, 1.0 - u)).x
+        else:
+            def rs(v):
+                return objective.residuals(targets, surrogate.predict(np.atleast_2d(v)))[0]
+            rs0 = rs(u)
+            Js = np.column_stack([(rs(u + hs[i] * np.eye(u.size)[i]) - rs0) / hs[i] for i in range(u.size)])
+            off, D = (r - rs0)[ok], (J - Js)[ok]
+
+            def corrected(v):
+                return sq[ok] * (rs(v)[ok] + off + D @ (v - u))
+            du = least_squares(corrected, u, bounds=(-1.0, 1.0), method="trf", diff_step=1e-4,
+                               xtol=1e-10, ftol=1e-12, gtol=1e-10, max_nfev=200).x - u
+        rec = {"step": k + 1, "chi2_before": chi2, "objective_before": objective.value(targets, fom),
+               "accepted": False, "step_norm": float(np.linalg.norm(du)),
+               "model": "gauss-newton" if surrogate is None else "corrected surrogate"}
+        for _ in range(halvings + 1):
+            fom_t = _first(fom_model.predict((u + du)[None, :]))
+            r_t = objective.residuals(targets, fom_t)
+            chi2_t = float(np.sum(lam * r_t ** 2))
+            if np.isfinite(chi2_t) and chi2_t < chi2:
+                u, fom, r = u + du, fom_t, r_t
+                rec.update(accepted=True, chi2_after=chi2_t, objective_after=objective.value(targets, fom_t),
+                           step_norm=float(np.linalg.norm(du)))
+                break
+            du = 0.5 * du
+        records.append(rec)
+        log.info("step %d on the FOM (%s): chi2 %.6g -> %s", k + 1, rec["model"], chi2,
+                 f"{rec['chi2_after']:.6g}" if rec["accepted"] else "no decrease, kept the point")
+        if not rec["accepted"] or chi2 - rec["chi2_after"] < chi2_tol:
+            break
+    return u, fom, objective.value(targets, fom), tuple(records), r, J
+
+
+def _first_at(pred, i):
+    return [{q: np.asarray(v)[i] for q, v in p.items()} for p in pred]
 
 
 class _Corrected:

@@ -65,8 +65,18 @@ def default_held(surrogate, free) -> dict:
 
 def run(surrogate, targets, free=None, held=None, objective=objective_mod.Objective(), verify: str = "fom",
         mesh: str = "coarse", seed: int = 0, starts: int = 4, profile_points: int = 5, tol_force: float = 0.01,
-        tol_volume_pp: float = 0.3, max_refine: int = 3, progress=None) -> CalibrationResult:
+        tol_volume_pp: float = 0.3, max_refine: int = 3, polish: int = 0, progress=None) -> CalibrationResult:
+    """Calibrate on the surrogate, estimate the uncertainty, verify on the FOM.
+
+    ``polish``: at most this many steps on the FOM's chi^2 after the verification and
+    space mapping (verify.polish; it stops once chi^2 falls by less than 0.1; default 0:
+    none, experimental: the steps can stop short of the FOM's optimum, see the README).
+    When one ran, the data part of the uncertainty is the Laplace approximation with the
+    FOM's residuals and Jacobian at the final point."""
     from oomech.errors import InputError
+
+    if not (isinstance(polish, int) and 0 <= polish <= 50):
+        raise InputError("polish", f"allowed range is [0, 50] Gauss-Newton steps, got {polish!r}")
 
     if verify not in ("fom", "none"):
         raise InputError("verify", f"must be 'fom' or 'none', got {verify!r}")
@@ -87,16 +97,29 @@ def run(surrogate, targets, free=None, held=None, objective=objective_mod.Object
     ver = None
     if verify == "fom":
         fm = models.FomModel(surrogate.box, targets, space, mesh=mesh, progress=progress)
-        ver = verify_mod.verify(fit, sm, fm, objective, tol_force, tol_volume_pp, max_refine)
+        ver = verify_mod.verify(fit, sm, fm, objective, tol_force, tol_volume_pp, max_refine, polish)
+        if ver.fom_jacobian is not None and np.all(np.isfinite(ver.fom_jacobian)) \
+                and np.all(np.isfinite(ver.fom_residuals)):
+            lap = uncertainty.laplace(dataclasses.replace(fit, residuals=ver.fom_residuals, jacobian=ver.fom_jacobian),
+                                      objective, sm.targets)
     # intervals are centred on the final (FOM-verified, possibly refined) values
-    est = estimates(space, fit.u if ver is None else ver.u, lap, cov_m, prof)
+    est = estimates(space, fit.u if ver is None else ver.u, lap, cov_m, prof,
+                    fom_curvature=ver is not None and ver.fom_jacobian is not None)
     t3 = time.perf_counter()
     return CalibrationResult(list(targets), space, fit, lap, cov_m, prof, est, sur_pred,
                              objective_mod.fit_quality(targets, sur_pred), ver,
                              {"search": t1 - t0, "uncertainty": t2 - t1, "verification": t3 - t2, "total": t3 - t0})
 
 
-def estimates(space, u, lap, cov_m, prof) -> list:
+def estimates(space, u, lap, cov_m, prof, fom_curvature: bool = False) -> list:
+    """One estimate per free parameter, with the profile's status. With ``fom_curvature``
+    (the Laplace's data part comes from the FOM's Jacobian after Gauss-Newton steps on it,
+    while the profiles are the surrogate's) the status is made stricter where the Laplace
+    interval reaches the box: both ends -> not identifiable, one end -> bounded on one side.
+    A parameter then counts as identifiable only if both the surrogate's profile and the
+    FOM's curvature bound it (a weak direction such as nu-beta can look sharper on the
+    surrogate than on the FOM). Without it the profile, the better global measure of the
+    same model, decides alone."""
     box = space.box
     out = []
     for j, (name, pr) in enumerate(zip(space.free, prof)):
@@ -107,15 +130,21 @@ def estimates(space, u, lap, cov_m, prof) -> list:
         sd_m = float(np.sqrt(max(cov_m[j, j], 0.0)) * half)
         sd = float(np.hypot(sd_d, sd_m))
         v = space.values(u)[name]
-        if lg:
-            iv = (max(v * np.exp(-1.96 * sd), lo), min(v * np.exp(1.96 * sd), hi))
-        else:
-            iv = (max(v - 1.96 * sd, lo), min(v + 1.96 * sd, hi))
+        a, b = (np.log(lo), np.log(hi)) if lg else (lo, hi)
+        c = np.log(v) if lg else v
+        ends = (c - 1.96 * sd, c + 1.96 * sd)
+        iv = tuple(float(np.exp(x)) if lg else float(x) for x in np.clip(ends, a, b))
+        status = pr.status
+        reach_lo, reach_hi = bool(ends[0] <= a) and fom_curvature, bool(ends[1] >= b) and fom_curvature
+        if reach_lo and reach_hi:
+            status = "not identifiable"
+        elif (reach_lo or reach_hi) and status == "identifiable":
+            status = "bounded on one side"
 
         def phys(uval):
             z = np.array(u, float)
             z[j] = uval
             return space.values(z)[name]
-        out.append(ParameterEstimate(name, v, sd, sd_d, sd_m, tuple(float(x) for x in iv),
-                                     (phys(pr.interval_u[0]), phys(pr.interval_u[1])), pr.status, lg, (float(lo), float(hi))))
+        out.append(ParameterEstimate(name, v, sd, sd_d, sd_m, iv,
+                                     (phys(pr.interval_u[0]), phys(pr.interval_u[1])), status, lg, (float(lo), float(hi))))
     return out

@@ -351,7 +351,7 @@ def cmd_calibrate(args) -> int:
     def progress(n, tag):
         log.info("FOM run %d (%s) done", n, tag)
     res = workflow.run(sur, tg, free=free, held=_float_assignments(args.hold, "--hold"), objective=objective.Objective(quantities=quantities),
-                       verify=args.verify, mesh=args.mesh, seed=args.seed, progress=progress)
+                       verify=args.verify, mesh=args.mesh, seed=args.seed, polish=args.polish, progress=progress)
     table = report.write(res, args.out)
     if val:
         u = res.verification.u if res.verification is not None else res.fit.u
@@ -624,6 +624,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--surrogate", required=False, help="surrogate model file")
     s.add_argument("--verify", choices=["fom", "none"], default="fom")
     s.add_argument("--mesh", choices=["coarse", "default", "fine"], default="coarse", help="FOM mesh of the verification")
+    s.add_argument("--polish", type=int, default=0,
+                   help="at most this many steps on the FOM's chi^2 after the verification (default 0: none; "
+                        "experimental, see the README)")
     s.add_argument("--free", default=None, help="comma-separated parameters to calibrate (default: all but geometry)")
     s.add_argument("--hold", action="append", metavar="NAME=VALUE", help="value of a non-free surrogate input")
     s.add_argument("--quantities", default="force,volume_zp", help="fitted quantities (Eq. 16 terms)")

@@ -30,6 +30,7 @@ def parameters_toml(result) -> str:
     if v is not None:
         lines.append(f"refined = {str(v.refined).lower()}")
         lines.append(f"fom_runs_refinement = {len(v.iterations) - 1}")
+        lines.append(f"gauss_newton_steps_fom = {sum(1 for st in v.polish if st['accepted'])}")
     return "\n".join(lines) + "\n"
 
 
@@ -49,6 +50,7 @@ def verification_table(result) -> dict:
             "objective_fom": None if result.verification is None else result.verification.objective_fom,
             "refined": None if result.verification is None else result.verification.refined,
             "refinement": [] if result.verification is None else list(result.verification.iterations),
+            "polish": [] if result.verification is None else list(result.verification.polish),
             "seconds": result.seconds, "evaluations": result.fit.n_evals, "method": result.fit.method,
             "estimates": [{"name": e.name, "value": result.values[e.name], "sd_log": e.sd_log, "status": e.status,
                            "interval95": list(e.interval), "profile_interval95": list(e.profile_interval)}
@@ -74,6 +76,11 @@ def markdown(table) -> str:
     if table["refined"]:
         out += ["", f"The surrogate-vs-FOM gap exceeded the tolerance: refined with {len(table['refinement']) - 1} "
                     "FOM-in-the-loop iteration(s) (output space mapping)."]
+    steps = [st for st in table.get("polish", []) if st["accepted"]]
+    if steps:
+        out += ["", f"Gauss-Newton on the FOM: {len(steps)} step(s), chi^2 {steps[0]['chi2_before']:.6g} -> "
+                    f"{steps[-1]['chi2_after']:.6g} (weights re-estimated per step); the intervals are the "
+                    "Laplace approximation with the FOM's Jacobian."]
     return "\n".join(out) + "\n"
 
 

@@ -106,6 +106,11 @@ def write_report(out, state, preset="") -> Path:
     if c.get("refined"):
         parts.append(f"<p>The surrogate–FOM gap exceeded the tolerance; refined with {len(c.get('refinement', [])) - 1} "
                      "FOM-in-the-loop iteration(s).</p>")
+    steps = [st for st in c.get("polish", []) if st.get("accepted")]
+    if steps:
+        parts.append(f"<p>Then {len(steps)} Gauss-Newton step(s) on the FOM itself (χ² "
+                     f"{steps[0]['chi2_before']:.6g} → {steps[-1]['chi2_after']:.6g}); the intervals come from "
+                     "the FOM's Jacobian.</p>")
     v = state.get("validate", {}).get("protocols", {})
     rows = []
     for k, e in v.items():

@@ -126,3 +126,27 @@ def test_cli_calibrate_and_screen(sur, tmp_path, capsys):
     assert main(["calibrate", str(data), "--surrogate", str(m), "--free", "c0,D", "--out", str(tmp_path / "bad")]) == 2
     assert not (tmp_path / "bad").exists()
     assert main(["calibrate", str(tmp_path / "none.nc"), "--surrogate", str(m), "--out", str(tmp_path / "bad")]) == 2
+
+
+def test_a_laplace_interval_covering_the_box_overrules_a_sharp_profile():
+    """With the FOM's curvature, identifiable needs both the (surrogate's) profile and the
+    curvature: a Laplace interval that reaches both box ends gives 'not identifiable', one
+    end 'bounded on one side'; without it the profile decides."""
+    from oomech.calibration import models
+
+    box = curves.InputBox(("a", "b", "c"), np.array([1.0, 0.0, 1.0]), np.array([4.0, 1.0, 4.0]),
+                          np.array([True, False, True]))
+    space = models.ParameterSpace(box, ("a", "b", "c"), {})
+    lap = uncertainty.Laplace(None, np.array([0.01, 2.0, 0.3]), None, 1.0, 10.0, (), None, None)
+    prof = [uncertainty.Profile(n, np.zeros(1), np.zeros(1), (-0.5, 0.5), "identifiable") for n in "abc"]
+    u = np.array([0.0, 0.0, 0.8])
+    alone = workflow.estimates(space, u, lap, np.zeros((3, 3)), prof)
+    assert all(e.status == "identifiable" for e in alone)
+    est = {e.name: e for e in workflow.estimates(space, u, lap, np.zeros((3, 3)), prof, fom_curvature=True)}
+    assert est["a"].status == "identifiable"
+    assert est["b"].status == "not identifiable" and est["b"].interval == (0.0, 1.0)
+    assert est["c"].status == "bounded on one side" and est["c"].interval[1] == pytest.approx(4.0)
+    # sd in physical units: 0.3 * ln(4) / 2 in ln c; the lower end stays inside the box
+    sd_c = 0.3 * np.log(4.0) / 2
+    assert est["c"].sd_log == pytest.approx(sd_c)
+    assert est["c"].interval[0] == pytest.approx(est["c"].value * np.exp(-1.96 * sd_c))
