@@ -10,9 +10,10 @@ FOM fit stops improving. Every step is reported.
 Output space mapping with a fixed (zero-order) correction stops where the corrected
 surrogate's gradient vanishes, which is not the FOM's optimum when the surrogate's slope
 is off along a weakly determined direction (a correlated pair such as nu and beta moves
-far for a small change of the curves). :func:`polish` then takes Gauss-Newton steps on
-the FOM itself, with a forward-difference Jacobian in the unit box (one FOM run per free
-parameter and target), bounded to the box, each kept only if it lowers the likelihood's
+far for a small change of the curves). :func:`polish` (experimental, off by default) then
+takes steps on the FOM itself, from the first-order corrected surrogate (Gauss-Newton
+without one), with a forward-difference FOM Jacobian in the unit box (one FOM run per
+free parameter and target), bounded to the box, each kept only if it lowers the likelihood's
 chi^2 (the weights the Laplace approximation uses, re-estimated from the FOM residuals
 before each step); its last Jacobian and residuals are the FOM's own Laplace
 approximation at the final point. Minimising Eq. 16 instead would weigh the few image
@@ -44,7 +45,7 @@ class Verification:
     objective_fom: float
     refined: bool
     iterations: tuple             # per refinement iteration: dict of numbers
-    polish: tuple = ()            # per Gauss-Newton step on the FOM: dict of numbers
+    polish: tuple = ()            # per step on the FOM's chi^2 (verify.polish): dict of numbers
     fom_residuals: np.ndarray | None = None   # FOM residuals and Jacobian (unit coordinates) at
     fom_jacobian: np.ndarray | None = None    # the final point, when polished
 

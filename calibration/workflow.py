@@ -76,7 +76,7 @@ def run(surrogate, targets, free=None, held=None, objective=objective_mod.Object
     from oomech.errors import InputError
 
     if not (isinstance(polish, int) and 0 <= polish <= 50):
-        raise InputError("polish", f"allowed range is [0, 50] Gauss-Newton steps, got {polish!r}")
+        raise InputError("polish", f"allowed range is [0, 50] steps, got {polish!r}")
 
     if verify not in ("fom", "none"):
         raise InputError("verify", f"must be 'fom' or 'none', got {verify!r}")
@@ -113,7 +113,7 @@ def run(surrogate, targets, free=None, held=None, objective=objective_mod.Object
 
 def estimates(space, u, lap, cov_m, prof, fom_curvature: bool = False) -> list:
     """One estimate per free parameter, with the profile's status. With ``fom_curvature``
-    (the Laplace's data part comes from the FOM's Jacobian after Gauss-Newton steps on it,
+    (the Laplace's data part comes from the FOM's Jacobian after steps on the FOM's chi^2,
     while the profiles are the surrogate's) the status is made stricter where the Laplace
     interval reaches the box: both ends -> not identifiable, one end -> bounded on one side.
     A parameter then counts as identifiable only if both the surrogate's profile and the

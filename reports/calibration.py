@@ -30,7 +30,7 @@ def parameters_toml(result) -> str:
     if v is not None:
         lines.append(f"refined = {str(v.refined).lower()}")
         lines.append(f"fom_runs_refinement = {len(v.iterations) - 1}")
-        lines.append(f"gauss_newton_steps_fom = {sum(1 for st in v.polish if st['accepted'])}")
+        lines.append(f"fom_chi2_steps = {sum(1 for st in v.polish if st['accepted'])}")
     return "\n".join(lines) + "\n"
 
 
@@ -78,7 +78,7 @@ def markdown(table) -> str:
                     "FOM-in-the-loop iteration(s) (output space mapping)."]
     steps = [st for st in table.get("polish", []) if st["accepted"]]
     if steps:
-        out += ["", f"Gauss-Newton on the FOM: {len(steps)} step(s), chi^2 {steps[0]['chi2_before']:.6g} -> "
+        out += ["", f"Steps on the FOM ({steps[0].get('model', '')}): {len(steps)}, chi^2 {steps[0]['chi2_before']:.6g} -> "
                     f"{steps[-1]['chi2_after']:.6g} (weights re-estimated per step); the intervals are the "
                     "Laplace approximation with the FOM's Jacobian."]
     return "\n".join(out) + "\n"

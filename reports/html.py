@@ -108,7 +108,7 @@ def write_report(out, state, preset="") -> Path:
                      "FOM-in-the-loop iteration(s).</p>")
     steps = [st for st in c.get("polish", []) if st.get("accepted")]
     if steps:
-        parts.append(f"<p>Then {len(steps)} Gauss-Newton step(s) on the FOM itself (χ² "
+        parts.append(f"<p>Then {len(steps)} step(s) on the FOM itself ({html.escape(steps[0].get('model', ''))}; χ² "
                      f"{steps[0]['chi2_before']:.6g} → {steps[-1]['chi2_after']:.6g}); the intervals come from "
                      "the FOM's Jacobian.</p>")
     v = state.get("validate", {}).get("protocols", {})

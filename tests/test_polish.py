@@ -127,3 +127,14 @@ def test_corrected_surrogate_steps_reach_the_fom_optimum_not_the_surrogates():
     # the surrogate's own optimum is elsewhere (by its bias), so the agreement is the correction's
     u_s, *_ = polish(sur, ob, u0, first(sur.predict(u0[None, :])), steps=10, h=1e-3)
     assert np.max(np.abs(u_s - u)) > 0.05
+
+
+def test_the_calibration_report_states_the_steps_on_the_fom():
+    from oomech.reports.calibration import markdown
+
+    table = {"method": "m", "evaluations": 1, "seconds": {"search": 0.0, "uncertainty": 0.0, "verification": 0.0},
+             "estimates": [], "rows": [], "refined": False, "refinement": [],
+             "polish": [{"accepted": True, "chi2_before": 120.0, "chi2_after": 110.5, "model": "corrected surrogate"},
+                        {"accepted": False, "chi2_before": 111.0, "model": "corrected surrogate"}]}
+    md = markdown(table)
+    assert "Steps on the FOM (corrected surrogate): 1, chi^2 120 -> 110.5" in md
