@@ -107,6 +107,26 @@ def toy_response(ps_kind, t, delta, c0, k_ref, D):
     return F, vzp, vop
 
 
+TOY_TRUTH = {"c0": 2.3e4, "k_ref": 5e-13}
+
+
+def toy_target(D=141.0, noise=0.2, seed=1, truth=TOY_TRUTH, dt=0.1):
+    """A compression-relaxation measurement of the toy response: force every ``dt`` s with
+    Gaussian noise, ZP volume at six image times with 0.002 noise."""
+    from oomech.calibration import targets as T
+    from oomech.fom import protocol
+
+    prot = protocol.relaxation(D)
+    t = np.arange(0, prot.duration, dt)
+    F, _, _ = toy_response("relaxation", t, prot, truth["c0"], truth["k_ref"], D)
+    tr = prot.times[1]
+    ti = np.array([0.0, tr / 3, 2 * tr / 3, tr, tr + 150, tr + 300])
+    _, vz, vo = toy_response("relaxation", ti, prot, truth["c0"], truth["k_ref"], D)
+    rng = np.random.default_rng(seed)
+    return T.Target("compression", "relaxation", t, F + rng.normal(0, noise, t.size), ti,
+                    vz + rng.normal(0, 0.002, ti.size), vo, D, 14.4)
+
+
 def make_toy_campaign(out, samples=48, D_low=130.0):
     """A campaign in the real schema, with curves from :func:`toy_response` (no FOM)."""
     import xarray as xr

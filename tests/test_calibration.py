@@ -3,32 +3,16 @@ Eq. 16, R^2, screening indices."""
 import numpy as np
 import pytest
 
-from conftest import toy_response
-from oomech.calibration import objective, screening, targets as T, uncertainty, workflow
+from conftest import TOY_TRUTH as TRUTH, toy_target
+from oomech.calibration import objective, screening, uncertainty, workflow
 from oomech.datasets import store
 from oomech.errors import InputError
-from oomech.fom import protocol
 from oomech.surrogate import curves, network, train
-
-TRUTH = {"c0": 2.3e4, "k_ref": 5e-13}
-
 
 @pytest.fixture(scope="module")
 def sur(toy_campaign):
     cs = curves.from_campaign(store.open_campaign(toy_campaign))
     return train.train(cs, train.TrainOptions(config=network.TrainConfig(hidden=(64, 64), max_epochs=3000))).model
-
-
-def toy_target(D=141.0, noise=0.2, seed=1, truth=TRUTH):
-    prot = protocol.relaxation(D)
-    t = np.arange(0, prot.duration, 0.1)
-    F, _, _ = toy_response("relaxation", t, prot, truth["c0"], truth["k_ref"], D)
-    tr = prot.times[1]
-    ti = np.array([0.0, tr / 3, 2 * tr / 3, tr, tr + 150, tr + 300])
-    _, vz, vo = toy_response("relaxation", ti, prot, truth["c0"], truth["k_ref"], D)
-    rng = np.random.default_rng(seed)
-    return T.Target("compression", "relaxation", t, F + rng.normal(0, noise, t.size), ti,
-                    vz + rng.normal(0, 0.002, ti.size), vo, D, 14.4)
 
 
 def test_eq16_and_r2():

@@ -3,10 +3,9 @@ response standing in for the FOM: it converges to the weighted least-squares opt
 the likelihood the Laplace approximation describes, never accepts a step that raises
 chi^2, and leaves its inputs alone."""
 import numpy as np
-import pytest
 
-from conftest import toy_response
-from oomech.calibration import objective, targets as T, uncertainty
+from conftest import toy_response, toy_target
+from oomech.calibration import objective, uncertainty
 from oomech.calibration.verify import polish
 from oomech.fom import protocol
 
@@ -46,15 +45,7 @@ class ToyFom:
 
 
 def target(seed=1):
-    prot = protocol.relaxation(D)
-    t = np.arange(0, prot.duration, 0.5)
-    F, _, _ = toy_response("relaxation", t, prot, TRUTH["c0"], TRUTH["k_ref"], D)
-    tr = prot.times[1]
-    ti = np.array([0.0, tr / 3, 2 * tr / 3, tr, tr + 150, tr + 300])
-    _, vz, vo = toy_response("relaxation", ti, prot, TRUTH["c0"], TRUTH["k_ref"], D)
-    rng = np.random.default_rng(seed)
-    return T.Target("compression", "relaxation", t, F + rng.normal(0, 0.2, t.size), ti,
-                    vz + rng.normal(0, 0.002, ti.size), vo, D, 14.4)
+    return toy_target(D=D, seed=seed, truth=TRUTH, dt=0.5)
 
 
 def first(pred):
