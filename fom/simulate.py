@@ -53,8 +53,16 @@ def relaxation_problem(level="coarse", params=None, penalty=DEFAULT_PENALTY):
 
 
 def simulate(case="compression", protocol="relaxation", params=None, mesh="default", fields=False,
-             geometry=None, penalty=DEFAULT_PENALTY, stepping=None, sample_rate=10.0, progress=None):
-    """Run the FOM and return an :class:`xarray.Dataset` (see module docstring)."""
+             geometry=None, penalty=DEFAULT_PENALTY, stepping=None, sample_rate=10.0, progress=None,
+             step_times=None):
+    """Run the FOM and return an :class:`xarray.Dataset` (see module docstring).
+
+    ``step_times`` (s, increasing, ending at the protocol's end; e.g. another run's
+    ``step_time``): march on these times instead of the adaptive step control, still
+    cutting a step that fails. The adaptive control's choices depend on Newton iteration
+    counts, so its responses jump by the time-discretisation error when a parameter
+    changes a little; on a fixed grid they are smooth in the parameters, as finite
+    differences need."""
     from oomech.errors import InputError
     from oomech.fom import problem, solver, spaces
 
@@ -74,11 +82,19 @@ def simulate(case="compression", protocol="relaxation", params=None, mesh="defau
         raise InputError("penalty", f"allowed range is (0, inf) MPa/um, got {penalty!r}")
     if not (np.isfinite(sample_rate) and sample_rate > 0):
         raise InputError("sample_rate", f"allowed range is (0, inf) Hz, got {sample_rate!r}")
+    if step_times is not None:
+        st = np.asarray(step_times, float).ravel()
+        st = st[st > 0.0]
+        if st.size == 0 or not np.all(np.isfinite(st)) or np.any(np.diff(st) <= 0) \
+                or abs(st[-1] - protocol.duration) > 1e-9 * max(1.0, protocol.duration):
+            raise InputError("step_times", f"must increase strictly and end at the protocol's end "
+                                           f"({protocol.duration:g} s)")
+        step_times = st
     wall0 = _time.perf_counter()
     S = spaces.build_spaces(cm)
     P = problem.CellProblem(S, params, penalty, None)
     traj = solver.integrate(P, protocol, obstacles(case, geo), stepping or solver.Stepping(),
-                            keep_fields=fields, progress=progress)
+                            keep_fields=fields, progress=progress, step_times=step_times)
     wall = _time.perf_counter() - wall0
     return trajectory_dataset(traj, case, protocol, params, cm, S, P.timers, penalty, sample_rate, wall, fields)
 

@@ -37,6 +37,11 @@ class Stepping:
     cut: float = 0.25
     max_cuts: int = 10
     blas_threads: int | None = 1     # BLAS threads while marching (oomech.threads; None: unchanged)
+    #: local time-discretisation error control (None: off, the step follows the Newton
+    #: iteration counts only): the largest estimated local error per step of the reaction
+    #: force (uN) and of the ZP and OP volumes (V/V0); see :func:`local_error_ratio`
+    force_tol: float | None = None
+    volume_tol: float | None = None
 
 
 @dataclasses.dataclass
@@ -229,6 +234,33 @@ def predictor(x, history, dt, moving):
     return x + HOLD_EXTRAPOLATION * dt / h1 * (x - x1)
 
 
+def bisected(times) -> np.ndarray:
+    """Step times with every step of ``times`` (increasing, after 0) split at its midpoint:
+    the refinement of a time-step study (``simulate(..., step_times=bisected(t))``)."""
+    t = np.concatenate([[0.0], np.asarray(times, float)])
+    mid = 0.5 * (t[:-1] + t[1:])
+    return np.column_stack([mid, t[1:]]).ravel()
+
+
+def local_error_ratio(values, times, t_next, value_next, tolerances) -> float:
+    """Estimated local error of a backward-Euler step over its tolerance (max over outputs).
+
+    ``values`` and ``times``: the outputs at the last two converged times of the segment
+    (oldest first); the linear extrapolation through them predicts ``value_next`` at
+    ``t_next``, and for backward Euler with that predictor the local error is
+    dt / (dt + dt_prev) * (value_next - predicted) (the variable-step BDF1 estimate).
+    NaN when fewer than two values are known."""
+    if len(values) < 2:
+        return float("nan")
+    (y0, y1), (t0, t1) = (np.asarray(values[0], float), np.asarray(values[1], float)), times
+    h0, h = t1 - t0, t_next - t1
+    if h0 <= 0 or h <= 0:
+        return float("nan")
+    pred = y1 + h / h0 * (y1 - y0)
+    err = h / (h + h0) * np.abs(np.asarray(value_next, float) - pred)
+    return float(np.max(err / np.asarray(tolerances, float)))
+
+
 def _next_time(t, seg, dt, protocol, stepping):
     t0, t1, moving = seg
     if moving:
@@ -245,7 +277,8 @@ def _next_time(t, seg, dt, protocol, stepping):
     return t + dt
 
 
-def march(protocol, stepping: Stepping, attempt, accept, progress=None, step_times=None, max_wall=None):
+def march(protocol, stepping: Stepping, attempt, accept, progress=None, step_times=None, max_wall=None,
+          error=None):
     """The adaptive backward-Euler step control over a protocol, shared by the FOM and the
     POD-Galerkin ROM: each segment restarts with a small step after a start, reversal or
     hold; steps grow after easy convergence and shrink after hard; a failed step is cut
@@ -255,16 +288,24 @@ def march(protocol, stepping: Stepping, attempt, accept, progress=None, step_tim
     one step; ``accept(t, t_next, result)`` commits a converged one and returns the unknowns
     before it, kept (with the step length, latest first, same segment only) in ``history``
     for the predictor. ``step_times`` replaces the step control by these times (each still
-    cut on failure); ``max_wall`` (s) stops a run that takes longer. Returns (status,
+    cut on failure); ``max_wall`` (s) stops a run that takes longer. ``error(t_next,
+    result, t_segment_start)`` (optional, ignored with ``step_times``): the step's estimated
+    local error over its tolerance; a step above 1 is repeated with a shorter one, and the
+    next step is limited to the length the estimate allows (error ~ dt^2). Returns (status,
     reason, number of cuts); what converged has been accepted.
     """
     from oomech.threads import limited
 
     with limited(stepping.blas_threads):
-        return _march(protocol, stepping, attempt, accept, progress, step_times, max_wall)
+        return _march(protocol, stepping, attempt, accept, progress, step_times, max_wall, error)
 
 
-def _march(protocol, stepping, attempt, accept, progress, step_times, max_wall):
+def _error_factor(ratio):
+    """Step-length factor for a local error ratio (error ~ dt^2, safety 0.9)."""
+    return float(np.clip(0.9 / np.sqrt(ratio), 0.2, 4.0)) if ratio > 0 else 4.0
+
+
+def _march(protocol, stepping, attempt, accept, progress, step_times, max_wall, error=None):
     n_cuts = 0
     status, reason = "ok", ""
     prev_dir = 0.0
@@ -290,6 +331,11 @@ def _march(protocol, stepping, attempt, accept, progress, step_times, max_wall):
                 nxt = next(s for s in fixed if s > t + eps)
                 t_next = min(t_next, nxt) if cuts_here else nxt
             ok, its, why, result = attempt(t, t_next, moving, history)
+            ratio = error(t_next, result, t0) if (ok and error is not None and step_times is None) else float("nan")
+            if ok and ratio > 1.0:
+                # a converged step whose local time error is above tolerance: shorter, no cut count
+                dt = (t_next - t) * _error_factor(ratio)
+                continue
             if not ok:
                 cuts_here += 1
                 n_cuts += 1
@@ -311,12 +357,15 @@ def _march(protocol, stepping, attempt, accept, progress, step_times, max_wall):
                 dt = step_dt * 0.7
             else:
                 dt = step_dt
+            if np.isfinite(ratio):
+                dt = min(dt, step_dt * _error_factor(ratio))
     return status, reason, n_cuts
 
 
 def integrate(problem: CellProblem, protocol, delta_to_obstacles, stepping: Stepping = Stepping(),
-              keep_fields: bool = False, progress=None) -> Trajectory:
+              keep_fields: bool = False, progress=None, step_times=None) -> Trajectory:
     """Integrate the protocol; ``delta_to_obstacles(delta)`` places the rigid bodies.
+    ``step_times``: march on these times instead of the adaptive control (see :func:`march`).
 
     Works on a shallow copy of ``problem`` (the caller's object is not modified; the
     copy shares its spaces, sparsity patterns and timers)."""
@@ -350,5 +399,20 @@ def integrate(problem: CellProblem, protocol, delta_to_obstacles, stepping: Step
                                   ev.friction_work))
         return before.x
 
-    status, reason, n_cuts = march(protocol, stepping, attempt, accept, progress)
+    error = None
+    if stepping.force_tol is not None or stepping.volume_tol is not None:
+        ftol = np.inf if stepping.force_tol is None else stepping.force_tol
+        vtol = np.inf if stepping.volume_tol is None else stepping.volume_tol
+
+        def outputs(forces, volumes):          # reaction forces (uN) and V/V0 of ZP and OP
+            return np.concatenate([np.atleast_1d(np.asarray(forces, float)), [v / v0 for v, v0 in volumes[:2]]])
+
+        def error(t_next, res, t_seg):
+            prev = [r for r in records[-2:] if r.time >= t_seg - 1e-12]
+            f = outputs(res.evaluation.forces, problem.volumes(res.x))
+            tol = np.concatenate([np.full(f.size - 2, ftol), [vtol, vtol]])
+            return local_error_ratio([outputs(r.forces, r.volumes) for r in prev], tuple(r.time for r in prev),
+                                     t_next, f, tol)
+
+    status, reason, n_cuts = march(protocol, stepping, attempt, accept, progress, step_times, error=error)
     return Trajectory(records, status, reason, n_cuts, timings, state)

@@ -15,7 +15,7 @@ import numpy as np
 from oomech.fom import analytic, mesh as mesh_mod, protocol as protocol_mod
 from oomech.fom.parameters import Parameters
 from oomech.fom.simulate import dissipated_work, simulate, volume_overshoot
-from oomech.fom.solver import Stepping
+from oomech.fom.solver import Stepping, bisected
 
 log = logging.getLogger(__name__)
 
@@ -49,10 +49,12 @@ def elastic_isotropic(params: Parameters | None = None, match_ooplasm=False) -> 
 
 
 # ---------------------------------------------------------------------------- analytic
-def terzaghi(nz=16, steps_per_ramp=20, strain=1e-3, limit=0.03, k_ratio=1.0) -> Check:
+def terzaghi(nz=16, steps_per_ramp=20, strain=1e-3, limit=0.03, k_ratio=1.0, stepping=None) -> Check:
     """Linear biphasic confined compression (ramp then hold) vs the series solution.
     ``k_ratio`` scales the conductivity along the column axis (the through-thickness
-    direction of the anisotropic-permeability effect), so c_v scales with it."""
+    direction of the anisotropic-permeability effect), so c_v scales with it.
+    ``stepping(t_ramp, tau)`` (optional) makes the step control instead of the fixed
+    schedule of ``steps_per_ramp`` steps per ramp with growth 1.1."""
     params = elastic_isotropic().replace(kappa_op=1e12, k_ratio=k_ratio)
     m = analytic.linearised_zp_moduli(params)
     H, a = 14.43, 10.0
@@ -62,7 +64,7 @@ def terzaghi(nz=16, steps_per_ramp=20, strain=1e-3, limit=0.03, k_ratio=1.0) -> 
     t_ramp, t_end = 0.2 * tau, 2.0 * tau
     prot = protocol_mod.Protocol("terzaghi", np.array([0.0, t_ramp, t_end]), np.array([0.0, strain, strain]))
     st = Stepping(max_delta_step=strain / steps_per_ramp, dt_hold_initial=t_ramp / steps_per_ramp,
-                  dt_max=2 * tau / steps_per_ramp, growth=1.1)
+                  dt_max=2 * tau / steps_per_ramp, growth=1.1) if stepping is None else stepping(t_ramp, tau)
     ds = simulate("column", prot, params, mesh=mesh_mod.column(radius=a, height=H, nz=nz), stepping=st, penalty=1e3)
     t, F = ds.step_time.values, ds.force_step.values
     Fa = analytic.confined_compression_stress(t, H, c_v, H_A, strain * H / t_ramp, t_ramp) * np.pi * a**2
@@ -70,7 +72,7 @@ def terzaghi(nz=16, steps_per_ramp=20, strain=1e-3, limit=0.03, k_ratio=1.0) -> 
     return _check("terzaghi", err, limit, "confined compression: max |F - F_series| / F_peak",
                   {"nz": nz, "steps_per_ramp": steps_per_ramp, "tau_s": tau, "F_peak_fe": float(F.max()),
                    "F_peak_series": float(Fa.max()), "F_end_fe": float(F[-1]), "F_end_series": float(Fa[-1]),
-                   "status": ds.attrs["status"]})
+                   "status": ds.attrs["status"], "steps": int(ds.step_time.size - 1)})
 
 
 def hertz(level="coarse", delta=0.01, limit=0.1) -> Check:
@@ -140,6 +142,34 @@ def convergence(name, runs: dict, limit=0.02) -> list[Check]:
         out.append(_check(f"{name}:{q}", rel, limit, f"{name} convergence of {q}: |{keys[-2]} - {keys[-1]}| / |{keys[-1]}|",
                           {"values": dict(zip(keys, v)), "observed_rate": rate}))
     return out
+
+
+def time_error(runs: dict, force_limit=0.02, volume_limit_pp=0.3) -> list[Check]:
+    """The time-discretisation error of the first of three runs whose steps halve
+    (dict order), over the whole curves on the 10 Hz grid: the observed order p from the
+    force differences and the Richardson estimate (y1 - y2) 2^p / (2^p - 1); max |error|
+    of the force over the peak force, and of the ZP volume in percentage points."""
+    r1, r2, r4 = runs.values()
+    t = r1.time.values
+
+    def on(ds, v):
+        return np.interp(t, ds.time.values, ds[v].values)
+    F = [on(r, "force") for r in (r1, r2, r4)]
+    e1, e2 = np.linalg.norm(F[0] - F[1]), np.linalg.norm(F[1] - F[2])
+    p = math.log2(e1 / e2) if e2 > 0 and e1 > e2 else float("nan")
+    fac = 2.0 ** p / (2.0 ** p - 1.0) if np.isfinite(p) and p > 0 else float("nan")
+    eF = fac * (F[0] - F[1])
+    V = [on(r, "volume_zp") for r in (r1, r2)]
+    eV = 100 * fac * (V[0] - V[1])
+    k = int(np.nanargmax(np.abs(eF))) if np.all(np.isfinite(eF)) else 0
+    details = {"observed_order": p, "steps": [int(r.step_time.size - 1) for r in (r1, r2, r4)],
+               "force_error_rms_uN": float(np.sqrt(np.mean(eF ** 2))), "force_error_max_uN": float(np.max(np.abs(eF))),
+               "time_of_force_error_max_s": float(t[k]), "volume_zp_error_max_pp": float(np.max(np.abs(eV)))}
+    peak = float(np.max(np.abs(F[2])))
+    return [_check("time_error:force", float(np.max(np.abs(eF))) / peak, force_limit,
+                   "time-discretisation error of the default steps: max |F - F_exact| / F_peak (Richardson)", details),
+            _check("time_error:volume_zp_pp", float(np.max(np.abs(eV))), volume_limit_pp,
+                   "time-discretisation error of the default steps: max |V_ZP - V_exact| (pp, Richardson)", details)]
 
 
 def newton_residuals(level="coarse") -> Check:
@@ -224,13 +254,16 @@ def run_suite(quick: bool = False, progress=None) -> dict:
     checks.append(scan_line_check(relax[base]))
     if not quick:
         checks += convergence("mesh", relax)
-    steps = {}
-    for name, st in (("dt_x2", Stepping(max_delta_step=0.04, dt_hold_initial=0.1, dt_max=60.0)),
-                     ("dt_x1", Stepping()),
-                     ("dt_x0.5", Stepping(max_delta_step=0.01, dt_hold_initial=0.025, dt_max=15.0))):
-        say(f"time-step study {name}")
-        steps[name] = relax[base] if name == "dt_x1" else simulate("compression", "relaxation", mesh=base, stepping=st)
+    # time-step study: every step of the adaptive run bisected once and twice (halving
+    # the control's caps would not halve the steps: they grow by the iteration rule)
+    g1 = relax[base].step_time.values[1:]
+    g2 = bisected(g1)
+    steps = {"dt_x1": relax[base]}
+    for name, g in (("dt_x0.5", g2), ("dt_x0.25", bisected(g2))):
+        say(f"time-step study {name} (every step bisected)")
+        steps[name] = simulate("compression", "relaxation", mesh=base, step_times=g)
     checks += convergence("time_step", steps, limit=0.02)
+    checks += time_error(steps)
     pens = {}
     for eps in (0.25, 1.0, 4.0):
         say(f"penalty study {eps} MPa/um")

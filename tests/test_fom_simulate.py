@@ -118,3 +118,15 @@ def test_one_interface_for_all_models():
         api.simulate("compression", "relaxation", model="rom")
     with pytest.raises(InputError, match="model"):
         api.simulate("compression", "relaxation", model="gp")
+
+
+def test_given_step_times_reproduce_the_adaptive_run(relax):
+    again = simulate("compression", "relaxation", mesh="coarse", step_times=relax.step_time.values)
+    np.testing.assert_array_equal(again.step_time.values, relax.step_time.values)
+    np.testing.assert_allclose(again.force_step.values, relax.force_step.values, rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("times", [[1.0, 0.5, 316.11428571], [1.0, 2.0], [1.0, np.nan, 316.11428571]])
+def test_bad_step_times_name_the_field(times):
+    with pytest.raises(InputError, match="step_times"):
+        simulate("compression", "relaxation", mesh="coarse", step_times=times)

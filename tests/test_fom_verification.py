@@ -48,3 +48,33 @@ def test_newton_order_and_scan_line():
     checks = {c.name: c for c in verification.relaxation_checks(ds)}
     assert checks["op_pressure_smooth"].passed and checks["op_pressure_smooth"].details["mean_pressure_MPa"] < 0
     assert checks["op_volume"].passed and checks["fluid_balance"].passed
+
+
+def test_local_error_estimate_of_backward_euler_is_exact_for_a_parabola():
+    """y = a t^2: backward Euler's local error over a step h is a h^2 (y(t+h) - y(t) - h y'(t+h)),
+    which the predictor-based estimate recovers for unequal steps too."""
+    from oomech.fom.solver import local_error_ratio
+    a = 3.0
+    for t0, t1, t2 in ((1.0, 1.5, 2.0), (0.2, 0.3, 0.7)):
+        h = t2 - t1
+        ratio = local_error_ratio([a * t0 ** 2, a * t1 ** 2], (t0, t1), t2, a * t2 ** 2, 1.0)
+        # the estimate of the variable-step BDF1 local error: h/(h+h0) |y2 - p| = a h^2
+        assert abs(ratio - a * h ** 2) < 1e-12, (ratio, a * h ** 2)
+    assert np.isnan(local_error_ratio([1.0], (0.0,), 1.0, 2.0, 1.0))      # nothing to extrapolate
+
+
+def test_time_error_control_meets_the_series_solution():
+    """Terzaghi consolidation starts like sqrt(t), so its error sits in the first steps of
+    the ramp: a small first step with the local-error control lets the steps grow only as
+    the solution allows and cuts the error to the spatial one; the same small first step
+    without the control leaves most of it."""
+    from oomech.fom.solver import Stepping
+
+    def controlled(tol):
+        return lambda tr, tau: Stepping(max_delta_step=2e-4, dt_hold_initial=tr / 1000, dt_max=tau, force_tol=tol)
+    fixed = verification.terzaghi(nz=32, steps_per_ramp=20)
+    free = verification.terzaghi(nz=32, stepping=lambda tr, tau: Stepping(max_delta_step=2e-4, dt_hold_initial=tr / 1000,
+                                                                            dt_max=tau))
+    ctl = verification.terzaghi(nz=32, stepping=controlled(5e-6))
+    assert ctl.value < 0.01 and ctl.value < 0.4 * fixed.value and ctl.value < 0.5 * free.value, \
+        (ctl.value, fixed.value, free.value)
