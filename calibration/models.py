@@ -106,10 +106,13 @@ class FomModel:
     """The full model at the same unit vectors (one simulation per row and target)."""
     name = "fom"
 
-    def __init__(self, box, targets, space: ParameterSpace, mesh="coarse", progress=None, imaging=True):
+    def __init__(self, box, targets, space: ParameterSpace, mesh="coarse", progress=None, imaging=True,
+                 step_times=None):
         """``imaging``: for targets whose volumes come from images (``pixel_um``), the FOM's
         volumes are measured the same way (torus cubature on pixelised images), so model
-        and data share the measurement operator and its systematic error."""
+        and data share the measurement operator and its systematic error. ``step_times``:
+        per target, the times to march on (None: the adaptive step control); see
+        :meth:`frozen_steps`."""
         self.box = box
         self.imaging = bool(imaging)
         self._spaces = {}
@@ -118,11 +121,30 @@ class FomModel:
         self.mesh = mesh
         self.n_evals = 0
         self.progress = progress
+        self.step_times = tuple(step_times) if step_times is not None else (None,) * len(self.targets)
         self.runs = []            # (u, target tag, Dataset) of every run, for the reports
+
+    def _derived(self, **kw) -> "FomModel":
+        args = dict(mesh=self.mesh, progress=self.progress, imaging=self.imaging, step_times=self.step_times)
+        return FomModel(self.box, self.targets, self.space, **dict(args, **kw))
 
     def with_exact_volumes(self) -> "FomModel":
         """A copy whose volumes are the exact FE ones (no imaging), sharing nothing mutable."""
-        return FomModel(self.box, self.targets, self.space, mesh=self.mesh, progress=self.progress, imaging=False)
+        return self._derived(imaging=False)
+
+    def frozen_steps(self, u) -> "FomModel":
+        """A copy that marches every target on the step times the adaptive control chose
+        at ``u`` (one run per target). The adaptive control's choices depend on Newton
+        iteration counts, so its responses jump (by the time-discretisation error, tens
+        of chi^2 units at 0.2 uN sensor noise) when a parameter changes a little; on
+        frozen steps they are smooth, as finite differences and trust regions need. A
+        target whose run at ``u`` failed keeps the adaptive control."""
+        probe = FomModel(self.box, self.targets, self.space, mesh=self.mesh, imaging=False)
+        grids = []
+        for t in self.targets:
+            ds = probe.simulate(u, t)
+            grids.append(ds.step_time.values.copy() if ds.attrs["status"] == "ok" else None)
+        return self._derived(step_times=tuple(grids))
 
     def simulate(self, u, t):
         from oomech.fom import mesh as mesh_mod
@@ -135,7 +157,8 @@ class FomModel:
         vals = {n: float(v) for n, v in zip(self.box.names, X) if n not in ("D", "t_zp")}
         prot = protocol_mod.named(t.protocol, t.D)
         ds = simulate(t.case, prot, Parameters(vals), mesh=self.mesh, geometry=mesh_mod.Geometry(t.D, t.t_zp),
-                      fields=self.imaging and t.pixel_um is not None)
+                      fields=self.imaging and t.pixel_um is not None,
+                      step_times=next(g for x, g in zip(self.targets, self.step_times) if x is t))
         if ds.attrs["status"] != "ok":
             log.warning("FOM run at %s failed: %s (using what converged)", vals, ds.attrs["reason"])
         self.runs.append((np.array(u, float), t.tag, ds))

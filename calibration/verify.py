@@ -110,34 +110,43 @@ def verify(fit, sur_model, fom_model, objective, tol_force: float = 0.01, tol_vo
                         tuple(iters), steps, r_f, J_f)
 
 
-def polish(fom_model, objective, u, fom, steps: int = 3, h: float = 0.02, halvings: int = 3,
-           chi2_tol: float = 0.1, surrogate=None):
-    """Steps on the FOM from ``u`` (unit coordinates; ``fom`` its predictions) on the
-    likelihood's chi^2, sum(Lambda r^2), with the weights of :func:`uncertainty.noise_model`
+def polish(fom_model, objective, u, fom, steps: int = 3, h: float = 0.005, radius: float = 0.2,
+           trials: int = 4, chi2_tol: float = 0.1, surrogate=None):
+    """Trust-region steps on the FOM from ``u`` (unit coordinates; ``fom`` its predictions)
+    on the likelihood's chi^2, sum(Lambda r^2), with the weights of :func:`uncertainty.noise_model`
     re-estimated from the FOM residuals before each step (feasible generalised least
     squares), so the point estimate and its Laplace uncertainty describe the same criterion.
 
+    All runs march on the step times the adaptive control chose at ``u``
+    (``fom_model.frozen_steps``, where the model has it): with adaptive steps the
+    responses jump when a parameter changes a little, which breaks finite differences.
     Each step takes J_f, the FOM residuals' Jacobian, by forward differences of step ``h``
     (backward at the upper bound) with exact FE volumes (image volumes are step functions of
     the parameters); the residuals themselves are those of ``fom_model`` (volumes as
-    measured). Without ``surrogate`` the step is Gauss-Newton: the bounded linear least
-    squares min |L^1/2 (J_f du + r)| with -1 <= u + du <= 1. With it, the step minimises
-    chi^2 of the first-order corrected surrogate, r_s(v) + (r_f - r_s)(u) + (J_f - J_s)(v - u),
-    which matches the FOM's residuals and Jacobian at u and keeps the surrogate's curvature,
-    so it follows a curved valley that a linear model leaves after one step (first-order
-    output space mapping; its fixed points are the FOM's stationary points). Either step is
-    halved up to ``halvings`` times until the FOM's chi^2 falls; the loop stops when chi^2
-    falls by less than ``chi2_tol``. Returns (u, fom, Eq. 16 objective, per-step records,
-    residuals, Jacobian at the last linearisation)."""
+    measured). The step minimises chi^2 of a model inside the box |v - u|_inf <= Delta
+    (and the unit box): without ``surrogate`` the linear one, r + J_f (v - u) (Gauss-Newton);
+    with it the first-order corrected surrogate, r_s(v) + (r_f - r_s)(u) + (J_f - J_s)(v - u),
+    which matches the FOM's residuals and Jacobian at u and keeps the surrogate's
+    curvature, so it can follow a curved valley (trust-region model management, the
+    first-order output space mapping: its fixed points are the FOM's stationary points).
+    The trial is kept if the FOM's chi^2 falls; Delta (first ``radius``) shrinks to a
+    quarter of the step when the FOM's decrease is below a quarter of the model's (up to
+    ``trials`` trials per Jacobian) and doubles when it is above three quarters at the
+    boundary. The loop stops when chi^2 falls by less than ``chi2_tol``. Returns
+    (u, fom, Eq. 16 objective, per-step records, residuals, Jacobian at the last
+    linearisation)."""
     from scipy.optimize import least_squares, lsq_linear
 
     from oomech.calibration import uncertainty
 
+    u = np.array(u, float)
+    if hasattr(fom_model, "frozen_steps"):
+        fom_model = fom_model.frozen_steps(u)
+        fom = _first(fom_model.predict(u[None, :]))
     targets = fom_model.targets
     smooth = fom_model.with_exact_volumes()
-    u = np.array(u, float)
     r = objective.residuals(targets, fom)
-    records, J = [], None
+    records, J, delta = [], None, float(radius)
     for k in range(steps):
         lam = uncertainty.noise_model(r, objective, targets).row_weights
         sq = np.sqrt(lam)
@@ -150,7 +159,11 @@ def polish(fom_model, objective, u, fom, steps: int = 3, h: float = 0.02, halvin
                              for i in range(u.size)])
         ok = np.isfinite(r) & np.all(np.isfinite(J), axis=1)
         if surrogate is None:
-            du = lsq_linear(sq[ok, None] * J[ok], -sq[ok] * r[ok], bounds=(-1.0 - u, 1.0 - u)).x
+            def model(v):
+                return sq[ok] * (r[ok] + J[ok] @ (v - u))
+
+            def argmin(lo, hi):
+                return u + lsq_linear(sq[ok, None] * J[ok], -sq[ok] * r[ok], bounds=(lo - u, hi - u)).x
         else:
             def rs(v):
                 return objective.residuals(targets, surrogate.predict(np.atleast_2d(v)))[0]
@@ -158,26 +171,43 @@ def polish(fom_model, objective, u, fom, steps: int = 3, h: float = 0.02, halvin
             Js = np.column_stack([(rs(u + hs[i] * np.eye(u.size)[i]) - rs0) / hs[i] for i in range(u.size)])
             off, D = (r - rs0)[ok], (J - Js)[ok]
 
-            def corrected(v):
+            def model(v):
                 return sq[ok] * (rs(v)[ok] + off + D @ (v - u))
-            du = least_squares(corrected, u, bounds=(-1.0, 1.0), method="trf", diff_step=1e-4,
-                               xtol=1e-10, ftol=1e-12, gtol=1e-10, max_nfev=200).x - u
+
+            def argmin(lo, hi):
+                return least_squares(model, np.clip(u, lo, hi), bounds=(lo, hi), method="trf", diff_step=1e-4,
+                                     xtol=1e-10, ftol=1e-12, gtol=1e-10, max_nfev=200).x
         rec = {"step": k + 1, "chi2_before": chi2, "objective_before": objective.value(targets, fom),
-               "accepted": False, "step_norm": float(np.linalg.norm(du)),
+               "accepted": False, "step_norm": 0.0, "trials": 0,
                "model": "gauss-newton" if surrogate is None else "corrected surrogate"}
-        for _ in range(halvings + 1):
-            fom_t = _first(fom_model.predict((u + du)[None, :]))
+        m0 = float(np.sum(model(u) ** 2))
+        for _ in range(trials):
+            lo, hi = np.maximum(-1.0, u - delta), np.minimum(1.0, u + delta)
+            v = argmin(lo, hi)
+            predicted = m0 - float(np.sum(model(v) ** 2))
+            if not predicted > 1e-9 * max(chi2, 1.0):
+                rec["stationary"] = True          # the model sees no decrease: a stationary point
+                break
+            rec["trials"] += 1
+            fom_t = _first(fom_model.predict(v[None, :]))
             r_t = objective.residuals(targets, fom_t)
             chi2_t = float(np.sum(lam * r_t ** 2))
-            if np.isfinite(chi2_t) and chi2_t < chi2:
-                u, fom, r = u + du, fom_t, r_t
+            rho = (chi2 - chi2_t) / predicted if np.isfinite(chi2_t) else -np.inf
+            size = float(np.max(np.abs(v - u)))
+            if rho < 0.25:
+                delta = 0.25 * size
+            elif rho > 0.75 and size >= 0.99 * delta:
+                delta = 2.0 * delta
+            if rho > 0.0:
                 rec.update(accepted=True, chi2_after=chi2_t, objective_after=objective.value(targets, fom_t),
-                           step_norm=float(np.linalg.norm(du)))
+                           step_norm=float(np.linalg.norm(v - u)), ratio=float(rho))
+                u, fom, r = v, fom_t, r_t
                 break
-            du = 0.5 * du
+        rec["radius"] = delta
         records.append(rec)
-        log.info("step %d on the FOM (%s): chi2 %.6g -> %s", k + 1, rec["model"], chi2,
-                 f"{rec['chi2_after']:.6g}" if rec["accepted"] else "no decrease, kept the point")
+        log.info("step %d on the FOM (%s): chi2 %.6g -> %s (%d trials, radius %.3g)", k + 1, rec["model"], chi2,
+                 f"{rec['chi2_after']:.6g}" if rec["accepted"] else "no decrease, kept the point",
+                 rec["trials"], delta)
         if not rec["accepted"] or chi2 - rec["chi2_after"] < chi2_tol:
             break
     return u, fom, objective.value(targets, fom), tuple(records), r, J

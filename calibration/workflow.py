@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 
-from oomech.calibration import models, objective as objective_mod, search, uncertainty
+from oomech.calibration import models, numerical as numerical_mod, objective as objective_mod, search, uncertainty
 from oomech.calibration import verify as verify_mod
 
 log = logging.getLogger(__name__)
@@ -24,6 +24,7 @@ class ParameterEstimate:
     sd_log: float                 # total sd of ln(value) (of value for linear inputs): data + surrogate
     sd_log_data: float            # the Laplace (data) part
     sd_log_surrogate: float       # the ensemble-member part
+    sd_log_numerical: float       # the FOM's time-discretisation part (calibration.numerical)
     interval: tuple               # 95 % interval, value -/+ 1.96 sd (physical), clipped to the box
     profile_interval: tuple       # 95 % profile-likelihood interval (physical), clipped to the box
     status: str                   # identifiable | bounded on one side | not identifiable
@@ -44,6 +45,7 @@ class CalibrationResult:
     quality_surrogate: dict
     verification: object          # verify.Verification or None
     seconds: dict
+    numerical: object = None      # numerical.TimeDiscretisation at the final point, or None
 
     @property
     def values(self) -> dict:
@@ -65,14 +67,19 @@ def default_held(surrogate, free) -> dict:
 
 def run(surrogate, targets, free=None, held=None, objective=objective_mod.Objective(), verify: str = "fom",
         mesh: str = "coarse", seed: int = 0, starts: int = 4, profile_points: int = 5, tol_force: float = 0.01,
-        tol_volume_pp: float = 0.3, max_refine: int = 3, polish: int = 0, progress=None) -> CalibrationResult:
+        tol_volume_pp: float = 0.3, max_refine: int = 3, polish: int = 0, numerical: bool = True,
+        progress=None) -> CalibrationResult:
     """Calibrate on the surrogate, estimate the uncertainty, verify on the FOM.
 
     ``polish``: at most this many steps on the FOM's chi^2 after the verification and
     space mapping (verify.polish; it stops once chi^2 falls by less than 0.1; default 0:
     none, experimental: the steps can stop short of the FOM's optimum, see the README).
     When one ran, the data part of the uncertainty is the Laplace approximation with the
-    FOM's residuals and Jacobian at the final point."""
+    FOM's residuals and Jacobian at the final point.
+
+    ``numerical`` (with ``verify="fom"``): add the FOM's time-discretisation error at the
+    final point to the uncertainty (:mod:`numerical`; three FOM runs per target, on 1, 2
+    and 4 times the steps)."""
     from oomech.errors import InputError
 
     if not (isinstance(polish, int) and 0 <= polish <= 50):
@@ -94,32 +101,42 @@ def run(surrogate, targets, free=None, held=None, objective=objective_mod.Object
     log.info("surrogate calibration: objective %.4g in %.1f s (%d evaluations); uncertainty %.1f s",
              fit.objective, t1 - t0, fit.n_evals, t2 - t1)
     sur_pred = [{q: v[0] for q, v in p.items()} for p in sm.predict(fit.u[None, :])]
-    ver = None
+    ver, num = None, None
     if verify == "fom":
         fm = models.FomModel(surrogate.box, targets, space, mesh=mesh, progress=progress)
         ver = verify_mod.verify(fit, sm, fm, objective, tol_force, tol_volume_pp, max_refine, polish)
+        J = fit.jacobian
         if ver.fom_jacobian is not None and np.all(np.isfinite(ver.fom_jacobian)) \
                 and np.all(np.isfinite(ver.fom_residuals)):
-            lap = uncertainty.laplace(dataclasses.replace(fit, residuals=ver.fom_residuals, jacobian=ver.fom_jacobian),
+            J = ver.fom_jacobian
+            lap = uncertainty.laplace(dataclasses.replace(fit, residuals=ver.fom_residuals, jacobian=J),
                                       objective, sm.targets)
+        if numerical:
+            num = numerical_mod.time_discretisation(fm, objective, ver.u, J, lap.row_weights)
+            log.info("time-discretisation error of the FOM (force RMS / residual RMS): %s; estimate shift %s",
+                     {k: round(v, 3) for k, v in num.force_error_rms.items()}, np.round(num.shift, 4))
     # intervals are centred on the final (FOM-verified, possibly refined) values
     est = estimates(space, fit.u if ver is None else ver.u, lap, cov_m, prof,
-                    fom_curvature=ver is not None and ver.fom_jacobian is not None)
+                    fom_curvature=ver is not None and ver.fom_jacobian is not None,
+                    cov_num=None if num is None else num.cov_u)
     t3 = time.perf_counter()
     return CalibrationResult(list(targets), space, fit, lap, cov_m, prof, est, sur_pred,
                              objective_mod.fit_quality(targets, sur_pred), ver,
-                             {"search": t1 - t0, "uncertainty": t2 - t1, "verification": t3 - t2, "total": t3 - t0})
+                             {"search": t1 - t0, "uncertainty": t2 - t1, "verification": t3 - t2, "total": t3 - t0}, num)
 
 
-def estimates(space, u, lap, cov_m, prof, fom_curvature: bool = False) -> list:
-    """One estimate per free parameter, with the profile's status. With ``fom_curvature``
+def estimates(space, u, lap, cov_m, prof, fom_curvature: bool = False, cov_num=None) -> list:
+    """One estimate per free parameter, with the profile's status. The total sd adds
+    the data (Laplace), surrogate (ensemble members) and numerical (``cov_num``, the FOM's
+    time-discretisation error, see :mod:`numerical`) parts in quadrature. With ``fom_curvature``
     (the Laplace's data part comes from the FOM's Jacobian after steps on the FOM's chi^2,
     while the profiles are the surrogate's) the status is made stricter where the Laplace
     interval reaches the box: both ends -> not identifiable, one end -> bounded on one side.
     A parameter then counts as identifiable only if both the surrogate's profile and the
     FOM's curvature bound it (a weak direction such as nu-beta can look sharper on the
     surrogate than on the FOM). Without it the profile, the better global measure of the
-    same model, decides alone."""
+    same model, decides alone. With ``cov_num`` the same stricter rule applies to the total
+    interval: the surrogate's profile knows nothing of the FOM's discretisation error."""
     box = space.box
     out = []
     for j, (name, pr) in enumerate(zip(space.free, prof)):
@@ -128,14 +145,16 @@ def estimates(space, u, lap, cov_m, prof, fom_curvature: bool = False) -> list:
         half = 0.5 * ((np.log(hi) - np.log(lo)) if lg else (hi - lo))
         sd_d = float(lap.sd_u[j] * half)
         sd_m = float(np.sqrt(max(cov_m[j, j], 0.0)) * half)
-        sd = float(np.hypot(sd_d, sd_m))
+        sd_n = 0.0 if cov_num is None else float(np.sqrt(max(cov_num[j, j], 0.0)) * half)
+        sd = float(np.sqrt(sd_d ** 2 + sd_m ** 2 + sd_n ** 2))
         v = space.values(u)[name]
         a, b = (np.log(lo), np.log(hi)) if lg else (lo, hi)
         c = np.log(v) if lg else v
         ends = (c - 1.96 * sd, c + 1.96 * sd)
         iv = tuple(float(np.exp(x)) if lg else float(x) for x in np.clip(ends, a, b))
         status = pr.status
-        reach_lo, reach_hi = bool(ends[0] <= a) and fom_curvature, bool(ends[1] >= b) and fom_curvature
+        strict = fom_curvature or cov_num is not None
+        reach_lo, reach_hi = bool(ends[0] <= a) and strict, bool(ends[1] >= b) and strict
         if reach_lo and reach_hi:
             status = "not identifiable"
         elif (reach_lo or reach_hi) and status == "identifiable":
@@ -145,6 +164,6 @@ def estimates(space, u, lap, cov_m, prof, fom_curvature: bool = False) -> list:
             z = np.array(u, float)
             z[j] = uval
             return space.values(z)[name]
-        out.append(ParameterEstimate(name, v, sd, sd_d, sd_m, iv,
+        out.append(ParameterEstimate(name, v, sd, sd_d, sd_m, sd_n, iv,
                                      (phys(pr.interval_u[0]), phys(pr.interval_u[1])), status, lg, (float(lo), float(hi))))
     return out

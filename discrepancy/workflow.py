@@ -153,7 +153,7 @@ def calibrate_baseline(targets, settings: Settings, fom: FOM, surrogate=None) ->
     base = dict(settings.start)
     if surrogate is not None:
         from oomech.calibration import workflow
-        res = workflow.run(surrogate, cal, verify="fom", mesh=settings.mesh)
+        res = workflow.run(surrogate, cal, verify="fom", mesh=settings.mesh, numerical=False)   # values only
         return dict(res.space.held) | res.values | base
     from scipy.optimize import least_squares
 

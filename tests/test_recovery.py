@@ -32,15 +32,17 @@ def test_fom_verified_fit_and_recovered_parameters(recovered):
     res, truth = recovered
     q = res.verification.quality_fom["compression_relaxation"]
     assert q["r2_force"] >= 0.99 and q["r2_volume_zp"] >= 0.99, q
-    # the parameters the calibration reports as precise (identifiable, 95 % interval within
+    # the parameters the data determine precisely (data part of the 95 % interval within
     # +-10 %) come back within 10 %; the weakly determined ones (here nu and beta, a
-    # correlated pair with intervals of about +-27 % and +-50) are checked against their
-    # own intervals in test_truth_within_the_reported_uncertainty
-    precise = [e for e in res.estimates if e.status == "identifiable" and e.log_scale and 1.96 * e.sd_log <= 0.1]
+    # correlated pair) are checked against their own intervals in
+    # test_truth_within_the_reported_uncertainty. The total interval also counts the FOM's
+    # time-discretisation error (calibration.numerical), which the synthetic data share.
+    precise = [e for e in res.estimates if e.status == "identifiable" and e.log_scale and 1.96 * e.sd_log_data <= 0.1]
     assert {"c0", "c_f", "c_fd"} <= {e.name for e in precise}
     for e in precise:
         err = abs(res.values[e.name] / truth[e.name] - 1.0)
         assert err < 0.1, (e.name, res.values[e.name], truth[e.name])
+    assert all(e.sd_log_numerical > 0 for e in res.estimates)
 
 
 @pytest.mark.slow

@@ -1,0 +1,103 @@
+"""Numerical uncertainty of the estimate: the FOM's time-discretisation error.
+
+The FOM is run at the estimate on the steps the adaptive control chose, and again with
+every step bisected once and twice. The observed order p = log2(|y - y_2| / |y_2 - y_4|)
+(force, over the data's sample times) gives the Richardson estimate of the error of the
+response the calibration used, e = (y - y_2) 2^p / (2^p - 1); p is clipped to
+[``MIN_ORDER``, 2] (backward Euler's formal order is 1; on the coarse relaxation the
+observed one is about 0.67, tests/test_numerical.py). The estimate moves by the
+linearised weighted least-squares response to that error, du = (J^T Lambda J)^-1
+J^T Lambda e (Lambda the likelihood's row weights, J the Jacobian of the Laplace
+approximation), which enters the uncertainty as the systematic covariance du du^T: the
+numerical part u_num of an ASME V&V 20 validation uncertainty.
+
+On the coarse mesh with the default step control this part is not small: the force
+error is several times the RMS of 0.2 uN sensor noise, largest just after the ramp.
+Synthetic data made by the same discretisation share most of it, so for them the part is
+conservative; for measured data it is the honest part.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from oomech.fom.solver import bisected  # noqa: F401  (re-exported: the refinement used here)
+
+#: the smallest order the Richardson estimate assumes (a conservative floor when the three
+#: runs do not show an asymptotic rate)
+MIN_ORDER = 0.5
+
+
+@dataclasses.dataclass(frozen=True)
+class TimeDiscretisation:
+    error: np.ndarray          # Richardson estimate of the residuals' discretisation error
+    shift: np.ndarray          # du: the estimate's linearised response to it (unit coordinates)
+    cov_u: np.ndarray          # du du^T
+    order: dict                # target tag -> observed order (force), clipped
+    force_error_rms: dict      # target tag -> RMS of the force error / RMS of the force residual
+
+
+def observed_order(y1, y2, y4) -> float:
+    """log2(|y1 - y2| / |y2 - y4|) for responses on steps h, h/2, h/4, clipped to
+    [MIN_ORDER, 2]; MIN_ORDER when the differences do not shrink."""
+    e1, e2 = float(np.linalg.norm(np.subtract(y1, y2))), float(np.linalg.norm(np.subtract(y2, y4)))
+    if not (np.isfinite(e1) and np.isfinite(e2)) or e2 <= 0.0 or e2 >= e1:
+        return MIN_ORDER if e1 > 0.0 else 2.0
+    return float(np.clip(np.log2(e1 / e2), MIN_ORDER, 2.0))
+
+
+def time_discretisation(fom_model, objective, u, jacobian, row_weights) -> TimeDiscretisation:
+    """Three FOM runs per target at ``u`` (adaptive steps, bisected once, twice; exact FE
+    volumes, smooth in the solution), the Richardson error of the first and its effect
+    on the estimate. Targets whose runs failed contribute no error."""
+    from oomech.calibration.uncertainty import block_sizes
+
+    targets = fom_model.targets
+    base = fom_model.with_exact_volumes()
+    u = np.asarray(u, float)
+
+    def first(p):
+        return [{q: np.asarray(v)[0] for q, v in d.items()} for d in p]
+    r1 = objective.residuals(targets, first(base.predict(u[None, :])))
+    runs = base.runs[-len(targets):]
+    g2 = tuple(bisected(ds.step_time.values[1:]) if ds.attrs["status"] == "ok" else None for _, _, ds in runs)
+    g4 = tuple(None if g is None else bisected(g) for g in g2)
+    r2 = objective.residuals(targets, first(base._derived(step_times=g2).predict(u[None, :])))
+    r4 = objective.residuals(targets, first(base._derived(step_times=g4).predict(u[None, :])))
+    e = np.zeros_like(r1)
+    order, rms = {}, {}
+    sizes = iter(block_sizes(objective, targets))
+    n = 0
+    blocks = []
+    for t, g in zip(targets, g2):
+        tb = []
+        for q in objective.quantities:
+            m = next(sizes)
+            tb.append((q, slice(n, n + m)))
+            n += m
+        blocks.append((t, g, tb))
+    for t, g, tb in blocks:
+        if g is None:
+            order[t.tag], rms[t.tag] = float("nan"), float("nan")
+            continue
+        f = dict(tb)["force"]
+        p = observed_order(r1[f], r2[f], r4[f])
+        fac = 2.0 ** p / (2.0 ** p - 1.0)
+        for _, sl in tb:
+            e[sl] = fac * (r1[sl] - r2[sl])
+        order[t.tag] = p
+        rms[t.tag] = float(np.sqrt(np.nanmean(e[f] ** 2) / np.nanmean(r1[f] ** 2)))
+    du = linear_shift(jacobian, row_weights, e)
+    return TimeDiscretisation(e, du, np.outer(du, du), order, rms)
+
+
+def linear_shift(jacobian, row_weights, e) -> np.ndarray:
+    """(J^T Lambda J)^-1 J^T Lambda e over the rows where everything is finite: how far the
+    weighted least-squares estimate moves when the model's residuals change by ``e``."""
+    J = np.asarray(jacobian, float)
+    lam = np.asarray(row_weights, float)
+    e = np.asarray(e, float)
+    ok = np.isfinite(e) & np.all(np.isfinite(J), axis=1) & np.isfinite(lam)
+    A = J[ok].T @ (lam[ok, None] * J[ok])
+    return np.linalg.lstsq(A, J[ok].T @ (lam[ok] * e[ok]), rcond=None)[0]

@@ -1,0 +1,51 @@
+"""The FOM's time-discretisation error and its effect on a calibration
+(calibration.numerical): backward Euler converges at first order under bisection of every
+step, which the Richardson estimate assumes; the estimate's linearised response to an error
+is exact for an error that a parameter change would produce."""
+import numpy as np
+
+from oomech.calibration import numerical
+from oomech.fom import protocol
+from oomech.fom.simulate import simulate
+
+
+def test_bisection_splits_every_step():
+    np.testing.assert_allclose(numerical.bisected([1.0, 3.0]), [0.5, 1.0, 2.0, 3.0])
+
+
+def test_observed_order_of_the_time_discretisation_on_the_coarse_relaxation():
+    """Bisecting every step of the adaptive run: the differences shrink at an order of
+    about 2/3 (below backward Euler's formal 1; measured 0.67 and 0.65 from four levels),
+    and the error is large against 0.2 uN sensor noise, which is why the calibration
+    counts it."""
+    prot = protocol.relaxation(141.0)
+    base = simulate("compression", prot, mesh="coarse")
+    t = base.step_time.values[1:]
+    half = simulate("compression", prot, mesh="coarse", step_times=numerical.bisected(t))
+    quarter = simulate("compression", prot, mesh="coarse", step_times=numerical.bisected(numerical.bisected(t)))
+
+    def at_base(ds):
+        return np.interp(t, ds.step_time.values, ds.force_step.values)
+    order = numerical.observed_order(at_base(base), at_base(half), at_base(quarter))
+    assert 0.55 < order < 0.8, order
+    assert np.sqrt(np.mean((at_base(base) - at_base(half)) ** 2)) > 0.2      # uN
+
+
+def test_observed_order_of_known_sequences():
+    y = np.linspace(0.0, 1.0, 7)
+    for p in (0.5, 1.0, 2.0):
+        h = np.array([1.0, 0.5, 0.25]) ** p
+        assert abs(numerical.observed_order(y + h[0], y + h[1], y + h[2]) - p) < 1e-12
+    assert numerical.observed_order(y + 1.0, y + 0.5, y + 0.9) == numerical.MIN_ORDER   # no asymptotic rate
+
+
+def test_the_shift_of_an_error_in_the_range_of_the_jacobian_is_that_parameter_change():
+    rng = np.random.default_rng(0)
+    J = rng.normal(size=(40, 3))
+    lam = rng.uniform(0.5, 2.0, 40)
+    a = np.array([0.1, -0.02, 0.3])
+    np.testing.assert_allclose(numerical.linear_shift(J, lam, J @ a), a, rtol=1e-10)
+    # an error orthogonal (in the weighted sense) to every column moves nothing
+    e = rng.normal(size=40)
+    e -= J @ numerical.linear_shift(J, lam, e)
+    np.testing.assert_allclose(numerical.linear_shift(J, lam, e), 0.0, atol=1e-12)
