@@ -129,3 +129,24 @@ def test_the_calibration_report_states_the_steps_on_the_fom():
                         {"accepted": False, "chi2_before": 111.0, "model": "corrected surrogate"}]}
     md = markdown(table)
     assert "Steps on the FOM (corrected surrogate): 1, chi^2 120 -> 110.5" in md
+
+
+def test_frozen_steps_march_on_the_steps_chosen_at_the_point():
+    """FomModel.frozen_steps: runs at other parameters march on exactly the step times the
+    adaptive control chose at u (so finite differences see no step-control jumps), and
+    the copy shares no run log with the original."""
+    from oomech.calibration import models
+    from oomech.surrogate import curves
+
+    box = curves.InputBox(("c0", "k_ref", "D", "t_zp"), np.array([1.0e4, 3.0e-13, 130.0, 12.0]),
+                          np.array([4.0e4, 1.2e-12, 160.0, 17.0]), np.array([True, True, False, False]))
+    tg = target()
+    space = models.ParameterSpace(box, ("c0", "k_ref"), {})
+    fm = models.FomModel(box, [tg], space, mesh="coarse", imaging=False)
+    u = np.array([0.1, -0.2])
+    frozen = fm.frozen_steps(u)
+    adaptive_elsewhere = fm.simulate(np.array([0.6, 0.5]), tg).step_time.values
+    frozen_elsewhere = frozen.simulate(np.array([0.6, 0.5]), tg).step_time.values
+    np.testing.assert_array_equal(frozen_elsewhere, frozen.step_times[0])
+    assert not np.array_equal(adaptive_elsewhere, frozen_elsewhere)      # the control would have chosen others
+    assert len(fm.runs) == 1 and len(frozen.runs) == 1
