@@ -128,6 +128,10 @@ class FomModel:
         args = dict(mesh=self.mesh, progress=self.progress, imaging=self.imaging, step_times=self.step_times)
         return FomModel(self.box, self.targets, self.space, **dict(args, **kw))
 
+    def on_steps(self, step_times) -> "FomModel":
+        """A copy marching target j on ``step_times[j]`` (None: the adaptive control)."""
+        return self._derived(step_times=tuple(step_times))
+
     def with_exact_volumes(self) -> "FomModel":
         """A copy whose volumes are the exact FE ones (no imaging), sharing nothing mutable."""
         return self._derived(imaging=False)
@@ -144,7 +148,7 @@ class FomModel:
         for t in self.targets:
             ds = probe.simulate(u, t)
             grids.append(ds.step_time.values.copy() if ds.attrs["status"] == "ok" else None)
-        return self._derived(step_times=tuple(grids))
+        return self.on_steps(grids)
 
     def simulate(self, u, t):
         from oomech.fom import mesh as mesh_mod

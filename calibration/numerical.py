@@ -5,14 +5,15 @@ every step bisected once and twice. The observed order p = log2(|y - y_2| / |y_2
 (force, over the data's sample times) gives the Richardson estimate of the error of the
 response the calibration used, e = (y - y_2) 2^p / (2^p - 1); p is clipped to
 [``MIN_ORDER``, 2] (backward Euler's formal order is 1; on the coarse relaxation the
-observed one is about 0.67, tests/test_numerical.py). The estimate moves by the
+observed one is 0.65-0.67 on the step times, tests/test_numerical.py, and 0.86 on the
+10 Hz grid, the verification's time_error). The estimate moves by the
 linearised weighted least-squares response to that error, du = (J^T Lambda J)^-1
 J^T Lambda e (Lambda the likelihood's row weights, J the Jacobian of the Laplace
 approximation), which enters the uncertainty as the systematic covariance du du^T: the
 numerical part u_num of an ASME V&V 20 validation uncertainty.
 
 On the coarse mesh with the default step control this part is not small: the force
-error is several times the RMS of 0.2 uN sensor noise, largest just after the ramp.
+error is several times the RMS of 0.2 uN sensor noise, largest early in the hold.
 Synthetic data made by the same discretisation share most of it, so for them the part is
 conservative; for measured data it is the honest part.
 """
@@ -63,8 +64,8 @@ def time_discretisation(fom_model, objective, u, jacobian, row_weights) -> TimeD
     runs = base.runs[-len(targets):]
     g2 = tuple(bisected(ds.step_time.values[1:]) if ds.attrs["status"] == "ok" else None for _, _, ds in runs)
     g4 = tuple(None if g is None else bisected(g) for g in g2)
-    r2 = objective.residuals(targets, first(base._derived(step_times=g2).predict(u[None, :])))
-    r4 = objective.residuals(targets, first(base._derived(step_times=g4).predict(u[None, :])))
+    r2 = objective.residuals(targets, first(base.on_steps(g2).predict(u[None, :])))
+    r4 = objective.residuals(targets, first(base.on_steps(g4).predict(u[None, :])))
     e = np.zeros_like(r1)
     order, rms = {}, {}
     sizes = iter(block_sizes(objective, targets))

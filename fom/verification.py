@@ -178,7 +178,9 @@ def newton_residuals(level="coarse") -> Check:
     from oomech.fom.simulate import relaxation_problem
 
     P = relaxation_problem(level)
-    st = solver.advance(P, P.initial_state(), (0.5, 1.5, 3.0))
+    # up the ramp to t = 3 s in steps of 0.25 s (from rest, a 1 s step at t = 0.5 s does not
+    # converge on the default mesh), then the 1 s step whose residuals are looked at
+    st = solver.advance(P, P.initial_state(), tuple(np.arange(0.25, 3.01, 0.25)))
     r = solver.newton(P, st, 4.0)
     res = [h[0] for h in r.history]
     # observed order p = log(r_k+1/r_k) / log(r_k/r_k-1) from the last three residuals above
