@@ -101,8 +101,16 @@ def write_report(out, state, preset="") -> Path:
     parts += ["<h2>Calibration (compression relaxation, Eq. 16)</h2>",
               f"<p>{html.escape(c.get('method', ''))}; truth of the synthetic data: "
               f"{html.escape(json.dumps(state.get('synth', {}).get('truth', {})))}</p>",
-              _table(c.get("estimates", []), ["name", "value", "sd_log", "interval95", "status"]),
+              _table(c.get("estimates", []), ["name", "value", "sd_log", "sd_log_data", "sd_log_surrogate",
+                                              "sd_log_numerical", "interval95", "status"]),
               _table(c.get("rows", [])), _img(out / "calibrate" / "fit.png", "fit: data, surrogate, FOM")]
+    td = c.get("time_discretisation_force_error_rms") or {}
+    if td:
+        parts.append("<p>sd_log adds the data (Laplace), surrogate (ensemble members) and numerical parts; the "
+                     "numerical part is the effect of the FOM's time-discretisation error at the estimate "
+                     "(Richardson from bisected steps), whose force RMS is "
+                     + ", ".join(f"{html.escape(k)} {v:.2f}" for k, v in td.items())
+                     + " times the residual RMS.</p>")
     if c.get("refined"):
         parts.append(f"<p>The surrogate–FOM gap exceeded the tolerance; refined with {len(c.get('refinement', [])) - 1} "
                      "FOM-in-the-loop iteration(s).</p>")
