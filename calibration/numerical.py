@@ -23,6 +23,7 @@ import dataclasses
 
 import numpy as np
 
+from oomech.fom import solver
 from oomech.fom.solver import bisected  # noqa: F401  (re-exported: the refinement used here)
 
 #: the smallest order the Richardson estimate assumes (a conservative floor when the three
@@ -41,11 +42,11 @@ class TimeDiscretisation:
 
 def observed_order(y1, y2, y4) -> float:
     """log2(|y1 - y2| / |y2 - y4|) for responses on steps h, h/2, h/4, clipped to
-    [MIN_ORDER, 2]; MIN_ORDER when the differences do not shrink."""
-    e1, e2 = float(np.linalg.norm(np.subtract(y1, y2))), float(np.linalg.norm(np.subtract(y2, y4)))
-    if not (np.isfinite(e1) and np.isfinite(e2)) or e2 <= 0.0 or e2 >= e1:
-        return MIN_ORDER if e1 > 0.0 else 2.0
-    return float(np.clip(np.log2(e1 / e2), MIN_ORDER, 2.0))
+    [MIN_ORDER, 2]; MIN_ORDER when the differences do not shrink (2 when there are none)."""
+    p = solver.observed_order(y1, y2, y4)
+    if np.isfinite(p):
+        return float(np.clip(p, MIN_ORDER, 2.0))
+    return MIN_ORDER if np.linalg.norm(np.subtract(y1, y2)) > 0.0 else 2.0
 
 
 def time_discretisation(fom_model, objective, u, jacobian, row_weights) -> TimeDiscretisation:
@@ -70,23 +71,19 @@ def time_discretisation(fom_model, objective, u, jacobian, row_weights) -> TimeD
     order, rms = {}, {}
     sizes = iter(block_sizes(objective, targets))
     n = 0
-    blocks = []
     for t, g in zip(targets, g2):
-        tb = []
+        blocks = {}
         for q in objective.quantities:
             m = next(sizes)
-            tb.append((q, slice(n, n + m)))
+            blocks[q] = slice(n, n + m)
             n += m
-        blocks.append((t, g, tb))
-    for t, g, tb in blocks:
         if g is None:
             order[t.tag], rms[t.tag] = float("nan"), float("nan")
             continue
-        f = dict(tb)["force"]
+        f = blocks["force"]
         p = observed_order(r1[f], r2[f], r4[f])
-        fac = 2.0 ** p / (2.0 ** p - 1.0)
-        for _, sl in tb:
-            e[sl] = fac * (r1[sl] - r2[sl])
+        for sl in blocks.values():
+            e[sl] = solver.richardson_factor(p) * (r1[sl] - r2[sl])
         order[t.tag] = p
         rms[t.tag] = float(np.sqrt(np.nanmean(e[f] ** 2) / np.nanmean(r1[f] ** 2)))
     du = linear_shift(jacobian, row_weights, e)

@@ -242,6 +242,21 @@ def bisected(times) -> np.ndarray:
     return np.column_stack([mid, t[1:]]).ravel()
 
 
+def observed_order(y1, y2, y4) -> float:
+    """log2(|y1 - y2| / |y2 - y4|) for responses on steps h, h/2, h/4 (refinement ratio 2);
+    NaN when the differences do not shrink."""
+    e1, e2 = float(np.linalg.norm(np.subtract(y1, y2))), float(np.linalg.norm(np.subtract(y2, y4)))
+    if not (np.isfinite(e1) and np.isfinite(e2)) or e2 <= 0.0 or e2 >= e1:
+        return float("nan")
+    return float(np.log2(e1 / e2))
+
+
+def richardson_factor(order: float) -> float:
+    """2^p / (2^p - 1): the Richardson error of the coarser of two runs (ratio 2) is this
+    times their difference."""
+    return 2.0 ** order / (2.0 ** order - 1.0)
+
+
 def local_error_ratio(values, times, t_next, value_next, tolerances) -> float:
     """Estimated local error of a backward-Euler step over its tolerance (max over outputs).
 

@@ -15,7 +15,7 @@ import numpy as np
 from oomech.fom import analytic, mesh as mesh_mod, protocol as protocol_mod
 from oomech.fom.parameters import Parameters
 from oomech.fom.simulate import dissipated_work, simulate, volume_overshoot
-from oomech.fom.solver import Stepping, bisected
+from oomech.fom.solver import Stepping, bisected, observed_order, richardson_factor
 
 log = logging.getLogger(__name__)
 
@@ -155,9 +155,8 @@ def time_error(runs: dict, force_limit=0.02, volume_limit_pp=0.3) -> list[Check]
     def on(ds, v):
         return np.interp(t, ds.time.values, ds[v].values)
     F = [on(r, "force") for r in (r1, r2, r4)]
-    e1, e2 = np.linalg.norm(F[0] - F[1]), np.linalg.norm(F[1] - F[2])
-    p = math.log2(e1 / e2) if e2 > 0 and e1 > e2 else float("nan")
-    fac = 2.0 ** p / (2.0 ** p - 1.0) if np.isfinite(p) and p > 0 else float("nan")
+    p = observed_order(*F)
+    fac = richardson_factor(p) if np.isfinite(p) else float("nan")
     eF = fac * (F[0] - F[1])
     V = [on(r, "volume_zp") for r in (r1, r2)]
     eV = 100 * fac * (V[0] - V[1])
