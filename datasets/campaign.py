@@ -49,7 +49,7 @@ def run_task(task: Task, spec, parts_dir: str) -> dict:
     on a worker)."""
     import xarray as xr
 
-    from oomech.datasets import grid
+    from oomech.datasets import grid, spec as spec_mod
     from oomech import io, tolerances
     from oomech.fom import mesh as mesh_mod
     from oomech.fom.parameters import Parameters
@@ -61,11 +61,7 @@ def run_task(task: Task, spec, parts_dir: str) -> dict:
         return {"key": task.key(spec), "status": "present"}
     values = dict(spec.fixed) | dict(task.values)
     geo = mesh_mod.Geometry(values.pop("D", 142.71), values.pop("t_zp", 14.43))
-    solver = dict(spec.solver)
-    tol = {k: (int(v) if k in ("newton_maxiter", "linesearch_max") else v) for k, v in solver.items()
-           if k in ("newton_maxiter", "newton_rtol", "linesearch_max")}
-    step = {k: (int(v) if k == "max_cuts" else v) for k, v in solver.items()
-            if k in ("max_delta_step", "dt_hold_initial", "dt_max", "max_cuts")}
+    tol, step = spec_mod.solver_settings(spec.solver)
     t0 = time.perf_counter()
     try:
         params = Parameters(values)

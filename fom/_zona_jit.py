@@ -73,7 +73,98 @@ def families_at_g(lam, s_n, X, lo, g, dt, s_prev, s_out, pref, c_fd, q, p, rtol,
 
 
 @njit
-def kernel(F, M, w, paired, s_n, s_guess, use_guess, dt, viscous, mat, rtol, maxiter, VI, VJ, FULL,
+def _solve_substep(lam, s0, X, lo, s, s_try, s_guess, use_guess, g0, hs, w, c3, c_fd, pref, q, p, rtol, maxiter):
+    """One backward-Euler sub-step of the fibre variables from s0 over hs, X = X(s0)
+    (nested monotone scheme of ``ZonaPellucida._update``); s holds the start on entry and
+    the root on return. Returns (converged, iterations)."""
+    nf = lam.shape[0]
+    ok = False
+    its = 0
+    for i in range(nf):
+        lo[i] = min(s0[i], 1.0 / lam[i])
+    g_hi = g0 + g_fd(lam, s0, w, c3, c_fd)
+    g_lo = g0 + g_fd(lam, lo, w, c3, c_fd)
+    g = g_hi
+    if use_guess:
+        # warm start (e.g. the previous Newton iterate): any g in the bracket
+        # and any s right of the root are valid starts of the safeguarded scheme
+        for i in range(nf):
+            s[i] = min(max(s_guess[i], lo[i]), s0[i])
+        g = min(max(g0 + g_fd(lam, s, w, c3, c_fd), g_lo), g_hi)
+    for it in range(maxiter):
+        its = it + 1
+        inner_ok = families_at_g(lam, s0, X, lo, g, hs, s, s_try, pref, c_fd, q, p,
+                                 rtol, maxiter)
+        for i in range(nf):
+            s[i] = s_try[i]
+        phi_g = g - (g0 + g_fd(lam, s, w, c3, c_fd))
+        ok = inner_ok and abs(phi_g) <= rtol * max(1.0, abs(g))
+        lo_g = g if phi_g < 0.0 else g_lo
+        hi_g = g if phi_g > 0.0 else g_hi
+        E = np.exp(q * g)
+        dphi = 1.0
+        for i in range(nf):
+            bp2, bp1, _ = pow3(s[i] * lam[i] - 1.0, p)
+            K = pref * X[i] * c_fd * s[i] * lam[i] * bp1
+            dK = pref * X[i] * c_fd * lam[i] * (bp1 + s[i] * (p - 1.0) * bp2 * lam[i])
+            D = 1.0 + hs * E * (K + s[i] * dK)
+            dg = 2.0 * c_fd * w[i] * bp1 * lam[i]
+            dphi += dg * s[i] * hs * K * E * q / D
+        g_new = g - phi_g / dphi
+        if g_new <= lo_g or g_new >= hi_g:
+            g_new = 0.5 * (lo_g + hi_g)
+        tight = (hi_g - lo_g) <= 4.0 * 2.220446049250313e-16 * max(1.0, abs(g))
+        ok = ok or (inner_ok and tight)
+        g_lo, g_hi, g = lo_g, hi_g, g_new
+        if ok:
+            break
+    return ok, its
+
+
+@njit
+def _chain_substep(lam, mm, s, s0, X, ds, hs, g0, w, c1, c3, c_f, c_fd, Jm, Ci, VI, VJ, eye_v, ap1,
+                   pref, q, p, beta, first, h, Dv, uv, vv, rhs):
+    """ds/dC after a sub-step from s0 to s (``ZonaPellucida._ds_dC``): the implicit
+    function theorem on r_i = s_i (1 + hs K_i E) - s0_i, whose start s0 depends on C
+    through the earlier sub-steps (ds holds ds0/dC on entry, ds/dC on return).
+    h, Dv, uv, vv, rhs are scratch."""
+    nf = lam.shape[0]
+    E = np.exp(q * (g0 + g_fd(lam, s, w, c3, c_fd)))
+    for a in range(6):
+        h[a] = c1 * (eye_v[a] - Jm * Ci[VI[a], VJ[a]])
+    for i in range(nf):
+        e1 = pow3(s[i] * lam[i] - 1.0, p)[1]
+        om = (c_f * ap1[i] + c_fd * s[i] * e1) / lam[i]
+        for a in range(6):
+            h[a] += w[i] * om * mm[i, a]
+    num_den = 0.0
+    for i in range(nf):
+        bp2, bp1, _ = pow3(s[i] * lam[i] - 1.0, p)
+        K = pref * X[i] * c_fd * s[i] * lam[i] * bp1
+        dK_ds = pref * X[i] * c_fd * lam[i] * (bp1 + s[i] * (p - 1.0) * bp2 * lam[i])
+        dK_dl = pref * X[i] * c_fd * s[i] * (bp1 + (p - 1.0) * bp2 * s[i] * lam[i])
+        vv[i] = 2.0 * c_fd * w[i] * bp1 * lam[i]
+        Dv[i] = 1.0 + hs * E * (K + s[i] * dK_ds)
+        uv[i] = s[i] * hs * K * E * q
+        c_l = s[i] * hs * E * dK_dl / (2.0 * lam[i])
+        c_s = 0.0
+        if not first:
+            dlnX = beta / (s0[i] * s0[i]) if -beta * (1.0 / s0[i] - 1.0) < 700.0 else 0.0
+            c_s = s[i] * hs * E * K * dlnX - 1.0
+        for a in range(6):
+            rhs[i, a] = c_l * mm[i, a] + uv[i] * h[a] + c_s * ds[i, a]      # dr_i/dC
+        num_den += vv[i] * uv[i] / Dv[i]
+    den = 1.0 + num_den
+    for a in range(6):
+        num = 0.0
+        for i in range(nf):
+            num += vv[i] * rhs[i, a] / Dv[i]
+        for i in range(nf):
+            ds[i, a] = -(rhs[i, a] / Dv[i] - uv[i] / Dv[i] * (num / den))
+
+
+@njit
+def kernel(F, M, w, paired, s_n, s_guess, use_guess, dt, n_sub, viscous, mat, rtol, maxiter, VI, VJ, FULL,
            S_out, P_out, sig_out, Cv_out, A_out, s_out, conv_out, it_out):
     phi, q, c0, c1, c2, c3, c_f, c_fd, nu, beta, N, c_U, xi_U = (
         mat[0], mat[1], mat[2], mat[3], mat[4], mat[5], mat[6], mat[7], mat[8], mat[9],
@@ -88,6 +179,7 @@ def kernel(F, M, w, paired, s_n, s_guess, use_guess, dt, viscous, mat, rtol, max
     lo = np.empty(nf)
     s = np.empty(nf)
     s_try = np.empty(nf)
+    s0 = np.empty(nf)
     h = np.empty(6)
     ci = np.empty(6)
     eye_v = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
@@ -128,60 +220,36 @@ def kernel(F, M, w, paired, s_n, s_guess, use_guess, dt, viscous, mat, rtol, max
             s[i] = s_n[pt, i]
             if s_n[pt, i] * lam[i] > 1.0:
                 any_active = True
-        # fixed over the point: stretch-ratio factor X (lagged), <lam - 1> powers, g without fd
+        # fixed over the point: <lam - 1> powers, g without fd
         Jm = J ** (-2.0 * c2)
         g0 = c1 * ((I1 - 3.0) + (Jm - 1.0) / c2)
         gf = 0.0
         for i in range(nf):
-            X[i] = np.exp(min(-beta * (1.0 / s_n[pt, i] - 1.0), 700.0))
             e2, e1, e0 = pow3(lam[i] - 1.0, p)
             ap2[i] = e2
             ap1[i] = e1
             gf += w[i] * e0
         g0 += c_f / c3 * gf
-        # ---- viscous update (``ZonaPellucida._update``)
+        # ---- viscous update (``ZonaPellucida._update``) in m sub-steps of length hs,
+        # with ds/dC chained through them (``ZonaPellucida._ds_dC``)
         ok = True
         its = 0
+        for i in range(nf):
+            s[i] = s_n[pt, i]
+            for a in range(6):
+                ds[i, a] = 0.0
         if viscous and any_active:
-            ok = False
-            for i in range(nf):
-                lo[i] = min(s_n[pt, i], 1.0 / lam[i])
-            g_hi = g0 + g_fd(lam, s_n[pt], w, c3, c_fd)
-            g_lo = g0 + g_fd(lam, lo, w, c3, c_fd)
-            g = g_hi
-            if use_guess:
-                # warm start (e.g. the previous Newton iterate): any g in the bracket
-                # and any s right of the root are valid starts of the safeguarded scheme
+            hs = dt / n_sub
+            for k in range(n_sub):
                 for i in range(nf):
-                    s[i] = min(max(s_guess[pt, i], lo[i]), s_n[pt, i])
-                g = min(max(g0 + g_fd(lam, s, w, c3, c_fd), g_lo), g_hi)
-            for it in range(maxiter):
-                its = it + 1
-                inner_ok = families_at_g(lam, s_n[pt], X, lo, g, dt, s, s_try, pref, c_fd, q, p,
-                                         rtol, maxiter)
-                for i in range(nf):
-                    s[i] = s_try[i]
-                phi_g = g - (g0 + g_fd(lam, s, w, c3, c_fd))
-                ok = inner_ok and abs(phi_g) <= rtol * max(1.0, abs(g))
-                lo_g = g if phi_g < 0.0 else g_lo
-                hi_g = g if phi_g > 0.0 else g_hi
-                E = np.exp(q * g)
-                dphi = 1.0
-                for i in range(nf):
-                    bp2, bp1, _ = pow3(s[i] * lam[i] - 1.0, p)
-                    K = pref * X[i] * c_fd * s[i] * lam[i] * bp1
-                    dK = pref * X[i] * c_fd * lam[i] * (bp1 + s[i] * (p - 1.0) * bp2 * lam[i])
-                    D = 1.0 + dt * E * (K + s[i] * dK)
-                    dg = 2.0 * c_fd * w[i] * bp1 * lam[i]
-                    dphi += dg * s[i] * dt * K * E * q / D
-                g_new = g - phi_g / dphi
-                if g_new <= lo_g or g_new >= hi_g:
-                    g_new = 0.5 * (lo_g + hi_g)
-                tight = (hi_g - lo_g) <= 4.0 * 2.220446049250313e-16 * max(1.0, abs(g))
-                ok = ok or (inner_ok and tight)
-                g_lo, g_hi, g = lo_g, hi_g, g_new
-                if ok:
-                    break
+                    s0[i] = s[i]
+                    X[i] = np.exp(min(-beta * (1.0 / s0[i] - 1.0), 700.0))
+                ok_k, its_k = _solve_substep(lam, s0, X, lo, s, s_try, s_guess[pt], use_guess and k == n_sub - 1,
+                                             g0, hs, w, c3, c_fd, pref, q, p, rtol, maxiter)
+                ok = ok and ok_k
+                its = max(its, its_k)
+                _chain_substep(lam, mm, s, s0, X, ds, hs, g0, w, c1, c3, c_f, c_fd, Jm, Ci, VI, VJ, eye_v,
+                               ap1, pref, q, p, beta, k == 0, h, Dv, uv, vv, dS)
         conv_out[pt] = ok
         it_out[pt] = its
         for i in range(nf):
@@ -236,32 +304,15 @@ def kernel(F, M, w, paired, s_n, s_guess, use_guess, dt, viscous, mat, rtol, max
             for b in range(6):
                 Cv[a, b] = Sv0 * (2.0 * q * h[a] * h[b] + Cv[a, b]) \
                     + phi * (d2U * J + dU) * J * ci[a] * ci[b] - 2.0 * phi * dU * J * codot[a, b]
-        # ---- algorithmic tangent of the viscous update (``_ds_dC``)
+        # ---- algorithmic tangent of the viscous update: 2 dS/ds . ds/dC
         if viscous:
-            num_den = 0.0
             for i in range(nf):
                 bp2 = uv[i]
                 bp1 = vv[i]
-                K = pref * X[i] * c_fd * s[i] * lam[i] * bp1
-                dK_ds = pref * X[i] * c_fd * lam[i] * (bp1 + s[i] * (p - 1.0) * bp2 * lam[i])
-                dK_dl = pref * X[i] * c_fd * s[i] * (bp1 + (p - 1.0) * bp2 * s[i] * lam[i])
-                vv[i] = 2.0 * c_fd * w[i] * bp1 * lam[i]
-                Dv[i] = 1.0 + dt * E * (K + s[i] * dK_ds)
-                uv[i] = s[i] * dt * K * E * q
-                c_l = s[i] * dt * E * dK_dl / (2.0 * lam[i])
-                for a in range(6):
-                    ds[i, a] = c_l * mm[i, a] + uv[i] * h[a]      # dr_i/dC
+                dg = 2.0 * c_fd * w[i] * bp1 * lam[i]
                 dom_ds = c_fd * (bp1 + s[i] * (p - 1.0) * bp2 * lam[i]) / lam[i]
                 for a in range(6):
-                    dS[i, a] = Sv0 * (q * vv[i] * h[a] + w[i] * dom_ds * mm[i, a])
-                num_den += vv[i] * uv[i] / Dv[i]
-            den = 1.0 + num_den
-            for a in range(6):
-                num = 0.0
-                for i in range(nf):
-                    num += vv[i] * ds[i, a] / Dv[i]
-                for i in range(nf):
-                    ds[i, a] = -(ds[i, a] / Dv[i] - uv[i] / Dv[i] * (num / den))
+                    dS[i, a] = Sv0 * (q * dg * h[a] + w[i] * dom_ds * mm[i, a])
             for a in range(6):
                 for b in range(6):
                     acc = 0.0

@@ -93,10 +93,23 @@ def simulate(case="compression", protocol="relaxation", params=None, mesh="defau
     wall0 = _time.perf_counter()
     S = spaces.build_spaces(cm)
     P = problem.CellProblem(S, params, penalty, None)
-    traj = solver.integrate(P, protocol, obstacles(case, geo), stepping or solver.Stepping(),
+    stepping = stepping or solver.Stepping()
+    traj = solver.integrate(P, protocol, obstacles(case, geo), stepping,
                             keep_fields=fields, progress=progress, step_times=step_times)
     wall = _time.perf_counter() - wall0
-    return trajectory_dataset(traj, case, protocol, params, cm, S, P.timers, penalty, sample_rate, wall, fields)
+    return trajectory_dataset(traj, case, protocol, params, cm, S, P.timers, penalty, sample_rate, wall, fields,
+                              extra_attrs=time_integration_attrs(stepping, step_times is not None))
+
+
+def time_integration_attrs(stepping, fixed_steps: bool = False) -> dict:
+    """The time-integration settings a run used, as Dataset attributes (netCDF has no
+    None: a control that is off is written as 0)."""
+    from oomech import tolerances
+
+    return {"viscous_substeps": int(tolerances.get().viscous_substeps),
+            "step_force_tol_uN": 0.0 if fixed_steps or stepping.force_tol is None else float(stepping.force_tol),
+            "step_volume_tol": 0.0 if fixed_steps or stepping.volume_tol is None else float(stepping.volume_tol),
+            "fixed_step_times": int(bool(fixed_steps))}
 
 
 def trajectory_dataset(traj, case, protocol, params, cm, S, timers, penalty, sample_rate, wall, fields,

@@ -44,6 +44,12 @@ class Stepping:
     volume_tol: float | None = None
 
 
+#: the accurate time integration (``oomech verify``'s second time study, the substepped
+#: reference campaign): sub-steps of the fibre update per step (``tolerances``) and the
+#: local-error tolerances of the step control (Stepping.force_tol, uN; volume_tol, V/V0)
+ACCURATE = {"viscous_substeps": 8, "force_tol": 0.5, "volume_tol": 5e-4}
+
+
 @dataclasses.dataclass
 class NewtonResult:
     x: np.ndarray

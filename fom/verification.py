@@ -12,10 +12,11 @@ import math
 
 import numpy as np
 
+from oomech import tolerances
 from oomech.fom import analytic, mesh as mesh_mod, protocol as protocol_mod
 from oomech.fom.parameters import Parameters
 from oomech.fom.simulate import dissipated_work, simulate, volume_overshoot
-from oomech.fom.solver import Stepping, bisected, observed_order, richardson_factor
+from oomech.fom.solver import ACCURATE, Stepping, bisected, observed_order, richardson_factor
 
 log = logging.getLogger(__name__)
 
@@ -144,7 +145,8 @@ def convergence(name, runs: dict, limit=0.02) -> list[Check]:
     return out
 
 
-def time_error(runs: dict, force_limit=0.02, volume_limit_pp=0.3) -> list[Check]:
+def time_error(runs: dict, force_limit=0.02, volume_limit_pp=0.3, name="time_error",
+               what="the default steps") -> list[Check]:
     """The time-discretisation error of the first of three runs whose steps halve
     (dict order), over the whole curves on the 10 Hz grid: the observed order p from the
     force differences and the Richardson estimate (y1 - y2) 2^p / (2^p - 1); max |error|
@@ -165,10 +167,10 @@ def time_error(runs: dict, force_limit=0.02, volume_limit_pp=0.3) -> list[Check]
                "force_error_rms_uN": float(np.sqrt(np.mean(eF ** 2))), "force_error_max_uN": float(np.max(np.abs(eF))),
                "time_of_force_error_max_s": float(t[k]), "volume_zp_error_max_pp": float(np.max(np.abs(eV)))}
     peak = float(np.max(np.abs(F[2])))
-    return [_check("time_error:force", float(np.max(np.abs(eF))) / peak, force_limit,
-                   "time-discretisation error of the default steps: max |F - F_exact| / F_peak (Richardson)", details),
-            _check("time_error:volume_zp_pp", float(np.max(np.abs(eV))), volume_limit_pp,
-                   "time-discretisation error of the default steps: max |V_ZP - V_exact| (pp, Richardson)", details)]
+    return [_check(f"{name}:force", float(np.max(np.abs(eF))) / peak, force_limit,
+                   f"time-discretisation error of {what}: max |F - F_exact| / F_peak (Richardson)", details),
+            _check(f"{name}:volume_zp_pp", float(np.max(np.abs(eV))), volume_limit_pp,
+                   f"time-discretisation error of {what}: max |V_ZP - V_exact| (pp, Richardson)", details)]
 
 
 def newton_residuals(level="coarse") -> Check:
@@ -265,6 +267,16 @@ def run_suite(quick: bool = False, progress=None) -> dict:
         steps[name] = simulate("compression", "relaxation", mesh=base, step_times=g)
     checks += convergence("time_step", steps, limit=0.02)
     checks += time_error(steps)
+    # the same study of the accurate integration (fibre sub-steps, local-error control)
+    acc = dict(ACCURATE)
+    with tolerances.override(viscous_substeps=acc.pop("viscous_substeps")):
+        say("time-step study of the accurate integration (solver.ACCURATE)")
+        a1 = simulate("compression", "relaxation", mesh=base, stepping=Stepping(**acc))
+        a2 = simulate("compression", "relaxation", mesh=base, step_times=bisected(a1.step_time.values[1:]))
+        a4 = simulate("compression", "relaxation", mesh=base, step_times=bisected(a2.step_time.values[1:]))
+    runs["relaxation_compression_accurate"] = observables(a1) | _solver_stats(a1)
+    checks += time_error({"dt_x1": a1, "dt_x0.5": a2, "dt_x0.25": a4}, name="time_error_accurate",
+                         what="the accurate integration (solver.ACCURATE)")
     pens = {}
     for eps in (0.25, 1.0, 4.0):
         say(f"penalty study {eps} MPa/um")

@@ -224,6 +224,14 @@ class ZonaPellucida:
         point couple through e^{qg}; in the tangent (implicit function theorem) the
         Jacobian is diagonal plus rank one and is solved by Sherman-Morrison. Non-converged points are flagged,
         never NaN.
+
+        The lag's error constant is large: X changes by e every 0.6 % of relaxation, and in
+        the early hold, where families collapse within fractions of a second, one update
+        per FE step is what made the FOM's force error 12 % of its peak.
+        :meth:`response` therefore splits the step into ``tolerances.viscous_substeps``
+        equal sub-steps at the end-of-step F, each one such update with X at its own start;
+        ds/dC chains through them (the start of each depends on C through the earlier
+        ones). This method is one sub-step.
         """
         kin = self.kinematics(F, M, w)
         w = _weights(w)
@@ -337,9 +345,11 @@ class ZonaPellucida:
             act = act[~fin]
         return s.reshape(lam.shape), np.all(done.reshape(lam.shape), axis=-1)
 
-    def _ds_dC(self, kin, w, s, s_n, dt, g=None, h_v=None):
+    def _ds_dC(self, kin, w, s, s_n, dt, g=None, h_v=None, ds_n=None):
+        """ds/dC (Voigt, (..., n, 6)) of one sub-step's root; ``ds_n``: ds_n/dC of its
+        start (None: the committed state, independent of C)."""
         if not self._viscous(dt):
-            return np.zeros(kin.lam.shape + (6,))
+            return np.zeros(kin.lam.shape + (6,)) if ds_n is None else ds_n
         g = self._g(kin, w, s) if g is None else g
         K, dK_ds, dK_dlam, dg_ds, E = self._viscous_terms(kin, w, s, s_n, g)
         h_v = self._h(kin, w, s) if h_v is None else h_v
@@ -349,10 +359,19 @@ class ZonaPellucida:
         # dr_i/dC = s_i dt [E dK_i/dlam_i M_i(x)M_i / (2 lam_i) + K_i E q h]
         dr_dC = (s * dt * Ee * dK_dlam / (2.0 * kin.lam))[..., None] * kin.mm \
             + (s * dt * K * Ee * self.q)[..., None] * h_v[..., None, :]
+        if ds_n is not None:
+            # r_i depends on the sub-step's start s_n,i through -s_n,i and X_i(s_n,i)
+            dlnX = np.where(-self.beta * (1.0 / s_n - 1.0) < 700.0, self.beta / s_n**2, 0.0)
+            dr_dC = dr_dC + (s * dt * Ee * K * dlnX - 1.0)[..., None] * ds_n
         return -_sherman_morrison(D[..., None], u[..., None], dg_ds[..., None], dr_dC, axis=-2)
 
+    def substeps(self, dt) -> int:
+        """Equal sub-steps of the local fibre update over a step dt (``tolerances.viscous_substeps``)."""
+        return int(tolerances.get().viscous_substeps) if self._viscous(dt) else 1
+
     def response(self, F, M, w, s_n, dt, s_guess=None) -> Response:
-        """Update s over dt, then return stresses and the consistent algorithmic tangent.
+        """Update s over dt (in ``tolerances.viscous_substeps`` sub-steps, see :meth:`update`),
+        then return stresses and the consistent algorithmic tangent.
 
         ``s_guess`` (same shape as s_n, optional) warm-starts the compiled viscous update;
         the root is unique, so it changes only the number of iterations.
@@ -391,11 +410,20 @@ class ZonaPellucida:
         kin = self.kinematics(F, M, w)
         w = _weights(w)
         s_n = np.broadcast_to(np.asarray(s_n, dtype=float), kin.lam.shape)
-        s, converged, iterations = self._update(kin, w, s_n, dt)
+        m = self.substeps(dt)
+        h = dt / m
+        s, ds_dC = s_n, None
+        converged, iterations = np.ones(kin.J.shape, dtype=bool), 0
+        for _ in range(m):
+            s_k, ok, its = self._update(kin, w, s, h)
+            converged &= ok
+            iterations = max(iterations, its)
+            if self._viscous(dt):
+                ds_dC = self._ds_dC(kin, w, s_k, s, h, ds_n=ds_dC)
+            s = s_k
         S_v, h_v, g, E, dU, d2U = self._second_piola(kin, w, s)
         Cv = self._material_tangent(kin, w, s, h_v, E, dU, d2U)
         if self._viscous(dt):
-            ds_dC = self._ds_dC(kin, w, s, s_n, dt, g=g, h_v=h_v)
             p = 2.0 * self.c3
             lam = kin.lam
             b = s * lam - 1.0

@@ -78,8 +78,21 @@ def cmd_simulate(args) -> int:
     geo = mesh_mod.Geometry(args.D, args.t_zp).check()
     prot = protocol_mod.named(args.protocol, geo.D)
     out = Path(args.out)
-    ds = simulate(args.case, prot, params, mesh=args.mesh, fields=args.fields, geometry=geo,
-                  penalty=args.penalty, progress=None if args.quiet else _Progress())
+    import math
+
+    from oomech import tolerances
+    from oomech.errors import InputError
+    from oomech.fom.solver import Stepping
+
+    if args.substeps is not None and not 1 <= args.substeps <= 1000:
+        raise InputError("--substeps", f"allowed range is [1, 1000], got {args.substeps}")
+    for name, v in (("--force-tol", args.force_tol), ("--volume-tol", args.volume_tol)):
+        if v is not None and not (math.isfinite(v) and v > 0.0):
+            raise InputError(name, f"allowed range is (0, inf), got {v!r}")
+    with tolerances.override(viscous_substeps=args.substeps or tolerances.get().viscous_substeps):
+        ds = simulate(args.case, prot, params, mesh=args.mesh, fields=args.fields, geometry=geo,
+                      penalty=args.penalty, progress=None if args.quiet else _Progress(),
+                      stepping=Stepping(force_tol=args.force_tol, volume_tol=args.volume_tol))
     io.write_netcdf(ds, out)
     s = summary(ds)
     print(f"{args.case} {prot.name}: {s.line()}; status {ds.attrs['status']}; wrote {out}")
@@ -532,6 +545,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--t-zp", dest="t_zp", type=float, default=14.43, help="zona thickness, um")
     s.add_argument("--penalty", type=float, default=1.0, help="contact penalty, MPa/um")
     s.add_argument("--fields", action="store_true", help="store field snapshots (u, mu, p)")
+    s.add_argument("--substeps", type=int, default=None,
+                   help="sub-steps of the fibre update per time step (default 1; 8 for accurate holds)")
+    s.add_argument("--force-tol", dest="force_tol", type=float, default=None,
+                   help="local-error step control: largest local error of the force per step, uN (default off)")
+    s.add_argument("--volume-tol", dest="volume_tol", type=float, default=None,
+                   help="local-error step control: largest local error of the volumes per step, V/V0 (default off)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.add_argument("--out", default="out/run.nc", help="netCDF output")
     s.set_defaults(func=cmd_simulate)

@@ -18,6 +18,9 @@ class Tolerances:
     viscous_rtol: float = 1e-13
     #: maximum Newton iterations of the local viscous update
     viscous_maxiter: int = 100
+    #: equal sub-steps of the local fibre update within one time step, each with the
+    #: stretch-ratio factor exp(-beta (1/s - 1)) taken at its start (see ZonaPellucida.update)
+    viscous_substeps: int = 1
     #: tolerance of scalar material-point equilibrium solves (e.g. sigma_rr = 0 in the strip)
     point_rtol: float = 1e-12
     point_maxiter: int = 100

@@ -71,7 +71,7 @@ def test_simulate_and_fields_commands(tmp_path, capsys):
 
 @pytest.mark.parametrize("args,field", [
     (["--set", "c0=-1"], "c0"), (["--D", "-3"], "D"), (["--protocol", "missing.csv"], "protocol"),
-    (["--penalty", "0"], "penalty"),
+    (["--penalty", "0"], "penalty"), (["--substeps", "0"], "substeps"), (["--force-tol", "-1"], "force-tol"),
 ])
 def test_simulate_bad_input_exit_2_and_nothing_written(tmp_path, args, field):
     out = tmp_path / "x.nc"

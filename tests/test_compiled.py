@@ -22,11 +22,15 @@ def _states(law, paired, n=400, seed=3):
 @pytest.mark.skipif(not zona_kernel.enabled(), reason="numba not installed")
 @pytest.mark.parametrize("paired", [False, True])
 @pytest.mark.parametrize("dt", [0.0, 0.3, 30.0])
-def test_compiled_response_matches_numpy(paired, dt):
+@pytest.mark.parametrize("substeps", [1, 4])
+def test_compiled_response_matches_numpy(paired, dt, substeps):
+    from oomech import tolerances
     law = zona.from_params(Parameters().solver())
     F, M, fam, s_n = _states(law, paired)
-    a = law.response(F, M, fam, s_n, dt)
-    b = law.response_numpy(F, M, fam, s_n, dt)
+    with tolerances.override(viscous_substeps=substeps):
+        a = law.response(F, M, fam, s_n, dt)
+        b = law.response_numpy(F, M, fam, s_n, dt)
+        c = law.response(F, M, fam, s_n, dt, s_guess=a.s) if dt > 0 else None
     for name in ("S", "P", "sigma", "Cv", "A", "s"):
         x, y = getattr(a, name), getattr(b, name)
         assert np.max(np.abs(x - y)) <= 1e-12 * np.max(np.abs(y)), name
@@ -34,9 +38,8 @@ def test_compiled_response_matches_numpy(paired, dt):
     if dt > 0:
         assert np.any(np.abs(a.s - s_n) > 1e-3)            # the viscous update did act
         # a warm start (here: the converged root itself) returns the same unique root
-        c = law.response(F, M, fam, s_n, dt, s_guess=a.s)
         assert np.max(np.abs(c.s - a.s)) <= 1e-12
-        assert c.iterations < a.iterations
+        assert c.iterations < a.iterations if substeps == 1 else c.iterations <= a.iterations
 
 
 def test_nested_dissection_solve_matches_natural_order():

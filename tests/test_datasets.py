@@ -55,6 +55,8 @@ def test_spec_validation_names_the_key(tmp_path):
         "vary.nope": "[vary.nope]\nlow = 1.0\nhigh = 2.0\n",
         "campaign.sampler": None,
         "solver.foo": "[solver]\nfoo = 1\n",
+        "solver.viscous_substeps": "[solver]\nviscous_substeps = 2.5\n",
+        "solver.force_tol": "[solver]\nforce_tol = -1.0\n",
     }
     for key, extra in bad.items():
         txt = SPEC.format(samples=4, extra="")
@@ -67,6 +69,18 @@ def test_spec_validation_names_the_key(tmp_path):
         (tmp_path / "b.toml").write_text(txt)
         with pytest.raises(InputError, match=key.replace(".", r"\.")):
             spec_mod.load(tmp_path / "b.toml")
+
+
+def test_solver_table_splits_into_tolerances_and_stepping(tmp_path):
+    from oomech import tolerances
+    from oomech.fom.solver import Stepping
+    s = spec_mod.load(write_spec(tmp_path, extra="[solver]\nviscous_substeps = 8\nforce_tol = 0.5\nnewton_maxiter = 30.0\n"))
+    tol, step = spec_mod.solver_settings(s.solver)
+    assert tol == {"viscous_substeps": 8, "newton_maxiter": 30} and step == {"force_tol": 0.5}
+    assert all(type(v) is int for v in tol.values())
+    with tolerances.override(**tol):
+        assert tolerances.get().viscous_substeps == 8
+    assert Stepping(**step).force_tol == 0.5
 
 
 def test_design_is_seeded_and_in_range(tmp_path):
@@ -273,3 +287,13 @@ def test_a_dying_worker_is_replaced_and_its_sample_retried(tmp_path, loopback_cl
     tag = "compression_" + spec.protocols[0].label
     assert list(ds[f"status_{tag}"].values) == ["ok"] * 4
     assert len(list((out / "parts").glob("*.nc"))) == 4
+
+
+def test_substepped_reference_spec_uses_the_accurate_integration():
+    """The substepped reference campaign is generated with solver.ACCURATE, which the
+    verification's second time study checks."""
+    from pathlib import Path
+    from oomech.fom.solver import ACCURATE
+    s = spec_mod.load(Path(__file__).parents[1] / "datasets" / "reference" / "substepped" / "spec.toml")
+    assert dict(s.solver) == ACCURATE
+    assert s.hash != spec_mod.load(Path(__file__).parents[1] / "datasets" / "reference" / "spec.toml").hash

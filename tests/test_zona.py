@@ -179,3 +179,42 @@ def test_update_converges_in_long_holds_after_large_stretch(law):
         assert np.all(resid(r.s * (1 + 1e-10)) >= 0.0) and np.all(resid(r.s * (1 - 1e-10)) <= 0.0)
         s = r.s
     assert s.min() < 0.6          # the hold did drive families far into relaxation
+
+
+def test_substeps_are_repeated_single_updates(law):
+    """m sub-steps of one response over dt are m single updates over dt/m, each with the
+    stretch-ratio factor taken at its own start, and the tangent chains through them."""
+    from oomech import tolerances
+    F, M, fam, s = random_states(12, seed=3, s_low=0.97)
+    dt, m = 1.0, 5
+    seq = s
+    for _ in range(m):
+        seq = law.update(F, M, fam.weights, seq, dt / m).s
+    with tolerances.override(viscous_substeps=m):
+        R = law.response(F, M, fam.weights, s, dt)
+        assert R.converged.all()
+        assert np.max(np.abs(R.s - seq)) <= 1e-13
+        # differs from one step over dt: the lagged factor matters at these states
+        assert np.max(np.abs(R.s - law.update(F, M, fam.weights, s, dt).s)) > 1e-2
+        Afd = fd_tangent(lambda G: law.response(G, M, fam.weights, s, dt).P, F)
+        assert rel(R.A, Afd) < 1e-6
+
+
+def test_substeps_converge_to_ode_at_first_order(law):
+    """One step over a long hold: the sub-stepped update approaches the ODE's solution at
+    the rate of backward Euler in the sub-step (fitted), where one sub-step is far off."""
+    from oomech import tolerances
+    F, M, fam = _held_stretch_point(law)
+    T_end = 50.0
+    ref = solve_ivp(_exact_rate(law, F, M, fam.weights), (0, T_end), np.ones(32), method="Radau",
+                    rtol=1e-12, atol=1e-14).y[:, -1]
+    errs, counts = [], [25, 50, 100, 200]
+    for m in counts:
+        with tolerances.override(viscous_substeps=m):
+            r = law.response(F, M, fam.weights, np.ones((1, 32)), T_end)
+        assert r.converged.all()
+        errs.append(np.abs(r.s[0] - ref).max())
+    order = -np.polyfit(np.log(counts), np.log(errs), 1)[0]
+    one = np.abs(law.response(F, M, fam.weights, np.ones((1, 32)), T_end).s[0] - ref).max()
+    assert errs[-1] < 1e-3 < one
+    assert 0.85 < order < 1.15, (order, errs)
