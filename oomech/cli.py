@@ -213,6 +213,22 @@ def cmd_dataset_info(args) -> int:
     return 0
 
 
+def cmd_dataset_compare(args) -> int:
+    from oomech import io
+    from oomech.datasets import compare, store
+
+    cmp = compare.compare(store.open_campaign(args.a), store.open_campaign(args.b))
+    res = compare.summary(cmp)
+    for tag, r in res.items():
+        print(f"{tag}: {r['samples']} samples; force max |dF|/peak median {100 * r['force_error_max_median']:.2f} % "
+              f"max {100 * r['force_error_max_max']:.2f} %; RMS median {r['force_error_rms_median']:.3g} uN; "
+              f"ZP volume max |dV| median {r['volume_zp_error_max_median']:.3g} pp max {r['volume_zp_error_max_max']:.3g} pp")
+    if args.out:
+        io.write_json({"a": str(args.a), "b": str(args.b)} | cmp.attrs | {"summary": res}, args.out)
+        print(f"wrote {args.out}")
+    return 0
+
+
 def cmd_synth(args) -> int:
     from oomech import io
     from oomech.datasets import synth
@@ -575,6 +591,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--workers", type=int, default=None, help="worker processes of the embedded LocalCluster")
     s.add_argument("--quiet", action="store_true")
     s.set_defaults(func=cmd_dataset_generate)
+    s = dsub.add_parser("compare", help="curve differences of two campaigns of the same samples")
+    s.add_argument("a", help="campaign.nc")
+    s.add_argument("b", help="campaign.nc of the same design (the reference of the differences)")
+    s.add_argument("--out", default=None, help="JSON of the summary")
+    s.set_defaults(func=cmd_dataset_compare)
     s = dsub.add_parser("info", help="summarise a campaign file")
     s.add_argument("file")
     s.set_defaults(func=cmd_dataset_info)

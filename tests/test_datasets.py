@@ -297,3 +297,28 @@ def test_substepped_reference_spec_uses_the_accurate_integration():
     s = spec_mod.load(Path(__file__).parents[1] / "datasets" / "reference" / "substepped" / "spec.toml")
     assert dict(s.solver) == ACCURATE
     assert s.hash != spec_mod.load(Path(__file__).parents[1] / "datasets" / "reference" / "spec.toml").hash
+
+
+def test_compare_campaigns_measures_a_known_difference(toy_campaign, tmp_path):
+    """Against itself every difference is zero; a force raised by 2 % of its peak on one
+    sample and a ZP volume shifted by 0.5 pp come back as exactly that; other designs are
+    refused."""
+    from conftest import make_toy_campaign
+    from oomech.datasets import compare
+    a = store.open_campaign(toy_campaign)
+    same = compare.compare(a, a)
+    tag = "compression_relaxation"
+    assert np.nanmax(same[f"force_error_max_{tag}"].values) == 0.0
+    b = a.copy(deep=True)
+    F = b[f"force_{tag}"].values
+    b[f"force_{tag}"].values[3] = F[3] + 0.02 * np.nanmax(np.abs(F[3]))
+    b[f"volume_zp_{tag}"].values[3] += 0.005
+    d = compare.compare(b, a)          # curves are stored as float32: agreement to ~1e-6
+    assert d[f"force_error_max_{tag}"].values[3] == pytest.approx(0.02, rel=1e-5)
+    assert d[f"volume_zp_error_max_{tag}"].values[3] == pytest.approx(0.5, rel=1e-4)
+    assert np.nanmax(np.delete(d[f"force_error_max_{tag}"].values, 3)) == 0.0
+    s = compare.summary(d)[tag]
+    assert s["samples"] == a.sizes["sample"] and s["force_error_max_max"] == pytest.approx(0.02, rel=1e-5)
+    other = store.open_campaign(make_toy_campaign(tmp_path / "o", samples=8, D_low=120.0))
+    with pytest.raises(InputError, match="different samples"):
+        compare.compare(a, other)
