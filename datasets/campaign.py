@@ -49,27 +49,24 @@ def run_task(task: Task, spec, parts_dir: str) -> dict:
     on a worker)."""
     import xarray as xr
 
-    from oomech.datasets import grid, spec as spec_mod
-    from oomech import io, tolerances
+    from oomech.datasets import grid
+    from oomech import io
     from oomech.fom import mesh as mesh_mod
     from oomech.fom.parameters import Parameters
     from oomech.fom.simulate import simulate
-    from oomech.fom.solver import Stepping
 
     path = Path(parts_dir) / f"{task.key(spec)}.nc"
     if path.exists():
         return {"key": task.key(spec), "status": "present"}
     values = dict(spec.fixed) | dict(task.values)
     geo = mesh_mod.Geometry(values.pop("D", 142.71), values.pop("t_zp", 14.43))
-    tol, step = spec_mod.solver_settings(spec.solver)
     t0 = time.perf_counter()
     try:
         params = Parameters(values)
         prot = spec.protocols[task.protocol].build(geo.check().D)
         want_fields = task.sample < spec.fields_samples
-        with tolerances.override(**tol):
-            ds = simulate(task.case, prot, params, mesh=spec.mesh, geometry=geo, stepping=Stepping(**step),
-                          fields=want_fields)
+        ds = simulate(task.case, prot, params, mesh=spec.mesh, geometry=geo, solver=dict(spec.solver),
+                      fields=want_fields)
         status, reason = ds.attrs["status"], ds.attrs["reason"]
         if want_fields:
             nodes = spec.grid_nodes(spec.protocols[task.protocol])

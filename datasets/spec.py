@@ -47,30 +47,13 @@ from pathlib import Path
 
 from oomech.errors import InputError
 from oomech.fom.parameters import SPECS, Parameters
+from oomech.fom.solver import SOLVER_RANGES, solver_settings  # noqa: F401  (re-exported)
 
 GEOMETRY = {"D": (10.0, 1000.0), "t_zp": (0.1, 100.0)}
 SAMPLERS = ("sobol", "lhs")
 CASES = ("compression", "indentation")
-#: [solver] keys and their allowed ranges (integers where the low end is an int): overrides
-#: of oomech.tolerances (newton_*, linesearch_max, viscous_substeps) and of Stepping (the
-#: rest; force_tol in uN and volume_tol in V/V0 switch on the local-error step control)
-SOLVER_RANGES = {"newton_maxiter": (1, 1000), "newton_rtol": (1e-16, 1e-2), "linesearch_max": (0, 100),
-                 "viscous_substeps": (1, 1000), "max_delta_step": (1e-6, 1.0), "dt_hold_initial": (1e-8, 1e4),
-                 "dt_max": (1e-6, 1e6), "max_cuts": (0, 100), "force_tol": (1e-9, 1e6), "volume_tol": (1e-12, 1.0)}
+#: [solver] keys: see oomech.fom.solver.SOLVER_RANGES
 SOLVER_KEYS = set(SOLVER_RANGES)
-#: the keys that are tolerances (the others are Stepping fields)
-SOLVER_TOLERANCES = ("newton_maxiter", "newton_rtol", "linesearch_max", "viscous_substeps")
-
-
-def solver_settings(solver) -> tuple[dict, dict]:
-    """A spec's [solver] table split into (oomech.tolerances overrides, Stepping keywords),
-    integers where the range says so."""
-    def cast(k, v):
-        return int(v) if isinstance(SOLVER_RANGES[k][0], int) else float(v)
-    solver = dict(solver)
-    tol = {k: cast(k, v) for k, v in solver.items() if k in SOLVER_TOLERANCES}
-    step = {k: cast(k, v) for k, v in solver.items() if k not in SOLVER_TOLERANCES}
-    return tol, step
 
 
 @dataclasses.dataclass(frozen=True)
@@ -284,15 +267,7 @@ def parse(data: dict, base_dir: Path | None = None) -> CampaignSpec:
             raise InputError(f"fixed.{k}", "is also in [vary]")
     Parameters({k: v for k, v in fixed.items() if k in SPECS})     # validates values
     solver = dict(data.get("solver") or {})
-    for k in solver:
-        if k not in SOLVER_KEYS:
-            raise InputError(f"solver.{k}", f"unknown key; allowed: {', '.join(sorted(SOLVER_KEYS))}")
-        lo, hi = SOLVER_RANGES[k]
-        v = solver[k]
-        integral = isinstance(lo, int)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (lo <= v <= hi) \
-                or (integral and v != int(v)):
-            raise InputError(f"solver.{k}", f"allowed range is [{lo:g}, {hi:g}]{' (integer)' if integral else ''}, got {v!r}")
+    solver_settings(solver)                                        # validates keys and ranges
     return CampaignSpec(name, samples, sampler, seed, mesh, cases, tuple(prots), tuple(vary),
                         tuple(sorted((k, float(v)) for k, v in fixed.items())), split,
                         tuple(sorted(solver.items())), float(output_rate), fields_samples, fields_snapshots,

@@ -54,8 +54,12 @@ def relaxation_problem(level="coarse", params=None, penalty=DEFAULT_PENALTY):
 
 def simulate(case="compression", protocol="relaxation", params=None, mesh="default", fields=False,
              geometry=None, penalty=DEFAULT_PENALTY, stepping=None, sample_rate=10.0, progress=None,
-             step_times=None):
+             step_times=None, solver=None):
     """Run the FOM and return an :class:`xarray.Dataset` (see module docstring).
+
+    ``solver``: a solver table (``solver.SOLVER_RANGES``; e.g. ``solver.ACCURATE``, or a
+    campaign's [solver]): tolerance overrides for this run, and Stepping fields replacing
+    those of ``stepping``.
 
     ``step_times`` (s, increasing, ending at the protocol's end; e.g. another run's
     ``step_time``): march on these times instead of the adaptive step control, still
@@ -63,6 +67,18 @@ def simulate(case="compression", protocol="relaxation", params=None, mesh="defau
     counts, so its responses jump by the time-discretisation error when a parameter
     changes a little; on a fixed grid they are smooth in the parameters, as finite
     differences need."""
+    from oomech import tolerances
+    from oomech.fom import solver as solver_mod
+
+    tol, step = solver_mod.solver_settings(solver)
+    stepping = dataclasses.replace(stepping or solver_mod.Stepping(), **step)
+    with tolerances.override(**tol):
+        return _simulate(case, protocol, params, mesh, fields, geometry, penalty, stepping, sample_rate,
+                         progress, step_times)
+
+
+def _simulate(case, protocol, params, mesh, fields, geometry, penalty, stepping, sample_rate, progress,
+              step_times):
     from oomech.errors import InputError
     from oomech.fom import problem, solver, spaces
 
@@ -93,7 +109,6 @@ def simulate(case="compression", protocol="relaxation", params=None, mesh="defau
     wall0 = _time.perf_counter()
     S = spaces.build_spaces(cm)
     P = problem.CellProblem(S, params, penalty, None)
-    stepping = stepping or solver.Stepping()
     traj = solver.integrate(P, protocol, obstacles(case, geo), stepping,
                             keep_fields=fields, progress=progress, step_times=step_times)
     wall = _time.perf_counter() - wall0

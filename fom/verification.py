@@ -12,7 +12,6 @@ import math
 
 import numpy as np
 
-from oomech import tolerances
 from oomech.fom import analytic, mesh as mesh_mod, protocol as protocol_mod
 from oomech.fom.parameters import Parameters
 from oomech.fom.simulate import dissipated_work, simulate, volume_overshoot
@@ -268,12 +267,10 @@ def run_suite(quick: bool = False, progress=None) -> dict:
     checks += convergence("time_step", steps, limit=0.02)
     checks += time_error(steps)
     # the same study of the accurate integration (fibre sub-steps, local-error control)
-    acc = dict(ACCURATE)
-    with tolerances.override(viscous_substeps=acc.pop("viscous_substeps")):
-        say("time-step study of the accurate integration (solver.ACCURATE)")
-        a1 = simulate("compression", "relaxation", mesh=base, stepping=Stepping(**acc))
-        a2 = simulate("compression", "relaxation", mesh=base, step_times=bisected(a1.step_time.values[1:]))
-        a4 = simulate("compression", "relaxation", mesh=base, step_times=bisected(a2.step_time.values[1:]))
+    say("time-step study of the accurate integration (solver.ACCURATE)")
+    a1 = simulate("compression", "relaxation", mesh=base, solver=ACCURATE)
+    a2 = simulate("compression", "relaxation", mesh=base, step_times=bisected(a1.step_time.values[1:]), solver=ACCURATE)
+    a4 = simulate("compression", "relaxation", mesh=base, step_times=bisected(a2.step_time.values[1:]), solver=ACCURATE)
     runs["relaxation_compression_accurate"] = observables(a1) | _solver_stats(a1)
     checks += time_error({"dt_x1": a1, "dt_x0.5": a2, "dt_x0.25": a4}, name="time_error_accurate",
                          what="the accurate integration (solver.ACCURATE)")

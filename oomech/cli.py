@@ -78,21 +78,18 @@ def cmd_simulate(args) -> int:
     geo = mesh_mod.Geometry(args.D, args.t_zp).check()
     prot = protocol_mod.named(args.protocol, geo.D)
     out = Path(args.out)
-    import math
-
-    from oomech import tolerances
     from oomech.errors import InputError
-    from oomech.fom.solver import Stepping
 
-    if args.substeps is not None and not 1 <= args.substeps <= 1000:
-        raise InputError("--substeps", f"allowed range is [1, 1000], got {args.substeps}")
-    for name, v in (("--force-tol", args.force_tol), ("--volume-tol", args.volume_tol)):
-        if v is not None and not (math.isfinite(v) and v > 0.0):
-            raise InputError(name, f"allowed range is (0, inf), got {v!r}")
-    with tolerances.override(viscous_substeps=args.substeps or tolerances.get().viscous_substeps):
+    table = {k: v for k, v in (("viscous_substeps", args.substeps), ("force_tol", args.force_tol),
+                               ("volume_tol", args.volume_tol)) if v is not None}
+    try:
         ds = simulate(args.case, prot, params, mesh=args.mesh, fields=args.fields, geometry=geo,
-                      penalty=args.penalty, progress=None if args.quiet else _Progress(),
-                      stepping=Stepping(force_tol=args.force_tol, volume_tol=args.volume_tol))
+                      penalty=args.penalty, progress=None if args.quiet else _Progress(), solver=table)
+    except InputError as exc:        # name the option, not the solver-table key
+        if exc.field.startswith("solver."):
+            opt = {"viscous_substeps": "--substeps"}.get(exc.field[7:], "--" + exc.field[7:].replace("_", "-"))
+            raise InputError(opt, exc.message) from None
+        raise
     io.write_netcdf(ds, out)
     s = summary(ds)
     print(f"{args.case} {prot.name}: {s.line()}; status {ds.attrs['status']}; wrote {out}")

@@ -71,6 +71,14 @@ def test_spec_validation_names_the_key(tmp_path):
             spec_mod.load(tmp_path / "b.toml")
 
 
+def test_simulate_refuses_a_bad_solver_table():
+    from oomech.fom.simulate import simulate
+    with pytest.raises(InputError, match=r"solver\.viscous_substeps"):
+        simulate("compression", "relaxation", mesh="coarse", solver={"viscous_substeps": 0})
+    with pytest.raises(InputError, match=r"solver\.bogus"):
+        simulate("compression", "relaxation", mesh="coarse", solver={"bogus": 1})
+
+
 def test_solver_table_splits_into_tolerances_and_stepping(tmp_path):
     from oomech import tolerances
     from oomech.fom.solver import Stepping
