@@ -107,12 +107,17 @@ class FomModel:
     name = "fom"
 
     def __init__(self, box, targets, space: ParameterSpace, mesh="coarse", progress=None, imaging=True,
-                 step_times=None):
+                 step_times=None, solver=None):
         """``imaging``: for targets whose volumes come from images (``pixel_um``), the FOM's
         volumes are measured the same way (torus cubature on pixelised images), so model
         and data share the measurement operator and its systematic error. ``step_times``:
         per target, the times to march on (None: the adaptive step control); see
-        :meth:`frozen_steps`."""
+        :meth:`frozen_steps`. ``solver``: the solver table of every run (as a campaign's
+        [solver]; ``simulate(..., solver=...)``), so the FOM is the one a surrogate learned."""
+        from oomech.fom.solver import solver_settings
+
+        solver_settings(solver)                     # validated now, not at the first run
+        self.solver = dict(solver or {})
         self.box = box
         self.imaging = bool(imaging)
         self._spaces = {}
@@ -125,7 +130,8 @@ class FomModel:
         self.runs = []            # (u, target tag, Dataset) of every run, for the reports
 
     def _derived(self, **kw) -> "FomModel":
-        args = dict(mesh=self.mesh, progress=self.progress, imaging=self.imaging, step_times=self.step_times)
+        args = dict(mesh=self.mesh, progress=self.progress, imaging=self.imaging, step_times=self.step_times,
+                    solver=self.solver)
         return FomModel(self.box, self.targets, self.space, **dict(args, **kw))
 
     def on_steps(self, step_times) -> "FomModel":
@@ -143,7 +149,7 @@ class FomModel:
         of chi^2 units at 0.2 uN sensor noise) when a parameter changes a little; on
         frozen steps they are smooth, as finite differences and trust regions need. A
         target whose run at ``u`` failed keeps the adaptive control."""
-        probe = FomModel(self.box, self.targets, self.space, mesh=self.mesh, imaging=False)
+        probe = FomModel(self.box, self.targets, self.space, mesh=self.mesh, imaging=False, solver=self.solver)
         grids = []
         for t in self.targets:
             ds = probe.simulate(u, t)
@@ -161,7 +167,7 @@ class FomModel:
         vals = {n: float(v) for n, v in zip(self.box.names, X) if n not in ("D", "t_zp")}
         prot = protocol_mod.named(t.protocol, t.D)
         ds = simulate(t.case, prot, Parameters(vals), mesh=self.mesh, geometry=mesh_mod.Geometry(t.D, t.t_zp),
-                      fields=self.imaging and t.pixel_um is not None,
+                      fields=self.imaging and t.pixel_um is not None, solver=self.solver,
                       step_times=next(g for x, g in zip(self.targets, self.step_times) if x is t))
         if ds.attrs["status"] != "ok":
             log.warning("FOM run at %s failed: %s (using what converged)", vals, ds.attrs["reason"])

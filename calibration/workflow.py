@@ -68,8 +68,11 @@ def default_held(surrogate, free) -> dict:
 def run(surrogate, targets, free=None, held=None, objective=objective_mod.Objective(), verify: str = "fom",
         mesh: str = "coarse", seed: int = 0, starts: int = 4, profile_points: int = 5, tol_force: float = 0.01,
         tol_volume_pp: float = 0.3, max_refine: int = 3, polish: int = 0, numerical: bool = True,
-        progress=None) -> CalibrationResult:
+        progress=None, solver=None) -> CalibrationResult:
     """Calibrate on the surrogate, estimate the uncertainty, verify on the FOM.
+
+    ``mesh`` and ``solver`` (a solver table, ``simulate(..., solver=...)``) say which FOM
+    verifies: the one whose campaign the surrogate learned.
 
     ``polish``: at most this many steps on the FOM's chi^2 after the verification and
     space mapping (verify.polish; it stops once chi^2 falls by less than 0.1; default 0:
@@ -103,7 +106,7 @@ def run(surrogate, targets, free=None, held=None, objective=objective_mod.Object
     sur_pred = [{q: v[0] for q, v in p.items()} for p in sm.predict(fit.u[None, :])]
     ver, num = None, None
     if verify == "fom":
-        fm = models.FomModel(surrogate.box, targets, space, mesh=mesh, progress=progress)
+        fm = models.FomModel(surrogate.box, targets, space, mesh=mesh, progress=progress, solver=solver)
         ver = verify_mod.verify(fit, sm, fm, objective, tol_force, tol_volume_pp, max_refine, polish)
         J = fit.jacobian
         if ver.fom_jacobian is not None and np.all(np.isfinite(ver.fom_jacobian)) \

@@ -1,5 +1,6 @@
 """Synthetic experiment: measurement schema, image volumes, no truth in the output."""
 import numpy as np
+import pytest
 import xarray as xr
 
 from oomech.cli import main
@@ -69,6 +70,7 @@ def test_fom_model_measures_volumes_like_the_data(tmp_path):
     from oomech.calibration import models, targets
     from oomech.datasets import synth
     from oomech.fom.parameters import Parameters
+    from oomech.errors import InputError
     from oomech.surrogate.curves import InputBox
 
     (tmp_path / "p.txt").write_text("0 0\n3 0.4\n6 0.4\n")
@@ -86,3 +88,10 @@ def test_fom_model_measures_volumes_like_the_data(tmp_path):
     assert np.allclose(imaged["force"][0], t.force, rtol=0, atol=1e-9)
     bias = np.max(np.abs(exact["volume_zp"][0] - t.volume_zp))
     assert bias > 1e-4           # the imaging error the exact volumes would leave in the fit
+    # the FOM of a solver table: every run and every derived copy use it
+    fm = models.FomModel(box, [t], space, imaging=False, solver={"viscous_substeps": 2})
+    fm.predict(u[None, :])
+    assert fm.runs[-1][2].attrs["viscous_substeps"] == 2
+    assert fm.on_steps([None]).solver == fm.with_exact_volumes().solver == {"viscous_substeps": 2}
+    with pytest.raises(InputError, match=r"solver\.viscous_substeps"):
+        models.FomModel(box, [t], space, solver={"viscous_substeps": 0})
