@@ -7,13 +7,14 @@ import numpy as np
 from oomech.calibration import models, objective as objective_mod
 
 
-def predict_protocols(space, u, targets, mesh: str = "coarse", surrogate=None) -> dict:
+def predict_protocols(space, u, targets, mesh: str = "coarse", surrogate=None, solver=None) -> dict:
     """FOM (and surrogate) at unit vector ``u`` of ``space`` for each target:
-    tag -> {"fom": quality, "pred": FOM curves, "surrogate": quality, "surrogate_pred"}."""
+    tag -> {"fom": quality, "pred": FOM curves, "surrogate": quality, "surrogate_pred"}.
+    ``mesh`` and ``solver`` (solver table) choose the FOM."""
     u = np.asarray(u, float)
     out = {}
     for t in targets:
-        fm = models.FomModel(space.box, [t], space, mesh=mesh)
+        fm = models.FomModel(space.box, [t], space, mesh=mesh, solver=solver)
         pred = [{q: np.asarray(v)[0] for q, v in p.items()} for p in fm.predict(u[None, :])]
         entry = {"fom": objective_mod.fit_quality([t], pred)[t.tag], "pred": pred[0]}
         if surrogate is not None:

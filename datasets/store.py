@@ -63,6 +63,12 @@ def validate(ds) -> list[str]:
     return out
 
 
+def solver_table(ds) -> dict:
+    """The solver table ([solver] of the spec) a campaign was generated with: the FOM
+    settings that models trained on it reproduce ({}: the defaults)."""
+    return {str(k): v for k, v in json.loads(ds.attrs["spec"]).get("solver", [])}
+
+
 def info(ds) -> str:
     cases, prots = json.loads(ds.attrs["cases"]), json.loads(ds.attrs["protocols"])
     lines = [f"campaign {ds.attrs.get('name')} (hash {ds.attrs['spec_hash']}, oomech {ds.attrs['version']}, "
@@ -82,4 +88,5 @@ def info(ds) -> str:
             lines.append(f"  {tag}: {int(np.sum(st == 'ok'))} ok, {int(np.sum(st == 'failed'))} failed, "
                          f"{int(np.sum(st == 'missing'))} missing; {ds.sizes[f'point_{tag}']} points; "
                          f"peak force {np.nanmax(F) if np.isfinite(F).any() else float('nan'):.4g} uN")
+    lines.append(f"  FOM solver table: {solver_table(ds) or 'defaults'}")
     return "\n".join(lines)

@@ -103,7 +103,7 @@ class Runner:
 
             def run(d):
                 path = campaign.generate(spec, ROOT / "datasets/reference/run", workers=self.workers)
-                return {"campaign": str(path), "sha": sha256_file(path)}
+                return {"campaign": str(path), "sha": sha256_file(path), "solver": dict(spec.solver)}
             return self.stage("dataset", _key("generate", spec.hash), run, [], force)
         path = ROOT / p.campaign
 
@@ -111,10 +111,12 @@ class Runner:
             from oomech.datasets import store
             from oomech.errors import InputError
             from oomech.surrogate import curves
-            cs = curves.from_campaign(store.open_campaign(path))
+            ds = store.open_campaign(path)
+            cs = curves.from_campaign(ds)
             if int((cs.split == "train").sum()) < 20:
                 raise InputError("campaign", f"{path} has only {int((cs.split == 'train').sum())} usable training samples")
-            return {"campaign": str(path), "sha": sha256_file(path), "usable_samples": int(cs.n)}
+            return {"campaign": str(path), "sha": sha256_file(path), "usable_samples": int(cs.n),
+                    "solver": store.solver_table(ds)}
         if not path.exists():
             from oomech.errors import InputError
             raise InputError("campaign", f"{path} not found; run the 'paper' preset or 'oomech dataset generate'")
@@ -131,7 +133,8 @@ class Runner:
                 m = modelfile.load(committed)
                 if m.meta.get("campaign_sha") == ds_info["sha"]:
                     target.write_bytes(committed.read_bytes())
-                    return {"model": str(target), "reused": str(committed), "test": m.meta.get("test", {})}
+                    return {"model": str(target), "reused": str(committed), "test": m.meta.get("test", {}),
+                            "solver": ds_info.get("solver", {})}
             from oomech.datasets import store
             from oomech.surrogate import curves, network, train
             cs = curves.from_campaign(store.open_campaign(ds_info["campaign"]))
@@ -143,7 +146,7 @@ class Runner:
             lc = learning.learning_dataset(tr.result)
             io.write_netcdf(lc, d / "learning.nc")
             learning.learning_figure(lc, d / "learning.png")
-            return {"model": str(target), "reused": "", "test": tr.test}
+            return {"model": str(target), "reused": "", "test": tr.test, "solver": ds_info.get("solver", {})}
         return self.stage("surrogate", _key(ds_info["key"], p.members, p.epochs), run, ["surrogate.npz"], force)
 
     def screen(self, s_info, force=False):
@@ -192,7 +195,8 @@ class Runner:
             from oomech.surrogate import modelfile
             m = modelfile.load(s_info["model"])
             fit = [targets.load(f["file"]) for f in y_info["files"] if f["role"] == "fit"]
-            res = workflow.run(m, fit, free=free, verify="fom", mesh=self.p.mesh)
+            # the verifying FOM is the one the surrogate's campaign was generated with
+            res = workflow.run(m, fit, free=free, verify="fom", mesh=self.p.mesh, solver=s_info.get("solver"))
             table = rep.write(res, d)
             return {"values": res.values, "held": res.space.held, "table": table, "timing": res.seconds,
                     "free": list(res.space.free), "free_from": "screening" if free else "all box parameters"}
@@ -211,7 +215,7 @@ class Runner:
             space = models.ParameterSpace(m.box, tuple(c_info["values"]), c_info["held"])
             # every protocol side by side (the fitted one included): data, FOM, surrogate, ROM
             pv = validation.predict_protocols(space, space.unit_of(c_info["values"]), fit + val, mesh=self.p.mesh,
-                                              surrogate=m)
+                                              surrogate=m, solver=s_info.get("solver"))
             rom = rom_predictions(c_info["values"], c_info["held"], fit + val)
             from oomech.calibration import objective as objective_mod
             for t in fit + val:

@@ -330,3 +330,15 @@ def test_compare_campaigns_measures_a_known_difference(toy_campaign, tmp_path):
     other = store.open_campaign(make_toy_campaign(tmp_path / "o", samples=8, D_low=120.0))
     with pytest.raises(InputError, match="different samples"):
         compare.compare(a, other)
+
+
+def test_campaign_knows_its_solver_table(toy_campaign):
+    import json
+    a = store.open_campaign(toy_campaign)
+    assert store.solver_table(a) == {}
+    spec = json.loads(a.attrs["spec"])
+    spec["solver"] = [["force_tol", 0.5], ["viscous_substeps", 8]]
+    b = a.copy()
+    b.attrs["spec"] = json.dumps(spec)
+    assert store.solver_table(b) == {"force_tol": 0.5, "viscous_substeps": 8}
+    assert "viscous_substeps" in store.info(b)
