@@ -134,7 +134,7 @@ class Runner:
                 if m.meta.get("campaign_sha") == ds_info["sha"]:
                     target.write_bytes(committed.read_bytes())
                     return {"model": str(target), "reused": str(committed), "test": m.meta.get("test", {}),
-                            "solver": ds_info.get("solver", {})}
+                            "solver": m.meta.get("fom", {}).get("solver", ds_info.get("solver", {}))}
             from oomech.datasets import store
             from oomech.surrogate import curves, network, train
             cs = curves.from_campaign(store.open_campaign(ds_info["campaign"]))

@@ -101,7 +101,9 @@ def train(cs: CurveSet, options: TrainOptions = TrainOptions(), progress=None) -
         "config": dataclasses.asdict(options.config) | {"energy": options.energy, "max_modes": options.max_modes,
                                                          "floors": [list(f) for f in options.floors]},
         "epochs": int(res.train_loss.shape[0]), "best_epoch": [int(e) for e in res.best_epoch],
-        "train_seconds": res.seconds, "validation": val, "test": tst}
+        "train_seconds": res.seconds, "validation": val, "test": tst,
+        # the FOM the model emulates: the campaign's mesh level and solver table ({}: defaults)
+        "fom": {"mesh": cs.spec.get("mesh"), "solver": {str(k): v for k, v in cs.spec.get("solver", [])}}}
     model = dataclasses.replace(model, meta=meta)
     return Trained(model, res, val, tst, time.perf_counter() - t0)
 
