@@ -114,7 +114,7 @@ class FomModel:
         per target, the times to march on (None: the adaptive step control); see
         :meth:`frozen_steps`. ``solver``: the solver table of every run (as a campaign's
         [solver]; ``simulate(..., solver=...)``), so the FOM is the one a surrogate learned."""
-        from oomech.fom.solver import solver_settings
+        from oomech.fom.solver_table import solver_settings
 
         solver_settings(solver)                     # validated now, not at the first run
         self.solver = dict(solver or {})

@@ -47,7 +47,7 @@ from pathlib import Path
 
 from oomech.errors import InputError
 from oomech.fom.parameters import SPECS, Parameters
-from oomech.fom.solver import SOLVER_RANGES, solver_settings  # noqa: F401  (re-exported)
+from oomech.fom.solver_table import SOLVER_RANGES, solver_settings  # noqa: F401  (re-exported)
 
 GEOMETRY = {"D": (10.0, 1000.0), "t_zp": (0.1, 100.0)}
 SAMPLERS = ("sobol", "lhs")

@@ -1,0 +1,40 @@
+"""Solver tables: the numerical settings of a FOM run as plain data (a campaign's
+[solver], ``simulate(..., solver=...)``), split into tolerance overrides and Stepping
+fields. No heavy imports: campaign specs load it."""
+from __future__ import annotations
+
+import numpy as np
+
+#: keys of a solver table (a campaign's [solver], ``simulate(..., solver=...)``) and their
+#: allowed ranges (integers where the low end is an int): overrides of oomech.tolerances
+#: (SOLVER_TOLERANCES) and fields of Stepping (the rest; force_tol in uN and volume_tol in
+#: V/V0 switch on the local-error step control)
+SOLVER_RANGES = {"newton_maxiter": (1, 1000), "newton_rtol": (1e-16, 1e-2), "linesearch_max": (0, 100),
+                 "viscous_substeps": (1, 1000), "max_delta_step": (1e-6, 1.0), "dt_hold_initial": (1e-8, 1e4),
+                 "dt_max": (1e-6, 1e6), "max_cuts": (0, 100), "force_tol": (1e-9, 1e6), "volume_tol": (1e-12, 1.0)}
+SOLVER_TOLERANCES = ("newton_maxiter", "newton_rtol", "linesearch_max", "viscous_substeps")
+
+
+def solver_settings(table) -> tuple[dict, dict]:
+    """A solver table split into (oomech.tolerances overrides, Stepping keywords), each
+    value checked against :data:`SOLVER_RANGES` (InputError names ``solver.<key>``) and
+    cast to int where the range is integral."""
+    from oomech.errors import InputError
+
+    tol, step = {}, {}
+    for k, v in dict(table or {}).items():
+        if k not in SOLVER_RANGES:
+            raise InputError(f"solver.{k}", f"unknown key; allowed: {', '.join(sorted(SOLVER_RANGES))}")
+        lo, hi = SOLVER_RANGES[k]
+        integral = isinstance(lo, int)
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) \
+                or not (lo <= v <= hi) or (integral and v != int(v)):
+            raise InputError(f"solver.{k}", f"allowed range is [{lo:g}, {hi:g}]{' (integer)' if integral else ''}, got {v!r}")
+        (tol if k in SOLVER_TOLERANCES else step)[k] = int(v) if integral else float(v)
+    return tol, step
+
+
+#: the accurate time integration (``oomech verify``'s second time study, the substepped
+#: reference campaign): sub-steps of the fibre update per step (``tolerances``) and the
+#: local-error tolerances of the step control (Stepping.force_tol, uN; volume_tol, V/V0)
+ACCURATE = {"viscous_substeps": 8, "force_tol": 0.5, "volume_tol": 5e-4}
