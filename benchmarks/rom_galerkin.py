@@ -5,7 +5,7 @@ Run: python benchmarks/rom_galerkin.py [--fields datasets/reference/fields] [--o
 Needs the field snapshots of the fields campaign (regenerate: oomech dataset generate
 datasets/reference/fields.toml --out datasets/reference/fields --workers 2). In one run:
 the offline cost (basis, supremizers, ECSW training), then for every test sample the FOM
-(coarse mesh), the plain Galerkin ROM and the hyper-reduced one, each timed, with force
+(on the snapshots' mesh and solver table), the plain Galerkin ROM and the hyper-reduced one, each timed, with force
 error max|dF|/max F and ZP volume error (pp) against the FOM on the FOM's steps; and the
 error vs the number of modes (plain Galerkin, first test samples).
 """
@@ -58,6 +58,7 @@ def main(argv=None):
     t0 = time.perf_counter()
     rom = galerkin.reduce(snap, energy=1.0 - args.energy, max_modes=tuple(args.max_modes))
     t_basis = time.perf_counter() - t0
+    fom_solver = rom.meta["fom_solver"]        # the snapshots' time integration, for FOM and ROM alike
     tr = snap.where("train")
     pl, gl = zip(*[split(x) for x in tr.X[: args.ecsw_samples]])
     t0 = time.perf_counter()
@@ -70,7 +71,7 @@ def main(argv=None):
         p, g = split(x)
         r = {"sample": i}
         t0 = time.perf_counter()
-        fom = simulate("compression", "relaxation", p, mesh="coarse", geometry=g)
+        fom = simulate("compression", "relaxation", p, mesh=rom.level, geometry=g, solver=fom_solver)
         r["fom_seconds"] = time.perf_counter() - t0
         foms[tuple(x)] = fom
         for name, m in (("galerkin", rom), ("ecsw", hyper)):
@@ -91,7 +92,8 @@ def main(argv=None):
         es, status = [], []
         for x in te.X[:2]:
             p, g = split(x)
-            fom = foms.get(tuple(x)) or simulate("compression", "relaxation", p, mesh="coarse", geometry=g)
+            fom = foms.get(tuple(x)) or simulate("compression", "relaxation", p, mesh=rom.level, geometry=g,
+                                                solver=fom_solver)
             # a poor basis may not converge, or crawl through contact onset: give up after 2 cuts
             # or 60 s and report what converged
             ds = galerkin.simulate(m, params=p, geometry=g, stepping=solver.Stepping(max_cuts=2), max_wall=60.0)
@@ -105,7 +107,8 @@ def main(argv=None):
     def agg(key, name):
         return float(np.max([r[f"{name}_{key}"] for r in rows]))
 
-    out = {"machine": platform.platform(), "mesh": "coarse", "n_train": int(tr.X.shape[0]),
+    out = {"machine": platform.platform(), "mesh": rom.level, "fields": args.fields, "fom_solver": fom_solver,
+           "n_train": int(tr.X.shape[0]),
            "modes": rom.blocks, "supremizers": rom.n_supremizers, "inf_sup": rom.meta["inf_sup"],
            "offline_seconds": {"basis_and_supremizers": t_basis, "ecsw_training": t_ecsw},
            "ecsw": hyper.meta["ecsw"], "tests": rows, "error_vs_modes": modes,

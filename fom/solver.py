@@ -379,6 +379,29 @@ def _march(protocol, stepping, attempt, accept, progress, step_times, max_wall, 
     return status, reason, n_cuts
 
 
+def local_error_control(stepping: Stepping, records, observe):
+    """The step-error estimate ``error(t_next, result, t_segment_start)`` of :func:`march`
+    from ``stepping.force_tol`` (uN, reaction forces) and ``volume_tol`` (V/V0 of ZP and
+    OP), or None when both are unset. ``records``: the StepRecord list of the run (read
+    when called); ``observe(result)`` -> (forces, volumes) of an attempted step."""
+    if stepping.force_tol is None and stepping.volume_tol is None:
+        return None
+    ftol = np.inf if stepping.force_tol is None else stepping.force_tol
+    vtol = np.inf if stepping.volume_tol is None else stepping.volume_tol
+
+    def outputs(forces, volumes):          # reaction forces (uN) and V/V0 of ZP and OP
+        return np.concatenate([np.atleast_1d(np.asarray(forces, float)), [v / v0 for v, v0 in volumes[:2]]])
+
+    def error(t_next, res, t_seg):
+        prev = [r for r in records[-2:] if r.time >= t_seg - 1e-12]
+        f = outputs(*observe(res))
+        tol = np.concatenate([np.full(f.size - 2, ftol), [vtol, vtol]])
+        return local_error_ratio([outputs(r.forces, r.volumes) for r in prev], tuple(r.time for r in prev),
+                                 t_next, f, tol)
+
+    return error
+
+
 def integrate(problem: CellProblem, protocol, delta_to_obstacles, stepping: Stepping = Stepping(),
               keep_fields: bool = False, progress=None, step_times=None) -> Trajectory:
     """Integrate the protocol; ``delta_to_obstacles(delta)`` places the rigid bodies.
@@ -416,20 +439,6 @@ def integrate(problem: CellProblem, protocol, delta_to_obstacles, stepping: Step
                                   ev.friction_work))
         return before.x
 
-    error = None
-    if stepping.force_tol is not None or stepping.volume_tol is not None:
-        ftol = np.inf if stepping.force_tol is None else stepping.force_tol
-        vtol = np.inf if stepping.volume_tol is None else stepping.volume_tol
-
-        def outputs(forces, volumes):          # reaction forces (uN) and V/V0 of ZP and OP
-            return np.concatenate([np.atleast_1d(np.asarray(forces, float)), [v / v0 for v, v0 in volumes[:2]]])
-
-        def error(t_next, res, t_seg):
-            prev = [r for r in records[-2:] if r.time >= t_seg - 1e-12]
-            f = outputs(res.evaluation.forces, problem.volumes(res.x))
-            tol = np.concatenate([np.full(f.size - 2, ftol), [vtol, vtol]])
-            return local_error_ratio([outputs(r.forces, r.volumes) for r in prev], tuple(r.time for r in prev),
-                                     t_next, f, tol)
-
+    error = local_error_control(stepping, records, lambda res: (res.evaluation.forces, problem.volumes(res.x)))
     status, reason, n_cuts = march(protocol, stepping, attempt, accept, progress, step_times, error=error)
     return Trajectory(records, status, reason, n_cuts, timings, state)

@@ -83,6 +83,7 @@ class Spaces:
     axis_nodes: np.ndarray       # P2 nodes on r = 0
     symmetry_nodes: np.ndarray   # P2 nodes on z = 0 (compression)
     intorder: int
+    interface: SurfaceBlock | None = None   # the ZP-OP interface (volumes from the boundary)
 
     @property
     def n_u(self) -> int:
@@ -160,6 +161,7 @@ def build_spaces(cm: CellMesh, intorder: int = 4, surface_points: int = 6, zp_in
     op = CellBlock(*blocks["op"][:9], blocks["op"][9] + n_u + len(mu_vertices))
 
     surface = _surface(m, full, cm, mu_vertices, surface_points)
+    interface = _surface(m, full, cm, mu_vertices, 4, "interface") if "interface" in m.boundaries else None
     tol = 1e-9 * cm.geometry.R_out
     axis_nodes = np.nonzero(np.abs(node_xy[0]) < tol)[0]
     if cm.case == "compression":
@@ -169,11 +171,11 @@ def build_spaces(cm: CellMesh, intorder: int = 4, surface_points: int = 6, zp_in
     else:
         sym_nodes = np.zeros(0, int)
     return Spaces(cm, n_nodes, node_xy, zp, op, surface, mu_vertices, p_vertices,
-                  axis_nodes, sym_nodes, intorder)
+                  axis_nodes, sym_nodes, intorder, interface)
 
 
-def _surface(m, full, cm, mu_vertices, npts):
-    f = m.boundaries["outer"]
+def _surface(m, full, cm, mu_vertices, npts, name="outer"):
+    f = m.boundaries[name]
     verts = m.facets[:, f].T                                  # (nf, 2)
     mids = full.facet_dofs[0, f]                              # P2 mid-node per facet
     nodes = np.concatenate([verts, mids[:, None]], axis=1)    # (nf, 3)

@@ -157,10 +157,15 @@ def inf_sup(Vu, Vp, A, B, uf):
     return float(np.sqrt(max(lam_r.min(), 0.0))), float(np.sqrt(max(lam_h.min(), 0.0)))
 
 
-def reduce(snap, level="coarse", energy=1.0 - 1e-6, max_modes=(40, 20, 10), with_supremizers=True) -> GalerkinROM:
+def reduce(snap, level=None, energy=1.0 - 1e-6, max_modes=(40, 20, 10), with_supremizers=True) -> GalerkinROM:
     """The reductor: POD bases of the training snapshots (``rom.regression.Snapshots``,
-    not modified) and the supremizer enrichment -> a plain (not hyper-reduced) ROM."""
+    not modified) and the supremizer enrichment -> a plain (not hyper-reduced) ROM.
+    ``level``: the snapshots' mesh level (default: the one their campaign records). The
+    ROM integrates with the solver table of the snapshots' campaign (``meta["fom_solver"]``),
+    so it reproduces the same time discretisation."""
     from oomech.rom.pod import pod
+
+    level = level or snap.protocol.get("mesh", "coarse")
 
     tr = snap.where("train")
     if tr.X.shape[0] < 2:
@@ -192,7 +197,7 @@ def reduce(snap, level="coarse", energy=1.0 - 1e-6, max_modes=(40, 20, 10), with
     V[n_u + n_mu:, ku + km:] = modes["p"]
     blocks = {"u": (0, ku), "mu": (ku, ku + km), "p": (ku + km, ku + km + kp)}
     meta = {"pod": info, "inf_sup": beta, "n_train": int(tr.X.shape[0]), "dataset_hash": snap.spec_hash,
-            "energy": energy}
+            "energy": energy, "fom_solver": dict(snap.protocol.get("solver") or {})}
     return GalerkinROM(case, level, {"kind": snap.protocol["kind"], "options": snap.protocol["options"],
                                      "label": snap.protocol["label"]},
                        V, blocks, n_sup, snap.box, meta=meta)
@@ -200,12 +205,15 @@ def reduce(snap, level="coarse", energy=1.0 - 1e-6, max_modes=(40, 20, 10), with
 
 # ---------------------------------------------------------------------------- online solve
 class _Reduced:
-    """The problem objects of one specimen: the full FOM problem (boundary conditions,
-    contact status, volumes) and the one that evaluates the residual (sampled under
-    ECSW); element dof maps of the evaluated blocks for the reduced Jacobian."""
+    """The problem objects of one specimen: the problem that evaluates the residual
+    (under ECSW only on the sampled elements, whose internal variables are the only ones
+    carried), the element dof maps of the evaluated blocks, and the dofs the online phase
+    touches: those of the evaluated elements, of the contact surface and of the ZP-OP
+    interface (volumes, :mod:`oomech.fom.enclosed`). Unknowns are reconstructed on these
+    dofs only, so the online cost does not grow with the mesh beyond O(n) vector fills."""
 
     def __init__(self, rom: GalerkinROM, params, geometry, penalty):
-        from oomech.fom import mesh as mesh_mod, problem, spaces
+        from oomech.fom import enclosed, mesh as mesh_mod, problem, spaces
         from oomech.fom.parameters import Parameters
 
         self.cm = mesh_mod.build(rom.case, geometry, rom.level)
@@ -214,24 +222,51 @@ class _Reduced:
             raise InputError("rom", f"basis has {rom.V.shape[0]} rows, the {rom.level} {rom.case} mesh {S.n_dofs} dofs")
         self.params = params if isinstance(params, Parameters) else Parameters(params or {})
         self.S = S
-        self.full = problem.CellProblem(S, self.params, penalty, None)
-        if rom.hyper_reduced:
-            Se = S.sampled(rom.zp_rows, rom.zp_weights, rom.op_rows, rom.op_weights)
-            self.evp = problem.CellProblem(Se, self.params, penalty, None)
-        else:
-            self.evp = self.full
+        self.penalty = penalty
+        Se = S.sampled(rom.zp_rows, rom.zp_weights, rom.op_rows, rom.op_weights) if rom.hyper_reduced else S
+        self.evp = problem.CellProblem(Se, self.params, penalty, None)
         e = self.evp.spaces
         self.dofs = [np.concatenate([e.zp.udofs, e.zp.qdofs], axis=1),
                      np.concatenate([e.op.udofs, e.op.qdofs], axis=1), e.surface.udofs]
-        self.Vd = self.gathered(rom.V)         # element rows of the basis, fixed for the run
+        self.enclosed = enclosed.enclosed_volumes(S)
+        extra = [S.mu_offset + self.evp.surface_vertices]
+        if self.enclosed is not None:
+            extra.append(self.enclosed.u_dofs)
+        self.touched = np.unique(np.concatenate([d.ravel() for d in self.dofs] + extra))
+        self.loc = [np.searchsorted(self.touched, d) for d in self.dofs]
+        self.V = rom.V
+        self.Vt = np.ascontiguousarray(rom.V[self.touched])
+        self.nonzero_t = np.any(self.Vt != 0.0, axis=1)
+        self.Vd = self.gathered(self.Vt)         # element rows of the basis, fixed for the run
+
+    @property
+    def full(self):
+        """The FOM problem on every element (built on first use: ECSW training)."""
+        if not hasattr(self, "_full"):
+            from oomech.fom import problem
+            self._full = self.evp if self.evp.spaces is self.S else \
+                problem.CellProblem(self.S, self.params, self.penalty, self.evp.obstacles_at)
+        return self._full
 
     def set_obstacles(self, f):
-        self.full.obstacles_at = f
         self.evp.obstacles_at = f
+        if hasattr(self, "_full"):
+            self._full.obstacles_at = f
+
+    def expand(self, a) -> np.ndarray:
+        """The unknowns on the touched dofs (zero elsewhere) for coefficients a."""
+        x = np.zeros(self.S.n_dofs)
+        x[self.touched] = self.Vt @ a
+        return x
+
+    def volumes(self, x):
+        return self.enclosed.volumes(x, self.S.n_u) if self.enclosed is not None else self.full.volumes(x)
 
     def gathered(self, V):
-        """The basis rows of every evaluated element block, [(ne, m, k), ...]."""
-        return [V[d] for d in self.dofs]
+        """The basis rows of every evaluated element block, [(ne, m, k), ...]; V is a full
+        basis (n_dofs rows) or its rows on the touched dofs."""
+        idx = self.dofs if V.shape[0] == self.S.n_dofs else self.loc
+        return [V[d] for d in idx]
 
     def reduced_jacobian(self, coo, Vf, V=None):
         """Vf^T K V from the element blocks (COO values of the evaluation): test functions
@@ -263,12 +298,12 @@ class _Reduced:
 
 def _newton(R, rom, state, time, a0, kappa_rel=KAPPA_REL):
     tol = tolerances.get()
-    V = rom.V
-    free = R.full.free_mask(state)
-    Vf = V.copy()
+    tv = R.touched
+    free = R.evp.free_mask(state)[tv]
+    Vf = R.Vt.copy()
     Vf[~free] = 0.0
-    cons = np.nonzero(~free & np.any(V != 0.0, axis=1))[0]
-    Vc = V[cons]
+    cons = np.nonzero(~free & R.nonzero_t)[0]
+    Vc = R.Vt[cons]
     Vd, Vfd = R.Vd, R.gathered(Vf)
     su, eu = rom.blocks["u"]
     a = a0.copy()
@@ -277,11 +312,11 @@ def _newton(R, rom, state, time, a0, kappa_rel=KAPPA_REL):
     guess = None
 
     def evaluate(a):
-        x = V @ a
+        x = R.expand(a)
         return x, R.evp.evaluate(x, state, time, s_guess=guess)
 
     def reduced(x, ev):
-        return Vf.T @ ev.residual + kappa * (Vc.T @ x[cons])
+        return Vf.T @ ev.residual[tv] + kappa * (Vc.T @ x[tv[cons]])
 
     def norms(r):
         return float(np.max(np.abs(r[su:eu]), initial=0.0)), float(np.max(np.abs(r[eu:]), initial=0.0))
@@ -331,18 +366,30 @@ def _newton(R, rom, state, time, a0, kappa_rel=KAPPA_REL):
 
 
 def integrate(rom: GalerkinROM, params=None, geometry=None, protocol=None, stepping=None, keep_fields=False,
-              penalty=None, record=None, progress=None, step_times=None, max_wall=None):
+              penalty=None, record=None, progress=None, step_times=None, max_wall=None, solver=None):
     """Run the reduced model over ``protocol`` (default: the training protocol). Returns
     (trajectory, problem objects, protocol). ``record`` (a list) collects (state_n, x, time)
     of every converged step, the training data of ECSW. ``step_times`` (e.g. a FOM run's
     ``step_time``) replaces the adaptive step control by these steps (each still cut on
     failure), for comparisons at identical time discretisation. ``max_wall`` (s) stops a
     run that takes longer (status failed, what converged is kept): a too small basis may
-    crawl through contact onset in ever smaller steps."""
+    crawl through contact onset in ever smaller steps. ``solver``: a FOM solver table
+    (default: the one of the training snapshots, ``rom.meta["fom_solver"]``)."""
+    from oomech.fom import solver_table
+
+    table = rom.meta.get("fom_solver", {}) if solver is None else solver
+    tol, step = solver_table.solver_settings(table)
+    with tolerances.override(**tol):
+        return _integrate(rom, params, geometry, protocol, stepping, keep_fields, penalty, record, progress,
+                          step_times, max_wall, step)
+
+
+def _integrate(rom, params, geometry, protocol, stepping, keep_fields, penalty, record, progress, step_times,
+               max_wall, step):
     from oomech.datasets.spec import ProtocolSpec
     from oomech.fom import mesh as mesh_mod, solver
     from oomech.fom.problem import State
-    from oomech.fom.simulate import DEFAULT_PENALTY, obstacles
+    from oomech.fom.simulate import DEFAULT_PENALTY, obstacles, time_integration_attrs
 
     geometry = geometry or mesh_mod.Geometry()
     R = _Reduced(rom, params, geometry, DEFAULT_PENALTY if penalty is None else penalty)
@@ -351,11 +398,12 @@ def integrate(rom: GalerkinROM, params=None, geometry=None, protocol=None, stepp
         protocol = ProtocolSpec(rom.protocol["kind"], tuple((k, v) for k, v in rom.protocol["options"])).build(geo.D)
     place = obstacles(rom.case, geo)
     R.set_obstacles(lambda t: place(float(protocol(t))))
-    stepping = stepping or solver.Stepping()
+    stepping = dataclasses.replace(stepping or solver.Stepping(), **step)
+    R.time_attrs = time_integration_attrs(stepping, step_times is not None)
     st = R.evp.initial_state()
-    st = dataclasses.replace(st, in_contact=R.full.contact_status(st.x, 0.0))
+    st = dataclasses.replace(st, in_contact=R.evp.contact_status(st.x, 0.0))
     a = np.zeros(rom.k)
-    records = [solver.StepRecord(0.0, 0.0, tuple(0.0 for _ in place(0.0)), R.full.volumes(st.x), 0, 0.0, 0.0,
+    records = [solver.StepRecord(0.0, 0.0, tuple(0.0 for _ in place(0.0)), R.volumes(st.x), 0, 0.0, 0.0,
                                  st.x.copy() if keep_fields else None)]
 
     def attempt(t, t_next, moving, history):
@@ -369,22 +417,24 @@ def integrate(rom: GalerkinROM, params=None, geometry=None, protocol=None, stepp
     def accept(t, t_next, result):
         nonlocal st, a
         a_new, its, ev = result
-        x = rom.V @ a_new
+        x = R.expand(a_new)
         if record is not None:
             record.append((st, x, t_next))
-        st = State(t_next, x, ev.s, ev.J, R.full.contact_status(x, t_next), ev.extra)
+        st = State(t_next, x, ev.s, ev.J, R.evp.contact_status(x, t_next), ev.extra)
         before, a = a, a_new
-        records.append(solver.StepRecord(t_next, float(protocol(t_next)), ev.forces, R.full.volumes(x), its,
-                                         t_next - t, 0.0, x.copy() if keep_fields else None))
+        records.append(solver.StepRecord(t_next, float(protocol(t_next)), ev.forces, R.volumes(x), its,
+                                         t_next - t, 0.0, rom.reconstruct(a_new) if keep_fields else None))
         return before
 
-    status, reason, n_cuts = solver.march(protocol, stepping, attempt, accept, progress, step_times, max_wall)
+    error = solver.local_error_control(stepping, records, lambda res: (res[2].forces, R.volumes(R.expand(res[0]))))
+    status, reason, n_cuts = solver.march(protocol, stepping, attempt, accept, progress, step_times, max_wall,
+                                          error=error)
     traj = solver.Trajectory(records, status, reason, n_cuts, {"evaluate": 0.0, "solve": 0.0}, st)
     return traj, R, protocol
 
 
 def simulate(rom: GalerkinROM, case=None, protocol=None, params=None, geometry=None, fields=False, sample_rate=10.0,
-             progress=None, step_times=None, stepping=None, max_wall=None):
+             progress=None, step_times=None, stepping=None, max_wall=None, solver=None):
     """The FOM's Dataset schema from the reduced model (``model="rom"`` of the common API)."""
     from oomech.fom import protocol as protocol_mod
     from oomech.fom.simulate import trajectory_dataset
@@ -402,12 +452,12 @@ def simulate(rom: GalerkinROM, case=None, protocol=None, params=None, geometry=N
         protocol = protocol_mod.named(protocol, (geometry or mesh_mod.Geometry()).D)
     t0 = _time.perf_counter()
     traj, R, prot = integrate(rom, params, geometry, protocol, keep_fields=fields, progress=progress,
-                              step_times=step_times, stepping=stepping, max_wall=max_wall)
+                              step_times=step_times, stepping=stepping, max_wall=max_wall, solver=solver)
     wall = _time.perf_counter() - t0
-    return trajectory_dataset(traj, rom.case, prot, R.params, R.cm, R.S, R.evp.timers, R.full.penalty, sample_rate,
+    return trajectory_dataset(traj, rom.case, prot, R.params, R.cm, R.S, R.evp.timers, R.evp.penalty, sample_rate,
                               wall, fields, model="rom",
                               extra_attrs={"rom_kind": "POD-Galerkin" + (" + ECSW" if rom.hyper_reduced else ""),
-                                           "rom_modes": rom.k,
+                                           "rom_modes": rom.k, **R.time_attrs,
                                            "rom_sampled_elements": int(0 if rom.zp_rows is None
                                                                        else rom.zp_rows.size + rom.op_rows.size)})
 
@@ -415,8 +465,10 @@ def simulate(rom: GalerkinROM, case=None, protocol=None, params=None, geometry=N
 # ---------------------------------------------------------------------------- ECSW
 def sparse_nnls(G, b, tol, max_columns=None):
     """Sparse non-negative xi with ||G xi - b|| <= tol ||b|| (greedy active set: add the
-    column most correlated with the residual, re-solve the NNLS on the active set; the
-    ECSW training problem). Returns (xi, relative residual)."""
+    columns most correlated with the residual, re-solve the NNLS on the active set; the
+    ECSW training problem). While the active set is small one column is added per pass;
+    later up to an eighth of its size at once, which keeps the cost of the re-solves
+    near linear in the final size. Returns (xi, relative residual)."""
     from scipy.optimize import nnls
 
     n = G.shape[1]
@@ -428,10 +480,12 @@ def sparse_nnls(G, b, tol, max_columns=None):
     while np.linalg.norm(r) > tol * nb and len(active) < max_columns:
         score = G.T @ r
         score[active] = -np.inf
-        j = int(np.argmax(score))
-        if not score[j] > 0:
+        batch = min(max(1, len(active) // 8), max_columns - len(active))
+        best = np.argsort(score)[::-1][:batch]
+        best = [int(j) for j in best if score[j] > 0]
+        if not best:
             break
-        active.append(j)
+        active += best
         sol, _ = nnls(G[:, active], b, maxiter=50 * len(active))
         xi[:] = 0.0
         xi[active] = sol

@@ -85,7 +85,8 @@ def load_snapshots(campaign_dir, case="compression", protocol="relaxation") -> S
     return Snapshots(tag, cs.X[rows], cs.split[rows], x[keep],
                      {q: cs.blocks[(tag, q)][rows][:, pts] for q in OUTPUTS}, pts, n_u, n_mu, n_p, cs.box,
                      cs.phase[tag], cs.breakpoints[tag],
-                     {"case": case, "label": label, "kind": ps["kind"], "options": [list(o) for o in ps["options"]]},
+                     {"case": case, "label": label, "kind": ps["kind"], "options": [list(o) for o in ps["options"]],
+                 "mesh": spec.get("mesh", "coarse"), "solver": dict(spec.get("solver") or {})},
                      cs.spec_hash)
 
 

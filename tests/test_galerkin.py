@@ -27,17 +27,22 @@ def fom_runs():
             for c0 in C0 + (1.7e4,)}
 
 
-@pytest.fixture(scope="module")
-def snap(fom_runs):
-    X = [_x(fom_runs[c]) for c in C0]
+def _snapshots(runs, solver=None):
+    X = [_x(runs[c]) for c in C0]
     ns = min(x.shape[0] for x in X)
-    ds = fom_runs[C0[0]]
+    ds = runs[C0[0]]
     n_u, n_mu, n_p = 2 * ds.sizes["node"], ds.sizes["zp_vertex"], ds.sizes["op_vertex"]
     box = InputBox(("c0",), np.array([1.0e4]), np.array([3.0e4]), np.array([True]))
     return Snapshots("compression_short", np.array([[c] for c in C0]), np.array(["train"] * 2),
                      np.stack([x[:ns] for x in X]), {}, np.arange(ns), n_u, n_mu, n_p, box,
                      np.zeros(ns), np.array([0, ns - 1]), {"case": "compression", "label": "short", "kind": "file",
-                                                           "options": []}, "test")
+                                                           "options": [], "mesh": "coarse", "solver": solver or {}},
+                     "test")
+
+
+@pytest.fixture(scope="module")
+def snap(fom_runs):
+    return _snapshots(fom_runs)
 
 
 @pytest.fixture(scope="module")
@@ -160,3 +165,20 @@ def test_ecsw_samples_fewer_elements_and_stays_close(rom, fom_runs, tmp_path):
     from oomech.errors import InputError
     with pytest.raises(InputError):
         modelfile.load_galerkin(bad)
+
+
+def test_rom_integrates_with_the_solver_table_of_its_snapshots():
+    # snapshots of the FOM with the fibre update in 4 sub-steps: the ROM records that table
+    # and, on the FOM's steps, reproduces a training run only when it uses it too
+    table = {"viscous_substeps": 4}
+    runs = {c0: simulate("compression", PROT, Parameters({"c0": c0}), mesh="coarse", fields=True, solver=table)
+            for c0 in C0}
+    rom = galerkin.reduce(_snapshots(runs, table), energy=1.0 - 1e-12, max_modes=(80, 40, 10))
+    assert rom.level == "coarse" and rom.meta["fom_solver"] == table
+    ref = runs[C0[0]]
+    same = galerkin.simulate(rom, protocol=PROT, params={"c0": C0[0]}, step_times=ref.step_time.values)
+    other = galerkin.simulate(rom, protocol=PROT, params={"c0": C0[0]}, step_times=ref.step_time.values,
+                              solver={})
+    assert same.attrs["viscous_substeps"] == 4 and other.attrs["viscous_substeps"] == 1
+    assert _force_error(same, ref) < 1e-4
+    assert _force_error(other, ref) > 10 * _force_error(same, ref)
