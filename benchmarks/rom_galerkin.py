@@ -1,9 +1,11 @@
 """Intrusive POD-Galerkin ROM (with and without ECSW) vs the FOM on held-out parameters.
 
-Run: python benchmarks/rom_galerkin.py [--fields datasets/reference/fields] [--out benchmarks/rom_galerkin.json]
+Run: python benchmarks/rom_galerkin.py [--fields datasets/reference/substepped/fields] [--out benchmarks/rom_galerkin.json]
 
-Needs the field snapshots of the fields campaign (regenerate: oomech dataset generate
-datasets/reference/fields.toml --out datasets/reference/fields --workers 2). In one run:
+Needs the field snapshots of a fields campaign (regenerate: oomech dataset generate
+datasets/reference/substepped/fields.toml --out datasets/reference/substepped/fields
+--workers 2, about 8 min on 2 cores; datasets/reference/fields.toml is the same design on
+the FOM's default time integration). In one run:
 the offline cost (basis, supremizers, ECSW training), then for every test sample the FOM
 (on the snapshots' mesh and solver table), the plain Galerkin ROM and the hyper-reduced one, each timed, with force
 error max|dF|/max F and ZP volume error (pp) against the FOM on the FOM's steps; and the
@@ -36,7 +38,7 @@ def main(argv=None):
     from oomech.rom import galerkin, regression
 
     ap = argparse.ArgumentParser()
-    ap.add_argument("--fields", default="datasets/reference/fields")
+    ap.add_argument("--fields", default="datasets/reference/substepped/fields")
     ap.add_argument("--out", default="benchmarks/rom_galerkin.json")
     ap.add_argument("--energy", type=float, default=1e-10, help="POD energy left out")
     ap.add_argument("--max-modes", dest="max_modes", type=int, nargs=3, default=[60, 30, 10])

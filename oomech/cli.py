@@ -648,7 +648,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--metrics", default=None, help="also write the held-out metrics as JSON")
     s.add_argument("--kind", choices=["regression", "galerkin"], default="regression",
                    help="non-intrusive POD regression, or the intrusive POD-Galerkin ROM")
-    s.add_argument("--level", default="coarse", help="mesh level of the snapshots (galerkin)")
+    s.add_argument("--level", default=None, help="mesh level of the snapshots (galerkin; default: the campaign's)")
     s.add_argument("--ecsw", type=float, default=0.0, help="ECSW tolerance (galerkin; 0: no hyper-reduction)")
     s.add_argument("--ecsw-samples", dest="ecsw_samples", type=int, default=3,
                    help="training samples whose Galerkin runs train ECSW")
