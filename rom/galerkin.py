@@ -210,7 +210,8 @@ class _Reduced:
     carried), the element dof maps of the evaluated blocks, and the dofs the online phase
     touches: those of the evaluated elements, of the contact surface and of the ZP-OP
     interface (volumes, :mod:`oomech.fom.enclosed`). Unknowns are reconstructed on these
-    dofs only, so the online cost does not grow with the mesh beyond O(n) vector fills."""
+    dofs only: per Newton iteration the cost grows with the mesh only through O(n) vector
+    fills (the specimen's spaces are still built once, on the whole mesh)."""
 
     def __init__(self, rom: GalerkinROM, params, geometry, penalty):
         from oomech.fom import enclosed, mesh as mesh_mod, problem, spaces
@@ -234,7 +235,6 @@ class _Reduced:
             extra.append(self.enclosed.u_dofs)
         self.touched = np.unique(np.concatenate([d.ravel() for d in self.dofs] + extra))
         self.loc = [np.searchsorted(self.touched, d) for d in self.dofs]
-        self.V = rom.V
         self.Vt = np.ascontiguousarray(rom.V[self.touched])
         self.nonzero_t = np.any(self.Vt != 0.0, axis=1)
         self.Vd = self.gathered(self.Vt)         # element rows of the basis, fixed for the run
