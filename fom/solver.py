@@ -44,6 +44,9 @@ class Stepping:
     #: force (uN) and of the ZP and OP volumes (V/V0); see :func:`local_error_ratio`
     force_tol: float | None = None
     volume_tol: float | None = None
+    #: converged steps rejected in a row by the error control before the run fails (a
+    #: model whose estimate does not fall with the step, e.g. a too small reduced basis)
+    max_rejections: int = 30
 
 
 @dataclasses.dataclass
@@ -339,6 +342,7 @@ def _march(protocol, stepping, attempt, accept, progress, step_times, max_wall, 
         fixed = None if step_times is None else [s for s in np.asarray(step_times, float) if t0 + eps < s <= t1 + eps]
         t = t0
         cuts_here = 0
+        rejected_here = 0
         history = []
         while t < t1 - eps:
             if max_wall is not None and _time.perf_counter() - wall0 > max_wall:
@@ -351,6 +355,11 @@ def _march(protocol, stepping, attempt, accept, progress, step_times, max_wall, 
             ratio = error(t_next, result, t0) if (ok and error is not None and step_times is None) else float("nan")
             if ok and ratio > 1.0:
                 # a converged step whose local time error is above tolerance: shorter, no cut count
+                rejected_here += 1
+                if rejected_here > stepping.max_rejections:
+                    return "failed", (f"at t = {t:.6g} s: the local time error stayed above its tolerance "
+                                      f"in {stepping.max_rejections} ever shorter steps (last dt "
+                                      f"{t_next - t:.3g} s, error ratio {ratio:.3g})"), n_cuts
                 dt = (t_next - t) * _error_factor(ratio)
                 continue
             if not ok:
@@ -368,6 +377,7 @@ def _march(protocol, stepping, attempt, accept, progress, step_times, max_wall, 
                 progress(t_next, protocol.duration, _time.perf_counter() - wall0)
             t = t_next
             cuts_here = 0
+            rejected_here = 0
             if its <= stepping.easy_iterations:
                 dt = step_dt * stepping.growth
             elif its >= stepping.hard_iterations:

@@ -68,3 +68,29 @@ def test_fibre_substeps_remove_most_of_the_hold_time_error():
         rms[m] = float(np.sqrt(np.mean((base.force.values - half.force.values) ** 2)))
     assert rms[1] > 0.5                       # uN: large against sensor noise
     assert rms[8] < rms[1] / 4, rms
+
+
+def test_error_control_that_cannot_be_met_fails_and_keeps_what_converged():
+    # a model whose error estimate does not fall with the step (here: always twice the
+    # tolerance after t = 1 s) must fail with a reason, not shrink dt forever
+    from oomech.fom import solver
+
+    prot = protocol.Protocol("hold", np.array([0.0, 1.0, 3.0]), np.array([0.0, 0.2, 0.2]))
+    accepted = []
+
+    def attempt(t, t_next, moving, history):
+        return True, 3, "", t_next
+
+    def accept(t, t_next, result):
+        accepted.append(t_next)
+        return t_next
+
+    def error(t_next, result, t_seg):
+        return 2.0 if t_next > 1.0 + 1e-12 else 0.5
+
+    st = solver.Stepping(max_rejections=7)
+    status, reason, cuts = solver.march(prot, st, attempt, accept, error=error)
+    assert status == "failed" and "7 ever shorter steps" in reason and cuts == 0
+    assert accepted and abs(accepted[-1] - 1.0) < 1e-12         # the ramp converged and is kept
+    ok = solver.march(prot, st, attempt, lambda t, tn, r: tn, error=lambda t, r, s: 0.5)
+    assert ok[0] == "ok"
