@@ -135,8 +135,14 @@ def generate(spec, out_dir, scheduler: str | None = None, workers: int | None = 
     if spec_file.exists():
         old = json.loads(spec_file.read_text())
         if old.get("hash") != spec.hash:
-            from oomech.errors import InputError
-            raise InputError("out", f"{out} holds a different campaign (hash {old.get('hash')}, this spec {spec.hash})")
+            from oomech.datasets.spec import grows_from
+            if not grows_from(spec, old.get("spec", {})):
+                from oomech.errors import InputError
+                raise InputError("out", f"{out} holds a different campaign (hash {old.get('hash')}, this spec "
+                                        f"{spec.hash}; only more samples of a Sobol design, with grown_from, "
+                                        f"can extend it)")
+            log.info("growing campaign %s from %d to %d samples", spec.name, old["spec"]["samples"], spec.samples)
+            io.write_json({"hash": spec.hash, "spec": spec.as_dict()}, spec_file)
     else:
         io.write_json({"hash": spec.hash, "spec": spec.as_dict()}, spec_file)
     all_tasks = tasks(spec)
@@ -162,12 +168,14 @@ def restore_parts(spec, out) -> int:
     with xr.open_dataset(path) as ds:
         ds = ds.load()
     if ds.attrs.get("spec_hash") != spec.hash:
-        return 0
+        from oomech.datasets.spec import grows_from
+        if not grows_from(spec, json.loads(ds.attrs.get("spec", "{}"))):
+            return 0
     n = 0
     for case in spec.cases:
         for ps in spec.protocols:
             tag = f"{case}_{ps.label}"
-            for i in range(spec.samples):
+            for i in range(min(spec.samples, ds.sizes["sample"])):
                 p = out / "parts" / f"s{i:06d}_{tag}.nc"
                 status = str(ds[f"status_{tag}"].values[i])
                 if p.exists() or status == "missing":
@@ -229,7 +237,7 @@ def assemble(spec, out_dir) -> Path:
     for name, vals in dv.items():
         unit = "um" if name in ("D", "t_zp") else _unit(name)
         data[f"param_{name}"] = ("sample", vals, {"units": unit, "long_name": f"sampled {name}"})
-    data["split"] = ("sample", sampling.split(n, spec.split, spec.seed), {"units": "1", "long_name": "train / validation / test"})
+    data["split"] = ("sample", sampling.split(n, spec.split, spec.seed, spec.grown_from), {"units": "1", "long_name": "train / validation / test"})
     missing = []
     for case in spec.cases:
         for ps in spec.protocols:

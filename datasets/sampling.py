@@ -32,8 +32,17 @@ def design(spec) -> dict:
     return out
 
 
-def split(n: int, fractions, seed: int) -> np.ndarray:
-    """Seeded assignment of samples to train / validation / test."""
+def split(n: int, fractions, seed: int, blocks=()) -> np.ndarray:
+    """Seeded assignment of samples to train / validation / test. ``blocks``: earlier
+    sample counts of a grown campaign; the samples between them are split block by block
+    (block j with seed + j), so the labels of the first block are those of ``split(b0)``."""
+    if blocks:
+        edges = [0, *blocks, n]
+        return np.concatenate([_split(b - a, fractions, seed + j) for j, (a, b) in enumerate(zip(edges[:-1], edges[1:]))])
+    return _split(n, fractions, seed)
+
+
+def _split(n, fractions, seed):
     order = np.random.default_rng(seed + 7919).permutation(n)
     counts = np.floor(np.asarray(fractions) * n).astype(int)
     counts[0] += n - counts.sum()

@@ -106,9 +106,14 @@ class CampaignSpec:
     min_points: int = 16
     hold_points: int = 60
     hold_first: float = 0.05
+    #: earlier sample counts of a grown campaign (``[campaign] grown_from``): each block of
+    #: samples between them is split on its own, so growing keeps the earlier labels
+    grown_from: tuple = ()
 
     def as_dict(self) -> dict:
         d = dataclasses.asdict(self)
+        if not d["grown_from"]:
+            del d["grown_from"]          # specs that never grew keep their hash
         return json.loads(json.dumps(d))
 
     @property
@@ -177,7 +182,7 @@ def parse(data: dict, base_dir: Path | None = None) -> CampaignSpec:
     if not isinstance(c, dict):
         raise InputError("campaign", "the [campaign] table is required")
     known = {"name", "samples", "sampler", "seed", "mesh", "cases", "protocols", "split", "output_rate",
-             "fields_samples", "fields_snapshots", "min_points", "hold_points", "hold_first"}
+             "fields_samples", "fields_snapshots", "min_points", "hold_points", "hold_first", "grown_from"}
     extra = set(c) - known
     if extra:
         raise InputError(f"campaign.{sorted(extra)[0]}", f"unknown key; allowed: {', '.join(sorted(known))}")
@@ -268,10 +273,31 @@ def parse(data: dict, base_dir: Path | None = None) -> CampaignSpec:
     Parameters({k: v for k, v in fixed.items() if k in SPECS})     # validates values
     solver = dict(data.get("solver") or {})
     solver_settings(solver)                                        # validates keys and ranges
+    grown = c.get("grown_from", [])
+    if not (isinstance(grown, list) and all(isinstance(g, int) and not isinstance(g, bool) for g in grown)
+            and all(0 < a < b for a, b in zip(grown, list(grown[1:]) + [samples]))):
+        raise InputError("campaign.grown_from", f"must be increasing sample counts in [1, samples = {samples}), "
+                                                f"got {grown!r}")
+    if grown and sampler != "sobol":
+        raise InputError("campaign.grown_from", "only a Sobol design can grow (its points are prefix-stable)")
     return CampaignSpec(name, samples, sampler, seed, mesh, cases, tuple(prots), tuple(vary),
                         tuple(sorted((k, float(v)) for k, v in fixed.items())), split,
                         tuple(sorted(solver.items())), float(output_rate), fields_samples, fields_snapshots,
-                        grid_ints["min_points"], grid_ints["hold_points"], float(hold_first))
+                        grid_ints["min_points"], grid_ints["hold_points"], float(hold_first), tuple(grown))
+
+
+def grows_from(spec: CampaignSpec, old: dict) -> bool:
+    """Whether ``spec`` is the campaign ``old`` (a spec dictionary, e.g. of ``spec.json``
+    or a campaign file) grown by more samples: the same in everything else, a Sobol
+    design, and ``grown_from`` extending old's by old's sample count. Its first samples
+    are then old's, value for value and label for label."""
+    new = spec.as_dict()
+    rest = ("samples", "grown_from")
+    if {k: v for k, v in new.items() if k not in rest} != {k: v for k, v in old.items() if k not in rest}:
+        return False
+    n_old = int(old.get("samples", 0))
+    return (spec.sampler == "sobol" and spec.samples > n_old
+            and list(spec.grown_from) == list(old.get("grown_from", [])) + [n_old])
 
 
 def load(path) -> CampaignSpec:

@@ -342,3 +342,55 @@ def test_campaign_knows_its_solver_table(toy_campaign):
     b.attrs["spec"] = json.dumps(spec)
     assert store.solver_table(b) == {"force_tol": 0.5, "viscous_substeps": 8}
     assert "viscous_substeps" in store.info(b)
+
+
+def test_a_sobol_campaign_grows_keeping_its_samples_and_labels(tmp_path):
+    import json
+    import shutil
+
+    def sobol(samples, grown=""):
+        txt = SPEC.format(samples=samples, extra="").replace('sampler = "lhs"', 'sampler = "sobol"')
+        if grown:
+            txt = txt.replace("output_rate = 5.0", f"output_rate = 5.0\ngrown_from = {grown}")
+        p = tmp_path / f"spec{samples}.toml"
+        p.write_text(txt)
+        return spec_mod.load(p)
+
+    small, big = sobol(3), sobol(5, "[3]")
+    assert "grown_from" not in small.as_dict() and spec_mod.grows_from(big, small.as_dict())
+    out = tmp_path / "out"
+    ds3 = store.open_campaign(campaign.generate(small, out, workers=1)).load()
+    mtime = {p.name: p.stat().st_mtime_ns for p in (out / "parts").iterdir()}
+    keep = tmp_path / "committed"                     # what a fresh clone has: the two small files
+    keep.mkdir()
+    for f in ("campaign.nc", "spec.json"):
+        shutil.copy(out / f, keep / f)
+    ds5 = store.open_campaign(campaign.generate(big, out, workers=1)).load()
+    tag = "compression_" + big.protocols[0].label
+    assert list(ds5[f"status_{tag}"].values) == ["ok"] * 5
+    after = {p.name: p.stat().st_mtime_ns for p in (out / "parts").iterdir()}
+    assert all(after[k] == v for k, v in mtime.items()) and len(after) == 5      # only the 2 new ran
+    for v in ("param_c0", "param_D", "split"):
+        assert list(ds5[v].values[:3]) == list(ds3[v].values)
+    np.testing.assert_array_equal(ds5[f"force_{tag}"].values[:3], ds3[f"force_{tag}"].values)
+    assert json.loads((out / "spec.json").read_text())["hash"] == big.hash
+    # from the compact files alone: the 3 come back from campaign.nc, 2 are run
+    again = store.open_campaign(campaign.generate(big, keep, workers=1)).load()
+    np.testing.assert_allclose(again[f"force_{tag}"].values, ds5[f"force_{tag}"].values, rtol=1e-6)
+    # anything else than more samples is another campaign
+    other = spec_mod.parse({**__import__("tomllib").loads((tmp_path / "spec5.toml").read_text().replace(
+        "seed = 2", "seed = 3"))}, tmp_path)
+    assert not spec_mod.grows_from(other, small.as_dict())
+    with pytest.raises(InputError, match="different campaign"):
+        campaign.generate(sobol(4), out, workers=1)                 # more samples without grown_from
+    bad = SPEC.format(samples=5, extra="").replace("output_rate = 5.0", "output_rate = 5.0\ngrown_from = [3]")
+    (tmp_path / "lhs.toml").write_text(bad)
+    with pytest.raises(InputError, match="campaign.grown_from"):
+        spec_mod.load(tmp_path / "lhs.toml")
+
+
+def test_split_of_a_grown_campaign_keeps_the_first_block():
+    a = sampling.split(384, (0.8, 0.1, 0.1), 5)
+    b = sampling.split(512, (0.8, 0.1, 0.1), 5, blocks=(384,))
+    assert list(b[:384]) == list(a) and sorted(set(b[384:])) == ["test", "train", "validation"]
+    assert list(sampling.split(384, (0.8, 0.1, 0.1), 5, blocks=())) == list(a)
