@@ -19,10 +19,9 @@ import dataclasses
 
 import numpy as np
 
-_T, _W = np.polynomial.legendre.leggauss(3)
-_T, _W = 0.5 * (_T + 1.0), 0.5 * _W
-_N = np.stack([(1 - _T) * (1 - 2 * _T), _T * (2 * _T - 1), 4 * _T * (1 - _T)], axis=-1)   # (3, 3)
-_DN = np.stack([4 * _T - 3, 4 * _T - 1, 4 - 8 * _T], axis=-1)
+from oomech.fom.spaces import p2_trace_rule
+
+_T, _W, _N, _DN = p2_trace_rule(3)
 
 
 @dataclasses.dataclass(frozen=True)

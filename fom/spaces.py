@@ -174,16 +174,22 @@ def build_spaces(cm: CellMesh, intorder: int = 4, surface_points: int = 6, zp_in
                   axis_nodes, sym_nodes, intorder, interface)
 
 
+def p2_trace_rule(npts: int):
+    """Gauss points t and weights on [0, 1] and the P2 trace functions (vertex, vertex,
+    mid) and their t-derivatives there: (t, w, N (npts, 3), dN (npts, 3))."""
+    xg, wg = np.polynomial.legendre.leggauss(npts)
+    t = 0.5 * (xg + 1.0)
+    N = np.stack([(1 - t) * (1 - 2 * t), t * (2 * t - 1), 4 * t * (1 - t)], axis=-1)
+    dN = np.stack([4 * t - 3, 4 * t - 1, 4 - 8 * t], axis=-1)
+    return t, 0.5 * wg, N, dN
+
+
 def _surface(m, full, cm, mu_vertices, npts, name="outer"):
     f = m.boundaries[name]
     verts = m.facets[:, f].T                                  # (nf, 2)
     mids = full.facet_dofs[0, f]                              # P2 mid-node per facet
     nodes = np.concatenate([verts, mids[:, None]], axis=1)    # (nf, 3)
-    xg, wg = np.polynomial.legendre.leggauss(npts)
-    t = 0.5 * (xg + 1.0)
-    wt = 0.5 * wg
-    N = np.stack([(1 - t) * (1 - 2 * t), t * (2 * t - 1), 4 * t * (1 - t)], axis=-1)   # (nq, 3)
-    dN = np.stack([4 * t - 3, 4 * t - 1, 4 - 8 * t], axis=-1)
+    t, wt, N, dN = p2_trace_rule(npts)
     Xn = full.doflocs[:, nodes]                               # (2, nf, 3)
     X = np.einsum("dfa,qa->fqd", Xn, N)
     dX = np.einsum("dfa,qa->fqd", Xn, dN)
