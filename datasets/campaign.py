@@ -65,8 +65,9 @@ def run_task(task: Task, spec, parts_dir: str) -> dict:
         params = Parameters(values)
         prot = spec.protocols[task.protocol].build(geo.check().D)
         want_fields = task.sample < spec.fields_samples
+        steps = spec.step_times(spec.protocols[task.protocol], prot)
         ds = simulate(task.case, prot, params, mesh=spec.mesh, geometry=geo, solver=dict(spec.solver),
-                      fields=want_fields)
+                      fields=want_fields, step_times=steps)
         status, reason = ds.attrs["status"], ds.attrs["reason"]
         if want_fields:
             nodes = spec.grid_nodes(spec.protocols[task.protocol])
@@ -88,6 +89,7 @@ def run_task(task: Task, spec, parts_dir: str) -> dict:
                       coords={"time": ("time", t_out[:n_ok], {"units": "s", "long_name": "time"})})
     part.attrs = {"sample": task.sample, "case": task.case, "protocol": ps.label,
                   "status": status, "reason": reason, "wall_time_s": time.perf_counter() - t0,
+                  "steps": int(ds.sizes.get("step_time", 0)),
                   "newton_iterations_per_step": float(ds.attrs.get("newton_iterations_per_step", np.nan))}
     io.write_netcdf(part, path)
     return {"key": task.key(spec), "status": status}

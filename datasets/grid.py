@@ -22,6 +22,11 @@ class GridRule:
     min_points: int = 16       # at least this many intervals per moving segment
     hold_points: int = 60      # intervals per hold
     hold_first: float = 0.05   # s, first interval of a hold
+    #: s, first interval of a moving segment (0: equal intervals); the intervals then grow
+    #: by ``growth`` until they reach the equal length that fills the rest of the segment,
+    #: as the adaptive step control restarts after a start or reversal
+    move_first: float = 0.0
+    growth: float = 1.5
 
 
 def _geometric(n: int, T: float, h0: float) -> np.ndarray:
@@ -41,6 +46,18 @@ def _geometric(n: int, T: float, h0: float) -> np.ndarray:
     return u / u[-1]
 
 
+def _graded(n: int, T: float, h0: float, g: float) -> np.ndarray:
+    """n intervals over [0, 1]: h0/T growing by g up to the cap H at which they fill it."""
+    a = h0 / T
+    if n * a >= 1.0:
+        return np.linspace(0.0, 1.0, n + 1)
+    steps = lambda H: np.minimum(a * g ** np.arange(n), H)      # noqa: E731
+    from scipy.optimize import brentq
+    H = brentq(lambda H: steps(H).sum() - 1.0, a, 1.0, xtol=1e-15)
+    u = np.concatenate([[0.0], np.cumsum(steps(H))])
+    return u / u[-1]
+
+
 def unit_nodes(reference, rule: GridRule) -> list[np.ndarray]:
     """Point positions in [0, 1] for each segment of the reference protocol."""
     out = []
@@ -48,7 +65,7 @@ def unit_nodes(reference, rule: GridRule) -> list[np.ndarray]:
         T = t1 - t0
         if moving:
             n = max(rule.min_points, math.ceil(rule.rate * T - 1e-9))
-            out.append(np.linspace(0.0, 1.0, n + 1))
+            out.append(_graded(n, T, rule.move_first, rule.growth) if rule.move_first > 0 else np.linspace(0.0, 1.0, n + 1))
         else:
             out.append(_geometric(rule.hold_points, T, rule.hold_first))
     return out
@@ -65,6 +82,15 @@ def times(protocol, nodes: list[np.ndarray]) -> np.ndarray:
     t = np.concatenate(parts)
     t[-1] = protocol.duration
     return t
+
+
+def refine(t, k: int) -> np.ndarray:
+    """The times ``t`` (increasing) with every interval split into ``k`` equal ones."""
+    t = np.asarray(t, float)
+    if k == 1 or t.size < 2:
+        return t.copy()
+    inner = t[:-1, None] + np.diff(t)[:, None] * (np.arange(k) / k)[None, :]
+    return np.concatenate([inner.ravel(), t[-1:]])
 
 
 def breakpoint_index(nodes: list[np.ndarray]) -> np.ndarray:

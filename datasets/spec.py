@@ -109,11 +109,22 @@ class CampaignSpec:
     #: earlier sample counts of a grown campaign (``[campaign] grown_from``): each block of
     #: samples between them is split on its own, so growing keeps the earlier labels
     grown_from: tuple = ()
+    #: ``[steps]``: empty, the FOM's adaptive step control; else the FOM steps on a grid
+    #: built like the output grid (same keys: rate, min_points, hold_points, hold_first;
+    #: a key left out takes the output grid's value), fixed relative to the protocol. The
+    #: adaptive control's step sequence depends on the parameters (Newton counts, local-
+    #: error estimates), so its curves jitter by part of the time-discretisation error from
+    #: one sample to the next (benchmarks/step_jitter.json); on a fixed grid they are smooth
+    #: in the parameters, which is what a surrogate learns. The [solver] table still applies
+    #: (sub-steps, Newton); its local-error tolerances then serve only runs off the grid
+    #: (``simulate`` with the table, e.g. verifying a calibration on the FOM)
+    steps: tuple = ()
 
     def as_dict(self) -> dict:
         d = dataclasses.asdict(self)
-        if not d["grown_from"]:
-            del d["grown_from"]          # specs that never grew keep their hash
+        for key in ("grown_from", "steps"):
+            if not d[key]:
+                del d[key]               # specs without them keep their hash
         return json.loads(json.dumps(d))
 
     @property
@@ -134,8 +145,20 @@ class CampaignSpec:
 
     def grid_nodes(self, ps: "ProtocolSpec"):
         from oomech.datasets import grid
-        rule = grid.GridRule(self.output_rate, self.min_points, self.hold_points, self.hold_first)
-        return grid.unit_nodes(ps.build(self.reference_D), rule)
+        return grid.unit_nodes(ps.build(self.reference_D), self._rule())
+
+    def _rule(self, **override):
+        from oomech.datasets import grid
+        return grid.GridRule(**({"rate": self.output_rate, "min_points": self.min_points,
+                                 "hold_points": self.hold_points, "hold_first": self.hold_first} | override))
+
+    def step_times(self, ps: "ProtocolSpec", protocol):
+        """The FOM's step times on ``protocol`` (built from ``ps`` for one specimen) under
+        ``[steps]``, or None for the adaptive step control."""
+        if not self.steps:
+            return None
+        from oomech.datasets import grid
+        return grid.times(protocol, grid.unit_nodes(ps.build(self.reference_D), self._rule(**dict(self.steps))))
 
     def base_parameters(self) -> Parameters:
         return Parameters({k: v for k, v in self.fixed if k in SPECS})
@@ -175,9 +198,9 @@ def _protocol(entry, where) -> ProtocolSpec:
 
 
 def parse(data: dict, base_dir: Path | None = None) -> CampaignSpec:
-    unknown = set(data) - {"campaign", "vary", "fixed", "protocol", "solver"}
+    unknown = set(data) - {"campaign", "vary", "fixed", "protocol", "solver", "steps"}
     if unknown:
-        raise InputError(sorted(unknown)[0], "unknown table; allowed: campaign, vary, fixed, protocol, solver")
+        raise InputError(sorted(unknown)[0], "unknown table; allowed: campaign, vary, fixed, protocol, solver, steps")
     c = data.get("campaign")
     if not isinstance(c, dict):
         raise InputError("campaign", "the [campaign] table is required")
@@ -215,15 +238,10 @@ def parse(data: dict, base_dir: Path | None = None) -> CampaignSpec:
     output_rate = c.get("output_rate", 1.0)
     if isinstance(output_rate, bool) or not isinstance(output_rate, (int, float)) or not 0.0 < output_rate <= 100.0:
         raise InputError("campaign.output_rate", f"allowed range is (0, 100] points per second, got {output_rate!r}")
-    grid_ints = {}
-    for key, lo, hi, default in (("min_points", 1, 100000, 16), ("hold_points", 1, 100000, 60)):
-        v = c.get(key, default)
-        if not isinstance(v, int) or isinstance(v, bool) or not lo <= v <= hi:
-            raise InputError(f"campaign.{key}", f"must be an integer in [{lo}, {hi}], got {v!r}")
-        grid_ints[key] = v
-    hold_first = c.get("hold_first", 0.05)
-    if isinstance(hold_first, bool) or not isinstance(hold_first, (int, float)) or not 0.0 < hold_first <= 1000.0:
-        raise InputError("campaign.hold_first", f"allowed range is (0, 1000] s, got {hold_first!r}")
+    grid_ints = _grid_rule({k: c[k] for k in ("min_points", "hold_points", "hold_first") if k in c}, "campaign",
+                           keys=("min_points", "hold_points", "hold_first"))
+    hold_first = grid_ints.pop("hold_first", 0.05)
+    grid_ints = {"min_points": 16, "hold_points": 60} | grid_ints
     fields_samples = c.get("fields_samples", 0)
     if not isinstance(fields_samples, int) or not 0 <= fields_samples <= samples:
         raise InputError("campaign.fields_samples", f"must be an integer in [0, samples = {samples}], got {fields_samples!r}")
@@ -280,10 +298,36 @@ def parse(data: dict, base_dir: Path | None = None) -> CampaignSpec:
                                                 f"got {grown!r}")
     if grown and sampler != "sobol":
         raise InputError("campaign.grown_from", "only a Sobol design can grow (its points are prefix-stable)")
+    steps = _grid_rule(data.get("steps"), "steps") if data.get("steps") is not None else {}
     return CampaignSpec(name, samples, sampler, seed, mesh, cases, tuple(prots), tuple(vary),
                         tuple(sorted((k, float(v)) for k, v in fixed.items())), split,
                         tuple(sorted(solver.items())), float(output_rate), fields_samples, fields_snapshots,
-                        grid_ints["min_points"], grid_ints["hold_points"], float(hold_first), tuple(grown))
+                        grid_ints["min_points"], grid_ints["hold_points"], float(hold_first), tuple(grown),
+                        tuple(sorted(steps.items())))
+
+
+#: keys of a grid rule (datasets.grid.GridRule) with their allowed ranges, integral where ints
+_GRID_KEYS = {"rate": (0.0, 100.0, "points per second"), "min_points": (1, 100000, "intervals"),
+              "hold_points": (1, 100000, "intervals"), "hold_first": (0.0, 1000.0, "s"),
+              "move_first": (0.0, 1000.0, "s"), "growth": (1.0, 10.0, "")}
+
+
+def _grid_rule(table, where: str, keys=tuple(_GRID_KEYS)) -> dict:
+    """The given keys of a grid rule table, each checked (InputError names ``where.key``)."""
+    if not isinstance(table, dict):
+        raise InputError(where, f"must be a table with keys {', '.join(keys)}")
+    out = {}
+    for k, v in table.items():
+        if k not in keys:
+            raise InputError(f"{where}.{k}", f"unknown key; allowed: {', '.join(keys)}")
+        lo, hi, unit = _GRID_KEYS[k]
+        if isinstance(lo, int):
+            if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+                raise InputError(f"{where}.{k}", f"must be an integer in [{lo}, {hi}] {unit}, got {v!r}")
+        elif isinstance(v, bool) or not isinstance(v, (int, float)) or not lo < v <= hi:
+            raise InputError(f"{where}.{k}", f"allowed range is ({lo:g}, {hi:g}] {unit}, got {v!r}")
+        out[k] = v if isinstance(lo, int) else float(v)
+    return out
 
 
 def grows_from(spec: CampaignSpec, old: dict) -> bool:

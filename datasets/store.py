@@ -89,4 +89,6 @@ def info(ds) -> str:
                          f"{int(np.sum(st == 'missing'))} missing; {ds.sizes[f'point_{tag}']} points; "
                          f"peak force {np.nanmax(F) if np.isfinite(F).any() else float('nan'):.4g} uN")
     lines.append(f"  FOM solver table: {solver_table(ds) or 'defaults'}")
+    steps = dict(json.loads(ds.attrs["spec"]).get("steps", []))
+    lines.append(f"  FOM steps: {f'on a fixed grid {steps}' if steps else 'adaptive control'}")
     return "\n".join(lines)

@@ -103,7 +103,8 @@ def train(cs: CurveSet, options: TrainOptions = TrainOptions(), progress=None) -
         "epochs": int(res.train_loss.shape[0]), "best_epoch": [int(e) for e in res.best_epoch],
         "train_seconds": res.seconds, "validation": val, "test": tst,
         # the FOM the model emulates: the campaign's mesh level and solver table ({}: defaults)
-        "fom": {"mesh": cs.spec.get("mesh"), "solver": {str(k): v for k, v in cs.spec.get("solver", [])}}}
+        "fom": {"mesh": cs.spec.get("mesh"), "solver": {str(k): v for k, v in cs.spec.get("solver", [])},
+                "steps": {str(k): v for k, v in cs.spec.get("steps", [])}}}
     model = dataclasses.replace(model, meta=meta)
     return Trained(model, res, val, tst, time.perf_counter() - t0)
 

@@ -394,3 +394,65 @@ def test_split_of_a_grown_campaign_keeps_the_first_block():
     b = sampling.split(512, (0.8, 0.1, 0.1), 5, blocks=(384,))
     assert list(b[:384]) == list(a) and sorted(set(b[384:])) == ["test", "train", "validation"]
     assert list(sampling.split(384, (0.8, 0.1, 0.1), 5, blocks=())) == list(a)
+
+
+def test_steps_table_is_validated_and_absent_keeps_the_hash(tmp_path):
+    plain = spec_mod.load(write_spec(tmp_path))
+    assert plain.steps == () and "steps" not in plain.as_dict()
+    assert plain.step_times(plain.protocols[0], plain.protocols[0].build(140.0)) is None
+    s2 = spec_mod.load(write_spec(tmp_path, extra="[steps]\nmin_points = 32\nhold_first = 0.025"))
+    assert dict(s2.steps) == {"min_points": 32, "hold_first": 0.025} and s2.hash != plain.hash
+    prot = s2.protocols[0].build(140.0)
+    t = s2.step_times(s2.protocols[0], prot)
+    ramp = 0.15 * 140.0 / 20.0
+    # 32 equal steps on the ramp, then the hold graded from 0.025 s in the output grid's 60 steps
+    assert t.size == 32 + 60 + 1 and t[32] == pytest.approx(ramp) and t[-1] == pytest.approx(prot.duration)
+    assert t[33] - t[32] == pytest.approx(0.025) and np.all(np.diff(t) > 0)
+    for bad, msg in (("min_points = 0", r"steps\.min_points.*\[1, 100000\]"), ("rate = -1.0", r"steps\.rate.*\(0, 100\]"),
+                     ("hold_first = true", r"steps\.hold_first"), ("dt = 0.1", r"steps\.dt.*unknown key")):
+        with pytest.raises(InputError, match=msg):
+            spec_mod.load(write_spec(tmp_path, extra=f"[steps]\n{bad}"))
+
+
+def test_on_a_step_grid_the_curves_are_smooth_in_the_parameters(tmp_path):
+    """With a [steps] grid the FOM steps on times fixed relative to the protocol for every
+    sample; the curves are then a smooth function of the parameters: the second difference
+    over c0 * (1 - h, 1, 1 + h) is O(h^2), a small fraction of the first difference.
+    (The adaptive control gives no such guarantee: its step sequence can move with the
+    parameters, see benchmarks/step_jitter.py.)"""
+    import dataclasses
+    import xarray as xr
+    s = spec_mod.load(write_spec(tmp_path, samples=1, extra="[steps]\nmin_points = 24\nhold_points = 12"))
+    task = campaign.tasks(s)[0]
+    base = dict(task.values)
+    h = 2e-3
+    out = []
+    for f in (1.0 - h, 1.0, 1.0 + h):
+        d = tmp_path / f"parts_{f}"
+        d.mkdir()
+        t = dataclasses.replace(task, values=tuple(sorted((base | {"c0": base["c0"] * f}).items())))
+        assert campaign.run_task(t, s, str(d))["status"] == "ok"
+        with xr.open_dataset(next(d.glob("*.nc"))) as p:
+            p.load()
+        assert p.attrs["steps"] == 24 + 12 + 1                   # the step grid, not the output grid
+        out.append(p)
+    F = [p.force.values for p in out]
+    Z = [p.volume_zp.values for p in out]
+    for Y in (F, Z):
+        first = np.abs(Y[2] - Y[0]).max()
+        second = np.abs(Y[2] - 2 * Y[1] + Y[0]).max()
+        assert first > 0 and second < 0.02 * first, (first, second)
+
+
+def test_gridded_reference_spec_is_the_substepped_one_on_a_step_grid():
+    """The gridded reference campaign: the same samples, box, grid and solver table as the
+    substepped one, with the FOM's steps on the fixed grid of [steps]."""
+    from pathlib import Path
+    root = Path(__file__).parents[1] / "datasets" / "reference"
+    g = spec_mod.load(root / "gridded" / "spec.toml")
+    s = spec_mod.load(root / "substepped" / "spec.toml")
+    assert dict(g.steps)["move_first"] == 0.05 and s.steps == ()
+    same = {k: v for k, v in g.as_dict().items() if k not in ("name", "steps")}
+    assert same == {k: v for k, v in s.as_dict().items() if k != "name"}
+    for ps in g.protocols:             # a grid of about the adaptive control's step count
+        assert 120 <= g.step_times(ps, ps.build(g.reference_D)).size <= 160

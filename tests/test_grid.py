@@ -36,3 +36,29 @@ def test_sampling_steps_is_exact_for_piecewise_linear_data_and_stops_at_the_last
     assert n == 5
     np.testing.assert_allclose(out[:5], 2 * np.linspace(0, 3, 7)[:5] + 1)
     assert np.all(np.isnan(out[5:]))
+
+
+def test_grid_refine_splits_every_interval():
+    t = np.array([0.0, 1.0, 3.0, 3.5])
+    np.testing.assert_allclose(grid.refine(t, 2), [0.0, 0.5, 1.0, 2.0, 3.0, 3.25, 3.5])
+    np.testing.assert_array_equal(grid.refine(t, 1), t)
+    assert grid.refine(t, 5).size == 3 * 5 + 1
+
+
+def test_graded_moving_segments_restart_small_and_grow():
+    """move_first: a moving segment starts with that interval and grows by ``growth`` up to
+    the equal length that fills the rest, with the segment's point count unchanged."""
+    prot = protocol.cyclic(140.0)
+    rule = grid.GridRule(rate=0.15, min_points=64, hold_points=10, move_first=0.05)
+    nodes = grid.unit_nodes(prot, rule)
+    t = grid.times(prot, nodes)
+    (t0, t1, _), (_, t2, _) = prot.segments()
+    n1 = len(nodes[0]) - 1
+    assert n1 == max(64, int(np.ceil(0.15 * (t1 - t0)))) and t[n1] == pytest.approx(t1)
+    h = np.diff(t[: n1 + 1])
+    assert h[0] == pytest.approx(0.05) and h[1] == pytest.approx(0.075)
+    assert np.all(np.diff(h) >= -1e-9) and np.ptp(h[-10:]) < 1e-9          # grows, then equal
+    hb = np.diff(t[n1:])                                                      # the reversal restarts
+    assert hb[0] == pytest.approx(0.05) and t[-1] == pytest.approx(t2)
+    flat = grid.unit_nodes(prot, grid.GridRule(rate=0.15, min_points=64, hold_points=10))
+    np.testing.assert_allclose(flat[0], np.linspace(0.0, 1.0, n1 + 1))
