@@ -169,6 +169,28 @@ def test_gp_baseline_runs_on_the_same_split(toy):
     assert res["force_nrmse"] < 0.01 and secs > 0
 
 
+def test_gp_gives_leading_modes_their_own_kernel():
+    """The leading coefficients of a block get one GP each, the rest one shared GP; a
+    shared kernel that must also fit rough trailing columns smooths the smooth leading
+    ones (white noise absorbs them), the per-mode GPs do not."""
+    from oomech.surrogate.gp import fit_gp
+    rng = np.random.default_rng(0)
+    U = rng.uniform(-1.0, 1.0, (60, 2))
+    Ut = rng.uniform(-1.0, 1.0, (200, 2))
+    smooth = lambda X: np.stack([np.sin(2.0 * X[:, 0]) + X[:, 1], np.cos(1.5 * X[:, 1]) * X[:, 0]], 1)   # noqa: E731
+    C = np.concatenate([smooth(U), rng.standard_normal((60, 4))], axis=1)
+    C0 = C.copy()
+    per = fit_gp(U, C, [slice(0, 6)], per_mode=2)
+    assert [(sl.start, sl.stop) for sl in per.slices] == [(0, 1), (1, 2), (2, 6)]
+    np.testing.assert_array_equal(C, C0)                       # inputs untouched
+    shared = fit_gp(U, C, [slice(0, 6)], per_mode=0)
+    assert len(shared.gps) == 1
+    err = lambda g: np.abs(g(Ut)[0][:, :2] - smooth(Ut)).max()   # noqa: E731
+    mean, std = per(Ut)
+    assert mean.shape == std.shape == (200, 6) and np.all(std >= 0)
+    assert err(per) < 0.05 and err(per) < 0.5 * err(shared), (err(per), err(shared))
+
+
 def test_cli_train_and_predict(toy_campaign, tmp_path, capsys):
     from oomech.cli import main
     out = tmp_path / "s.npz"
