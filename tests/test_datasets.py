@@ -342,6 +342,10 @@ def test_campaign_knows_its_solver_table(toy_campaign):
     b.attrs["spec"] = json.dumps(spec)
     assert store.solver_table(b) == {"force_tol": 0.5, "viscous_substeps": 8}
     assert "viscous_substeps" in store.info(b)
+    assert "FOM steps: adaptive control" in store.info(b)
+    spec["steps"] = [["min_points", 64], ["move_first", 0.05]]
+    b.attrs["spec"] = json.dumps(spec)
+    assert "FOM steps: on a fixed grid {'min_points': 64, 'move_first': 0.05}" in store.info(b)
 
 
 def test_a_sobol_campaign_grows_keeping_its_samples_and_labels(tmp_path):
