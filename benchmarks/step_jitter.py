@@ -39,7 +39,7 @@ def _curves(spec, task, values, steps):
     if steps == "reference":
         steps = grid.refine(t_out, 4)
     elif steps:
-        steps = grid.times(prot, grid.unit_nodes(ps.build(spec.reference_D), spec._rule(**steps)))
+        steps = grid.times(prot, grid.unit_nodes(ps.build(spec.reference_D), spec.grid_rule(**steps)))
     else:
         steps = None
     t0 = time.perf_counter()

@@ -145,9 +145,10 @@ class CampaignSpec:
 
     def grid_nodes(self, ps: "ProtocolSpec"):
         from oomech.datasets import grid
-        return grid.unit_nodes(ps.build(self.reference_D), self._rule())
+        return grid.unit_nodes(ps.build(self.reference_D), self.grid_rule())
 
-    def _rule(self, **override):
+    def grid_rule(self, **override):
+        """The output grid's rule, with ``override`` (e.g. a [steps] table) replacing keys."""
         from oomech.datasets import grid
         return grid.GridRule(**({"rate": self.output_rate, "min_points": self.min_points,
                                  "hold_points": self.hold_points, "hold_first": self.hold_first} | override))
@@ -158,7 +159,7 @@ class CampaignSpec:
         if not self.steps:
             return None
         from oomech.datasets import grid
-        return grid.times(protocol, grid.unit_nodes(ps.build(self.reference_D), self._rule(**dict(self.steps))))
+        return grid.times(protocol, grid.unit_nodes(ps.build(self.reference_D), self.grid_rule(**dict(self.steps))))
 
     def base_parameters(self) -> Parameters:
         return Parameters({k: v for k, v in self.fixed if k in SPECS})
@@ -238,7 +239,7 @@ def parse(data: dict, base_dir: Path | None = None) -> CampaignSpec:
     output_rate = c.get("output_rate", 1.0)
     if isinstance(output_rate, bool) or not isinstance(output_rate, (int, float)) or not 0.0 < output_rate <= 100.0:
         raise InputError("campaign.output_rate", f"allowed range is (0, 100] points per second, got {output_rate!r}")
-    grid_ints = _grid_rule({k: c[k] for k in ("min_points", "hold_points", "hold_first") if k in c}, "campaign",
+    grid_ints = _checked_grid_table({k: c[k] for k in ("min_points", "hold_points", "hold_first") if k in c}, "campaign",
                            keys=("min_points", "hold_points", "hold_first"))
     hold_first = grid_ints.pop("hold_first", 0.05)
     grid_ints = {"min_points": 16, "hold_points": 60} | grid_ints
@@ -298,7 +299,7 @@ def parse(data: dict, base_dir: Path | None = None) -> CampaignSpec:
                                                 f"got {grown!r}")
     if grown and sampler != "sobol":
         raise InputError("campaign.grown_from", "only a Sobol design can grow (its points are prefix-stable)")
-    steps = _grid_rule(data.get("steps"), "steps") if data.get("steps") is not None else {}
+    steps = _checked_grid_table(data.get("steps"), "steps") if data.get("steps") is not None else {}
     return CampaignSpec(name, samples, sampler, seed, mesh, cases, tuple(prots), tuple(vary),
                         tuple(sorted((k, float(v)) for k, v in fixed.items())), split,
                         tuple(sorted(solver.items())), float(output_rate), fields_samples, fields_snapshots,
@@ -312,7 +313,7 @@ _GRID_KEYS = {"rate": (0.0, 100.0, "points per second"), "min_points": (1, 10000
               "move_first": (0.0, 1000.0, "s"), "growth": (1.0, 10.0, "")}
 
 
-def _grid_rule(table, where: str, keys=tuple(_GRID_KEYS)) -> dict:
+def _checked_grid_table(table, where: str, keys=tuple(_GRID_KEYS)) -> dict:
     """The given keys of a grid rule table, each checked (InputError names ``where.key``)."""
     if not isinstance(table, dict):
         raise InputError(where, f"must be a table with keys {', '.join(keys)}")
