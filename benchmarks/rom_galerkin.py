@@ -7,7 +7,8 @@ datasets/reference/substepped/fields.toml --out datasets/reference/substepped/fi
 --workers 2, about 8 min on 2 cores; datasets/reference/fields.toml is the same design on
 the FOM's default time integration). In one run:
 the offline cost (basis, supremizers, ECSW training), then for every test sample the FOM
-(on the snapshots' mesh and solver table), the plain Galerkin ROM and the hyper-reduced one, each timed, with force
+(on the snapshots' mesh and solver table), the plain Galerkin ROM and the hyper-reduced ones (ECSW on
+elements and on quadrature points, trained on the same runs), each timed, with force
 error max|dF|/max F and ZP volume error (pp) against the FOM on the FOM's steps; and the
 error vs the number of modes (plain Galerkin, first test samples).
 """
@@ -44,6 +45,8 @@ def main(argv=None):
     ap.add_argument("--max-modes", dest="max_modes", type=int, nargs=3, default=[60, 30, 10])
     ap.add_argument("--ecsw-tol", dest="ecsw_tol", type=float, default=1e-2)
     ap.add_argument("--ecsw-samples", dest="ecsw_samples", type=int, default=3)
+    ap.add_argument("--sampling", nargs="+", choices=["element", "point"], default=["element", "point"],
+                    help="ECSW sampling units compared (each trained on the same runs)")
     ap.add_argument("--tests", type=int, default=4)
     ap.add_argument("--modes", type=int, nargs="+", default=[5, 10, 20, 40])
     args = ap.parse_args(argv)
@@ -63,10 +66,13 @@ def main(argv=None):
     fom_solver = rom.meta["fom_solver"]        # the snapshots' time integration, for FOM and ROM alike
     tr = snap.where("train")
     pl, gl = zip(*[split(x) for x in tr.X[: args.ecsw_samples]])
-    t0 = time.perf_counter()
-    hyper = galerkin.train_ecsw(rom, list(pl), list(gl), tol=args.ecsw_tol, every=2)
-    t_ecsw = time.perf_counter() - t0
-    log.info("basis %.1f s, ECSW %.1f s: %s", t_basis, t_ecsw, hyper.meta["ecsw"])
+    hypers, t_ecsw = {}, {}
+    for unit in args.sampling:
+        t0 = time.perf_counter()
+        hypers[f"ecsw_{unit}"] = galerkin.train_ecsw(rom, list(pl), list(gl), tol=args.ecsw_tol, every=2, unit=unit)
+        t_ecsw[unit] = time.perf_counter() - t0
+        log.info("basis %.1f s, ECSW (%ss) %.1f s: %s", t_basis, unit, t_ecsw[unit], hypers[f"ecsw_{unit}"].meta["ecsw"])
+    models = {"galerkin": rom} | hypers
     te = snap.where("test")
     rows, foms = [], {}
     for i, x in enumerate(te.X[: args.tests]):
@@ -76,7 +82,7 @@ def main(argv=None):
         fom = simulate("compression", "relaxation", p, mesh=rom.level, geometry=g, solver=fom_solver)
         r["fom_seconds"] = time.perf_counter() - t0
         foms[tuple(x)] = fom
-        for name, m in (("galerkin", rom), ("ecsw", hyper)):
+        for name, m in models.items():
             t0 = time.perf_counter()
             ds = galerkin.simulate(m, params=p, geometry=g)
             r[f"{name}_seconds"] = time.perf_counter() - t0
@@ -112,12 +118,12 @@ def main(argv=None):
     out = {"machine": platform.platform(), "mesh": rom.level, "fields": args.fields, "fom_solver": fom_solver,
            "n_train": int(tr.X.shape[0]),
            "modes": rom.blocks, "supremizers": rom.n_supremizers, "inf_sup": rom.meta["inf_sup"],
-           "offline_seconds": {"basis_and_supremizers": t_basis, "ecsw_training": t_ecsw},
-           "ecsw": hyper.meta["ecsw"], "tests": rows, "error_vs_modes": modes,
+           "offline_seconds": {"basis_and_supremizers": t_basis} | {f"ecsw_training_{u}": t for u, t in t_ecsw.items()},
+           "ecsw": {u: h.meta["ecsw"] for u, h in hypers.items()}, "tests": rows, "error_vs_modes": modes,
            "summary": {name: {"force_error_max": agg("force_error_max", name),
                               "volume_zp_error_pp": agg("volume_zp_error_pp", name),
                               "speedup_mean": float(np.mean([r["fom_seconds"] / r[f"{name}_seconds"] for r in rows]))}
-                       for name in ("galerkin", "ecsw")},
+                       for name in models},
            "goal": {"speedup": 100.0, "force_error_max": 0.01, "volume_zp_error_pp": 0.3}}
     write_json(out, args.out)
     print({k: v for k, v in out["summary"].items()})

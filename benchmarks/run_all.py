@@ -68,6 +68,10 @@ def main(argv=None):
     fs, ct, sb, cb, db, rg = (load(n) for n in ("fom_speed", "campaign_throughput", "surrogate_benchmark",
                                                 "calibration_benchmark", "discrepancy_blind", "rom_galerkin"))
     rom = rom_numbers()
+
+    def ecsw(unit):       # element sampling was the only one (key "ecsw") before point sampling
+        summ = rg.get("summary", {})
+        return summ.get(f"ecsw_{unit}", summ.get("ecsw", {}) if unit == "element" else {})
     rel = fs.get("relaxation", {})
     s = sb.get("surrogate", {})
     res = {
@@ -79,8 +83,10 @@ def main(argv=None):
         "rom.galerkin.force_error_max": rg.get("summary", {}).get("galerkin", {}).get("force_error_max"),
         "rom.galerkin.volume_zp_error_pp": rg.get("summary", {}).get("galerkin", {}).get("volume_zp_error_pp"),
         "rom.galerkin.speedup": rg.get("summary", {}).get("galerkin", {}).get("speedup_mean"),
-        "rom.ecsw.force_error_max": rg.get("summary", {}).get("ecsw", {}).get("force_error_max"),
-        "rom.ecsw.speedup": rg.get("summary", {}).get("ecsw", {}).get("speedup_mean"),
+        "rom.ecsw.force_error_max": ecsw("element").get("force_error_max"),
+        "rom.ecsw.speedup": ecsw("element").get("speedup_mean"),
+        "rom.ecsw_points.force_error_max": ecsw("point").get("force_error_max"),
+        "rom.ecsw_points.speedup": ecsw("point").get("speedup_mean"),
         "surrogate.force_nrmse": s.get("force_nrmse"), "surrogate.gp_force_nrmse": s.get("gp_force_nrmse"),
         "surrogate.speedup": s.get("speedup"), "surrogate.volume_zp_max_error_pp": s.get("volume_zp_max_error_pp"),
         "calibration.fom_r2_force": cb.get("surrogate_workflow", {}).get("fom_r2_force"),

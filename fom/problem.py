@@ -38,6 +38,14 @@ class State:
     in_contact: np.ndarray  # (n_surface_vertices,) bool, sets the mu boundary condition
     extra: dict = dataclasses.field(default_factory=dict)   # internal variables of optional effects
 
+    def pointwise(self) -> "State":
+        """The same state for the problem on ``Spaces.pointwise()`` (every quadrature
+        point a one-point element): internal variables over (elements * points, 1, ...)."""
+        from oomech.fom.spaces import pointwise_array
+
+        return dataclasses.replace(self, s=pointwise_array(self.s), J=pointwise_array(self.J),
+                                   extra={k: pointwise_array(v) for k, v in self.extra.items()})
+
 
 @dataclasses.dataclass
 class Evaluation:

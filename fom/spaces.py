@@ -26,6 +26,17 @@ F5_INDEX = np.array([(0, 0), (0, 1), (1, 0), (1, 1), (2, 2)])
 I5 = np.array([1.0, 0.0, 0.0, 1.0, 1.0])
 
 
+#: what hyper-reduction samples: whole elements or single quadrature points
+SAMPLING_UNITS = ("element", "point")
+
+
+def pointwise_array(a: np.ndarray) -> np.ndarray:
+    """An array over (elements, points, ...) as over (elements * points, 1, ...): the
+    layout of :meth:`CellBlock.pointwise` (row e * nq + q)."""
+    a = np.asarray(a)
+    return a.reshape((a.shape[0] * a.shape[1], 1) + a.shape[2:])
+
+
 @dataclasses.dataclass(frozen=True)
 class CellBlock:
     """Quadrature data of one subdomain (ZP or OP)."""
@@ -55,6 +66,31 @@ class CellBlock:
         return CellBlock(self.elements[rows], self.R[rows], self.Z[rows], self.w[rows] * weights[:, None],
                          self.Bu[rows], self.Nu[rows], self.udofs[rows], self.Nq[rows], self.Gq[rows],
                          self.qdofs[rows])
+
+    def points(self, flat, weights) -> "CellBlock":
+        """A copy integrating only the quadrature points ``flat`` (index e * nq + q of
+        point q of element row e), each as a one-point element of its own with its
+        quadrature weight scaled by ``weights`` (the point sampling of hyper-reduction:
+        EQP, or ECSW at point granularity). Rows keep the order of ``flat``."""
+        flat = np.asarray(flat, dtype=int)
+        weights = np.asarray(weights, dtype=float)
+        ne, nq = self.shape
+        if flat.shape != weights.shape:
+            raise ValueError("points and weights must have the same shape")
+        if flat.size and (flat.min() < 0 or flat.max() >= ne * nq):
+            raise ValueError(f"point indices must lie in [0, {ne * nq - 1}]")
+        e, q = np.divmod(flat, nq)
+
+        def at(a):
+            return a[e, q][:, None]
+
+        return CellBlock(self.elements[e], at(self.R), at(self.Z), at(self.w) * weights[:, None], at(self.Bu),
+                         at(self.Nu), self.udofs[e], at(self.Nq), at(self.Gq), self.qdofs[e])
+
+    def pointwise(self) -> "CellBlock":
+        """Every quadrature point as a one-point element (the same integral, term by term)."""
+        n = self.R.size
+        return self.points(np.arange(n), np.ones(n))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -113,11 +149,24 @@ class Spaces:
     def split(self, x):
         return x[: self.n_u].reshape(-1, 2), x[self.mu_offset:self.p_offset], x[self.p_offset:]
 
-    def sampled(self, zp_rows, zp_weights, op_rows, op_weights) -> "Spaces":
-        """A copy integrating only the sampled ZP and OP elements with the given weights
-        (dofs, nodes and the surface are unchanged)."""
+    def sampled(self, zp_rows, zp_weights, op_rows, op_weights, unit: str = "element") -> "Spaces":
+        """A copy integrating only the sampled ZP and OP elements (``unit="element"``) or
+        quadrature points (``unit="point"``, :meth:`CellBlock.points`) with the given
+        weights (dofs, nodes and the surface are unchanged)."""
+        if unit not in SAMPLING_UNITS:
+            raise ValueError(f"sampling unit must be one of {SAMPLING_UNITS}, got {unit!r}")
+        if unit == "point":
+            return dataclasses.replace(self, zp=self.zp.points(zp_rows, zp_weights),
+                                       op=self.op.points(op_rows, op_weights))
         return dataclasses.replace(self, zp=self.zp.sampled(zp_rows, zp_weights),
                                    op=self.op.sampled(op_rows, op_weights))
+
+    def pointwise(self) -> "Spaces":
+        """A copy with every ZP and OP quadrature point as a one-point element: the same
+        discrete problem, whose element residuals are the contributions of single points
+        (the training columns of point sampling). Internal variables map with
+        :meth:`oomech.fom.problem.State.pointwise`."""
+        return dataclasses.replace(self, zp=self.zp.pointwise(), op=self.op.pointwise())
 
 
 def build_spaces(cm: CellMesh, intorder: int = 4, surface_points: int = 6, zp_intorder: int | None = None) -> Spaces:

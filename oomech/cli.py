@@ -495,7 +495,7 @@ def _rom_build_galerkin(args, snap) -> int:
             g0 = mesh_mod.Geometry()
             gl.append(mesh_mod.Geometry(D=p.pop("D", g0.D), t_zp=p.pop("t_zp", g0.t_zp)))
             pl.append(p)
-        rom = galerkin.train_ecsw(rom, pl, gl, tol=args.ecsw,
+        rom = galerkin.train_ecsw(rom, pl, gl, tol=args.ecsw, unit=args.sampling,
                                   progress=lambda i, n: log.info("ECSW training run %d/%d", i, n))
     rom = __import__("dataclasses").replace(rom, meta=rom.meta | {"offline_seconds": time.perf_counter() - t0,
                                                                   "basis_seconds": secs})
@@ -503,7 +503,8 @@ def _rom_build_galerkin(args, snap) -> int:
     e = rom.meta.get("ecsw")
     print(f"POD-Galerkin ROM of {rom.case}: {rom.k} modes {rom.blocks} ({rom.n_supremizers} supremizers), "
           f"inf-sup {rom.meta['inf_sup']}, offline {rom.meta['offline_seconds']:.1f} s"
-          + (f"; ECSW {e['zp_elements']} + {e['op_elements']} of {e['of_elements']} elements" if e else ""))
+          + (f"; ECSW {e['zp_sampled']} + {e['op_sampled']} of {e['of']} {e['unit']}s "
+             f"({e['zp_elements'] + e['op_elements']} of {e['of_elements']} elements evaluated)" if e else ""))
     print(f"wrote {args.out}")
     return int(not np.isfinite(rom.V).all())
 
@@ -652,6 +653,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--ecsw", type=float, default=0.0, help="ECSW tolerance (galerkin; 0: no hyper-reduction)")
     s.add_argument("--ecsw-samples", dest="ecsw_samples", type=int, default=3,
                    help="training samples whose Galerkin runs train ECSW")
+    s.add_argument("--sampling", choices=["element", "point"], default="element",
+                   help="what ECSW samples: whole elements or single quadrature points (galerkin)")
     s.add_argument("--out", required=True, help="ROM file (.npz)")
     s.set_defaults(func=cmd_rom_build)
 

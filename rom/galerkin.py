@@ -59,6 +59,8 @@ class GalerkinROM:
     zp_weights: np.ndarray | None = None
     op_rows: np.ndarray | None = None
     op_weights: np.ndarray | None = None
+    #: what the rows of the sample index: "element" rows, or quadrature "point"s (e * nq + q)
+    sampling: str = "element"
     meta: dict = dataclasses.field(default_factory=dict)
 
     @property
@@ -69,13 +71,18 @@ class GalerkinROM:
     def hyper_reduced(self) -> bool:
         return self.zp_rows is not None
 
-    def with_sampling(self, zp_rows, zp_weights, op_rows, op_weights, **meta) -> "GalerkinROM":
+    def with_sampling(self, zp_rows, zp_weights, op_rows, op_weights, sampling="element", **meta) -> "GalerkinROM":
+        from oomech.fom.spaces import SAMPLING_UNITS
+
+        if sampling not in SAMPLING_UNITS:
+            raise InputError("sampling", f"allowed values are {list(SAMPLING_UNITS)}, got {sampling!r}")
         return dataclasses.replace(self, zp_rows=np.asarray(zp_rows, int), zp_weights=np.asarray(zp_weights, float),
                                    op_rows=np.asarray(op_rows, int), op_weights=np.asarray(op_weights, float),
-                                   meta=self.meta | meta)
+                                   sampling=sampling, meta=self.meta | meta)
 
     def without_sampling(self) -> "GalerkinROM":
-        return dataclasses.replace(self, zp_rows=None, zp_weights=None, op_rows=None, op_weights=None)
+        return dataclasses.replace(self, zp_rows=None, zp_weights=None, op_rows=None, op_weights=None,
+                                   sampling="element")
 
     def truncated(self, k_u: int, k_mu: int, k_p: int) -> "GalerkinROM":
         """A copy with the first modes of each field only (supremizers of the kept p modes
@@ -224,7 +231,7 @@ class _Reduced:
         self.params = params if isinstance(params, Parameters) else Parameters(params or {})
         self.S = S
         self.penalty = penalty
-        Se = S.sampled(rom.zp_rows, rom.zp_weights, rom.op_rows, rom.op_weights) if rom.hyper_reduced else S
+        Se = _sampled_spaces(rom, S) if rom.hyper_reduced else S
         self.evp = problem.CellProblem(Se, self.params, penalty, None)
         e = self.evp.spaces
         self.dofs = [np.concatenate([e.zp.udofs, e.zp.qdofs], axis=1),
@@ -294,6 +301,16 @@ class _Reduced:
         m = d.shape[1]
         Ke = coo[: d.shape[0] * m * m].reshape(d.shape[0], m, m)
         return float(np.max(np.abs(np.diagonal(Ke[:, 12:, 12:], axis1=1, axis2=2)), initial=1e-300))
+
+
+def _sampled_spaces(rom: GalerkinROM, S):
+    """The specimen's spaces restricted to the ROM's sample (rows checked against the mesh)."""
+    for name, rows, blk in (("zp_rows", rom.zp_rows, S.zp), ("op_rows", rom.op_rows, S.op)):
+        n = blk.shape[0] * (blk.shape[1] if rom.sampling == "point" else 1)
+        if rows.size and (rows.min() < 0 or rows.max() >= n):
+            raise InputError(name, f"sampled {rom.sampling}s must lie in [0, {n - 1}] on the {rom.level} mesh, "
+                                   f"got [{rows.min()}, {rows.max()}]")
+    return S.sampled(rom.zp_rows, rom.zp_weights, rom.op_rows, rom.op_weights, unit=rom.sampling)
 
 
 def _newton(R, rom, state, time, a0, kappa_rel=KAPPA_REL):
@@ -456,10 +473,12 @@ def simulate(rom: GalerkinROM, case=None, protocol=None, params=None, geometry=N
     wall = _time.perf_counter() - t0
     return trajectory_dataset(traj, rom.case, prot, R.params, R.cm, R.S, R.evp.timers, R.evp.penalty, sample_rate,
                               wall, fields, model="rom",
-                              extra_attrs={"rom_kind": "POD-Galerkin" + (" + ECSW" if rom.hyper_reduced else ""),
+                              extra_attrs={"rom_kind": "POD-Galerkin" + (f" + ECSW ({rom.sampling}s)"
+                                                                         if rom.hyper_reduced else ""),
                                            "rom_modes": rom.k, **R.time_attrs,
-                                           "rom_sampled_elements": int(0 if rom.zp_rows is None
-                                                                       else rom.zp_rows.size + rom.op_rows.size)})
+                                           "rom_sampling": rom.sampling if rom.hyper_reduced else "none",
+                                           "rom_sampled": int(0 if rom.zp_rows is None
+                                                              else rom.zp_rows.size + rom.op_rows.size)})
 
 
 # ---------------------------------------------------------------------------- ECSW
@@ -494,19 +513,27 @@ def sparse_nnls(G, b, tol, max_columns=None):
     return xi, float(np.linalg.norm(r) / nb)
 
 
-def ecsw_matrix(rom: GalerkinROM, runs):
+def ecsw_matrix(rom: GalerkinROM, runs, unit: str = "element"):
     """G (rows: reduced-residual components of every training step, normalised per step;
-    columns: ZP elements then OP elements) from recorded plain-Galerkin runs
-    [(R, [(state_n, x, t), ...]), ...]."""
+    columns: ZP then OP elements, or with ``unit="point"`` ZP then OP quadrature points,
+    index e * nq + q) from recorded plain-Galerkin runs [(R, [(state_n, x, t), ...]), ...]."""
+    from oomech.fom import problem
+
     rows = []
     for R, rec in runs:
+        if unit == "point":       # the same problem with every point a one-point element
+            P = problem.CellProblem(R.S.pointwise(), R.params, R.penalty, R.evp.obstacles_at)
+            dofs = [np.concatenate([b.udofs, b.qdofs], axis=1) for b in (P.spaces.zp, P.spaces.op)]
+        else:
+            P, dofs = R.full, R.dofs[:2]
         for st_n, x, t in rec:
-            ev = R.full.evaluate(x, st_n, t, jacobian=False, element_residuals=True)
-            free = R.full.free_mask(st_n)
+            st = st_n.pointwise() if unit == "point" else st_n
+            ev = P.evaluate(x, st, t, jacobian=False, element_residuals=True)
+            free = P.free_mask(st)
             Vf = rom.V.copy()
             Vf[~free] = 0.0
             cols = []
-            for d, re in zip(R.dofs[:2], ev.elements):
+            for d, re in zip(dofs, ev.elements):
                 cols.append(np.einsum("eak,ea->ke", Vf[d], re))
             g = np.concatenate(cols, axis=1)
             nrm = np.linalg.norm(g.sum(axis=1))
@@ -515,9 +542,16 @@ def ecsw_matrix(rom: GalerkinROM, runs):
 
 
 def train_ecsw(rom: GalerkinROM, params_list, geometries=None, tol=1e-3, protocol=None, every=1,
-               progress=None) -> GalerkinROM:
-    """ECSW element sample and weights from plain-Galerkin runs at ``params_list`` over
-    ``protocol`` (default: the training protocol), using every ``every``-th step."""
+               progress=None, unit: str = "element") -> GalerkinROM:
+    """ECSW sample and weights from plain-Galerkin runs at ``params_list`` over
+    ``protocol`` (default: the training protocol), using every ``every``-th step. ``unit``:
+    sample whole elements, or single quadrature points ("point": the empirical quadrature
+    of EQP with ECSW's non-negative weights; a finer choice, so fewer points to evaluate
+    than whole elements would carry)."""
+    from oomech.fom.spaces import SAMPLING_UNITS
+
+    if unit not in SAMPLING_UNITS:
+        raise InputError("sampling", f"allowed values are {list(SAMPLING_UNITS)}, got {unit!r}")
     rom0 = rom.without_sampling()
     runs = []
     for i, p in enumerate(params_list):
@@ -529,15 +563,22 @@ def train_ecsw(rom: GalerkinROM, params_list, geometries=None, tol=1e-3, protoco
         runs.append((R, rec))
         if progress:
             progress(i + 1, len(params_list))
-    G = ecsw_matrix(rom0, runs)
+    G = ecsw_matrix(rom0, runs, unit)
     b = G.sum(axis=1)
     xi, res = sparse_nnls(G, b, tol)
-    n_zp = runs[0][0].full.spaces.zp.shape[0]
+    zp_shape = runs[0][0].S.zp.shape
+    n_zp = zp_shape[0] * (zp_shape[1] if unit == "point" else 1)
     sel = np.nonzero(xi > 0)[0]
     zp = sel[sel < n_zp]
     op = sel[sel >= n_zp] - n_zp
-    return rom0.with_sampling(zp, xi[zp], op, xi[n_zp + op], ecsw={"tol": tol, "residual": res,
-                                                                    "training_steps": int(G.shape[0] // rom.k),
-                                                                    "zp_elements": int(zp.size),
-                                                                    "op_elements": int(op.size),
-                                                                    "of_elements": int(G.shape[1])})
+    return rom0.with_sampling(zp, xi[zp], op, xi[n_zp + op], sampling=unit,
+                              ecsw={"tol": tol, "residual": res, "unit": unit,
+                                    "training_steps": int(G.shape[0] // rom.k),
+                                    "zp_sampled": int(zp.size), "op_sampled": int(op.size),
+                                    "zp_of": int(n_zp), "of": int(G.shape[1]),
+                                    # the evaluated elements (a point sample touches fewer)
+                                    "zp_elements": int(np.unique(zp // zp_shape[1]).size if unit == "point"
+                                                       else zp.size),
+                                    "op_elements": int(np.unique(op // runs[0][0].S.op.shape[1]).size
+                                                       if unit == "point" else op.size),
+                                    "of_elements": int(zp_shape[0] + runs[0][0].S.op.shape[0])})

@@ -36,7 +36,7 @@ def save_galerkin(rom, path) -> Path:
                    "op_weights": rom.op_weights}
     header = {"format": GALERKIN_FORMAT, "format_version": GALERKIN_VERSION, "case": rom.case, "level": rom.level,
               "protocol": rom.protocol, "blocks": rom.blocks, "n_supremizers": rom.n_supremizers,
-              "names": list(rom.box.names), "meta": rom.meta}
+              "names": list(rom.box.names), "meta": rom.meta, "sampling": rom.sampling}
     return npzfile.write(path, arrays, json.loads(json.dumps(header)))
 
 
@@ -56,9 +56,16 @@ def load_galerkin(path):
             raise InputError("rom", f"{path}: basis contains non-finite values")
         samp = {}
         if "zp_rows" in a:
+            from oomech.fom.spaces import SAMPLING_UNITS
+
             samp = {k: a[k] for k in ("zp_rows", "zp_weights", "op_rows", "op_weights")}
             if np.any(samp["zp_weights"] <= 0) or np.any(samp["op_weights"] <= 0):
                 raise InputError("rom", f"{path}: ECSW weights must be positive")
+            # files written before point sampling existed sampled elements
+            samp["sampling"] = h.get("sampling", "element")
+            if samp["sampling"] not in SAMPLING_UNITS:
+                raise InputError("rom", f"{path}: sampling must be one of {list(SAMPLING_UNITS)}, "
+                                        f"got {samp['sampling']!r}")
         box = InputBox(tuple(h["names"]), a["box_low"].astype(float), a["box_high"].astype(float),
                        a["box_log"].astype(bool))
         return GalerkinROM(h["case"], h["level"], h["protocol"], V, blocks, int(h["n_supremizers"]), box,

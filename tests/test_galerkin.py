@@ -141,11 +141,44 @@ def test_sampled_spaces_with_unit_weights_reproduce_the_residual():
     assert np.array_equal(S3.zp.w, 2.0 * S.zp.w[half]) and np.array_equal(S3.zp.udofs, S.zp.udofs[half])
 
 
-def test_ecsw_samples_fewer_elements_and_stays_close(rom, fom_runs, tmp_path):
+def test_pointwise_spaces_are_the_same_discrete_problem():
+    # every quadrature point as a one-point element, internal variables re-laid: the
+    # residual and the assembled Jacobian are the FOM's to round-off, the point sample of
+    # every point with unit weights likewise, and a point's weight scales its contribution
+    from oomech.fom import problem, solver
+    from oomech.fom.simulate import relaxation_problem
+
+    P = relaxation_problem("coarse")
+    st = solver.advance(P, P.initial_state(), (0.25, 0.5, 0.75, 1.0))
+    S = P.spaces
+    Pw = problem.CellProblem(S.pointwise(), P.params, P.penalty, P.obstacles_at)
+    a, b = P.evaluate(st.x, st, 1.2), Pw.evaluate(st.x, st.pointwise(), 1.2)
+    assert np.abs(a.residual).max() > 0
+    assert np.allclose(b.residual, a.residual, rtol=0, atol=1e-11 * np.abs(a.residual).max())
+    every = np.ones(S.n_dofs, dtype=bool)
+    Ka, Kb = P.scatter.reduced(every).matrix(a.coo), Pw.scatter.reduced(every).matrix(b.coo)
+    assert abs(Ka - Kb).max() <= 1e-11 * abs(Ka).max()
+    assert np.allclose(b.s.reshape(a.s.shape), a.s, rtol=1e-12, atol=0)
+    nz, no = S.zp.R.size, S.op.R.size
+    same = S.sampled(np.arange(nz), np.ones(nz), np.arange(no), np.ones(no), unit="point")
+    assert np.array_equal(same.zp.w, S.pointwise().zp.w)
+    nq = S.zp.shape[1]
+    pick = S.sampled(np.array([7, 7 + nq]), np.array([3.0, 0.5]), np.array([0]), np.array([1.0]), unit="point")
+    e, q = divmod(7, nq)
+    assert pick.zp.shape == (2, 1)
+    assert np.allclose(pick.zp.w[:, 0], [3.0 * S.zp.w[e, q], 0.5 * S.zp.w[e + 1, q]], rtol=1e-15)
+    assert np.array_equal(pick.zp.udofs, S.zp.udofs[[e, e + 1]]) and np.array_equal(pick.zp.Bu[1, 0], S.zp.Bu[e + 1, q])
+    with pytest.raises(ValueError):
+        S.sampled(np.array([nz]), np.ones(1), np.array([0]), np.ones(1), unit="point")
+
+
+@pytest.mark.parametrize("unit", ["element", "point"])
+def test_ecsw_samples_fewer_elements_and_stays_close(rom, fom_runs, tmp_path, unit):
     small = rom.truncated(6, 6, 2)
-    h = galerkin.train_ecsw(small, [{"c0": C0[0]}, {"c0": C0[1]}], tol=2e-2, protocol=PROT)
+    h = galerkin.train_ecsw(small, [{"c0": C0[0]}, {"c0": C0[1]}], tol=2e-2, protocol=PROT, unit=unit)
     e = h.meta["ecsw"]
-    assert e["zp_elements"] + e["op_elements"] < e["of_elements"]
+    assert h.sampling == unit and e["unit"] == unit
+    assert e["zp_sampled"] + e["op_sampled"] < e["of"]
     assert np.all(h.zp_weights > 0) and np.all(h.op_weights > 0)
     plain = galerkin.simulate(small, protocol=PROT, params={"c0": 1.7e4})
     hyper = galerkin.simulate(h, protocol=PROT, params={"c0": 1.7e4})
@@ -155,7 +188,7 @@ def test_ecsw_samples_fewer_elements_and_stays_close(rom, fom_runs, tmp_path):
     path = modelfile.save_galerkin(h, tmp_path / "g.npz")
     assert modelfile.kind(path) == "galerkin"
     g = modelfile.load_galerkin(path)
-    assert np.array_equal(g.V, h.V) and np.array_equal(g.zp_rows, h.zp_rows)
+    assert np.array_equal(g.V, h.V) and np.array_equal(g.zp_rows, h.zp_rows) and g.sampling == unit
     from oomech.api import simulate as api_simulate
     again = api_simulate("compression", PROT, {"c0": 1.7e4}, model="rom", rom=path)
     assert np.allclose(again.force_step.values, hyper.force_step.values, rtol=1e-10, atol=1e-10)
@@ -182,3 +215,13 @@ def test_rom_integrates_with_the_solver_table_of_its_snapshots():
     assert same.attrs["viscous_substeps"] == 4 and other.attrs["viscous_substeps"] == 1
     assert _force_error(same, ref) < 1e-4
     assert _force_error(other, ref) > 10 * _force_error(same, ref)
+
+
+def test_a_sample_off_the_mesh_is_refused_by_name(rom):
+    from oomech.errors import InputError
+
+    bad = rom.with_sampling(np.array([10 ** 6]), np.ones(1), np.array([0]), np.ones(1), sampling="point")
+    with pytest.raises(InputError, match="zp_rows"):
+        galerkin.simulate(bad, protocol=PROT, params={"c0": 1.7e4})
+    with pytest.raises(InputError, match="sampling"):
+        rom.with_sampling(np.array([0]), np.ones(1), np.array([0]), np.ones(1), sampling="facet")
