@@ -277,7 +277,7 @@ def cmd_surrogate_train(args) -> int:
     from oomech.surrogate import curves, modelfile, network, train
 
     try:
-        hidden = tuple(int(h) for h in args.hidden.split(","))
+        hidden = network.TrainConfig.hidden if args.hidden is None else tuple(int(h) for h in args.hidden.split(","))
     except ValueError:
         raise InputError("--hidden", f"comma-separated layer widths, e.g. 128,128,128; got {args.hidden!r}") from None
     cfg = network.TrainConfig(members=args.members, hidden=hidden, max_epochs=args.epochs, seed=args.seed,
@@ -622,7 +622,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True, help="model file (.npz); learning curves beside it")
     s.add_argument("--members", type=int, default=5, help="ensemble members, [1, 100]")
     s.add_argument("--epochs", type=int, default=6000, help="maximum epochs (early stopping on validation)")
-    s.add_argument("--hidden", default="128,128,128", help="hidden layer widths")
+    s.add_argument("--hidden", default=None, help="hidden layer widths, e.g. 128,128,128 (default: 5 x 128)")
     s.add_argument("--lr", type=float, default=3e-3, help="initial learning rate")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--train-size", dest="train_size", type=int, default=None, help="use the first N training samples")

@@ -24,7 +24,10 @@ a sum of element contributions, r_red = sum_e V_e^T r_e. On training trajectorie
 plain Galerkin model, a sparse non-negative weight vector xi solves
 min ||G xi - G 1|| to a tolerance (greedy NNLS, :func:`sparse_nnls`); online only the
 sampled ZP and OP elements are integrated, with weights xi (``Spaces.sampled``), and
-their internal variables are the only ones carried. The contact surface (a few facets,
+their internal variables are the only ones carried. With ``unit="point"`` the columns of
+G are single quadrature points instead of elements (``Spaces.pointwise``: every point a
+one-point element, the same discrete problem): the empirical quadrature of EQP with
+ECSW's non-negative weights, a finer choice that leaves fewer constitutive updates. The contact surface (a few facets,
 O(sqrt n)) is integrated in full, so the reaction force is exact for the reduced state;
 volumes are evaluated from the reconstructed field.
 """

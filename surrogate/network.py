@@ -20,7 +20,9 @@ log = logging.getLogger(__name__)
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
     members: int = 5
-    hidden: tuple = (128, 128, 128)
+    #: five hidden layers: chosen on the validation split of the reference campaign (force
+    #: NRMSE 0.46 / 0.40 / 0.36 / 0.36 % with 3 / 4 / 5 / 6 layers of 128, 0.36 % with 4 of 192)
+    hidden: tuple = (128, 128, 128, 128, 128)
     lr: float = 3e-3
     lr_final: float = 3e-5
     weight_decay: float = 1e-7
