@@ -49,6 +49,14 @@ FIELDS = ("u", "mu", "p")
 KAPPA_REL = 1.0e2
 
 
+def _checked_unit(unit: str) -> str:
+    from oomech.fom.spaces import SAMPLING_UNITS
+
+    if unit not in SAMPLING_UNITS:
+        raise InputError("sampling", f"allowed values are {list(SAMPLING_UNITS)}, got {unit!r}")
+    return unit
+
+
 @dataclasses.dataclass(frozen=True)
 class GalerkinROM:
     case: str
@@ -75,10 +83,7 @@ class GalerkinROM:
         return self.zp_rows is not None
 
     def with_sampling(self, zp_rows, zp_weights, op_rows, op_weights, sampling="element", **meta) -> "GalerkinROM":
-        from oomech.fom.spaces import SAMPLING_UNITS
-
-        if sampling not in SAMPLING_UNITS:
-            raise InputError("sampling", f"allowed values are {list(SAMPLING_UNITS)}, got {sampling!r}")
+        _checked_unit(sampling)
         return dataclasses.replace(self, zp_rows=np.asarray(zp_rows, int), zp_weights=np.asarray(zp_weights, float),
                                    op_rows=np.asarray(op_rows, int), op_weights=np.asarray(op_weights, float),
                                    sampling=sampling, meta=self.meta | meta)
@@ -551,10 +556,7 @@ def train_ecsw(rom: GalerkinROM, params_list, geometries=None, tol=1e-3, protoco
     sample whole elements, or single quadrature points ("point": the empirical quadrature
     of EQP with ECSW's non-negative weights; a finer choice, so fewer points to evaluate
     than whole elements would carry)."""
-    from oomech.fom.spaces import SAMPLING_UNITS
-
-    if unit not in SAMPLING_UNITS:
-        raise InputError("sampling", f"allowed values are {list(SAMPLING_UNITS)}, got {unit!r}")
+    _checked_unit(unit)              # before the training runs, not after
     rom0 = rom.without_sampling()
     runs = []
     for i, p in enumerate(params_list):
