@@ -239,8 +239,8 @@ def parse(data: dict, base_dir: Path | None = None) -> CampaignSpec:
     output_rate = c.get("output_rate", 1.0)
     if isinstance(output_rate, bool) or not isinstance(output_rate, (int, float)) or not 0.0 < output_rate <= 100.0:
         raise InputError("campaign.output_rate", f"allowed range is (0, 100] points per second, got {output_rate!r}")
-    grid_ints = _checked_grid_table({k: c[k] for k in ("min_points", "hold_points", "hold_first") if k in c}, "campaign",
-                           keys=("min_points", "hold_points", "hold_first"))
+    grid_keys = ("min_points", "hold_points", "hold_first")
+    grid_ints = _checked_grid_table({k: c[k] for k in grid_keys if k in c}, "campaign", keys=grid_keys)
     hold_first = grid_ints.pop("hold_first", 0.05)
     grid_ints = {"min_points": 16, "hold_points": 60} | grid_ints
     fields_samples = c.get("fields_samples", 0)

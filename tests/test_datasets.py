@@ -460,3 +460,29 @@ def test_gridded_reference_spec_is_the_substepped_one_on_a_step_grid():
     assert same == {k: v for k, v in s.as_dict().items() if k != "name"}
     for ps in g.protocols:             # a grid of about the adaptive control's step count
         assert 120 <= g.step_times(ps, ps.build(g.reference_D)).size <= 160
+
+
+def test_a_committed_gridded_sample_regenerates(tmp_path):
+    """'Regenerating it reproduces it': sample 0 of the committed gridded reference campaign,
+    compression relaxation, rerun from its spec, gives the committed curves. On the fixed step
+    grid nothing the solver decides depends on round-off, so they agree to the campaign's
+    float32 storage (the adaptive campaigns' step choices can flip with the last bit)."""
+    from pathlib import Path
+    import xarray as xr
+    root = Path(__file__).parents[1] / "datasets" / "reference" / "gridded"
+    s = spec_mod.load(root / "spec.toml")
+    ds = store.open_campaign(root / "run" / "campaign.nc")
+    assert ds.attrs["spec_hash"] == s.hash
+    task = next(t for t in campaign.tasks(s) if t.sample == 0 and t.case == "compression"
+                and s.protocols[t.protocol].kind == "relaxation")
+    tag = f"compression_{s.protocols[task.protocol].label}"
+    assert str(ds[f"status_{tag}"].values[0]) == "ok"
+    assert campaign.run_task(task, s, str(tmp_path))["status"] == "ok"
+    part = xr.open_dataset(next(tmp_path.glob("*.nc")))
+    n = int(ds[f"length_{tag}"].values[0])
+    assert part.sizes["time"] == n
+    for q in ("force", "volume_zp", "volume_op"):
+        ref = ds[f"{q}_{tag}"]
+        assert ref.dtype == np.float32          # the campaign stores curves in float32
+        # so they agree to its rounding: two units in the last place of float32
+        np.testing.assert_allclose(part[q].values, ref.values[0, :n], rtol=2.0 ** -22, atol=0, err_msg=q)
