@@ -27,15 +27,15 @@ def fom_runs():
             for c0 in C0 + (1.7e4,)}
 
 
-def _snapshots(runs, solver=None):
+def _snapshots(runs, solver=None, case="compression"):
     X = [_x(runs[c]) for c in C0]
     ns = min(x.shape[0] for x in X)
     ds = runs[C0[0]]
     n_u, n_mu, n_p = 2 * ds.sizes["node"], ds.sizes["zp_vertex"], ds.sizes["op_vertex"]
     box = InputBox(("c0",), np.array([1.0e4]), np.array([3.0e4]), np.array([True]))
-    return Snapshots("compression_short", np.array([[c] for c in C0]), np.array(["train"] * 2),
+    return Snapshots(f"{case}_short", np.array([[c] for c in C0]), np.array(["train"] * 2),
                      np.stack([x[:ns] for x in X]), {}, np.arange(ns), n_u, n_mu, n_p, box,
-                     np.zeros(ns), np.array([0, ns - 1]), {"case": "compression", "label": "short", "kind": "file",
+                     np.zeros(ns), np.array([0, ns - 1]), {"case": case, "label": "short", "kind": "file",
                                                            "options": [], "mesh": "coarse", "solver": solver or {}},
                      "test")
 
@@ -99,20 +99,38 @@ def test_reduced_jacobian_is_the_derivative_of_the_reduced_residual(rom):
     assert errs[1] < 1e-6 and errs[1] < errs[0]           # O(h^2): exact derivative
 
 
-def test_training_parameter_reproduced_and_error_falls_with_modes(rom, fom_runs):
+def _reproduces_training_and_converges(rom, fom_runs, prot):
     # on the FOM's own steps, a training parameter comes back to the projection error
     ref0 = fom_runs[C0[0]]
-    ds = galerkin.simulate(rom, protocol=PROT, params={"c0": C0[0]}, step_times=ref0.step_time.values)
+    ds = galerkin.simulate(rom, protocol=prot, params={"c0": C0[0]}, step_times=ref0.step_time.values)
     assert ds.attrs["status"] == "ok" and ds.attrs["model"] == "rom"
     assert np.array_equal(ds.step_time.values, ref0.step_time.values)
     assert _force_error(ds, ref0) < 1e-4
     assert np.max(np.abs(ds.volume_zp_step.values - ref0.volume_zp_step.values)) < 1e-5
     # held-out parameter: error decreases as modes are added
     ref = fom_runs[1.7e4]
-    errs = [_force_error(galerkin.simulate(rom.truncated(k, k, 2), protocol=PROT, params={"c0": 1.7e4}), ref)
+    errs = [_force_error(galerkin.simulate(rom.truncated(k, k, 2), protocol=prot, params={"c0": 1.7e4}), ref)
             for k in (2, 6, 20)]
     assert errs[2] < errs[0]
     assert errs[2] < 0.02
+    return errs
+
+
+def test_training_parameter_reproduced_and_error_falls_with_modes(rom, fom_runs):
+    _reproduces_training_and_converges(rom, fom_runs, PROT)
+
+
+def test_the_rom_of_the_indentation_case_does_the_same():
+    """The same reductor on the indentation case (a rigid sphere on the ZP: contact on a
+    small cap), measured: training parameter to 9e-6 in force, held-out force error 20 %,
+    0.50 %, 0.47 % with 2, 6, 20 u and mu modes."""
+    prot = protocol_mod.Protocol("short", np.array([0.0, 3.0, 8.0]), np.array([0.0, 0.2, 0.2]))
+    runs = {c0: simulate("indentation", prot, Parameters({"c0": c0}), mesh="coarse", fields=True)
+            for c0 in C0 + (1.7e4,)}
+    rom = galerkin.reduce(_snapshots(runs, case="indentation"), energy=1.0 - 1e-12, max_modes=(80, 40, 10))
+    assert rom.case == "indentation"
+    errs = _reproduces_training_and_converges(rom, runs, prot)
+    assert errs[1] < 0.5 * errs[0]
 
 
 def test_sparse_nnls_finds_sparse_weights():
