@@ -3,7 +3,8 @@ writes benchmarks/results.json with the keys other tools read.
 
 Run: python benchmarks/run_all.py [--reuse] [--skip discrepancy,...]
 Sub-benchmarks (each writes its own JSON beside this file): fom_speed (coarse, default),
-campaign_throughput, surrogate_benchmark (reference campaign), calibration_benchmark,
+campaign_throughput, surrogate_benchmark (reference campaign), surrogate_spread (the committed
+model's ensemble spread against its errors), calibration_benchmark,
 discrepancy_blind, and the ROM's held-out metrics and online time (from its model file,
 timed here against one FOM run of the same protocol).
 """
@@ -24,6 +25,7 @@ COMMANDS = {
     "campaign_throughput": [sys.executable, str(HERE / "campaign_throughput.py"), "--out", str(HERE / "campaign_throughput.json")],
     "surrogate_benchmark": [sys.executable, str(HERE / "surrogate_benchmark.py"), "datasets/reference/run/campaign.nc",
                             "--out", str(HERE / "surrogate_benchmark.json")],
+    "surrogate_spread": [sys.executable, str(HERE / "surrogate_spread.py"), "--out", str(HERE / "surrogate_spread.json")],
     "calibration_benchmark": [sys.executable, str(HERE / "calibration_benchmark.py"), "--fom-evals", "28",
                               "--out", str(HERE / "calibration_benchmark.json")],
     "discrepancy_blind": [sys.executable, str(HERE / "discrepancy_blind.py"), "--out", str(HERE / "discrepancy_blind.json")],
@@ -65,8 +67,10 @@ def main(argv=None):
     def load(name):
         p = HERE / f"{name}.json"
         return json.loads(p.read_text()) if p.exists() else {}
-    fs, ct, sb, cb, db, rg = (load(n) for n in ("fom_speed", "campaign_throughput", "surrogate_benchmark",
-                                                "calibration_benchmark", "discrepancy_blind", "rom_galerkin"))
+    fs, ct, sb, cb, db, rg, ss = (load(n) for n in ("fom_speed", "campaign_throughput", "surrogate_benchmark",
+                                                    "calibration_benchmark", "discrepancy_blind", "rom_galerkin",
+                                                    "surrogate_spread"))
+    spread = ss.get("splits", {}).get("test", {})
     rom = rom_numbers()
 
     def ecsw(unit):       # element sampling was the only one (key "ecsw") before point sampling
@@ -89,6 +93,9 @@ def main(argv=None):
         "rom.ecsw_points.speedup": ecsw("point").get("speedup_mean"),
         "surrogate.force_nrmse": s.get("force_nrmse"), "surrogate.gp_force_nrmse": s.get("gp_force_nrmse"),
         "surrogate.speedup": s.get("speedup"), "surrogate.volume_zp_max_error_pp": s.get("volume_zp_max_error_pp"),
+        # RMS of error / ensemble spread on the test split (1: the spread is the error's size)
+        "surrogate.spread_rms_z_force": spread.get("force", {}).get("rms_z"),
+        "surrogate.spread_rms_z_volume_zp": spread.get("volume_zp", {}).get("rms_z"),
         "calibration.fom_r2_force": cb.get("surrogate_workflow", {}).get("fom_r2_force"),
         "calibration.seconds": cb.get("calibration.seconds"),
         "calibration.speedup_local_vs_fom": cb.get("speedup_local"),

@@ -49,3 +49,25 @@ def summary(pred_blocks: dict, ref_blocks: dict) -> dict:
     out["volume_zp_max_error_pp"] = worst("volume_zp_max_error_pp_max")
     out["volume_op_max_error_pp"] = worst("volume_op_max_error_pp_max")
     return out
+
+
+def spread_calibration(pred_blocks: dict, ref_blocks: dict, floor: float = 1e-12) -> dict:
+    """How well the ensemble spread predicts the error, per quantity: the RMS of the
+    z-scores (error / spread) over every point of every curve (1 for a calibrated spread,
+    above 1 where the spread is too small), the fraction of points with |z| < 2 (0.954 for
+    Gaussian errors of that spread) and the median over curves of RMS error / RMS spread.
+    ``pred_blocks`` holds the mean under (tag, q) and the spread under (tag, q, "std")."""
+    out = {}
+    for q in sorted({k[1] for k in ref_blocks}):
+        z, ratio = [], []
+        for key, ref in ref_blocks.items():
+            if key[1] != q:
+                continue
+            e = np.atleast_2d(pred_blocks[key]) - np.atleast_2d(ref)
+            sd = np.atleast_2d(pred_blocks[key + ("std",)])
+            z.append((e / np.maximum(sd, floor)).ravel())
+            ratio.append(np.sqrt(np.mean(e ** 2, axis=1)) / np.maximum(np.sqrt(np.mean(sd ** 2, axis=1)), floor))
+        z, ratio = np.concatenate(z), np.concatenate(ratio)
+        out[q] = {"rms_z": float(np.sqrt(np.mean(z ** 2))), "within_2_spreads": float(np.mean(np.abs(z) < 2.0)),
+                  "median_error_to_spread": float(np.median(ratio))}
+    return out

@@ -130,6 +130,23 @@ def test_metrics_definitions():
     assert metrics.curve_errors(ref / 100 + 0.002, ref / 100, "volume_zp")[0] == pytest.approx(0.2)
 
 
+def test_spread_calibration_of_gaussian_errors():
+    """Errors drawn with the stated spread score RMS z 1 and 95.4 % within two spreads;
+    a spread half as large as the errors' scores RMS z 2."""
+    rng = np.random.default_rng(0)
+    ref = {("a", "force"): rng.normal(size=(200, 50)), ("a", "volume_zp"): rng.normal(size=(200, 50))}
+    sd = rng.uniform(0.5, 2.0, size=(200, 50))
+    pred = {}
+    for k, r in ref.items():
+        pred[k] = r + sd * rng.normal(size=r.shape)
+        pred[k + ("std",)] = sd if k[1] == "force" else 0.5 * sd
+    c = metrics.spread_calibration(pred, ref)
+    assert c["force"]["rms_z"] == pytest.approx(1.0, abs=0.02)
+    assert c["force"]["within_2_spreads"] == pytest.approx(0.954, abs=0.01)
+    assert c["force"]["median_error_to_spread"] == pytest.approx(1.0, abs=0.05)
+    assert c["volume_zp"]["rms_z"] == pytest.approx(2.0, abs=0.04)
+
+
 def test_corrupted_or_foreign_model_files_are_rejected(trained, tmp_path):
     good = modelfile.save(trained.model, tmp_path / "m.npz")
     trunc = tmp_path / "trunc.npz"

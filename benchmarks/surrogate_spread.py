@@ -1,0 +1,47 @@
+"""Is the surrogate's ensemble spread a usable error estimate? Scores a saved model's
+spread against its campaign's curves on every split (oomech.surrogate.metrics.spread_calibration).
+
+Run: python benchmarks/surrogate_spread.py [datasets/reference/surrogate.npz]
+         [--campaign datasets/reference/run/campaign.nc] [--out benchmarks/surrogate_spread.json]
+"""
+from __future__ import annotations
+
+import argparse
+import logging
+import platform
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("model", nargs="?", default="datasets/reference/surrogate.npz")
+    ap.add_argument("--campaign", default="datasets/reference/run/campaign.nc")
+    ap.add_argument("--out", default="benchmarks/surrogate_spread.json")
+    a = ap.parse_args(argv)
+    logging.basicConfig(level=logging.WARNING)
+
+    from oomech import io
+    from oomech.datasets import store
+    from oomech.errors import InputError
+    from oomech.surrogate import curves, metrics, modelfile
+
+    model = modelfile.load(a.model)
+    cs = curves.from_campaign(store.open_campaign(a.campaign))
+    if model.meta.get("dataset_hash") != cs.spec_hash:
+        raise InputError("campaign", f"the model learned campaign {model.meta.get('dataset_hash')}, "
+                                     f"{a.campaign} is {cs.spec_hash}")
+    out = {"machine": f"{platform.node()} ({platform.machine()})", "model": a.model, "campaign": a.campaign,
+           "members": int(model.ensemble.members), "splits": {}}
+    for split in ("train", "validation", "test"):
+        s = cs.where(split)
+        if s.n:
+            pred = model.predict(s.X, spread=True, check=False)
+            out["splits"][split] = {"samples": int(s.n)} | metrics.spread_calibration(pred, s.blocks)
+    io.write_json(out, a.out)
+    for split, v in out["splits"].items():
+        logging.getLogger("spread").warning("%s (%d): %s", split, v["samples"], {
+            q: round(v[q]["rms_z"], 2) for q in v if q != "samples"})
+    return out
+
+
+if __name__ == "__main__":
+    main()
