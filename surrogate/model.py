@@ -34,11 +34,26 @@ class Surrogate:
     fixed: dict               # parameters held fixed in the campaign (SI / um)
     meta: dict                # dataset hash, versions, config, held-out metrics
     out_of_box: str = "refuse"
+    #: quantity -> factor on the ensemble spread (1 where absent): the RMS of error /
+    #: spread on the validation split, so that the reported spread is the error's size there
+    spread_scale: dict = dataclasses.field(default_factory=dict)
 
     def with_out_of_box(self, mode: str) -> "Surrogate":
         if mode not in OUT_OF_BOX:
             raise InputError("out_of_box", f"must be one of {', '.join(OUT_OF_BOX)}, got {mode!r}")
         return dataclasses.replace(self, out_of_box=mode)
+
+    def with_spread_scale(self, scales: dict) -> "Surrogate":
+        """A copy whose reported spread of quantity q is the ensemble's times ``scales[q]``."""
+        quantities = {q for _, q in self.blocks}
+        out = {}
+        for q, f in dict(scales).items():
+            if q not in quantities:
+                raise InputError("spread_scale", f"{q!r} is not an output quantity ({', '.join(sorted(quantities))})")
+            if not (isinstance(f, (int, float)) and not isinstance(f, bool) and np.isfinite(f) and f > 0.0):
+                raise InputError(f"spread_scale.{q}", f"allowed range is finite numbers > 0, got {f!r}")
+            out[q] = float(f)
+        return dataclasses.replace(self, spread_scale=out)
 
     @property
     def slices(self) -> tuple:
@@ -93,8 +108,8 @@ class Surrogate:
 
     def predict(self, params, spread: bool = True, check: bool = True, member: int | None = None) -> dict:
         """Curves per block: {(tag, q): mean (n, points)} and, with ``spread``, the ensemble
-        standard deviation under ``(tag, q, "std")``; ``member`` selects one member's curves
-        instead of the ensemble mean."""
+        standard deviation (times :attr:`spread_scale`) under ``(tag, q, "std")``;
+        ``member`` selects one member's curves instead of the ensemble mean."""
         X = self.inputs(params)
         if check:
             self.check_box(X)
@@ -105,7 +120,9 @@ class Surrogate:
             out[key] = pod.decode(Cm[:, sl])
             if spread:
                 curves = pod.decode(C[:, :, sl])             # (M, n, points)
-                out[key + ("std",)] = curves.std(axis=0, ddof=1) if C.shape[0] > 1 else np.zeros_like(out[key])
+                sd = curves.std(axis=0, ddof=1) if C.shape[0] > 1 else np.zeros_like(out[key])
+                f = self.spread_scale.get(key[1], 1.0)
+                out[key + ("std",)] = sd * sd.dtype.type(f) if f != 1.0 else sd
         return out
 
     def times(self, tag: str, D: float) -> np.ndarray:

@@ -34,7 +34,8 @@ def save(model, path) -> Path:
         arrays[f"breakpoints{j}"] = model.breakpoints[tag]
     header = {"format": FORMAT, "format_version": FORMAT_VERSION, "names": list(model.box.names),
               "blocks": [list(k) for k in model.blocks], "layers": len(model.ensemble.layers), "tags": tags,
-              "protocols": model.protocols, "fixed": model.fixed, "meta": model.meta}
+              "protocols": model.protocols, "fixed": model.fixed, "meta": model.meta,
+              "spread_scale": model.spread_scale}
     return npzfile.write(path, arrays, header)
 
 
@@ -82,6 +83,14 @@ def load(path):
         if isinstance(exc, InputError):
             raise
         raise InputError("model", f"{path}: malformed surrogate file ({type(exc).__name__}: {exc})") from None
-    return Surrogate(box, tuple(tuple(b) for b in h["blocks"]), pods, arrays["coef_scale"].astype(float),
-                     Ensemble(layers), {t: arrays[f"phase{j}"] for j, t in enumerate(h["tags"])},
-                     {t: arrays[f"breakpoints{j}"] for j, t in enumerate(h["tags"])}, h["protocols"], h["fixed"], h["meta"])
+    model = Surrogate(box, tuple(tuple(b) for b in h["blocks"]), pods, arrays["coef_scale"].astype(float),
+                      Ensemble(layers), {t: arrays[f"phase{j}"] for j, t in enumerate(h["tags"])},
+                      {t: arrays[f"breakpoints{j}"] for j, t in enumerate(h["tags"])}, h["protocols"], h["fixed"],
+                      h["meta"])
+    scales = h.get("spread_scale", {})          # files before it: the ensemble's own spread
+    if not isinstance(scales, dict):
+        raise InputError("model", f"{path}: spread_scale must be a table of quantity -> factor")
+    try:
+        return model.with_spread_scale(scales)
+    except InputError as exc:
+        raise InputError("model", f"{path}: {exc}") from None

@@ -92,7 +92,13 @@ def train(cs: CurveSet, options: TrainOptions = TrainOptions(), progress=None) -
     model = Surrogate(cs.box, keys, pods, scale, res.ensemble, dict(cs.phase), dict(cs.breakpoints), protocols,
                       {k: float(v) for k, v in cs.spec.get("fixed", [])}, {})
     val = evaluate(model, va) if va.n else {}
+    scales, spread = {}, {}
+    if va.n and res.ensemble.members > 1:
+        model, raw = scale_spread(model, va)
+        scales, spread["validation_unscaled"] = dict(model.spread_scale), raw
     tst = evaluate(model, te) if te.n else {}
+    if te.n and res.ensemble.members > 1:
+        spread["test"] = metrics.spread_calibration(model.predict(te.X, spread=True, check=False), te.blocks)
     import torch
     meta = {"dataset_hash": cs.spec_hash, "campaign": cs.spec.get("name"), "versions": {
         "oomech": oomech.__version__, "torch": torch.__version__, "numpy": np.__version__},
@@ -101,12 +107,23 @@ def train(cs: CurveSet, options: TrainOptions = TrainOptions(), progress=None) -
         "config": dataclasses.asdict(options.config) | {"energy": options.energy, "max_modes": options.max_modes,
                                                          "floors": [list(f) for f in options.floors]},
         "epochs": int(res.train_loss.shape[0]), "best_epoch": [int(e) for e in res.best_epoch],
-        "train_seconds": res.seconds, "validation": val, "test": tst,
+        "train_seconds": res.seconds, "validation": val, "test": tst, "spread_scale": scales,
+        "spread_calibration": spread,
         # the FOM the model emulates: the campaign's mesh level and solver table ({}: defaults)
         "fom": {"mesh": cs.spec.get("mesh"), "solver": {str(k): v for k, v in cs.spec.get("solver", [])},
                 "steps": {str(k): v for k, v in cs.spec.get("steps", [])}}}
     model = dataclasses.replace(model, meta=meta)
     return Trained(model, res, val, tst, time.perf_counter() - t0)
+
+
+def scale_spread(model, cs: CurveSet):
+    """(copy of ``model`` whose spread is scaled to the errors' size on ``cs``, the
+    spread calibration before scaling): per quantity the factor is the RMS of error /
+    spread over every point of ``cs`` (usually the validation split), so it becomes 1
+    there; a quantity whose spread or error is zero keeps factor 1."""
+    raw = metrics.spread_calibration(model.with_spread_scale({}).predict(cs.X, spread=True, check=False), cs.blocks)
+    scales = {q: v["rms_z"] for q, v in raw.items() if np.isfinite(v["rms_z"]) and v["rms_z"] > 0}
+    return model.with_spread_scale(scales), raw
 
 
 def evaluate(model, cs: CurveSet) -> dict:

@@ -147,6 +147,27 @@ def test_spread_calibration_of_gaussian_errors():
     assert c["volume_zp"]["rms_z"] == pytest.approx(2.0, abs=0.04)
 
 
+def test_spread_is_scaled_to_the_validation_errors(trained, toy, tmp_path):
+    """Training scales the reported spread so that on the validation split the RMS of
+    error / spread is 1; the factor travels with the file; a copy never changes the original."""
+    m = trained.model
+    # (a quantity whose spread is zero, here the constant OP volume, keeps factor 1)
+    assert {"force", "volume_zp"} <= set(m.spread_scale) == set(m.meta["spread_scale"])
+    va = toy.where("validation")
+    cal = metrics.spread_calibration(m.predict(va.X, check=False), va.blocks)
+    for q, f in m.spread_scale.items():
+        assert f == pytest.approx(m.meta["spread_calibration"]["validation_unscaled"][q]["rms_z"])
+        assert cal[q]["rms_z"] == pytest.approx(1.0, rel=1e-6)
+    plain = m.with_spread_scale({})
+    k = ("compression_relaxation", "force", "std")
+    np.testing.assert_allclose(m.predict(va.X, check=False)[k], m.spread_scale["force"] * plain.predict(va.X, check=False)[k])
+    assert m.spread_scale != {} and modelfile.load(modelfile.save(m, tmp_path / "m.npz")).spread_scale == m.spread_scale
+    with pytest.raises(InputError, match=r"spread_scale\.force"):
+        m.with_spread_scale({"force": -1.0})
+    with pytest.raises(InputError, match="not an output quantity"):
+        m.with_spread_scale({"pressure": 2.0})
+
+
 def test_corrupted_or_foreign_model_files_are_rejected(trained, tmp_path):
     good = modelfile.save(trained.model, tmp_path / "m.npz")
     trunc = tmp_path / "trunc.npz"
