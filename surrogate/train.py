@@ -120,7 +120,8 @@ def scale_spread(model, cs: CurveSet):
     """(copy of ``model`` whose spread is scaled to the errors' size on ``cs``, the
     spread calibration before scaling): per quantity the factor is the RMS of error /
     spread over every point of ``cs`` (usually the validation split), so it becomes 1
-    there; a quantity whose spread or error is zero keeps factor 1."""
+    there; a quantity predicted exactly (error zero everywhere, e.g. a constant block)
+    keeps factor 1."""
     raw = metrics.spread_calibration(model.with_spread_scale({}).predict(cs.X, spread=True, check=False), cs.blocks)
     scales = {q: v["rms_z"] for q, v in raw.items() if np.isfinite(v["rms_z"]) and v["rms_z"] > 0}
     return model.with_spread_scale(scales), raw

@@ -151,7 +151,7 @@ def test_spread_is_scaled_to_the_validation_errors(trained, toy, tmp_path):
     """Training scales the reported spread so that on the validation split the RMS of
     error / spread is 1; the factor travels with the file; a copy never changes the original."""
     m = trained.model
-    # (a quantity whose spread is zero, here the constant OP volume, keeps factor 1)
+    # (a quantity predicted exactly, here the toy's constant OP volume, keeps factor 1)
     assert {"force", "volume_zp"} <= set(m.spread_scale) == set(m.meta["spread_scale"])
     va = toy.where("validation")
     cal = metrics.spread_calibration(m.predict(va.X, check=False), va.blocks)
