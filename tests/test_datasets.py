@@ -462,14 +462,16 @@ def test_gridded_reference_spec_is_the_substepped_one_on_a_step_grid():
         assert 120 <= g.step_times(ps, ps.build(g.reference_D)).size <= 160
 
 
-def test_a_committed_gridded_sample_regenerates(tmp_path):
-    """'Regenerating it reproduces it': sample 0 of the committed gridded reference campaign,
-    compression relaxation, rerun from its spec, gives the committed curves. On the fixed step
-    grid nothing the solver decides depends on round-off, so they agree to the campaign's
-    float32 storage (the adaptive campaigns' step choices can flip with the last bit)."""
+@pytest.mark.parametrize("campaign_dir", ["", "gridded"])
+def test_a_committed_reference_sample_regenerates(tmp_path, campaign_dir):
+    """'Regenerating it reproduces it': sample 0 of a committed reference campaign (the
+    default one and the gridded one), compression relaxation, rerun from its spec, gives the
+    committed curves to the campaign's float32 storage. On the fixed step grid nothing the
+    solver decides depends on round-off; on the default campaign's adaptive steps a step
+    choice could flip with the last bit on another BLAS or CPU, which this test would catch."""
     from pathlib import Path
     import xarray as xr
-    root = Path(__file__).parents[1] / "datasets" / "reference" / "gridded"
+    root = Path(__file__).parents[1] / "datasets" / "reference" / campaign_dir
     s = spec_mod.load(root / "spec.toml")
     ds = store.open_campaign(root / "run" / "campaign.nc")
     assert ds.attrs["spec_hash"] == s.hash
