@@ -31,6 +31,10 @@ class SynthSpec:
     pixel_um: float = 0.5
     mesh: str = "coarse"
     seed: int = 0
+    #: the FOM's solver table (``simulate(..., solver=...)``, pairs; empty: its defaults),
+    #: e.g. the accurate integration ``(("viscous_substeps", 8), ("force_tol", 0.5),
+    #: ("volume_tol", 5e-4))``; like the truth it goes to the record, not the measurement
+    solver: tuple = ()
 
 
 def image_times(protocol, D) -> np.ndarray:
@@ -121,7 +125,7 @@ def generate(spec: SynthSpec, truth=None, extra_effect=None, progress=None):
         geo = mesh_mod.Geometry(D, t_zp)
         prot = protocol_mod.named(spec.protocol, D)
         cm = mesh_mod.build(spec.case, geo, spec.mesh)
-        ds = simulate(spec.case, prot, params, mesh=cm, fields=True)
+        ds = simulate(spec.case, prot, params, mesh=cm, fields=True, solver=dict(spec.solver))
         S = spaces_mod.build_spaces(cm)
         t_img = image_times(prot, D)
         t_img = t_img[t_img <= float(ds.step_time[-1]) + 1e-9]

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import sys
 import time
@@ -78,18 +79,9 @@ def cmd_simulate(args) -> int:
     geo = mesh_mod.Geometry(args.D, args.t_zp).check()
     prot = protocol_mod.named(args.protocol, geo.D)
     out = Path(args.out)
-    from oomech.errors import InputError
-
-    table = {k: v for k, v in (("viscous_substeps", args.substeps), ("force_tol", args.force_tol),
-                               ("volume_tol", args.volume_tol)) if v is not None}
-    try:
+    with _solver_options():
         ds = simulate(args.case, prot, params, mesh=args.mesh, fields=args.fields, geometry=geo,
-                      penalty=args.penalty, progress=None if args.quiet else _Progress(), solver=table)
-    except InputError as exc:        # name the option, not the solver-table key
-        if exc.field.startswith("solver."):
-            opt = {"viscous_substeps": "--substeps"}.get(exc.field[7:], "--" + exc.field[7:].replace("_", "-"))
-            raise InputError(opt, exc.message) from None
-        raise
+                      penalty=args.penalty, progress=None if args.quiet else _Progress(), solver=_solver_table(args))
     io.write_netcdf(ds, out)
     s = summary(ds)
     print(f"{args.case} {prot.name}: {s.line()}; status {ds.attrs['status']}; wrote {out}")
@@ -226,6 +218,34 @@ def cmd_dataset_compare(args) -> int:
     return 0
 
 
+def _solver_table(args) -> dict:
+    """The solver table of the --substeps / --force-tol / --volume-tol options."""
+    return {k: v for k, v in (("viscous_substeps", args.substeps), ("force_tol", args.force_tol),
+                              ("volume_tol", args.volume_tol)) if v is not None}
+
+
+@contextlib.contextmanager
+def _solver_options():
+    """An invalid solver-table entry is reported under its option's name."""
+    from oomech.errors import InputError
+    try:
+        yield
+    except InputError as exc:
+        if exc.field.startswith("solver."):
+            opt = {"viscous_substeps": "--substeps"}.get(exc.field[7:], "--" + exc.field[7:].replace("_", "-"))
+            raise InputError(opt, exc.message) from None
+        raise
+
+
+def _add_solver_options(s):
+    s.add_argument("--substeps", type=int, default=None,
+                   help="sub-steps of the fibre update per time step (default 1; 8 for accurate holds)")
+    s.add_argument("--force-tol", dest="force_tol", type=float, default=None,
+                   help="local-error step control: largest local error of the force per step, uN (default off)")
+    s.add_argument("--volume-tol", dest="volume_tol", type=float, default=None,
+                   help="local-error step control: largest local error of the volumes per step, V/V0 (default off)")
+
+
 def cmd_synth(args) -> int:
     from oomech import io
     from oomech.datasets import synth
@@ -242,9 +262,11 @@ def cmd_synth(args) -> int:
     if hidden:
         params.replace(**hidden)                      # validates names and ranges now
     spec = synth.SynthSpec(n_specimens=args.n, case=args.case, protocol=args.protocol, pixel_um=args.pixel,
-                           mesh=args.mesh, seed=args.seed, force_noise_uN=args.noise)
-    meas, record = synth.generate(spec, truth=params, extra_effect=(lambda p: p.replace(**hidden)) if hidden else None,
-                                  progress=lambda i, n: log.info("virtual oocyte %d/%d done", i, n))
+                           mesh=args.mesh, seed=args.seed, force_noise_uN=args.noise,
+                           solver=tuple(_solver_table(args).items()))
+    with _solver_options():
+        meas, record = synth.generate(spec, truth=params, extra_effect=(lambda p: p.replace(**hidden)) if hidden else None,
+                                      progress=lambda i, n: log.info("virtual oocyte %d/%d done", i, n))
     if hidden:
         record["hidden_effect"] = {k: float(v) for k, v in hidden.items()}
     io.write_netcdf(meas, args.out)
@@ -559,12 +581,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--t-zp", dest="t_zp", type=float, default=14.43, help="zona thickness, um")
     s.add_argument("--penalty", type=float, default=1.0, help="contact penalty, MPa/um")
     s.add_argument("--fields", action="store_true", help="store field snapshots (u, mu, p)")
-    s.add_argument("--substeps", type=int, default=None,
-                   help="sub-steps of the fibre update per time step (default 1; 8 for accurate holds)")
-    s.add_argument("--force-tol", dest="force_tol", type=float, default=None,
-                   help="local-error step control: largest local error of the force per step, uN (default off)")
-    s.add_argument("--volume-tol", dest="volume_tol", type=float, default=None,
-                   help="local-error step control: largest local error of the volumes per step, V/V0 (default off)")
+    _add_solver_options(s)
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.add_argument("--out", default="out/run.nc", help="netCDF output")
     s.set_defaults(func=cmd_simulate)
@@ -613,6 +630,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--hidden", action="append", metavar="NAME=VALUE",
                    help="switch on an extra physical effect (e.g. op_visc_modulus=500, damage_max=0.3, mu_f=0.3, "
                         "k_ratio=3); recorded only in --record, never in the output")
+    _add_solver_options(s)
     s.set_defaults(func=cmd_synth)
 
     d = sub.add_parser("surrogate", help="neural surrogate of the force and volume curves: train, predict")
@@ -694,9 +712,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_discrepancy)
 
     s = sub.add_parser("pipeline", help="the main job: dataset, surrogate, screening, calibration, verification, report")
-    s.add_argument("--preset", choices=["quick", "paper", "smoke"], default="quick",
+    s.add_argument("--preset", choices=["quick", "paper", "smoke", "accurate"], default="quick",
                    help="quick: committed campaign and model, 3 + 3 virtual oocytes (<= 10 min); paper: full campaign; "
-                        "smoke: the tests' minimal run")
+                        "smoke: the tests' minimal run; accurate: quick on the gridded campaign, data and FOM on the "
+                        "accurate time integration")
     s.add_argument("--out", default="out/pipeline")
     s.add_argument("--stage", default=None, help="rerun this stage alone (others are reused when up to date)")
     s.add_argument("--workers", type=int, default=2, help="Dask workers when the campaign is generated")

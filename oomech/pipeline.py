@@ -38,6 +38,8 @@ class Preset:
     screen_n: int
     validation: tuple = (("compression", "cyclic"), ("indentation", "relaxation"), ("indentation", "cyclic"))
     discrepancy: bool = True
+    #: the committed POD ROM's curves beside the others (it emulates the default FOM)
+    rom: bool = True
 
 
 PRESETS = {
@@ -48,6 +50,11 @@ PRESETS = {
     # the smallest end-to-end run, for the tests: one specimen, one validation protocol
     "smoke": Preset("smoke", "datasets/reference/run/campaign.nc", False, "datasets/reference/surrogate.npz",
                     5, 4000, 1, 1, "coarse", 20, (("indentation", "relaxation"),), False),
+    # the same path on the accurate time integration: the gridded reference campaign and its
+    # surrogate; the synthetic data and every FOM run take the campaign's solver table
+    "accurate": Preset("accurate", "datasets/reference/gridded/run/campaign.nc", False,
+                       "datasets/reference/gridded/surrogate.npz", 5, 4000, 3, 1, "coarse", 100,
+                       discrepancy=False, rom=False),
 }
 
 
@@ -162,8 +169,11 @@ class Runner:
             return {"ranking": screening.ranking(ds), "influential": screening.influential(ds)}
         return self.stage("screen", _key(s_info["key"], self.p.screen_n), run, ["screening.nc"], force)
 
-    def synth(self, force=False):
+    def synth(self, s_info=None, force=False):
+        """Virtual oocytes at the truth, on the FOM the surrogate emulates (its campaign's
+        solver table)."""
         p = self.p
+        solver = dict((s_info or {}).get("solver") or {})
         plan = [("compression", "relaxation", p.fit_specimens, "fit")]
         plan += [(c, pr, p.validation_specimens, "validation") for c, pr in p.validation]
 
@@ -173,7 +183,8 @@ class Runner:
             from oomech.fom.parameters import Parameters
             files = []
             for i, (case, prot, n, role) in enumerate(plan):
-                spec = synth.SynthSpec(n_specimens=n, case=case, protocol=prot, mesh=p.mesh, seed=100 + i)
+                spec = synth.SynthSpec(n_specimens=n, case=case, protocol=prot, mesh=p.mesh, seed=100 + i,
+                                       solver=tuple(sorted(solver.items())))
                 meas, record = synth.generate(spec, truth=Parameters(TRUTH))
                 f = d / f"{role}_{case}_{prot}.nc"
                 io.write_netcdf(meas, f)
@@ -181,7 +192,7 @@ class Runner:
                 files.append({"file": str(f), "role": role, "case": case, "protocol": prot})
                 log.info("[synth] %s %s: %d virtual oocytes", case, prot, n)
             return {"files": files, "truth": TRUTH}
-        return self.stage("synth", _key(TRUTH, plan, p.mesh), run,
+        return self.stage("synth", _key(TRUTH, plan, p.mesh, *([solver] if solver else [])), run,
                           [f"{r}_{c}_{pr}.nc" for c, pr, _, r in plan], force)
 
     def calibrate(self, s_info, y_info, force=False, sc_info=None):
@@ -216,7 +227,7 @@ class Runner:
             # every protocol side by side (the fitted one included): data, FOM, surrogate, ROM
             pv = validation.predict_protocols(space, space.unit_of(c_info["values"]), fit + val, mesh=self.p.mesh,
                                               surrogate=m, solver=s_info.get("solver"))
-            rom = rom_predictions(c_info["values"], c_info["held"], fit + val)
+            rom = rom_predictions(c_info["values"], c_info["held"], fit + val) if self.p.rom else {}
             from oomech.calibration import objective as objective_mod
             for t in fit + val:
                 if t.tag in rom:
@@ -228,7 +239,7 @@ class Runner:
                     "rom_protocols": sorted(rom), "n": int(np.size(val))}
         return self.stage("validate", _key(c_info["key"]), run, ["validation.png"], force)
 
-    def fields(self, c_info, force=False):
+    def fields(self, c_info, s_info=None, force=False):
         def run(d):
             import numpy as np
 
@@ -240,7 +251,8 @@ class Runner:
             vals = dict(c_info["held"]) | dict(c_info["values"])
             cm = mesh_mod.build("compression", mesh_mod.Geometry(), self.p.mesh)
             t0 = time.perf_counter()
-            ds = simulate("compression", "relaxation", Parameters(vals), mesh=cm, fields=True)
+            ds = simulate("compression", "relaxation", Parameters(vals), mesh=cm, fields=True,
+                          solver=(s_info or {}).get("solver") or None)
             secs = time.perf_counter() - t0
             S = spaces.build_spaces(cm)
             k = int(np.argmin(np.abs(ds.step_time.values - float(ds.attrs["protocol_times"][1]))))
@@ -293,10 +305,10 @@ class Runner:
             m.predict(x, check=False)
         sur = (time.perf_counter() - t0) / 100
         t0 = time.perf_counter()
-        simulate("compression", "relaxation", None, mesh=self.p.mesh)
+        simulate("compression", "relaxation", None, mesh=self.p.mesh, solver=s_info.get("solver") or None)
         fom = time.perf_counter() - t0
         return {"fom_seconds_relaxation": fom, "surrogate_seconds_4_protocols": sur, "speedup": fom / sur,
-                "mesh": self.p.mesh}
+                "mesh": self.p.mesh, "fom_solver": dict(s_info.get("solver") or {})}
 
 
 ROM_FILE = ROOT / "datasets/reference/rom_compression_relaxation.npz"
@@ -422,13 +434,14 @@ def run(preset: str = "quick", out="out/pipeline", stage: str | None = None, wor
         return stage == name
     t0 = time.perf_counter()
     ds = r.dataset(f("dataset"))
-    r.state["rom"] = r.rom()
+    r.state["rom"] = r.rom() if r.p.rom else {
+        "status": f"not in the {preset} preset: the committed ROM emulates the default FOM"}
     s = r.surrogate(ds, f("surrogate"))
     sc = r.screen(s, f("screen"))
-    y = r.synth(f("synth"))
+    y = r.synth(s, f("synth"))
     c = r.calibrate(s, y, f("calibrate"), sc)
     r.validate(s, y, c, f("validate"))
-    r.fields(c, f("fields"))
+    r.fields(c, s, f("fields"))
     if r.p.discrepancy:
         r.discrepancy(y, f("discrepancy"))
     else:

@@ -74,7 +74,9 @@ def write_report(out, state, preset="") -> Path:
              "→ FOM verification → validation predictions.</p>"]
     ds = state.get("dataset", {})
     parts += ["<h2>Dataset</h2>", f"<p>campaign {html.escape(str(ds.get('campaign', '?')))} "
-              f"(sha {ds.get('sha', '?')}), {ds.get('usable_samples', '?')} usable samples.</p>"]
+              f"(sha {ds.get('sha', '?')}), {ds.get('usable_samples', '?')} usable samples; FOM solver table "
+              f"{html.escape(json.dumps(ds.get('solver') or {}))} ({{}}: the defaults), also used for the "
+              "synthetic data and every FOM run below.</p>"]
     rom = state.get("rom", {})
     parts += ["<h2>Reduced-order model</h2>", f"<p>{html.escape(rom.get('status', ''))}</p>"]
     if rom.get("test"):

@@ -35,3 +35,43 @@ def test_smoke_pipeline_runs_reruns_nothing_and_renders(tmp_path):
         total = int(re.search(r'data-images-total="(\d+)"', out.stdout).group(1))
         loaded = int(re.search(r'data-images-loaded="(\d+)"', out.stdout).group(1))
         assert total >= 4 and loaded == total          # screening, fit, validation, J (+ learning, gap)
+
+
+def test_the_accurate_preset_runs_on_the_accurate_fom():
+    """The accurate preset: the gridded campaign, whose solver table (the accurate time
+    integration) the synthetic data, the verification and the speed run inherit through the
+    surrogate stage; a committed model there is reused only if it was trained on that file."""
+    from oomech import pipeline
+    from oomech.datasets import store
+    from oomech.fom.solver_table import ACCURATE
+    p = pipeline.PRESETS["accurate"]
+    ds = store.open_campaign(pipeline.ROOT / p.campaign)
+    assert store.solver_table(ds) == ACCURATE
+    assert not p.rom and not p.generate
+    model = pipeline.ROOT / p.surrogate
+    if model.exists():
+        from oomech.surrogate import modelfile
+        m = modelfile.load(model)
+        assert m.meta["campaign_sha"] == pipeline.sha256_file(pipeline.ROOT / p.campaign)
+        assert m.meta["fom"]["solver"] == ACCURATE
+
+
+def test_synth_stage_measures_with_the_surrogates_fom(tmp_path, monkeypatch):
+    """The synth stage passes the surrogate's solver table to the virtual experiment and
+    keys on it, so data made on one FOM is never reused for another."""
+    from oomech import pipeline
+    from oomech.datasets import synth
+    seen = []
+
+    def fake_generate(spec, truth=None, **kw):
+        seen.append(spec.solver)
+        import xarray as xr
+        return xr.Dataset(attrs={"kind": "measurement"}), {}
+    monkeypatch.setattr(synth, "generate", fake_generate)
+    p = pipeline.PRESETS["smoke"]
+    r = pipeline.Runner(p, tmp_path)
+    a = r.synth({"solver": {}})
+    b = r.synth({"solver": {"viscous_substeps": 8, "force_tol": 0.5}})
+    n = 1 + len(p.validation)                     # data sets per synth stage
+    assert seen == [()] * n + [(("force_tol", 0.5), ("viscous_substeps", 8))] * n
+    assert a["key"] != b["key"]
