@@ -75,7 +75,9 @@ def main(argv=None):
     for _ in range(20):
         gp_pred(x1)
     gp_one = (time.perf_counter() - t0) / 20
-    # FOM on the same four protocols at a test sample, in this run
+    # FOM on the same four protocols at a test sample, in this run, with the campaign's
+    # solver table (the FOM the surrogate replaces in calibration and verification)
+    solver = {str(k): v for k, v in cs.spec.get("solver", [])}
     from oomech.datasets.spec import ProtocolSpec
     from oomech.fom import mesh as mesh_mod
     from oomech.fom.parameters import Parameters
@@ -87,7 +89,7 @@ def main(argv=None):
         t0 = time.perf_counter()
         for tag, p in model.protocols.items():
             prot = ProtocolSpec(p["kind"], tuple((k, v) for k, v in p["options"])).build(geo.D)
-            simulate(p["case"], prot, Parameters(vals), mesh=cs.spec["mesh"], geometry=geo)
+            simulate(p["case"], prot, Parameters(vals), mesh=cs.spec["mesh"], geometry=geo, solver=solver)
         fom_secs.append(time.perf_counter() - t0)
     fom = float(np.mean(fom_secs))
     res = {"machine": f"{platform.node()} ({platform.processor() or platform.machine()}, "
@@ -100,7 +102,7 @@ def main(argv=None):
                          "gp_volume_zp_max_error_pp": rows[-1]["gp"]["volume_zp_max_error_pp"],
                          "seconds_one_prediction_4_protocols_with_spread": one,
                          "seconds_10000_predictions": batch, "gp_seconds_one_prediction": gp_one,
-                         "fom_seconds_4_protocols": fom, "speedup": fom / one,
+                         "fom_seconds_4_protocols": fom, "fom_solver": solver, "speedup": fom / one,
                          "modes": model.meta["modes"], "members": model.ensemble.members}}
     io.write_json(json.loads(json.dumps(res)), a.out)
     print(json.dumps(res["surrogate"], indent=1))
