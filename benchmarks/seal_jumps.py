@@ -17,55 +17,30 @@ from __future__ import annotations
 import argparse
 import logging
 import platform
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
 log = logging.getLogger("seal_jumps")
-
-
-def _run(spec, task, values):
-    from oomech.datasets import grid
-    from oomech.fom import mesh as mesh_mod
-    from oomech.fom.parameters import Parameters
-    from oomech.fom.simulate import simulate
-
-    v = dict(spec.fixed) | dict(values)
-    geo = mesh_mod.Geometry(v.pop("D"), v.pop("t_zp"))
-    ps = spec.protocols[task.protocol]
-    prot = ps.build(geo.D)
-    t_out = grid.times(prot, spec.grid_nodes(ps))
-    steps = spec.step_times(ps, prot) if spec.steps else None
-    t0 = time.perf_counter()
-    ds = simulate(task.case, prot, Parameters(v), mesh=spec.mesh, geometry=geo, solver=dict(spec.solver),
-                  step_times=steps)
-    sec = time.perf_counter() - t0
-    if ds.attrs["status"] != "ok":
-        raise RuntimeError(f"run failed: {ds.attrs['reason']}")
-    ts = ds.step_time.values
-    return {"force": np.interp(t_out, ts, ds.force_step.values),
-            "volume_zp": np.interp(t_out, ts, ds.volume_zp_step.values),
-            "outflow_zp": np.interp(t_out, ts, ds.outflow_zp_step.values)}, sec
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import step_jitter  # noqa: E402  (benchmarks/ is not a package)
 
 
 def main(argv=None):
     from oomech import io
-    from oomech.datasets import campaign, spec as spec_mod
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="benchmarks/seal_jumps.json")
-    ap.add_argument("--spec", default="datasets/reference/gridded/spec.toml")
-    ap.add_argument("--sample", type=int, default=0)
-    ap.add_argument("--case", default="compression")
-    ap.add_argument("--protocol", type=int, default=0, help="index into the spec's protocols")
+    step_jitter.sample_arguments(ap, "datasets/reference/gridded/spec.toml")
     ap.add_argument("--param", default="t_zp", help="the varied quantity scanned")
     ap.add_argument("--points", type=int, default=25)
     ap.add_argument("--h", type=float, default=2e-3, help="spacing in log-parameter")
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
-    spec = spec_mod.load(a.spec)
-    task = next(t for t in campaign.tasks(spec) if t.sample == a.sample and t.case == a.case
-                and t.protocol == a.protocol)
+    spec, task = step_jitter.sample_task(a)
+    steps = dict(spec.steps) or None           # the campaign's step grid, else its adaptive control
     base = dict(task.values)
     if a.param not in base:
         raise SystemExit(f"--param: {a.param!r} is not varied by the spec (one of {sorted(base)})")
@@ -74,7 +49,7 @@ def main(argv=None):
     secs = []
     t_start = time.perf_counter()
     for i, o in enumerate(offsets):
-        y, sec = _run(spec, task, base | {a.param: base[a.param] * float(np.exp(o))})
+        y, sec, _ = step_jitter._curves(spec, task, base | {a.param: base[a.param] * float(np.exp(o))}, steps)
         for q in Y:
             Y[q].append(y[q])
         secs.append(sec)

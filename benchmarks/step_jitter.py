@@ -50,18 +50,30 @@ def _curves(spec, task, values, steps):
         raise RuntimeError(f"run failed: {ds.attrs['reason']}")
     ts = ds.step_time.values
     return {"force": np.interp(t_out, ts, ds.force_step.values),
-            "volume_zp": np.interp(t_out, ts, ds.volume_zp_step.values)}, sec, int(ts.size - 1)
+            "volume_zp": np.interp(t_out, ts, ds.volume_zp_step.values),
+            "outflow_zp": np.interp(t_out, ts, ds.outflow_zp_step.values)}, sec, int(ts.size - 1)
 
 
-def main(argv=None):
-    from oomech.datasets import campaign, spec as spec_mod
-
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="benchmarks/step_jitter.json")
-    ap.add_argument("--spec", default="datasets/reference/substepped/spec.toml")
+def sample_arguments(ap, spec):
+    """The options that pick one run of a campaign (also used by seal_jumps.py)."""
+    ap.add_argument("--spec", default=spec)
     ap.add_argument("--sample", type=int, default=0)
     ap.add_argument("--case", default="compression")
     ap.add_argument("--protocol", type=int, default=0, help="index into the spec's protocols")
+
+
+def sample_task(a):
+    """(spec, task) of the options of :func:`sample_arguments`."""
+    from oomech.datasets import campaign, spec as spec_mod
+    spec = spec_mod.load(a.spec)
+    return spec, next(t for t in campaign.tasks(spec) if t.sample == a.sample and t.case == a.case
+                      and t.protocol == a.protocol)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default="benchmarks/step_jitter.json")
+    sample_arguments(ap, "datasets/reference/substepped/spec.toml")
     ap.add_argument("--steps", default="adaptive;min_points=80,hold_points=120,hold_first=0.025",
                     help="settings separated by ';': 'adaptive' (the control of [solver]) or a [steps] "
                          "rule as key=value pairs (keys left out: the output grid's)")
@@ -69,9 +81,7 @@ def main(argv=None):
     ap.add_argument("--h", type=float, default=1e-3, help="step in log-parameter space")
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
-    spec = spec_mod.load(a.spec)
-    task = next(t for t in campaign.tasks(spec) if t.sample == a.sample and t.case == a.case
-                and t.protocol == a.protocol)
+    spec, task = sample_task(a)
     base = dict(task.values)
     names = sorted(base)
     rng = np.random.default_rng(0)
