@@ -175,3 +175,17 @@ def _crossing(grid, dchi, side, u0):
             a = (CHI2_95 - d[k]) / (d[k2] - d[k])
             return float(g[k] + a * (g[k2] - g[k]))
     return float(g[-1] if side > 0 else g[0])
+
+
+def correlated_pairs(correlation, names, threshold: float = 0.95) -> list:
+    """Pairs of free parameters whose Laplace correlation reaches ``threshold`` in
+    magnitude, strongest first: the data determine a combination of the two better than
+    either (nu and beta on compression relaxation: both set the fibres' relaxation rate),
+    and along that ridge the linear (Laplace) interval can be too short; the profile
+    interval is the one to read there."""
+    C = np.nan_to_num(np.asarray(correlation, float))
+    if C.shape != (len(names), len(names)):
+        raise ValueError(f"correlation is {C.shape}, expected {len(names)} x {len(names)}")
+    out = [{"a": names[i], "b": names[j], "r": float(C[i, j])}
+           for i in range(len(names)) for j in range(i + 1, len(names)) if abs(C[i, j]) >= threshold]
+    return sorted(out, key=lambda p: -abs(p["r"]))

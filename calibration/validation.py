@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from oomech.calibration import models, objective as objective_mod
+from oomech.errors import InputError
 
 
 def predict_protocols(space, u, targets, mesh: str = "coarse", surrogate=None, solver=None) -> dict:
@@ -27,3 +28,16 @@ def predict_protocols(space, u, targets, mesh: str = "coarse", surrogate=None, s
                 entry["surrogate_error"] = str(exc)
         out[t.tag] = entry
     return out
+
+
+def truth_space(space, truth: dict):
+    """The calibration's ``space`` with its held values replaced by ``truth`` where it
+    names them, and the unit vector of ``truth``'s free values: where the FOM at the
+    parameters synthetic data scatter around is evaluated (its R² on the data is what a
+    perfect calibration would reach, given their specimen scatter and sensor noise)."""
+    missing = [n for n in space.free if n not in truth]
+    if missing:
+        raise InputError("truth", f"no true value for the free parameter(s) {', '.join(missing)}")
+    held = {k: (float(truth[k]) if k in truth else v) for k, v in space.held.items()}
+    ts = models.ParameterSpace(space.box, space.free, held)
+    return ts, ts.unit_of({n: float(truth[n]) for n in space.free})

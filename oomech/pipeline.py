@@ -58,6 +58,12 @@ PRESETS = {
 }
 
 
+def _solver_of(s_info) -> dict:
+    """The FOM solver table of the surrogate stage's campaign ({}: the defaults): the data,
+    the verification and every FOM run of the pipeline use it."""
+    return dict((s_info or {}).get("solver") or {})
+
+
 def sha256_file(path) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as fh:
@@ -173,7 +179,7 @@ class Runner:
         """Virtual oocytes at the truth, on the FOM the surrogate emulates (its campaign's
         solver table)."""
         p = self.p
-        solver = dict((s_info or {}).get("solver") or {})
+        solver = _solver_of(s_info)
         plan = [("compression", "relaxation", p.fit_specimens, "fit")]
         plan += [(c, pr, p.validation_specimens, "validation") for c, pr in p.validation]
 
@@ -207,7 +213,7 @@ class Runner:
             m = modelfile.load(s_info["model"])
             fit = [targets.load(f["file"]) for f in y_info["files"] if f["role"] == "fit"]
             # the verifying FOM is the one the surrogate's campaign was generated with
-            res = workflow.run(m, fit, free=free, verify="fom", mesh=self.p.mesh, solver=s_info.get("solver"))
+            res = workflow.run(m, fit, free=free, verify="fom", mesh=self.p.mesh, solver=_solver_of(s_info) or None)
             table = rep.write(res, d)
             return {"values": res.values, "held": res.space.held, "table": table, "timing": res.seconds,
                     "free": list(res.space.free), "free_from": "screening" if free else "all box parameters"}
@@ -226,18 +232,25 @@ class Runner:
             space = models.ParameterSpace(m.box, tuple(c_info["values"]), c_info["held"])
             # every protocol side by side (the fitted one included): data, FOM, surrogate, ROM
             pv = validation.predict_protocols(space, space.unit_of(c_info["values"]), fit + val, mesh=self.p.mesh,
-                                              surrogate=m, solver=s_info.get("solver"))
+                                              surrogate=m, solver=_solver_of(s_info) or None)
             rom = rom_predictions(c_info["values"], c_info["held"], fit + val) if self.p.rom else {}
             from oomech.calibration import objective as objective_mod
             for t in fit + val:
                 if t.tag in rom:
                     pv[t.tag]["rom"] = objective_mod.fit_quality([t], [rom[t.tag]])[t.tag]
+            truth = y_info.get("truth")
+            if truth:        # synthetic data: the FOM at their truth, the floor scatter and noise set
+                ts, tu = validation.truth_space(space, truth)
+                tv = validation.predict_protocols(ts, tu, fit + val, mesh=self.p.mesh,
+                                                  solver=_solver_of(s_info) or None)
+                for k, e in tv.items():
+                    pv[k]["truth"], pv[k]["truth_pred"] = e["fom"], e["pred"]
             _validation_figure(fit + val, pv, d / "validation.png", rom)
             role = {t.tag: "fitted" for t in fit} | {t.tag: "predicted" for t in val}
             return {"protocols": {k: {"role": role.get(k, ""), **{kk: vv for kk, vv in v.items() if not kk.endswith("pred")}}
                                   for k, v in pv.items()},
                     "rom_protocols": sorted(rom), "n": int(np.size(val))}
-        return self.stage("validate", _key(c_info["key"]), run, ["validation.png"], force)
+        return self.stage("validate", _key(c_info["key"], "truth"), run, ["validation.png"], force)
 
     def fields(self, c_info, s_info=None, force=False):
         def run(d):
@@ -252,7 +265,7 @@ class Runner:
             cm = mesh_mod.build("compression", mesh_mod.Geometry(), self.p.mesh)
             t0 = time.perf_counter()
             ds = simulate("compression", "relaxation", Parameters(vals), mesh=cm, fields=True,
-                          solver=(s_info or {}).get("solver") or None)
+                          solver=_solver_of(s_info) or None)
             secs = time.perf_counter() - t0
             S = spaces.build_spaces(cm)
             k = int(np.argmin(np.abs(ds.step_time.values - float(ds.attrs["protocol_times"][1]))))
@@ -305,10 +318,10 @@ class Runner:
             m.predict(x, check=False)
         sur = (time.perf_counter() - t0) / 100
         t0 = time.perf_counter()
-        simulate("compression", "relaxation", None, mesh=self.p.mesh, solver=s_info.get("solver") or None)
+        simulate("compression", "relaxation", None, mesh=self.p.mesh, solver=_solver_of(s_info) or None)
         fom = time.perf_counter() - t0
         return {"fom_seconds_relaxation": fom, "surrogate_seconds_4_protocols": sur, "speedup": fom / sur,
-                "mesh": self.p.mesh, "fom_solver": dict(s_info.get("solver") or {})}
+                "mesh": self.p.mesh, "fom_solver": _solver_of(s_info)}
 
 
 ROM_FILE = ROOT / "datasets/reference/rom_compression_relaxation.npz"
@@ -370,6 +383,9 @@ def _validation_figure(targets, pv, path, rom=None):
         curves = [("FOM (R2 {:.3f})".format(e["fom"].get("r2_force", float("nan"))), e["pred"], "C3-")]
         if "surrogate_pred" in e:
             curves.append(("surrogate", e["surrogate_pred"], "C0--"))
+        if "truth_pred" in e:
+            curves.append(("FOM at the truth (R2 {:.3f})".format(e["truth"].get("r2_force", float("nan"))),
+                           e["truth_pred"], "k:"))
         if rom is not None and t.tag in rom:
             curves.append(("POD ROM", rom[t.tag], "C2:"))
         a.plot(t.time, t.force, color="0.6", lw=0.8, label="data")

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from oomech.calibration import uncertainty
+
 
 def parameters_toml(result) -> str:
     lines = ["# oomech calibration: calibrated parameters (SI; D, t_zp in um).",
@@ -27,6 +29,9 @@ def parameters_toml(result) -> str:
                   f"interval95 = [{e.interval[0]!r}, {e.interval[1]!r}]",
                   f"profile_interval95 = [{e.profile_interval[0]!r}, {e.profile_interval[1]!r}]",
                   f"box = [{e.box[0]!r}, {e.box[1]!r}]", ""]
+    for p in uncertainty.correlated_pairs(result.laplace.correlation, list(result.space.free)):
+        lines.append(f"# correlated: {p['a']}-{p['b']} r = {p['r']:+.3f} (a combination is determined; "
+                     "read the profile interval)")
     v = result.verification
     lines += ["[verification]", f"model = \"{'fom' if v is not None else 'none'}\""]
     if v is not None:
@@ -60,6 +65,7 @@ def verification_table(result) -> dict:
                            "interval95": list(e.interval), "profile_interval95": list(e.profile_interval)}
                           for e in result.estimates],
             "correlation": np.nan_to_num(result.laplace.correlation).tolist(), "free": list(result.space.free),
+            "correlated_pairs": uncertainty.correlated_pairs(result.laplace.correlation, list(result.space.free)),
             "residual_lag1": list(result.laplace.rho), "n_eff": result.laplace.n_eff,
             "time_discretisation_force_error_rms": {} if result.numerical is None else result.numerical.force_error_rms}
 
@@ -75,6 +81,7 @@ def markdown(table) -> str:
         val = f"{e['value']:.4g}" if e["status"] == "identifiable" else "(not determined)"
         parts = " / ".join(f"{e.get(k, float('nan')):.3g}" for k in ("sd_log_data", "sd_log_surrogate", "sd_log_numerical"))
         out.append(f"| {e['name']} | {val} | {e['sd_log']:.3g} | {parts} | [{iv[0]:.4g}, {iv[1]:.4g}] | {e['status']} |")
+    out += _pairs_lines(table.get("correlated_pairs", []))
     out += ["", "| protocol | quantity | value |", "|---|---|---|"]
     for r in table["rows"]:
         for k, v in r.items():
@@ -95,6 +102,15 @@ def markdown(table) -> str:
                     f"{steps[-1]['chi2_after']:.6g} (weights re-estimated per step); the intervals are the "
                     "Laplace approximation with the FOM's Jacobian."]
     return "\n".join(out) + "\n"
+
+
+def _pairs_lines(pairs) -> list:
+    if not pairs:
+        return []
+    return ["", "Strongly correlated pairs (Laplace, |r| >= 0.95): "
+            + ", ".join(f"{p['a']}-{p['b']} {p['r']:+.2f}" for p in pairs)
+            + ". The data determine a combination of each pair better than either; along that ridge "
+              "the linear interval can be too short, read the profile interval."]
 
 
 def curves_dataset(result):

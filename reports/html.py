@@ -54,7 +54,7 @@ def metrics(state) -> dict:
     m["surrogate.speedup"] = sp.get("speedup")
     m["fom.seconds_relaxation_" + sp.get("mesh", "coarse")] = sp.get("fom_seconds_relaxation")
     for k, v in state.get("validate", {}).get("protocols", {}).items():
-        for model in ("fom", "surrogate", "rom"):
+        for model in ("fom", "surrogate", "rom", "truth"):
             for kk, vv in v.get(model, {}).items():
                 m[f"validation.{k}.{model}.{kk}" if model != "fom" else f"validation.{k}.{kk}"] = vv
     m["rom"] = state.get("rom", {}).get("status", "")
@@ -106,6 +106,11 @@ def write_report(out, state, preset="") -> Path:
               _table(c.get("estimates", []), ["name", "value", "sd_log", "sd_log_data", "sd_log_surrogate",
                                               "sd_log_numerical", "interval95", "status"]),
               _table(c.get("rows", [])), _img(out / "calibrate" / "fit.png", "fit: data, surrogate, FOM")]
+    if c.get("correlated_pairs"):
+        parts.append("<p>Strongly correlated pairs (Laplace, |r| ≥ 0.95): " + html.escape(", ".join(
+            f"{q['a']}–{q['b']} {q['r']:+.2f}" for q in c["correlated_pairs"])) + ". The data determine a "
+            "combination of each pair better than either; along that ridge the linear interval can be too "
+            "short, the profile interval is the one to read.</p>")
     td = c.get("time_discretisation_force_error_rms") or {}
     if td:
         parts.append("<p>sd_log adds the data (Laplace), surrogate (ensemble members) and numerical parts; the "
@@ -125,13 +130,17 @@ def write_report(out, state, preset="") -> Path:
     rows = []
     for k, e in v.items():
         row = {"protocol": k, "role": e.get("role", "")}
-        for model in ("fom", "surrogate", "rom"):
+        for model in ("fom", "surrogate", "rom", "truth"):
             for q, val in e.get(model, {}).items():
                 row[f"{model}.{q}"] = val
         rows.append(row)
     parts += ["<h2>Every protocol at the calibrated parameters: data, FOM, surrogate, POD ROM</h2>",
               "<p>The fitted protocol and the predicted (validation) ones; the ROM appears where its "
-              "protocol is covered. Columns: force vs time, force vs δ, ZP volume.</p>",
+              "protocol is covered. Columns: force vs time, force vs δ, ZP volume. On synthetic data, "
+              "<code>truth.*</code> is the FOM at the parameters the virtual oocytes scatter around, at "
+              "the data's mean geometry: the agreement a perfect calibration would reach, limited by "
+              "specimen scatter and sensor noise. A prediction close to it is as good as these data "
+              "allow.</p>",
               _table(rows),
               _img(out / "validate" / "validation.png", "per protocol: data, FOM, surrogate, ROM (force vs time, force vs delta, ZP volume)")]
     sp = state.get("speed", {})

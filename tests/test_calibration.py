@@ -1,5 +1,7 @@
 """Calibration on a toy surrogate: recovery within the reported uncertainty, identifiability,
 Eq. 16, R^2, screening indices."""
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -134,3 +136,79 @@ def test_a_laplace_interval_covering_the_box_overrules_a_sharp_profile():
     sd_c = 0.3 * np.log(4.0) / 2
     assert est["c"].sd_log == pytest.approx(sd_c)
     assert est["c"].interval[0] == pytest.approx(est["c"].value * np.exp(-1.96 * sd_c))
+
+
+def test_the_truth_space_holds_the_truth_and_maps_back_to_it():
+    """Validation at the truth of synthetic data: free parameters at their true values,
+    held ones replaced where the truth names them, inputs untouched; a free parameter
+    without a true value is refused by name."""
+    from oomech.calibration import models, validation
+
+    box = curves.InputBox(("a", "b", "c", "D"), np.array([1.0, 0.0, 1.0, 100.0]),
+                          np.array([4.0, 1.0, 4.0, 200.0]), np.array([True, False, True, False]))
+    space = models.ParameterSpace(box, ("a", "b"), {"c": 2.0})
+    held0 = dict(space.held)
+    ts, u = validation.truth_space(space, {"a": 3.0, "b": 0.25, "c": 1.5, "z": 9.0})
+    X = ts.rows(u[None, :], {"D": 150.0})[0]
+    assert X == pytest.approx([3.0, 0.25, 1.5, 150.0], rel=1e-12)
+    assert ts.free == space.free and space.held == held0
+    with pytest.raises(InputError, match="free parameter.*b"):
+        validation.truth_space(space, {"a": 3.0})
+
+
+REF_SUR = Path(__file__).resolve().parent.parent / "datasets" / "reference" / "surrogate.npz"
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not REF_SUR.exists(), reason="the reference surrogate is not committed")
+def test_compression_relaxation_identifies_the_parameters_without_specimen_scatter():
+    """The main job's fit to the mean curves of scattered virtual oocytes ends with k_ref
+    at its box end, its intervals missing the truth. Without the specimen scatter (curves
+    of the committed surrogate at the truth and the mean geometry, 0.2 uN sensor noise at
+    10 Hz, 0.001 on six ZP images) the same calibration calls all six identifiable and
+    recovers c0, c_f, c_fd and k_ref inside their 95 % intervals: the data identify k_ref,
+    and the main job's bias is that of a mean curve of scattered specimens. nu and beta
+    both set the fibres' relaxation rate: their correlation is reported (-1.00 here), the
+    estimate can slide along that ridge beyond the linear interval, and the profile
+    interval covers the truth."""
+    import dataclasses
+
+    from oomech import pipeline
+    from oomech.calibration import models, targets
+    from oomech.fom import protocol
+    from oomech.surrogate import modelfile
+
+    m = modelfile.load(REF_SUR)
+    truth = pipeline.TRUTH
+    D, t_zp = 142.71, 14.43
+    prot = protocol.relaxation(D)
+    tr = prot.times[1]
+    t = np.arange(0.0, prot.duration, 0.1)
+    ti = np.array([0.0, tr / 3, 2 * tr / 3, tr, tr + 150, tr + 300])
+    blank = targets.Target("compression", "relaxation", t, np.zeros_like(t), ti, np.ones_like(ti),
+                           np.ones_like(ti), D, t_zp)
+    space = models.ParameterSpace(m.box, tuple(truth), workflow.default_held(m, tuple(truth)))
+    p = models.SurrogateModel(m, [blank], space).predict(space.unit_of(truth)[None, :])[0]
+    rng = np.random.default_rng(3)
+    tg = dataclasses.replace(blank, force=p["force"][0] + rng.normal(0, 0.2, t.size),
+                             volume_zp=p["volume_zp"][0] + rng.normal(0, 0.001, ti.size), volume_op=p["volume_op"][0])
+    r = workflow.run(m, [tg], verify="none")
+    est = {e.name: e for e in r.estimates}
+    assert set(est) == set(truth)
+    assert all(e.status == "identifiable" for e in r.estimates), r.estimates
+    for n in ("c0", "c_f", "c_fd", "k_ref"):
+        assert est[n].interval[0] <= truth[n] <= est[n].interval[1], est[n]
+    assert est["c0"].sd_log < 0.02 and est["k_ref"].sd_log < 0.1
+    pairs = {(q["a"], q["b"]): q["r"] for q in uncertainty.correlated_pairs(r.laplace.correlation, list(r.space.free))}
+    assert pairs.get(("nu", "beta"), 0.0) < -0.95, pairs
+    for n in ("nu", "beta"):
+        assert est[n].profile_interval[0] <= truth[n] <= est[n].profile_interval[1], est[n]
+
+
+def test_correlated_pairs_are_named_strongest_first():
+    C = np.array([[1.0, 0.2, -0.97, np.nan], [0.2, 1.0, 0.5, 0.99], [-0.97, 0.5, 1.0, 0.0], [np.nan, 0.99, 0.0, 1.0]])
+    assert uncertainty.correlated_pairs(C, list("abcd")) == [{"a": "b", "b": "d", "r": 0.99},
+                                                             {"a": "a", "b": "c", "r": -0.97}]
+    assert uncertainty.correlated_pairs(C, list("abcd"), threshold=0.999) == []
+    with pytest.raises(ValueError, match="expected 3 x 3"):
+        uncertainty.correlated_pairs(C, list("abc"))

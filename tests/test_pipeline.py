@@ -23,6 +23,12 @@ def test_smoke_pipeline_runs_reruns_nothing_and_renders(tmp_path):
     rows = state["calibrate"]["table"]["rows"]
     assert rows[0]["fom.r2_force"] > 0.95
     assert state["speed"]["speedup"] > 100
+    # on synthetic data every protocol also shows the FOM at the truth; on the fitted one the
+    # calibrated parameters fit the data at least as well as the truth does (it is one of
+    # the candidates the search had)
+    v = state["validate"]["protocols"]
+    assert all("r2_force" in e["truth"] for e in v.values()), v
+    assert v["compression_relaxation"]["fom"]["r2_force"] >= v["compression_relaxation"]["truth"]["r2_force"]
     metrics = json.loads((tmp_path / "p" / "report.json").read_text())
     assert metrics["calibration.fom_r2_force"] == rows[0]["fom.r2_force"]
     # a rerun with nothing changed skips every stage
