@@ -63,7 +63,36 @@ def from_measurement(ds) -> Target:
                   float(ds.attrs["pixel_um"]) if "pixel_um" in ds.attrs else None)
 
 
-def load(path) -> Target:
+def specimens(ds) -> list:
+    """One :class:`Target` per specimen of a measurement Dataset, each at its own geometry
+    and image times (for per-specimen calibration, :mod:`population`); specimens with
+    fewer than two finite force samples are left out, with their index logged."""
+    import logging
+
+    for v in ("force", "volume_zp", "image_time", "D", "t_zp"):
+        if v not in ds:
+            raise InputError("data", f"variable {v!r} missing: not a measurement file (see oomech synth)")
+    if "specimen" not in ds["force"].dims:
+        raise InputError("data", "force has no 'specimen' dimension: per-specimen curves are needed")
+    t = ds.time.values.astype(float)
+    F = np.atleast_2d(ds.force.values)
+    Vz, ti = np.atleast_2d(ds.volume_zp.values), np.atleast_2d(ds.image_time.values)
+    Vo = np.atleast_2d(ds.volume_op.values) if "volume_op" in ds else np.full_like(Vz, np.nan)
+    D, tz = np.atleast_1d(ds.D.values), np.atleast_1d(ds.t_zp.values)
+    pixel = float(ds.attrs["pixel_um"]) if "pixel_um" in ds.attrs else None
+    out = []
+    for k in range(F.shape[0]):
+        ok = np.isfinite(F[k])
+        if ok.sum() < 2:
+            logging.getLogger(__name__).warning("specimen %d: fewer than two finite force samples, left out", k)
+            continue
+        out.append(Target(str(ds.attrs["case"]), str(ds.attrs["protocol"]), t[ok], F[k, ok].astype(float),
+                          ti[k].astype(float), Vz[k].astype(float), Vo[k].astype(float), float(D[k]), float(tz[k]),
+                          pixel))
+    return out
+
+
+def _read(path, convert):
     import xarray as xr
     from pathlib import Path
 
@@ -72,8 +101,18 @@ def load(path) -> Target:
         raise InputError("data", f"file not found: {path}")
     try:
         with xr.open_dataset(path) as ds:
-            return from_measurement(ds.load())
+            return convert(ds.load())
     except (OSError, ValueError) as exc:
         if isinstance(exc, InputError):
             raise
         raise InputError("data", f"{path} is not a readable netCDF measurement: {exc}") from None
+
+
+def load(path) -> Target:
+    """The mean-curve target of a measurement file."""
+    return _read(path, from_measurement)
+
+
+def load_specimens(path) -> list:
+    """One target per specimen of a measurement file (:func:`specimens`)."""
+    return _read(path, specimens)

@@ -398,6 +398,8 @@ def cmd_calibrate(args) -> int:
 
     def progress(n, tag):
         log.info("FOM run %d (%s) done", n, tag)
+    if args.per_specimen:
+        return _calibrate_specimens(args, sur, free, quantities, progress)
     res = workflow.run(sur, tg, free=free, held=_float_assignments(args.hold, "--hold"), objective=objective.Objective(quantities=quantities),
                        verify=args.verify, mesh=args.mesh, seed=args.seed, polish=args.polish, progress=progress)
     table = report.write(res, args.out)
@@ -412,6 +414,39 @@ def cmd_calibrate(args) -> int:
         for k, v in pv.items():
             print(f"  {k}: " + json.dumps({kk: round(x, 4) for kk, x in v["fom"].items()}))
     print(f"wrote {args.out}/parameters.toml, calibration.nc, verification.md/.json, fit.png")
+    return 0
+
+
+def _calibrate_specimens(args, sur, free, quantities, progress) -> int:
+    """``calibrate --per-specimen``: every specimen of one measurement file at its own
+    geometry, then the population (calibration.population)."""
+    from oomech import io
+    from oomech.calibration import objective, population, targets
+    from oomech.errors import InputError
+    from oomech.reports import calibration as report
+
+    if len(args.data) != 1 or args.validate:
+        raise InputError("--per-specimen", "takes exactly one measurement file and no --validate")
+    tg = targets.load_specimens(args.data[0])
+    pop = population.calibrate_specimens(sur, tg, free=free, held=_float_assignments(args.hold, "--hold"),
+                                         objective=objective.Objective(quantities=quantities), verify=args.verify,
+                                         mesh=args.mesh, seed=args.seed, polish=args.polish, progress=None)
+    out = Path(args.out)
+    for k, r in enumerate(pop.specimens):
+        report.write(r, out / f"specimen_{k:02d}")
+    tab = population.table(pop)
+    io.write_json(tab, out / "population.json")
+    print(f"{tab['n_specimens']} specimens calibrated, {len(pop.skipped)} skipped")
+    for k, r in pop.skipped:
+        print(f"  skipped specimen {k}: {r}")
+    print("| parameter | centre | 95 % interval of the centre | between-specimen sd | within (fit) sd | identifiable in |")
+    print("|---|---|---|---|---|---|")
+    for e in pop.estimates:
+        lo, hi = e.interval95
+        print(f"| {e.name} | {e.centre:.4g} | [{lo:.4g}, {hi:.4g}] | {e.sd_between:.3g} | {e.sd_within:.3g} | "
+              f"{e.n_identifiable}/{len(e.values)} |")
+    print("(sd of ln(value) for log-scale parameters)")
+    print(f"wrote {out}/population.json and specimen_NN/ (parameters.toml, verification.md/.json, fit.png)")
     return 0
 
 
@@ -689,6 +724,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--hold", action="append", metavar="NAME=VALUE", help="value of a non-free surrogate input")
     s.add_argument("--quantities", default="force,volume_zp", help="fitted quantities (Eq. 16 terms)")
     s.add_argument("--validate", nargs="*", default=None, help="measurements predicted with the calibrated parameters")
+    s.add_argument("--per-specimen", action="store_true",
+                   help="calibrate every specimen of the (one) file at its own geometry and pool them: population "
+                        "centre and between-specimen scatter, instead of fitting the mean curve")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--out", default="out/calibration")
     s.set_defaults(func=cmd_calibrate)

@@ -1,5 +1,6 @@
 """Calibration on a toy surrogate: recovery within the reported uncertainty, identifiability,
 Eq. 16, R^2, screening indices."""
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -77,13 +78,15 @@ def test_sobol_screening_ranks_the_toy_dependencies(sur):
     assert "c0" in screening.influential(ds)
 
 
-def write_measurement(path, tg):
+def write_measurement(path, tg, stacked=False):
+    """A measurement file of one target (or, ``stacked``, of arrays already per specimen)."""
     import xarray as xr
-    ds = xr.Dataset({"force": (("specimen", "time"), tg.force[None], {"units": "uN"}),
-                     "volume_zp": (("specimen", "image"), tg.volume_zp[None], {"units": "1"}),
-                     "volume_op": (("specimen", "image"), tg.volume_op[None], {"units": "1"}),
-                     "image_time": (("specimen", "image"), tg.image_time[None], {"units": "s"}),
-                     "D": ("specimen", [tg.D], {"units": "um"}), "t_zp": ("specimen", [tg.t_zp], {"units": "um"})},
+    ex = (lambda a: np.atleast_1d(a)) if stacked else (lambda a: np.asarray(a)[None])
+    ds = xr.Dataset({"force": (("specimen", "time"), ex(tg.force), {"units": "uN"}),
+                     "volume_zp": (("specimen", "image"), ex(tg.volume_zp), {"units": "1"}),
+                     "volume_op": (("specimen", "image"), ex(tg.volume_op), {"units": "1"}),
+                     "image_time": (("specimen", "image"), ex(tg.image_time), {"units": "s"}),
+                     "D": ("specimen", ex(tg.D), {"units": "um"}), "t_zp": ("specimen", ex(tg.t_zp), {"units": "um"})},
                     coords={"time": ("time", tg.time, {"units": "s"})},
                     attrs={"kind": "measurement", "case": tg.case, "protocol": tg.protocol})
     ds.to_netcdf(path)
@@ -112,6 +115,26 @@ def test_cli_calibrate_and_screen(sur, tmp_path, capsys):
     assert main(["calibrate", str(data), "--surrogate", str(m), "--free", "c0,D", "--out", str(tmp_path / "bad")]) == 2
     assert not (tmp_path / "bad").exists()
     assert main(["calibrate", str(tmp_path / "none.nc"), "--surrogate", str(m), "--out", str(tmp_path / "bad")]) == 2
+    # --per-specimen: two specimens of one file (own D, own c0; time grid padded with NaN)
+    a = toy_target(D=136.0, seed=4, truth={"c0": 2.0e4, "k_ref": 5e-13})
+    b = toy_target(D=146.0, seed=5, truth={"c0": 2.6e4, "k_ref": 5e-13})
+    n = max(a.time.size, b.time.size)
+    t = a.time if a.time.size == n else b.time
+    pad = [np.concatenate([x.force, np.full(n - x.force.size, np.nan)]) for x in (a, b)]
+    two = dataclasses.replace(a, time=t, force=np.vstack(pad), volume_zp=np.vstack([a.volume_zp, b.volume_zp]),
+                              volume_op=np.vstack([a.volume_op, b.volume_op]),
+                              image_time=np.vstack([a.image_time, b.image_time]), D=np.array([a.D, b.D]),
+                              t_zp=np.array([a.t_zp, b.t_zp]))
+    data2 = write_measurement(tmp_path / "two.nc", two, stacked=True)
+    out2 = tmp_path / "pop"
+    assert main(["calibrate", str(data2), "--surrogate", str(m), "--verify", "none", "--per-specimen",
+                 "--out", str(out2)]) == 0
+    pop = json.loads((out2 / "population.json").read_text())
+    assert pop["n_specimens"] == 2 and (out2 / "specimen_01" / "parameters.toml").exists()
+    assert [sp["values"]["c0"] for sp in pop["specimens"]] == pytest.approx([2.0e4, 2.6e4], rel=0.01)
+    assert "between-specimen sd" in capsys.readouterr().out
+    assert main(["calibrate", str(data2), str(data), "--surrogate", str(m), "--per-specimen",
+                 "--out", str(tmp_path / "bad")]) == 2
 
 
 def test_a_laplace_interval_covering_the_box_overrules_a_sharp_profile():
@@ -212,3 +235,62 @@ def test_correlated_pairs_are_named_strongest_first():
     assert uncertainty.correlated_pairs(C, list("abcd"), threshold=0.999) == []
     with pytest.raises(ValueError, match="expected 3 x 3"):
         uncertainty.correlated_pairs(C, list("abc"))
+
+
+def test_per_specimen_calibration_recovers_each_specimen_and_the_population(sur):
+    """Six toy specimens scattered around the truth (ln c0 sd 0.15, ln k_ref sd 0.25 drawn,
+    D from 132 to 148 um): each, calibrated at its own geometry, recovers its own
+    parameters to the toy surrogate's accuracy (measured: c0 within 0.4 %, k_ref within
+    2.3 %; the sensor noise alone would allow 0.1 % and 1 %); the pooled centre matches the
+    specimens' mean, and the between-specimen sd comes out at the drawn one (1 % and 3 %
+    off; the estimation variance removed)."""
+    from oomech.calibration import population
+
+    rng = np.random.default_rng(11)
+    n = 6
+    drawn = [{"c0": TRUTH["c0"] * np.exp(0.15 * z1), "k_ref": TRUTH["k_ref"] * np.exp(0.25 * z2)}
+             for z1, z2 in rng.standard_normal((n, 2))]
+    tgs = [toy_target(D=D, seed=20 + k, truth=tr) for k, (D, tr) in enumerate(zip(np.linspace(132, 148, n), drawn))]
+    pop = population.calibrate_specimens(sur, tgs, verify="none", profile_points=3)
+    assert pop.skipped == ()
+    for r, tr in zip(pop.specimens, drawn):
+        for e in r.estimates:
+            assert abs(np.log(e.value / tr[e.name])) < 0.03, (e, tr)
+    for e in pop.estimates:
+        x = np.log([tr[e.name] for tr in drawn])
+        assert e.log_scale and e.n_identifiable == n
+        assert abs(np.log(e.centre) - x.mean()) < 0.01, (e, x.mean())
+        assert abs(e.sd_between / x.std(ddof=1) - 1) < 0.1, (e, x.std(ddof=1))
+        lo, hi = e.interval95
+        assert lo < np.exp(x.mean()) < hi
+    tab = population.table(pop)
+    assert tab["n_specimens"] == n and len(tab["specimens"]) == n
+    with pytest.raises(InputError, match="at least 2"):
+        population.calibrate_specimens(sur, tgs[:1], verify="none")
+    # a specimen outside the surrogate's box is skipped with its reason, not fatal
+    out = dataclasses.replace(tgs[0], D=400.0)
+    pop2 = population.calibrate_specimens(sur, [out] + tgs[1:3], verify="none", profile_points=3)
+    assert [k for k, _ in pop2.skipped] == [0] and "D = 400" in pop2.skipped[0][1]
+    assert len(pop2.specimens) == 2
+
+
+def test_a_measurement_file_splits_into_its_specimens():
+    """targets.specimens: one target per specimen at its own geometry and image times; a
+    specimen without force samples is left out; a file without per-specimen curves is
+    refused by name."""
+    import xarray as xr
+
+    from oomech.calibration import targets
+
+    t = np.arange(0.0, 5.0, 0.5)
+    F = np.vstack([np.sin(t), 2 * np.sin(t), np.full_like(t, np.nan)])
+    ds = xr.Dataset({"force": (("specimen", "time"), F), "volume_zp": (("specimen", "image"), np.ones((3, 2))),
+                     "image_time": (("specimen", "image"), np.array([[0, 1.0], [0, 1.5], [0, 2.0]])),
+                     "D": ("specimen", [140.0, 145.0, 150.0]), "t_zp": ("specimen", [14.0, 15.0, 16.0])},
+                    coords={"time": t}, attrs={"case": "compression", "protocol": "relaxation"})
+    tg = targets.specimens(ds)
+    assert [x.D for x in tg] == [140.0, 145.0] and tg[1].t_zp == 15.0
+    assert np.array_equal(tg[1].force, 2 * np.sin(t)) and np.array_equal(tg[1].image_time, [0.0, 1.5])
+    assert tg[0].pixel_um is None and np.isnan(tg[0].volume_op).all()
+    with pytest.raises(InputError, match="specimen"):
+        targets.specimens(ds.isel(specimen=0))
