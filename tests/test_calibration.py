@@ -228,6 +228,41 @@ def test_compression_relaxation_identifies_the_parameters_without_specimen_scatt
         assert est[n].profile_interval[0] <= truth[n] <= est[n].profile_interval[1], est[n]
 
 
+@pytest.mark.slow
+@pytest.mark.skipif(not REF_SUR.exists(), reason="the reference surrogate is not committed")
+def test_a_cyclic_protocol_beside_the_relaxation_separates_nu_and_beta():
+    """The same scatter-free data (noise seed 3) plus compression cyclic curves: fitted
+    together, nu and beta are pinned twice as tightly as by relaxation alone (measured
+    sd(ln nu) 0.047 against 0.108, sd(beta) 7.9 against 15.5) and land inside their
+    intervals (relaxation alone: nu 2.5 sd off along the ridge, beta at the box end)."""
+    from oomech import pipeline
+    from oomech.calibration import models, targets
+    from oomech.datasets import synth
+    from oomech.fom import protocol
+    from oomech.surrogate import modelfile
+
+    m = modelfile.load(REF_SUR)
+    truth = pipeline.TRUTH
+    D, t_zp = 142.71, 14.43
+    space = models.ParameterSpace(m.box, tuple(truth), workflow.default_held(m, tuple(truth)))
+    rng = np.random.default_rng(3)
+
+    def data(name):
+        prot = protocol.named(name, D)
+        t = np.arange(0.0, prot.duration, 0.1)
+        ti = synth.image_times(prot, D)
+        b = targets.Target("compression", name, t, np.zeros_like(t), ti, np.ones_like(ti), np.ones_like(ti), D, t_zp)
+        p = models.SurrogateModel(m, [b], space).predict(space.unit_of(truth)[None, :])[0]
+        return dataclasses.replace(b, force=p["force"][0] + rng.normal(0, 0.2, t.size),
+                                   volume_zp=p["volume_zp"][0] + rng.normal(0, 0.001, ti.size),
+                                   volume_op=p["volume_op"][0])
+    r = workflow.run(m, [data("relaxation"), data("cyclic")], verify="none")
+    est = {e.name: e for e in r.estimates}
+    for n in truth:
+        assert est[n].status == "identifiable" and est[n].interval[0] <= truth[n] <= est[n].interval[1], est[n]
+    assert est["nu"].sd_log < 0.07 and est["beta"].sd_log < 10.5, (est["nu"], est["beta"])
+
+
 def test_correlated_pairs_are_named_strongest_first():
     C = np.array([[1.0, 0.2, -0.97, np.nan], [0.2, 1.0, 0.5, 0.99], [-0.97, 0.5, 1.0, 0.0], [np.nan, 0.99, 0.0, 1.0]])
     assert uncertainty.correlated_pairs(C, list("abcd")) == [{"a": "b", "b": "d", "r": 0.99},
