@@ -182,6 +182,29 @@ def test_the_truth_space_holds_the_truth_and_maps_back_to_it():
 REF_SUR = Path(__file__).resolve().parent.parent / "datasets" / "reference" / "surrogate.npz"
 
 
+def _scatter_free(m, truth, protocols, seed=3, D=142.71, t_zp=14.43):
+    """Compression curves of surrogate ``m`` at ``truth`` (one target per protocol, at one
+    geometry, 10 Hz force with 0.2 uN noise, ZP images at synth's times with 0.001 noise)
+    and the parameter space freeing every truth key."""
+    from oomech.calibration import models, targets
+    from oomech.datasets import synth
+    from oomech.fom import protocol
+
+    space = models.ParameterSpace(m.box, tuple(truth), workflow.default_held(m, tuple(truth)))
+    rng = np.random.default_rng(seed)
+    out = []
+    for name in protocols:
+        prot = protocol.named(name, D)
+        t = np.arange(0.0, prot.duration, 0.1)
+        ti = synth.image_times(prot, D)
+        b = targets.Target("compression", name, t, np.zeros_like(t), ti, np.ones_like(ti), np.ones_like(ti), D, t_zp)
+        p = models.SurrogateModel(m, [b], space).predict(space.unit_of(truth)[None, :])[0]
+        out.append(dataclasses.replace(b, force=p["force"][0] + rng.normal(0, 0.2, t.size),
+                                       volume_zp=p["volume_zp"][0] + rng.normal(0, 0.001, ti.size),
+                                       volume_op=p["volume_op"][0]))
+    return out
+
+
 @pytest.mark.slow
 @pytest.mark.skipif(not REF_SUR.exists(), reason="the reference surrogate is not committed")
 def test_compression_relaxation_identifies_the_parameters_without_specimen_scatter():
@@ -194,27 +217,12 @@ def test_compression_relaxation_identifies_the_parameters_without_specimen_scatt
     both set the fibres' relaxation rate: their correlation is reported (-1.00 here), the
     estimate can slide along that ridge beyond the linear interval, and the profile
     interval covers the truth."""
-    import dataclasses
-
     from oomech import pipeline
-    from oomech.calibration import models, targets
-    from oomech.fom import protocol
     from oomech.surrogate import modelfile
 
     m = modelfile.load(REF_SUR)
     truth = pipeline.TRUTH
-    D, t_zp = 142.71, 14.43
-    prot = protocol.relaxation(D)
-    tr = prot.times[1]
-    t = np.arange(0.0, prot.duration, 0.1)
-    ti = np.array([0.0, tr / 3, 2 * tr / 3, tr, tr + 150, tr + 300])
-    blank = targets.Target("compression", "relaxation", t, np.zeros_like(t), ti, np.ones_like(ti),
-                           np.ones_like(ti), D, t_zp)
-    space = models.ParameterSpace(m.box, tuple(truth), workflow.default_held(m, tuple(truth)))
-    p = models.SurrogateModel(m, [blank], space).predict(space.unit_of(truth)[None, :])[0]
-    rng = np.random.default_rng(3)
-    tg = dataclasses.replace(blank, force=p["force"][0] + rng.normal(0, 0.2, t.size),
-                             volume_zp=p["volume_zp"][0] + rng.normal(0, 0.001, ti.size), volume_op=p["volume_op"][0])
+    tg = _scatter_free(m, truth, ["relaxation"])[0]
     r = workflow.run(m, [tg], verify="none")
     est = {e.name: e for e in r.estimates}
     assert set(est) == set(truth)
@@ -224,6 +232,7 @@ def test_compression_relaxation_identifies_the_parameters_without_specimen_scatt
     assert est["c0"].sd_log < 0.02 and est["k_ref"].sd_log < 0.1
     pairs = {(q["a"], q["b"]): q["r"] for q in uncertainty.correlated_pairs(r.laplace.correlation, list(r.space.free))}
     assert pairs.get(("nu", "beta"), 0.0) < -0.95, pairs
+    assert est["nu"].sd_log > 0.07 and est["beta"].sd_log > 10.5     # the ridge: see the cyclic test
     for n in ("nu", "beta"):
         assert est[n].profile_interval[0] <= truth[n] <= est[n].profile_interval[1], est[n]
 
@@ -236,27 +245,11 @@ def test_a_cyclic_protocol_beside_the_relaxation_separates_nu_and_beta():
     sd(ln nu) 0.047 against 0.108, sd(beta) 7.9 against 15.5) and land inside their
     intervals (relaxation alone: nu 2.5 sd off along the ridge, beta at the box end)."""
     from oomech import pipeline
-    from oomech.calibration import models, targets
-    from oomech.datasets import synth
-    from oomech.fom import protocol
     from oomech.surrogate import modelfile
 
     m = modelfile.load(REF_SUR)
     truth = pipeline.TRUTH
-    D, t_zp = 142.71, 14.43
-    space = models.ParameterSpace(m.box, tuple(truth), workflow.default_held(m, tuple(truth)))
-    rng = np.random.default_rng(3)
-
-    def data(name):
-        prot = protocol.named(name, D)
-        t = np.arange(0.0, prot.duration, 0.1)
-        ti = synth.image_times(prot, D)
-        b = targets.Target("compression", name, t, np.zeros_like(t), ti, np.ones_like(ti), np.ones_like(ti), D, t_zp)
-        p = models.SurrogateModel(m, [b], space).predict(space.unit_of(truth)[None, :])[0]
-        return dataclasses.replace(b, force=p["force"][0] + rng.normal(0, 0.2, t.size),
-                                   volume_zp=p["volume_zp"][0] + rng.normal(0, 0.001, ti.size),
-                                   volume_op=p["volume_op"][0])
-    r = workflow.run(m, [data("relaxation"), data("cyclic")], verify="none")
+    r = workflow.run(m, _scatter_free(m, truth, ["relaxation", "cyclic"]), verify="none")
     est = {e.name: e for e in r.estimates}
     for n in truth:
         assert est[n].status == "identifiable" and est[n].interval[0] <= truth[n] <= est[n].interval[1], est[n]
