@@ -50,8 +50,7 @@ def main(argv=None):
     t1 = time.perf_counter()
     pop = population.calibrate_specimens(m, targets.load_specimens(a.data), verify="none")
     t2 = time.perf_counter()
-    skipped = dict(pop.skipped)
-    idx = [k for k in range(len(rec["specimens"])) if k not in skipped]
+    idx = list(pop.indices)
     out = {"surrogate": a.surrogate, "data": a.data, "machine": platform.platform(),
            "seconds": {"mean_curve": t1 - t0, "per_specimen": t2 - t1},
            "mean_curve": [{"name": e.name, "value": e.value, "interval95": list(e.interval), "status": e.status,

@@ -53,6 +53,7 @@ class Population:
     specimens: tuple              # one workflow.CalibrationResult per calibrated specimen
     estimates: tuple              # one PopulationEstimate per free parameter
     skipped: tuple = ()           # (index, reason) of specimens the model could not take
+    indices: tuple = ()           # input index of each calibrated specimen
 
 
 def pool(results) -> tuple:
@@ -80,20 +81,22 @@ def pool(results) -> tuple:
     return tuple(out)
 
 
-def calibrate_specimens(surrogate, targets, progress=None, **run_kwargs) -> Population:
+def calibrate_specimens(surrogate, targets, on_specimen=None, **run_kwargs) -> Population:
     """Calibrate each target (one specimen each, e.g. :func:`targets.specimens`) on its own
     with :func:`workflow.run` (``run_kwargs`` passed on) and pool the estimates. A
     specimen the surrogate cannot take (its geometry outside the training box) is
-    skipped with the reason, logged and kept in :attr:`Population.skipped`."""
+    skipped with the reason, logged and kept in :attr:`Population.skipped`. ``on_specimen``
+    (done, total) is called after each specimen."""
     from oomech.calibration import workflow
 
     targets = list(targets)
     if len(targets) < 2:
         raise InputError("specimens", f"per-specimen calibration needs at least 2 specimens, got {len(targets)}")
-    results, skipped = [], []
+    results, skipped, indices = [], [], []
     for k, t in enumerate(targets):
         try:
             results.append(workflow.run(surrogate, [t], **run_kwargs))
+            indices.append(k)
         except InputError as exc:
             if exc.field != "data":
                 raise
@@ -101,12 +104,12 @@ def calibrate_specimens(surrogate, targets, progress=None, **run_kwargs) -> Popu
             log.warning("specimen %d/%d skipped: %s", k + 1, len(targets), exc)
         else:
             log.info("specimen %d/%d calibrated (D %.2f um, t_zp %.2f um)", k + 1, len(targets), t.D, t.t_zp)
-        if progress:
-            progress(k + 1, len(targets))
+        if on_specimen:
+            on_specimen(k + 1, len(targets))
     if len(results) < 2:
         raise InputError("specimens", f"only {len(results)} of {len(targets)} specimens could be calibrated: "
                          + "; ".join(r for _, r in skipped))
-    return Population(tuple(results), pool(results), tuple(skipped))
+    return Population(tuple(results), pool(results), tuple(skipped), tuple(indices))
 
 
 def table(pop: Population) -> dict:
@@ -116,5 +119,6 @@ def table(pop: Population) -> dict:
                            "se_centre": e.se_centre, "sd_between": e.sd_between, "sd_within": e.sd_within,
                            "log_scale": e.log_scale, "values": list(e.values), "n_identifiable": e.n_identifiable}
                           for e in pop.estimates],
-            "specimens": [{"D": r.targets[0].D, "t_zp": r.targets[0].t_zp, "values": r.values,
-                           "status": {e.name: e.status for e in r.estimates}} for r in pop.specimens]}
+            "specimens": [{"index": k, "D": r.targets[0].D, "t_zp": r.targets[0].t_zp, "values": r.values,
+                           "status": {e.name: e.status for e in r.estimates}}
+                          for k, r in zip(pop.indices or range(len(pop.specimens)), pop.specimens)]}

@@ -430,9 +430,10 @@ def _calibrate_specimens(args, sur, free, quantities, progress) -> int:
     tg = targets.load_specimens(args.data[0])
     pop = population.calibrate_specimens(sur, tg, free=free, held=_float_assignments(args.hold, "--hold"),
                                          objective=objective.Objective(quantities=quantities), verify=args.verify,
-                                         mesh=args.mesh, seed=args.seed, polish=args.polish, progress=None)
+                                         mesh=args.mesh, seed=args.seed, polish=args.polish, progress=progress,
+                                         on_specimen=lambda k, n: log.info("specimens done: %d/%d", k, n))
     out = Path(args.out)
-    for k, r in enumerate(pop.specimens):
+    for k, r in zip(pop.indices, pop.specimens):
         report.write(r, out / f"specimen_{k:02d}")
     tab = population.table(pop)
     io.write_json(tab, out / "population.json")

@@ -299,7 +299,7 @@ def test_per_specimen_calibration_recovers_each_specimen_and_the_population(sur)
     out = dataclasses.replace(tgs[0], D=400.0)
     pop2 = population.calibrate_specimens(sur, [out] + tgs[1:3], verify="none", profile_points=3)
     assert [k for k, _ in pop2.skipped] == [0] and "D = 400" in pop2.skipped[0][1]
-    assert len(pop2.specimens) == 2
+    assert pop2.indices == (1, 2) and [sp["index"] for sp in population.table(pop2)["specimens"]] == [1, 2]
 
 
 def test_a_measurement_file_splits_into_its_specimens():
