@@ -48,7 +48,8 @@ def main(argv=None):
     ap.add_argument("--sampling", nargs="+", choices=["element", "point"], default=["element", "point"],
                     help="ECSW sampling units compared (each trained on the same runs)")
     ap.add_argument("--tests", type=int, default=4)
-    ap.add_argument("--modes", type=int, nargs="+", default=[5, 10, 20, 40])
+    ap.add_argument("--modes", type=int, nargs="*", default=[5, 10, 20, 40],
+                    help="u modes of the error-vs-modes study (none: skip it)")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     log = logging.getLogger("rom_galerkin")

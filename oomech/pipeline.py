@@ -64,6 +64,11 @@ def _solver_of(s_info) -> dict:
     return dict((s_info or {}).get("solver") or {})
 
 
+def _fom_solver(s_info) -> dict | None:
+    """:func:`_solver_of` as ``simulate`` and the workflows take it (None: the defaults)."""
+    return _fom_solver(s_info)
+
+
 def sha256_file(path) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as fh:
@@ -213,7 +218,7 @@ class Runner:
             m = modelfile.load(s_info["model"])
             fit = [targets.load(f["file"]) for f in y_info["files"] if f["role"] == "fit"]
             # the verifying FOM is the one the surrogate's campaign was generated with
-            res = workflow.run(m, fit, free=free, verify="fom", mesh=self.p.mesh, solver=_solver_of(s_info) or None)
+            res = workflow.run(m, fit, free=free, verify="fom", mesh=self.p.mesh, solver=_fom_solver(s_info))
             table = rep.write(res, d)
             return {"values": res.values, "held": res.space.held, "table": table, "timing": res.seconds,
                     "free": list(res.space.free), "free_from": "screening" if free else "all box parameters"}
@@ -232,7 +237,7 @@ class Runner:
             space = models.ParameterSpace(m.box, tuple(c_info["values"]), c_info["held"])
             # every protocol side by side (the fitted one included): data, FOM, surrogate, ROM
             pv = validation.predict_protocols(space, space.unit_of(c_info["values"]), fit + val, mesh=self.p.mesh,
-                                              surrogate=m, solver=_solver_of(s_info) or None)
+                                              surrogate=m, solver=_fom_solver(s_info))
             rom = rom_predictions(c_info["values"], c_info["held"], fit + val) if self.p.rom else {}
             from oomech.calibration import objective as objective_mod
             for t in fit + val:
@@ -242,7 +247,7 @@ class Runner:
             if truth:        # synthetic data: the FOM at their truth, the floor scatter and noise set
                 ts, tu = validation.truth_space(space, truth)
                 tv = validation.predict_protocols(ts, tu, fit + val, mesh=self.p.mesh,
-                                                  solver=_solver_of(s_info) or None)
+                                                  solver=_fom_solver(s_info))
                 for k, e in tv.items():
                     pv[k]["truth"], pv[k]["truth_pred"] = e["fom"], e["pred"]
             _validation_figure(fit + val, pv, d / "validation.png", rom)
@@ -265,7 +270,7 @@ class Runner:
             cm = mesh_mod.build("compression", mesh_mod.Geometry(), self.p.mesh)
             t0 = time.perf_counter()
             ds = simulate("compression", "relaxation", Parameters(vals), mesh=cm, fields=True,
-                          solver=_solver_of(s_info) or None)
+                          solver=_fom_solver(s_info))
             secs = time.perf_counter() - t0
             S = spaces.build_spaces(cm)
             k = int(np.argmin(np.abs(ds.step_time.values - float(ds.attrs["protocol_times"][1]))))
@@ -318,7 +323,7 @@ class Runner:
             m.predict(x, check=False)
         sur = (time.perf_counter() - t0) / 100
         t0 = time.perf_counter()
-        simulate("compression", "relaxation", None, mesh=self.p.mesh, solver=_solver_of(s_info) or None)
+        simulate("compression", "relaxation", None, mesh=self.p.mesh, solver=_fom_solver(s_info))
         fom = time.perf_counter() - t0
         return {"fom_seconds_relaxation": fom, "surrogate_seconds_4_protocols": sur, "speedup": fom / sur,
                 "mesh": self.p.mesh, "fom_solver": _solver_of(s_info)}

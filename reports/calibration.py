@@ -104,13 +104,19 @@ def markdown(table) -> str:
     return "\n".join(out) + "\n"
 
 
-def _pairs_lines(pairs) -> list:
+def pairs_sentence(pairs) -> str:
+    """The report's sentence on the strongly correlated pairs ("" when there are none);
+    the Markdown and HTML reports both use it."""
     if not pairs:
-        return []
-    return ["", "Strongly correlated pairs (Laplace, |r| >= 0.95): "
+        return ""
+    return ("Strongly correlated pairs (Laplace, |r| >= 0.95): "
             + ", ".join(f"{p['a']}-{p['b']} {p['r']:+.2f}" for p in pairs)
             + ". The data determine a combination of each pair better than either; along that ridge "
-              "the linear interval can be too short, read the profile interval."]
+              "the linear interval can be too short, read the profile interval.")
+
+
+def _pairs_lines(pairs) -> list:
+    return ["", pairs_sentence(pairs)] if pairs else []
 
 
 def curves_dataset(result):

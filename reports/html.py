@@ -107,10 +107,8 @@ def write_report(out, state, preset="") -> Path:
                                               "sd_log_numerical", "interval95", "status"]),
               _table(c.get("rows", [])), _img(out / "calibrate" / "fit.png", "fit: data, surrogate, FOM")]
     if c.get("correlated_pairs"):
-        parts.append("<p>Strongly correlated pairs (Laplace, |r| ≥ 0.95): " + html.escape(", ".join(
-            f"{q['a']}–{q['b']} {q['r']:+.2f}" for q in c["correlated_pairs"])) + ". The data determine a "
-            "combination of each pair better than either; along that ridge the linear interval can be too "
-            "short, the profile interval is the one to read.</p>")
+        from oomech.reports.calibration import pairs_sentence
+        parts.append(f"<p>{html.escape(pairs_sentence(c['correlated_pairs']))}</p>")
     td = c.get("time_discretisation_force_error_rms") or {}
     if td:
         parts.append("<p>sd_log adds the data (Laplace), surrogate (ensemble members) and numerical parts; the "

@@ -41,9 +41,10 @@ def summary(pred_blocks: dict, ref_blocks: dict) -> dict:
             e = {f"{q}_max_error_pp_mean": float(pp.mean()), f"{q}_max_error_pp_max": float(pp.max())}
         per_tag.setdefault(tag, {}).update(e)
     out["per_protocol"] = per_tag
-    def worst(k, agg=max):
-        return float(agg(v[k] for v in per_tag.values() if k in v))
-    out["force_nrmse"] = float(np.mean([v["force_nrmse_mean"] for v in per_tag.values()]))
+    def worst(k):          # nan where no block has the quantity (a volumes-only model)
+        return float(max((v[k] for v in per_tag.values() if k in v), default=np.nan))
+    nr = [v["force_nrmse_mean"] for v in per_tag.values() if "force_nrmse_mean" in v]
+    out["force_nrmse"] = float(np.mean(nr)) if nr else float("nan")
     out["force_nrmse_worst_protocol"] = worst("force_nrmse_mean")
     out["force_max_error"] = worst("force_max_error_max")
     out["volume_zp_max_error_pp"] = worst("volume_zp_max_error_pp_max")

@@ -27,7 +27,8 @@ def fake_run(tmp_path):
              "surrogate": {"test": {"force_nrmse": 0.01, "per_protocol": {"a": {"force_nrmse_mean": 0.01}}}},
              "calibrate": {"table": {"rows": [{"protocol": "compression_relaxation", "fom.r2_force": 0.995}],
                                      "estimates": [{"name": "c0", "value": 1.0, "sd_log": 0.1, "interval95": [0.9, 1.1],
-                                                    "status": "identifiable"}], "seconds": {"search": 1.0, "uncertainty": 1.0}}},
+                                                    "status": "identifiable"}], "seconds": {"search": 1.0, "uncertainty": 1.0},
+                                     "correlated_pairs": [{"a": "nu", "b": "beta", "r": -0.99}]}},
              "speed": {"fom_seconds_relaxation": 8.0, "surrogate_seconds_4_protocols": 1e-4, "speedup": 8e4, "mesh": "coarse"},
              "rom": {"status": "not available"}, "discrepancy": {"status": "not available"}}
     return html.write_report(tmp_path, state, "quick")
@@ -41,6 +42,7 @@ def test_report_is_self_contained_and_its_metrics_are_written(tmp_path):
     import json
     m = json.loads((tmp_path / "report.json").read_text())
     assert m["calibration.fom_r2_force"] == 0.995 and m["surrogate.speedup"] == 8e4
+    assert "nu-beta -0.99" in text          # the correlated pair, named as in the Markdown report
 
 
 @pytest.mark.skipif(shutil.which("chromium") is None, reason="Debian's chromium is not installed (.ci/run installs it)")

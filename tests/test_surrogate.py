@@ -128,6 +128,11 @@ def test_metrics_definitions():
     assert metrics.force_nrmse(pred, ref)[0] == pytest.approx(np.sqrt(1 / 3) / 10)
     assert metrics.curve_errors(pred, ref, "force")[0] == pytest.approx(0.1)
     assert metrics.curve_errors(ref / 100 + 0.002, ref / 100, "volume_zp")[0] == pytest.approx(0.2)
+    # blocks without forces (a volumes-only model) summarise with nan force metrics
+    v = ref / 100
+    s = metrics.summary({("a", "volume_zp"): v + 0.003}, {("a", "volume_zp"): v})
+    assert s["volume_zp_max_error_pp"] == pytest.approx(0.3)
+    assert np.isnan(s["force_nrmse"]) and np.isnan(s["force_max_error"])
 
 
 def test_spread_calibration_of_gaussian_errors():
