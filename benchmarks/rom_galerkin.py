@@ -10,7 +10,8 @@ the offline cost (basis, supremizers, ECSW training), then for every test sample
 (on the snapshots' mesh and solver table), the plain Galerkin ROM and the hyper-reduced ones (ECSW on
 elements and on quadrature points, trained on the same runs), each timed, with force
 error max|dF|/max F and ZP volume error (pp) against the FOM on the FOM's steps; and the
-error vs the number of modes (plain Galerkin, first test samples).
+error vs the number of modes (plain Galerkin, first test samples); error and speed-up vs
+the number of sampled elements (ECSW tolerances from one training, first test samples).
 """
 from __future__ import annotations
 
@@ -48,6 +49,9 @@ def main(argv=None):
     ap.add_argument("--sampling", nargs="+", choices=["element", "point"], default=["element", "point"],
                     help="ECSW sampling units compared (each trained on the same runs)")
     ap.add_argument("--tests", type=int, default=4)
+    ap.add_argument("--ecsw-sweep", dest="ecsw_sweep", type=float, nargs="*", default=[0.1, 0.03, 0.01, 0.003],
+                    help="ECSW tolerances of the error-vs-sampled-elements study (first sampling unit; none: skip)")
+    ap.add_argument("--sweep-tests", dest="sweep_tests", type=int, default=2)
     ap.add_argument("--modes", type=int, nargs="*", default=[5, 10, 20, 40],
                     help="u modes of the error-vs-modes study (none: skip it)")
     args = ap.parse_args(argv)
@@ -67,10 +71,11 @@ def main(argv=None):
     fom_solver = rom.meta["fom_solver"]        # the snapshots' time integration, for FOM and ROM alike
     tr = snap.where("train")
     pl, gl = zip(*[split(x) for x in tr.X[: args.ecsw_samples]])
-    hypers, t_ecsw = {}, {}
+    hypers, t_ecsw, trainings = {}, {}, {}
     for unit in args.sampling:
         t0 = time.perf_counter()
-        hypers[f"ecsw_{unit}"] = galerkin.train_ecsw(rom, list(pl), list(gl), tol=args.ecsw_tol, every=2, unit=unit)
+        trainings[unit] = galerkin.ecsw_training(rom, list(pl), list(gl), every=2, unit=unit)
+        hypers[f"ecsw_{unit}"] = galerkin.sampled(rom, trainings[unit], args.ecsw_tol)
         t_ecsw[unit] = time.perf_counter() - t0
         log.info("basis %.1f s, ECSW (%ss) %.1f s: %s", t_basis, unit, t_ecsw[unit], hypers[f"ecsw_{unit}"].meta["ecsw"])
     models = {"galerkin": rom} | hypers
@@ -92,6 +97,27 @@ def main(argv=None):
             r |= {f"{name}_{k}": v for k, v in errors(ds, fom).items()}
         rows.append(r)
         log.info("test %d: %s", i, {k: round(v, 5) if isinstance(v, float) else v for k, v in r.items()})
+    # error and speed vs the number of sampled elements: one training, several tolerances
+    sweep = []
+    unit = args.sampling[0]
+    for tol in args.ecsw_sweep:
+        h = galerkin.sampled(rom, trainings[unit], tol)
+        row = {"tol": tol, "unit": unit} | {k: h.meta["ecsw"][k] for k in ("residual", "zp_elements", "op_elements",
+                                                                           "zp_sampled", "op_sampled", "of")}
+        per = []
+        for i, x in enumerate(te.X[: args.sweep_tests]):
+            p, g = split(x)
+            t0 = time.perf_counter()
+            ds = galerkin.simulate(h, params=p, geometry=g, max_wall=4 * rows[i]["fom_seconds"])
+            secs = time.perf_counter() - t0
+            per.append({"status": ds.attrs["status"], "speedup": rows[i]["fom_seconds"] / secs}
+                       | errors(ds, foms[tuple(x)]))
+        row |= {"status": [q["status"] for q in per],
+                "force_error_max": max(q["force_error_max"] for q in per),
+                "volume_zp_error_pp": max(q["volume_zp_error_pp"] for q in per),
+                "speedup_mean": float(np.mean([q["speedup"] for q in per]))}
+        sweep.append(row)
+        log.info("ECSW sweep %s", row)
     modes = []
     ku_max = rom.blocks["u"][1] - rom.n_supremizers
     for k in args.modes:
@@ -121,6 +147,7 @@ def main(argv=None):
            "modes": rom.blocks, "supremizers": rom.n_supremizers, "inf_sup": rom.meta["inf_sup"],
            "offline_seconds": {"basis_and_supremizers": t_basis} | {f"ecsw_training_{u}": t for u, t in t_ecsw.items()},
            "ecsw": {u: h.meta["ecsw"] for u, h in hypers.items()}, "tests": rows, "error_vs_modes": modes,
+           "error_vs_sampled_elements": sweep,
            "summary": {name: {"force_error_max": agg("force_error_max", name),
                               "volume_zp_error_pp": agg("volume_zp_error_pp", name),
                               "speedup_mean": float(np.mean([r["fom_seconds"] / r[f"{name}_seconds"] for r in rows]))}

@@ -549,41 +549,69 @@ def ecsw_matrix(rom: GalerkinROM, runs, unit: str = "element"):
     return np.concatenate(rows, axis=0)
 
 
-def train_ecsw(rom: GalerkinROM, params_list, geometries=None, tol=1e-3, protocol=None, every=1,
-               progress=None, unit: str = "element") -> GalerkinROM:
-    """ECSW sample and weights from plain-Galerkin runs at ``params_list`` over
-    ``protocol`` (default: the training protocol), using every ``every``-th step. ``unit``:
-    sample whole elements, or single quadrature points ("point": the empirical quadrature
-    of EQP with ECSW's non-negative weights; a finer choice, so fewer points to evaluate
-    than whole elements would carry)."""
+@dataclasses.dataclass(frozen=True)
+class ECSWTraining:
+    """The ECSW training problem of one set of plain-Galerkin runs: G (rows: reduced-
+    residual components of every recorded step, normalised per step; columns: ZP then OP
+    elements or points), for any number of tolerances (:func:`sampled`)."""
+    G: np.ndarray
+    unit: str
+    zp_shape: tuple               # (elements, points per element)
+    op_shape: tuple
+    k: int                        # reduced dimension (rows per step)
+    failed: tuple = ()            # reasons of training runs that did not finish
+
+
+def ecsw_training(rom: GalerkinROM, params_list, geometries=None, protocol=None, every=1, progress=None,
+                  unit: str = "element") -> ECSWTraining:
+    """Plain-Galerkin runs at ``params_list`` over ``protocol`` (default: the training
+    protocol), every ``every``-th step recorded, and their ECSW matrix."""
     _checked_unit(unit)              # before the training runs, not after
     rom0 = rom.without_sampling()
-    runs = []
+    runs, failed = [], []
     for i, p in enumerate(params_list):
         rec = []
         traj, R, _ = integrate(rom0, p, None if geometries is None else geometries[i], protocol, record=rec)
         rec = rec[::max(int(every), 1)]
         if traj.status != "ok":
             log.warning("ECSW training run %d failed (%s); its converged steps are used", i, traj.reason)
+            failed.append(traj.reason)
         runs.append((R, rec))
         if progress:
             progress(i + 1, len(params_list))
-    G = ecsw_matrix(rom0, runs, unit)
-    b = G.sum(axis=1)
-    xi, res = sparse_nnls(G, b, tol)
-    zp_shape = runs[0][0].S.zp.shape
+    S = runs[0][0].S
+    return ECSWTraining(ecsw_matrix(rom0, runs, unit), unit, tuple(S.zp.shape[:2]), tuple(S.op.shape[:2]), rom0.k,
+                        tuple(failed))
+
+
+def sampled(rom: GalerkinROM, training: ECSWTraining, tol: float) -> GalerkinROM:
+    """A copy of ``rom`` with the ECSW sample and weights that meet ``tol`` on ``training``
+    (neither argument is modified)."""
+    if training.k != rom.k:
+        raise InputError("rom", f"the ECSW training has {training.k} reduced dofs, the basis {rom.k}")
+    G, unit = training.G, training.unit
+    xi, res = sparse_nnls(G, G.sum(axis=1), tol)
+    zp_shape, op_shape = training.zp_shape, training.op_shape
     n_zp = zp_shape[0] * (zp_shape[1] if unit == "point" else 1)
     sel = np.nonzero(xi > 0)[0]
     zp = sel[sel < n_zp]
     op = sel[sel >= n_zp] - n_zp
-    return rom0.with_sampling(zp, xi[zp], op, xi[n_zp + op], sampling=unit,
-                              ecsw={"tol": tol, "residual": res, "unit": unit,
-                                    "training_steps": int(G.shape[0] // rom.k),
-                                    "zp_sampled": int(zp.size), "op_sampled": int(op.size),
-                                    "zp_of": int(n_zp), "of": int(G.shape[1]),
-                                    # the evaluated elements (a point sample touches fewer)
-                                    "zp_elements": int(np.unique(zp // zp_shape[1]).size if unit == "point"
-                                                       else zp.size),
-                                    "op_elements": int(np.unique(op // runs[0][0].S.op.shape[1]).size
-                                                       if unit == "point" else op.size),
-                                    "of_elements": int(zp_shape[0] + runs[0][0].S.op.shape[0])})
+    return rom.without_sampling().with_sampling(
+        zp, xi[zp], op, xi[n_zp + op], sampling=unit,
+        ecsw={"tol": tol, "residual": res, "unit": unit, "training_steps": int(G.shape[0] // training.k),
+              "zp_sampled": int(zp.size), "op_sampled": int(op.size), "zp_of": int(n_zp), "of": int(G.shape[1]),
+              # the evaluated elements (a point sample touches fewer)
+              "zp_elements": int(np.unique(zp // zp_shape[1]).size if unit == "point" else zp.size),
+              "op_elements": int(np.unique(op // op_shape[1]).size if unit == "point" else op.size),
+              "of_elements": int(zp_shape[0] + op_shape[0])})
+
+
+def train_ecsw(rom: GalerkinROM, params_list, geometries=None, tol=1e-3, protocol=None, every=1,
+               progress=None, unit: str = "element") -> GalerkinROM:
+    """ECSW sample and weights from plain-Galerkin runs at ``params_list`` over
+    ``protocol`` (default: the training protocol), using every ``every``-th step. ``unit``:
+    sample whole elements, or single quadrature points ("point": the empirical quadrature
+    of EQP with ECSW's non-negative weights; a finer choice, so fewer points to evaluate
+    than whole elements would carry). :func:`ecsw_training` and :func:`sampled` apart
+    serve several tolerances from one set of training runs."""
+    return sampled(rom, ecsw_training(rom, params_list, geometries, protocol, every, progress, unit), tol)

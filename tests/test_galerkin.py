@@ -218,6 +218,22 @@ def test_ecsw_samples_fewer_elements_and_stays_close(rom, fom_runs, tmp_path, un
         modelfile.load_galerkin(bad)
 
 
+def test_one_ecsw_training_serves_several_tolerances(rom):
+    # the training runs once; a looser tolerance keeps no more elements and a larger
+    # residual, each meets its tolerance, and neither the training nor the ROM is modified
+    small = rom.truncated(6, 6, 2)
+    tr = galerkin.ecsw_training(small, [{"c0": C0[0]}], protocol=PROT)
+    G0 = tr.G.copy()
+    loose, tight = galerkin.sampled(small, tr, 1e-1), galerkin.sampled(small, tr, 1e-3)
+    el, et = loose.meta["ecsw"], tight.meta["ecsw"]
+    assert el["residual"] <= 1e-1 and et["residual"] <= 1e-3 and el["residual"] > et["residual"]
+    assert el["zp_sampled"] + el["op_sampled"] < et["zp_sampled"] + et["op_sampled"]
+    assert np.array_equal(tr.G, G0) and not small.hyper_reduced
+    from oomech.errors import InputError
+    with pytest.raises(InputError, match="reduced dofs"):
+        galerkin.sampled(rom, tr, 1e-2)
+
+
 def test_rom_integrates_with_the_solver_table_of_its_snapshots():
     # snapshots of the FOM with the fibre update in 4 sub-steps: the ROM records that table
     # and, on the FOM's steps, reproduces a training run only when it uses it too
