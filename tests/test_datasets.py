@@ -462,6 +462,24 @@ def test_gridded_reference_spec_is_the_substepped_one_on_a_step_grid():
         assert 120 <= g.step_times(ps, ps.build(g.reference_D)).size <= 160
 
 
+def test_default_mesh_fields_spec_is_the_coarse_one_on_the_default_mesh():
+    """The ROM's speed vs mesh size compares the same samples: the default-mesh fields
+    campaign differs from the coarse one in its mesh (and name) only, and its committed
+    curves belong to it."""
+    from pathlib import Path
+
+    from oomech.datasets import store
+    root = Path(__file__).parents[1] / "datasets" / "reference" / "substepped"
+    d = spec_mod.load(root / "fields_default.toml")
+    c = spec_mod.load(root / "fields.toml")
+    assert d.mesh == "default" and c.mesh == "coarse"
+    assert {k: v for k, v in d.as_dict().items() if k not in ("name", "mesh")} == \
+        {k: v for k, v in c.as_dict().items() if k not in ("name", "mesh")}
+    ds = store.open_campaign(root / "fields_default" / "campaign.nc")
+    assert ds.attrs["spec_hash"] == d.hash
+    assert set(ds["status_compression_relaxation"].values) == {"ok"}
+
+
 @pytest.mark.parametrize("campaign_dir", ["", "gridded"])
 def test_a_committed_reference_sample_regenerates(tmp_path, campaign_dir):
     """'Regenerating it reproduces it': sample 0 of a committed reference campaign (the
