@@ -66,7 +66,7 @@ def _solver_of(s_info) -> dict:
 
 def _fom_solver(s_info) -> dict | None:
     """:func:`_solver_of` as ``simulate`` and the workflows take it (None: the defaults)."""
-    return _fom_solver(s_info)
+    return _solver_of(s_info) or None
 
 
 def sha256_file(path) -> str:
