@@ -51,7 +51,8 @@ def main(argv=None):
     ap.add_argument("--tests", type=int, default=4)
     ap.add_argument("--ecsw-sweep", dest="ecsw_sweep", type=float, nargs="*", default=[0.1, 0.03, 0.01, 0.003],
                     help="ECSW tolerances of the error-vs-sampled-elements study (first sampling unit; none: skip)")
-    ap.add_argument("--sweep-tests", dest="sweep_tests", type=int, default=2)
+    ap.add_argument("--sweep-tests", dest="sweep_tests", type=int, default=2,
+                    help="test samples of the sweep (at most --tests: it reuses their FOM runs)")
     ap.add_argument("--modes", type=int, nargs="*", default=[5, 10, 20, 40],
                     help="u modes of the error-vs-modes study (none: skip it)")
     args = ap.parse_args(argv)
@@ -100,12 +101,21 @@ def main(argv=None):
     # error and speed vs the number of sampled elements: one training, several tolerances
     sweep = []
     unit = args.sampling[0]
+    n_sweep = min(args.sweep_tests, len(rows))
+    if args.ecsw_sweep and n_sweep < args.sweep_tests:
+        log.warning("--sweep-tests %d > the %d test rows run: the sweep uses %d", args.sweep_tests, len(rows), n_sweep)
     for tol in args.ecsw_sweep:
         h = galerkin.sampled(rom, trainings[unit], tol)
         row = {"tol": tol, "unit": unit} | {k: h.meta["ecsw"][k] for k in ("residual", "zp_elements", "op_elements",
                                                                            "zp_sampled", "op_sampled", "of")}
         per = []
-        for i, x in enumerate(te.X[: args.sweep_tests]):
+        for i, x in enumerate(te.X[:n_sweep]):
+            if tol == args.ecsw_tol:     # the main comparison ran this model already
+                r = rows[i]
+                per.append({"status": r[f"ecsw_{unit}_status"],
+                            "speedup": r["fom_seconds"] / r[f"ecsw_{unit}_seconds"]}
+                           | {k: r[f"ecsw_{unit}_{k}"] for k in ("force_error_max", "volume_zp_error_pp")})
+                continue
             p, g = split(x)
             t0 = time.perf_counter()
             ds = galerkin.simulate(h, params=p, geometry=g, max_wall=4 * rows[i]["fom_seconds"])

@@ -562,7 +562,9 @@ def _rom_build_galerkin(args, snap) -> int:
     print(f"POD-Galerkin ROM of {rom.case}: {rom.k} modes {rom.blocks} ({rom.n_supremizers} supremizers), "
           f"inf-sup {rom.meta['inf_sup']}, offline {rom.meta['offline_seconds']:.1f} s"
           + (f"; ECSW {e['zp_sampled']} + {e['op_sampled']} of {e['of']} {e['unit']}s "
-             f"({e['zp_elements'] + e['op_elements']} of {e['of_elements']} elements evaluated)" if e else ""))
+             f"({e['zp_elements'] + e['op_elements']} of {e['of_elements']} elements evaluated)" if e else "")
+          + (f"; {len(e['training_failed'])} ECSW training run(s) stopped early, their converged steps used"
+             if e and e.get("training_failed") else ""))
     print(f"wrote {args.out}")
     return int(not np.isfinite(rom.V).all())
 

@@ -603,7 +603,9 @@ def sampled(rom: GalerkinROM, training: ECSWTraining, tol: float) -> GalerkinROM
               # the evaluated elements (a point sample touches fewer)
               "zp_elements": int(np.unique(zp // zp_shape[1]).size if unit == "point" else zp.size),
               "op_elements": int(np.unique(op // op_shape[1]).size if unit == "point" else op.size),
-              "of_elements": int(zp_shape[0] + op_shape[0])})
+              "of_elements": int(zp_shape[0] + op_shape[0]),
+              # reasons of training runs that stopped early (their converged steps were used)
+              "training_failed": [str(r) for r in training.failed]})
 
 
 def train_ecsw(rom: GalerkinROM, params_list, geometries=None, tol=1e-3, protocol=None, every=1,

@@ -229,6 +229,11 @@ def test_one_ecsw_training_serves_several_tolerances(rom):
     assert el["residual"] <= 1e-1 and et["residual"] <= 1e-3 and el["residual"] > et["residual"]
     assert el["zp_sampled"] + el["op_sampled"] < et["zp_sampled"] + et["op_sampled"]
     assert np.array_equal(tr.G, G0) and not small.hyper_reduced
+    # the sampled ROM says which training runs stopped early (here: none)
+    assert tr.failed == () and el["training_failed"] == []
+    import dataclasses
+    failed = galerkin.sampled(small, dataclasses.replace(tr, failed=("Newton did not converge",)), 1e-1)
+    assert failed.meta["ecsw"]["training_failed"] == ["Newton did not converge"]
     from oomech.errors import InputError
     with pytest.raises(InputError, match="reduced dofs"):
         galerkin.sampled(rom, tr, 1e-2)
