@@ -218,3 +218,28 @@ def test_substeps_converge_to_ode_at_first_order(law):
     one = np.abs(law.response(F, M, fam.weights, np.ones((1, 32)), T_end).s[0] - ref).max()
     assert errs[-1] < 1e-3 < one
     assert 0.85 < order < 1.15, (order, errs)
+
+
+def test_fibre_relaxation_accelerates_itself_at_negative_beta():
+    """Eq. 12's rate grows like exp(-beta (1/s - 1)) as s falls: at beta = -156 (Table 1)
+    a family held at a fixed stretch relaxes in a burst, its rate rising many times above
+    the initial one before the family collapses onto lambda_fd = 1 (the sharp points of
+    the ZP volume curves, benchmarks/zp_kinks.py); at beta = 0 the rate only decays."""
+    from oomech.fom import zona
+    from oomech.fom.parameters import Parameters
+
+    t = np.linspace(0.0, 400.0, 2001)
+    peaks = {}
+    for beta in (-156.0, 0.0):
+        law = zona.from_params(Parameters(beta=beta).solver())
+        F, M, fam = _held_stretch_point(law)
+        rhs = _exact_rate(law, F, M, fam.weights)
+        sol = solve_ivp(rhs, (0.0, t[-1]), np.ones(fam.n), method="Radau", rtol=1e-10, atol=1e-13,
+                        dense_output=True)
+        S = sol.sol(t)
+        rate = -np.array([rhs(tt, S[:, k]) for k, tt in enumerate(t)])      # (times, families)
+        i = int(np.argmax(rate.max(axis=0)))                                 # the fastest family
+        assert S[i, -1] < 0.98                                               # it did relax
+        peaks[beta] = (rate[:, i].max() / rate[0, i], t[int(np.argmax(rate[:, i]))])
+    assert peaks[-156.0][0] > 10.0 and peaks[-156.0][1] > 10.0, peaks
+    assert peaks[0.0][0] == pytest.approx(1.0, abs=1e-9) and peaks[0.0][1] == 0.0, peaks
