@@ -5,11 +5,12 @@ V_FOM| (pp) is compared with the curve's own sharpness there: the largest second
 difference |V[j-1] - 2 V[j] + V[j+1]| within two points of the error's maximum, relative
 to the sample's median second difference, and the share of the curve's points at least
 that sharp. A smooth regression (POD of the curves + MLP) cannot follow kinks whose time
-moves with the parameters (the drained outer surface seals vertex by vertex as the
-contact grows, at times that move with every parameter); if the largest errors sit at the
-rarest, sharpest points, more samples shrink them slowly and a better fit of the smooth
-part does not reach them. Also reported: the same on the training split (what the model
-was fitted to) and the median error over samples at the worst points.
+moves with the parameters (bursts of fibre relaxation and, smaller, seal events of the
+drained surface: benchmarks/zp_kinks.py); if the largest errors sit at the rarest,
+sharpest points, more samples shrink them slowly and a better fit of the smooth part does
+not reach them. Also reported: the same on the training split (what the model was fitted
+to), the median error over samples at the worst points, and the ensemble's error /
+spread there (does the reported spread warn of them?).
 
 Run: python benchmarks/surrogate_zp_errors.py [--campaign datasets/reference/gridded/run/campaign.nc]
          [--model datasets/reference/gridded/surrogate.npz] [--out benchmarks/surrogate_zp_errors.json]
@@ -26,7 +27,9 @@ def sharpness(Y):
     return np.pad(100.0 * np.abs(np.diff(Y, 2, axis=1)), ((0, 0), (1, 1)))
 
 
-def where_errors_sit(pred, ref, breakpoints, top=6):
+def where_errors_sit(pred, ref, breakpoints, top=6, std=None):
+    """``std``: the ensemble's reported spread of ``pred``: also the error / spread at each
+    worst point and how high the spread there ranks within its curve."""
     E = 100.0 * np.abs(pred - ref)
     d2 = sharpness(ref)
     j = E.argmax(axis=1)
@@ -36,7 +39,12 @@ def where_errors_sit(pred, ref, breakpoints, top=6):
     bp = np.asarray(breakpoints)
     dist_bp = np.array([int(np.min(np.abs(bp - jj))) for jj in j])
     order = np.argsort(E.max(axis=1))[::-1][:top]
-    return {"max_error_pp": [float(E[i].max()) for i in order],
+    extra = {}
+    if std is not None:
+        S = 100.0 * np.asarray(std)
+        extra = {"error_over_spread_at_max": [float(E[i, j[i]] / S[i, j[i]]) for i in order],
+                 "spread_quantile_at_max": [float(np.mean(S[i] <= S[i, j[i]])) for i in order]}
+    return extra | {"max_error_pp": [float(E[i].max()) for i in order],
             "point_of_max": [int(j[i]) for i in order],
             "points_from_breakpoint": [int(dist_bp[i]) for i in order],
             "local_sharpness_over_median": [float(loc[i] / med[i]) for i in order],
@@ -61,9 +69,10 @@ def main(argv=None):
     out = {"campaign": a.campaign, "model": a.model, "dataset_hash": m.meta.get("dataset_hash"), "splits": {}}
     for split in ("test", "train"):
         s = cs.where(split)
-        p = m.predict(s.X, spread=False, check=False)
+        p = m.predict(s.X, spread=True, check=False)
         out["splits"][split] = {"n": int(s.n), "protocols": {
-            k[0]: where_errors_sit(p[k], s.blocks[k], cs.breakpoints[k[0]]) for k in s.blocks if k[1] == "volume_zp"}}
+            k[0]: where_errors_sit(p[k], s.blocks[k], cs.breakpoints[k[0]], std=p[k + ("std",)])
+            for k in s.blocks if k[1] == "volume_zp"}}
     write_json(out, a.out)
     for split, v in out["splits"].items():
         for tag, r in v["protocols"].items():
