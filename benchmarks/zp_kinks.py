@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import logging
+import os
 import platform
 import time
 
@@ -55,10 +56,11 @@ def second_differences(V, breakpoints, margin=3):
 
 
 def sharpest(t, V, breakpoints, top=3):
-    """The ``top`` sharpest points away from the breakpoints: (times, |d2| in pp), and the
-    median |d2| (pp) of the curve."""
+    """The ``top`` (at most) sharpest points away from the breakpoints: (times, |d2| in pp),
+    and the median |d2| (pp) of the curve."""
     d2 = second_differences(V, breakpoints)
     k = np.argsort(d2)[::-1][:top]
+    k = k[d2[k] >= 0.0]                 # fewer than ``top`` points may lie away from the breakpoints
     return t[k + 1], d2[k], float(np.median(100.0 * np.abs(np.diff(V, 2))))
 
 
@@ -113,7 +115,7 @@ def main(argv=None):
     pidx = [p.label for p in spec.protocols].index(label)
     bps = grid.breakpoint_index(spec.grid_nodes(spec.protocols[pidx]))
     out = {"spec": a.spec, "model": a.model, "protocol": a.protocol, "beta_variants": a.betas,
-           "machine": f"{platform.node()} ({platform.machine()}, {__import__('os').cpu_count()} CPUs)",
+           "machine": f"{platform.node()} ({platform.machine()}, {os.cpu_count()} CPUs)",
            "samples": []}
     for i in np.argsort(E.max(axis=1))[::-1][:a.top]:
         sample = int(te.sample[i])
