@@ -1,6 +1,7 @@
 """Intrusive POD-Galerkin ROM (with and without ECSW) vs the FOM on held-out parameters.
 
 Run: python benchmarks/rom_galerkin.py [--fields datasets/reference/substepped/fields] [--out benchmarks/rom_galerkin.json]
+     [--case compression --protocol relaxation]   (the fields' load case and protocol)
 
 Needs the field snapshots of a fields campaign (regenerate: oomech dataset generate
 datasets/reference/substepped/fields.toml --out datasets/reference/substepped/fields
@@ -41,6 +42,8 @@ def main(argv=None):
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--fields", default="datasets/reference/substepped/fields")
+    ap.add_argument("--case", default="compression", help="load case of the snapshots (and of the runs)")
+    ap.add_argument("--protocol", default="relaxation", help="protocol label of the snapshots (and of the runs)")
     ap.add_argument("--out", default="benchmarks/rom_galerkin.json")
     ap.add_argument("--energy", type=float, default=1e-10, help="POD energy left out")
     ap.add_argument("--max-modes", dest="max_modes", type=int, nargs=3, default=[60, 30, 10])
@@ -59,8 +62,14 @@ def main(argv=None):
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     log = logging.getLogger("rom_galerkin")
 
-    snap = regression.load_snapshots(args.fields)
+    snap = regression.load_snapshots(args.fields, args.case, args.protocol)
     names = list(snap.box.names)
+
+    def fom_run(p, g):
+        # the ROM's own protocol (built from its spec for this D), so both march the same load history
+        from oomech.datasets.spec import ProtocolSpec
+        prot = ProtocolSpec(rom.protocol["kind"], tuple((k, v) for k, v in rom.protocol["options"])).build(g.D)
+        return simulate(rom.case, prot, p, mesh=rom.level, geometry=g, solver=fom_solver)
 
     def split(x):
         p = dict(zip(names, map(float, x)))
@@ -86,7 +95,7 @@ def main(argv=None):
         p, g = split(x)
         r = {"sample": i}
         t0 = time.perf_counter()
-        fom = simulate("compression", "relaxation", p, mesh=rom.level, geometry=g, solver=fom_solver)
+        fom = fom_run(p, g)
         r["fom_seconds"] = time.perf_counter() - t0
         foms[tuple(x)] = fom
         for name, m in models.items():
@@ -137,8 +146,7 @@ def main(argv=None):
         es, status = [], []
         for x in te.X[:2]:
             p, g = split(x)
-            fom = foms.get(tuple(x)) or simulate("compression", "relaxation", p, mesh=rom.level, geometry=g,
-                                                solver=fom_solver)
+            fom = foms.get(tuple(x)) or fom_run(p, g)
             # a poor basis may not converge, or crawl through contact onset: give up after 2 cuts
             # or 60 s and report what converged
             ds = galerkin.simulate(m, params=p, geometry=g, stepping=solver.Stepping(max_cuts=2), max_wall=60.0)
@@ -152,7 +160,8 @@ def main(argv=None):
     def agg(key, name):
         return float(np.max([r[f"{name}_{key}"] for r in rows]))
 
-    out = {"machine": platform.platform(), "mesh": rom.level, "fields": args.fields, "fom_solver": fom_solver,
+    out = {"machine": platform.platform(), "mesh": rom.level, "fields": args.fields, "case": rom.case,
+           "protocol": rom.protocol["label"], "fom_solver": fom_solver,
            "n_train": int(tr.X.shape[0]),
            "modes": rom.blocks, "supremizers": rom.n_supremizers, "inf_sup": rom.meta["inf_sup"],
            "offline_seconds": {"basis_and_supremizers": t_basis} | {f"ecsw_training_{u}": t for u, t in t_ecsw.items()},

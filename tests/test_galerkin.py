@@ -99,7 +99,7 @@ def test_reduced_jacobian_is_the_derivative_of_the_reduced_residual(rom):
     assert errs[1] < 1e-6 and errs[1] < errs[0]           # O(h^2): exact derivative
 
 
-def _reproduces_training_and_converges(rom, fom_runs, prot):
+def _reproduces_training_and_converges(rom, fom_runs, prot, modes=(2, 6, 20)):
     # on the FOM's own steps, a training parameter comes back to the projection error
     ref0 = fom_runs[C0[0]]
     ds = galerkin.simulate(rom, protocol=prot, params={"c0": C0[0]}, step_times=ref0.step_time.values)
@@ -109,10 +109,13 @@ def _reproduces_training_and_converges(rom, fom_runs, prot):
     assert np.max(np.abs(ds.volume_zp_step.values - ref0.volume_zp_step.values)) < 1e-5
     # held-out parameter: error decreases as modes are added
     ref = fom_runs[1.7e4]
-    errs = [_force_error(galerkin.simulate(rom.truncated(k, k, 2), protocol=prot, params={"c0": 1.7e4}), ref)
-            for k in (2, 6, 20)]
-    assert errs[2] < errs[0]
-    assert errs[2] < 0.02
+    errs = []
+    for k in modes:     # a wall budget: a poor basis may crawl through contact onset
+        ds = galerkin.simulate(rom.truncated(k, k, 2), protocol=prot, params={"c0": 1.7e4}, max_wall=120.0)
+        assert ds.attrs["status"] == "ok", (k, ds.attrs["reason"])
+        errs.append(_force_error(ds, ref))
+    assert errs[-1] < errs[0]
+    assert errs[-1] < 0.02
     return errs
 
 
@@ -131,6 +134,21 @@ def test_the_rom_of_the_indentation_case_does_the_same():
     assert rom.case == "indentation"
     errs = _reproduces_training_and_converges(rom, runs, prot)
     assert errs[1] < 0.5 * errs[0]
+
+
+def test_the_rom_follows_an_unloading_cycle():
+    """Load and unload (the cyclic protocol's shape, shortened): the platen withdraws, the
+    contact force falls back towards zero. The same reduction reproduces a training parameter (measured: 6e-7 in force) and converges with the
+    modes on the way back (held-out force error 202 % with 2 u and mu modes, 0.49 % with 20;
+    the 6-mode basis crawls through contact onset at t = 0.7 s, as on the relaxation in
+    benchmarks/rom_galerkin.json, so it is left out)."""
+    prot = protocol_mod.Protocol("cycle", np.array([0.0, 3.0, 6.0]), np.array([0.0, 0.3, 0.0]))
+    runs = {c0: simulate("compression", prot, Parameters({"c0": c0}), mesh="coarse", fields=True)
+            for c0 in C0 + (1.7e4,)}
+    ref = runs[1.7e4].force_step.values
+    assert ref[-1] < 0.2 * ref.max()                       # the unloading really unloads
+    rom = galerkin.reduce(_snapshots(runs), energy=1.0 - 1e-12, max_modes=(80, 40, 10))
+    _reproduces_training_and_converges(rom, runs, prot, modes=(2, 20))
 
 
 def test_sparse_nnls_finds_sparse_weights():
