@@ -97,6 +97,7 @@ def main(argv=None):
         t0 = time.perf_counter()
         fom = fom_run(p, g)
         r["fom_seconds"] = time.perf_counter() - t0
+        r["fom_steps"] = int(fom.sizes["step_time"])
         foms[tuple(x)] = fom
         for name, m in models.items():
             t0 = time.perf_counter()
@@ -104,6 +105,7 @@ def main(argv=None):
             r[f"{name}_seconds"] = time.perf_counter() - t0
             r[f"{name}_status"] = ds.attrs["status"]
             r[f"{name}_newton_iterations_per_step"] = float(ds.attrs["newton_iterations_per_step"])
+            r[f"{name}_steps"] = int(ds.sizes["step_time"])     # with the wall time: where a slow run's time went
             r |= {f"{name}_{k}": v for k, v in errors(ds, fom).items()}
         rows.append(r)
         log.info("test %d: %s", i, {k: round(v, 5) if isinstance(v, float) else v for k, v in r.items()})
