@@ -139,8 +139,9 @@ def test_the_rom_of_the_indentation_case_does_the_same():
 def test_the_rom_follows_an_unloading_cycle():
     """Load and unload (the cyclic protocol's shape, shortened): the platen withdraws, the
     contact force falls back towards zero. The same reduction reproduces a training
-    parameter (measured: 6e-7 in force) and converges with the modes on the way back (held-out force error 202 % with 2 u and mu modes, 0.49 % with 20;
-    the 6-mode basis crawls through contact onset at t = 0.7 s, as on the relaxation in
+    parameter (measured: 6e-7 in force) and converges with the modes on the way back
+    (held-out force error 202 % with 2 u and mu modes, 0.49 % with 20; the 6-mode basis
+    crawls through contact onset at t = 0.7 s, as on the relaxation in
     benchmarks/rom_galerkin.json, so it is left out)."""
     prot = protocol_mod.Protocol("cycle", np.array([0.0, 3.0, 6.0]), np.array([0.0, 0.3, 0.0]))
     runs = {c0: simulate("compression", prot, Parameters({"c0": c0}), mesh="coarse", fields=True)
