@@ -10,6 +10,7 @@ extrapolated.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
 
 import numpy as np
@@ -106,23 +107,40 @@ class Surrogate:
         C = self.ensemble(U)
         return C * self.coef_scale.astype(C.dtype, copy=False)
 
+    @functools.cached_property
+    def _decoders(self) -> tuple:
+        """Per block (mean, scale * basis): one matrix product decodes a block's coefficients."""
+        return tuple((p.mean, p.scale * p.basis) for p in self.pods)
+
     def predict(self, params, spread: bool = True, check: bool = True, member: int | None = None) -> dict:
         """Curves per block: {(tag, q): mean (n, points)} and, with ``spread``, the ensemble
         standard deviation (times :attr:`spread_scale`) under ``(tag, q, "std")``;
-        ``member`` selects one member's curves instead of the ensemble mean."""
+        ``member`` selects one member's curves instead of the ensemble mean (the spread is
+        still the ensemble's)."""
         X = self.inputs(params)
         if check:
             self.check_box(X)
         C = self.coefficients(X)
+        M, n, k = C.shape
+        Cm = C.mean(axis=0)
+        # curves are linear in the coefficients: the members' spread is that of their
+        # deviations from the mean, decoded as one (M n, modes) product per block
+        Dv = (C - Cm).reshape(M * n, k) if spread and M > 1 else None
+        if member is not None:
+            Cm = C[member]
         out = {}
-        Cm = C.mean(axis=0) if member is None else C[member]
-        for key, pod, sl in zip(self.blocks, self.pods, self.slices):
-            out[key] = pod.decode(Cm[:, sl])
-            if spread:
-                curves = pod.decode(C[:, :, sl])             # (M, n, points)
-                sd = curves.std(axis=0, ddof=1) if C.shape[0] > 1 else np.zeros_like(out[key])
-                f = self.spread_scale.get(key[1], 1.0)
-                out[key + ("std",)] = sd * sd.dtype.type(f) if f != 1.0 else sd
+        dt = C.dtype
+        for key, (mu, B), sl in zip(self.blocks, self._decoders, self.slices):
+            B = B.astype(dt, copy=False)
+            out[key] = mu.astype(dt, copy=False) + Cm[:, sl] @ B
+            if not spread:
+                continue
+            if Dv is None:
+                out[key + ("std",)] = np.zeros_like(out[key])
+                continue
+            d = (Dv[:, sl] @ B).reshape(M, n, -1)
+            f = self.spread_scale.get(key[1], 1.0) ** 2 / (M - 1)
+            out[key + ("std",)] = np.sqrt(np.einsum("mnp,mnp->np", d, d) * dt.type(f))
         return out
 
     def times(self, tag: str, D: float) -> np.ndarray:

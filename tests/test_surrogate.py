@@ -69,6 +69,31 @@ def test_train_does_not_modify_its_input(toy):
     assert np.array_equal(X, toy.X) and all(np.array_equal(before[k], toy.blocks[k]) for k in before)
 
 
+def test_predictions_are_the_members_curves_mean_and_spread(trained, toy):
+    """The fused decoding (deviations from the mean coefficients, one product per block)
+    gives what decoding every member's curves gives: their mean, their sample standard
+    deviation (times the spread scale), and one member's curves on request; float32
+    batches agree to single precision."""
+    m = trained.model
+    X = toy.X[:6]
+    C = m.coefficients(X)
+    pred, one = m.predict(X, check=False), m.predict(X, check=False, member=2)
+    for key, pod, sl in zip(m.blocks, m.pods, m.slices):
+        curves = pod.decode(C[:, :, sl])
+        tol = 1e-10 * max(1.0, float(np.abs(curves).max()))
+        np.testing.assert_allclose(pred[key], curves.mean(axis=0), rtol=0, atol=tol)
+        np.testing.assert_allclose(one[key], curves[2], rtol=0, atol=tol)
+        sd = curves.std(axis=0, ddof=1) * m.spread_scale.get(key[1], 1.0)
+        np.testing.assert_allclose(pred[key + ("std",)], sd, rtol=1e-8, atol=tol)
+        np.testing.assert_allclose(one[key + ("std",)], sd, rtol=1e-8, atol=tol)
+    big = np.repeat(X, 100, axis=0)                  # 600 rows: evaluated in float32
+    pb = m.predict(big, check=False)
+    for key in m.blocks:
+        assert pb[key].dtype == np.float32
+        scale = float(np.abs(pred[key]).max())
+        np.testing.assert_allclose(pb[key][::100], pred[key], rtol=0, atol=1e-5 * max(scale, 1.0))
+
+
 def test_save_load_gives_identical_predictions(trained, toy, tmp_path):
     p = modelfile.save(trained.model, tmp_path / "m.npz")
     back = modelfile.load(p)
