@@ -3,7 +3,7 @@ coefficients, learning curves over the training-set size, time per prediction, a
 speed-up against the FOM measured in the same run.
 
 Run: python benchmarks/surrogate_benchmark.py datasets/reference/run/campaign.nc \
-         [--sizes 25,50,100,full] [--fom-runs 1] [--out benchmarks/surrogate_benchmark.json]
+         [--sizes 25,50,100,full] [--fom-runs 1] [--hidden 256,256,256,256,256] [--out benchmarks/surrogate_benchmark.json]
 Every model is scored on the campaign's test split with the metrics of
 oomech.surrogate.metrics (force NRMSE and max error relative to each curve's maximum,
 ZP volume max error in percentage points).
@@ -25,6 +25,7 @@ def main(argv=None):
     ap.add_argument("--sizes", default="25,50,100,full")
     ap.add_argument("--members", type=int, default=5)
     ap.add_argument("--epochs", type=int, default=6000)
+    ap.add_argument("--hidden", default=None, help="hidden layer widths, e.g. 256,256,256,256,256 (default: TrainConfig's)")
     ap.add_argument("--fom-runs", type=int, default=1, help="FOM runs (4 protocols each) timed for the speed-up")
     ap.add_argument("--model-out", default=None, help="also save the full-size neural model here")
     ap.add_argument("--out", default="benchmarks/surrogate_benchmark.json")
@@ -36,12 +37,13 @@ def main(argv=None):
     from oomech.surrogate import curves, metrics, modelfile, network, train
 
     cs = curves.from_campaign(store.open_campaign(a.campaign))
+    hidden = {} if a.hidden is None else {"hidden": tuple(int(h) for h in a.hidden.split(","))}
     n_train = int(np.sum(cs.split == "train"))
     te = cs.where("test")
     sizes = sorted({n_train if s == "full" else min(int(s), n_train) for s in a.sizes.split(",")})
     rows, full = [], None
     for n in sizes:
-        opts = train.TrainOptions(train_size=n, config=network.TrainConfig(members=a.members, max_epochs=a.epochs))
+        opts = train.TrainOptions(train_size=n, config=network.TrainConfig(members=a.members, max_epochs=a.epochs, **hidden))
         tr = train.train(cs, opts)
         gp_pred, gp_secs = train.gp_baseline(cs, opts)
         gp = metrics.summary(gp_pred(te.X), te.blocks)
@@ -103,7 +105,8 @@ def main(argv=None):
                          "seconds_one_prediction_4_protocols_with_spread": one,
                          "seconds_10000_predictions": batch, "gp_seconds_one_prediction": gp_one,
                          "fom_seconds_4_protocols": fom, "fom_solver": solver, "speedup": fom / one,
-                         "modes": model.meta["modes"], "members": model.ensemble.members}}
+                         "modes": model.meta["modes"], "members": model.ensemble.members,
+                         "hidden": [int(W.shape[2]) for W, _ in model.ensemble.layers[:-1]]}}
     io.write_json(json.loads(json.dumps(res)), a.out)
     print(json.dumps(res["surrogate"], indent=1))
 

@@ -34,6 +34,11 @@ class Tolerances:
     #: step is unusable or raises the scaled residual more than ``linesearch_growth`` times
     linesearch_max: int = 8
     linesearch_growth: float = 10.0
+    #: largest displacement change (max over the dofs, relative to the specimen diameter)
+    #: of one reduced (POD-Galerkin) Newton step: a longer step is shortened to it before
+    #: the line search. Trial points tens of um away make the local fibre update crawl
+    #: (seconds per evaluation); the FOM's Newton steps stay far below this.
+    reduced_newton_max_du: float = 0.05
 
 
 defaults = Tolerances()

@@ -331,6 +331,8 @@ def _newton(R, rom, state, time, a0, kappa_rel=KAPPA_REL):
     Vc = R.Vt[cons]
     Vd, Vfd = R.Vd, R.gathered(Vf)
     su, eu = rom.blocks["u"]
+    Vu = R.Vt[:, su:eu]
+    du_max = tol.reduced_newton_max_du * R.cm.geometry.D
     a = a0.copy()
     kappa = None
     history = []
@@ -372,7 +374,8 @@ def _newton(R, rom, state, time, a0, kappa_rel=KAPPA_REL):
             return a, False, it, history, ev, f"reduced linear solve failed: {exc}"
         merit0 = ru / ref_u + rq / ref_q
         guess = ev.s
-        alpha, best = 1.0, None
+        du = float(np.max(np.abs(Vu @ da[su:eu]), initial=0.0))
+        alpha, best = (min(1.0, du_max / du) if du > 0.0 else 1.0), None
         for k in range(tol.linesearch_max + 1):
             xt, trial = evaluate(a + alpha * da)
             if np.all(np.isfinite(trial.residual)) and trial.viscous_ok:

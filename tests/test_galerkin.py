@@ -123,6 +123,27 @@ def test_training_parameter_reproduced_and_error_falls_with_modes(rom, fom_runs)
     _reproduces_training_and_converges(rom, fom_runs, PROT)
 
 
+def test_long_reduced_newton_steps_are_shortened_without_changing_the_solution(rom, fom_runs):
+    """A reduced Newton step moving some dof more than ``reduced_newton_max_du`` D is
+    shortened before the line search. The default bound (0.05 D) does not bind on ordinary
+    steps (the run is bit-identical without it); a tight bound (0.001 D) binds (more
+    iterations per step) and the converged curve is the same."""
+    from oomech import tolerances
+
+    ref = fom_runs[1.7e4]
+
+    def run(cap):
+        with tolerances.override(reduced_newton_max_du=cap):
+            return galerkin.simulate(rom, protocol=PROT, params={"c0": 1.7e4}, step_times=ref.step_time.values)
+    default, free, tight = galerkin.simulate(rom, protocol=PROT, params={"c0": 1.7e4},
+                                             step_times=ref.step_time.values), run(1e9), run(1e-3)
+    assert all(d.attrs["status"] == "ok" for d in (default, free, tight))
+    assert np.array_equal(default.force_step.values, free.force_step.values)
+    assert tight.attrs["newton_iterations_per_step"] > default.attrs["newton_iterations_per_step"] + 0.5
+    F = default.force_step.values
+    np.testing.assert_allclose(tight.force_step.values, F, rtol=0, atol=1e-6 * np.max(np.abs(F)))
+
+
 def test_the_rom_of_the_indentation_case_does_the_same():
     """The same reductor on the indentation case (a rigid sphere on the ZP: contact on a
     small cap), measured: training parameter to 9e-6 in force, held-out force error 20 %,
