@@ -4,6 +4,7 @@ speed-up against the FOM measured in the same run.
 
 Run: python benchmarks/surrogate_benchmark.py datasets/reference/run/campaign.nc \
          [--sizes 25,50,100,full] [--fom-runs 1] [--hidden 256,256,256,256,256] [--out benchmarks/surrogate_benchmark.json]
+With --model MODEL a saved model is scored and timed instead (no training, no GP).
 Every model is scored on the campaign's test split with the metrics of
 oomech.surrogate.metrics (force NRMSE and max error relative to each curve's maximum,
 ZP volume max error in percentage points).
@@ -28,6 +29,8 @@ def main(argv=None):
     ap.add_argument("--hidden", default=None, help="hidden layer widths, e.g. 256,256,256,256,256 (default: TrainConfig's)")
     ap.add_argument("--fom-runs", type=int, default=1, help="FOM runs (4 protocols each) timed for the speed-up")
     ap.add_argument("--model-out", default=None, help="also save the full-size neural model here")
+    ap.add_argument("--model", default=None,
+                    help="time and score this saved model instead of training (no learning curve, no GP)")
     ap.add_argument("--out", default="benchmarks/surrogate_benchmark.json")
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
@@ -41,22 +44,28 @@ def main(argv=None):
     n_train = int(np.sum(cs.split == "train"))
     te = cs.where("test")
     sizes = sorted({n_train if s == "full" else min(int(s), n_train) for s in a.sizes.split(",")})
-    rows, full = [], None
-    for n in sizes:
-        opts = train.TrainOptions(train_size=n, config=network.TrainConfig(members=a.members, max_epochs=a.epochs, **hidden))
-        tr = train.train(cs, opts)
-        gp_pred, gp_secs = train.gp_baseline(cs, opts)
-        gp = metrics.summary(gp_pred(te.X), te.blocks)
-        rows.append({"n_train": n, "neural": tr.test, "gp": gp, "neural_train_seconds": tr.result.seconds,
-                     "gp_fit_seconds": gp_secs, "epochs": int(tr.result.train_loss.shape[0])})
-        print(f"n={n}: neural force NRMSE {100 * tr.test['force_nrmse']:.3f} %, max {100 * tr.test['force_max_error']:.2f} %, "
-              f"V_ZP {tr.test['volume_zp_max_error_pp']:.3f} pp | GP {100 * gp['force_nrmse']:.3f} %, "
-              f"max {100 * gp['force_max_error']:.2f} %, V_ZP {gp['volume_zp_max_error_pp']:.3f} pp", flush=True)
-        if n == n_train:
-            full = (tr, gp_pred)
-    tr, gp_pred = full
-    model = tr.model
-    if a.model_out:
+    if a.model:
+        model, rows = modelfile.load(a.model), []
+        test = train.evaluate(model, te)
+        gp_pred = None
+    else:
+        rows, full = [], None
+        for n in sizes:
+            opts = train.TrainOptions(train_size=n, config=network.TrainConfig(members=a.members, max_epochs=a.epochs, **hidden))
+            tr = train.train(cs, opts)
+            gp_pred, gp_secs = train.gp_baseline(cs, opts)
+            gp = metrics.summary(gp_pred(te.X), te.blocks)
+            rows.append({"n_train": n, "neural": tr.test, "gp": gp, "neural_train_seconds": tr.result.seconds,
+                         "gp_fit_seconds": gp_secs, "epochs": int(tr.result.train_loss.shape[0])})
+            print(f"n={n}: neural force NRMSE {100 * tr.test['force_nrmse']:.3f} %, max {100 * tr.test['force_max_error']:.2f} %, "
+                  f"V_ZP {tr.test['volume_zp_max_error_pp']:.3f} pp | GP {100 * gp['force_nrmse']:.3f} %, "
+                  f"max {100 * gp['force_max_error']:.2f} %, V_ZP {gp['volume_zp_max_error_pp']:.3f} pp", flush=True)
+            if n == n_train:
+                full = (tr, gp_pred)
+        tr, gp_pred = full
+        model = tr.model
+        test = tr.test
+    if a.model_out and not a.model:
         import dataclasses
 
         from oomech.pipeline import sha256_file
@@ -73,10 +82,12 @@ def main(argv=None):
     t0 = time.perf_counter()
     model.predict(X4, spread=False, check=False)
     batch = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    for _ in range(20):
-        gp_pred(x1)
-    gp_one = (time.perf_counter() - t0) / 20
+    gp_one = None
+    if gp_pred is not None:
+        t0 = time.perf_counter()
+        for _ in range(20):
+            gp_pred(x1)
+        gp_one = (time.perf_counter() - t0) / 20
     # FOM on the same four protocols at a test sample, in this run, with the campaign's
     # solver table (the FOM the surrogate replaces in calibration and verification)
     solver = {str(k): v for k, v in cs.spec.get("solver", [])}
@@ -98,10 +109,11 @@ def main(argv=None):
                       f"{__import__('os').cpu_count()} CPUs)",
            "campaign": a.campaign, "dataset_hash": cs.spec_hash, "usable_samples": int(cs.n),
            "dropped_samples": int(cs.dropped), "test_samples": int(te.n), "learning_curve": rows,
-           "surrogate": {"force_nrmse": tr.test["force_nrmse"], "force_max_error": tr.test["force_max_error"],
-                         "volume_zp_max_error_pp": tr.test["volume_zp_max_error_pp"],
-                         "gp_force_nrmse": rows[-1]["gp"]["force_nrmse"],
-                         "gp_volume_zp_max_error_pp": rows[-1]["gp"]["volume_zp_max_error_pp"],
+           "model": a.model or "", "test": test if a.model else None,
+           "surrogate": {"force_nrmse": test["force_nrmse"], "force_max_error": test["force_max_error"],
+                         "volume_zp_max_error_pp": test["volume_zp_max_error_pp"],
+                         "gp_force_nrmse": rows[-1]["gp"]["force_nrmse"] if rows else None,
+                         "gp_volume_zp_max_error_pp": rows[-1]["gp"]["volume_zp_max_error_pp"] if rows else None,
                          "seconds_one_prediction_4_protocols_with_spread": one,
                          "seconds_10000_predictions": batch, "gp_seconds_one_prediction": gp_one,
                          "fom_seconds_4_protocols": fom, "fom_solver": solver, "speedup": fom / one,

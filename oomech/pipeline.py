@@ -40,6 +40,8 @@ class Preset:
     discrepancy: bool = True
     #: the committed POD ROM's curves beside the others (it emulates the default FOM)
     rom: bool = True
+    #: hidden layer widths of a surrogate trained here (None: network.TrainConfig's)
+    hidden: tuple | None = None
 
 
 PRESETS = {
@@ -54,7 +56,7 @@ PRESETS = {
     # surrogate; the synthetic data and every FOM run take the campaign's solver table
     "accurate": Preset("accurate", "datasets/reference/gridded/run/campaign.nc", False,
                        "datasets/reference/gridded/surrogate.npz", 5, 4000, 3, 1, "coarse", 100,
-                       discrepancy=False, rom=False),
+                       discrepancy=False, rom=False, hidden=(256, 256, 256, 256, 256)),
 }
 
 
@@ -156,7 +158,9 @@ class Runner:
             from oomech.datasets import store
             from oomech.surrogate import curves, network, train
             cs = curves.from_campaign(store.open_campaign(ds_info["campaign"]))
-            tr = train.train(cs, train.TrainOptions(config=network.TrainConfig(members=p.members, max_epochs=p.epochs)))
+            width = {} if p.hidden is None else {"hidden": tuple(p.hidden)}
+            tr = train.train(cs, train.TrainOptions(config=network.TrainConfig(members=p.members, max_epochs=p.epochs,
+                                                                               **width)))
             model = dataclasses.replace(tr.model, meta=tr.model.meta | {"campaign_sha": ds_info["sha"]})
             modelfile.save(model, target)
             from oomech import io
@@ -165,7 +169,9 @@ class Runner:
             io.write_netcdf(lc, d / "learning.nc")
             learning.learning_figure(lc, d / "learning.png")
             return {"model": str(target), "reused": "", "test": tr.test, "solver": ds_info.get("solver", {})}
-        return self.stage("surrogate", _key(ds_info["key"], p.members, p.epochs), run, ["surrogate.npz"], force)
+        key = _key(ds_info["key"], p.members, p.epochs) if p.hidden is None else \
+            _key(ds_info["key"], p.members, p.epochs, list(p.hidden))
+        return self.stage("surrogate", key, run, ["surrogate.npz"], force)
 
     def screen(self, s_info, force=False):
         def run(d):

@@ -124,23 +124,26 @@ class Surrogate:
         M, n, k = C.shape
         Cm = C.mean(axis=0)
         # curves are linear in the coefficients: the members' spread is that of their
-        # deviations from the mean, decoded as one (M n, modes) product per block
-        Dv = (C - Cm).reshape(M * n, k) if spread and M > 1 else None
-        if member is not None:
-            Cm = C[member]
+        # deviations from the mean; the mean (or one member) and the deviations are
+        # decoded together, one (rows, modes) x (modes, points) product per block
+        dev = spread and M > 1
+        A = Cm if member is None else C[member]
+        if dev:
+            A = np.concatenate([A, (C - Cm).reshape(M * n, k)])
         out = {}
         dt = C.dtype
         for key, (mu, B), sl in zip(self.blocks, self._decoders, self.slices):
-            B = B.astype(dt, copy=False)
-            out[key] = mu.astype(dt, copy=False) + Cm[:, sl] @ B
+            r = A[:, sl] @ B.astype(dt, copy=False)
+            out[key] = mu.astype(dt, copy=False) + r[:n]
             if not spread:
                 continue
-            if Dv is None:
+            if not dev:
                 out[key + ("std",)] = np.zeros_like(out[key])
                 continue
-            d = (Dv[:, sl] @ B).reshape(M, n, -1)
+            d = r[n:]
+            d *= d
             f = self.spread_scale.get(key[1], 1.0) ** 2 / (M - 1)
-            out[key + ("std",)] = np.sqrt(np.einsum("mnp,mnp->np", d, d) * dt.type(f))
+            out[key + ("std",)] = np.sqrt(d.reshape(M, n, -1).sum(axis=0) * dt.type(f))
         return out
 
     def times(self, tag: str, D: float) -> np.ndarray:

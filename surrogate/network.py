@@ -63,9 +63,13 @@ class Ensemble:
         h = np.ascontiguousarray(np.broadcast_to(U.astype(dt), (self.members,) + U.shape))
         last = len(self.layers) - 1
         for i, (W, b) in enumerate(self.layers):
-            h = np.matmul(h, W.astype(dt, copy=False)) + b.astype(dt, copy=False)
-            if i < last:
-                h = h / (1.0 + np.exp(-h))           # SiLU
+            h = np.matmul(h, W.astype(dt, copy=False))   # a new array: the updates below are in place
+            h += b.astype(dt, copy=False)
+            if i < last:                                 # SiLU h / (1 + exp(-h)), without temporaries
+                e = np.negative(h)
+                np.exp(e, out=e)
+                e += 1.0
+                h /= e
         return h
 
 

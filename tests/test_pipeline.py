@@ -46,7 +46,8 @@ def test_smoke_pipeline_runs_reruns_nothing_and_renders(tmp_path):
 def test_the_accurate_preset_runs_on_the_accurate_fom():
     """The accurate preset: the gridded campaign, whose solver table (the accurate time
     integration) the synthetic data, the verification and the speed run inherit through the
-    surrogate stage; a committed model there is reused only if it was trained on that file."""
+    surrogate stage; a committed model there is reused only if it was trained on that file,
+    and has the hidden layers the stage would give a fresh one."""
     from oomech import pipeline
     from oomech.datasets import store
     from oomech.fom.solver_table import ACCURATE
@@ -60,6 +61,8 @@ def test_the_accurate_preset_runs_on_the_accurate_fom():
         m = modelfile.load(model)
         assert m.meta["campaign_sha"] == pipeline.sha256_file(pipeline.ROOT / p.campaign)
         assert m.meta["fom"]["solver"] == ACCURATE
+        # the reused model has the architecture the stage would train
+        assert tuple(int(W.shape[2]) for W, _ in m.ensemble.layers[:-1]) == p.hidden
 
 
 def test_synth_stage_measures_with_the_surrogates_fom(tmp_path, monkeypatch):
