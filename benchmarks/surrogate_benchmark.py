@@ -34,6 +34,11 @@ def main(argv=None):
     ap.add_argument("--out", default="benchmarks/surrogate_benchmark.json")
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
+    given = [o for o, v in (("--hidden", a.hidden), ("--model-out", a.model_out)) if v is not None]
+    given += [o for o, v, d in (("--sizes", a.sizes, "25,50,100,full"), ("--members", a.members, 5),
+                                ("--epochs", a.epochs, 6000)) if v != d]
+    if a.model and given:
+        ap.error(f"--model times a saved model without training; {', '.join(given)} would be ignored")
 
     from oomech import io
     from oomech.datasets import store

@@ -42,9 +42,9 @@ def main(argv=None):
     for split in ("train", "validation", "test"):
         s = cs.where(split)
         if s.n:
-            pred = model.predict(s.X, spread=True, check=False)
+            pred = model.predict(s.X, spread=True, check=False, precision="float64")
             out["splits"][split] = {"samples": int(s.n)} | metrics.spread_calibration(pred, s.blocks)
-            raw = model.with_spread_scale({}).predict(s.X, spread=True, check=False)
+            raw = model.with_spread_scale({}).predict(s.X, spread=True, check=False, precision="float64")
             out["unscaled"][split] = metrics.spread_calibration(raw, s.blocks)
     if a.scaled_out:
         scaled, _ = train.scale_spread(model, cs.where("validation"))

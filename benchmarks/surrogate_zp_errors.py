@@ -69,7 +69,7 @@ def main(argv=None):
     out = {"campaign": a.campaign, "model": a.model, "dataset_hash": m.meta.get("dataset_hash"), "splits": {}}
     for split in ("test", "train"):
         s = cs.where(split)
-        p = m.predict(s.X, spread=True, check=False)
+        p = m.predict(s.X, spread=True, check=False, precision="float64")
         out["splits"][split] = {"n": int(s.n), "protocols": {
             k[0]: where_errors_sit(p[k], s.blocks[k], cs.breakpoints[k[0]], std=p[k + ("std",)])
             for k in s.blocks if k[1] == "volume_zp"}}

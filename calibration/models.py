@@ -93,7 +93,8 @@ class SurrogateModel:
         out = []
         for tag, geo, w in self._plan:
             X = self.space.rows(U, geo)
-            curves = self.s.predict(X, spread=False, check=False, member=self.member)
+            curves = self.s.predict(X, spread=False, check=False, member=self.member,
+                                   precision="auto")   # float64 where least squares differences it
             d = {}
             for q, (k, a) in w.items():
                 Y = curves[(tag, q)]

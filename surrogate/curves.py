@@ -47,13 +47,14 @@ class InputBox:
     def outside(self, X, rtol: float = 1e-9) -> list[str]:
         """Descriptions of every value outside the box (empty when all are inside)."""
         X = np.atleast_2d(np.asarray(X, float))
+        span = self.high - self.low
+        ok = (X >= self.low - rtol * span) & (X <= self.high + rtol * span)    # NaN is outside
+        if ok.all():
+            return []
         out = []
-        for j, n in enumerate(self.names):
-            span = self.high[j] - self.low[j]
-            bad = ~((X[:, j] >= self.low[j] - rtol * span) & (X[:, j] <= self.high[j] + rtol * span))
-            if np.any(bad):
-                v = X[bad, j][0]
-                out.append(f"{n} = {v:g} outside the training box [{self.low[j]:g}, {self.high[j]:g}]")
+        for j in np.flatnonzero(~ok.all(axis=0)):
+            v = X[~ok[:, j], j][0]
+            out.append(f"{self.names[j]} = {v:g} outside the training box [{self.low[j]:g}, {self.high[j]:g}]")
         return out
 
 

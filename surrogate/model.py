@@ -101,49 +101,80 @@ class Surrogate:
         return bad
 
     # -- prediction -----------------------------------------------------------------
-    def coefficients(self, X) -> np.ndarray:
-        """(M, n, k) POD coefficients of every member."""
+    def coefficients(self, X, precision: str = "float32") -> np.ndarray:
+        """(M, n, k) POD coefficients of every member (``precision``: see
+        :data:`oomech.surrogate.network.PRECISIONS`)."""
         U = self.box.to_unit(X)
-        C = self.ensemble(U)
+        C = self.ensemble(U, precision)
         return C * self.coef_scale.astype(C.dtype, copy=False)
 
     @functools.cached_property
-    def _decoders(self) -> tuple:
-        """Per block (mean, scale * basis): one matrix product decodes a block's coefficients."""
-        return tuple((p.mean, p.scale * p.basis) for p in self.pods)
+    def _decoder(self) -> dict:
+        """Per dtype: the columns of each block in one row of all the curves, every
+        block's mean there, and per block (columns, scale * basis), so that one product
+        per block writes its curves into a shared array."""
+        cols, a = [], 0
+        for p in self.pods:
+            cols.append(slice(a, a + p.mean.size))
+            a += p.mean.size
+        mean = np.concatenate([p.mean for p in self.pods])
+        out = {}
+        for dt in (np.float64, np.float32):
+            out[dt] = (mean.astype(dt), tuple((c, (p.scale * p.basis).astype(dt)) for c, p in zip(cols, self.pods)))
+        return out
 
-    def predict(self, params, spread: bool = True, check: bool = True, member: int | None = None) -> dict:
+    @functools.cached_property
+    def _spread_factor(self) -> dict:
+        """Per dtype: (points,) squared spread scale / (M - 1) at every column of the
+        shared array (a copy made by :meth:`with_spread_scale` computes its own)."""
+        M = self.ensemble.members
+        f = np.concatenate([np.full(p.mean.size, self.spread_scale.get(q, 1.0) ** 2 / max(M - 1, 1))
+                            for (_, q), p in zip(self.blocks, self.pods)])
+        return {np.float64: f, np.float32: f.astype(np.float32)}
+
+    def predict(self, params, spread: bool = True, check: bool = True, member: int | None = None,
+                precision: str = "float32") -> dict:
         """Curves per block: {(tag, q): mean (n, points)} and, with ``spread``, the ensemble
         standard deviation (times :attr:`spread_scale`) under ``(tag, q, "std")``;
         ``member`` selects one member's curves instead of the ensemble mean (the spread is
-        still the ensemble's)."""
+        still the ensemble's). ``precision`` (:data:`oomech.surrogate.network.PRECISIONS`):
+        float32 by default; callers that difference the outputs (calibration) ask for
+        ``"auto"`` or ``"float64"``. The curves of different blocks are views of one array."""
         X = self.inputs(params)
         if check:
             self.check_box(X)
-        C = self.coefficients(X)
+        C = self.coefficients(X, precision)
         M, n, k = C.shape
         Cm = C.mean(axis=0)
         # curves are linear in the coefficients: the members' spread is that of their
         # deviations from the mean; the mean (or one member) and the deviations are
-        # decoded together, one (rows, modes) x (modes, points) product per block
+        # decoded together, one (rows, modes) x (modes, points) product per block, into
+        # one (rows, all points) array
         dev = spread and M > 1
         A = Cm if member is None else C[member]
         if dev:
             A = np.concatenate([A, (C - Cm).reshape(M * n, k)])
+        dt = C.dtype.type
+        mean, parts = self._decoder[dt]
+        R = np.empty((A.shape[0], mean.size), dt)
+        for (cols, B), sl in zip(parts, self.slices):
+            np.matmul(A[:, sl], B, out=R[:, cols])
+        curves = R[:n]
+        curves += mean
+        if spread:
+            if dev:
+                d = R[n:]
+                d *= d
+                std = d.reshape(M, n, -1).sum(axis=0)
+                std *= self._spread_factor[dt]
+                np.sqrt(std, out=std)
+            else:
+                std = np.zeros_like(curves)
         out = {}
-        dt = C.dtype
-        for key, (mu, B), sl in zip(self.blocks, self._decoders, self.slices):
-            r = A[:, sl] @ B.astype(dt, copy=False)
-            out[key] = mu.astype(dt, copy=False) + r[:n]
-            if not spread:
-                continue
-            if not dev:
-                out[key + ("std",)] = np.zeros_like(out[key])
-                continue
-            d = r[n:]
-            d *= d
-            f = self.spread_scale.get(key[1], 1.0) ** 2 / (M - 1)
-            out[key + ("std",)] = np.sqrt(d.reshape(M, n, -1).sum(axis=0) * dt.type(f))
+        for key, (cols, _) in zip(self.blocks, parts):
+            out[key] = curves[:, cols]
+            if spread:
+                out[key + ("std",)] = std[:, cols]
         return out
 
     def times(self, tag: str, D: float) -> np.ndarray:
@@ -181,7 +212,7 @@ class Surrogate:
         if X.shape[0] != 1:
             raise InputError("params", "to_dataset takes one parameter set; use predict() for batches")
         flagged = self.check_box(X)
-        pred = self.predict(X, spread=True, check=False)
+        pred = self.predict(X, spread=True, check=False, precision="float64")   # the FOM's float64 schema
         vals = dict(zip(self.box.names, X[0]))
         D = vals.get("D", self.fixed.get("D", _defaults(["D"])["D"]))
         ts = self.times(tag, D)

@@ -9,6 +9,7 @@ plain numpy arrays: evaluation needs no torch and a model file holds only arrays
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
 import time
 
@@ -44,6 +45,24 @@ class TrainConfig:
         return self
 
 
+#: evaluation precisions: "float32" (the default of a prediction: half the bytes of weights
+#: to stream, 1e-7 relative, far below the model's accuracy), "float64", and "auto":
+#: float64 below :data:`AUTO_FLOAT32_ROWS` rows, for callers that take finite differences
+#: of the outputs (the calibration's least-squares Jacobians), float32 above
+PRECISIONS = ("float32", "float64", "auto")
+AUTO_FLOAT32_ROWS = 512
+
+
+def precision_dtype(precision: str, rows: int):
+    """The numpy dtype that ``precision`` (one of :data:`PRECISIONS`) gives ``rows`` rows."""
+    from oomech.errors import InputError
+    if precision not in PRECISIONS:
+        raise InputError("precision", f"must be one of {', '.join(PRECISIONS)}, got {precision!r}")
+    if precision == "auto":
+        return np.float32 if rows >= AUTO_FLOAT32_ROWS else np.float64
+    return np.float32 if precision == "float32" else np.float64
+
+
 @dataclasses.dataclass(frozen=True)
 class Ensemble:
     """Stacked weights: layers[i] = (W (M, n_in, n_out), b (M, 1, n_out)); SiLU between layers."""
@@ -53,18 +72,23 @@ class Ensemble:
     def members(self) -> int:
         return self.layers[0][0].shape[0]
 
-    def __call__(self, U) -> np.ndarray:
-        """(n, d) unit inputs -> (M, n, k) outputs of every member. Batches of 512 rows
-        or more are evaluated in float32 (twice as fast; 1e-7 relative is far below the
-        model's accuracy); smaller ones, e.g. inside a least-squares search with finite-
-        difference Jacobians, in float64."""
+    @functools.cached_property
+    def _layers32(self) -> tuple:
+        """float32 copies of the weights, made once (a single prediction streams every
+        weight once, so casting per call would cost more than the products)."""
+        return tuple((W.astype(np.float32), b.astype(np.float32)) for W, b in self.layers)
+
+    def __call__(self, U, precision: str = "auto") -> np.ndarray:
+        """(n, d) unit inputs -> (M, n, k) outputs of every member, in the dtype that
+        ``precision`` gives n rows (:func:`precision_dtype`)."""
         U = np.asarray(U, float)
-        dt = np.float32 if U.shape[0] >= 512 else np.float64
+        dt = precision_dtype(precision, U.shape[0])
+        layers = self._layers32 if dt is np.float32 else self.layers
         h = np.ascontiguousarray(np.broadcast_to(U.astype(dt), (self.members,) + U.shape))
-        last = len(self.layers) - 1
-        for i, (W, b) in enumerate(self.layers):
-            h = np.matmul(h, W.astype(dt, copy=False))   # a new array: the updates below are in place
-            h += b.astype(dt, copy=False)
+        last = len(layers) - 1
+        for i, (W, b) in enumerate(layers):
+            h = np.matmul(h, W)                          # a new array: the updates below are in place
+            h += b
             if i < last:                                 # SiLU h / (1 + exp(-h)), without temporaries
                 e = np.negative(h)
                 np.exp(e, out=e)

@@ -98,7 +98,8 @@ def train(cs: CurveSet, options: TrainOptions = TrainOptions(), progress=None) -
         scales, spread["validation_unscaled"] = dict(model.spread_scale), raw
     tst = evaluate(model, te) if te.n else {}
     if te.n and res.ensemble.members > 1:
-        spread["test"] = metrics.spread_calibration(model.predict(te.X, spread=True, check=False), te.blocks)
+        spread["test"] = metrics.spread_calibration(model.predict(te.X, spread=True, check=False, precision="float64"),
+                                                     te.blocks)
     import torch
     meta = {"dataset_hash": cs.spec_hash, "campaign": cs.spec.get("name"), "versions": {
         "oomech": oomech.__version__, "torch": torch.__version__, "numpy": np.__version__},
@@ -122,14 +123,15 @@ def scale_spread(model, cs: CurveSet):
     spread over every point of ``cs`` (usually the validation split), so it becomes 1
     there; a quantity predicted exactly (error zero everywhere, e.g. a constant block)
     keeps factor 1."""
-    raw = metrics.spread_calibration(model.with_spread_scale({}).predict(cs.X, spread=True, check=False), cs.blocks)
+    raw = metrics.spread_calibration(model.with_spread_scale({}).predict(cs.X, spread=True, check=False, precision="float64"),
+                                     cs.blocks)
     scales = {q: v["rms_z"] for q, v in raw.items() if np.isfinite(v["rms_z"]) and v["rms_z"] > 0}
     return model.with_spread_scale(scales), raw
 
 
 def evaluate(model, cs: CurveSet) -> dict:
     """Metrics of the ensemble mean on the samples of ``cs``."""
-    pred = model.predict(cs.X, spread=False, check=False)
+    pred = model.predict(cs.X, spread=False, check=False, precision="float64")
     return metrics.summary({k: pred[k] for k in cs.blocks}, cs.blocks)
 
 

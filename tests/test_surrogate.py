@@ -72,12 +72,14 @@ def test_train_does_not_modify_its_input(toy):
 def test_predictions_are_the_members_curves_mean_and_spread(trained, toy):
     """The fused decoding (deviations from the mean coefficients, one product per block)
     gives what decoding every member's curves gives: their mean, their sample standard
-    deviation (times the spread scale), and one member's curves on request; float32
-    batches agree to single precision."""
+    deviation (times the spread scale), and one member's curves on request. Predictions
+    are float32 by default and agree with float64 to single precision; "auto" keeps
+    float64 for small batches (finite differences) and float32 from 512 rows."""
     m = trained.model
     X = toy.X[:6]
-    C = m.coefficients(X)
-    pred, one = m.predict(X, check=False), m.predict(X, check=False, member=2)
+    C = m.coefficients(X, precision="float64")
+    pred = m.predict(X, check=False, precision="float64")
+    one = m.predict(X, check=False, member=2, precision="float64")
     for key, pod, sl in zip(m.blocks, m.pods, m.slices):
         curves = pod.decode(C[:, :, sl])
         tol = 1e-10 * max(1.0, float(np.abs(curves).max()))
@@ -86,12 +88,20 @@ def test_predictions_are_the_members_curves_mean_and_spread(trained, toy):
         sd = curves.std(axis=0, ddof=1) * m.spread_scale.get(key[1], 1.0)
         np.testing.assert_allclose(pred[key + ("std",)], sd, rtol=1e-8, atol=tol)
         np.testing.assert_allclose(one[key + ("std",)], sd, rtol=1e-8, atol=tol)
-    big = np.repeat(X, 100, axis=0)                  # 600 rows: evaluated in float32
-    pb = m.predict(big, check=False)
+    single = m.predict(X, check=False)
+    auto_small = m.predict(X, check=False, precision="auto")
+    big = np.repeat(X, 100, axis=0)                  # 600 rows
+    auto_big = m.predict(big, check=False, precision="auto")
     for key in m.blocks:
-        assert pb[key].dtype == np.float32
-        scale = float(np.abs(pred[key]).max())
-        np.testing.assert_allclose(pb[key][::100], pred[key], rtol=0, atol=1e-5 * max(scale, 1.0))
+        assert single[key].dtype == np.float32 and auto_big[key].dtype == np.float32
+        assert auto_small[key].dtype == np.float64
+        np.testing.assert_array_equal(auto_small[key], pred[key])
+        scale = max(float(np.abs(pred[key]).max()), 1.0)
+        np.testing.assert_allclose(single[key], pred[key], rtol=0, atol=1e-5 * scale)
+        np.testing.assert_allclose(single[key + ("std",)], pred[key + ("std",)], rtol=0, atol=1e-5 * scale)
+        np.testing.assert_allclose(auto_big[key][::100], pred[key], rtol=0, atol=1e-5 * scale)
+    with pytest.raises(InputError, match="precision"):
+        m.predict(X, precision="half")
 
 
 def test_save_load_gives_identical_predictions(trained, toy, tmp_path):
@@ -184,13 +194,14 @@ def test_spread_is_scaled_to_the_validation_errors(trained, toy, tmp_path):
     # (a quantity predicted exactly, here the toy's constant OP volume, keeps factor 1)
     assert {"force", "volume_zp"} <= set(m.spread_scale) == set(m.meta["spread_scale"])
     va = toy.where("validation")
-    cal = metrics.spread_calibration(m.predict(va.X, check=False), va.blocks)
+    cal = metrics.spread_calibration(m.predict(va.X, check=False, precision="float64"), va.blocks)
     for q, f in m.spread_scale.items():
         assert f == pytest.approx(m.meta["spread_calibration"]["validation_unscaled"][q]["rms_z"])
         assert cal[q]["rms_z"] == pytest.approx(1.0, rel=1e-6)
     plain = m.with_spread_scale({})
     k = ("compression_relaxation", "force", "std")
-    np.testing.assert_allclose(m.predict(va.X, check=False)[k], m.spread_scale["force"] * plain.predict(va.X, check=False)[k])
+    np.testing.assert_allclose(m.predict(va.X, check=False, precision="float64")[k],
+                               m.spread_scale["force"] * plain.predict(va.X, check=False, precision="float64")[k])
     assert m.spread_scale != {} and modelfile.load(modelfile.save(m, tmp_path / "m.npz")).spread_scale == m.spread_scale
     with pytest.raises(InputError, match=r"spread_scale\.force"):
         m.with_spread_scale({"force": -1.0})
