@@ -149,11 +149,37 @@ def generate(spec, out_dir, scheduler: str | None = None, workers: int | None = 
         io.write_json({"hash": spec.hash, "spec": spec.as_dict()}, spec_file)
     all_tasks = tasks(spec)
     restore_parts(spec, out)
+    refields = _missing_fields(spec, out, all_tasks)
+    for t in refields:      # curves restored (or kept) but field snapshots lost: run again
+        (parts / f"{t.key(spec)}.nc").unlink()
+    if refields:
+        log.info("campaign %s: %d samples rerun for their missing field snapshots", spec.name, len(refields))
     todo = [t for t in all_tasks if not (parts / f"{t.key(spec)}.nc").exists()]
     log.info("campaign %s: %d tasks, %d to run", spec.name, len(all_tasks), len(todo))
     if todo:
         _run_dask(todo, spec, parts, scheduler, workers, progress, len(all_tasks) - len(todo), len(all_tasks))
     return assemble(spec, out)
+
+
+def _missing_fields(spec, out, all_tasks) -> list:
+    """Tasks whose curve part exists and ran, that should have kept field snapshots
+    (sample < fields_samples) and have none: a fresh clone holds the compact curves only.
+    A run that failed keeps no snapshots and is not retried for them."""
+    import xarray as xr
+
+    out = Path(out)
+    found = []
+    for t in all_tasks:
+        if t.sample >= spec.fields_samples or (out / "parts_fields" / f"{t.key(spec)}.nc").exists():
+            continue
+        p = out / "parts" / f"{t.key(spec)}.nc"
+        if not p.exists():
+            continue
+        with xr.open_dataset(p) as d:
+            status = str(d.attrs.get("status", ""))
+        if status != "failed":
+            found.append(t)
+    return found
 
 
 def restore_parts(spec, out) -> int:

@@ -144,6 +144,20 @@ def test_generate_end_to_end_and_idempotent(tmp_path):
         u_end = f.x.values[:, -1, : f.attrs["n_u"]]
         assert np.all(np.isfinite(f.x.values)) and np.abs(u_end).max() > 1.0   # deformed snapshots
         assert np.allclose(f.x.values[:, 0], 0.0)                                # reference state
+        x_first = f.x.values.copy()
+    # the field snapshots are not committed: from the campaign file alone (a fresh clone),
+    # generate reruns the samples that should have kept them, and only those
+    shutil.rmtree(tmp_path / "out" / "parts")
+    shutil.rmtree(tmp_path / "out" / "parts_fields")
+    (tmp_path / "out" / f"fields_{tag}.nc").unlink()
+    campaign.generate(s, tmp_path / "out", workers=1)
+    assert sorted(p.name for p in (tmp_path / "out" / "parts_fields").iterdir()) == [
+        f"s{i:06d}_{tag}.nc" for i in range(2)]
+    for i in range(3):          # samples 0 and 1 ran again, sample 2 (no fields wanted) was restored
+        with xr.open_dataset(tmp_path / "out" / "parts" / f"s{i:06d}_{tag}.nc") as d:
+            assert ("restored_from" in d.attrs) == (i == 2)
+    with xr.open_dataset(tmp_path / "out" / f"fields_{tag}.nc") as f:
+        np.testing.assert_allclose(f.x.values, x_first, rtol=0, atol=1e-5 * np.abs(x_first).max())
 
 
 def test_kill_and_resume(tmp_path):
