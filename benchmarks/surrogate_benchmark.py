@@ -15,6 +15,7 @@ import argparse
 import json
 import logging
 import platform
+import sys
 import time
 
 import numpy as np
@@ -41,6 +42,7 @@ def main(argv=None):
         ap.error(f"--model times a saved model without training; {', '.join(given)} would be ignored")
 
     from oomech import io
+    from oomech.cli import epoch_progress
     from oomech.datasets import store
     from oomech.surrogate import curves, metrics, modelfile, network, train
 
@@ -57,7 +59,8 @@ def main(argv=None):
         rows, full = [], None
         for n in sizes:
             opts = train.TrainOptions(train_size=n, config=network.TrainConfig(members=a.members, max_epochs=a.epochs, **hidden))
-            tr = train.train(cs, opts)
+            tr = train.train(cs, opts, progress=epoch_progress())
+            sys.stderr.write("\n")
             gp_pred, gp_secs = train.gp_baseline(cs, opts)
             gp = metrics.summary(gp_pred(te.X), te.blocks)
             rows.append({"n_train": n, "neural": tr.test, "gp": gp, "neural_train_seconds": tr.result.seconds,

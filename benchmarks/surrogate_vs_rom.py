@@ -17,6 +17,7 @@ import dataclasses
 import json
 import logging
 import platform
+import sys
 import time
 
 import numpy as np
@@ -50,6 +51,7 @@ def main(argv=None):
     logging.basicConfig(level=logging.WARNING)
 
     from oomech import io
+    from oomech.cli import epoch_progress
     from oomech.datasets import store
     from oomech.rom import regression
     from oomech.surrogate import curves, metrics, network, train
@@ -66,7 +68,8 @@ def main(argv=None):
         for n in sizes:
             opts = train.TrainOptions(train_size=n, config=network.TrainConfig(members=a.members, max_epochs=a.epochs))
             t0 = time.perf_counter()
-            nn = train.train(cs, opts).model
+            nn = train.train(cs, opts, progress=epoch_progress()).model
+            sys.stderr.write("\n")
             nn_secs = time.perf_counter() - t0
             gp, gp_secs = train.gp_baseline(cs, opts)
             nn_pred = nn.predict(te.X, spread=False, check=False, precision="float64")

@@ -277,7 +277,7 @@ def cmd_synth(args) -> int:
     return 0
 
 
-def _epoch_progress(stream=sys.stderr):
+def epoch_progress(stream=sys.stderr):
     t0 = time.perf_counter()
 
     def progress(epoch, total, train_loss, val_loss):
@@ -309,7 +309,7 @@ def cmd_surrogate_train(args) -> int:
         raise InputError("--out", f"the model file must end in .npz, got {out.name!r}")
     cs = curves.from_campaign(store.open_campaign(args.dataset))
     tr = train.train(cs, train.TrainOptions(train_size=args.train_size, config=cfg),
-                     progress=None if args.quiet else _epoch_progress())
+                     progress=None if args.quiet else epoch_progress())
     if not args.quiet:
         sys.stderr.write("\n")
     from oomech.pipeline import sha256_file
