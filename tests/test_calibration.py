@@ -322,3 +322,26 @@ def test_a_measurement_file_splits_into_its_specimens():
     assert tg[0].pixel_um is None and np.isnan(tg[0].volume_op).all()
     with pytest.raises(InputError, match="specimen"):
         targets.specimens(ds.isel(specimen=0))
+
+
+def test_the_calibration_differences_the_surrogate_in_float64(sur):
+    """Least squares takes finite differences of the surrogate (steps of 1e-4 in unit
+    coordinates); its model evaluates small batches in float64, so a central difference
+    stays smooth down to steps of 1e-6, where float32 round-off (1e-7 of the outputs)
+    would be a tenth of the difference."""
+    from oomech.calibration import models
+
+    names = tuple(TRUTH)
+    space = models.ParameterSpace(sur.box, names, workflow.default_held(sur, names))
+    sm = models.SurrogateModel(sur, [toy_target()], space)
+    u = space.unit_of(TRUTH)
+
+    def force(v):
+        return sm.predict(v[None, :])[0]["force"][0]
+    for j in range(u.size):
+        e = np.zeros_like(u)
+        e[j] = 1.0
+        d = {h: (force(u + h * e) - force(u - h * e)) / (2 * h) for h in (1e-4, 1e-6)}
+        scale = float(np.abs(d[1e-4]).max())
+        assert scale > 0.0
+        np.testing.assert_allclose(d[1e-6], d[1e-4], rtol=0, atol=1e-5 * scale)
