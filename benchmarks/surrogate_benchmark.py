@@ -4,7 +4,9 @@ speed-up against the FOM measured in the same run.
 
 Run: python benchmarks/surrogate_benchmark.py datasets/reference/run/campaign.nc \
          [--sizes 25,50,100,full] [--fom-runs 1] [--hidden 256,256,256,256,256] [--out benchmarks/surrogate_benchmark.json]
-With --model MODEL a saved model is scored and timed instead (no training, no GP).
+The summary, the timings and --model-out use the largest size trained ("full": every
+training sample). With --model MODEL a saved model is scored and timed instead (no
+training, no GP).
 Every model is scored on the campaign's test split with the metrics of
 oomech.surrogate.metrics (force NRMSE and max error relative to each curve's maximum,
 ZP volume max error in percentage points).
@@ -28,8 +30,8 @@ def main(argv=None):
     ap.add_argument("--members", type=int, default=5)
     ap.add_argument("--epochs", type=int, default=6000)
     ap.add_argument("--hidden", default=None, help="hidden layer widths, e.g. 256,256,256,256,256 (default: TrainConfig's)")
-    ap.add_argument("--fom-runs", type=int, default=1, help="FOM runs (4 protocols each) timed for the speed-up")
-    ap.add_argument("--model-out", default=None, help="also save the full-size neural model here")
+    ap.add_argument("--fom-runs", type=int, default=1, help="FOM runs (4 protocols each) timed for the speed-up (0: none)")
+    ap.add_argument("--model-out", default=None, help="also save the neural model of the largest size here")
     ap.add_argument("--model", default=None,
                     help="time and score this saved model instead of training (no learning curve, no GP)")
     ap.add_argument("--out", default="benchmarks/surrogate_benchmark.json")
@@ -68,8 +70,7 @@ def main(argv=None):
             print(f"n={n}: neural force NRMSE {100 * tr.test['force_nrmse']:.3f} %, max {100 * tr.test['force_max_error']:.2f} %, "
                   f"V_ZP {tr.test['volume_zp_max_error_pp']:.3f} pp | GP {100 * gp['force_nrmse']:.3f} %, "
                   f"max {100 * gp['force_max_error']:.2f} %, V_ZP {gp['volume_zp_max_error_pp']:.3f} pp", flush=True)
-            if n == n_train:
-                full = (tr, gp_pred)
+            full = (tr, gp_pred)       # timed and summarised below: the largest size trained
         tr, gp_pred = full
         model = tr.model
         test = tr.test
@@ -112,7 +113,7 @@ def main(argv=None):
             prot = ProtocolSpec(p["kind"], tuple((k, v) for k, v in p["options"])).build(geo.D)
             simulate(p["case"], prot, Parameters(vals), mesh=cs.spec["mesh"], geometry=geo, solver=solver)
         fom_secs.append(time.perf_counter() - t0)
-    fom = float(np.mean(fom_secs))
+    fom = float(np.mean(fom_secs)) if fom_secs else None
     res = {"machine": f"{platform.node()} ({platform.processor() or platform.machine()}, "
                       f"{__import__('os').cpu_count()} CPUs)",
            "campaign": a.campaign, "dataset_hash": cs.spec_hash, "usable_samples": int(cs.n),
@@ -124,7 +125,8 @@ def main(argv=None):
                          "gp_volume_zp_max_error_pp": rows[-1]["gp"]["volume_zp_max_error_pp"] if rows else None,
                          "seconds_one_prediction_4_protocols_with_spread": one,
                          "seconds_10000_predictions": batch, "gp_seconds_one_prediction": gp_one,
-                         "fom_seconds_4_protocols": fom, "fom_solver": solver, "speedup": fom / one,
+                         "fom_seconds_4_protocols": fom, "fom_solver": solver, "speedup": fom / one if fom else None,
+                         "n_train": int(model.meta["n_train"]),
                          "modes": model.meta["modes"], "members": model.ensemble.members,
                          "hidden": [int(W.shape[2]) for W, _ in model.ensemble.layers[:-1]]}}
     io.write_json(json.loads(json.dumps(res)), a.out)

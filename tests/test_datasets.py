@@ -407,6 +407,34 @@ def test_a_sobol_campaign_grows_keeping_its_samples_and_labels(tmp_path):
         spec_mod.load(tmp_path / "lhs.toml")
 
 
+def test_the_1024_sample_gridded_campaign_grows_the_gridded_one():
+    """datasets/reference/gridded_1024 is the gridded reference campaign grown by 640
+    samples: the generator accepts it on the gridded run directory, its first 384 samples
+    and labels are the gridded ones, and the curves its committed (partial) file holds for
+    them are the gridded file's, bit for bit."""
+    from pathlib import Path
+    root = Path(__file__).parents[1] / "datasets" / "reference"
+    g = spec_mod.load(root / "gridded" / "spec.toml")
+    big = spec_mod.load(root / "gridded_1024" / "spec.toml")
+    assert big.samples == 1024 and big.grown_from == (384,) and spec_mod.grows_from(big, g.as_dict())
+    dg, db = sampling.design(g), sampling.design(big)
+    for k in dg:
+        np.testing.assert_array_equal(db[k][:384], dg[k], err_msg=k)
+    split = sampling.split(big.samples, big.split, big.seed, big.grown_from)
+    assert list(split[:384]) == list(sampling.split(g.samples, g.split, g.seed))
+    f = root / "gridded_1024" / "run" / "campaign.nc"
+    if not f.exists():
+        pytest.skip("the grown campaign has no assembled file yet")
+    ds, d0 = store.open_campaign(f), store.open_campaign(root / "gridded" / "run" / "campaign.nc")
+    assert ds.attrs["spec_hash"] == big.hash and ds.sizes["sample"] == 1024
+    assert list(ds["split"].values) == list(split)
+    for tag in ("compression_relaxation", "indentation_cyclic"):
+        st = ds[f"status_{tag}"].values
+        assert set(st) <= {"ok", "failed", "missing"} and list(st[:384]) == list(d0[f"status_{tag}"].values)
+        np.testing.assert_array_equal(ds[f"force_{tag}"].values[:384], d0[f"force_{tag}"].values)
+        np.testing.assert_array_equal(ds[f"volume_zp_{tag}"].values[:384], d0[f"volume_zp_{tag}"].values)
+
+
 def test_split_of_a_grown_campaign_keeps_the_first_block():
     a = sampling.split(384, (0.8, 0.1, 0.1), 5)
     b = sampling.split(512, (0.8, 0.1, 0.1), 5, blocks=(384,))
