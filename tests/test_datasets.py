@@ -548,3 +548,25 @@ def test_a_committed_reference_sample_regenerates(tmp_path, campaign_dir):
         assert ref.dtype == np.float32          # the campaign stores curves in float32
         # so they agree to its rounding: two units in the last place of float32
         np.testing.assert_allclose(part[q].values, ref.values[0, :n], rtol=2.0 ** -22, atol=0, err_msg=q)
+
+
+def test_atomic_writes_leave_no_temporary_and_the_usual_permissions(tmp_path):
+    """Results are renamed into place: a failing writer leaves neither the target nor a
+    temporary behind, and a finished file has the mode a plain open() gives (not
+    mkstemp's owner-only 0600)."""
+    import xarray as xr
+
+    from oomech import io
+    old = os.umask(0o022)
+    try:
+        io.write_json({"a": 1}, tmp_path / "r.json")
+        io.write_netcdf(xr.Dataset({"x": ("t", np.arange(3.0), {"units": "1"})}), tmp_path / "r.nc")
+        with pytest.raises(ValueError, match="units"):
+            io.write_netcdf(xr.Dataset({"y": ("t", np.arange(3.0))}), tmp_path / "bad.nc")
+        with pytest.raises(TypeError):
+            io.write_json({"a": object()}, tmp_path / "bad.json")
+    finally:
+        os.umask(old)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.json", "r.nc"]
+    for name in ("r.json", "r.nc"):
+        assert (tmp_path / name).stat().st_mode & 0o777 == 0o644, name
