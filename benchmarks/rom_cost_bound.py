@@ -1,8 +1,8 @@
 """The largest online speed-up a hyper-reduced Galerkin ROM can have on this FOM.
 
-The ROM takes the FOM's steps with the same Newton iterations (``rom_galerkin.py``
-measures that), so its speed-up is bounded by the cost of one FOM iteration over one ROM
-iteration. This times both, per mesh level, at the same converged state of a FOM run
+The ROM marches with the FOM's step control and takes about as many steps and Newton
+iterations (``rom_galerkin.py`` records both), so its speed-up is bounded by the cost of
+one FOM iteration over one ROM iteration. This times both, per mesh level, at the same converged state of a FOM run
 (compression, ramp and a short hold, on the accurate time integration the ROM is
 benchmarked on):
 
