@@ -517,6 +517,8 @@ def cmd_rom_build(args) -> int:
             res[split] = regression.output_errors(model, part) | regression.field_errors(model, part)
     model = __import__("dataclasses").replace(model, meta=model.meta | {"metrics": res})
     modelfile.save(model, args.out)
+    _singular_values_png(args.out, {f: (b.singular_values, b.k) for f, b in model.bases.items()},
+                         f"POD regression ROM of {model.tag}")
     print(f"POD regression ROM of {model.tag}: modes {model.meta['modes']}, {model.meta['n_train']} training samples, "
           f"built in {secs:.2f} s")
     for split in ("validation", "test"):
@@ -529,6 +531,16 @@ def cmd_rom_build(args) -> int:
         io.write_json(json.loads(json.dumps(res)), args.metrics)
     print(f"wrote {args.out}")
     return 0
+
+
+def _singular_values_png(out, bases, title):
+    """The singular-value decay of a ROM's bases beside its file (ROM.singular_values.png)."""
+    from pathlib import Path
+
+    from oomech.reports.pod import singular_value_figure
+    png = Path(out).with_suffix(".singular_values.png")
+    singular_value_figure(bases, png, title)
+    print(f"wrote {png}")
 
 
 def _rom_build_galerkin(args, snap) -> int:
@@ -558,6 +570,8 @@ def _rom_build_galerkin(args, snap) -> int:
     rom = __import__("dataclasses").replace(rom, meta=rom.meta | {"offline_seconds": time.perf_counter() - t0,
                                                                   "basis_seconds": secs})
     modelfile.save_galerkin(rom, args.out)
+    _singular_values_png(args.out, {f: (v["singular_values"], v["modes"]) for f, v in rom.meta["pod"].items()},
+                         f"POD-Galerkin ROM of {rom.case} (first 60 singular values)")
     e = rom.meta.get("ecsw")
     print(f"POD-Galerkin ROM of {rom.case}: {rom.k} modes {rom.blocks} ({rom.n_supremizers} supremizers), "
           f"inf-sup {rom.meta['inf_sup']}, offline {rom.meta['offline_seconds']:.1f} s"

@@ -41,13 +41,19 @@ scale = "log"
 
 
 @pytest.fixture(scope="module")
-def snap(tmp_path_factory):
+def campaign_dir(tmp_path_factory):
+    """(campaign folder with field snapshots, protocol label)"""
     from oomech.datasets import campaign, spec
     d = tmp_path_factory.mktemp("rom")
     (d / "spec.toml").write_text(SPEC)
     s = spec.load(d / "spec.toml")
     campaign.generate(s, d / "out", workers=2)
-    return regression.load_snapshots(d / "out", "compression", s.protocols[0].label)
+    return d / "out", s.protocols[0].label
+
+
+@pytest.fixture(scope="module")
+def snap(campaign_dir):
+    return regression.load_snapshots(campaign_dir[0], "compression", campaign_dir[1])
 
 
 def test_pod_leaves_its_input_alone_and_truncates_by_energy():
@@ -101,3 +107,32 @@ def test_rom_file_round_trip_and_fom_schema(snap, tmp_path):
     bad.write_bytes(p.read_bytes()[:500])
     with pytest.raises(InputError, match="truncated or corrupted"):
         modelfile.load(bad)
+
+
+def test_singular_value_decay_and_energy_left_out():
+    from oomech.reports.pod import decay
+    rel, left = decay([4.0, 3.0, 0.0])
+    np.testing.assert_allclose(rel, [1.0, 0.75, 0.0])
+    np.testing.assert_allclose(left, [9.0 / 25.0, 0.0, 0.0], atol=1e-15)
+
+
+def test_rom_build_command_writes_the_model_and_its_singular_value_decay(campaign_dir, tmp_path):
+    """`oomech rom build` saves the POD-regression ROM and, beside it, the singular-value
+    decay of its bases; the marked truncation is the energy rule's: the fewest modes that
+    leave at most the tolerance (1e-8) of the snapshot energy out."""
+    from oomech.cli import main
+    from oomech.reports.pod import singular_value_figure
+    d, label = campaign_dir
+    out = tmp_path / "rom.npz"
+    assert main(["rom", "build", str(d), "--protocol", label, "--out", str(out)]) == 0
+    png = tmp_path / "rom.singular_values.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    m = modelfile.load(out)
+    curves = singular_value_figure({f: (b.singular_values, b.k) for f, b in m.bases.items()}, tmp_path / "sv.png")
+    for f, b in m.bases.items():
+        k, rel, left = curves[f]
+        assert rel[0] == 1.0 and np.all(np.diff(rel) <= 0) and np.all(np.diff(left) <= 1e-15), f
+        assert left[b.k - 1] <= 1e-8 and (b.k == 1 or left[b.k - 2] > 1e-8), f
+    g = tmp_path / "galerkin.npz"          # the intrusive ROM's bases get the same figure
+    assert main(["rom", "build", str(d), "--protocol", label, "--kind", "galerkin", "--out", str(g)]) == 0
+    assert (tmp_path / "galerkin.singular_values.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
