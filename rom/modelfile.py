@@ -88,7 +88,7 @@ def save(model, path) -> Path:
 
 
 def load(path):
-    from oomech.rom.pod import PODResult
+    from oomech.rom.pod import PODResult, captured_energy
     from oomech.rom.regression import FIELDS, PODRegression
     from oomech.surrogate.curves import InputBox
 
@@ -118,6 +118,7 @@ def load(path):
             raise
         raise InputError("rom", f"{path}: malformed ROM file ({type(exc).__name__}: {exc})") from None
     box = InputBox(tuple(h["names"]), a["box_low"].astype(float), a["box_high"].astype(float), a["box_log"].astype(bool))
-    bases = {f: PODResult(a[f"modes_{f}"], a[f"sv_{f}"], float("nan")) for f in FIELDS}
+    bases = {f: PODResult(a[f"modes_{f}"], a[f"sv_{f}"], captured_energy(a[f"sv_{f}"], a[f"modes_{f}"].shape[0]))
+             for f in FIELDS}
     return PODRegression(h["tag"], box, bases, a["U"], a["Y"], layout, a["points"].astype(int), n_u, n_mu, n_p,
                          a["phase"], a["breakpoints"].astype(int), h["protocol"], h["meta"], h["kernel"])

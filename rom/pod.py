@@ -30,6 +30,15 @@ class PODResult:
         return np.asarray(A, float) @ self.modes
 
 
+def captured_energy(singular_values, k: int) -> float:
+    """Fraction of the snapshot energy in the first k modes, sum_{j<=k} s_j^2 / sum_j s_j^2
+    (1 for all-zero snapshots): what :func:`pod` truncates by, recomputable from a file's
+    singular values."""
+    s2 = np.asarray(singular_values, float) ** 2
+    total = float(s2.sum())
+    return float(s2[:k].sum() / total) if total > 0.0 else 1.0
+
+
 def pod(snapshots, energy: float = 1.0 - 1e-8, max_modes: int | None = None, weights=None) -> PODResult:
     """POD of the rows of ``snapshots``; ``weights`` (n_dof,) > 0 define the inner product."""
     X = np.asarray(snapshots, float)
@@ -47,4 +56,4 @@ def pod(snapshots, energy: float = 1.0 - 1e-8, max_modes: int | None = None, wei
     k = int(np.searchsorted(e / total, energy) + 1)
     k = min(k, Vt.shape[0], max_modes or Vt.shape[0])
     modes = Vt[:k] / sw if sw is not None else Vt[:k].copy()
-    return PODResult(modes, s.copy(), float(e[k - 1] / total))
+    return PODResult(modes, s.copy(), captured_energy(s, k))

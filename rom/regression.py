@@ -19,7 +19,7 @@ import logging
 import numpy as np
 
 from oomech.errors import InputError
-from oomech.rom.pod import PODResult, pod
+from oomech.rom.pod import PODResult, captured_energy, pod
 
 log = logging.getLogger(__name__)
 FIELDS = ("u", "mu", "p")
@@ -202,7 +202,8 @@ def with_modes(model, k: int) -> PODRegression:
         s, e = model.layout[f]
         kk = min(k, model.bases[f].k)
         A = model.Y[:, s:e].reshape(model.Y.shape[0], ns, -1)[:, :, :kk].reshape(model.Y.shape[0], -1)
-        bases[f] = PODResult(model.bases[f].modes[:kk], model.bases[f].singular_values, float("nan"))
+        bases[f] = PODResult(model.bases[f].modes[:kk], model.bases[f].singular_values,
+                             captured_energy(model.bases[f].singular_values, kk))
         layout[f] = (a, a + A.shape[1])
         a += A.shape[1]
         feats.append(A)

@@ -92,6 +92,8 @@ def test_rom_file_round_trip_and_fom_schema(snap, tmp_path):
     m = regression.build(snap)
     p = modelfile.save(m, tmp_path / "rom.npz")
     back = modelfile.load(p)
+    for f in m.bases:                   # the energy kept comes back from the singular values
+        assert back.bases[f].energy == pytest.approx(m.bases[f].energy, rel=1e-14) and m.bases[f].energy > 0.99
     x = snap.X[:2]
     a, b = m.predict(x), back.predict(x)
     for k in a:
@@ -133,6 +135,7 @@ def test_rom_build_command_writes_the_model_and_its_singular_value_decay(campaig
         k, rel, left = curves[f]
         assert rel[0] == 1.0 and np.all(np.diff(rel) <= 0) and np.all(np.diff(left) <= 1e-15), f
         assert left[b.k - 1] <= 1e-8 and (b.k == 1 or left[b.k - 2] > 1e-8), f
+        assert 1.0 - left[b.k - 1] == pytest.approx(b.energy, abs=1e-12), f
     g = tmp_path / "galerkin.npz"          # the intrusive ROM's bases get the same figure
     assert main(["rom", "build", str(d), "--protocol", label, "--kind", "galerkin", "--out", str(g)]) == 0
     assert (tmp_path / "galerkin.singular_values.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
