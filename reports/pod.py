@@ -16,8 +16,9 @@ def decay(singular_values) -> tuple[np.ndarray, np.ndarray]:
 
 def singular_value_figure(bases: dict, path, title: str = "") -> dict:
     """Plot, per field, sigma_k / sigma_1 and the energy left out against the mode number
-    (up to three times the most modes kept, at least 60), with the kept modes marked. ``bases``: field -> (singular values, modes kept). Returns
-    the plotted curves, field -> (k, sigma_k / sigma_1, energy left out)."""
+    (up to three times the most modes kept, at least 60), with the kept modes marked.
+    ``bases``: field -> (singular values, modes kept). Returns the plotted curves,
+    field -> (k, sigma_k / sigma_1, energy left out)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -552,12 +552,12 @@ def test_a_committed_reference_sample_regenerates(tmp_path, campaign_dir):
 
 def test_atomic_writes_leave_no_temporary_and_the_usual_permissions(tmp_path):
     """Results are renamed into place: a failing writer leaves neither the target nor a
-    temporary behind, and a finished file has the mode a plain open() gives (not
-    mkstemp's owner-only 0600)."""
+    temporary behind, and a finished file has the mode a plain open() gives under the
+    umask (not mkstemp's owner-only 0600)."""
     import xarray as xr
 
     from oomech import io
-    old = os.umask(0o022)
+    old = os.umask(0o027)
     try:
         io.write_json({"a": 1}, tmp_path / "r.json")
         io.write_netcdf(xr.Dataset({"x": ("t", np.arange(3.0), {"units": "1"})}), tmp_path / "r.nc")
@@ -569,4 +569,4 @@ def test_atomic_writes_leave_no_temporary_and_the_usual_permissions(tmp_path):
         os.umask(old)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r.json", "r.nc"]
     for name in ("r.json", "r.nc"):
-        assert (tmp_path / name).stat().st_mode & 0o777 == 0o644, name
+        assert (tmp_path / name).stat().st_mode & 0o777 == 0o640, name
