@@ -10,7 +10,11 @@ this reruns the campaign's FOM run (fixed step grid, solver table) and three var
 * ``never_sealed``: the outer surface drains everywhere, also in contact (no switch);
 * ``default_mesh``: the same run on the default mesh (4x the elements);
 * ``beta=B``: the fibre viscosity's stretch sensitivity beta set to B (``--betas``; 0 takes
-  away the self-acceleration of the fibre relaxation, Gamma ~ exp(-beta (1/s - 1))).
+  away the self-acceleration of the fibre relaxation, Gamma ~ exp(-beta (1/s - 1)));
+* ``N=K``: K fibre families instead of the paper's 32 (``--families``), with nu scaled by
+  32 / K: Eq. 12's rate carries 1 / (N nu), so N nu fixed keeps the fibre viscosity and
+  changes only the quadrature of the fibre distribution (a burst that is one family's
+  event shrinks like 1 / N).
 
 For each run: the sharpest point of the ZP curve on the campaign's grid more than 3 points
 from a breakpoint (largest |V[j-1] - 2 V[j] + V[j+1]|, pp) and its time, and the median
@@ -31,6 +35,8 @@ import time
 import numpy as np
 
 log = logging.getLogger("zp_kinks")
+
+N_PAPER = 32        # fibre families of the paper (MODEL.md, Eq. 5)
 
 
 @contextlib.contextmanager
@@ -98,6 +104,8 @@ def main(argv=None):
     ap.add_argument("--protocol", default="compression_relaxation", help="case_protocol block of the curves")
     ap.add_argument("--top", type=int, default=2, help="this many test samples, largest surrogate ZP error first")
     ap.add_argument("--betas", type=float, nargs="*", default=[-100.0, 0.0], help="beta of the 'beta=B' variants")
+    ap.add_argument("--families", type=int, nargs="*", default=[128],
+                    help="N of the 'N=K' variants (nu scaled by 32 / K, so N nu is kept)")
     ap.add_argument("--out", default="benchmarks/zp_kinks.json")
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
@@ -115,6 +123,7 @@ def main(argv=None):
     pidx = [p.label for p in spec.protocols].index(label)
     bps = grid.breakpoint_index(spec.grid_nodes(spec.protocols[pidx]))
     out = {"spec": a.spec, "model": a.model, "protocol": a.protocol, "beta_variants": a.betas,
+           "family_variants": a.families,
            "machine": f"{platform.node()} ({platform.machine()}, {os.cpu_count()} CPUs)",
            "samples": []}
     for i in np.argsort(E.max(axis=1))[::-1][:a.top]:
@@ -127,7 +136,8 @@ def main(argv=None):
         base = None
         variants = [("campaign", values, {}), ("never_sealed", values, {"seal": False}),
                     ("default_mesh", values, {"mesh": "default"})] \
-            + [(f"beta={b:g}", values | {"beta": b}, {}) for b in a.betas]
+            + [(f"beta={b:g}", values | {"beta": b}, {}) for b in a.betas] \
+            + [(f"N={k}", values | {"N": k, "nu": values["nu"] * N_PAPER / k}, {}) for k in a.families]
         for name, vals, kw in variants:
             t, V, F, sec = run(spec, task, vals, **kw)
             ts, d2s, med = sharpest(t, V, bps)

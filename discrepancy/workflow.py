@@ -32,6 +32,13 @@ class Settings:
     noise_factor: float = 2.0                # baseline adequate if force RMS <= this x the noise estimate
     volume_tol_pp: float = 1.0               # ... and ZP volume RMS <= this (imaging error)
     max_fom_fit: int = 40                    # FOM runs of the baseline least squares (no surrogate)
+    # its stopping rule: an accepted step that lowers the cost by less than fit_ftol (relative),
+    # or changes the log parameters by less than fit_xtol (relative to their norm, scipy's
+    # rule). Parameter sets 0.5 % apart near the optimum give costs up to 4 % apart (the
+    # FOM's adaptive steps), so smaller changes are not resolved; and the naming refits the
+    # free parameters' shifts beside every candidate, so it does not need them resolved.
+    fit_ftol: float = 1e-2
+    fit_xtol: float = 1e-3
     workers: int = 2                         # processes for independent FOM runs
     imaging: bool = True                     # FOM volumes measured like image data (see fom_run)
     refine: int = 3                          # chord refinements of each candidate's signature (at most)
@@ -84,21 +91,38 @@ def fom_run(t, values, mesh, imaging: bool = True) -> dict:
 
 
 class FOM:
-    """FOM predictions at the targets' times, counted; batches run on ``workers`` processes."""
+    """FOM predictions at the targets' times, counted; batches run on ``workers`` processes.
+
+    The processes are started at the first parallel batch and kept for the later ones
+    (starting a spawned process costs about a FOM run of the short protocols), until
+    :meth:`close` or the end of a ``with`` block."""
 
     def __init__(self, mesh, progress=None, workers: int = 1, imaging: bool = True):
         self.mesh, self.runs, self.progress, self.workers, self.imaging = mesh, 0, progress, workers, imaging
+        self._pool = None
 
     def __call__(self, t, values) -> dict:
         return self.batch([(t, values)])[0]
 
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def close(self):
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
+
     def batch(self, jobs) -> list:
         if self.workers > 1 and len(jobs) > 1:
-            from concurrent.futures import ProcessPoolExecutor
-            import multiprocessing as mp
-            with ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn")) as ex:
-                out = list(ex.map(fom_run, [t for t, _ in jobs], [v for _, v in jobs], [self.mesh] * len(jobs),
-                                  [self.imaging] * len(jobs)))
+            if self._pool is None:
+                from concurrent.futures import ProcessPoolExecutor
+                import multiprocessing as mp
+                self._pool = ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn"))
+            out = list(self._pool.map(fom_run, [t for t, _ in jobs], [v for _, v in jobs], [self.mesh] * len(jobs),
+                                      [self.imaging] * len(jobs)))
         else:
             out = [fom_run(t, v, self.mesh, self.imaging) for t, v in jobs]
         for (t, _), _o in zip(jobs, out):
@@ -169,6 +193,7 @@ def calibrate_baseline(targets, settings: Settings, fom: FOM, surrogate=None) ->
 
     def res(x):
         last["x"], last["r"] = np.array(x, float), ob.residuals(cal, [fom(t, vals(x)) for t in cal])
+        log.debug("baseline fit: log change %s, cost %.6g", np.round(last["x"], 6), 0.5 * float(last["r"] @ last["r"]))
         return last["r"]
 
     def jac(x):                     # forward differences, the perturbed runs in one parallel batch
@@ -179,7 +204,8 @@ def calibrate_baseline(targets, settings: Settings, fom: FOM, surrogate=None) ->
         n = len(cal)
         return np.column_stack([(ob.residuals(cal, out[i * n:(i + 1) * n]) - f0) / h for i in range(x.size)])
     sol = least_squares(res, np.zeros(v0.size), jac=jac, bounds=(-1.5, 1.5), x_scale=1.0,
-                        max_nfev=max(2, settings.max_fom_fit // (v0.size + 1)), xtol=1e-8, ftol=1e-10)
+                        max_nfev=max(2, settings.max_fom_fit // (v0.size + 1)), xtol=settings.fit_xtol,
+                        ftol=settings.fit_ftol)
     return base | {n: float(v * np.exp(xi)) for n, v, xi in zip(settings.free, v0, sol.x)}
 
 
@@ -212,8 +238,11 @@ def gap_table(targets, preds, window: int = 21) -> list:
 
 
 def run(targets, settings: Settings = Settings(), surrogate=None, progress=None) -> DiscrepancyResult:
-    t0 = time.perf_counter()
-    fom = FOM(settings.mesh, progress, settings.workers, settings.imaging)
+    with FOM(settings.mesh, progress, settings.workers, settings.imaging) as fom:
+        return _run(targets, settings, surrogate, fom, time.perf_counter())
+
+
+def _run(targets, settings, surrogate, fom, t0) -> DiscrepancyResult:
     theta = calibrate_baseline(targets, settings, fom, surrogate)
     log.info("baseline: %s", theta)
     # every run the naming needs, in one batch: baseline, derivatives, signatures

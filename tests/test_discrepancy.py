@@ -114,3 +114,21 @@ def test_anisotropy_candidate_keeps_the_through_thickness_conductivity():
     assert base == {"c0": 2.0e4, "k_ref": 8e-13}                    # input not modified
     friction = candidates.by_name("contact friction").apply(base, 1.0)
     assert friction == base | {"mu_f": 0.3}
+
+
+def test_fom_batches_keep_their_processes_and_the_order_of_the_jobs(short_protocols):
+    """A parallel batch returns each job's own run (the same curves as a serial run), in
+    the jobs' order; later batches reuse the started processes, which end with the block."""
+    from oomech.discrepancy import workflow
+    t = blind_data(short_protocols[:1], {})[0]
+    a, b = {"c0": 1.6e4, "k_ref": 8e-13}, {"c0": 2.4e4, "k_ref": 8e-13}
+    with workflow.FOM("coarse", workers=2, imaging=False) as fom:
+        first = fom.batch([(t, a), (t, b)])
+        pool = fom._pool
+        again = fom.batch([(t, b), (t, a)])
+        assert fom._pool is pool and fom.runs == 4
+    assert fom._pool is None
+    serial = [workflow.fom_run(t, v, "coarse", imaging=False) for v in (a, b)]
+    for got, want in ((first[0], serial[0]), (first[1], serial[1]), (again[0], serial[1]), (again[1], serial[0])):
+        np.testing.assert_array_equal(got["force"], want["force"])
+    assert np.max(np.abs(serial[1]["force"] - serial[0]["force"])) > 0.1 * np.max(np.abs(serial[0]["force"]))
