@@ -20,36 +20,33 @@ def pow3(b, p):
 
 
 @njit
-def g_fd(lam, s, w, c3, c_fd):
-    """The s-dependent part of g (Eq. 8b): c_fd/c3 sum_i w_i <s_i lam_i - 1>^(2 c3)."""
-    p = 2.0 * c3
-    acc = 0.0
-    for i in range(lam.shape[0]):
-        acc += w[i] * pow3(s[i] * lam[i] - 1.0, p)[2]
-    return c_fd / c3 * acc
-
-
-@njit
-def families_at_g(lam, s_n, X, lo, g, dt, s_prev, s_out, pref, c_fd, q, p, rtol, maxiter):
-    """Per-family monotone Newton at frozen g (``ZonaPellucida._families_at_g``)."""
+def families_at_g(lam, s_n, X, lo, g, dt, s_prev, pw2, pw1, s_out, pref, c_fd, q, p, rtol, maxiter):
+    """Per-family monotone Newton at frozen g (``ZonaPellucida._families_at_g``);
+    pw2, pw1 hold <s_prev lam - 1>^(p-2), ^(p-1) (``pow3``), so that the powers at the
+    start are not computed twice."""
     ok_all = True
     Eg = dt * np.exp(q * g)
     for i in range(lam.shape[0]):
         aC = Eg * (pref * c_fd) * X[i] * lam[i]
         # start right of the root
         s = s_prev[i]
-        b = s * lam[i] - 1.0
-        bp1 = pow3(b, p)[1]
+        known = True                       # pw2[i], pw1[i] are the powers at s
+        bp1 = pw1[i]
         r = s + aC * s * s * bp1 - s_n[i]
         if not (r >= 0.0):
             s = s_n[i]
+            known = False
         if s * lam[i] <= 1.0:
             s_out[i] = s_n[i]
             continue
         done = False
         for _ in range(maxiter):
             b = s * lam[i] - 1.0
-            if b > 0.0:
+            if known:
+                bp2 = pw2[i]
+                bp1 = pw1[i]
+                known = False
+            elif b > 0.0:
                 bp2 = b ** (p - 2.0)
                 bp1 = b * bp2
             else:
@@ -73,38 +70,61 @@ def families_at_g(lam, s_n, X, lo, g, dt, s_prev, s_out, pref, c_fd, q, p, rtol,
 
 
 @njit
-def _solve_substep(lam, s0, X, lo, s, s_try, s_guess, use_guess, g0, hs, w, c3, c_fd, pref, q, p, rtol, maxiter):
+def powers_at(lam, s, p, pw2, pw1, pw0):
+    """pw2, pw1, pw0 = <s_i lam_i - 1>^(p-2), ^(p-1), ^p (``pow3``) for every family."""
+    for i in range(lam.shape[0]):
+        pw2[i], pw1[i], pw0[i] = pow3(s[i] * lam[i] - 1.0, p)
+
+
+@njit
+def g_fd_of(pw0, w, c3, c_fd):
+    """``g_fd`` from the powers ``pw0`` (same sum, same order)."""
+    acc = 0.0
+    for i in range(pw0.shape[0]):
+        acc += w[i] * pw0[i]
+    return c_fd / c3 * acc
+
+
+@njit
+def _solve_substep(lam, s0, X, lo, s, s_try, s_guess, use_guess, g0, hs, w, c3, c_fd, pref, q, p, rtol, maxiter,
+                   pw2, pw1, pw0):
     """One backward-Euler sub-step of the fibre variables from s0 over hs, X = X(s0)
     (nested monotone scheme of ``ZonaPellucida._update``); s holds the start on entry and
-    the root on return. Returns (converged, iterations)."""
+    the root on return, and pw2, pw1, pw0 (``powers_at``) hold the powers at s0 on entry
+    and at the root on return. Returns (converged, iterations)."""
     nf = lam.shape[0]
     ok = False
     its = 0
     for i in range(nf):
         lo[i] = min(s0[i], 1.0 / lam[i])
-    g_hi = g0 + g_fd(lam, s0, w, c3, c_fd)
-    g_lo = g0 + g_fd(lam, lo, w, c3, c_fd)
+    g_hi = g0 + g_fd_of(pw0, w, c3, c_fd)
+    acc = 0.0
+    for i in range(nf):
+        acc += w[i] * (pw0[i] if lo[i] == s0[i] else pow3(lo[i] * lam[i] - 1.0, p)[2])
+    g_lo = g0 + c_fd / c3 * acc
     g = g_hi
     if use_guess:
         # warm start (e.g. the previous Newton iterate): any g in the bracket
         # and any s right of the root are valid starts of the safeguarded scheme
         for i in range(nf):
             s[i] = min(max(s_guess[i], lo[i]), s0[i])
-        g = min(max(g0 + g_fd(lam, s, w, c3, c_fd), g_lo), g_hi)
+        powers_at(lam, s, p, pw2, pw1, pw0)
+        g = min(max(g0 + g_fd_of(pw0, w, c3, c_fd), g_lo), g_hi)
     for it in range(maxiter):
         its = it + 1
-        inner_ok = families_at_g(lam, s0, X, lo, g, hs, s, s_try, pref, c_fd, q, p,
+        inner_ok = families_at_g(lam, s0, X, lo, g, hs, s, pw2, pw1, s_try, pref, c_fd, q, p,
                                  rtol, maxiter)
         for i in range(nf):
             s[i] = s_try[i]
-        phi_g = g - (g0 + g_fd(lam, s, w, c3, c_fd))
+        powers_at(lam, s, p, pw2, pw1, pw0)
+        phi_g = g - (g0 + g_fd_of(pw0, w, c3, c_fd))
         ok = inner_ok and abs(phi_g) <= rtol * max(1.0, abs(g))
         lo_g = g if phi_g < 0.0 else g_lo
         hi_g = g if phi_g > 0.0 else g_hi
         E = np.exp(q * g)
         dphi = 1.0
         for i in range(nf):
-            bp2, bp1, _ = pow3(s[i] * lam[i] - 1.0, p)
+            bp2, bp1 = pw2[i], pw1[i]
             K = pref * X[i] * c_fd * s[i] * lam[i] * bp1
             dK = pref * X[i] * c_fd * lam[i] * (bp1 + s[i] * (p - 1.0) * bp2 * lam[i])
             D = 1.0 + hs * E * (K + s[i] * dK)
@@ -123,23 +143,22 @@ def _solve_substep(lam, s0, X, lo, s, s_try, s_guess, use_guess, g0, hs, w, c3, 
 
 @njit
 def _chain_substep(lam, mm, s, s0, X, ds, hs, g0, w, c1, c3, c_f, c_fd, Jm, Ci, VI, VJ, eye_v, ap1,
-                   pref, q, p, beta, first, h, Dv, uv, vv, rhs):
+                   pref, q, p, beta, first, h, Dv, uv, vv, rhs, pw2, pw1, pw0):
     """ds/dC after a sub-step from s0 to s (``ZonaPellucida._ds_dC``): the implicit
     function theorem on r_i = s_i (1 + hs K_i E) - s0_i, whose start s0 depends on C
     through the earlier sub-steps (ds holds ds0/dC on entry, ds/dC on return).
-    h, Dv, uv, vv, rhs are scratch."""
+    h, Dv, uv, vv, rhs are scratch; pw2, pw1, pw0 are the powers at s (``powers_at``)."""
     nf = lam.shape[0]
-    E = np.exp(q * (g0 + g_fd(lam, s, w, c3, c_fd)))
+    E = np.exp(q * (g0 + g_fd_of(pw0, w, c3, c_fd)))
     for a in range(6):
         h[a] = c1 * (eye_v[a] - Jm * Ci[VI[a], VJ[a]])
     for i in range(nf):
-        e1 = pow3(s[i] * lam[i] - 1.0, p)[1]
-        om = (c_f * ap1[i] + c_fd * s[i] * e1) / lam[i]
+        om = (c_f * ap1[i] + c_fd * s[i] * pw1[i]) / lam[i]
         for a in range(6):
             h[a] += w[i] * om * mm[i, a]
     num_den = 0.0
     for i in range(nf):
-        bp2, bp1, _ = pow3(s[i] * lam[i] - 1.0, p)
+        bp2, bp1 = pw2[i], pw1[i]
         K = pref * X[i] * c_fd * s[i] * lam[i] * bp1
         dK_ds = pref * X[i] * c_fd * lam[i] * (bp1 + s[i] * (p - 1.0) * bp2 * lam[i])
         dK_dl = pref * X[i] * c_fd * s[i] * (bp1 + (p - 1.0) * bp2 * s[i] * lam[i])
@@ -195,6 +214,9 @@ def kernel(F, M, w, paired, s_n, s_guess, use_guess, dt, n_sub, viscous, mat, rt
     ap1 = np.empty(nf)
     ap2 = np.empty(nf)
     Fc = np.empty((3, 3, 3, 3))
+    pw2 = np.empty(nf)
+    pw1 = np.empty(nf)
+    pw0 = np.empty(nf)
     G4 = np.empty((3, 3, 3, 3))
     for pt in range(F.shape[0]):
         Fp = F[pt]
@@ -238,6 +260,7 @@ def kernel(F, M, w, paired, s_n, s_guess, use_guess, dt, n_sub, viscous, mat, rt
             s[i] = s_n[pt, i]
             for a in range(6):
                 ds[i, a] = 0.0
+        powers_at(lam, s, p, pw2, pw1, pw0)      # kept equal to the powers at s from here on
         if viscous and any_active:
             hs = dt / n_sub
             for k in range(n_sub):
@@ -245,23 +268,20 @@ def kernel(F, M, w, paired, s_n, s_guess, use_guess, dt, n_sub, viscous, mat, rt
                     s0[i] = s[i]
                     X[i] = np.exp(min(-beta * (1.0 / s0[i] - 1.0), 700.0))
                 ok_k, its_k = _solve_substep(lam, s0, X, lo, s, s_try, s_guess[pt], use_guess and k == n_sub - 1,
-                                             g0, hs, w, c3, c_fd, pref, q, p, rtol, maxiter)
+                                             g0, hs, w, c3, c_fd, pref, q, p, rtol, maxiter, pw2, pw1, pw0)
                 ok = ok and ok_k
                 its = max(its, its_k)
                 _chain_substep(lam, mm, s, s0, X, ds, hs, g0, w, c1, c3, c_f, c_fd, Jm, Ci, VI, VJ, eye_v,
-                               ap1, pref, q, p, beta, k == 0, h, Dv, uv, vv, dS)
+                               ap1, pref, q, p, beta, k == 0, h, Dv, uv, vv, dS, pw2, pw1, pw0)
         conv_out[pt] = ok
         it_out[pt] = its
         for i in range(nf):
             s_out[pt, i] = s[i]
         # ---- stresses (``_second_piola``)
-        gfd = 0.0
         for i in range(nf):
-            e2, e1, e0 = pow3(s[i] * lam[i] - 1.0, p)
-            uv[i] = e2                 # <s lam - 1>^(p-2), reused below
-            vv[i] = e1                 # <s lam - 1>^(p-1)
-            gfd += w[i] * e0
-        g = g0 + c_fd / c3 * gfd
+            uv[i] = pw2[i]             # <s lam - 1>^(p-2), reused below
+            vv[i] = pw1[i]             # <s lam - 1>^(p-1)
+        g = g0 + g_fd_of(pw0, w, c3, c_fd)
         E = np.exp(q * g)
         for a in range(6):
             ci[a] = Ci[VI[a], VJ[a]]
