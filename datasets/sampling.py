@@ -21,7 +21,10 @@ def unit_samples(n: int, d: int, sampler: str, seed: int) -> np.ndarray:
 
 
 def design(spec) -> dict:
-    """Sampled values of every varied quantity, name -> (samples,) array (SI / um)."""
+    """Sampled values of every varied quantity, name -> (samples,) array (SI / um); a
+    listed design (``sampler = "listed"``) returns its own values."""
+    if spec.sampler == "listed":
+        return {name: np.array(vals, float) for name, vals in spec.design}
     u = unit_samples(spec.samples, len(spec.vary), spec.sampler, spec.seed)
     out = {}
     for j, r in enumerate(spec.vary):

@@ -5,7 +5,7 @@ A TOML file, validated on load (every error names the key and what is allowed)::
     [campaign]
     name = "reference"
     samples = 64
-    sampler = "sobol"          # or "lhs" (scipy.stats.qmc), seeded
+    sampler = "sobol"          # or "lhs" (scipy.stats.qmc), seeded, or "listed" ([design])
     seed = 1
     mesh = "coarse"
     cases = ["compression", "indentation"]
@@ -35,6 +35,11 @@ A TOML file, validated on load (every error names the key and what is allowed)::
     [solver]                   # optional overrides of oomech.tolerances and of Stepping
     newton_maxiter = 25        # (SOLVER_RANGES lists the keys and their ranges)
     viscous_substeps = 8
+
+    [design]                   # sampler = "listed" only: every varied quantity's values,
+    c0 = [1.2e4, 2.5e4]        # one per sample, inside its [vary] range (oomech dataset enrich)
+
+:func:`dumps` writes a spec back as TOML that :func:`parse` reads to the same spec.
 """
 from __future__ import annotations
 
@@ -50,7 +55,7 @@ from oomech.fom.parameters import SPECS, Parameters
 from oomech.fom.solver_table import SOLVER_RANGES, solver_settings  # noqa: F401  (re-exported)
 
 GEOMETRY = {"D": (10.0, 1000.0), "t_zp": (0.1, 100.0)}
-SAMPLERS = ("sobol", "lhs")
+SAMPLERS = ("sobol", "lhs", "listed")
 CASES = ("compression", "indentation")
 #: [solver] keys: see oomech.fom.solver.SOLVER_RANGES
 SOLVER_KEYS = set(SOLVER_RANGES)
@@ -119,10 +124,12 @@ class CampaignSpec:
     #: (sub-steps, Newton); its local-error tolerances then serve only runs off the grid
     #: (``simulate`` with the table, e.g. verifying a calibration on the FOM)
     steps: tuple = ()
+    #: ``sampler = "listed"``: the samples' values, ((name, (value, ...)), ...) in [vary] order
+    design: tuple = ()
 
     def as_dict(self) -> dict:
         d = dataclasses.asdict(self)
-        for key in ("grown_from", "steps"):
+        for key in ("grown_from", "steps", "design"):
             if not d[key]:
                 del d[key]               # specs without them keep their hash
         return json.loads(json.dumps(d))
@@ -199,9 +206,10 @@ def _protocol(entry, where) -> ProtocolSpec:
 
 
 def parse(data: dict, base_dir: Path | None = None) -> CampaignSpec:
-    unknown = set(data) - {"campaign", "vary", "fixed", "protocol", "solver", "steps"}
+    unknown = set(data) - {"campaign", "vary", "fixed", "protocol", "solver", "steps", "design"}
     if unknown:
-        raise InputError(sorted(unknown)[0], "unknown table; allowed: campaign, vary, fixed, protocol, solver, steps")
+        raise InputError(sorted(unknown)[0], "unknown table; allowed: campaign, vary, fixed, protocol, solver, steps, "
+                                             "design")
     c = data.get("campaign")
     if not isinstance(c, dict):
         raise InputError("campaign", "the [campaign] table is required")
@@ -300,11 +308,77 @@ def parse(data: dict, base_dir: Path | None = None) -> CampaignSpec:
     if grown and sampler != "sobol":
         raise InputError("campaign.grown_from", "only a Sobol design can grow (its points are prefix-stable)")
     steps = _checked_grid_table(data.get("steps"), "steps") if data.get("steps") is not None else {}
+    design = _checked_design(data.get("design"), sampler, samples, vary)
     return CampaignSpec(name, samples, sampler, seed, mesh, cases, tuple(prots), tuple(vary),
                         tuple(sorted((k, float(v)) for k, v in fixed.items())), split,
                         tuple(sorted(solver.items())), float(output_rate), fields_samples, fields_snapshots,
                         grid_ints["min_points"], grid_ints["hold_points"], float(hold_first), tuple(grown),
-                        tuple(sorted(steps.items())))
+                        tuple(sorted(steps.items())), design)
+
+
+def _checked_design(table, sampler: str, samples: int, vary) -> tuple:
+    """The [design] table of a listed sampler: per varied quantity ``samples`` finite values
+    inside its range (InputError names ``design.NAME[i]``)."""
+    if sampler != "listed":
+        if table is not None:
+            raise InputError("design", f"only with sampler = 'listed' (this spec samples by {sampler!r})")
+        return ()
+    if not isinstance(table, dict):
+        raise InputError("design", "sampler = 'listed' needs a [design] table of every varied quantity's values")
+    names = [r.name for r in vary]
+    extra = sorted(set(table) - set(names))
+    if extra:
+        raise InputError(f"design.{extra[0]}", f"is not varied; the [vary] names are {', '.join(names) or 'none'}")
+    out = []
+    for r in vary:
+        vals = table.get(r.name)
+        if not isinstance(vals, list) or len(vals) != samples:
+            got = f"{len(vals)} values" if isinstance(vals, list) else repr(vals)
+            raise InputError(f"design.{r.name}", f"needs a list of samples = {samples} values, got {got}")
+        for i, v in enumerate(vals):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not r.low <= v <= r.high:
+                raise InputError(f"design.{r.name}[{i}]", f"allowed range is [{r.low:g}, {r.high:g}] ([vary.{r.name}]), "
+                                                          f"got {v!r}")
+        out.append((r.name, tuple(float(v) for v in vals)))
+    return tuple(out)
+
+
+def dumps(spec: CampaignSpec) -> str:
+    """The spec as TOML text that :func:`parse` reads back to an equal spec (floats in
+    ``repr``, which round-trips exactly)."""
+    def val(v):
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, (int, float)):
+            return repr(v) if isinstance(v, int) or math.isfinite(v) else "nan"
+        if isinstance(v, str):
+            return json.dumps(v)
+        return "[" + ", ".join(val(x) for x in v) + "]"
+
+    named = [p for p in spec.protocols if p.kind in ("relaxation", "cyclic") and not p.options]
+    files = [dict(p.options)["path"] for p in spec.protocols if p.kind == "file"]
+    tables = [p for p in spec.protocols if p.kind != "file" and p.options]
+    if [p.label for p in named] + [Path(f).stem for f in files] + [p.label for p in tables] != [p.label for p in spec.protocols]:
+        # parse() puts [campaign] protocols before the [[protocol]] tables
+        raise ValueError("protocols named or in files must come before protocol tables to round-trip")
+    c = {"name": spec.name, "samples": spec.samples, "sampler": spec.sampler, "seed": spec.seed, "mesh": spec.mesh,
+         "cases": list(spec.cases), "protocols": [p.kind for p in named] + files, "split": list(spec.split),
+         "output_rate": spec.output_rate, "fields_samples": spec.fields_samples,
+         "fields_snapshots": spec.fields_snapshots, "min_points": spec.min_points, "hold_points": spec.hold_points,
+         "hold_first": spec.hold_first}
+    if spec.grown_from:
+        c["grown_from"] = list(spec.grown_from)
+    lines = ["[campaign]"] + [f"{k} = {val(v)}" for k, v in c.items()]
+    for r in spec.vary:
+        lines += ["", f"[vary.{r.name}]", f"low = {val(r.low)}", f"high = {val(r.high)}", f"scale = {val(r.scale)}"]
+    for title, items in (("fixed", spec.fixed), ("solver", spec.solver), ("steps", spec.steps)):
+        if items:
+            lines += ["", f"[{title}]"] + [f"{k} = {val(v)}" for k, v in items]
+    for p in tables:
+        lines += ["", "[[protocol]]", f"kind = {val(p.kind)}"] + [f"{k} = {val(v)}" for k, v in p.options]
+    if spec.design:
+        lines += ["", "[design]"] + [f"{k} = {val(list(v))}" for k, v in spec.design]
+    return "\n".join(lines) + "\n"
 
 
 #: keys of a grid rule (datasets.grid.GridRule) with their allowed ranges, integral where ints

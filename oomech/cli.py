@@ -202,6 +202,40 @@ def cmd_dataset_info(args) -> int:
     return 0
 
 
+def cmd_dataset_enrich(args) -> int:
+    import numpy as np
+
+    from oomech import io
+    from oomech.datasets import enrich, sampling, spec as specmod
+    from oomech.errors import InputError
+    from oomech.surrogate import acquisition, modelfile
+
+    base = specmod.load(args.spec)
+    model = modelfile.load(args.surrogate)
+    names = tuple(r.name for r in base.vary)
+    if tuple(model.box.names) != names or not (
+            np.allclose(model.box.low, [r.low for r in base.vary], rtol=1e-12, atol=0)
+            and np.allclose(model.box.high, [r.high for r in base.vary], rtol=1e-12, atol=0)):
+        raise InputError("--surrogate", f"its box ({', '.join(model.box.names)}) is not the spec's [vary] box")
+    if model.meta.get("dataset_hash") != base.hash:
+        log.warning("the surrogate learned campaign %s, the spec is %s (same box: scoring anyway)",
+                    model.meta.get("dataset_hash"), base.hash)
+    X = enrich.candidates(base, args.candidates, args.seed)
+    score = acquisition.spread_score(model, X, args.quantity)
+    have = sampling.design(base)
+    existing = enrich.to_unit(base, np.stack([have[n] for n in names], axis=1)) if names else None
+    sel = enrich.select(enrich.to_unit(base, X), score, args.samples, args.min_distance, existing)
+    if sel.index.size < args.samples:
+        log.warning("only %d of %d samples keep --min-distance %g: pass a smaller distance or more candidates",
+                    sel.index.size, args.samples, args.min_distance)
+    new = enrich.enriched_spec(base, X[sel.index], args.name)
+    io.write_text(specmod.dumps(new), args.out)
+    print(f"picked {sel.index.size} of {args.candidates} candidates (spread of {args.quantity} "
+          f"{sel.score.max():.4g} .. {sel.score.min():.4g}; candidates' median {np.median(score):.4g}; "
+          f"{sel.skipped_close} passed over as too close); wrote {args.out}")
+    return 0
+
+
 def cmd_dataset_compare(args) -> int:
     from oomech import io
     from oomech.datasets import compare, store
@@ -292,6 +326,8 @@ def epoch_progress(stream=sys.stderr):
 def cmd_surrogate_train(args) -> int:
     import json
 
+    import numpy as np
+
     from oomech import io
     from oomech.datasets import store
     from oomech.errors import InputError
@@ -308,20 +344,31 @@ def cmd_surrogate_train(args) -> int:
     if out.suffix != ".npz":
         raise InputError("--out", f"the model file must end in .npz, got {out.name!r}")
     cs = curves.from_campaign(store.open_campaign(args.dataset))
+    extra = [curves.from_campaign(store.open_campaign(p)) for p in args.add_train or []]
+    if extra:
+        if any(np.any(e.split != "train") for e in extra):
+            raise InputError("--add-train", "campaigns added for training must hold training samples only "
+                                            "(split = [1, 0, 0], as 'oomech dataset enrich' writes them)")
+        cs = curves.combine(cs, *extra)
     tr = train.train(cs, train.TrainOptions(train_size=args.train_size, config=cfg),
                      progress=None if args.quiet else epoch_progress())
     if not args.quiet:
         sys.stderr.write("\n")
     from oomech.pipeline import sha256_file
+    shas = {"campaign_sha": sha256_file(args.dataset)}
+    if extra:
+        shas["added_campaigns"] = [a | {"campaign_sha": sha256_file(p)}
+                                   for a, p in zip(tr.model.meta["added_campaigns"], args.add_train)]
     tr = __import__("dataclasses").replace(tr, model=__import__("dataclasses").replace(
-        tr.model, meta=tr.model.meta | {"campaign_sha": sha256_file(args.dataset)}))
+        tr.model, meta=tr.model.meta | shas))
     lc = learning.learning_dataset(tr.result)
     stem = out.with_suffix("")
     io.write_netcdf(lc, f"{stem}_learning.nc")
     learning.learning_figure(lc, f"{stem}_learning.png")
     modelfile.save(tr.model, out)
     m = tr.model.meta
-    print(f"trained {cfg.members} members on {m['n_train']} samples ({m['dropped_samples']} left out), "
+    print(f"trained {cfg.members} members on {m['n_train']} samples ({m['dropped_samples']} left out"
+          + (f"; {sum(a['samples'] for a in m['added_campaigns'])} from added campaigns" if extra else "") + "), "
           f"{m['epochs']} epochs, {tr.result.seconds:.1f} s")
     for split, res in (("validation", tr.validation), ("test", tr.test)):
         if res:
@@ -658,6 +705,19 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--workers", type=int, default=None, help="worker processes of the embedded LocalCluster")
     s.add_argument("--quiet", action="store_true")
     s.set_defaults(func=cmd_dataset_generate)
+    s = dsub.add_parser("enrich", help="a campaign spec of new samples where a surrogate's ensemble spread is largest")
+    s.add_argument("spec", help="the base campaign's TOML (its box, FOM question and design)")
+    s.add_argument("--surrogate", required=True, help="model file trained on the base campaign")
+    s.add_argument("--samples", type=int, required=True, help="new samples to pick, [1, candidates]")
+    s.add_argument("--out", required=True, help="TOML of the enrichment campaign (listed design, all training)")
+    s.add_argument("--candidates", type=int, default=8192, help="Sobol candidates scored, [1, 1e7]")
+    s.add_argument("--min-distance", dest="min_distance", type=float, default=0.2,
+                   help="least distance between picks and from the base samples, unit cube of the sampling "
+                        "coordinates, >= 0")
+    s.add_argument("--quantity", default="volume_zp", help="output quantity whose spread is the score")
+    s.add_argument("--seed", type=int, default=1, help="seed of the candidate set")
+    s.add_argument("--name", default=None, help="campaign name (default: the base name + '-enriched')")
+    s.set_defaults(func=cmd_dataset_enrich)
     s = dsub.add_parser("compare", help="curve differences of two campaigns of the same samples")
     s.add_argument("a", help="campaign.nc")
     s.add_argument("b", help="campaign.nc of the same design (the reference of the differences)")
@@ -688,7 +748,10 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("surrogate", help="neural surrogate of the force and volume curves: train, predict")
     ssub = d.add_subparsers(dest="surrogate_command", required=True)
     s = ssub.add_parser("train", help="train an MLP ensemble on a campaign's curves")
-    s.add_argument("dataset", help="campaign.nc")
+    s.add_argument("dataset", help="campaign.nc (its validation and test splits are the held-out ones)")
+    s.add_argument("--add-train", dest="add_train", action="append", metavar="CAMPAIGN.nc",
+                   help="also train on this campaign's samples (the same FOM question, training samples only, "
+                        "e.g. from 'oomech dataset enrich'); repeatable")
     s.add_argument("--out", required=True, help="model file (.npz); learning curves beside it")
     s.add_argument("--members", type=int, default=5, help="ensemble members, [1, 100]")
     s.add_argument("--epochs", type=int, default=6000, help="maximum epochs (early stopping on validation)")

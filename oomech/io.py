@@ -46,6 +46,12 @@ def write_json(obj, path) -> Path:
     return Path(path)
 
 
+def write_text(text: str, path) -> Path:
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
+    return Path(path)
+
+
 def write_netcdf(ds, path, encoding=None) -> Path:
     """Write an xarray Dataset to netCDF4 atomically; every data variable must carry units."""
     missing = [n for n, v in ds.variables.items() if "units" not in v.attrs]

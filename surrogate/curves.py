@@ -71,6 +71,8 @@ class CurveSet:
     spec: dict                    # the campaign spec (as stored)
     spec_hash: str
     dropped: int                  # samples left out (a block failed or is missing)
+    #: campaigns whose samples were added by :func:`combine`: ((name, spec hash, samples), ...)
+    added: tuple = ()
 
     def subset(self, mask) -> "CurveSet":
         mask = np.asarray(mask)
@@ -109,3 +111,43 @@ def from_campaign(ds) -> CurveSet:
     return CurveSet(box, X[good], ds.sample.values[good], ds.split.values[good].astype(str),
                     {k: v[good] for k, v in blocks.items()}, phase, bps, prots, spec, ds.attrs["spec_hash"],
                     int((~good).sum()))
+
+
+#: spec keys that may differ between a campaign and one combined with it: the design
+#: and its bookkeeping, not the FOM question (cases, protocols, grids, mesh, solver, box)
+_DESIGN_KEYS = ("name", "samples", "sampler", "seed", "split", "design", "grown_from", "fields_samples",
+                "fields_snapshots")
+
+
+def combine(base: CurveSet, *extra: CurveSet) -> CurveSet:
+    """``base`` with the samples of ``extra`` appended, each keeping its split label (an
+    enrichment campaign's are all training samples). Every campaign must answer the same
+    FOM question on the same grids over the same box; the result keeps base's spec and
+    hash (its validation and test splits are the held-out ones) and lists the others in
+    ``added``. Inputs are never modified."""
+    from oomech.errors import InputError
+
+    def question(cs):
+        return {k: v for k, v in cs.spec.items() if k not in _DESIGN_KEYS}
+
+    out = base
+    for j, cs in enumerate(extra):
+        where = f"dataset[{j + 1}] ({cs.spec.get('name')})"
+        if cs.box.names != base.box.names or not (np.array_equal(cs.box.low, base.box.low)
+                                                    and np.array_equal(cs.box.high, base.box.high)
+                                                    and np.array_equal(cs.box.log, base.box.log)):
+            raise InputError(where, "varies other quantities or over another box than the first campaign")
+        q0, q1 = question(base), question(cs)
+        if q0 != q1:
+            diff = sorted(k for k in set(q0) | set(q1) if q0.get(k) != q1.get(k))
+            raise InputError(where, f"is not the same FOM question as the first campaign (differs in {', '.join(diff)})")
+        if set(cs.blocks) != set(base.blocks) or any(
+                not np.array_equal(cs.phase[t], base.phase[t]) or not np.array_equal(cs.breakpoints[t], base.breakpoints[t])
+                for t in base.phase):
+            raise InputError(where, "has other output blocks or grids than the first campaign")
+        out = dataclasses.replace(
+            out, X=np.concatenate([out.X, cs.X]), sample=np.concatenate([out.sample, cs.sample]),
+            split=np.concatenate([out.split, cs.split]),
+            blocks={k: np.concatenate([v, cs.blocks[k]]) for k, v in out.blocks.items()},
+            dropped=out.dropped + cs.dropped, added=out.added + ((cs.spec.get("name"), cs.spec_hash, int(cs.n)),))
+    return out

@@ -104,6 +104,7 @@ def train(cs: CurveSet, options: TrainOptions = TrainOptions(), progress=None) -
     meta = {"dataset_hash": cs.spec_hash, "campaign": cs.spec.get("name"), "versions": {
         "oomech": oomech.__version__, "torch": torch.__version__, "numpy": np.__version__},
         "n_train": int(tr.n), "n_validation": int(va.n), "n_test": int(te.n), "dropped_samples": int(cs.dropped),
+        "added_campaigns": [{"campaign": n, "dataset_hash": h, "samples": k} for n, h, k in cs.added],
         "modes": {f"{t}/{q}": int(p.modes) for (t, q), p in zip(keys, pods)},
         "config": dataclasses.asdict(options.config) | {"energy": options.energy, "max_modes": options.max_modes,
                                                          "floors": [list(f) for f in options.floors]},

@@ -127,15 +127,16 @@ def toy_target(D=141.0, noise=0.2, seed=1, truth=TOY_TRUTH, dt=0.1):
                     vz + rng.normal(0, 0.002, ti.size), vo, D, 14.4)
 
 
-def make_toy_campaign(out, samples=48, D_low=130.0):
-    """A campaign in the real schema, with curves from :func:`toy_response` (no FOM)."""
+def make_toy_campaign(out, samples=48, D_low=130.0, spec_text=None):
+    """A campaign in the real schema, with curves from :func:`toy_response` (no FOM);
+    ``spec_text``: another spec of the toy's cases, protocols and varied quantities."""
     import xarray as xr
 
     from oomech import io
     from oomech.datasets import campaign, grid, spec as spec_mod
 
     out.mkdir(parents=True, exist_ok=True)
-    (out / "spec.toml").write_text(TOY_SPEC.format(samples=samples, D_low=D_low))
+    (out / "spec.toml").write_text(spec_text or TOY_SPEC.format(samples=samples, D_low=D_low))
     spec = spec_mod.load(out / "spec.toml")
     for task in campaign.tasks(spec):
         v = dict(task.values)
