@@ -349,8 +349,12 @@ def dumps(spec: CampaignSpec) -> str:
     def val(v):
         if isinstance(v, bool):
             return "true" if v else "false"
-        if isinstance(v, (int, float)):
-            return repr(v) if isinstance(v, int) or math.isfinite(v) else "nan"
+        if isinstance(v, int):
+            return repr(v)
+        if isinstance(v, float):
+            if not math.isfinite(v):
+                raise ValueError(f"a spec holds finite numbers only, got {v!r}")
+            return repr(v)
         if isinstance(v, str):
             return json.dumps(v)
         return "[" + ", ".join(val(x) for x in v) + "]"
