@@ -42,15 +42,9 @@ def to_unit(spec, X) -> np.ndarray:
 
 
 def from_unit(spec, U) -> np.ndarray:
-    U = np.atleast_2d(np.asarray(U, float))
-    out = np.empty_like(U)
-    for j, r in enumerate(spec.vary):
-        if r.scale == "log":
-            out[:, j] = np.exp(np.log(r.low) + U[:, j] * (np.log(r.high) - np.log(r.low)))
-        else:
-            out[:, j] = r.low + U[:, j] * (r.high - r.low)
-        out[:, j] = np.clip(out[:, j], r.low, r.high)     # round-off of exp/log stays inside
-    return out
+    """:func:`sampling.from_unit`, kept inside the box against the round-off of exp/log."""
+    X = sampling.from_unit(spec, U)
+    return np.clip(X, [r.low for r in spec.vary], [r.high for r in spec.vary])
 
 
 def candidates(spec, n: int, seed: int) -> np.ndarray:

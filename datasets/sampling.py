@@ -25,13 +25,20 @@ def design(spec) -> dict:
     listed design (``sampler = "listed"``) returns its own values."""
     if spec.sampler == "listed":
         return {name: np.array(vals, float) for name, vals in spec.design}
-    u = unit_samples(spec.samples, len(spec.vary), spec.sampler, spec.seed)
-    out = {}
+    X = from_unit(spec, unit_samples(spec.samples, len(spec.vary), spec.sampler, spec.seed))
+    return {r.name: X[:, j] for j, r in enumerate(spec.vary)}
+
+
+def from_unit(spec, U) -> np.ndarray:
+    """(n, d) points of the unit cube -> physical values of the spec's varied quantities
+    (log-uniform where the spec says log)."""
+    U = np.atleast_2d(np.asarray(U, float))
+    out = np.empty_like(U)
     for j, r in enumerate(spec.vary):
         if r.scale == "log":
-            out[r.name] = np.exp(np.log(r.low) + u[:, j] * (np.log(r.high) - np.log(r.low)))
+            out[:, j] = np.exp(np.log(r.low) + U[:, j] * (np.log(r.high) - np.log(r.low)))
         else:
-            out[r.name] = r.low + u[:, j] * (r.high - r.low)
+            out[:, j] = r.low + U[:, j] * (r.high - r.low)
     return out
 
 
