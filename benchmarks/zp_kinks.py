@@ -36,7 +36,6 @@ import numpy as np
 
 log = logging.getLogger("zp_kinks")
 
-N_PAPER = 32        # fibre families of the paper (MODEL.md, Eq. 5)
 
 
 @contextlib.contextmanager
@@ -96,6 +95,7 @@ def main(argv=None):
     from oomech import io
     from oomech.datasets import campaign, grid, spec as spec_mod, store
     from oomech.surrogate import curves, modelfile
+    from oomech.fom.parameters import SPECS
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--spec", default="datasets/reference/gridded/spec.toml")
@@ -130,6 +130,7 @@ def main(argv=None):
         sample = int(te.sample[i])
         task = next(t for t in campaign.tasks(spec) if t.sample == sample and t.case == case and t.protocol == pidx)
         values = dict(spec.fixed) | dict(task.values)
+        n_paper = int(values.get("N", SPECS["N"].default))     # the campaign's fibre families
         row = {"sample": sample, "beta": float(values["beta"]),
                "surrogate_max_error_pp": float(E[i].max()),
                "surrogate_max_error_time_s": None, "runs": {}}
@@ -137,7 +138,7 @@ def main(argv=None):
         variants = [("campaign", values, {}), ("never_sealed", values, {"seal": False}),
                     ("default_mesh", values, {"mesh": "default"})] \
             + [(f"beta={b:g}", values | {"beta": b}, {}) for b in a.betas] \
-            + [(f"N={k}", values | {"N": k, "nu": values["nu"] * N_PAPER / k}, {}) for k in a.families]
+            + [(f"N={k}", values | {"N": k, "nu": values["nu"] * n_paper / k}, {}) for k in a.families]
         for name, vals, kw in variants:
             t, V, F, sec = run(spec, task, vals, **kw)
             ts, d2s, med = sharpest(t, V, bps)
