@@ -206,9 +206,9 @@ def cmd_dataset_enrich(args) -> int:
     import numpy as np
 
     from oomech import io
-    from oomech.datasets import enrich, sampling, spec as specmod
+    from oomech.datasets import enrich, sampling, spec as specmod, store
     from oomech.errors import InputError
-    from oomech.surrogate import acquisition, modelfile
+    from oomech.surrogate import acquisition, curves, modelfile
 
     base = specmod.load(args.spec)
     model = modelfile.load(args.surrogate)
@@ -220,17 +220,33 @@ def cmd_dataset_enrich(args) -> int:
     if model.meta.get("dataset_hash") != base.hash:
         log.warning("the surrogate learned campaign %s, the spec is %s (same box: scoring anyway)",
                     model.meta.get("dataset_hash"), base.hash)
+    if not (np.isfinite(args.power) and 0.0 < args.power <= 10.0):
+        raise InputError("--power", f"allowed range is (0, 10], got {args.power}")
     X = enrich.candidates(base, args.candidates, args.seed)
-    score = acquisition.spread_score(model, X, args.quantity)
     have = sampling.design(base)
     existing = enrich.to_unit(base, np.stack([have[n] for n in names], axis=1)) if names else None
-    sel = enrich.select(enrich.to_unit(base, X), score, args.samples, args.min_distance, existing)
+    U = enrich.to_unit(base, X)
+    if args.acquisition == "spread":
+        score = acquisition.spread_score(model, X, args.quantity)
+        sel = enrich.select(U, score, args.samples, args.min_distance, existing)
+        what = f"spread of {args.quantity}"
+    else:
+        if args.campaign is None:
+            raise InputError("--campaign", "the error acquisition needs the base campaign's curves (campaign.nc)")
+        cs = curves.from_campaign(store.open_campaign(args.campaign))
+        if cs.spec_hash != model.meta.get("dataset_hash"):
+            raise InputError("--campaign", f"is campaign {cs.spec_hash}, the surrogate learned {model.meta.get('dataset_hash')}")
+        em = acquisition.fit_error_model(model, cs, args.quantity, seed=args.seed)
+        score = em(X)
+        sel = enrich.thin(U, score ** args.power, args.samples, args.min_distance, existing, seed=args.seed)
+        sel = enrich.Selection(sel.index, score[sel.index], sel.skipped_close)
+        what = f"predicted {args.quantity} error (fitted to {em.errors.size} training samples, density ~ error^{args.power:g})"
     if sel.index.size < args.samples:
         log.warning("only %d of %d samples keep --min-distance %g: pass a smaller distance or more candidates",
                     sel.index.size, args.samples, args.min_distance)
     new = enrich.enriched_spec(base, X[sel.index], args.name)
     io.write_text(specmod.dumps(new), args.out)
-    print(f"picked {sel.index.size} of {args.candidates} candidates (spread of {args.quantity} "
+    print(f"picked {sel.index.size} of {args.candidates} candidates ({what} "
           f"{sel.score.max():.4g} .. {sel.score.min():.4g}; candidates' median {np.median(score):.4g}; "
           f"{sel.skipped_close} passed over as too close); wrote {args.out}")
     return 0
@@ -705,7 +721,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--workers", type=int, default=None, help="worker processes of the embedded LocalCluster")
     s.add_argument("--quiet", action="store_true")
     s.set_defaults(func=cmd_dataset_generate)
-    s = dsub.add_parser("enrich", help="a campaign spec of new samples where a surrogate's ensemble spread is largest")
+    s = dsub.add_parser("enrich", help="a campaign spec of new samples where a surrogate's ensemble spread or "
+                                        "predicted error is largest")
     s.add_argument("spec", help="the base campaign's TOML (its box, FOM question and design)")
     s.add_argument("--surrogate", required=True, help="model file trained on the base campaign")
     s.add_argument("--samples", type=int, required=True, help="new samples to pick, [1, candidates]")
@@ -714,7 +731,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--min-distance", dest="min_distance", type=float, default=0.2,
                    help="least distance between picks and from the base samples, unit cube of the sampling "
                         "coordinates, >= 0")
-    s.add_argument("--quantity", default="volume_zp", help="output quantity whose spread is the score")
+    s.add_argument("--acquisition", choices=("spread", "error"), default="spread",
+                   help="spread: greedy by the ensemble's spread; error: a density following the surrogate's "
+                        "error predicted from its training samples' errors (needs --campaign)")
+    s.add_argument("--campaign", default=None, help="the base campaign.nc the surrogate learned (for --acquisition error)")
+    s.add_argument("--power", type=float, default=2.0,
+                   help="--acquisition error: candidates kept with probability (error / largest)^power, (0, 10]")
+    s.add_argument("--quantity", default="volume_zp", help="output quantity whose spread or error is the score")
     s.add_argument("--seed", type=int, default=1, help="seed of the candidate set")
     s.add_argument("--name", default=None, help="campaign name (default: the base name + '-enriched')")
     s.set_defaults(func=cmd_dataset_enrich)

@@ -1,12 +1,21 @@
 """Acquisition scores: where new FOM samples would teach the surrogate most.
 
-The score of a parameter set is the largest reported ensemble spread of one output
-quantity over every protocol's curve (in the quantity's units). On the reference
-campaign it ranks the held-out samples by their largest ZP volume error with Spearman
-0.70 (``benchmarks/surrogate_error_map.py``), although it underestimates the error at
-the kinks themselves.
+Two scores of a parameter set:
+
+* :func:`spread_score`, the largest reported ensemble spread of one output quantity over
+  every protocol's curve (in the quantity's units). On the reference campaign it ranks
+  the held-out samples by their largest ZP volume error with Spearman 0.70
+  (``benchmarks/surrogate_error_map.py``), although it underestimates the error at the
+  kinks themselves, and its largest values lie on the box's faces.
+* :func:`fit_error_model`, a smooth model of the surrogate's own error: a Gaussian
+  process (anisotropic Matérn-5/2 plus noise) of the logarithm of each training sample's
+  largest error, fitted to the training split only (no held-out sample is used). On the
+  reference campaign the training errors grow with the dissipative-to-elastic fibre
+  stiffness ratio c_fd / c_f as the held-out ones do (Spearman 0.62 and 0.49).
 """
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 
@@ -27,3 +36,45 @@ def spread_score(model, X, quantity: str = "volume_zp", batch: int = 4096) -> np
         p = model.predict(X[a:a + batch], spread=True, check=True, precision="float64")
         out[a:a + batch] = np.max([p[k + ("std",)].max(axis=1) for k in model.blocks if k[1] == quantity], axis=0)
     return out
+
+
+@dataclasses.dataclass(frozen=True)
+class ErrorModel:
+    """Predicted largest error of ``quantity`` (its metric's units: pp for volumes) at
+    physical inputs, from the errors of the samples it was fitted to."""
+    gp: object
+    box: object
+    quantity: str
+    errors: np.ndarray            # (n,) the fitted samples' errors
+
+    def __call__(self, X) -> np.ndarray:
+        U = self.box.to_unit(np.atleast_2d(np.asarray(X, float)))
+        return np.exp(self.gp.predict(U))
+
+
+def fit_error_model(model, cs, quantity: str = "volume_zp", seed: int = 0) -> ErrorModel:
+    """:class:`ErrorModel` of ``model``'s ensemble-mean errors on the training samples of
+    ``cs`` (a CurveSet of the campaign it learned; held-out samples are left out)."""
+    import warnings
+
+    from sklearn.exceptions import ConvergenceWarning
+    from sklearn.gaussian_process import GaussianProcessRegressor
+    from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
+
+    from oomech.surrogate import metrics
+
+    if quantity not in {q for _, q in model.blocks}:
+        raise InputError("quantity", f"must be one of {', '.join(sorted({q for _, q in model.blocks}))}, got {quantity!r}")
+    tr = cs.where("train")
+    if tr.n < 8:
+        raise InputError("campaign", f"needs at least 8 usable training samples for an error model, has {tr.n}")
+    pred = model.predict(tr.X, spread=False, check=True, precision="float64")
+    e = metrics.sample_max_errors(pred, tr.blocks, quantity)
+    floor = max(1e-12, 1e-3 * float(np.median(e)))
+    d = tr.X.shape[1]
+    kern = ConstantKernel(1.0, (1e-3, 1e3)) * Matern(np.ones(d), (1e-2, 1e3), nu=2.5) + WhiteKernel(0.1, (1e-6, 1e1))
+    gp = GaussianProcessRegressor(kern, normalize_y=True, n_restarts_optimizer=2, random_state=seed)
+    with warnings.catch_warnings():          # length scales at a bound are expected for flat directions
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        gp.fit(model.box.to_unit(tr.X), np.log(np.maximum(e, floor)))
+    return ErrorModel(gp, model.box, quantity, e)

@@ -19,6 +19,15 @@ def curve_errors(pred, ref, quantity: str) -> np.ndarray:
     return 100.0 * np.max(np.abs(d), axis=1)
 
 
+def sample_max_errors(pred_blocks: dict, ref_blocks: dict, quantity: str) -> np.ndarray:
+    """(n,) per sample: the largest :func:`curve_errors` of ``quantity`` over its blocks
+    (every protocol's curve), e.g. a sample's worst ZP volume error in pp."""
+    keys = [k for k in ref_blocks if k[1] == quantity]
+    if not keys:
+        raise ValueError(f"no block of {quantity!r}")
+    return np.max([curve_errors(pred_blocks[k], ref_blocks[k], quantity) for k in keys], axis=0)
+
+
 def force_nrmse(pred, ref) -> np.ndarray:
     pred, ref = np.atleast_2d(pred), np.atleast_2d(ref)
     return np.sqrt(np.mean((pred - ref) ** 2, axis=1)) / np.max(np.abs(ref), axis=1)

@@ -1,5 +1,6 @@
 """Adaptive enrichment: listed designs, the spec's TOML round trip, the greedy pick by
-score, combining campaigns for training, and the CLI path enrich -> generate -> train."""
+score, the thinning by weight, the error model, combining campaigns for training, and the
+CLI path enrich -> generate -> train."""
 import tomllib
 
 import numpy as np
@@ -120,6 +121,70 @@ def test_select_is_greedy_by_score_keeps_its_distance_and_leaves_inputs_alone():
         enrich.select(U, np.where(score > 0.5, np.nan, score), 3)
 
 
+def test_thin_follows_the_weight_keeps_its_distance_and_leaves_inputs_alone():
+    U = sampling.unit_samples(8192, 2, "sobol", 3)
+    w = np.where(U[:, 0] < 0.5, 1.0, 0.25)          # 4 times the density on the left half
+    U0, w0 = U.copy(), w.copy()
+    sel = enrich.thin(U, w, 1000, seed=5)
+    assert np.array_equal(U, U0) and np.array_equal(w, w0)
+    assert sel.index.size == 1000 and np.array_equal(sel.score, w[sel.index])
+    assert np.all(np.diff(sel.index) > 0)              # the candidates' own (space-filling) order
+    left = np.mean(U[sel.index, 0] < 0.5)              # expected 0.8; binomial sd 0.013
+    assert abs(left - 0.8) < 0.05
+    assert np.array_equal(enrich.thin(U, w, 1000, seed=5).index, sel.index)      # seeded
+    assert not np.array_equal(enrich.thin(U, w, 1000, seed=6).index, sel.index)
+    # the first k of a longer thinning are the thinning of k
+    assert np.array_equal(enrich.thin(U, w, 400, seed=5).index, sel.index[:400])
+    existing = np.array([[0.25, 0.25]])
+    far = enrich.thin(U, w, 30, min_distance=0.1, existing=existing, seed=5)
+    P = U[far.index]
+    d = np.sqrt(((P[:, None, :] - P[None, :, :]) ** 2).sum(-1)) + np.eye(len(P))
+    assert d.min() >= 0.1 and np.all(np.sqrt(((P - existing) ** 2).sum(1)) >= 0.1)
+    assert far.skipped_close > 0
+    for bad, field in (({"weight": -w}, "weight"), ({"weight": 0 * w}, "weight"),
+                       ({"weight": np.where(w > 0.5, np.nan, w)}, "weight"), ({"k": 0}, "samples"),
+                       ({"min_distance": -1.0}, "min_distance")):
+        kw = {"weight": w, "k": 10} | bad
+        with pytest.raises(InputError, match=field):
+            enrich.thin(U, kw.pop("weight"), kw.pop("k"), **kw)
+
+
+class _OffsetModel:
+    """A stand-in surrogate: the campaign's own curves plus a ZP volume offset that grows
+    along the first input, so its error is known exactly."""
+
+    def __init__(self, cs, slope):
+        self.cs, self.slope, self.box, self.blocks = cs, slope, cs.box, tuple(cs.blocks)
+
+    def error(self, X):                                   # V/V0, everywhere on the curve
+        return 1e-3 * np.exp(self.slope * self.box.to_unit(X)[:, 0])
+
+    def predict(self, X, spread=False, check=True, precision="float64"):
+        rows = [int(np.flatnonzero(np.all(self.cs.X == x, axis=1))[0]) for x in X]
+        return {k: v[rows] + (self.error(X)[:, None] if k[1] == "volume_zp" else 0.0)
+                for k, v in self.cs.blocks.items()}
+
+
+def test_error_model_learns_the_error_from_training_samples_only(toy_campaign):
+    from scipy.stats import spearmanr
+
+    from oomech.surrogate import acquisition
+
+    cs = curves.from_campaign(store.open_campaign(toy_campaign))
+    fake = _OffsetModel(cs, slope=1.5)
+    em = acquisition.fit_error_model(fake, cs)
+    tr = cs.where("train")
+    assert em.errors.shape == (tr.n,) and np.allclose(em.errors, 100.0 * fake.error(tr.X))   # pp
+    held = cs.subset(cs.split != "train")
+    pred, true = em(held.X), 100.0 * fake.error(held.X)
+    assert spearmanr(pred, true).statistic > 0.9
+    assert np.max(np.abs(np.log(pred / true))) < 0.2                  # within 20 % on unseen samples
+    with pytest.raises(InputError, match="quantity"):
+        acquisition.fit_error_model(fake, cs, "pressure")
+    with pytest.raises(InputError, match="campaign"):
+        acquisition.fit_error_model(fake, cs.subset(np.arange(cs.n) < 4))
+
+
 def test_enriched_spec_asks_the_same_question_with_training_samples_only():
     s = toy_spec()
     X = enrich.candidates(s, 5, seed=2)
@@ -185,6 +250,21 @@ def test_cli_enrich_then_train_on_both(toy_campaign, tmp_path, capsys):
     E = enrich.to_unit(base, np.stack([have[r.name] for r in base.vary], axis=1))
     expect = enrich.select(enrich.to_unit(base, X), score, 5, 0.1, E)
     assert np.allclose(U, enrich.to_unit(base, X[expect.index]), atol=1e-12)
+    # the error acquisition: a density following the error predicted from the training samples
+    err = tmp_path / "err.toml"
+    assert main(["dataset", "enrich", str(toy_campaign.parent / "spec.toml"), "--surrogate", str(model),
+                 "--acquisition", "error", "--campaign", str(toy_campaign), "--power", "3",
+                 "--samples", "4", "--candidates", "256", "--min-distance", "0.1", "--out", str(err)]) == 0
+    assert "predicted volume_zp error" in capsys.readouterr().out and specmod.load(err).samples == 4
+    em = acquisition.fit_error_model(sur, curves.from_campaign(store.open_campaign(toy_campaign)), seed=1)
+    thin = enrich.thin(enrich.to_unit(base, X), em(X) ** 3, 4, 0.1, E, seed=1)
+    U4 = enrich.to_unit(base, np.stack([sampling.design(specmod.load(err))[r.name] for r in base.vary], axis=1))
+    assert np.allclose(U4, enrich.to_unit(base, X[thin.index]), atol=1e-12)
+    for extra, field in ((["--acquisition", "error"], "--campaign"),
+                         (["--acquisition", "error", "--campaign", str(toy_campaign), "--power", "0"], "--power")):
+        assert main(["dataset", "enrich", str(toy_campaign.parent / "spec.toml"), "--surrogate", str(model),
+                     "--samples", "2", "--out", str(tmp_path / "bad.toml")] + extra) == 2
+        assert field in capsys.readouterr().err and not (tmp_path / "bad.toml").exists()
     more = make_toy_campaign(tmp_path / "more", spec_text=out.read_text())
     both = tmp_path / "both.npz"
     assert main(["surrogate", "train", str(toy_campaign), "--add-train", str(more), "--out", str(both),
