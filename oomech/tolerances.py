@@ -39,6 +39,10 @@ class Tolerances:
     #: the line search. Trial points tens of um away make the local fibre update crawl
     #: (seconds per evaluation); the FOM's Newton steps stay far below this.
     reduced_newton_max_du: float = 0.05
+    #: relative agreement of two campaigns' reference time grids (the ``phase_*`` coordinates)
+    #: for their curves to be combined: both come from the same rule, scaled from a sample's
+    #: D, so they differ by round-off (5.7e-14 s on a 100 s grid, measured)
+    grid_rtol: float = 1e-12
 
 
 defaults = Tolerances()

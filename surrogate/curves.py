@@ -119,6 +119,14 @@ _DESIGN_KEYS = ("name", "samples", "sampler", "seed", "split", "design", "grown_
                 "fields_snapshots")
 
 
+def _same_grid(a, b) -> bool:
+    """Two reference time grids are the same up to round-off (``tolerances.grid_rtol``)."""
+    from oomech import tolerances
+
+    rtol = tolerances.get().grid_rtol
+    return a.shape == b.shape and bool(np.allclose(a, b, rtol=rtol, atol=rtol * float(np.max(np.abs(b), initial=0.0))))
+
+
 def combine(base: CurveSet, *extra: CurveSet) -> CurveSet:
     """``base`` with the samples of ``extra`` appended, each keeping its split label (an
     enrichment campaign's are all training samples). Every campaign must answer the same
@@ -142,7 +150,7 @@ def combine(base: CurveSet, *extra: CurveSet) -> CurveSet:
             diff = sorted(k for k in set(q0) | set(q1) if q0.get(k) != q1.get(k))
             raise InputError(where, f"is not the same FOM question as the first campaign (differs in {', '.join(diff)})")
         if set(cs.blocks) != set(base.blocks) or any(
-                not np.array_equal(cs.phase[t], base.phase[t]) or not np.array_equal(cs.breakpoints[t], base.breakpoints[t])
+                not _same_grid(cs.phase[t], base.phase[t]) or not np.array_equal(cs.breakpoints[t], base.breakpoints[t])
                 for t in base.phase):
             raise InputError(where, "has other output blocks or grids than the first campaign")
         out = dataclasses.replace(

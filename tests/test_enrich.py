@@ -2,6 +2,7 @@
 score, the thinning by weight, the error model, combining campaigns for training, and the
 CLI path enrich -> generate -> train."""
 import tomllib
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -217,6 +218,14 @@ def test_combine_appends_samples_and_refuses_another_question(toy_campaign, tmp_
     fine = dataclasses.replace(extra, spec=extra.spec | {"mesh": "default"})
     with pytest.raises(InputError, match="mesh"):
         curves.combine(base, fine)
+    t = next(iter(base.phase))
+    for rel, ok in ((1e-14, True), (1e-6, False)):       # round-off of the D scaling, or another grid
+        moved = dataclasses.replace(extra, phase=extra.phase | {t: extra.phase[t] * (1.0 + rel)})
+        if ok:
+            assert curves.combine(base, moved).n == base.n + 6
+        else:
+            with pytest.raises(InputError, match="grids"):
+                curves.combine(base, moved)
 
 
 def test_cli_enrich_then_train_on_both(toy_campaign, tmp_path, capsys):
@@ -282,3 +291,28 @@ def test_cli_enrich_then_train_on_both(toy_campaign, tmp_path, capsys):
     assert main(["dataset", "enrich", str(wide), "--surrogate", str(model), "--samples", "2",
                  "--out", str(tmp_path / "w.toml")]) == 2
     assert not (tmp_path / "w.toml").exists()
+
+
+REFERENCE = Path(__file__).resolve().parents[1] / "datasets" / "reference"
+
+
+@pytest.mark.parametrize("name, base", [("gridded_enriched", "gridded"), ("gridded_error", "gridded_1024")])
+def test_committed_enrichment_keeps_its_distance_and_asks_the_base_question(name, base):
+    """The committed enrichment specs keep their picks at least 0.2 apart and 0.2 from
+    every sample of the design they grew (unit cube of the sampling coordinates), and
+    their committed campaigns are run on that design and combine with the base campaign."""
+    from scipy.spatial.distance import cdist
+
+    s, b = (specmod.load(REFERENCE / n / "spec.toml") for n in (name, base))
+    X = np.column_stack([sampling.design(s)[r.name] for r in s.vary])
+    Xb = np.column_stack([sampling.design(b)[r.name] for r in b.vary])
+    U, Ub = enrich.to_unit(s, X), enrich.to_unit(s, Xb)
+    d = cdist(U, U)
+    np.fill_diagonal(d, np.inf)
+    assert d.min() >= 0.2 - 1e-9 and cdist(U, Ub).min() >= 0.2 - 1e-9
+    cs = curves.from_campaign(store.open_campaign(REFERENCE / name / "run" / "campaign.nc"))
+    base_cs = curves.from_campaign(store.open_campaign(REFERENCE / "gridded" / "run" / "campaign.nc"))
+    assert set(cs.split) == {"train"}
+    np.testing.assert_allclose(cs.X, X[cs.sample], rtol=1e-12)
+    both = curves.combine(base_cs, cs)
+    assert both.n == base_cs.n + cs.n
