@@ -41,7 +41,7 @@ class Tolerances:
     reduced_newton_max_du: float = 0.05
     #: relative agreement of two campaigns' reference time grids (the ``phase_*`` coordinates)
     #: for their curves to be combined: both come from the same rule, scaled from a sample's
-    #: D, so they differ by round-off (5.7e-14 s on a 100 s grid, measured)
+    #: D, so they differ by round-off (5.7e-14 s on the 316 s relaxation grid, measured)
     grid_rtol: float = 1e-12
 
 
