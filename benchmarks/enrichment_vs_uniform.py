@@ -38,12 +38,11 @@ GROWN = "datasets/reference/gridded_1024/run/campaign.nc"
 ARMS = {"spread": "datasets/reference/gridded_enriched/run/campaign.nc",
         "error": "datasets/reference/gridded_error/run/campaign.nc"}
 R_EDGES = (-0.5, 0.0, 0.5)           # bins of r in [-1, 1]
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))     # surrogate_error_map beside it
 
 
 def held_out_scores(model, held, goal) -> dict:
     from scipy.stats import spearmanr
-
-    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
     from surrogate_error_map import zp_maxima
 
     e, s, _ = zp_maxima(model, held)
@@ -64,6 +63,8 @@ def held_out_scores(model, held, goal) -> dict:
 def main(argv=None):
     from oomech.datasets import store
     from oomech.io import write_json
+    import torch
+
     from oomech.surrogate import curves, modelfile, network, train
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -95,7 +96,7 @@ def main(argv=None):
         path = Path(a.models_dir) / f"{name}{a.k}.npz"
         modelfile.save(tr.model, path)
         res = {"model": str(path), "n_train": tr.model.meta["n_train"], "seconds": time.perf_counter() - t0,
-               "threads": int(__import__("torch").get_num_threads()),
+               "threads": int(torch.get_num_threads()),
                "test_zp_max_pp": tr.test["volume_zp_max_error_pp"],
                "validation_zp_max_pp": tr.validation["volume_zp_max_error_pp"],
                "test_force_nrmse": tr.test["force_nrmse"], "test_force_max": tr.test["force_max_error"],
