@@ -3,7 +3,8 @@ coefficients, learning curves over the training-set size, time per prediction, a
 speed-up against the FOM measured in the same run.
 
 Run: python benchmarks/surrogate_benchmark.py datasets/reference/run/campaign.nc \
-         [--sizes 25,50,100,full] [--fom-runs 1] [--hidden 256,256,256,256,256] [--out benchmarks/surrogate_benchmark.json]
+         [--sizes 25,50,100,full] [--fom-runs 1] [--hidden 256,256,256,256,256] [--warp-knots 8]
+         [--out benchmarks/surrogate_benchmark.json]
 The summary, the timings and --model-out use the largest size trained ("full": every
 training sample). With --model MODEL a saved model is scored and timed instead (no
 training, no GP).
@@ -30,6 +31,8 @@ def main(argv=None):
     ap.add_argument("--members", type=int, default=5)
     ap.add_argument("--epochs", type=int, default=6000)
     ap.add_argument("--hidden", default=None, help="hidden layer widths, e.g. 256,256,256,256,256 (default: TrainConfig's)")
+    ap.add_argument("--warp-knots", dest="warp_knots", type=int, default=0,
+                    help="learned time warp of the neural model's ZP curves, pieces per segment (0: none)")
     ap.add_argument("--fom-runs", type=int, default=1, help="FOM runs (4 protocols each) timed for the speed-up (0: none)")
     ap.add_argument("--model-out", default=None, help="also save the neural model of the largest size here")
     ap.add_argument("--model", default=None,
@@ -39,7 +42,7 @@ def main(argv=None):
     logging.basicConfig(level=logging.WARNING)
     given = [o for o, v in (("--hidden", a.hidden), ("--model-out", a.model_out)) if v is not None]
     given += [o for o, v, d in (("--sizes", a.sizes, "25,50,100,full"), ("--members", a.members, 5),
-                                ("--epochs", a.epochs, 6000)) if v != d]
+                                ("--epochs", a.epochs, 6000), ("--warp-knots", a.warp_knots, 0)) if v != d]
     if a.model and given:
         ap.error(f"--model times a saved model without training; {', '.join(given)} would be ignored")
 
@@ -60,7 +63,8 @@ def main(argv=None):
     else:
         rows, full = [], None
         for n in sizes:
-            opts = train.TrainOptions(train_size=n, config=network.TrainConfig(members=a.members, max_epochs=a.epochs, **hidden))
+            opts = train.TrainOptions(train_size=n, config=network.TrainConfig(members=a.members, max_epochs=a.epochs, **hidden),
+                                      warp_knots=a.warp_knots).check()
             tr = train.train(cs, opts, progress=epoch_progress())
             sys.stderr.write("\n")
             gp_pred, gp_secs = train.gp_baseline(cs, opts)

@@ -63,6 +63,8 @@ def main(argv=None):
     ap.add_argument("--k", default="0,all", help="new training samples added, comma-separated ('all': every one done)")
     ap.add_argument("--extra", default="", help="comma-separated campaigns whose training samples one more row adds")
     ap.add_argument("--epochs", type=int, default=6000)
+    ap.add_argument("--warp-knots", dest="warp_knots", type=int, default=0,
+                    help="learned time warp of the ZP curves in the trained rows (pieces per segment; 0: none)")
     ap.add_argument("--goal", type=float, default=0.3, help="ZP volume max error goal, pp")
     ap.add_argument("--models-dir", dest="models_dir", default="out/growth")
     ap.add_argument("--out", default="benchmarks/surrogate_growth.json")
@@ -78,10 +80,11 @@ def main(argv=None):
         raise SystemExit(f"--k {ks[-1]}: only {new_train.n} new training samples are complete")
     extra_paths = [p for p in a.extra.split(",") if p]
     extra = [c.subset(c.split == "train") for c in (curves.from_campaign(store.open_campaign(p)) for p in extra_paths)]
-    opts = train.TrainOptions(config=network.TrainConfig(members=5, hidden=(256,) * 5, max_epochs=a.epochs, seed=0))
+    opts = train.TrainOptions(config=network.TrainConfig(members=5, hidden=(256,) * 5, max_epochs=a.epochs, seed=0),
+                              warp_knots=a.warp_knots).check()
     out = {"goal_pp": a.goal, "base_campaign": BASE, "grown_campaign": GROWN,
            "grown_samples_complete": int(grown.n), "new_training_samples_complete": int(new_train.n),
-           "fixed_held_out": int(held.n), "new_held_out": int(new_held.n), "epochs": a.epochs, "rows": [],
+           "fixed_held_out": int(held.n), "new_held_out": int(new_held.n), "epochs": a.epochs, "warp_knots": a.warp_knots, "rows": [],
            "extra_campaigns": [{"path": p, "training_samples": int(c.n)} for p, c in zip(extra_paths, extra)]}
     runs = [(k, ()) for k in ks] + ([(ks[-1], tuple(extra))] if extra else [])
     for k, more in runs:
@@ -94,7 +97,8 @@ def main(argv=None):
                 raise SystemExit(f"{BASE_MODEL} was not trained with this run's settings; leave 0 out of --k")
         else:
             tr = train.train(curves.combine(base, new_train.subset(np.arange(new_train.n) < k), *more), opts)
-            model, path = tr.model, str(Path(a.models_dir) / (f"grown{k}" + ("+extra" if more else "") + ".npz"))
+            model, path = tr.model, str(Path(a.models_dir) / (f"grown{k}" + ("+extra" if more else "")
+                                                              + (f"-warp{a.warp_knots}" if a.warp_knots else "") + ".npz"))
             modelfile.save(model, path)
         row = {"k": k, "extra_samples": int(sum(c.n for c in more)), "n_train": int(model.meta["n_train"]), "model": path, "seconds": time.perf_counter() - t0,
                "fixed_held_out": scores(model, held, a.goal),

@@ -366,8 +366,8 @@ def cmd_surrogate_train(args) -> int:
             raise InputError("--add-train", "campaigns added for training must hold training samples only "
                                             "(split = [1, 0, 0], as 'oomech dataset enrich' writes them)")
         cs = curves.combine(cs, *extra)
-    tr = train.train(cs, train.TrainOptions(train_size=args.train_size, config=cfg),
-                     progress=None if args.quiet else epoch_progress())
+    opts = train.TrainOptions(train_size=args.train_size, config=cfg, warp_knots=args.warp_knots).check()
+    tr = train.train(cs, opts, progress=None if args.quiet else epoch_progress())
     if not args.quiet:
         sys.stderr.write("\n")
     from oomech.pipeline import sha256_file
@@ -780,6 +780,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--epochs", type=int, default=6000, help="maximum epochs (early stopping on validation)")
     s.add_argument("--hidden", default=None, help="hidden layer widths, e.g. 128,128,128 (default: 5 x 128)")
     s.add_argument("--lr", type=float, default=3e-3, help="initial learning rate")
+    s.add_argument("--warp-knots", dest="warp_knots", type=int, default=0,
+                   help="learned time warp of the ZP volume curves, pieces per protocol segment, [0, 64] (0: none)")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--train-size", dest="train_size", type=int, default=None, help="use the first N training samples")
     s.add_argument("--metrics", default=None, help="also write the model's metadata and metrics as JSON")

@@ -38,6 +38,10 @@ class Surrogate:
     #: quantity -> factor on the ensemble spread (1 where absent): the RMS of error /
     #: spread on the validation split, so that the reported spread is the error's size there
     spread_scale: dict = dataclasses.field(default_factory=dict)
+    #: learned time warps (:mod:`oomech.surrogate.warp`): pieces per protocol segment (0:
+    #: none) and the quantities whose blocks the network's extra outputs warp
+    warp_knots: int = 0
+    warp_quantities: tuple = ()
 
     def with_out_of_box(self, mode: str) -> "Surrogate":
         if mode not in OUT_OF_BOX:
@@ -63,6 +67,13 @@ class Surrogate:
             out.append(slice(a, a + p.modes))
             a += p.modes
         return tuple(out)
+
+    @functools.cached_property
+    def warp_layout(self) -> tuple:
+        """((block index, slice of the network's outputs holding its warp logits), ...)."""
+        from oomech.surrogate import warp
+        return warp.layout(self.blocks, self.breakpoints, self.warp_quantities, self.warp_knots,
+                           start=int(self.coef_scale.size))
 
     @property
     def tags(self) -> list:
@@ -104,9 +115,14 @@ class Surrogate:
     def coefficients(self, X, precision: str = "float32") -> np.ndarray:
         """(M, n, k) POD coefficients of every member (``precision``: see
         :data:`oomech.surrogate.network.PRECISIONS`)."""
+        return self._outputs(X, precision)[0]
+
+    def _outputs(self, X, precision):
+        """(coefficients (M, n, k), all the network's outputs (M, n, k + L): the warp
+        logits are the columns :attr:`warp_layout` names)."""
         U = self.box.to_unit(X)
-        C = self.ensemble(U, precision)
-        return C * self.coef_scale.astype(C.dtype, copy=False)
+        H = self.ensemble(U, precision)
+        return H[..., :self.coef_scale.size] * self.coef_scale.astype(H.dtype, copy=False), H
 
     @functools.cached_property
     def _decoder(self) -> dict:
@@ -143,7 +159,7 @@ class Surrogate:
         X = self.inputs(params)
         if check:
             self.check_box(X)
-        C = self.coefficients(X, precision)
+        C, logits = self._outputs(X, precision)
         M, n, k = C.shape
         Cm = C.mean(axis=0)
         # curves are linear in the coefficients: the members' spread is that of their
@@ -175,7 +191,27 @@ class Surrogate:
             out[key] = curves[:, cols]
             if spread:
                 out[key + ("std",)] = std[:, cols]
+        if self.warp_layout:
+            self._warped(out, C, logits, spread, member)
         return out
+
+    def _warped(self, out, C, logits, spread, member):
+        """Overwrite the warped blocks of ``out`` (in place): each member's curve is read
+        at its own warped positions, so the mean and spread are over the warped curves."""
+        from oomech.surrogate import warp
+
+        M = C.shape[0]
+        for b, lsl in self.warp_layout:
+            key, pod, sl = self.blocks[b], self.pods[b], self.slices[b]
+            dt = C.dtype
+            R = pod.mean.astype(dt) + dt.type(pod.scale) * (C[:, :, sl] @ pod.basis.astype(dt))
+            V = warp.read_at(R, warp.positions(logits[..., lsl], self.breakpoints[key[0]], self.warp_knots,
+                                               pod.mean.size))
+            mean = V.mean(axis=0)
+            out[key][...] = mean if member is None else V[member]
+            if spread:
+                f = self.spread_scale.get(key[1], 1.0) / np.sqrt(max(M - 1, 1))
+                out[key + ("std",)][...] = np.sqrt(((V - mean) ** 2).sum(axis=0)) * dt.type(f) if M > 1 else 0.0
 
     def times(self, tag: str, D: float) -> np.ndarray:
         """Times of the grid points of ``tag`` for a specimen of diameter D (um)."""

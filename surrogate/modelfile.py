@@ -35,7 +35,8 @@ def save(model, path) -> Path:
     header = {"format": FORMAT, "format_version": FORMAT_VERSION, "names": list(model.box.names),
               "blocks": [list(k) for k in model.blocks], "layers": len(model.ensemble.layers), "tags": tags,
               "protocols": model.protocols, "fixed": model.fixed, "meta": model.meta,
-              "spread_scale": model.spread_scale}
+              "spread_scale": model.spread_scale,
+              "warp": {"knots": int(model.warp_knots), "quantities": list(model.warp_quantities)}}
     return npzfile.write(path, arrays, header)
 
 
@@ -61,11 +62,20 @@ def load(path):
                               arrays[f"pod{b}_sv"]) for b in range(len(h["blocks"])))
         layers = tuple((arrays[f"layer{i}_W"], arrays[f"layer{i}_b"]) for i in range(h["layers"]))
         k = sum(p.modes for p in pods)
+        wh = h.get("warp", {"knots": 0, "quantities": []})     # files before warps: none
+        knots, wq = wh["knots"], tuple(wh["quantities"])
+        if not (isinstance(knots, int) and not isinstance(knots, bool) and 0 <= knots <= 64) or \
+                not all(isinstance(q, str) for q in wq):
+            raise InputError("model", f"{path}: warp must hold knots in [0, 64] and quantity names, got {wh!r}")
+        from oomech.surrogate import warp
+        bps = {t: arrays[f"breakpoints{j}"] for j, t in enumerate(h["tags"])}
+        wl = warp.layout(tuple(tuple(b) for b in h["blocks"]), bps, wq, knots, start=k)
+        n_out = k + sum(s.stop - s.start for _, s in wl)
         problems = []
         if any(a.shape != (d,) for a in (box.low, box.high, box.log)):
             problems.append(f"box arrays must have shape ({d},)")
-        if layers[0][0].shape[1] != d or layers[-1][0].shape[2] != k or arrays["coef_scale"].shape != (k,):
-            problems.append(f"network maps {layers[0][0].shape[1]} -> {layers[-1][0].shape[2]}, expected {d} -> {k}")
+        if layers[0][0].shape[1] != d or layers[-1][0].shape[2] != n_out or arrays["coef_scale"].shape != (k,):
+            problems.append(f"network maps {layers[0][0].shape[1]} -> {layers[-1][0].shape[2]}, expected {d} -> {n_out}")
         for a, b in zip(layers[:-1], layers[1:]):
             if a[0].shape[2] != b[0].shape[1] or a[1].shape != (a[0].shape[0], 1, a[0].shape[2]):
                 problems.append("layer shapes do not chain")
@@ -86,7 +96,7 @@ def load(path):
     model = Surrogate(box, tuple(tuple(b) for b in h["blocks"]), pods, arrays["coef_scale"].astype(float),
                       Ensemble(layers), {t: arrays[f"phase{j}"] for j, t in enumerate(h["tags"])},
                       {t: arrays[f"breakpoints{j}"] for j, t in enumerate(h["tags"])}, h["protocols"], h["fixed"],
-                      h["meta"])
+                      h["meta"], warp_knots=knots if wl else 0, warp_quantities=wq if wl else ())
     scales = h.get("spread_scale", {})          # files before it: the ensemble's own spread
     if not isinstance(scales, dict):
         raise InputError("model", f"{path}: spread_scale must be a table of quantity -> factor")

@@ -106,11 +106,16 @@ class TrainResult:
     seconds: float
 
 
-def train_ensemble(U, C, U_val, C_val, config: TrainConfig = TrainConfig(), progress=None) -> TrainResult:
+def train_ensemble(U, C, U_val, C_val, config: TrainConfig = TrainConfig(), progress=None, head=None,
+                   n_out: int | None = None, zero_from: int | None = None) -> TrainResult:
     """Fit outputs ``C`` (n, k) from unit inputs ``U`` (n, d); inputs are never modified.
 
     The loss is the mean squared error of the outputs as given (the caller scales them).
-    ``progress(epoch, max_epochs, train, val)`` is called every few epochs.
+    ``progress(epoch, max_epochs, train, val)`` is called every few epochs. With ``head``
+    (a torch function of the (M, n, n_out) network outputs, default the identity), the
+    loss compares ``head(outputs)`` with ``C``; the network then has ``n_out`` outputs,
+    and those from column ``zero_from`` on start with zero weights (a learned time warp
+    starts at the identity, :mod:`oomech.surrogate.warp`).
     """
     import torch
 
@@ -124,12 +129,15 @@ def train_ensemble(U, C, U_val, C_val, config: TrainConfig = TrainConfig(), prog
     y = torch.as_tensor(np.asarray(C, float), dtype=dt)
     xv = torch.as_tensor(np.asarray(U_val, float), dtype=dt)
     yv = torch.as_tensor(np.asarray(C_val, float), dtype=dt)
-    sizes = (x.shape[1],) + tuple(config.hidden) + (y.shape[1],)
+    sizes = (x.shape[1],) + tuple(config.hidden) + (y.shape[1] if n_out is None else int(n_out),)
     params = []
     for a, b in zip(sizes[:-1], sizes[1:]):
         bound = np.sqrt(6.0 / (a + b))                 # Glorot-uniform, one draw per member
         W = (torch.rand((M, a, b), generator=g, dtype=dt) * 2 - 1) * bound
         params += [W.requires_grad_(), torch.zeros((M, 1, b), dtype=dt, requires_grad=True)]
+    if zero_from is not None:
+        with torch.no_grad():
+            params[-2][..., zero_from:] = 0.0
     opt = torch.optim.AdamW(params, lr=config.lr, weight_decay=config.weight_decay)
     gamma = (config.lr_final / config.lr) ** (1.0 / max(config.max_epochs, 1))
     sched = torch.optim.lr_scheduler.ExponentialLR(opt, gamma)
@@ -140,7 +148,7 @@ def train_ensemble(U, C, U_val, C_val, config: TrainConfig = TrainConfig(), prog
             h = torch.baddbmm(params[i + 1], h, params[i])
             if i + 2 < len(params):
                 h = torch.nn.functional.silu(h)
-        return h
+        return h if head is None else head(h)
 
     best = torch.full((M,), float("inf"), dtype=dt)
     best_epoch = np.zeros(M, int)

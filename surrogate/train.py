@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 
-from oomech.surrogate import curvepod, metrics, network
+from oomech.surrogate import curvepod, metrics, network, warp
 from oomech.surrogate.curves import CurveSet
 
 log = logging.getLogger(__name__)
@@ -27,6 +27,16 @@ class TrainOptions:
     #: (curvepod.fit_curve_pod): the ZP volume V/V0 varies by tens of percent, the OP's of
     #: the incompressible ooplasm by about 1e-6, which is fitted to 1e-5 (0.001 pp) and no further
     floors: tuple = (("volume_op", 1e-3, 1e-5),)
+    #: learned time warps (:mod:`oomech.surrogate.warp`): pieces per protocol segment
+    #: (0: none) and the quantities whose blocks are warped
+    warp_knots: int = 0
+    warp_quantities: tuple = ("volume_zp",)
+
+    def check(self) -> "TrainOptions":
+        from oomech.errors import InputError
+        if not (isinstance(self.warp_knots, int) and 0 <= self.warp_knots <= 64):
+            raise InputError("warp_knots", f"allowed range is integers in [0, 64], got {self.warp_knots!r}")
+        return self
 
     def floor(self, quantity):
         return next(((f, a) for q, f, a in self.floors if q == quantity), (0.0, 0.0))
@@ -79,18 +89,34 @@ def train(cs: CurveSet, options: TrainOptions = TrainOptions(), progress=None) -
     from oomech.surrogate.model import Surrogate
 
     t0 = time.perf_counter()
+    options.check()
     tr, va, te = training_split(cs, options.train_size)
     keys = tuple(cs.blocks)
     pods, scale = fit_pods(tr, keys, options)
-    U, O = tr.box.to_unit(tr.X), encode(tr, keys, pods, scale)
-    Uv, Ov = (va.box.to_unit(va.X), encode(va, keys, pods, scale)) if va.n else (U, O)
-    res = network.train_ensemble(U, O, Uv, Ov, options.config, progress)
+    quantities = {q for _, q in keys}
+    if options.warp_knots and not set(options.warp_quantities) <= quantities:
+        from oomech.errors import InputError
+        raise InputError("warp_quantities", f"must be among {', '.join(sorted(quantities))}, "
+                                            f"got {', '.join(options.warp_quantities)}")
+    wl = warp.layout(keys, cs.breakpoints, options.warp_quantities, options.warp_knots, start=int(scale.size))
+    if wl:
+        head, n_out = _warp_head(keys, pods, scale, cs.breakpoints, wl, options.warp_knots)
+        U, O = tr.box.to_unit(tr.X), warped_targets(tr, keys, pods, scale, wl)
+        Uv, Ov = (va.box.to_unit(va.X), warped_targets(va, keys, pods, scale, wl)) if va.n else (U, O)
+        res = network.train_ensemble(U, O, Uv, Ov, options.config, progress, head=head, n_out=n_out,
+                                     zero_from=int(scale.size))
+    else:
+        U, O = tr.box.to_unit(tr.X), encode(tr, keys, pods, scale)
+        Uv, Ov = (va.box.to_unit(va.X), encode(va, keys, pods, scale)) if va.n else (U, O)
+        res = network.train_ensemble(U, O, Uv, Ov, options.config, progress)
     protocols = {}
     for tag, (case, label) in cs.protocols.items():
         ps = next(p for p in cs.spec["protocols"] if _label(p) == label)
         protocols[tag] = {"case": case, "label": label, "kind": ps["kind"], "options": [list(o) for o in ps["options"]]}
     model = Surrogate(cs.box, keys, pods, scale, res.ensemble, dict(cs.phase), dict(cs.breakpoints), protocols,
-                      {k: float(v) for k, v in cs.spec.get("fixed", [])}, {})
+                      {k: float(v) for k, v in cs.spec.get("fixed", [])}, {},
+                      warp_knots=options.warp_knots if wl else 0,
+                      warp_quantities=tuple(options.warp_quantities) if wl else ())
     val = evaluate(model, va) if va.n else {}
     scales, spread = {}, {}
     if va.n and res.ensemble.members > 1:
@@ -107,7 +133,9 @@ def train(cs: CurveSet, options: TrainOptions = TrainOptions(), progress=None) -
         "added_campaigns": [{"campaign": n, "dataset_hash": h, "samples": k} for n, h, k in cs.added],
         "modes": {f"{t}/{q}": int(p.modes) for (t, q), p in zip(keys, pods)},
         "config": dataclasses.asdict(options.config) | {"energy": options.energy, "max_modes": options.max_modes,
-                                                         "floors": [list(f) for f in options.floors]},
+                                                         "floors": [list(f) for f in options.floors],
+                                                         "warp_knots": options.warp_knots,
+                                                         "warp_quantities": list(options.warp_quantities)},
         "epochs": int(res.train_loss.shape[0]), "best_epoch": [int(e) for e in res.best_epoch],
         "train_seconds": res.seconds, "validation": val, "test": tst, "spread_scale": scales,
         "spread_calibration": spread,
@@ -116,6 +144,47 @@ def train(cs: CurveSet, options: TrainOptions = TrainOptions(), progress=None) -
                 "steps": {str(k): v for k, v in cs.spec.get("steps", [])}}}
     model = dataclasses.replace(model, meta=meta)
     return Trained(model, res, val, tst, time.perf_counter() - t0)
+
+
+def warped_targets(cs: CurveSet, keys, pods, scale, wl) -> np.ndarray:
+    """Training targets with learned warps: per block in order, the scaled POD
+    coefficients (as :func:`encode`), or for a warped block its scaled curve
+    ((Y - mean) / scale / sqrt(points), the same weight per block in the loss)."""
+    warped = {b for b, _ in wl}
+    cols = []
+    for b, (k, p) in enumerate(zip(keys, pods)):
+        if b in warped:
+            cols.append((np.asarray(cs.blocks[k], float) - p.mean) / p.scale / np.sqrt(p.mean.size))
+        else:
+            cols.append(p.encode(cs.blocks[k]) / np.sqrt(p.mean.size))
+    return np.concatenate(cols, axis=1)
+
+
+def _warp_head(keys, pods, scale, breakpoints, wl, knots):
+    """(torch head mapping network outputs to :func:`warped_targets`' columns, outputs)."""
+    import torch
+
+    logits = dict(wl)
+    sl, a = [], 0
+    for p in pods:
+        sl.append(slice(a, a + p.modes))
+        a += p.modes
+    consts = {b: (torch.as_tensor(pods[b].basis), torch.as_tensor(pods[b].mean / pods[b].scale),
+                  float(np.sqrt(pods[b].mean.size))) for b in logits}
+    cs_t = torch.as_tensor(scale)
+
+    def head(h):
+        parts = []
+        for b, (k, p) in enumerate(zip(keys, pods)):
+            if b not in logits:
+                parts.append(h[..., sl[b]])
+                continue
+            basis, m_s, root = consts[b]
+            R = m_s + (h[..., sl[b]] * cs_t[sl[b]]) @ basis          # (M, n, P): curve / scale
+            pos = warp.positions_torch(h[..., logits[b]], breakpoints[k[0]], knots, p.mean.size)
+            parts.append((warp.read_at_torch(R, pos) - m_s) / root)
+        return torch.cat(parts, -1)
+    return head, int(scale.size) + sum(s.stop - s.start for _, s in wl)
 
 
 def scale_spread(model, cs: CurveSet):

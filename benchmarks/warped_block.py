@@ -1,0 +1,199 @@
+"""Screening: does a learned, parameter-dependent time warp help the surrogate follow the
+ZP volume kinks?
+
+One output block (default: compression relaxation, ZP volume) of the gridded reference
+campaign, two regressions trained the same way (an ensemble of MLPs, full-batch AdamW with
+the committed model's learning-rate schedule, early stopping on the validation split):
+
+* ``fixed``: the network predicts the block's POD coefficients on the fixed grid (the
+  committed design, here for this block alone);
+* ``warped``: the same network also predicts a monotone piecewise-linear warp of each
+  protocol segment (``--knots`` pieces, endpoints and breakpoints fixed, the identity at
+  zero output), and the curve is the POD reconstruction (basis learnable, started from the
+  training POD) read at the warped grid positions, so a kink whose time moves with the
+  parameters can move without being smoothed. The loss is the mean squared curve error
+  in both.
+
+Reported per variant: the largest ZP error (pp, ensemble mean) over the validation and the
+test samples, their median, and how many are above the goal. One block only; the
+committed model shares its network with the other eleven blocks, so its own numbers on
+this block are reported beside them.
+
+Run: python benchmarks/warped_block.py [--block compression_relaxation] [--members 3]
+         [--epochs 6000] [--modes 40] [--knots 8] [--width 256] [--threads 1]
+         [--out benchmarks/warped_block_BLOCK.json]
+(committed: --width 128 --members 3 for compression_relaxation, compression_cyclic and
+indentation_relaxation, one run each, 1 thread each, two at a time)
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+CAMPAIGN = "datasets/reference/gridded/run/campaign.nc"
+MODEL = "datasets/reference/gridded/surrogate.npz"
+
+
+def warp_positions(logits, bps, knots):
+    """(M, n, T) grid positions (in index units) of a monotone piecewise-linear warp of
+    each segment [bps[j], bps[j+1]] with ``knots`` equal pieces; ``logits`` (M, n, S*knots)
+    are softmaxed per segment (zero: the identity)."""
+    import torch
+
+    M, n, _ = logits.shape
+    out = []
+    for j in range(len(bps) - 1):
+        a, b = float(bps[j]), float(bps[j + 1])
+        w = torch.softmax(logits[..., j * knots:(j + 1) * knots], dim=-1)           # (M, n, K)
+        y = torch.cat([torch.zeros(M, n, 1, dtype=w.dtype), torch.cumsum(w, -1)], -1)  # knot values in [0, 1]
+        tau = (torch.arange(bps[j], bps[j + 1] + (j == len(bps) - 2), dtype=w.dtype) - a) / (b - a)
+        pos = tau * knots
+        i0 = torch.clamp(pos.floor().long(), max=knots - 1)
+        f = pos - i0
+        out.append(a + (b - a) * (y[..., i0] * (1 - f) + y[..., i0 + 1] * f))
+    return torch.cat(out, -1)
+
+
+def read_at(R, pos):
+    """Linear interpolation of curves R (M, n, T) at positions pos (M, n, T) in index units."""
+    import torch
+
+    T = R.shape[-1]
+    i0 = torch.clamp(pos.floor().long(), 0, T - 2)
+    f = pos - i0
+    return torch.gather(R, -1, i0) * (1 - f) + torch.gather(R, -1, i0 + 1) * f
+
+
+def fit(U, Y, Uv, Yv, mean, basis, warped, bps, a, seed):
+    import torch
+
+    torch.manual_seed(seed)
+    dt = torch.float64
+    x, y = torch.as_tensor(U, dtype=dt), torch.as_tensor(Y, dtype=dt)
+    xv, yv = torch.as_tensor(Uv, dtype=dt), torch.as_tensor(Yv, dtype=dt)
+    M, r = a.members, basis.shape[0]
+    n_w = (len(bps) - 1) * a.knots if warped else 0
+    sizes = (x.shape[1],) + (a.width,) * a.depth + (r + n_w,)
+    params = []
+    for p, q in zip(sizes[:-1], sizes[1:]):
+        bound = np.sqrt(6.0 / (p + q))
+        W = (torch.rand((M, p, q), dtype=dt) * 2 - 1) * bound
+        params += [W.requires_grad_(), torch.zeros((M, 1, q), dtype=dt, requires_grad=True)]
+    with torch.no_grad():                     # start at the identity warp
+        if n_w:
+            params[-2][..., r:] = 0.0
+    Phi = torch.as_tensor(basis, dtype=dt).clone().requires_grad_(warped and a.learn_basis)
+    mu = torch.as_tensor(mean, dtype=dt).clone().requires_grad_(warped and a.learn_basis)
+    train_vars = params + ([Phi, mu] if warped and a.learn_basis else [])
+    opt = torch.optim.AdamW(train_vars, lr=3e-3, weight_decay=1e-7)
+    sched = torch.optim.lr_scheduler.ExponentialLR(opt, (3e-5 / 3e-3) ** (1.0 / a.epochs))
+
+    def fwd(inp):
+        h = inp.expand(M, *inp.shape)
+        for i in range(0, len(params), 2):
+            h = torch.baddbmm(params[i + 1], h, params[i])
+            if i + 2 < len(params):
+                h = torch.nn.functional.silu(h)
+        R = mu + h[..., :r] @ Phi                                       # (M, n, T)
+        if n_w:
+            R = read_at(R, warp_positions(h[..., r:], bps, a.knots))
+        return R
+
+    best, best_state, best_ep = torch.full((M,), np.inf, dtype=dt), None, np.zeros(M, int)
+    states = [None] * M
+    for ep in range(a.epochs):
+        opt.zero_grad()
+        loss = ((fwd(x) - y) ** 2).mean(dim=(1, 2))
+        loss.sum().backward()
+        opt.step()
+        sched.step()
+        with torch.no_grad():
+            v = ((fwd(xv) - yv) ** 2).mean(dim=(1, 2))
+            for m in torch.nonzero(v < best).flatten().tolist():
+                best[m] = v[m]
+                best_ep[m] = ep
+                states[m] = [t.detach()[m].clone() if t.dim() == 3 else t.detach().clone() for t in train_vars]
+        if ep - best_ep.max() > 600:
+            break
+    # evaluate each member at its best state
+    def predict(inp):
+        outs = []
+        with torch.no_grad():
+            saved = [t.detach().clone() for t in train_vars]
+            for m in range(M):
+                for t, s in zip(train_vars, states[m]):
+                    if t.dim() == 3:
+                        t[m] = s
+                    else:
+                        t.copy_(s)
+                outs.append(fwd(torch.as_tensor(inp, dtype=dt))[m].numpy())
+            for t, s in zip(train_vars, saved):
+                t.copy_(s)
+        return np.mean(outs, axis=0)
+    return predict, int(ep + 1)
+
+
+def main(argv=None):
+    import torch
+
+    from oomech.datasets import store
+    from oomech.io import write_json
+    from oomech.surrogate import curves, modelfile
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--block", default="compression_relaxation")
+    ap.add_argument("--members", type=int, default=3)
+    ap.add_argument("--epochs", type=int, default=6000)
+    ap.add_argument("--modes", type=int, default=40)
+    ap.add_argument("--knots", type=int, default=8)
+    ap.add_argument("--width", type=int, default=256)
+    ap.add_argument("--depth", type=int, default=5)
+    ap.add_argument("--fixed-basis", dest="learn_basis", action="store_false")
+    ap.add_argument("--variants", default="fixed,warped")
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--goal", type=float, default=0.3)
+    ap.add_argument("--out", default="benchmarks/warped_block.json")
+    a = ap.parse_args(argv)
+    torch.set_num_threads(a.threads)
+    cs = curves.from_campaign(store.open_campaign(CAMPAIGN))
+    model = modelfile.load(MODEL)
+    key = (a.block, "volume_zp")
+    U = model.box.to_unit(cs.X)
+    Y = 100.0 * cs.blocks[key]                       # percent of the initial volume
+    tr, va, te = (cs.split == s for s in ("train", "validation", "test"))
+    mean = Y[tr].mean(0)
+    _, sv, Vt = np.linalg.svd(Y[tr] - mean, full_matrices=False)
+    basis = Vt[:a.modes]
+    bps = [int(b) for b in cs.breakpoints[a.block]]
+    committed = 100.0 * model.predict(cs.X, spread=False, check=False, precision="float64")[key]
+
+    def score(P, mask):
+        e = np.abs(P[mask] - Y[mask]).max(1)
+        return {"max_pp": float(e.max()), "median_pp": float(np.median(e)), "above_goal": int(np.sum(e > a.goal)),
+                "samples": int(mask.sum())}
+
+    out = {"block": a.block, "campaign": CAMPAIGN, "n_train": int(tr.sum()), "members": a.members,
+           "epochs": a.epochs, "modes": a.modes, "knots": a.knots, "hidden": [a.width] * a.depth,
+           "learn_basis": a.learn_basis, "goal_pp": a.goal,
+           "committed_model": {s: score(committed, m) for s, m in (("validation", va), ("test", te), ("train", tr))},
+           "variants": {}}
+    for name in a.variants.split(","):
+        t0 = time.perf_counter()
+        pred, epochs = fit(U[tr], Y[tr], U[va], Y[va], mean, basis, name == "warped", bps, a, seed=0)
+        P = pred(U)
+        out["variants"][name] = {"seconds": time.perf_counter() - t0, "epochs": epochs,
+                                 **{s: score(P, m) for s, m in (("validation", va), ("test", te), ("train", tr))}}
+        r = out["variants"][name]
+        print(f"{name}: {r['seconds']:.0f} s; validation max {r['validation']['max_pp']:.3f} "
+              f"median {r['validation']['median_pp']:.3f}; test max {r['test']['max_pp']:.3f} "
+              f"median {r['test']['median_pp']:.3f}; train max {r['train']['max_pp']:.3f}", flush=True)
+    c = out["committed_model"]
+    print(f"committed: validation max {c['validation']['max_pp']:.3f} median {c['validation']['median_pp']:.3f}; "
+          f"test max {c['test']['max_pp']:.3f} median {c['test']['median_pp']:.3f}")
+    write_json(out, a.out)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,107 @@
+"""Learned time warps of output curves: a kink whose time moves with the parameters can
+move instead of being smoothed.
+
+A curve on a protocol's grid of P points with breakpoints b_0 = 0 < b_1 < ... < b_S = P-1
+(point indices) is read from a reference curve R at warped positions: within each
+segment [b_j, b_{j+1}] the warp is monotone and piecewise linear in K equal pieces, its
+knot values the cumulative sums of a softmax of K logits, so it maps the segment onto
+itself, keeps every breakpoint in place and is the identity at zero logits. The
+reference curve is read by linear interpolation between its points. Positions are in
+point-index units throughout (the grid's own spacing, which is already finer where the
+protocol changes fastest).
+
+The network that predicts a warped block's POD coefficients predicts its S K logits
+too; :func:`layout` fixes where they sit in its outputs. Two implementations of the same
+arithmetic: numpy (prediction) and torch (training, differentiable); a test checks that
+they agree.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def n_logits(breakpoints, knots: int) -> int:
+    return (len(breakpoints) - 1) * int(knots)
+
+
+def layout(blocks, breakpoints: dict, quantities, knots: int, start: int) -> tuple:
+    """((block index, slice of the logits in the network's outputs), ...) for every block
+    whose quantity is in ``quantities``, in block order, from output column ``start``."""
+    out, a = [], start
+    if knots <= 0:
+        return ()
+    for b, (tag, q) in enumerate(blocks):
+        if q in quantities:
+            m = n_logits(breakpoints[tag], knots)
+            out.append((b, slice(a, a + m)))
+            a += m
+    return tuple(out)
+
+
+def _check(breakpoints, points: int):
+    bp = np.asarray(breakpoints, int)
+    if bp.ndim != 1 or bp.size < 2 or bp[0] != 0 or bp[-1] != points - 1 or np.any(np.diff(bp) <= 0):
+        raise ValueError(f"breakpoints must rise from 0 to {points - 1}, got {bp.tolist()}")
+    return bp
+
+
+def _segment_grid(a: int, b: int, last: bool, knots: int):
+    """Piece index and fraction within it of the points of [a, b) (with b if last)."""
+    tau = (np.arange(a, b + int(last), dtype=float) - a) / (b - a) * knots
+    i0 = np.minimum(np.floor(tau).astype(int), knots - 1)
+    return i0, tau - i0
+
+
+def positions(logits, breakpoints, knots: int, points: int) -> np.ndarray:
+    """(..., points) warped positions (index units) from (..., S K) logits (numpy)."""
+    logits = np.asarray(logits)
+    bp = _check(breakpoints, points)
+    out = np.empty(logits.shape[:-1] + (points,), logits.dtype)
+    for j in range(bp.size - 1):
+        a, b = int(bp[j]), int(bp[j + 1])
+        lj = logits[..., j * knots:(j + 1) * knots]
+        w = np.exp(lj - lj.max(axis=-1, keepdims=True))
+        w /= w.sum(axis=-1, keepdims=True)
+        y = np.concatenate([np.zeros(w.shape[:-1] + (1,), w.dtype), np.cumsum(w, axis=-1)], axis=-1)
+        y[..., -1] = 1.0                                   # the segment's end, exactly
+        i0, f = _segment_grid(a, b, j == bp.size - 2, knots)
+        f = f.astype(logits.dtype)
+        out[..., a:a + i0.size] = a + (b - a) * (y[..., i0] * (1 - f) + y[..., i0 + 1] * f)
+    return out
+
+
+def read_at(R, pos) -> np.ndarray:
+    """(..., P) values of curves ``R`` (..., P) at positions ``pos`` (..., P), linear
+    interpolation between points (numpy)."""
+    P = R.shape[-1]
+    i0 = np.clip(np.floor(pos).astype(np.intp), 0, P - 2)
+    f = pos - i0
+    return np.take_along_axis(R, i0, -1) * (1 - f) + np.take_along_axis(R, i0 + 1, -1) * f
+
+
+def positions_torch(logits, breakpoints, knots: int, points: int):
+    """:func:`positions` in torch (differentiable in the logits)."""
+    import torch
+
+    bp = _check(breakpoints, points)
+    parts = []
+    for j in range(bp.size - 1):
+        a, b = int(bp[j]), int(bp[j + 1])
+        w = torch.softmax(logits[..., j * knots:(j + 1) * knots], dim=-1)
+        y = torch.cat([torch.zeros(w.shape[:-1] + (1,), dtype=w.dtype), torch.cumsum(w[..., :-1], -1),
+                       torch.ones(w.shape[:-1] + (1,), dtype=w.dtype)], -1)
+        i0, f = _segment_grid(a, b, j == bp.size - 2, knots)
+        i0t = torch.as_tensor(i0)
+        ft = torch.as_tensor(f, dtype=w.dtype)
+        parts.append(a + (b - a) * (y[..., i0t] * (1 - ft) + y[..., i0t + 1] * ft))
+    return torch.cat(parts, -1)
+
+
+def read_at_torch(R, pos):
+    """:func:`read_at` in torch (differentiable in ``R`` and ``pos``)."""
+    import torch
+
+    P = R.shape[-1]
+    i0 = torch.clamp(pos.detach().floor().long(), 0, P - 2)
+    f = pos - i0
+    return torch.gather(R, -1, i0) * (1 - f) + torch.gather(R, -1, i0 + 1) * f

@@ -1,0 +1,115 @@
+"""Learned time warps: identity at zero logits, monotone, breakpoints fixed, numpy = torch,
+a moving kink followed, and the warped surrogate's train / save / load round trip."""
+import numpy as np
+import pytest
+
+from oomech.datasets import store
+from oomech.surrogate import curves, modelfile, network, train, warp
+
+BPS = np.array([0, 12, 30])
+P = 31
+
+
+def test_zero_logits_are_the_identity_and_warps_keep_breakpoints_and_order():
+    K = 5
+    rng = np.random.default_rng(0)
+    pos0 = warp.positions(np.zeros((2, 2 * K)), BPS, K, P)
+    np.testing.assert_allclose(pos0, np.broadcast_to(np.arange(P, dtype=float), (2, P)), atol=1e-12)
+    pos = warp.positions(3.0 * rng.standard_normal((7, 2 * K)), BPS, K, P)
+    assert np.all(np.diff(pos, axis=-1) > 0)                     # monotone
+    np.testing.assert_allclose(pos[:, BPS], np.broadcast_to(BPS.astype(float), (7, 3)), atol=1e-12)
+    R = rng.standard_normal((7, P))
+    np.testing.assert_allclose(warp.read_at(R, pos0[:1].repeat(7, 0)), R, atol=1e-12)
+
+
+def test_numpy_and_torch_agree_and_torch_is_differentiable():
+    torch = pytest.importorskip("torch")
+    K = 4
+    rng = np.random.default_rng(1)
+    L = rng.standard_normal((3, 5, 2 * K))
+    R = rng.standard_normal((3, 5, P))
+    Lt = torch.tensor(L, requires_grad=True)
+    Rt = torch.tensor(R, requires_grad=True)
+    pt = warp.positions_torch(Lt, BPS, K, P)
+    np.testing.assert_allclose(pt.detach().numpy(), warp.positions(L, BPS, K, P), atol=1e-12)
+    V = warp.read_at_torch(Rt, pt)
+    np.testing.assert_allclose(V.detach().numpy(), warp.read_at(R, warp.positions(L, BPS, K, P)), atol=1e-12)
+    V.sum().backward()
+    assert torch.isfinite(Lt.grad).all() and Lt.grad.abs().sum() > 0
+    # the analytic derivative of a linear curve read at a position is its slope: check one
+    # logit's gradient against a central difference of the numpy implementation
+    h, idx = 1e-6, (0, 0, 1)
+    Lp, Lm = L.copy(), L.copy()
+    Lp[idx] += h
+    Lm[idx] -= h
+    fd = (warp.read_at(R, warp.positions(Lp, BPS, K, P)).sum(axis=-1)
+          - warp.read_at(R, warp.positions(Lm, BPS, K, P)).sum(axis=-1))[0, 0] / (2 * h)
+    assert abs(Lt.grad[idx].item() - fd) < 1e-6 * max(1.0, abs(fd))
+
+
+def test_a_warp_moves_a_kink_that_no_fixed_time_blend_can():
+    """Two curves with a step at different times: their average has two half steps (an
+    error of 1/2 against either), while a warp of the first moves its step onto the
+    second's exactly, which is what the warped decoder lets the network do per sample."""
+    t = np.arange(P, dtype=float)
+    a, b = np.where(t >= 16.0, 1.0, 0.0), np.where(t >= 22.0, 1.0, 0.0)
+    assert np.abs(0.5 * (a + b) - b).max() == pytest.approx(0.5)
+    # second segment [12, 30] in 2 pieces: point 22 lies 1/9 into the second piece, so
+    # with the first piece's weight w0 it reads position 12 + 18 (w0 8/9 + 1/9) = 14 + 16 w0,
+    # which is a's step (16) for w0 = 1/8; point 21 (the knot) reads 12 + 18 w0 = 14.25
+    K, w0 = 2, 0.125
+    logits = np.array([0.0, 0.0, np.log(w0), np.log(1 - w0)])
+    pos = warp.positions(logits[None], BPS, K, P)[0]
+    assert pos[22] == pytest.approx(16.0) and pos[21] == pytest.approx(14.25)
+    np.testing.assert_allclose(warp.read_at(a[None], pos[None])[0], b, atol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def toy(toy_campaign):
+    return curves.from_campaign(store.open_campaign(toy_campaign))
+
+
+WARPED = train.TrainOptions(config=network.TrainConfig(members=3, hidden=(32, 32), max_epochs=300, patience=100),
+                            warp_knots=4)
+
+
+@pytest.fixture(scope="module")
+def warped(toy):
+    return train.train(toy, WARPED)
+
+
+def test_warped_training_predicts_and_round_trips_through_the_file(warped, toy, tmp_path):
+    m = warped.model
+    assert m.warp_knots == 4 and m.warp_quantities == ("volume_zp",)
+    assert len(m.warp_layout) == sum(q == "volume_zp" for _, q in m.blocks)
+    p = m.predict(toy.X[:4], spread=True, check=False, precision="float64")
+    assert all(np.all(np.isfinite(v)) for v in p.values())
+    # the warped blocks are the members' warped curves' mean: recompute by hand
+    C, logits = m._outputs(toy.X[:4], "float64")
+    b, lsl = m.warp_layout[0]
+    key, pod = m.blocks[b], m.pods[b]
+    R = pod.mean + pod.scale * (C[:, :, m.slices[b]] @ pod.basis)
+    V = warp.read_at(R, warp.positions(logits[..., lsl], m.breakpoints[key[0]], 4, pod.mean.size))
+    np.testing.assert_allclose(p[key], V.mean(0), atol=1e-12)
+    np.testing.assert_allclose(p[key + ("std",)], V.std(0, ddof=1) * m.spread_scale.get("volume_zp", 1.0),
+                               rtol=1e-10, atol=1e-14)
+    path = modelfile.save(m, tmp_path / "warped.npz")
+    back = modelfile.load(path)
+    assert back.warp_knots == 4 and back.warp_layout == m.warp_layout
+    q = back.predict(toy.X[:4], spread=True, check=False, precision="float64")
+    assert all(np.array_equal(p[k], q[k]) for k in p)
+
+
+def test_warped_training_is_seeded_and_no_worse_than_its_start(warped, toy):
+    again = train.train(toy, WARPED)
+    for (W1, b1), (W2, b2) in zip(warped.model.ensemble.layers, again.model.ensemble.layers):
+        assert np.array_equal(W1, W2) and np.array_equal(b1, b2)
+    assert warped.test["volume_zp_max_error_pp"] < 5.0 and warped.test["force_nrmse"] < 0.05
+
+
+def test_bad_warp_options_are_refused(toy):
+    from oomech.errors import InputError
+    with pytest.raises(InputError, match="warp_knots"):
+        train.train(toy, train.TrainOptions(warp_knots=-1))
+    with pytest.raises(InputError, match="warp_quantities"):
+        train.train(toy, train.TrainOptions(warp_knots=2, warp_quantities=("pressure",)))
