@@ -39,7 +39,7 @@ class Surrogate:
     #: spread on the validation split, so that the reported spread is the error's size there
     spread_scale: dict = dataclasses.field(default_factory=dict)
     #: learned time warps (:mod:`oomech.surrogate.warp`): pieces per protocol segment (0:
-    #: none) and the quantities whose blocks the network's extra outputs warp
+    #: none) and the blocks the network's extra outputs warp (quantity or tag/quantity)
     warp_knots: int = 0
     warp_quantities: tuple = ()
 

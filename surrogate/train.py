@@ -28,9 +28,12 @@ class TrainOptions:
     #: the incompressible ooplasm by about 1e-6, which is fitted to 1e-5 (0.001 pp) and no further
     floors: tuple = (("volume_op", 1e-3, 1e-5),)
     #: learned time warps (:mod:`oomech.surrogate.warp`): pieces per protocol segment
-    #: (0: none) and the quantities whose blocks are warped
+    #: (0: none) and the blocks warped, by quantity or as tag/quantity. Screened on the
+    #: reference campaign (benchmarks/warped_block_*.json, 8 pieces): the held-out ZP
+    #: maxima of the relaxation protocols fall 2-6 times, those of the compression cycle
+    #: (431 points, 27 per piece) rise, so the relaxations' ZP blocks are the default
     warp_knots: int = 0
-    warp_quantities: tuple = ("volume_zp",)
+    warp_quantities: tuple = ("compression_relaxation/volume_zp", "indentation_relaxation/volume_zp")
 
     def check(self) -> "TrainOptions":
         from oomech.errors import InputError
@@ -94,11 +97,15 @@ def train(cs: CurveSet, options: TrainOptions = TrainOptions(), progress=None) -
     keys = tuple(cs.blocks)
     pods, scale = fit_pods(tr, keys, options)
     quantities = {q for _, q in keys}
-    if options.warp_knots and not set(options.warp_quantities) <= quantities:
+    bad = [s for s in options.warp_quantities if s.rsplit("/", 1)[-1] not in quantities]
+    if options.warp_knots and bad:          # a protocol the campaign lacks just selects no block
         from oomech.errors import InputError
-        raise InputError("warp_quantities", f"must be among {', '.join(sorted(quantities))}, "
-                                            f"got {', '.join(options.warp_quantities)}")
+        raise InputError("warp_quantities", f"must name output quantities ({', '.join(sorted(quantities))}) "
+                                            f"or tag/quantity blocks, got {', '.join(bad)}")
     wl = warp.layout(keys, cs.breakpoints, options.warp_quantities, options.warp_knots, start=int(scale.size))
+    if options.warp_knots and not wl:
+        log.warning("warp_quantities %s select no block of this campaign: trained without warps",
+                    ", ".join(options.warp_quantities))
     if wl:
         head, n_out = _warp_head(keys, pods, scale, cs.breakpoints, wl, options.warp_knots)
         U, O = tr.box.to_unit(tr.X), warped_targets(tr, keys, pods, scale, wl)

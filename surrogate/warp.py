@@ -24,14 +24,20 @@ def n_logits(breakpoints, knots: int) -> int:
     return (len(breakpoints) - 1) * int(knots)
 
 
-def layout(blocks, breakpoints: dict, quantities, knots: int, start: int) -> tuple:
+def selects(selection, tag: str, quantity: str) -> bool:
+    """Whether a block is warped: ``selection`` names quantities (every protocol's block
+    of it) or ``tag/quantity`` blocks."""
+    return quantity in selection or f"{tag}/{quantity}" in selection
+
+
+def layout(blocks, breakpoints: dict, selection, knots: int, start: int) -> tuple:
     """((block index, slice of the logits in the network's outputs), ...) for every block
-    whose quantity is in ``quantities``, in block order, from output column ``start``."""
+    that ``selection`` names (:func:`selects`), in block order, from output column ``start``."""
     out, a = [], start
     if knots <= 0:
         return ()
     for b, (tag, q) in enumerate(blocks):
-        if q in quantities:
+        if selects(selection, tag, q):
             m = n_logits(breakpoints[tag], knots)
             out.append((b, slice(a, a + m)))
             a += m

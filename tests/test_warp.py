@@ -64,6 +64,14 @@ def test_a_warp_moves_a_kink_that_no_fixed_time_blend_can():
     np.testing.assert_allclose(warp.read_at(a[None], pos[None])[0], b, atol=1e-12)
 
 
+def test_layout_selects_blocks_by_quantity_or_by_tag_and_quantity():
+    blocks = (("a", "force"), ("a", "volume_zp"), ("b", "force"), ("b", "volume_zp"))
+    bps = {"a": [0, 5, 9], "b": [0, 3, 6, 9]}
+    assert warp.layout(blocks, bps, ("volume_zp",), 4, start=10) == ((1, slice(10, 18)), (3, slice(18, 30)))
+    assert warp.layout(blocks, bps, ("b/volume_zp",), 4, start=7) == ((3, slice(7, 19)),)
+    assert warp.layout(blocks, bps, ("volume_zp",), 0, start=7) == ()
+
+
 @pytest.fixture(scope="module")
 def toy(toy_campaign):
     return curves.from_campaign(store.open_campaign(toy_campaign))
@@ -80,8 +88,8 @@ def warped(toy):
 
 def test_warped_training_predicts_and_round_trips_through_the_file(warped, toy, tmp_path):
     m = warped.model
-    assert m.warp_knots == 4 and m.warp_quantities == ("volume_zp",)
-    assert len(m.warp_layout) == sum(q == "volume_zp" for _, q in m.blocks)
+    assert m.warp_knots == 4 and m.warp_quantities == train.TrainOptions().warp_quantities
+    assert [m.blocks[b] for b, _ in m.warp_layout] == [("compression_relaxation", "volume_zp")]
     p = m.predict(toy.X[:4], spread=True, check=False, precision="float64")
     assert all(np.all(np.isfinite(v)) for v in p.values())
     # the warped blocks are the members' warped curves' mean: recompute by hand
