@@ -75,6 +75,10 @@ class Surrogate:
         return warp.layout(self.blocks, self.breakpoints, self.warp_quantities, self.warp_knots,
                            start=int(self.coef_scale.size))
 
+    @functools.cached_property
+    def _warped_blocks(self) -> frozenset:
+        return frozenset(b for b, _ in self.warp_layout)
+
     @property
     def tags(self) -> list:
         return list(self.protocols)
@@ -173,8 +177,12 @@ class Surrogate:
         dt = C.dtype.type
         mean, parts = self._decoder[dt]
         R = np.empty((A.shape[0], mean.size), dt)
-        for (cols, B), sl in zip(parts, self.slices):
-            np.matmul(A[:, sl], B, out=R[:, cols])
+        warped = self._warped_blocks
+        for b, ((cols, B), sl) in enumerate(zip(parts, self.slices)):
+            if b in warped:                  # decoded per member below
+                R[:, cols] = 0.0
+            else:
+                np.matmul(A[:, sl], B, out=R[:, cols])
         curves = R[:n]
         curves += mean
         if spread:
@@ -195,23 +203,62 @@ class Surrogate:
             self._warped(out, C, logits, spread, member)
         return out
 
-    def _warped(self, out, C, logits, spread, member):
+    @functools.cached_property
+    def _warp_groups(self) -> tuple:
+        """Warped blocks grouped by grid (same breakpoints and points: the relaxations of
+        both load cases), so that each group is decoded and warped in one pass: per group
+        (block indices, breakpoints, points, coefficient columns, logit columns, and per
+        dtype the block-diagonal decoder (columns, G P) and the blocks' means (G, P))."""
+        groups = {}
+        for b, lsl in self.warp_layout:
+            tag = self.blocks[b][0]
+            groups.setdefault((tuple(int(x) for x in self.breakpoints[tag]), self.pods[b].mean.size), []).append((b, lsl))
+        out = []
+        for (bp, P), members in groups.items():
+            bs = tuple(b for b, _ in members)
+            ccols = np.concatenate([np.arange(self.slices[b].start, self.slices[b].stop) for b in bs])
+            lcols = np.concatenate([np.arange(sl.start, sl.stop) for _, sl in members])
+            D = np.zeros((ccols.size, len(bs) * P))
+            a = 0
+            for g, b in enumerate(bs):
+                pod = self.pods[b]
+                D[a:a + pod.modes, g * P:(g + 1) * P] = pod.scale * pod.basis
+                a += pod.modes
+            mean = np.stack([self.pods[b].mean for b in bs])
+            out.append((bs, bp, P, ccols, lcols, {dt: (D.astype(dt), mean.astype(dt)) for dt in (np.float64, np.float32)}))
+        return tuple(out)
+
+    def _warped(self, out, C, logits, spread, member, chunk: int = 1024):
         """Overwrite the warped blocks of ``out`` (in place): each member's curve is read
-        at its own warped positions, so the mean and spread are over the warped curves."""
+        at its own warped positions, so the mean and spread are over the warped curves
+        (in chunks of rows, which keeps the gathers in cache)."""
         from oomech.surrogate import warp
 
-        M = C.shape[0]
-        for b, lsl in self.warp_layout:
-            key, pod, sl = self.blocks[b], self.pods[b], self.slices[b]
-            dt = C.dtype
-            R = pod.mean.astype(dt) + dt.type(pod.scale) * (C[:, :, sl] @ pod.basis.astype(dt))
-            V = warp.read_at(R, warp.positions(logits[..., lsl], self.breakpoints[key[0]], self.warp_knots,
-                                               pod.mean.size))
-            mean = V.mean(axis=0)
-            out[key][...] = mean if member is None else V[member]
-            if spread:
-                f = self.spread_scale.get(key[1], 1.0) / np.sqrt(max(M - 1, 1))
-                out[key + ("std",)][...] = np.sqrt(((V - mean) ** 2).sum(axis=0)) * dt.type(f) if M > 1 else 0.0
+        M, n = C.shape[:2]
+        dt = C.dtype
+        for bs, bp, P, ccols, lcols, per_dtype in self._warp_groups:
+            D, mean0 = per_dtype[dt.type]
+            G = len(bs)
+            f2 = np.array([self.spread_scale.get(self.blocks[b][1], 1.0) ** 2 / max(M - 1, 1) for b in bs], dt)
+            for r0 in range(0, n, chunk):
+                r = slice(r0, min(r0 + chunk, n))
+                rows = r.stop - r.start
+                R = (C[:, r].take(ccols, axis=-1) @ D).reshape(M, rows, G, P)
+                R += mean0
+                L = logits[:, r].take(lcols, axis=-1).reshape(M, rows, G, -1)
+                V = warp.read_at(R, warp.positions(L, bp, self.warp_knots, P))
+                mean = V.mean(axis=0)
+                pick = mean if member is None else V[member]
+                for g, b in enumerate(bs):
+                    out[self.blocks[b]][r] = pick[:, g]
+                if spread and M > 1:
+                    V -= mean
+                    V *= V
+                    d = V.sum(axis=0)
+                    d *= f2[:, None]
+                    np.sqrt(d, out=d)
+                    for g, b in enumerate(bs):
+                        out[self.blocks[b] + ("std",)][r] = d[:, g]
 
     def times(self, tag: str, D: float) -> np.ndarray:
         """Times of the grid points of ``tag`` for a specimen of diameter D (um)."""

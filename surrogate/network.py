@@ -174,7 +174,7 @@ def train_ensemble(U, C, U_val, C_val, config: TrainConfig = TrainConfig(), prog
         tl.append(per_member.detach().numpy().copy())
         vl.append(v.numpy().copy())
         if progress is not None and (epoch % 50 == 0 or epoch == config.max_epochs - 1):
-            progress(epoch + 1, config.max_epochs, float(per_member.mean()), float(v.mean()))
+            progress(epoch + 1, config.max_epochs, float(per_member.detach().mean()), float(v.mean()))
         if epoch - best_epoch.max() > config.patience:
             break
     layers = tuple((best_params[i].numpy().copy(), best_params[i + 1].numpy().copy())

@@ -17,6 +17,8 @@ they agree.
 """
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 
@@ -58,31 +60,56 @@ def _segment_grid(a: int, b: int, last: bool, knots: int):
     return i0, tau - i0
 
 
+@functools.lru_cache(maxsize=64)
+def _gather_plan(breakpoints: tuple, knots: int, points: int):
+    """Per point: the flat index of its lower knot in the (S, K+1) knot values, its
+    fraction within the piece, and its segment's start and length (computed once per grid)."""
+    bp = _check(breakpoints, points)
+    lo, frac, start, length = [], [], [], []
+    for j in range(bp.size - 1):
+        a, b = int(bp[j]), int(bp[j + 1])
+        i0, f = _segment_grid(a, b, j == bp.size - 2, knots)
+        lo.append(j * (knots + 1) + i0)
+        frac.append(f)
+        start.append(np.full(i0.size, float(a)))
+        length.append(np.full(i0.size, float(b - a)))
+    return tuple(np.concatenate(x) for x in (lo, frac, start, length))
+
+
 def positions(logits, breakpoints, knots: int, points: int) -> np.ndarray:
     """(..., points) warped positions (index units) from (..., S K) logits (numpy)."""
     logits = np.asarray(logits)
-    bp = _check(breakpoints, points)
-    out = np.empty(logits.shape[:-1] + (points,), logits.dtype)
-    for j in range(bp.size - 1):
-        a, b = int(bp[j]), int(bp[j + 1])
-        lj = logits[..., j * knots:(j + 1) * knots]
-        w = np.exp(lj - lj.max(axis=-1, keepdims=True))
-        w /= w.sum(axis=-1, keepdims=True)
-        y = np.concatenate([np.zeros(w.shape[:-1] + (1,), w.dtype), np.cumsum(w, axis=-1)], axis=-1)
-        y[..., -1] = 1.0                                   # the segment's end, exactly
-        i0, f = _segment_grid(a, b, j == bp.size - 2, knots)
-        f = f.astype(logits.dtype)
-        out[..., a:a + i0.size] = a + (b - a) * (y[..., i0] * (1 - f) + y[..., i0 + 1] * f)
-    return out
+    lo, frac, start, length = _gather_plan(tuple(int(b) for b in breakpoints), int(knots), int(points))
+    dt = logits.dtype
+    S = len(breakpoints) - 1
+    L = logits.reshape(logits.shape[:-1] + (S, knots))
+    w = np.exp(L - L.max(axis=-1, keepdims=True))
+    w /= w.sum(axis=-1, keepdims=True)
+    y = np.zeros(L.shape[:-1] + (knots + 1,), dt)
+    np.cumsum(w[..., :-1], axis=-1, out=y[..., 1:-1])
+    y[..., -1] = 1.0                                   # the segment's end, exactly
+    y = y.reshape(y.shape[:-2] + (-1,))
+    f = frac.astype(dt)
+    return start.astype(dt) + length.astype(dt) * (y[..., lo] * (1 - f) + y[..., lo + 1] * f)
 
 
 def read_at(R, pos) -> np.ndarray:
-    """(..., P) values of curves ``R`` (..., P) at positions ``pos`` (..., P), linear
-    interpolation between points (numpy)."""
+    """(..., P) values of curves ``R`` (..., P) at positions ``pos`` (..., P) in [0, P-1],
+    linear interpolation between points (numpy; the result has R's dtype)."""
+    R = np.ascontiguousarray(R)
     P = R.shape[-1]
-    i0 = np.clip(np.floor(pos).astype(np.intp), 0, P - 2)
-    f = pos - i0
-    return np.take_along_axis(R, i0, -1) * (1 - f) + np.take_along_axis(R, i0 + 1, -1) * f
+    i0 = pos.astype(np.intp)                 # positions are >= 0: truncation is the floor
+    np.minimum(i0, P - 2, out=i0)
+    f = (pos - i0).astype(R.dtype, copy=False)
+    i0 += np.arange(0, R.size, P).reshape(R.shape[:-1] + (1,))
+    flat = R.reshape(-1)
+    lo = flat.take(i0)
+    i0 += 1
+    hi = flat.take(i0)
+    hi -= lo
+    hi *= f
+    hi += lo
+    return hi
 
 
 def positions_torch(logits, breakpoints, knots: int, points: int):
