@@ -10,7 +10,9 @@ samples: the gridded campaign's 76 validation and test samples (fixed, whatever 
 the grown design's new held-out samples complete at the time of the run. Per sample the
 largest ZP error over the four protocols (pp, ensemble mean); reported: how many are above
 the goal, their median, 90 % quantile and maximum, and a power law n^-a fitted to the
-median and to the maximum over the training sizes of the rows that add grown samples only.
+median and to the maximum over the training sizes of the rows that add grown samples only
+(with --warp-knots, K = 0 is still the unwarped committed model, scored as the baseline and
+left out of the fit).
 With --extra, one more row trains on the largest K plus every training sample of the listed
 campaigns (enrichment campaigns of the same FOM question, e.g. datasets/reference/gridded_error),
 scored on the same held-out samples.
@@ -112,7 +114,8 @@ def main(argv=None):
         print(f"K={k}{' + extra' if more else ''} (n_train {row['n_train']}): fixed held-out {f['above_goal']} of {f['samples']} above "
               f"{a.goal} pp, median {f['median_pp']:.3f}, q90 {f['q90_pp']:.3f}, max {f['max_pp']:.3f} pp; "
               f"test max {row['test_split']['max_pp']:.3f} pp", flush=True)
-    grown_rows = [r for r in out["rows"] if not r["extra_samples"]]
+    # sizes of one design only: no extra campaigns, and with warps not the unwarped committed K = 0
+    grown_rows = [r for r in out["rows"] if not r["extra_samples"] and not (a.warp_knots and r["k"] == 0)]
     n = [r["n_train"] for r in grown_rows]
     out["power_law_exponent"] = {q: power_law(n, [r["fixed_held_out"][f"{q}_pp"] for r in grown_rows])
                                  for q in ("median", "q90", "max")}
