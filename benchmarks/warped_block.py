@@ -10,7 +10,8 @@ the committed model's learning-rate schedule, early stopping on the validation s
 * ``warped``: the same network also predicts a monotone piecewise-linear warp of each
   protocol segment (``--knots`` pieces, endpoints and breakpoints fixed, the identity at
   zero output), and the curve is the POD reconstruction (basis learnable, started from the
-  training POD) read at the warped grid positions, so a kink whose time moves with the
+  training POD) read at the warped grid positions (``oomech.surrogate.warp``, the arithmetic
+  the package trains and predicts with), so a kink whose time moves with the
   parameters can move without being smoothed. The loss is the mean squared curve error
   in both.
 
@@ -36,38 +37,10 @@ CAMPAIGN = "datasets/reference/gridded/run/campaign.nc"
 MODEL = "datasets/reference/gridded/surrogate.npz"
 
 
-def warp_positions(logits, bps, knots):
-    """(M, n, T) grid positions (in index units) of a monotone piecewise-linear warp of
-    each segment [bps[j], bps[j+1]] with ``knots`` equal pieces; ``logits`` (M, n, S*knots)
-    are softmaxed per segment (zero: the identity)."""
-    import torch
-
-    M, n, _ = logits.shape
-    out = []
-    for j in range(len(bps) - 1):
-        a, b = float(bps[j]), float(bps[j + 1])
-        w = torch.softmax(logits[..., j * knots:(j + 1) * knots], dim=-1)           # (M, n, K)
-        y = torch.cat([torch.zeros(M, n, 1, dtype=w.dtype), torch.cumsum(w, -1)], -1)  # knot values in [0, 1]
-        tau = (torch.arange(bps[j], bps[j + 1] + (j == len(bps) - 2), dtype=w.dtype) - a) / (b - a)
-        pos = tau * knots
-        i0 = torch.clamp(pos.floor().long(), max=knots - 1)
-        f = pos - i0
-        out.append(a + (b - a) * (y[..., i0] * (1 - f) + y[..., i0 + 1] * f))
-    return torch.cat(out, -1)
-
-
-def read_at(R, pos):
-    """Linear interpolation of curves R (M, n, T) at positions pos (M, n, T) in index units."""
-    import torch
-
-    T = R.shape[-1]
-    i0 = torch.clamp(pos.floor().long(), 0, T - 2)
-    f = pos - i0
-    return torch.gather(R, -1, i0) * (1 - f) + torch.gather(R, -1, i0 + 1) * f
-
-
 def fit(U, Y, Uv, Yv, mean, basis, warped, bps, a, seed):
     import torch
+
+    from oomech.surrogate import warp
 
     torch.manual_seed(seed)
     dt = torch.float64
@@ -98,7 +71,7 @@ def fit(U, Y, Uv, Yv, mean, basis, warped, bps, a, seed):
                 h = torch.nn.functional.silu(h)
         R = mu + h[..., :r] @ Phi                                       # (M, n, T)
         if n_w:
-            R = read_at(R, warp_positions(h[..., r:], bps, a.knots))
+            R = warp.read_at_torch(R, warp.positions_torch(h[..., r:], bps, a.knots, R.shape[-1]))
         return R
 
     best, best_state, best_ep = torch.full((M,), np.inf, dtype=dt), None, np.zeros(M, int)
