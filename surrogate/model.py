@@ -60,7 +60,7 @@ class Surrogate:
             out[q] = float(f)
         return dataclasses.replace(self, spread_scale=out)
 
-    @property
+    @functools.cached_property
     def slices(self) -> tuple:
         out, a = [], 0
         for p in self.pods:
@@ -228,6 +228,14 @@ class Surrogate:
             out.append((bs, bp, P, ccols, lcols, {dt: (D.astype(dt), mean.astype(dt)) for dt in (np.float64, np.float32)}))
         return tuple(out)
 
+    @functools.cached_property
+    def _warp_spread_factors(self) -> dict:
+        """Per dtype, per group of :attr:`_warp_groups`: (G,) squared spread scale / (M - 1)."""
+        M = self.ensemble.members
+        f = [np.array([self.spread_scale.get(self.blocks[b][1], 1.0) ** 2 / max(M - 1, 1) for b in g[0]])
+             for g in self._warp_groups]
+        return {dt: [x.astype(dt) for x in f] for dt in (np.float64, np.float32)}
+
     def _warped(self, out, C, logits, spread, member, chunk: int = 1024):
         """Overwrite the warped blocks of ``out`` (in place): each member's curve is read
         at its own warped positions, so the mean and spread are over the warped curves
@@ -236,10 +244,9 @@ class Surrogate:
 
         M, n = C.shape[:2]
         dt = C.dtype
-        for bs, bp, P, ccols, lcols, per_dtype in self._warp_groups:
+        for (bs, bp, P, ccols, lcols, per_dtype), f2 in zip(self._warp_groups, self._warp_spread_factors[dt.type]):
             D, mean0 = per_dtype[dt.type]
             G = len(bs)
-            f2 = np.array([self.spread_scale.get(self.blocks[b][1], 1.0) ** 2 / max(M - 1, 1) for b in bs], dt)
             for r0 in range(0, n, chunk):
                 r = slice(r0, min(r0 + chunk, n))
                 rows = r.stop - r.start

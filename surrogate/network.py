@@ -78,23 +78,39 @@ class Ensemble:
         weight once, so casting per call would cost more than the products)."""
         return tuple((W.astype(np.float32), b.astype(np.float32)) for W, b in self.layers)
 
-    def __call__(self, U, precision: str = "auto") -> np.ndarray:
+    def __call__(self, U, precision: str = "auto", chunk: int = 1024) -> np.ndarray:
         """(n, d) unit inputs -> (M, n, k) outputs of every member, in the dtype that
-        ``precision`` gives n rows (:func:`precision_dtype`)."""
+        ``precision`` gives n rows (:func:`precision_dtype`). Large batches go through the
+        layers ``chunk`` rows at a time, into buffers made once, so that the activations
+        stay in cache between the products and the SiLU passes (a row's outputs do not
+        depend on the chunking beyond round-off)."""
         U = np.asarray(U, float)
-        dt = precision_dtype(precision, U.shape[0])
+        n = U.shape[0]
+        dt = precision_dtype(precision, n)
         layers = self._layers32 if dt is np.float32 else self.layers
-        h = np.ascontiguousarray(np.broadcast_to(U.astype(dt), (self.members,) + U.shape))
-        last = len(layers) - 1
-        for i, (W, b) in enumerate(layers):
-            h = np.matmul(h, W)                          # a new array: the updates below are in place
-            h += b
-            if i < last:                                 # SiLU h / (1 + exp(-h)), without temporaries
-                e = np.negative(h)
-                np.exp(e, out=e)
-                e += 1.0
-                h /= e
-        return h
+        M, last = self.members, len(layers) - 1
+        out = np.empty((M, n, layers[-1][0].shape[-1]), dt)
+        c = max(1, min(int(chunk), n))
+        widths = [W.shape[-1] for W, _ in layers[:-1]]
+        bufs = [np.empty((M, c, w), dt) for w in widths]
+        e_buf = np.empty((M, c, max(widths, default=1)), dt)
+        U = U.astype(dt)
+        for r0 in range(0, n, c):
+            r = slice(r0, min(r0 + c, n))
+            k = r.stop - r.start
+            h = np.ascontiguousarray(np.broadcast_to(U[r], (M, k, U.shape[1])))
+            for i, (W, b) in enumerate(layers):
+                o = out[:, r] if i == last else bufs[i][:, :k]
+                np.matmul(h, W, out=o)
+                o += b
+                if i < last:                             # SiLU h / (1 + exp(-h)), in place
+                    e = e_buf[:, :k, :o.shape[-1]]
+                    np.negative(o, out=e)
+                    np.exp(e, out=e)
+                    e += 1.0
+                    o /= e
+                h = o
+        return out
 
 
 @dataclasses.dataclass(frozen=True)

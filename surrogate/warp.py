@@ -61,26 +61,36 @@ def _segment_grid(a: int, b: int, last: bool, knots: int):
 
 
 @functools.lru_cache(maxsize=64)
-def _gather_plan(breakpoints: tuple, knots: int, points: int):
-    """Per point: the flat index of its lower knot in the (S, K+1) knot values, its
-    fraction within the piece, and its segment's start and length (computed once per grid)."""
+def _interpolation(breakpoints: tuple, knots: int, points: int):
+    """(S (K+1), points) matrix A and (points,) offsets a such that the positions are
+    ``a + y A``, y the (S (K+1),) knot values of every segment side by side (each point
+    is its segment's start plus its length times the linear interpolation between the two
+    knot values around it; computed once per grid)."""
     bp = _check(breakpoints, points)
-    lo, frac, start, length = [], [], [], []
-    for j in range(bp.size - 1):
-        a, b = int(bp[j]), int(bp[j + 1])
-        i0, f = _segment_grid(a, b, j == bp.size - 2, knots)
-        lo.append(j * (knots + 1) + i0)
-        frac.append(f)
-        start.append(np.full(i0.size, float(a)))
-        length.append(np.full(i0.size, float(b - a)))
-    return tuple(np.concatenate(x) for x in (lo, frac, start, length))
+    S = bp.size - 1
+    A = np.zeros((S * (knots + 1), points))
+    a = np.empty(points)
+    for j in range(S):
+        s, e = int(bp[j]), int(bp[j + 1])
+        i0, f = _segment_grid(s, e, j == S - 1, knots)
+        cols = np.arange(s, s + i0.size)
+        A[j * (knots + 1) + i0, cols] = (e - s) * (1 - f)
+        A[j * (knots + 1) + i0 + 1, cols] += (e - s) * f
+        a[cols] = s
+    return A, a
+
+
+@functools.lru_cache(maxsize=64)
+def _interpolation_as(breakpoints: tuple, knots: int, points: int, dtype) -> tuple:
+    A, a = _interpolation(breakpoints, knots, points)
+    return A.astype(dtype), a.astype(dtype)
 
 
 def positions(logits, breakpoints, knots: int, points: int) -> np.ndarray:
     """(..., points) warped positions (index units) from (..., S K) logits (numpy)."""
     logits = np.asarray(logits)
-    lo, frac, start, length = _gather_plan(tuple(int(b) for b in breakpoints), int(knots), int(points))
     dt = logits.dtype
+    A, a = _interpolation_as(tuple(int(b) for b in breakpoints), int(knots), int(points), dt.type)
     S = len(breakpoints) - 1
     L = logits.reshape(logits.shape[:-1] + (S, knots))
     w = np.exp(L - L.max(axis=-1, keepdims=True))
@@ -88,9 +98,9 @@ def positions(logits, breakpoints, knots: int, points: int) -> np.ndarray:
     y = np.zeros(L.shape[:-1] + (knots + 1,), dt)
     np.cumsum(w[..., :-1], axis=-1, out=y[..., 1:-1])
     y[..., -1] = 1.0                                   # the segment's end, exactly
-    y = y.reshape(y.shape[:-2] + (-1,))
-    f = frac.astype(dt)
-    return start.astype(dt) + length.astype(dt) * (y[..., lo] * (1 - f) + y[..., lo + 1] * f)
+    pos = y.reshape(y.shape[:-2] + (-1,)) @ A
+    pos += a
+    return pos
 
 
 def read_at(R, pos) -> np.ndarray:

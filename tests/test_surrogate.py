@@ -104,6 +104,25 @@ def test_predictions_are_the_members_curves_mean_and_spread(trained, toy):
         m.predict(X, precision="half")
 
 
+def test_ensemble_outputs_do_not_depend_on_the_chunking(trained, toy):
+    """Large batches go through the layers in chunks of rows: any chunk size gives every
+    row the outputs of the reference forward pass (the layers applied to all rows at once,
+    written out here) to round-off, in both precisions."""
+    ens = trained.model.ensemble
+    U = trained.model.box.to_unit(np.repeat(toy.X[:7], 3, axis=0))      # 21 rows
+    h = np.broadcast_to(U, (ens.members,) + U.shape)
+    for i, (W, b) in enumerate(ens.layers):
+        h = h @ W + b
+        if i < len(ens.layers) - 1:
+            h = h / (1.0 + np.exp(-h))
+    for chunk in (1, 4, 21, 1024):
+        out64 = ens(U, "float64", chunk=chunk)
+        np.testing.assert_allclose(out64, h, rtol=0, atol=1e-12 * max(1.0, float(np.abs(h).max())))
+        out32 = ens(U, "float32", chunk=chunk)
+        assert out32.dtype == np.float32
+        np.testing.assert_allclose(out32, h, rtol=0, atol=1e-5 * max(1.0, float(np.abs(h).max())))
+
+
 def test_save_load_gives_identical_predictions(trained, toy, tmp_path):
     p = modelfile.save(trained.model, tmp_path / "m.npz")
     back = modelfile.load(p)
