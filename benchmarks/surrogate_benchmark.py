@@ -5,7 +5,8 @@ speed-up against the FOM measured in the same run.
 Run: python benchmarks/surrogate_benchmark.py datasets/reference/run/campaign.nc \
          [--sizes 25,50,100,full] [--fom-runs 1] [--hidden 256,256,256,256,256] [--warp-knots 8]
          [--out benchmarks/surrogate_benchmark.json]
-The summary, the timings and --model-out use the largest size trained ("full": every
+Timings are medians of --repeats repeats, interleaved with those of any --compare models
+(ratios measured in the same run). The summary, the timings and --model-out use the largest size trained ("full": every
 training sample). With --model MODEL a saved model is scored and timed instead (no
 training, no GP).
 Every model is scored on the campaign's test split with the metrics of
@@ -37,8 +38,15 @@ def main(argv=None):
     ap.add_argument("--model-out", default=None, help="also save the neural model of the largest size here")
     ap.add_argument("--model", default=None,
                     help="time and score this saved model instead of training (no learning curve, no GP)")
+    ap.add_argument("--repeats", type=int, default=5,
+                    help="timing repeats (200 single predictions and one 10^4 batch each); the medians are reported")
+    ap.add_argument("--compare", default="",
+                    help="saved models (comma-separated) timed in the same repeats, interleaved: "
+                         "their medians and this model's time over theirs")
     ap.add_argument("--out", default="benchmarks/surrogate_benchmark.json")
     a = ap.parse_args(argv)
+    if a.repeats < 1:
+        ap.error(f"--repeats: allowed range is integers >= 1, got {a.repeats}")
     logging.basicConfig(level=logging.WARNING)
     given = [o for o, v in (("--hidden", a.hidden), ("--model-out", a.model_out)) if v is not None]
     given += [o for o, v, d in (("--sizes", a.sizes, "25,50,100,full"), ("--members", a.members, 5),
@@ -84,17 +92,31 @@ def main(argv=None):
         from oomech.pipeline import sha256_file
         modelfile.save(dataclasses.replace(model, meta=model.meta | {"campaign_sha": sha256_file(a.campaign)}), a.model_out)
     x1 = te.X[:1]
-    model.predict(x1, spread=False)
-    reps = 200
-    t0 = time.perf_counter()
-    for _ in range(reps):
-        model.predict(x1, spread=True, check=False)
-    one = (time.perf_counter() - t0) / reps
     rng = np.random.default_rng(0)
     X4 = model.box.from_unit(rng.uniform(-1, 1, (10_000, len(model.box.names))))
-    t0 = time.perf_counter()
-    model.predict(X4, spread=False, check=False)
-    batch = time.perf_counter() - t0
+    others = [(path, modelfile.load(path)) for path in filter(None, a.compare.split(","))]
+    timed = [("", model)] + others
+    for _, m in timed:
+        m.predict(x1, spread=False)
+        m.predict(X4[:100], spread=False, check=False)
+    # repeats interleaved between the models, so that a slow spell of the machine hits all
+    reps = 200
+    times = {path: ([], []) for path, _ in timed}
+    for _ in range(a.repeats):
+        for path, m in timed:
+            t0 = time.perf_counter()
+            for _ in range(reps):
+                m.predict(x1, spread=True, check=False)
+            times[path][0].append((time.perf_counter() - t0) / reps)
+            t0 = time.perf_counter()
+            m.predict(X4, spread=False, check=False)
+            times[path][1].append(time.perf_counter() - t0)
+    one, batch = (float(np.median(v)) for v in times[""])
+    compared = {path: {"seconds_one_prediction_4_protocols_with_spread": float(np.median(o)),
+                       "seconds_10000_predictions": float(np.median(b)),
+                       "seconds_one_repeats": o, "seconds_10000_repeats": b,
+                       "ratio_one": one / float(np.median(o)), "ratio_10000": batch / float(np.median(b))}
+                for path, (o, b) in times.items() if path}
     gp_one = None
     if gp_pred is not None:
         t0 = time.perf_counter()
@@ -122,13 +144,15 @@ def main(argv=None):
                       f"{__import__('os').cpu_count()} CPUs)",
            "campaign": a.campaign, "dataset_hash": cs.spec_hash, "usable_samples": int(cs.n),
            "dropped_samples": int(cs.dropped), "test_samples": int(te.n), "learning_curve": rows,
-           "model": a.model or "", "test": test if a.model else None,
+           "model": a.model or "", "test": test if a.model else None, "compared": compared,
            "surrogate": {"force_nrmse": test["force_nrmse"], "force_max_error": test["force_max_error"],
                          "volume_zp_max_error_pp": test["volume_zp_max_error_pp"],
                          "gp_force_nrmse": rows[-1]["gp"]["force_nrmse"] if rows else None,
                          "gp_volume_zp_max_error_pp": rows[-1]["gp"]["volume_zp_max_error_pp"] if rows else None,
                          "seconds_one_prediction_4_protocols_with_spread": one,
                          "seconds_10000_predictions": batch, "gp_seconds_one_prediction": gp_one,
+                         "timing_repeats": a.repeats, "seconds_one_repeats": times[""][0],
+                         "seconds_10000_repeats": times[""][1],
                          "fom_seconds_4_protocols": fom, "fom_solver": solver, "speedup": fom / one if fom else None,
                          "n_train": int(model.meta["n_train"]),
                          "modes": model.meta["modes"], "members": model.ensemble.members,

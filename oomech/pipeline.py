@@ -42,6 +42,9 @@ class Preset:
     rom: bool = True
     #: hidden layer widths of a surrogate trained here (None: network.TrainConfig's)
     hidden: tuple | None = None
+    #: learned time warps of a surrogate trained here (pieces per protocol segment, 0: none;
+    #: the blocks are train.TrainOptions' default, the relaxations' ZP curves)
+    warp_knots: int = 0
 
 
 PRESETS = {
@@ -55,8 +58,8 @@ PRESETS = {
     # the same path on the accurate time integration: the gridded reference campaign and its
     # surrogate; the synthetic data and every FOM run take the campaign's solver table
     "accurate": Preset("accurate", "datasets/reference/gridded/run/campaign.nc", False,
-                       "datasets/reference/gridded/surrogate.npz", 5, 4000, 3, 1, "coarse", 100,
-                       discrepancy=False, rom=False, hidden=(256, 256, 256, 256, 256)),
+                       "datasets/reference/gridded/surrogate_warp8.npz", 5, 4000, 3, 1, "coarse", 100,
+                       discrepancy=False, rom=False, hidden=(256, 256, 256, 256, 256), warp_knots=8),
 }
 
 
@@ -151,7 +154,9 @@ class Runner:
             target = d / "surrogate.npz"
             if committed.exists():
                 m = modelfile.load(committed)
-                if m.meta.get("campaign_sha") == ds_info["sha"]:
+                same = (m.meta.get("campaign_sha") == ds_info["sha"] and m.warp_knots == p.warp_knots
+                        and (p.hidden is None or tuple(int(W.shape[2]) for W, _ in m.ensemble.layers[:-1]) == p.hidden))
+                if same:
                     target.write_bytes(committed.read_bytes())
                     return {"model": str(target), "reused": str(committed), "test": m.meta.get("test", {}),
                             "solver": m.meta.get("fom", {}).get("solver", ds_info.get("solver", {}))}
@@ -160,7 +165,7 @@ class Runner:
             cs = curves.from_campaign(store.open_campaign(ds_info["campaign"]))
             width = {} if p.hidden is None else {"hidden": tuple(p.hidden)}
             tr = train.train(cs, train.TrainOptions(config=network.TrainConfig(members=p.members, max_epochs=p.epochs,
-                                                                               **width)))
+                                                                               **width), warp_knots=p.warp_knots))
             model = dataclasses.replace(tr.model, meta=tr.model.meta | {"campaign_sha": ds_info["sha"]})
             modelfile.save(model, target)
             from oomech import io
@@ -169,8 +174,8 @@ class Runner:
             io.write_netcdf(lc, d / "learning.nc")
             learning.learning_figure(lc, d / "learning.png")
             return {"model": str(target), "reused": "", "test": tr.test, "solver": ds_info.get("solver", {})}
-        key = _key(ds_info["key"], p.members, p.epochs) if p.hidden is None else \
-            _key(ds_info["key"], p.members, p.epochs, list(p.hidden))
+        extra = ([] if p.hidden is None else [list(p.hidden)]) + ([p.warp_knots] if p.warp_knots else [])
+        key = _key(ds_info["key"], p.members, p.epochs, *extra)
         return self.stage("surrogate", key, run, ["surrogate.npz"], force)
 
     def screen(self, s_info, force=False):

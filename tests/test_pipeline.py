@@ -43,11 +43,11 @@ def test_smoke_pipeline_runs_reruns_nothing_and_renders(tmp_path):
         assert total >= 4 and loaded == total          # screening, fit, validation, J (+ learning, gap)
 
 
-def test_the_accurate_preset_runs_on_the_accurate_fom():
+def test_the_accurate_preset_runs_on_the_accurate_fom(tmp_path):
     """The accurate preset: the gridded campaign, whose solver table (the accurate time
     integration) the synthetic data, the verification and the speed run inherit through the
     surrogate stage; a committed model there is reused only if it was trained on that file,
-    and has the hidden layers the stage would give a fresh one."""
+    and has the hidden layers and the learned time warps the stage would give a fresh one."""
     from oomech import pipeline
     from oomech.datasets import store
     from oomech.fom.solver_table import ACCURATE
@@ -63,6 +63,13 @@ def test_the_accurate_preset_runs_on_the_accurate_fom():
         assert m.meta["fom"]["solver"] == ACCURATE
         # the reused model has the architecture the stage would train
         assert tuple(int(W.shape[2]) for W, _ in m.ensemble.layers[:-1]) == p.hidden
+        assert p.warp_knots == 8 and m.warp_knots == p.warp_knots
+        # and the stage does reuse it (a fresh training here would take a quarter of an hour)
+        r = pipeline.Runner(p, tmp_path / "p")
+        info = r.surrogate(r.dataset())
+        assert info["reused"] == str(model)
+        assert [m.blocks[b] for b, _ in m.warp_layout] == [("compression_relaxation", "volume_zp"),
+                                                            ("indentation_relaxation", "volume_zp")]
 
 
 def test_synth_stage_measures_with_the_surrogates_fom(tmp_path, monkeypatch):
