@@ -22,6 +22,7 @@ this block are reported beside them.
 
 Run: python benchmarks/warped_block.py [--block compression_relaxation] [--members 3]
          [--epochs 6000] [--modes 40] [--knots 8] [--width 256] [--threads 1]
+         [--variants fixed,warped,warm] [--warm-epochs 2000 --warm-lr 3e-4]
          [--out benchmarks/warped_block_BLOCK.json]
 (committed: --width 128 --members 3 for compression_relaxation, compression_cyclic and
 indentation_relaxation, one run each, 1 thread each, two at a time)
@@ -37,7 +38,9 @@ CAMPAIGN = "datasets/reference/gridded/run/campaign.nc"
 MODEL = "datasets/reference/gridded/surrogate.npz"
 
 
-def fit(U, Y, Uv, Yv, mean, basis, warped, bps, a, seed):
+def fit(U, Y, Uv, Yv, mean, basis, warped, bps, a, seed, start=None):
+    """Train one variant; ``start``: the best states of a fixed-grid run to continue from
+    (the warp outputs start at zero, so at the identity; lr and epochs from --warm-*)."""
     import torch
 
     from oomech.surrogate import warp
@@ -57,11 +60,18 @@ def fit(U, Y, Uv, Yv, mean, basis, warped, bps, a, seed):
     with torch.no_grad():                     # start at the identity warp
         if n_w:
             params[-2][..., r:] = 0.0
+        if start is not None:                 # every member from its own best fixed-grid state
+            for m, st in enumerate(start):
+                for t, v in zip(params, st):
+                    t[m, ..., :v.shape[-1]] = v
+                    if t is params[-2] or t is params[-1]:
+                        t[m, ..., v.shape[-1]:] = 0.0
     Phi = torch.as_tensor(basis, dtype=dt).clone().requires_grad_(warped and a.learn_basis)
     mu = torch.as_tensor(mean, dtype=dt).clone().requires_grad_(warped and a.learn_basis)
     train_vars = params + ([Phi, mu] if warped and a.learn_basis else [])
-    opt = torch.optim.AdamW(train_vars, lr=3e-3, weight_decay=1e-7)
-    sched = torch.optim.lr_scheduler.ExponentialLR(opt, (3e-5 / 3e-3) ** (1.0 / a.epochs))
+    lr0, lr1, epochs = (3e-3, 3e-5, a.epochs) if start is None else (a.warm_lr, a.warm_lr / 100, a.warm_epochs)
+    opt = torch.optim.AdamW(train_vars, lr=lr0, weight_decay=1e-7)
+    sched = torch.optim.lr_scheduler.ExponentialLR(opt, (lr1 / lr0) ** (1.0 / epochs))
 
     def fwd(inp):
         h = inp.expand(M, *inp.shape)
@@ -76,7 +86,7 @@ def fit(U, Y, Uv, Yv, mean, basis, warped, bps, a, seed):
 
     best, best_state, best_ep = torch.full((M,), np.inf, dtype=dt), None, np.zeros(M, int)
     states = [None] * M
-    for ep in range(a.epochs):
+    for ep in range(epochs):
         opt.zero_grad()
         loss = ((fwd(x) - y) ** 2).mean(dim=(1, 2))
         loss.sum().backward()
@@ -105,7 +115,7 @@ def fit(U, Y, Uv, Yv, mean, basis, warped, bps, a, seed):
             for t, s in zip(train_vars, saved):
                 t.copy_(s)
         return np.mean(outs, axis=0)
-    return predict, int(ep + 1)
+    return predict, int(ep + 1), [st[:len(params)] for st in states]
 
 
 def main(argv=None):
@@ -124,7 +134,11 @@ def main(argv=None):
     ap.add_argument("--width", type=int, default=256)
     ap.add_argument("--depth", type=int, default=5)
     ap.add_argument("--fixed-basis", dest="learn_basis", action="store_false")
-    ap.add_argument("--variants", default="fixed,warped")
+    ap.add_argument("--variants", default="fixed,warped",
+                    help="fixed, warped (trained jointly from the start) and warm (warped, continued "
+                         "from the fixed run's best states; needs fixed first)")
+    ap.add_argument("--warm-epochs", dest="warm_epochs", type=int, default=2000)
+    ap.add_argument("--warm-lr", dest="warm_lr", type=float, default=3e-4)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--goal", type=float, default=0.3)
     ap.add_argument("--out", default="benchmarks/warped_block.json")
@@ -150,11 +164,18 @@ def main(argv=None):
     out = {"block": a.block, "campaign": CAMPAIGN, "n_train": int(tr.sum()), "members": a.members,
            "epochs": a.epochs, "modes": a.modes, "knots": a.knots, "hidden": [a.width] * a.depth,
            "learn_basis": a.learn_basis, "goal_pp": a.goal,
+           "warm": {"epochs": a.warm_epochs, "lr": a.warm_lr} if "warm" in a.variants else None,
            "committed_model": {s: score(committed, m) for s, m in (("validation", va), ("test", te), ("train", tr))},
            "variants": {}}
+    fixed_states = None
     for name in a.variants.split(","):
+        if name == "warm" and fixed_states is None:
+            raise SystemExit("--variants: warm continues from the fixed run; list fixed before it")
         t0 = time.perf_counter()
-        pred, epochs = fit(U[tr], Y[tr], U[va], Y[va], mean, basis, name == "warped", bps, a, seed=0)
+        pred, epochs, states = fit(U[tr], Y[tr], U[va], Y[va], mean, basis, name != "fixed", bps, a, seed=0,
+                                   start=fixed_states if name == "warm" else None)
+        if name == "fixed":
+            fixed_states = states
         P = pred(U)
         out["variants"][name] = {"seconds": time.perf_counter() - t0, "epochs": epochs,
                                  **{s: score(P, m) for s, m in (("validation", va), ("test", te), ("train", tr))}}

@@ -354,8 +354,11 @@ def cmd_surrogate_train(args) -> int:
         hidden = network.TrainConfig.hidden if args.hidden is None else tuple(int(h) for h in args.hidden.split(","))
     except ValueError:
         raise InputError("--hidden", f"comma-separated layer widths, e.g. 128,128,128; got {args.hidden!r}") from None
+    lr_final = args.lr / 100.0 if args.lr_final is None else args.lr_final
+    if not 0.0 < lr_final <= args.lr:
+        raise InputError("--lr-final", f"allowed range is (0, --lr = {args.lr:g}], got {lr_final!r}")
     cfg = network.TrainConfig(members=args.members, hidden=hidden, max_epochs=args.epochs, seed=args.seed,
-                              lr=args.lr).check()
+                              lr=args.lr, lr_final=lr_final).check()
     out = Path(args.out)
     if out.suffix != ".npz":
         raise InputError("--out", f"the model file must end in .npz, got {out.name!r}")
@@ -366,8 +369,10 @@ def cmd_surrogate_train(args) -> int:
             raise InputError("--add-train", "campaigns added for training must hold training samples only "
                                             "(split = [1, 0, 0], as 'oomech dataset enrich' writes them)")
         cs = curves.combine(cs, *extra)
-    opts = train.TrainOptions(train_size=args.train_size, config=cfg, warp_knots=args.warp_knots).check()
-    tr = train.train(cs, opts, progress=None if args.quiet else epoch_progress())
+    wq = {} if args.warp_quantities is None else {"warp_quantities": tuple(filter(None, args.warp_quantities.split(",")))}
+    opts = train.TrainOptions(train_size=args.train_size, config=cfg, warp_knots=args.warp_knots, **wq).check()
+    start = None if args.start is None else modelfile.load(args.start)
+    tr = train.train(cs, opts, progress=None if args.quiet else epoch_progress(), start=start)
     if not args.quiet:
         sys.stderr.write("\n")
     from oomech.pipeline import sha256_file
@@ -780,8 +785,16 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--epochs", type=int, default=6000, help="maximum epochs (early stopping on validation)")
     s.add_argument("--hidden", default=None, help="hidden layer widths, e.g. 128,128,128 (default: 5 x 128)")
     s.add_argument("--lr", type=float, default=3e-3, help="initial learning rate")
+    s.add_argument("--lr-final", dest="lr_final", type=float, default=None,
+                   help="learning rate at the last epoch (exponential decay; default --lr / 100)")
     s.add_argument("--warp-knots", dest="warp_knots", type=int, default=0,
                    help="learned time warp of the ZP volume curves, pieces per protocol segment, [0, 64] (0: none)")
+    s.add_argument("--warp-quantities", dest="warp_quantities", default=None,
+                   help="comma-separated blocks to warp, by quantity (volume_zp: every protocol's) or "
+                        "tag/quantity (default: the two relaxations' ZP volume)")
+    s.add_argument("--start", default=None, metavar="MODEL.npz",
+                   help="continue from this model (trained on the same campaign and POD options) instead of "
+                        "a random start; blocks it did not warp start at the identity warp")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--train-size", dest="train_size", type=int, default=None, help="use the first N training samples")
     s.add_argument("--metrics", default=None, help="also write the model's metadata and metrics as JSON")

@@ -78,6 +78,21 @@ class Ensemble:
         weight once, so casting per call would cost more than the products)."""
         return tuple((W.astype(np.float32), b.astype(np.float32)) for W, b in self.layers)
 
+    def with_outputs(self, n_out: int, columns) -> "Ensemble":
+        """A copy whose last layer has ``n_out`` outputs: this ensemble's output j becomes
+        output ``columns[j]``, the others have zero weights and biases (so they start at
+        zero: a learned time warp added to a trained model starts at the identity)."""
+        columns = np.asarray(columns, int)
+        W0, b0 = self.layers[-1]
+        if columns.shape != (W0.shape[-1],) or np.unique(columns).size != columns.size \
+                or columns.min(initial=0) < 0 or columns.max(initial=0) >= n_out:
+            raise ValueError(f"columns must be {W0.shape[-1]} distinct outputs in [0, {n_out}), got {columns.tolist()}")
+        W = np.zeros(W0.shape[:-1] + (n_out,))
+        b = np.zeros(b0.shape[:-1] + (n_out,))
+        W[..., columns] = W0
+        b[..., columns] = b0
+        return Ensemble(self.layers[:-1] + ((W, b),))
+
     def __call__(self, U, precision: str = "auto", chunk: int = 1024) -> np.ndarray:
         """(n, d) unit inputs -> (M, n, k) outputs of every member, in the dtype that
         ``precision`` gives n rows (:func:`precision_dtype`). Large batches go through the
@@ -123,7 +138,7 @@ class TrainResult:
 
 
 def train_ensemble(U, C, U_val, C_val, config: TrainConfig = TrainConfig(), progress=None, head=None,
-                   n_out: int | None = None, zero_from: int | None = None) -> TrainResult:
+                   n_out: int | None = None, zero_from: int | None = None, init: Ensemble | None = None) -> TrainResult:
     """Fit outputs ``C`` (n, k) from unit inputs ``U`` (n, d); inputs are never modified.
 
     The loss is the mean squared error of the outputs as given (the caller scales them).
@@ -131,7 +146,9 @@ def train_ensemble(U, C, U_val, C_val, config: TrainConfig = TrainConfig(), prog
     (a torch function of the (M, n, n_out) network outputs, default the identity), the
     loss compares ``head(outputs)`` with ``C``; the network then has ``n_out`` outputs,
     and those from column ``zero_from`` on start with zero weights (a learned time warp
-    starts at the identity, :mod:`oomech.surrogate.warp`).
+    starts at the identity, :mod:`oomech.surrogate.warp`). ``init``: an ensemble of the
+    same members and hidden widths to start from instead of a random draw (its outputs
+    are the first columns; any further columns start at zero weights and biases).
     """
     import torch
 
@@ -154,6 +171,21 @@ def train_ensemble(U, C, U_val, C_val, config: TrainConfig = TrainConfig(), prog
     if zero_from is not None:
         with torch.no_grad():
             params[-2][..., zero_from:] = 0.0
+    if init is not None:
+        from oomech.errors import InputError
+        shapes = [W.shape[1:] for W, _ in init.layers]
+        want = [tuple(p.shape[1:]) for p in params[::2]]
+        if init.members != M or len(shapes) != len(want) or any(
+                tuple(a) != b for a, b in zip(shapes[:-1], want[:-1])) or shapes[-1][0] != want[-1][0] \
+                or shapes[-1][1] > want[-1][1]:
+            raise InputError("init", f"needs {M} members of layers {want}, got {init.members} of {shapes}")
+        with torch.no_grad():
+            for (W0, b0), W, b in zip(init.layers, params[::2], params[1::2]):
+                k = W0.shape[-1]
+                W[..., :k] = torch.as_tensor(W0, dtype=dt)
+                b[..., :k] = torch.as_tensor(b0, dtype=dt)
+                W[..., k:] = 0.0
+                b[..., k:] = 0.0
     opt = torch.optim.AdamW(params, lr=config.lr, weight_decay=config.weight_decay)
     gamma = (config.lr_final / config.lr) ** (1.0 / max(config.max_epochs, 1))
     sched = torch.optim.lr_scheduler.ExponentialLR(opt, gamma)

@@ -87,7 +87,13 @@ def decode(C, keys, pods) -> dict:
     return out
 
 
-def train(cs: CurveSet, options: TrainOptions = TrainOptions(), progress=None) -> Trained:
+def train(cs: CurveSet, options: TrainOptions = TrainOptions(), progress=None, start=None) -> Trained:
+    """Train a surrogate on ``cs``'s training split (early stopping on its validation
+    split). ``start``: a surrogate trained on the same curves with the same POD options
+    (its coefficient scaling must match) to continue from instead of a random start; blocks
+    that ``options`` warps and ``start`` did not begin at the identity warp, so training
+    continues from ``start``'s curves (e.g. the cycles' warps added to a model whose
+    relaxations were warped from the start, with a smaller learning rate)."""
     import oomech
     from oomech.surrogate.model import Surrogate
 
@@ -106,16 +112,17 @@ def train(cs: CurveSet, options: TrainOptions = TrainOptions(), progress=None) -
     if options.warp_knots and not wl:
         log.warning("warp_quantities %s select no block of this campaign: trained without warps",
                     ", ".join(options.warp_quantities))
+    init = None if start is None else _start_from(start, keys, scale, wl, options)
     if wl:
         head, n_out = _warp_head(keys, pods, scale, cs.breakpoints, wl, options.warp_knots)
         U, O = tr.box.to_unit(tr.X), warped_targets(tr, keys, pods, scale, wl)
         Uv, Ov = (va.box.to_unit(va.X), warped_targets(va, keys, pods, scale, wl)) if va.n else (U, O)
         res = network.train_ensemble(U, O, Uv, Ov, options.config, progress, head=head, n_out=n_out,
-                                     zero_from=int(scale.size))
+                                     zero_from=int(scale.size), init=init)
     else:
         U, O = tr.box.to_unit(tr.X), encode(tr, keys, pods, scale)
         Uv, Ov = (va.box.to_unit(va.X), encode(va, keys, pods, scale)) if va.n else (U, O)
-        res = network.train_ensemble(U, O, Uv, Ov, options.config, progress)
+        res = network.train_ensemble(U, O, Uv, Ov, options.config, progress, init=init)
     protocols = {}
     for tag, (case, label) in cs.protocols.items():
         ps = next(p for p in cs.spec["protocols"] if _label(p) == label)
@@ -151,6 +158,34 @@ def train(cs: CurveSet, options: TrainOptions = TrainOptions(), progress=None) -
                 "steps": {str(k): v for k, v in cs.spec.get("steps", [])}}}
     model = dataclasses.replace(model, meta=meta)
     return Trained(model, res, val, tst, time.perf_counter() - t0)
+
+
+def _start_from(start, keys, scale, wl, options: TrainOptions):
+    """``start``'s ensemble with its outputs placed where this training's layout has them:
+    the coefficients first, then its warp logits at their blocks' new columns (a block
+    warped now but not in ``start`` gets zero weights: the identity warp)."""
+    from oomech.errors import InputError
+    if tuple(start.blocks) != tuple(keys) or start.coef_scale.shape != scale.shape \
+            or not np.allclose(start.coef_scale, scale):
+        raise InputError("start", "the model to continue from has other blocks or POD modes than this training "
+                                  "(train it on the same campaign with the same POD options)")
+    if start.warp_layout and start.warp_knots != options.warp_knots:
+        raise InputError("start", f"the model to continue from has {start.warp_knots} warp pieces per segment, "
+                                  f"this training {options.warp_knots}")
+    new = dict(wl)
+    cols = list(range(scale.size))
+    for b, sl in start.warp_layout:
+        if b not in new:
+            raise InputError("start", f"the model to continue from warps {'/'.join(start.blocks[b])}, "
+                                      "which warp_quantities leaves out")
+        cols += list(range(new[b].start, new[b].stop))
+    hidden = tuple(int(W.shape[2]) for W, _ in start.ensemble.layers[:-1])
+    if hidden != tuple(options.config.hidden) or start.ensemble.members != options.config.members:
+        raise InputError("start", f"the model to continue from has {start.ensemble.members} members of hidden "
+                                  f"layers {hidden}, this training {options.config.members} of "
+                                  f"{tuple(options.config.hidden)}")
+    n_out = int(scale.size) + sum(s.stop - s.start for _, s in wl)
+    return start.ensemble.with_outputs(n_out, cols)
 
 
 def warped_targets(cs: CurveSet, keys, pods, scale, wl) -> np.ndarray:

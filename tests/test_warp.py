@@ -121,3 +121,54 @@ def test_bad_warp_options_are_refused(toy):
         train.train(toy, train.TrainOptions(warp_knots=-1))
     with pytest.raises(InputError, match="warp_quantities"):
         train.train(toy, train.TrainOptions(warp_knots=2, warp_quantities=("pressure",)))
+
+
+def test_continuing_from_a_model_starts_exactly_where_it_stopped(warped, toy):
+    """Training from ``start``: the cycle's ZP block, warped now and not in ``start``,
+    begins at the identity warp, so after one step of a vanishing learning rate the
+    curves are ``start``'s, also where a warped block's logits move to other columns."""
+    start = warped.model
+    cfg = network.TrainConfig(members=3, hidden=(32, 32), max_epochs=1, lr=1e-14, lr_final=1e-14)
+    opts = train.TrainOptions(config=cfg, warp_knots=4, warp_quantities=("volume_zp",))
+    more = train.train(toy, opts, start=start).model
+    assert [more.blocks[b] for b, _ in more.warp_layout] == [("compression_relaxation", "volume_zp"),
+                                                             ("compression_cyclic", "volume_zp")]
+    a = start.predict(toy.X, spread=False, check=False, precision="float64")
+    b = more.predict(toy.X, spread=False, check=False, precision="float64")
+    for k in start.blocks:
+        np.testing.assert_allclose(b[k], a[k], rtol=0, atol=1e-9 * max(1.0, float(np.abs(a[k]).max())))
+    # a start that warped the cycle only: its logits move behind the relaxation's
+    quick = network.TrainConfig(members=3, hidden=(32, 32), max_epochs=5, lr=3e-2)
+    cyc = train.train(toy, train.TrainOptions(config=quick, warp_knots=4,
+                                              warp_quantities=("compression_cyclic/volume_zp",))).model
+    b_c, s_c = cyc.warp_layout[0]
+    W = cyc.ensemble.layers[-1][0]
+    assert np.abs(W[..., s_c]).max() > 1e-4                  # the warp moved off the identity
+    both = train.train(toy, opts, start=cyc).model
+    assert dict(both.warp_layout)[b_c].start > s_c.start
+    a = cyc.predict(toy.X, spread=False, check=False, precision="float64")
+    b = both.predict(toy.X, spread=False, check=False, precision="float64")
+    for k in cyc.blocks:
+        np.testing.assert_allclose(b[k], a[k], rtol=0, atol=1e-9 * max(1.0, float(np.abs(a[k]).max())))
+    from oomech.errors import InputError
+    with pytest.raises(InputError, match="start"):        # another width
+        train.train(toy, train.TrainOptions(config=network.TrainConfig(members=3, hidden=(16, 16), max_epochs=1),
+                                            warp_knots=4), start=start)
+    with pytest.raises(InputError, match="start"):        # its warps left out
+        train.train(toy, train.TrainOptions(config=cfg, warp_knots=4, warp_quantities=("compression_cyclic/volume_zp",)),
+                    start=start)
+    with pytest.raises(InputError, match="start"):        # another number of pieces
+        train.train(toy, train.TrainOptions(config=cfg, warp_knots=2), start=start)
+
+
+def test_ensemble_with_outputs_moves_columns_and_zeroes_the_new_ones(warped):
+    ens = warped.model.ensemble
+    k = ens.layers[-1][0].shape[-1]
+    cols = np.arange(k) + 2
+    wide = ens.with_outputs(k + 5, cols)
+    U = np.random.default_rng(0).uniform(-1, 1, (4, ens.layers[0][0].shape[1]))
+    a, b = ens(U, "float64"), wide(U, "float64")
+    np.testing.assert_array_equal(b[..., cols], a)
+    assert not np.any(b[..., [0, 1, k + 2, k + 3, k + 4]])
+    with pytest.raises(ValueError, match="columns"):
+        ens.with_outputs(k, cols)
