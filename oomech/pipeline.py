@@ -45,6 +45,13 @@ class Preset:
     #: learned time warps of a surrogate trained here (pieces per protocol segment, 0: none;
     #: the blocks are train.TrainOptions' default, the relaxations' ZP curves)
     warp_knots: int = 0
+    #: a second training stage that continues from the first (train.train(start=)): at
+    #: most this many epochs (0: none), from this learning rate decaying 100-fold, with
+    #: these blocks' warps added (the cycles' ZP kinks fit better warped this way than
+    #: warped from the start, benchmarks/warped_block_*_warm*.json)
+    later_epochs: int = 0
+    later_lr: float = 1e-3
+    warp_later: tuple = ()
 
 
 PRESETS = {
@@ -58,9 +65,26 @@ PRESETS = {
     # the same path on the accurate time integration: the gridded reference campaign and its
     # surrogate; the synthetic data and every FOM run take the campaign's solver table
     "accurate": Preset("accurate", "datasets/reference/gridded/run/campaign.nc", False,
-                       "datasets/reference/gridded/surrogate_warp8.npz", 5, 4000, 3, 1, "coarse", 100,
-                       discrepancy=False, rom=False, hidden=(256, 256, 256, 256, 256), warp_knots=8),
+                       "datasets/reference/gridded/surrogate_warp8.npz", 5, 6000, 3, 1, "coarse", 100,
+                       discrepancy=False, rom=False, hidden=(256, 256, 256, 256, 256), warp_knots=8,
+                       later_epochs=3000),
 }
+
+
+def _warp_stages(p: Preset) -> tuple:
+    """The warp selections of the surrogate's training stages: TrainOptions' default, then
+    (with ``warp_later``) that plus the later blocks."""
+    from oomech.surrogate import train
+    first = tuple(train.TrainOptions().warp_quantities)
+    return (first,) if not p.warp_later else (first, first + tuple(q for q in p.warp_later if q not in first))
+
+
+def _warped_blocks(model, selection=None) -> set:
+    """The blocks ``model`` warps, or (with ``selection``) those the selection would warp."""
+    from oomech.surrogate import warp
+    if selection is None:
+        return {model.blocks[b] for b, _ in model.warp_layout}
+    return {blk for blk in model.blocks if warp.selects(selection, *blk)}
 
 
 def _solver_of(s_info) -> dict:
@@ -155,6 +179,8 @@ class Runner:
             if committed.exists():
                 m = modelfile.load(committed)
                 same = (m.meta.get("campaign_sha") == ds_info["sha"] and m.warp_knots == p.warp_knots
+                        and _warped_blocks(m) == _warped_blocks(m, _warp_stages(p)[-1] if p.warp_knots else ())
+                        and bool(m.meta.get("start")) == bool(p.later_epochs)
                         and (p.hidden is None or tuple(int(W.shape[2]) for W, _ in m.ensemble.layers[:-1]) == p.hidden))
                 if same:
                     target.write_bytes(committed.read_bytes())
@@ -164,8 +190,13 @@ class Runner:
             from oomech.surrogate import curves, network, train
             cs = curves.from_campaign(store.open_campaign(ds_info["campaign"]))
             width = {} if p.hidden is None else {"hidden": tuple(p.hidden)}
-            tr = train.train(cs, train.TrainOptions(config=network.TrainConfig(members=p.members, max_epochs=p.epochs,
-                                                                               **width), warp_knots=p.warp_knots))
+            cfg = network.TrainConfig(members=p.members, max_epochs=p.epochs, **width)
+            stages = _warp_stages(p)
+            tr = train.train(cs, train.TrainOptions(config=cfg, warp_knots=p.warp_knots, warp_quantities=stages[0]))
+            if p.later_epochs:
+                later = dataclasses.replace(cfg, lr=p.later_lr, lr_final=p.later_lr / 100.0, max_epochs=p.later_epochs)
+                tr = train.train(cs, train.TrainOptions(config=later, warp_knots=p.warp_knots,
+                                                        warp_quantities=stages[-1]), start=tr.model)
             model = dataclasses.replace(tr.model, meta=tr.model.meta | {"campaign_sha": ds_info["sha"]})
             modelfile.save(model, target)
             from oomech import io
@@ -174,7 +205,8 @@ class Runner:
             io.write_netcdf(lc, d / "learning.nc")
             learning.learning_figure(lc, d / "learning.png")
             return {"model": str(target), "reused": "", "test": tr.test, "solver": ds_info.get("solver", {})}
-        extra = ([] if p.hidden is None else [list(p.hidden)]) + ([p.warp_knots] if p.warp_knots else [])
+        extra = ([] if p.hidden is None else [list(p.hidden)]) + ([p.warp_knots] if p.warp_knots else []) \
+            + ([list(p.warp_later), p.later_lr, p.later_epochs] if p.later_epochs else [])
         key = _key(ds_info["key"], p.members, p.epochs, *extra)
         return self.stage("surrogate", key, run, ["surrogate.npz"], force)
 

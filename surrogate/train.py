@@ -151,6 +151,8 @@ def train(cs: CurveSet, options: TrainOptions = TrainOptions(), progress=None, s
                                                          "warp_knots": options.warp_knots,
                                                          "warp_quantities": list(options.warp_quantities)},
         "epochs": int(res.train_loss.shape[0]), "best_epoch": [int(e) for e in res.best_epoch],
+        # a continued training: what it continued from (its own recipe and epochs)
+        "start": None if start is None else {k: start.meta.get(k) for k in ("config", "epochs", "start", "dataset_hash")},
         "train_seconds": res.seconds, "validation": val, "test": tst, "spread_scale": scales,
         "spread_calibration": spread,
         # the FOM the model emulates: the campaign's mesh level and solver table ({}: defaults)

@@ -1,0 +1,73 @@
+"""Per split and per protocol: where saved surrogates stand against the ZP volume goal.
+
+For every model, on the validation, test and training samples of its campaign: the ZP
+volume max error of each sample (pp, the ensemble mean against the FOM curve), per
+protocol its maximum and median over the samples, over all protocols the maximum, the
+median and the count above the goal; force NRMSE and max error (relative to each curve's
+maximum, oomech.surrogate.metrics). Models are scored on the same samples, so their
+numbers compare directly.
+
+Run: python benchmarks/surrogate_splits.py MODEL.npz [MODEL.npz ...]
+         [--campaign datasets/reference/gridded/run/campaign.nc] [--goal 0.3]
+         [--out benchmarks/surrogate_splits.json]
+"""
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+
+def score(model, cs, goal: float) -> dict:
+    from oomech.surrogate import metrics
+
+    P = model.predict(cs.X, spread=False, check=False, precision="float64")
+    out = {}
+    for split in ("validation", "test", "train"):
+        mask = cs.split == split
+        if not mask.any():
+            continue
+        worst = np.zeros(int(mask.sum()))
+        per = {}
+        for tag in model.protocols:
+            k = (tag, "volume_zp")
+            e = 100.0 * np.abs(P[k][mask] - cs.blocks[k][mask]).max(axis=1)
+            worst = np.maximum(worst, e)
+            per[tag] = {"max_pp": float(e.max()), "median_pp": float(np.median(e)), "above_goal": int(np.sum(e > goal))}
+        s = metrics.summary({k: P[k][mask] for k in cs.blocks}, {k: cs.blocks[k][mask] for k in cs.blocks})
+        out[split] = {"samples": int(mask.sum()), "volume_zp_max_pp": float(worst.max()),
+                      "volume_zp_median_pp": float(np.median(worst)), "above_goal": int(np.sum(worst > goal)),
+                      "force_nrmse": float(s["force_nrmse"]), "force_max_error": float(s["force_max_error"]),
+                      "per_protocol": per}
+    return out
+
+
+def main(argv=None):
+    from oomech.datasets import store
+    from oomech.io import write_json
+    from oomech.surrogate import curves, modelfile
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("models", nargs="+")
+    ap.add_argument("--campaign", default="datasets/reference/gridded/run/campaign.nc")
+    ap.add_argument("--goal", type=float, default=0.3, help="ZP volume max error goal, pp")
+    ap.add_argument("--out", default="benchmarks/surrogate_splits.json")
+    a = ap.parse_args(argv)
+    cs = curves.from_campaign(store.open_campaign(a.campaign))
+    res = {"campaign": a.campaign, "dataset_hash": cs.spec_hash, "goal_pp": a.goal, "models": {}}
+    for path in a.models:
+        m = modelfile.load(path)
+        if m.meta.get("dataset_hash") != cs.spec_hash:
+            raise SystemExit(f"{path}: trained on dataset {m.meta.get('dataset_hash')}, not this campaign's {cs.spec_hash}")
+        r = score(m, cs, a.goal)
+        res["models"][path] = {"warped_blocks": ["/".join(m.blocks[b]) for b, _ in m.warp_layout],
+                               "epochs": m.meta.get("epochs"), "start": m.meta.get("start"), **r}
+        held = sum(r[s]["above_goal"] for s in ("validation", "test") if s in r)
+        print(f"{path}: held-out above {a.goal} pp: {held}; " + "; ".join(
+            f"{s} max {v['volume_zp_max_pp']:.3f} median {v['volume_zp_median_pp']:.3f} force {100 * v['force_nrmse']:.3f} %"
+            for s, v in r.items()), flush=True)
+    write_json(res, a.out)
+
+
+if __name__ == "__main__":
+    main()
