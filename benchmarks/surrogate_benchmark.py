@@ -58,6 +58,7 @@ def main(argv=None):
     from oomech.cli import epoch_progress
     from oomech.datasets import store
     from oomech.surrogate import curves, metrics, modelfile, network, train
+    from oomech.surrogate.model import prediction_threads
 
     cs = curves.from_campaign(store.open_campaign(a.campaign))
     hidden = {} if a.hidden is None else {"hidden": tuple(int(h) for h in a.hidden.split(","))}
@@ -101,7 +102,7 @@ def main(argv=None):
         m.predict(X4[:100], spread=False, check=False)
     # repeats interleaved between the models, so that a slow spell of the machine hits all
     reps = 200
-    times = {path: ([], []) for path, _ in timed}
+    times = {path: ([], [], []) for path, _ in timed}
     for _ in range(a.repeats):
         for path, m in timed:
             t0 = time.perf_counter()
@@ -111,12 +112,16 @@ def main(argv=None):
             t0 = time.perf_counter()
             m.predict(X4, spread=False, check=False)
             times[path][1].append(time.perf_counter() - t0)
-    one, batch = (float(np.median(v)) for v in times[""])
+            t0 = time.perf_counter()            # the same batch in one thread
+            m.predict(X4, spread=False, check=False, workers=1)
+            times[path][2].append(time.perf_counter() - t0)
+    one, batch, batch1 = (float(np.median(v)) for v in times[""])
     compared = {path: {"seconds_one_prediction_4_protocols_with_spread": float(np.median(o)),
                        "seconds_10000_predictions": float(np.median(b)),
-                       "seconds_one_repeats": o, "seconds_10000_repeats": b,
+                       "seconds_10000_predictions_one_thread": float(np.median(b1)),
+                       "seconds_one_repeats": o, "seconds_10000_repeats": b, "seconds_10000_one_thread_repeats": b1,
                        "ratio_one": one / float(np.median(o)), "ratio_10000": batch / float(np.median(b))}
-                for path, (o, b) in times.items() if path}
+                for path, (o, b, b1) in times.items() if path}
     gp_one = None
     if gp_pred is not None:
         t0 = time.perf_counter()
@@ -150,9 +155,11 @@ def main(argv=None):
                          "gp_force_nrmse": rows[-1]["gp"]["force_nrmse"] if rows else None,
                          "gp_volume_zp_max_error_pp": rows[-1]["gp"]["volume_zp_max_error_pp"] if rows else None,
                          "seconds_one_prediction_4_protocols_with_spread": one,
-                         "seconds_10000_predictions": batch, "gp_seconds_one_prediction": gp_one,
+                         "seconds_10000_predictions": batch, "seconds_10000_predictions_one_thread": batch1,
+                         "prediction_threads": prediction_threads(len(X4)),
+                         "gp_seconds_one_prediction": gp_one,
                          "timing_repeats": a.repeats, "seconds_one_repeats": times[""][0],
-                         "seconds_10000_repeats": times[""][1],
+                         "seconds_10000_repeats": times[""][1], "seconds_10000_one_thread_repeats": times[""][2],
                          "fom_seconds_4_protocols": fom, "fom_solver": solver, "speedup": fom / one if fom else None,
                          "n_train": int(model.meta["n_train"]),
                          "modes": model.meta["modes"], "members": model.ensemble.members,

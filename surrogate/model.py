@@ -20,6 +20,10 @@ from oomech.surrogate.curves import UNITS, InputBox
 
 log = logging.getLogger(__name__)
 OUT_OF_BOX = ("refuse", "flag")
+#: rows per thread below which a batch is predicted in one thread
+PARALLEL_ROWS = 1024
+#: most threads a batch is split between by default
+MAX_WORKERS = 8
 
 
 @dataclasses.dataclass(frozen=True)
@@ -153,16 +157,54 @@ class Surrogate:
         return {np.float64: f, np.float32: f.astype(np.float32)}
 
     def predict(self, params, spread: bool = True, check: bool = True, member: int | None = None,
-                precision: str = "float32") -> dict:
+                precision: str = "float32", workers: int | None = None) -> dict:
         """Curves per block: {(tag, q): mean (n, points)} and, with ``spread``, the ensemble
         standard deviation (times :attr:`spread_scale`) under ``(tag, q, "std")``;
         ``member`` selects one member's curves instead of the ensemble mean (the spread is
         still the ensemble's). ``precision`` (:data:`oomech.surrogate.network.PRECISIONS`):
         float32 by default; callers that difference the outputs (calibration) ask for
-        ``"auto"`` or ``"float64"``. The curves of different blocks are views of one array."""
+        ``"auto"`` or ``"float64"``. The curves of different blocks are views of one array.
+
+        Batches of at least 2 x :data:`PARALLEL_ROWS` rows are split between ``workers``
+        threads (default: the CPU count, at most :data:`MAX_WORKERS`), each predicting its
+        own rows with single-threaded BLAS: every pass of the prediction then runs on all
+        cores, not only the matrix products. A row's result does not depend on the split
+        beyond round-off."""
+        from oomech.surrogate.network import precision_dtype
+
         X = self.inputs(params)
         if check:
             self.check_box(X)
+        if member is not None and not (isinstance(member, (int, np.integer)) and 0 <= member < self.ensemble.members):
+            raise InputError("member", f"allowed range is integers 0 to {self.ensemble.members - 1}, got {member!r}")
+        n = X.shape[0]
+        dt = precision_dtype(precision, n)
+        name = "float32" if dt is np.float32 else "float64"
+        mean, parts = self._decoder[dt]
+        curves = np.empty((n, mean.size), dt)
+        std = np.empty((n, mean.size), dt) if spread else None
+        ranges = _row_ranges(n, _workers(workers)) if n >= 2 * PARALLEL_ROWS or workers is not None else [slice(0, n)]
+
+        def rows(r):
+            self._predict_rows(X[r], curves[r], None if std is None else std[r], member, name)
+
+        limits = _blas_limits() if len(ranges) > 1 else None
+        if limits is None:
+            rows(slice(0, n))
+        else:
+            from concurrent.futures import ThreadPoolExecutor
+            with limits, ThreadPoolExecutor(len(ranges)) as ex:
+                list(ex.map(rows, ranges))
+        out = {}
+        for key, (cols, _) in zip(self.blocks, parts):
+            out[key] = curves[:, cols]
+            if spread:
+                out[key + ("std",)] = std[:, cols]
+        return out
+
+    def _predict_rows(self, X, curves, std, member, precision):
+        """Write the mean (or one member's) curves of the rows X into ``curves`` and, when
+        ``std`` is given, the scaled ensemble spread into it (both (n, all points))."""
         C, logits = self._outputs(X, precision)
         M, n, k = C.shape
         Cm = C.mean(axis=0)
@@ -170,6 +212,7 @@ class Surrogate:
         # deviations from the mean; the mean (or one member) and the deviations are
         # decoded together, one (rows, modes) x (modes, points) product per block, into
         # one (rows, all points) array
+        spread = std is not None
         dev = spread and M > 1
         A = Cm if member is None else C[member]
         if dev:
@@ -183,32 +226,33 @@ class Surrogate:
                 R[:, cols] = 0.0
             else:
                 np.matmul(A[:, sl], B, out=R[:, cols])
-        curves = R[:n]
-        curves += mean
+        np.add(R[:n], mean, out=curves)
         if spread:
             if dev:
                 d = R[n:]
                 d *= d
-                std = d.reshape(M, n, -1).sum(axis=0)
+                np.sum(d.reshape(M, n, -1), axis=0, out=std)
                 std *= self._spread_factor[dt]
                 np.sqrt(std, out=std)
             else:
-                std = np.zeros_like(curves)
-        out = {}
-        for key, (cols, _) in zip(self.blocks, parts):
-            out[key] = curves[:, cols]
-            if spread:
-                out[key + ("std",)] = std[:, cols]
+                std[...] = 0.0
         if self.warp_layout:
+            out = {}
+            for key, (cols, _) in zip(self.blocks, parts):
+                out[key] = curves[:, cols]
+                if spread:
+                    out[key + ("std",)] = std[:, cols]
             self._warped(out, C, logits, spread, member)
-        return out
 
     @functools.cached_property
     def _warp_groups(self) -> tuple:
         """Warped blocks grouped by grid (same breakpoints and points: the relaxations of
-        both load cases), so that each group is decoded and warped in one pass: per group
-        (block indices, breakpoints, points, coefficient columns, logit columns, and per
-        dtype the block-diagonal decoder (columns, G P) and the blocks' means (G, P))."""
+        both load cases, the cycles of both), each group read in one pass: per group (block
+        indices, breakpoints, points, logit columns, and per dtype the blocks' decoders
+        (modes, P + 1), their means (G, 1, 1, P + 1), both with the end point repeated
+        (:meth:`oomech.surrogate.warp.Reader.curves`), and the squared spread scales /
+        (M - 1) (G, 1, 1))."""
+        M = self.ensemble.members
         groups = {}
         for b, lsl in self.warp_layout:
             tag = self.blocks[b][0]
@@ -216,56 +260,52 @@ class Surrogate:
         out = []
         for (bp, P), members in groups.items():
             bs = tuple(b for b, _ in members)
-            ccols = np.concatenate([np.arange(self.slices[b].start, self.slices[b].stop) for b in bs])
             lcols = np.concatenate([np.arange(sl.start, sl.stop) for _, sl in members])
-            D = np.zeros((ccols.size, len(bs) * P))
-            a = 0
-            for g, b in enumerate(bs):
-                pod = self.pods[b]
-                D[a:a + pod.modes, g * P:(g + 1) * P] = pod.scale * pod.basis
-                a += pod.modes
-            mean = np.stack([self.pods[b].mean for b in bs])
-            out.append((bs, bp, P, ccols, lcols, {dt: (D.astype(dt), mean.astype(dt)) for dt in (np.float64, np.float32)}))
+            Ds = [self.pods[b].scale * self.pods[b].basis for b in bs]
+            Ds = [np.concatenate([D, D[:, -1:]], axis=1) for D in Ds]
+            mean = np.stack([np.append(self.pods[b].mean, self.pods[b].mean[-1]) for b in bs])[:, None, None]
+            f2 = np.array([self.spread_scale.get(self.blocks[b][1], 1.0) ** 2 / max(M - 1, 1) for b in bs])[:, None, None]
+            out.append((bs, bp, P, lcols, {dt: (tuple(D.astype(dt) for D in Ds), mean.astype(dt), f2.astype(dt))
+                                           for dt in (np.float64, np.float32)}))
         return tuple(out)
 
-    @functools.cached_property
-    def _warp_spread_factors(self) -> dict:
-        """Per dtype, per group of :attr:`_warp_groups`: (G,) squared spread scale / (M - 1)."""
-        M = self.ensemble.members
-        f = [np.array([self.spread_scale.get(self.blocks[b][1], 1.0) ** 2 / max(M - 1, 1) for b in g[0]])
-             for g in self._warp_groups]
-        return {dt: [x.astype(dt) for x in f] for dt in (np.float64, np.float32)}
-
-    def _warped(self, out, C, logits, spread, member, chunk: int = 1024):
+    def _warped(self, out, C, logits, spread, member, chunk: int = 64):
         """Overwrite the warped blocks of ``out`` (in place): each member's curve is read
-        at its own warped positions, so the mean and spread are over the warped curves
-        (in chunks of rows, which keeps the gathers in cache)."""
+        at its own warped positions, so the mean and spread are over the warped curves.
+        Rows go ``chunk`` at a time through one :class:`~oomech.surrogate.warp.Reader` per
+        group of blocks on one grid, whose work arrays (blocks x members x chunk curves)
+        stay in cache."""
         from oomech.surrogate import warp
 
         M, n = C.shape[:2]
-        dt = C.dtype
-        for (bs, bp, P, ccols, lcols, per_dtype), f2 in zip(self._warp_groups, self._warp_spread_factors[dt.type]):
-            D, mean0 = per_dtype[dt.type]
+        dt = C.dtype.type
+        c = max(1, min(int(chunk), n))
+        for bs, bp, P, lcols, per_dtype in self._warp_groups:
+            Ds, mean0, f2 = per_dtype[dt]
             G = len(bs)
-            for r0 in range(0, n, chunk):
-                r = slice(r0, min(r0 + chunk, n))
-                rows = r.stop - r.start
-                R = (C[:, r].take(ccols, axis=-1) @ D).reshape(M, rows, G, P)
-                R += mean0
-                L = logits[:, r].take(lcols, axis=-1).reshape(M, rows, G, -1)
-                V = warp.read_at(R, warp.positions(L, bp, self.warp_knots, P))
-                mean = V.mean(axis=0)
-                pick = mean if member is None else V[member]
+            reader = warp.reader(G * M * c, bp, self.warp_knots, P, dt)
+            buf = np.empty((G, c, P), dt)
+            for r0 in range(0, n, c):
+                r = slice(r0, min(r0 + c, n))
+                k = r.stop - r.start
+                R = reader.curves(G * M * k).reshape(G, M, k, P + 1)
                 for g, b in enumerate(bs):
-                    out[self.blocks[b]][r] = pick[:, g]
+                    np.matmul(C[:, r, self.slices[b]], Ds[g], out=R[g])
+                R += mean0
+                L = logits[:, r].take(lcols, axis=-1).reshape(M, k, G, -1).transpose(2, 0, 1, 3)
+                V = reader(L.reshape(G * M * k, -1)).reshape(G, M, k, P)
+                mean = np.mean(V, axis=1, out=buf[:, :k])
+                pick = mean if member is None else V[:, member]
+                for g, b in enumerate(bs):
+                    out[self.blocks[b]][r] = pick[g]
                 if spread and M > 1:
-                    V -= mean
+                    V -= mean[:, None]
                     V *= V
-                    d = V.sum(axis=0)
-                    d *= f2[:, None]
+                    d = np.sum(V, axis=1, out=buf[:, :k])
+                    d *= f2
                     np.sqrt(d, out=d)
                     for g, b in enumerate(bs):
-                        out[self.blocks[b] + ("std",)][r] = d[:, g]
+                        out[self.blocks[b] + ("std",)][r] = d[g]
 
     def times(self, tag: str, D: float) -> np.ndarray:
         """Times of the grid points of ``tag`` for a specimen of diameter D (um)."""
@@ -353,3 +393,41 @@ def _defaults(names) -> dict:
         else:
             out[n] = float(p[n])
     return out
+
+
+def prediction_threads(n: int, workers: int | None = None) -> int:
+    """Threads that :meth:`Surrogate.predict` splits a batch of ``n`` rows between."""
+    return len(_row_ranges(int(n), _workers(workers))) if _blas_limits() is not None else 1
+
+
+@functools.lru_cache(maxsize=1)
+def _cpus() -> int:
+    import os
+    return os.cpu_count() or 1
+
+
+def _workers(workers) -> int:
+    if workers is None:
+        return max(1, min(_cpus(), MAX_WORKERS))
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+        raise InputError("workers", f"allowed range is integers >= 1, got {workers!r}")
+    return int(workers)
+
+
+def _blas_limits():
+    """A context that keeps BLAS single-threaded (threadpoolctl), or None without it."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:                 # pragma: no cover - installed with the ml extra
+        return None
+    return threadpool_limits(1, user_api="blas")
+
+
+def _row_ranges(n: int, workers: int) -> list:
+    """Contiguous row slices, one per thread: as many as ``workers`` allows with at least
+    :data:`PARALLEL_ROWS` rows each (one slice for small batches)."""
+    k = max(1, min(workers, n // PARALLEL_ROWS))
+    if k == 1:
+        return [slice(0, n)]
+    edges = np.linspace(0, n, k + 1).round().astype(int)
+    return [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]

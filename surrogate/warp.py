@@ -18,8 +18,14 @@ they agree.
 from __future__ import annotations
 
 import functools
+import threading
 
 import numpy as np
+
+#: readers of at most this many curve points are kept for reuse, per thread (small
+#: batches: their set-up would otherwise cost as much as their reads)
+CACHED_READER_POINTS = 1 << 16
+_local = threading.local()
 
 
 def n_logits(breakpoints, knots: int) -> int:
@@ -120,6 +126,88 @@ def read_at(R, pos) -> np.ndarray:
     hi *= f
     hi += lo
     return hi
+
+
+@functools.lru_cache(maxsize=64)
+def _knot_matrix(breakpoints: tuple, knots: int, points: int, dtype) -> np.ndarray:
+    """:func:`_interpolation`'s matrix with its offsets as one more row (for knot values
+    followed by a 1)."""
+    A, a = _interpolation(breakpoints, knots, points)
+    return np.vstack([A, a]).astype(dtype)
+
+
+class Reader:
+    """:func:`positions` and :func:`read_at` for up to ``rows`` curves at a time, into
+    work arrays made once (chunked prediction of many members and parameter sets: no
+    temporaries, no float64 promotion, few passes, all in the curves' dtype).
+
+    The caller decodes the curves into :meth:`curves`, which has P + 1 columns: the last
+    repeats the end point, so that a position at the end reads it without a clamp. Calling
+    the reader with (n, S K) logits returns the (n, P) warped values, a view of a work
+    array that the next call overwrites."""
+
+    def __init__(self, rows: int, breakpoints, knots: int, points: int, dtype=np.float32):
+        bp = tuple(int(b) for b in breakpoints)
+        self.rows, self.points, self.knots, self.segments = int(rows), int(points), int(knots), len(bp) - 1
+        self.dtype = np.dtype(dtype)
+        n, P, S, K = self.rows, self.points, self.segments, self.knots
+        if n * (P + 1) >= (2 ** 24 if self.dtype == np.float32 else 2 ** 53):
+            raise ValueError(f"{n} rows of {P + 1} points: flat indices would not be exact in {self.dtype}")
+        self._A = _knot_matrix(bp, K, P, self.dtype.type)
+        self._R = np.empty((n, P + 1), self.dtype)
+        self._pos, self._fl, self._hi = (np.empty((n, P), self.dtype) for _ in range(3))
+        self._lo = np.empty((n, P), self.dtype)
+        self._idx = np.empty((n, P), np.intp)
+        self._offs = np.arange(0, n * (P + 1), P + 1).astype(self.dtype)[:, None]
+        self._y = np.zeros((n, S * (K + 1) + 1), self.dtype)       # knot values, then a 1
+        self._y[:, K::K + 1] = 1.0                                # each segment's end, exactly
+        self._y[:, -1] = 1.0
+
+    def curves(self, n: int) -> np.ndarray:
+        """(n, P + 1) array to decode the curves into (their end point repeated last)."""
+        return self._R[:n]
+
+    def __call__(self, logits) -> np.ndarray:
+        n = logits.shape[0]
+        if n > self.rows:
+            raise ValueError(f"at most {self.rows} rows at a time, got {n}")
+        S, K = self.segments, self.knots
+        L = np.asarray(logits, self.dtype).reshape(n, S, K)
+        w = L - L.max(axis=-1, keepdims=True)
+        np.exp(w, out=w)
+        w /= w.sum(axis=-1, keepdims=True)
+        y = self._y[:n]
+        np.cumsum(w[..., :-1], axis=-1, out=y[:, :-1].reshape(n, S, K + 1)[..., 1:-1])
+        pos, fl, idx, lo, hi = self._pos[:n], self._fl[:n], self._idx[:n], self._lo[:n], self._hi[:n]
+        np.matmul(y, self._A, out=pos)
+        np.floor(pos, out=fl)
+        pos -= fl                                                 # the fraction in its interval
+        fl += self._offs[:n]
+        np.copyto(idx, fl, casting="unsafe")                      # flat index of the point below
+        flat = self._R[:n].reshape(-1)
+        flat.take(idx, out=lo, mode="clip")                       # in range by construction; clip skips buffering
+        flat[1:].take(idx, out=hi, mode="clip")                   # the point above
+        hi -= lo
+        hi *= pos
+        hi += lo
+        return hi
+
+
+def reader(rows: int, breakpoints, knots: int, points: int, dtype=np.float32) -> Reader:
+    """A :class:`Reader`; small ones (up to :data:`CACHED_READER_POINTS` points) are made
+    once per thread and reused, the sixteen most recent kept."""
+    rows, points, knots = int(rows), int(points), int(knots)
+    if rows * (points + 1) > CACHED_READER_POINTS:
+        return Reader(rows, breakpoints, knots, points, dtype)
+    key = (rows, tuple(int(b) for b in breakpoints), knots, points, np.dtype(dtype).str)
+    cache = _local.__dict__.setdefault("readers", {})
+    r = cache.pop(key, None)
+    if r is None:
+        r = Reader(rows, breakpoints, knots, points, dtype)
+    cache[key] = r                                     # most recent last
+    while len(cache) > 16:
+        cache.pop(next(iter(cache)))
+    return r
 
 
 def positions_torch(logits, breakpoints, knots: int, points: int):

@@ -47,6 +47,46 @@ def test_numpy_and_torch_agree_and_torch_is_differentiable():
     assert abs(Lt.grad[idx].item() - fd) < 1e-6 * max(1.0, abs(fd))
 
 
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_the_chunked_reader_reads_what_positions_and_read_at_read(dtype):
+    """The prediction's reader (work arrays made once, the end point repeated in place of
+    a clamp) gives read_at at positions, in its own dtype, for fewer rows than it holds,
+    at the identity warp and where a segment's pieces collapse onto its end."""
+    K, n = 4, 9
+    rng = np.random.default_rng(3)
+    L = 3.0 * rng.standard_normal((n, 2 * K))
+    L[0] = 0.0                                                   # identity
+    L[1, :K] = [-40.0, -40.0, -40.0, 40.0]                      # first segment read near its end
+    R = rng.standard_normal((n, P))
+    ref = warp.read_at(R, warp.positions(L, BPS, K, P))
+    reader = warp.Reader(n + 3, BPS, K, P, dtype)
+    reader.curves(n)[:, :P] = R
+    reader.curves(n)[:, P] = R[:, -1]
+    V = reader(L.astype(dtype))
+    assert V.dtype == dtype and V.shape == (n, P)
+    # float32 positions carry about one ulp of P: times the curves' largest slope
+    tol = 1e-12 if dtype is np.float64 else 4 * np.finfo(np.float32).eps * P * np.abs(np.diff(R)).max()
+    np.testing.assert_allclose(V, ref, atol=tol)
+    np.testing.assert_allclose(V[0], R[0], atol=tol)
+    np.testing.assert_allclose(V[:, BPS], R[:, BPS], atol=tol)   # breakpoints stay put
+    with pytest.raises(ValueError, match="at most 12 rows"):
+        reader(np.zeros((13, 2 * K), dtype))
+
+
+def test_small_readers_are_reused_within_a_thread_only():
+    import threading
+    a = warp.reader(10, BPS, 4, P)
+    assert warp.reader(10, BPS, 4, P) is a                       # same thread, same shape
+    assert warp.reader(10, BPS, 4, P, np.float64) is not a
+    other = []
+    t = threading.Thread(target=lambda: other.append(warp.reader(10, BPS, 4, P)))
+    t.start()
+    t.join()
+    assert other[0] is not a                                      # threads never share buffers
+    big = warp.CACHED_READER_POINTS // (P + 1) + 1
+    assert warp.reader(big, BPS, 4, P) is not warp.reader(big, BPS, 4, P)
+
+
 def test_a_warp_moves_a_kink_that_no_fixed_time_blend_can():
     """Two curves with a step at different times: their average has two half steps (an
     error of 1/2 against either), while a warp of the first moves its step onto the
@@ -172,3 +212,30 @@ def test_ensemble_with_outputs_moves_columns_and_zeroes_the_new_ones(warped):
     assert not np.any(b[..., [0, 1, k + 2, k + 3, k + 4]])
     with pytest.raises(ValueError, match="columns"):
         ens.with_outputs(k, cols)
+
+
+def test_a_batch_split_between_threads_predicts_what_one_thread_does(warped, toy, monkeypatch):
+    """Rows split between threads (single-threaded BLAS each) give one thread's curves,
+    spreads and single-member curves, as views of one array; bad workers or members are
+    refused by name."""
+    from oomech.errors import InputError
+    from oomech.surrogate import model as model_mod
+
+    pytest.importorskip("threadpoolctl")
+    m = warped.model
+    X = np.repeat(toy.X[:7], 3, axis=0)                          # 21 rows
+    monkeypatch.setattr(model_mod, "PARALLEL_ROWS", 4)
+    assert model_mod.prediction_threads(len(X), workers=3) == 3
+    assert model_mod.prediction_threads(len(X), workers=1) == 1
+    for kw in ({}, {"member": 1}):
+        one = m.predict(X, check=False, precision="float64", workers=1, **kw)
+        split = m.predict(X, check=False, precision="float64", workers=3, **kw)
+        assert set(one) == set(split)
+        for k in one:
+            np.testing.assert_allclose(split[k], one[k], rtol=0, atol=1e-12 * max(1.0, float(np.abs(one[k]).max())))
+    first, *rest = (v for k, v in split.items() if len(k) == 2)
+    assert first.base is not None and all(v.base is first.base for v in rest)
+    with pytest.raises(InputError, match="workers"):
+        m.predict(X, check=False, workers=0)
+    with pytest.raises(InputError, match="member"):
+        m.predict(X, check=False, member=m.ensemble.members)
