@@ -245,67 +245,61 @@ class Surrogate:
             self._warped(out, C, logits, spread, member)
 
     @functools.cached_property
-    def _warp_groups(self) -> tuple:
-        """Warped blocks grouped by grid (same breakpoints and points: the relaxations of
-        both load cases, the cycles of both), each group read in one pass: per group (block
-        indices, breakpoints, points, logit columns, and per dtype the blocks' decoders
-        (modes, P + 1), their means (G, 1, 1, P + 1), both with the end point repeated
-        (:meth:`oomech.surrogate.warp.Reader.curves`), and the squared spread scales /
-        (M - 1) (G, 1, 1))."""
+    def _warp_plan(self) -> tuple:
+        """Every warped block, read side by side in one pass: (block indices, their grids
+        ((breakpoints, points), ...), their logit columns, and per dtype their decoders
+        (modes, P + 1), their means (sum (P + 1),), both with the end point repeated
+        (:class:`oomech.surrogate.warp.Reader`), and per output point the squared spread
+        scale / (M - 1))."""
         M = self.ensemble.members
-        groups = {}
-        for b, lsl in self.warp_layout:
-            tag = self.blocks[b][0]
-            groups.setdefault((tuple(int(x) for x in self.breakpoints[tag]), self.pods[b].mean.size), []).append((b, lsl))
-        out = []
-        for (bp, P), members in groups.items():
-            bs = tuple(b for b, _ in members)
-            lcols = np.concatenate([np.arange(sl.start, sl.stop) for _, sl in members])
-            Ds = [self.pods[b].scale * self.pods[b].basis for b in bs]
-            Ds = [np.concatenate([D, D[:, -1:]], axis=1) for D in Ds]
-            mean = np.stack([np.append(self.pods[b].mean, self.pods[b].mean[-1]) for b in bs])[:, None, None]
-            f2 = np.array([self.spread_scale.get(self.blocks[b][1], 1.0) ** 2 / max(M - 1, 1) for b in bs])[:, None, None]
-            out.append((bs, bp, P, lcols, {dt: (tuple(D.astype(dt) for D in Ds), mean.astype(dt), f2.astype(dt))
-                                           for dt in (np.float64, np.float32)}))
-        return tuple(out)
+        bs = tuple(b for b, _ in self.warp_layout)
+        grids = tuple((tuple(int(x) for x in self.breakpoints[self.blocks[b][0]]), self.pods[b].mean.size) for b in bs)
+        lcols = np.concatenate([np.arange(sl.start, sl.stop) for _, sl in self.warp_layout])
+        Ds = [self.pods[b].scale * self.pods[b].basis for b in bs]
+        Ds = [np.concatenate([D, D[:, -1:]], axis=1) for D in Ds]
+        mean = np.concatenate([np.append(self.pods[b].mean, self.pods[b].mean[-1]) for b in bs])
+        f2 = np.concatenate([np.full(self.pods[b].mean.size, self.spread_scale.get(self.blocks[b][1], 1.0) ** 2
+                                     / max(M - 1, 1)) for b in bs])
+        return bs, grids, lcols, {dt: (tuple(D.astype(dt) for D in Ds), mean.astype(dt), f2.astype(dt))
+                                  for dt in (np.float64, np.float32)}
 
-    def _warped(self, out, C, logits, spread, member, chunk: int = 64):
+    def _warped(self, out, C, logits, spread, member, chunk_points: int = 1 << 17):
         """Overwrite the warped blocks of ``out`` (in place): each member's curve is read
         at its own warped positions, so the mean and spread are over the warped curves.
-        Rows go ``chunk`` at a time through one :class:`~oomech.surrogate.warp.Reader` per
-        group of blocks on one grid, whose work arrays (blocks x members x chunk curves)
-        stay in cache."""
+        All warped blocks go through one :class:`~oomech.surrogate.warp.Reader`, as many
+        rows at a time as keep its work arrays near ``chunk_points`` points (in cache)."""
         from oomech.surrogate import warp
 
         M, n = C.shape[:2]
         dt = C.dtype.type
-        c = max(1, min(int(chunk), n))
-        for bs, bp, P, lcols, per_dtype in self._warp_groups:
-            Ds, mean0, f2 = per_dtype[dt]
-            G = len(bs)
-            reader = warp.reader(G * M * c, bp, self.warp_knots, P, dt)
-            buf = np.empty((G, c, P), dt)
-            for r0 in range(0, n, c):
-                r = slice(r0, min(r0 + c, n))
-                k = r.stop - r.start
-                R = reader.curves(G * M * k).reshape(G, M, k, P + 1)
+        bs, grids, lcols, per_dtype = self._warp_plan
+        Ds, mean0, f2 = per_dtype[dt]
+        m = sum(P for _, P in grids)
+        c = max(1, min(n, int(chunk_points) // (M * m)))
+        rd = warp.reader(M * c, grids, self.warp_knots, dt)
+        cols = [rd.columns(g) for g in range(len(bs))]
+        outs = [rd.outputs(g) for g in range(len(bs))]
+        buf = np.empty((c, m), dt)
+        for r0 in range(0, n, c):
+            r = slice(r0, min(r0 + c, n))
+            k = r.stop - r.start
+            R = rd.curves(M * k).reshape(M, k, -1)
+            for g, b in enumerate(bs):
+                np.matmul(C[:, r, self.slices[b]], Ds[g], out=R[:, :, cols[g]])
+            R += mean0
+            V = rd(logits[:, r].take(lcols, axis=-1).reshape(M * k, -1)).reshape(M, k, m)
+            mean = np.mean(V, axis=0, out=buf[:k])
+            pick = mean if member is None else V[member]
+            for g, b in enumerate(bs):
+                out[self.blocks[b]][r] = pick[:, outs[g]]
+            if spread and M > 1:
+                V -= mean
+                V *= V
+                d = np.sum(V, axis=0, out=buf[:k])
+                d *= f2
+                np.sqrt(d, out=d)
                 for g, b in enumerate(bs):
-                    np.matmul(C[:, r, self.slices[b]], Ds[g], out=R[g])
-                R += mean0
-                L = logits[:, r].take(lcols, axis=-1).reshape(M, k, G, -1).transpose(2, 0, 1, 3)
-                V = reader(L.reshape(G * M * k, -1)).reshape(G, M, k, P)
-                mean = np.mean(V, axis=1, out=buf[:, :k])
-                pick = mean if member is None else V[:, member]
-                for g, b in enumerate(bs):
-                    out[self.blocks[b]][r] = pick[g]
-                if spread and M > 1:
-                    V -= mean[:, None]
-                    V *= V
-                    d = np.sum(V, axis=1, out=buf[:, :k])
-                    d *= f2
-                    np.sqrt(d, out=d)
-                    for g, b in enumerate(bs):
-                        out[self.blocks[b] + ("std",)][r] = d[g]
+                    out[self.blocks[b] + ("std",)][r] = d[:, outs[g]]
 
     def times(self, tag: str, D: float) -> np.ndarray:
         """Times of the grid points of ``tag`` for a specimen of diameter D (um)."""

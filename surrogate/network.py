@@ -147,8 +147,8 @@ def train_ensemble(U, C, U_val, C_val, config: TrainConfig = TrainConfig(), prog
     loss compares ``head(outputs)`` with ``C``; the network then has ``n_out`` outputs,
     and those from column ``zero_from`` on start with zero weights (a learned time warp
     starts at the identity, :mod:`oomech.surrogate.warp`). ``init``: an ensemble of the
-    same members and hidden widths to start from instead of a random draw (its outputs
-    are the first columns; any further columns start at zero weights and biases).
+    same members and layer shapes to start from instead of a random draw (a start model
+    with fewer outputs is widened first, :meth:`Ensemble.with_outputs`).
     """
     import torch
 
@@ -175,17 +175,12 @@ def train_ensemble(U, C, U_val, C_val, config: TrainConfig = TrainConfig(), prog
         from oomech.errors import InputError
         shapes = [W.shape[1:] for W, _ in init.layers]
         want = [tuple(p.shape[1:]) for p in params[::2]]
-        if init.members != M or len(shapes) != len(want) or any(
-                tuple(a) != b for a, b in zip(shapes[:-1], want[:-1])) or shapes[-1][0] != want[-1][0] \
-                or shapes[-1][1] > want[-1][1]:
+        if init.members != M or [tuple(a) for a in shapes] != want:
             raise InputError("init", f"needs {M} members of layers {want}, got {init.members} of {shapes}")
         with torch.no_grad():
             for (W0, b0), W, b in zip(init.layers, params[::2], params[1::2]):
-                k = W0.shape[-1]
-                W[..., :k] = torch.as_tensor(W0, dtype=dt)
-                b[..., :k] = torch.as_tensor(b0, dtype=dt)
-                W[..., k:] = 0.0
-                b[..., k:] = 0.0
+                W[...] = torch.as_tensor(W0, dtype=dt)
+                b[...] = torch.as_tensor(b0, dtype=dt)
     opt = torch.optim.AdamW(params, lr=config.lr, weight_decay=config.weight_decay)
     gamma = (config.lr_final / config.lr) ** (1.0 / max(config.max_epochs, 1))
     sched = torch.optim.lr_scheduler.ExponentialLR(opt, gamma)

@@ -129,42 +129,72 @@ def read_at(R, pos) -> np.ndarray:
 
 
 @functools.lru_cache(maxsize=64)
-def _knot_matrix(breakpoints: tuple, knots: int, points: int, dtype) -> np.ndarray:
-    """:func:`_interpolation`'s matrix with its offsets as one more row (for knot values
-    followed by a 1)."""
-    A, a = _interpolation(breakpoints, knots, points)
-    return np.vstack([A, a]).astype(dtype)
+def _knot_matrix(grids: tuple, knots: int, dtype) -> np.ndarray:
+    """The positions of several grids side by side as one product: the block diagonal of
+    their :func:`_interpolation` matrices, with their offsets as one more row (for the
+    knot values of every grid's segments followed by a 1)."""
+    parts = [_interpolation(bp, knots, P) for bp, P in grids]
+    out = np.zeros((sum(A.shape[0] for A, _ in parts) + 1, sum(P for _, P in grids)))
+    r = c = 0
+    for A, a in parts:
+        out[r:r + A.shape[0], c:c + A.shape[1]] = A
+        out[-1, c:c + A.shape[1]] = a
+        r, c = r + A.shape[0], c + A.shape[1]
+    return out.astype(dtype)
+
+
+def _grids(grids) -> tuple:
+    return tuple((tuple(int(b) for b in bp), int(P)) for bp, P in grids)
 
 
 class Reader:
-    """:func:`positions` and :func:`read_at` for up to ``rows`` curves at a time, into
-    work arrays made once (chunked prediction of many members and parameter sets: no
-    temporaries, no float64 promotion, few passes, all in the curves' dtype).
+    """:func:`positions` and :func:`read_at` for up to ``rows`` rows at a time, each row
+    the curves of one or more grids side by side (``grids``: ((breakpoints, points), ...),
+    every segment in ``knots`` pieces), into work arrays made once: chunked prediction of
+    many members, parameter sets and blocks with no temporaries, no float64 promotion and
+    one pass per step, all in the curves' dtype.
 
-    The caller decodes the curves into :meth:`curves`, which has P + 1 columns: the last
-    repeats the end point, so that a position at the end reads it without a clamp. Calling
-    the reader with (n, S K) logits returns the (n, P) warped values, a view of a work
-    array that the next call overwrites."""
+    The caller decodes the curves into :meth:`curves`, where grid g has the P_g + 1
+    columns :meth:`columns` names: the last repeats the end point, so that a position at
+    the end reads it without a clamp. Calling the reader with (n, sum S_g K) logits (the
+    grids' in order) returns the (n, sum P_g) warped values, grid g's in
+    :meth:`outputs`, a view of a work array that the next call overwrites."""
 
-    def __init__(self, rows: int, breakpoints, knots: int, points: int, dtype=np.float32):
-        bp = tuple(int(b) for b in breakpoints)
-        self.rows, self.points, self.knots, self.segments = int(rows), int(points), int(knots), len(bp) - 1
+    def __init__(self, rows: int, grids, knots: int, dtype=np.float32):
+        self.grids = _grids(grids)
+        self.rows, self.knots = int(rows), int(knots)
         self.dtype = np.dtype(dtype)
-        n, P, S, K = self.rows, self.points, self.segments, self.knots
-        if n * (P + 1) >= (2 ** 24 if self.dtype == np.float32 else 2 ** 53):
-            raise ValueError(f"{n} rows of {P + 1} points: flat indices would not be exact in {self.dtype}")
-        self._A = _knot_matrix(bp, K, P, self.dtype.type)
-        self._R = np.empty((n, P + 1), self.dtype)
-        self._pos, self._fl, self._hi = (np.empty((n, P), self.dtype) for _ in range(3))
-        self._lo = np.empty((n, P), self.dtype)
-        self._idx = np.empty((n, P), np.intp)
-        self._offs = np.arange(0, n * (P + 1), P + 1).astype(self.dtype)[:, None]
+        for bp, P in self.grids:
+            _check(bp, P)
+        Ps = [P for _, P in self.grids]
+        self.segments = sum(len(bp) - 1 for bp, _ in self.grids)
+        self.width = sum(Ps) + len(Ps)                            # every grid's points and its pad
+        n, S, K = self.rows, self.segments, self.knots
+        if n * self.width >= (2 ** 24 if self.dtype == np.float32 else 2 ** 53):
+            raise ValueError(f"{n} rows of {self.width} points: flat indices would not be exact in {self.dtype}")
+        self._starts = np.cumsum([0] + [P + 1 for P in Ps])[:-1]  # each grid's first column in curves
+        self._outs = np.cumsum([0] + Ps)[:-1]                     # and in the outputs
+        self._A = _knot_matrix(self.grids, K, self.dtype.type)
+        m = sum(Ps)
+        self._R = np.empty((n, self.width), self.dtype)
+        self._pos, self._fl, self._lo, self._hi = (np.empty((n, m), self.dtype) for _ in range(4))
+        self._idx = np.empty((n, m), np.intp)
+        cols = np.concatenate([np.full(P, s) for s, P in zip(self._starts, Ps)])
+        self._offs = (np.arange(n)[:, None] * self.width + cols).astype(self.dtype)
         self._y = np.zeros((n, S * (K + 1) + 1), self.dtype)       # knot values, then a 1
         self._y[:, K::K + 1] = 1.0                                # each segment's end, exactly
         self._y[:, -1] = 1.0
 
+    def columns(self, g: int) -> slice:
+        """Grid g's columns in :meth:`curves` (its points and the repeated end point)."""
+        return slice(int(self._starts[g]), int(self._starts[g]) + self.grids[g][1] + 1)
+
+    def outputs(self, g: int) -> slice:
+        """Grid g's columns in the warped values."""
+        return slice(int(self._outs[g]), int(self._outs[g]) + self.grids[g][1])
+
     def curves(self, n: int) -> np.ndarray:
-        """(n, P + 1) array to decode the curves into (their end point repeated last)."""
+        """(n, sum (P_g + 1)) array to decode the curves into (:meth:`columns`)."""
         return self._R[:n]
 
     def __call__(self, logits) -> np.ndarray:
@@ -179,7 +209,7 @@ class Reader:
         y = self._y[:n]
         np.cumsum(w[..., :-1], axis=-1, out=y[:, :-1].reshape(n, S, K + 1)[..., 1:-1])
         pos, fl, idx, lo, hi = self._pos[:n], self._fl[:n], self._idx[:n], self._lo[:n], self._hi[:n]
-        np.matmul(y, self._A, out=pos)
+        np.matmul(y, self._A, out=pos)                            # positions within each grid
         np.floor(pos, out=fl)
         pos -= fl                                                 # the fraction in its interval
         fl += self._offs[:n]
@@ -193,17 +223,17 @@ class Reader:
         return hi
 
 
-def reader(rows: int, breakpoints, knots: int, points: int, dtype=np.float32) -> Reader:
+def reader(rows: int, grids, knots: int, dtype=np.float32) -> Reader:
     """A :class:`Reader`; small ones (up to :data:`CACHED_READER_POINTS` points) are made
     once per thread and reused, the sixteen most recent kept."""
-    rows, points, knots = int(rows), int(points), int(knots)
-    if rows * (points + 1) > CACHED_READER_POINTS:
-        return Reader(rows, breakpoints, knots, points, dtype)
-    key = (rows, tuple(int(b) for b in breakpoints), knots, points, np.dtype(dtype).str)
+    rows, knots, grids = int(rows), int(knots), _grids(grids)
+    if rows * sum(P + 1 for _, P in grids) > CACHED_READER_POINTS:
+        return Reader(rows, grids, knots, dtype)
+    key = (rows, grids, knots, np.dtype(dtype).str)
     cache = _local.__dict__.setdefault("readers", {})
     r = cache.pop(key, None)
     if r is None:
-        r = Reader(rows, breakpoints, knots, points, dtype)
+        r = Reader(rows, grids, knots, dtype)
     cache[key] = r                                     # most recent last
     while len(cache) > 16:
         cache.pop(next(iter(cache)))

@@ -50,8 +50,9 @@ def test_numpy_and_torch_agree_and_torch_is_differentiable():
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
 def test_the_chunked_reader_reads_what_positions_and_read_at_read(dtype):
     """The prediction's reader (work arrays made once, the end point repeated in place of
-    a clamp) gives read_at at positions, in its own dtype, for fewer rows than it holds,
-    at the identity warp and where a segment's pieces collapse onto its end."""
+    a clamp, several grids side by side) gives read_at at positions, in its own dtype, for
+    fewer rows than it holds, at the identity warp and where a segment's pieces collapse
+    onto its end."""
     K, n = 4, 9
     rng = np.random.default_rng(3)
     L = 3.0 * rng.standard_normal((n, 2 * K))
@@ -59,32 +60,43 @@ def test_the_chunked_reader_reads_what_positions_and_read_at_read(dtype):
     L[1, :K] = [-40.0, -40.0, -40.0, 40.0]                      # first segment read near its end
     R = rng.standard_normal((n, P))
     ref = warp.read_at(R, warp.positions(L, BPS, K, P))
-    reader = warp.Reader(n + 3, BPS, K, P, dtype)
-    reader.curves(n)[:, :P] = R
-    reader.curves(n)[:, P] = R[:, -1]
-    V = reader(L.astype(dtype))
-    assert V.dtype == dtype and V.shape == (n, P)
+    # a second grid beside it (three segments, other points), read in the same pass
+    bps2, P2 = (0, 3, 9, 16), 17
+    L2 = 2.0 * rng.standard_normal((n, 3 * K))
+    R2 = rng.standard_normal((n, P2))
+    ref2 = warp.read_at(R2, warp.positions(L2, bps2, K, P2))
+    reader = warp.Reader(n + 3, ((BPS, P), (bps2, P2)), K, dtype)
+    for g, curves in enumerate((R, R2)):
+        c = reader.columns(g)
+        reader.curves(n)[:, c] = np.concatenate([curves, curves[:, -1:]], axis=1)
+    V = reader(np.concatenate([L, L2], axis=1).astype(dtype))
+    assert V.dtype == dtype and V.shape == (n, P + P2)
     # float32 positions carry about one ulp of P: times the curves' largest slope
-    tol = 1e-12 if dtype is np.float64 else 4 * np.finfo(np.float32).eps * P * np.abs(np.diff(R)).max()
-    np.testing.assert_allclose(V, ref, atol=tol)
-    np.testing.assert_allclose(V[0], R[0], atol=tol)
-    np.testing.assert_allclose(V[:, BPS], R[:, BPS], atol=tol)   # breakpoints stay put
+    slope = max(np.abs(np.diff(R)).max(), np.abs(np.diff(R2)).max())
+    tol = 1e-12 if dtype is np.float64 else 4 * np.finfo(np.float32).eps * P * slope
+    V1, V2 = V[:, reader.outputs(0)], V[:, reader.outputs(1)]
+    np.testing.assert_allclose(V1, ref, atol=tol)
+    np.testing.assert_allclose(V2, ref2, atol=tol)
+    np.testing.assert_allclose(V1[0], R[0], atol=tol)
+    np.testing.assert_allclose(V1[:, BPS], R[:, BPS], atol=tol)   # breakpoints stay put
+    np.testing.assert_allclose(V2[:, bps2], R2[:, bps2], atol=tol)
     with pytest.raises(ValueError, match="at most 12 rows"):
-        reader(np.zeros((13, 2 * K), dtype))
+        reader(np.zeros((13, 5 * K), dtype))
 
 
 def test_small_readers_are_reused_within_a_thread_only():
     import threading
-    a = warp.reader(10, BPS, 4, P)
-    assert warp.reader(10, BPS, 4, P) is a                       # same thread, same shape
-    assert warp.reader(10, BPS, 4, P, np.float64) is not a
+    grids = ((BPS, P),)
+    a = warp.reader(10, grids, 4)
+    assert warp.reader(10, grids, 4) is a                        # same thread, same shape
+    assert warp.reader(10, grids, 4, np.float64) is not a
     other = []
-    t = threading.Thread(target=lambda: other.append(warp.reader(10, BPS, 4, P)))
+    t = threading.Thread(target=lambda: other.append(warp.reader(10, grids, 4)))
     t.start()
     t.join()
     assert other[0] is not a                                      # threads never share buffers
     big = warp.CACHED_READER_POINTS // (P + 1) + 1
-    assert warp.reader(big, BPS, 4, P) is not warp.reader(big, BPS, 4, P)
+    assert warp.reader(big, grids, 4) is not warp.reader(big, grids, 4)
 
 
 def test_a_warp_moves_a_kink_that_no_fixed_time_blend_can():
