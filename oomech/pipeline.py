@@ -52,6 +52,9 @@ class Preset:
     later_epochs: int = 0
     later_lr: float = 1e-3
     warp_later: tuple = ()
+    #: how many such stages follow one another, each a warm restart from ``later_lr``
+    #: (the later blocks' warps are added in the first; benchmarks/surrogate_splits_gridded.json)
+    later_stages: int = 1
 
 
 PRESETS = {
@@ -67,7 +70,7 @@ PRESETS = {
     "accurate": Preset("accurate", "datasets/reference/gridded/run/campaign.nc", False,
                        "datasets/reference/gridded/surrogate_warp8.npz", 5, 6000, 3, 1, "coarse", 100,
                        discrepancy=False, rom=False, hidden=(256, 256, 256, 256, 256), warp_knots=8,
-                       later_epochs=3000),
+                       later_epochs=3000, later_stages=2),
 }
 
 
@@ -77,6 +80,15 @@ def _warp_stages(p: Preset) -> tuple:
     from oomech.surrogate import train
     first = tuple(train.TrainOptions().warp_quantities)
     return (first,) if not p.warp_later else (first, first + tuple(q for q in p.warp_later if q not in first))
+
+
+def _stage_epochs(meta) -> list:
+    """Epochs of each training stage of a model, first to last (its meta's ``start`` chain)."""
+    out, m = [], meta
+    while m:
+        out.append(m.get("epochs"))
+        m = m.get("start")
+    return out[::-1]
 
 
 def _warped_blocks(model, selection=None) -> set:
@@ -180,7 +192,7 @@ class Runner:
                 m = modelfile.load(committed)
                 same = (m.meta.get("campaign_sha") == ds_info["sha"] and m.warp_knots == p.warp_knots
                         and _warped_blocks(m) == _warped_blocks(m, _warp_stages(p)[-1] if p.warp_knots else ())
-                        and bool(m.meta.get("start")) == bool(p.later_epochs)
+                        and len(_stage_epochs(m.meta)) == 1 + (p.later_stages if p.later_epochs else 0)
                         and (p.hidden is None or tuple(int(W.shape[2]) for W, _ in m.ensemble.layers[:-1]) == p.hidden))
                 if same:
                     target.write_bytes(committed.read_bytes())
@@ -193,8 +205,8 @@ class Runner:
             cfg = network.TrainConfig(members=p.members, max_epochs=p.epochs, **width)
             stages = _warp_stages(p)
             tr = train.train(cs, train.TrainOptions(config=cfg, warp_knots=p.warp_knots, warp_quantities=stages[0]))
-            if p.later_epochs:
-                later = dataclasses.replace(cfg, lr=p.later_lr, lr_final=p.later_lr / 100.0, max_epochs=p.later_epochs)
+            later = dataclasses.replace(cfg, lr=p.later_lr, lr_final=p.later_lr / 100.0, max_epochs=p.later_epochs)
+            for _ in range(p.later_stages if p.later_epochs else 0):
                 tr = train.train(cs, train.TrainOptions(config=later, warp_knots=p.warp_knots,
                                                         warp_quantities=stages[-1]), start=tr.model)
             model = dataclasses.replace(tr.model, meta=tr.model.meta | {"campaign_sha": ds_info["sha"]})
@@ -206,7 +218,8 @@ class Runner:
             learning.learning_figure(lc, d / "learning.png")
             return {"model": str(target), "reused": "", "test": tr.test, "solver": ds_info.get("solver", {})}
         extra = ([] if p.hidden is None else [list(p.hidden)]) + ([p.warp_knots] if p.warp_knots else []) \
-            + ([list(p.warp_later), p.later_lr, p.later_epochs] if p.later_epochs else [])
+            + ([list(p.warp_later), p.later_lr, p.later_epochs] if p.later_epochs else []) \
+            + ([p.later_stages] if p.later_epochs and p.later_stages != 1 else [])
         key = _key(ds_info["key"], p.members, p.epochs, *extra)
         return self.stage("surrogate", key, run, ["surrogate.npz"], force)
 

@@ -64,7 +64,9 @@ def test_the_accurate_preset_runs_on_the_accurate_fom(tmp_path):
         # the reused model has the architecture the stage would train
         assert tuple(int(W.shape[2]) for W, _ in m.ensemble.layers[:-1]) == p.hidden
         assert p.warp_knots == 8 and m.warp_knots == p.warp_knots
-        assert p.later_epochs and m.meta["start"]["epochs"] == p.epochs       # the two-stage recipe
+        # the staged recipe: the first training, then each continued stage
+        assert p.later_epochs and p.later_stages == 2
+        assert pipeline._stage_epochs(m.meta) == [p.epochs] + [p.later_epochs] * p.later_stages
         # and the stage does reuse it (a fresh training here would take a quarter of an hour)
         r = pipeline.Runner(p, tmp_path / "p")
         info = r.surrogate(r.dataset())
@@ -74,22 +76,26 @@ def test_the_accurate_preset_runs_on_the_accurate_fom(tmp_path):
 
 
 def test_surrogate_stage_trains_in_two_stages_with_warps_added_later(tmp_path, toy_campaign):
-    """A preset with a later stage: the first training warps the relaxations' ZP curves,
-    the second continues from it with the cycle's warp added; a committed model is reused
-    only if it is such a continuation."""
+    """A preset with later stages: the first training warps the relaxations' ZP curves,
+    the second continues from it with the cycle's warp added, the third from that; a
+    committed model is reused only if it is such a continuation."""
     import dataclasses
 
     from oomech import pipeline
     p = dataclasses.replace(pipeline.PRESETS["smoke"], name="two-stage", surrogate="no/such/model.npz", members=2,
-                            epochs=3, hidden=(8, 8), warp_knots=2, later_epochs=2, warp_later=("volume_zp",))
+                            epochs=3, hidden=(8, 8), warp_knots=2, later_epochs=2, warp_later=("volume_zp",),
+                            later_stages=2)
     r = pipeline.Runner(p, tmp_path / "p")
     info = r.surrogate({"key": "toy", "sha": pipeline.sha256_file(toy_campaign), "campaign": str(toy_campaign)})
     assert not info["reused"]
     from oomech.surrogate import modelfile
     m = modelfile.load(info["model"])
     assert pipeline._warped_blocks(m) == {("compression_relaxation", "volume_zp"), ("compression_cyclic", "volume_zp")}
-    assert m.meta["start"]["epochs"] <= 3 and m.meta["epochs"] <= 2
-    assert m.meta["start"]["config"]["warp_quantities"] == list(pipeline._warp_stages(p)[0])
+    epochs = pipeline._stage_epochs(m.meta)
+    assert len(epochs) == 3 and epochs[0] <= 3 and max(epochs[1:]) <= 2
+    first = m.meta["start"]["start"]
+    assert first["config"]["warp_quantities"] == list(pipeline._warp_stages(p)[0])
+    assert m.meta["start"]["config"]["warp_quantities"] == list(pipeline._warp_stages(p)[-1])
 
 
 def test_synth_stage_measures_with_the_surrogates_fom(tmp_path, monkeypatch):
