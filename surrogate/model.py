@@ -391,7 +391,7 @@ def _defaults(names) -> dict:
 
 def prediction_threads(n: int, workers: int | None = None) -> int:
     """Threads that :meth:`Surrogate.predict` splits a batch of ``n`` rows between."""
-    return len(_row_ranges(int(n), _workers(workers))) if _blas_limits() is not None else 1
+    return len(_row_ranges(int(n), _workers(workers))) if _has_threadpoolctl() else 1
 
 
 @functools.lru_cache(maxsize=1)
@@ -408,12 +408,18 @@ def _workers(workers) -> int:
     return int(workers)
 
 
+@functools.lru_cache(maxsize=1)
+def _has_threadpoolctl() -> bool:
+    import importlib.util
+    return importlib.util.find_spec("threadpoolctl") is not None
+
+
 def _blas_limits():
-    """A context that keeps BLAS single-threaded (threadpoolctl), or None without it."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:                 # pragma: no cover - installed with the ml extra
+    """A context that keeps BLAS single-threaded while it is open (threadpoolctl: the
+    limit applies from here and is undone on exit), or None without threadpoolctl."""
+    if not _has_threadpoolctl():        # pragma: no cover - installed with the ml extra
         return None
+    from threadpoolctl import threadpool_limits
     return threadpool_limits(1, user_api="blas")
 
 

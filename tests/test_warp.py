@@ -233,7 +233,11 @@ def test_a_batch_split_between_threads_predicts_what_one_thread_does(warped, toy
     from oomech.errors import InputError
     from oomech.surrogate import model as model_mod
 
-    pytest.importorskip("threadpoolctl")
+    threadpoolctl = pytest.importorskip("threadpoolctl")
+
+    def blas_threads():
+        return [i["num_threads"] for i in threadpoolctl.threadpool_info() if i["user_api"] == "blas"]
+    before = blas_threads()
     m = warped.model
     X = np.repeat(toy.X[:7], 3, axis=0)                          # 21 rows
     monkeypatch.setattr(model_mod, "PARALLEL_ROWS", 4)
@@ -245,6 +249,7 @@ def test_a_batch_split_between_threads_predicts_what_one_thread_does(warped, toy
         assert set(one) == set(split)
         for k in one:
             np.testing.assert_allclose(split[k], one[k], rtol=0, atol=1e-12 * max(1.0, float(np.abs(one[k]).max())))
+    assert blas_threads() == before                               # the BLAS limit is undone
     first, *rest = (v for k, v in split.items() if len(k) == 2)
     assert first.base is not None and all(v.base is first.base for v in rest)
     with pytest.raises(InputError, match="workers"):
