@@ -358,7 +358,7 @@ def cmd_surrogate_train(args) -> int:
     if not 0.0 < lr_final <= args.lr:
         raise InputError("--lr-final", f"allowed range is (0, --lr = {args.lr:g}], got {lr_final!r}")
     cfg = network.TrainConfig(members=args.members, hidden=hidden, max_epochs=args.epochs, seed=args.seed,
-                              lr=args.lr, lr_final=lr_final).check()
+                              lr=args.lr, lr_final=lr_final, loss_power=args.loss_power).check()
     out = Path(args.out)
     if out.suffix != ".npz":
         raise InputError("--out", f"the model file must end in .npz, got {out.name!r}")
@@ -787,6 +787,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--lr", type=float, default=3e-3, help="initial learning rate")
     s.add_argument("--lr-final", dest="lr_final", type=float, default=None,
                    help="learning rate at the last epoch (exponential decay; default --lr / 100)")
+    s.add_argument("--loss-power", dest="loss_power", type=float, default=2.0,
+                   help="training loss: mean |error| ** this, [2, 16] (2: mean squared error; higher weighs "
+                        "the largest errors more)")
     s.add_argument("--warp-knots", dest="warp_knots", type=int, default=0,
                    help="learned time warp of the ZP volume curves, pieces per protocol segment, [0, 64] (0: none)")
     s.add_argument("--warp-quantities", dest="warp_quantities", default=None,

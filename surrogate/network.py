@@ -31,6 +31,9 @@ class TrainConfig:
     patience: int = 600           # epochs without a better validation loss
     seed: int = 0
     threads: int | None = None    # torch intra-op threads (None: torch's default)
+    #: the loss is the mean of |error| ** loss_power over the outputs (2: mean squared
+    #: error); a higher power weighs the largest errors more, towards a max-error goal
+    loss_power: float = 2.0
 
     def check(self) -> "TrainConfig":
         from oomech.errors import InputError
@@ -42,6 +45,9 @@ class TrainConfig:
             raise InputError("hidden", f"layer widths must be integers in [1, 4096], got {self.hidden!r}")
         if not 0.0 < self.lr <= 1.0:
             raise InputError("lr", f"allowed range is (0, 1], got {self.lr!r}")
+        if not (isinstance(self.loss_power, (int, float)) and not isinstance(self.loss_power, bool)
+                and 2.0 <= self.loss_power <= 16.0):
+            raise InputError("loss_power", f"allowed range is [2, 16], got {self.loss_power!r}")
         return self
 
 
@@ -199,14 +205,19 @@ def train_ensemble(U, C, U_val, C_val, config: TrainConfig = TrainConfig(), prog
     tl, vl = [], []
     t0 = time.perf_counter()
     epoch = 0
+    power = float(config.loss_power)
+
+    def loss(e):                                        # (M, n, k) errors -> (M,) losses
+        return (e.square() if power == 2.0 else e.abs() ** power).mean(dim=(1, 2))
+
     for epoch in range(config.max_epochs):
         opt.zero_grad()
-        per_member = ((fwd(x) - y) ** 2).mean(dim=(1, 2))
+        per_member = loss(fwd(x) - y)
         per_member.sum().backward()
         opt.step()
         sched.step()
         with torch.no_grad():
-            v = ((fwd(xv) - yv) ** 2).mean(dim=(1, 2)) if xv.shape[0] else per_member.detach()
+            v = loss(fwd(xv) - yv) if xv.shape[0] else per_member.detach()
             better = v < best
             if better.any():
                 best = torch.where(better, v, best)

@@ -304,3 +304,25 @@ def test_cli_train_and_predict(toy_campaign, tmp_path, capsys):
     assert main(["surrogate", "predict", str(out), "--set", "c0=2e4", "--out-of-box", "flag"]) == 0  # D default in box
     assert main(["surrogate", "train", str(toy_campaign), "--out", str(tmp_path / "x.npz"), "--members", "0"]) == 2
     assert not (tmp_path / "x.npz").exists()
+
+
+@pytest.mark.parametrize("power", [2.0, 4.0])
+def test_the_training_loss_is_the_mean_error_to_the_loss_power(power):
+    """From a given ensemble at a vanishing learning rate, the first epoch's training and
+    validation losses are the mean of |error| ** loss_power over the outputs, per member
+    (computed here in numpy from the start ensemble); powers outside [2, 16] are refused."""
+    from oomech.errors import InputError
+
+    rng = np.random.default_rng(5)
+    U, C = rng.uniform(-1, 1, (12, 3)), rng.standard_normal((12, 4))
+    Uv, Cv = rng.uniform(-1, 1, (5, 3)), rng.standard_normal((5, 4))
+    start = network.train_ensemble(U, C, Uv, Cv, network.TrainConfig(members=2, hidden=(6,), max_epochs=3)).ensemble
+    cfg = network.TrainConfig(members=2, hidden=(6,), max_epochs=1, lr=1e-14, lr_final=1e-14, loss_power=power)
+    res = network.train_ensemble(U, C, Uv, Cv, cfg, init=start)
+    want = (np.abs(start(U, "float64") - C) ** power).mean(axis=(1, 2))
+    want_v = (np.abs(start(Uv, "float64") - Cv) ** power).mean(axis=(1, 2))
+    np.testing.assert_allclose(res.train_loss[0], want, rtol=1e-10)
+    np.testing.assert_allclose(res.val_loss[0], want_v, rtol=1e-10)
+    for bad in (1.0, 17.0, True):
+        with pytest.raises(InputError, match="loss_power"):
+            network.TrainConfig(loss_power=bad).check()
