@@ -26,9 +26,11 @@ EDGES = (-0.6, -0.2, 0.2, 0.6)      # fifths of the unit range [-1, 1]
 def zp_maxima(model, cs):
     """Per sample: the largest ZP error (pp) and the largest reported ZP spread (pp) over
     the ZP blocks, and the block of the error."""
+    from oomech.surrogate.metrics import curve_errors
+
     p = model.predict(cs.X, spread=True, check=False, precision="float64")
     keys = [k for k in model.blocks if k[1] == "volume_zp"]
-    E = np.stack([100.0 * np.abs(p[k] - cs.blocks[k]).max(axis=1) for k in keys], axis=1)
+    E = np.stack([curve_errors(p[k], cs.blocks[k], "volume_zp") for k in keys], axis=1)
     S = np.stack([100.0 * p[k + ("std",)].max(axis=1) for k in keys], axis=1)
     return E.max(axis=1), S.max(axis=1), [keys[j][0] for j in E.argmax(axis=1)]
 

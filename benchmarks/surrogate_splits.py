@@ -31,7 +31,7 @@ def score(model, cs, goal: float) -> dict:
         per = {}
         for tag in model.protocols:
             k = (tag, "volume_zp")
-            e = 100.0 * np.abs(P[k][mask] - cs.blocks[k][mask]).max(axis=1)
+            e = metrics.curve_errors(P[k][mask], cs.blocks[k][mask], "volume_zp")
             worst = np.maximum(worst, e)
             per[tag] = {"max_pp": float(e.max()), "median_pp": float(np.median(e)), "above_goal": int(np.sum(e > goal))}
         s = metrics.summary({k: P[k][mask] for k in cs.blocks}, {k: cs.blocks[k][mask] for k in cs.blocks})

@@ -43,7 +43,7 @@ def fit(U, Y, Uv, Yv, mean, basis, warped, bps, a, seed, start=None):
     (the warp outputs start at zero, so at the identity; lr and epochs from --warm-*)."""
     import torch
 
-    from oomech.surrogate import warp
+    from oomech.surrogate import network, warp
 
     torch.manual_seed(seed)
     dt = torch.float64
@@ -52,11 +52,7 @@ def fit(U, Y, Uv, Yv, mean, basis, warped, bps, a, seed, start=None):
     M, r = a.members, basis.shape[0]
     n_w = (len(bps) - 1) * a.knots if warped else 0
     sizes = (x.shape[1],) + (a.width,) * a.depth + (r + n_w,)
-    params = []
-    for p, q in zip(sizes[:-1], sizes[1:]):
-        bound = np.sqrt(6.0 / (p + q))
-        W = (torch.rand((M, p, q), dtype=dt) * 2 - 1) * bound
-        params += [W.requires_grad_(), torch.zeros((M, 1, q), dtype=dt, requires_grad=True)]
+    params = network.glorot_layers(sizes, M)
     with torch.no_grad():                     # start at the identity warp
         if n_w:
             params[-2][..., r:] = 0.0
@@ -74,17 +70,13 @@ def fit(U, Y, Uv, Yv, mean, basis, warped, bps, a, seed, start=None):
     sched = torch.optim.lr_scheduler.ExponentialLR(opt, (lr1 / lr0) ** (1.0 / epochs))
 
     def fwd(inp):
-        h = inp.expand(M, *inp.shape)
-        for i in range(0, len(params), 2):
-            h = torch.baddbmm(params[i + 1], h, params[i])
-            if i + 2 < len(params):
-                h = torch.nn.functional.silu(h)
+        h = network.forward(params, inp)
         R = mu + h[..., :r] @ Phi                                       # (M, n, T)
         if n_w:
             R = warp.read_at_torch(R, warp.positions_torch(h[..., r:], bps, a.knots, R.shape[-1]))
         return R
 
-    best, best_state, best_ep = torch.full((M,), np.inf, dtype=dt), None, np.zeros(M, int)
+    best, best_ep = torch.full((M,), np.inf, dtype=dt), np.zeros(M, int)
     states = [None] * M
     for ep in range(epochs):
         opt.zero_grad()

@@ -143,6 +143,34 @@ class TrainResult:
     seconds: float
 
 
+def glorot_layers(sizes, members: int, generator=None, dtype=None) -> list:
+    """Trainable torch tensors [W_1, b_1, W_2, b_2, ...] of an ensemble of MLPs with layer
+    widths ``sizes``: W_i (members, sizes[i-1], sizes[i]) Glorot-uniform, one draw per
+    member (from ``generator``, torch's global one if None), b_i (members, 1, sizes[i]) zero."""
+    import torch
+
+    dt = torch.float64 if dtype is None else dtype
+    params = []
+    for a, b in zip(sizes[:-1], sizes[1:]):
+        bound = np.sqrt(6.0 / (a + b))
+        W = (torch.rand((members, a, b), generator=generator, dtype=dt) * 2 - 1) * bound
+        params += [W.requires_grad_(), torch.zeros((members, 1, b), dtype=dt, requires_grad=True)]
+    return params
+
+
+def forward(params, inp):
+    """Every member's outputs (members, n, k) for inputs ``inp`` (n, d), torch: affine
+    layers with SiLU between them (the arithmetic of :meth:`Ensemble.__call__`)."""
+    import torch
+
+    h = inp.expand(params[0].shape[0], *inp.shape)
+    for i in range(0, len(params), 2):
+        h = torch.baddbmm(params[i + 1], h, params[i])
+        if i + 2 < len(params):
+            h = torch.nn.functional.silu(h)
+    return h
+
+
 def train_ensemble(U, C, U_val, C_val, config: TrainConfig = TrainConfig(), progress=None, head=None,
                    n_out: int | None = None, zero_from: int | None = None, init: Ensemble | None = None) -> TrainResult:
     """Fit outputs ``C`` (n, k) from unit inputs ``U`` (n, d); inputs are never modified.
@@ -169,11 +197,7 @@ def train_ensemble(U, C, U_val, C_val, config: TrainConfig = TrainConfig(), prog
     xv = torch.as_tensor(np.asarray(U_val, float), dtype=dt)
     yv = torch.as_tensor(np.asarray(C_val, float), dtype=dt)
     sizes = (x.shape[1],) + tuple(config.hidden) + (y.shape[1] if n_out is None else int(n_out),)
-    params = []
-    for a, b in zip(sizes[:-1], sizes[1:]):
-        bound = np.sqrt(6.0 / (a + b))                 # Glorot-uniform, one draw per member
-        W = (torch.rand((M, a, b), generator=g, dtype=dt) * 2 - 1) * bound
-        params += [W.requires_grad_(), torch.zeros((M, 1, b), dtype=dt, requires_grad=True)]
+    params = glorot_layers(sizes, M, generator=g)
     if zero_from is not None:
         with torch.no_grad():
             params[-2][..., zero_from:] = 0.0
@@ -192,11 +216,7 @@ def train_ensemble(U, C, U_val, C_val, config: TrainConfig = TrainConfig(), prog
     sched = torch.optim.lr_scheduler.ExponentialLR(opt, gamma)
 
     def fwd(inp):
-        h = inp.expand(M, *inp.shape)
-        for i in range(0, len(params), 2):
-            h = torch.baddbmm(params[i + 1], h, params[i])
-            if i + 2 < len(params):
-                h = torch.nn.functional.silu(h)
+        h = forward(params, inp)
         return h if head is None else head(h)
 
     best = torch.full((M,), float("inf"), dtype=dt)

@@ -123,6 +123,28 @@ def test_ensemble_outputs_do_not_depend_on_the_chunking(trained, toy):
         np.testing.assert_allclose(out32, h, rtol=0, atol=1e-5 * max(1.0, float(np.abs(h).max())))
 
 
+def test_training_forward_pass_is_the_prediction_arithmetic():
+    """The torch pass that training differentiates (network.forward of
+    network.glorot_layers) gives what the saved ensemble predicts with numpy; the draw is
+    Glorot-uniform within its bound and seeded by the generator."""
+    import torch
+
+    sizes = (3, 16, 16, 5)
+    params = network.glorot_layers(sizes, 4, generator=torch.Generator().manual_seed(1))
+    again = network.glorot_layers(sizes, 4, generator=torch.Generator().manual_seed(1))
+    assert all(torch.equal(a, b) for a, b in zip(params, again))
+    for (a, b), W in zip(zip(sizes[:-1], sizes[1:]), params[::2]):
+        assert W.shape == (4, a, b) and float(W.detach().abs().max()) <= np.sqrt(6.0 / (a + b))
+    with torch.no_grad():                         # non-zero biases, so they are checked too
+        for bias in params[1::2]:
+            bias.normal_(generator=torch.Generator().manual_seed(2))
+    U = np.random.default_rng(0).uniform(-1, 1, (9, 3))
+    h = network.forward(params, torch.as_tensor(U)).detach().numpy()
+    ens = network.Ensemble(tuple((W.detach().numpy(), b.detach().numpy()) for W, b in zip(params[::2], params[1::2])))
+    assert h.shape == (4, 9, 5)
+    np.testing.assert_allclose(ens(U, "float64"), h, rtol=0, atol=1e-12)
+
+
 def test_save_load_gives_identical_predictions(trained, toy, tmp_path):
     p = modelfile.save(trained.model, tmp_path / "m.npz")
     back = modelfile.load(p)

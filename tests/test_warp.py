@@ -66,9 +66,9 @@ def test_the_chunked_reader_reads_what_positions_and_read_at_read(dtype):
     R2 = rng.standard_normal((n, P2))
     ref2 = warp.read_at(R2, warp.positions(L2, bps2, K, P2))
     reader = warp.Reader(n + 3, ((BPS, P), (bps2, P2)), K, dtype)
-    for g, curves in enumerate((R, R2)):
+    for g, ref_curves in enumerate((R, R2)):
         c = reader.columns(g)
-        reader.curves(n)[:, c] = np.concatenate([curves, curves[:, -1:]], axis=1)
+        reader.curves(n)[:, c] = np.concatenate([ref_curves, ref_curves[:, -1:]], axis=1)
     V = reader(np.concatenate([L, L2], axis=1).astype(dtype))
     assert V.dtype == dtype and V.shape == (n, P + P2)
     # float32 positions carry about one ulp of P: times the curves' largest slope
