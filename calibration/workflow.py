@@ -76,7 +76,7 @@ def run(surrogate, targets, free=None, held=None, objective=objective_mod.Object
 
     ``polish``: at most this many steps on the FOM's chi^2 after the verification and
     space mapping (verify.polish; it stops once chi^2 falls by less than 0.1; default 0:
-    none, experimental: the steps can stop short of the FOM's optimum, see the README).
+    none, experimental: the steps can stop short of the FOM's optimum, see docs/calibration.md).
     When one ran, the data part of the uncertainty is the Laplace approximation with the
     FOM's residuals and Jacobian at the final point.
 

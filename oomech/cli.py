@@ -840,7 +840,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--mesh", choices=["coarse", "default", "fine"], default="coarse", help="FOM mesh of the verification")
     s.add_argument("--polish", type=int, default=0,
                    help="at most this many steps on the FOM's chi^2 after the verification (default 0: none; "
-                        "experimental, see the README)")
+                        "experimental, see docs/calibration.md)")
     s.add_argument("--free", default=None, help="comma-separated parameters to calibrate (default: all but geometry)")
     s.add_argument("--hold", action="append", metavar="NAME=VALUE", help="value of a non-free surrogate input")
     s.add_argument("--quantities", default="force,volume_zp", help="fitted quantities (Eq. 16 terms)")
