@@ -71,17 +71,29 @@ def blind_data(plan, hidden, seed=10):
     return out
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("hidden, expected", [({}, "none needed"), ({"mu_f": 0.3}, "contact friction")])
-def test_blind_hidden_effect_is_named_and_the_gap_shrinks(short_protocols, hidden, expected):
+def check_blind_case(plan, hidden, expected):
     from oomech.discrepancy import workflow
-    res = workflow.run(blind_data(short_protocols, hidden), workflow.Settings(free=("c0", "k_ref")))
+    res = workflow.run(blind_data(plan, hidden), workflow.Settings(free=("c0", "k_ref")))
     assert res.answer == expected, res.reason
     assert res.baseline["c0"] == pytest.approx(2.0e4, rel=0.03)
     if hidden:
         held = [g for g in res.gap if g["held_out"] and g["quantity"] == "force"]
         before, after = sum(g["before"] for g in held), sum(g["after"] for g in held)
         assert after <= 0.5 * before, res.gap
+
+
+# The two blind cases are the suite's longest tests (about 7 min each on 2 cores): one
+# class each, so that pytest-xdist's --dist=loadscope can run them on two workers.
+@pytest.mark.slow
+class TestBlindNoHiddenEffect:
+    def test_nothing_is_added_when_nothing_is_hidden(self, short_protocols):
+        check_blind_case(short_protocols, {}, "none needed")
+
+
+@pytest.mark.slow
+class TestBlindHiddenFriction:
+    def test_hidden_friction_is_named_and_the_gap_shrinks(self, short_protocols):
+        check_blind_case(short_protocols, {"mu_f": 0.3}, "contact friction")
 
 
 def test_fom_volumes_are_measured_like_the_image_data(short_protocols):
