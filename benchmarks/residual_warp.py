@@ -12,7 +12,7 @@ Reported: the largest ZP error per sample (pp, ensemble mean) over the validatio
 and training samples, their median and how many are above 0.3 pp.
 
 Run: python benchmarks/residual_warp.py [--block compression_cyclic] [--smooth-modes 8]
-         [--members 3] [--width 128] [--epochs 6000] [--threads 1]
+         [--members 3] [--width 128] [--epochs 6000] [--threads 1] [--seed 0]
          [--out benchmarks/residual_warp_BLOCK.json]
 """
 import json
@@ -99,6 +99,7 @@ def main():
     ap.add_argument("--width", type=int, default=128)
     ap.add_argument("--depth", type=int, default=5)
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=None, help="default benchmarks/residual_warp_BLOCK.json")
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
@@ -112,7 +113,7 @@ def main():
     _, _, Vt = np.linalg.svd(Y[tr] - mean, full_matrices=False)
     bps = [int(b) for b in cs.breakpoints[a.block]]
     t0 = time.perf_counter()
-    pred, ep = fit_resid(U[tr], Y[tr], U[va], Y[va], mean, Vt[:a.modes], a.smooth_modes, bps, a, 0)
+    pred, ep = fit_resid(U[tr], Y[tr], U[va], Y[va], mean, Vt[:a.modes], a.smooth_modes, bps, a, a.seed)
     P = pred(U)
     out = a.out or f"benchmarks/residual_warp_{a.block}.json"
     res = {"campaign": wb.CAMPAIGN, "args": {k: v for k, v in vars(a).items() if k != "out"},
