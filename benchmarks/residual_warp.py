@@ -6,13 +6,13 @@ The curve is mean + c1 Phi1 + R(c2 Phi2, w): a smooth part on the fixed grid (th
 what the smooth part leaves, the kinks, instead of the curve's depth (a warp of the whole
 curve, ``benchmarks/warped_block.py``, aligned the depth and did not help the cycles).
 The network predicts c1, c2 and the warp logits; Phi1, Phi2 (started from the training
-POD) and the mean are learned too; the same training as warped_block.py (an ensemble of
+POD) and the mean are learned too, unless ``--fixed-basis``; the same training as warped_block.py (an ensemble of
 MLPs, full-batch AdamW, lr 3e-3 -> 3e-5, early stopping on the validation split).
 Reported: the largest ZP error per sample (pp, ensemble mean) over the validation, test
 and training samples, their median and how many are above 0.3 pp.
 
 Run: python benchmarks/residual_warp.py [--block compression_cyclic] [--smooth-modes 8]
-         [--members 3] [--width 128] [--epochs 6000] [--threads 1] [--seed 0]
+         [--members 3] [--width 128] [--epochs 6000] [--threads 1] [--seed 0] [--fixed-basis]
          [--out benchmarks/residual_warp_BLOCK.json]
 """
 import json
@@ -39,10 +39,10 @@ def fit_resid(U, Y, Uv, Yv, mean, basis, r1, bps, a, seed):
     params = network.glorot_layers(sizes, M)
     with torch.no_grad():
         params[-2][..., r1 + r:] = 0.0
-    Phi1 = torch.as_tensor(basis[:r1], dtype=dt).clone().requires_grad_(True)
-    Phi2 = torch.as_tensor(basis, dtype=dt).clone().requires_grad_(True)
-    mu = torch.as_tensor(mean, dtype=dt).clone().requires_grad_(True)
-    train_vars = params + [Phi1, Phi2, mu]
+    Phi1 = torch.as_tensor(basis[:r1], dtype=dt).clone().requires_grad_(a.learn_basis)
+    Phi2 = torch.as_tensor(basis, dtype=dt).clone().requires_grad_(a.learn_basis)
+    mu = torch.as_tensor(mean, dtype=dt).clone().requires_grad_(a.learn_basis)
+    train_vars = params + ([Phi1, Phi2, mu] if a.learn_basis else [])
     opt = torch.optim.AdamW(train_vars, lr=3e-3, weight_decay=1e-7)
     sched = torch.optim.lr_scheduler.ExponentialLR(opt, (1e-2) ** (1.0 / a.epochs))
 
@@ -100,6 +100,8 @@ def main():
     ap.add_argument("--depth", type=int, default=5)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--fixed-basis", dest="learn_basis", action="store_false",
+                    help="keep the training POD's basis and mean (the package's surrogate does)")
     ap.add_argument("--out", default=None, help="default benchmarks/residual_warp_BLOCK.json")
     a = ap.parse_args()
     torch.set_num_threads(a.threads)

@@ -370,6 +370,10 @@ def cmd_surrogate_train(args) -> int:
                                             "(split = [1, 0, 0], as 'oomech dataset enrich' writes them)")
         cs = curves.combine(cs, *extra)
     wq = {} if args.warp_quantities is None else {"warp_quantities": tuple(filter(None, args.warp_quantities.split(",")))}
+    if args.residual_warp:
+        wq["residual_warp_quantities"] = tuple(filter(None, args.residual_warp.split(",")))
+    if args.smooth_modes is not None:
+        wq["smooth_modes"] = args.smooth_modes
     opts = train.TrainOptions(train_size=args.train_size, config=cfg, warp_knots=args.warp_knots, **wq).check()
     start = None if args.start is None else modelfile.load(args.start)
     tr = train.train(cs, opts, progress=None if args.quiet else epoch_progress(), start=start)
@@ -795,6 +799,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--warp-quantities", dest="warp_quantities", default=None,
                    help="comma-separated blocks to warp, by quantity (volume_zp: every protocol's) or "
                         "tag/quantity (default: the two relaxations' ZP volume)")
+    s.add_argument("--residual-warp", dest="residual_warp", default=None,
+                   help="comma-separated blocks to warp as a residual (quantity or tag/quantity, e.g. "
+                        "compression_cyclic/volume_zp): the leading --smooth-modes POD modes stay on the fixed "
+                        "grid and the warp reads the rest (these take precedence over --warp-quantities)")
+    s.add_argument("--smooth-modes", dest="smooth_modes", type=int, default=None,
+                   help="POD modes a residual warp keeps on the fixed grid, [1, 40] (default: TrainOptions', 8)")
     s.add_argument("--start", default=None, metavar="MODEL.npz",
                    help="continue from this model (trained on the same campaign and POD options) instead of "
                         "a random start; blocks it did not warp start at the identity warp")

@@ -55,6 +55,8 @@ class Preset:
     #: how many such stages follow one another, each a warm restart from ``later_lr``
     #: (the later blocks' warps are added in the first; benchmarks/surrogate_splits_gridded.json)
     later_stages: int = 1
+    #: blocks warped as a residual in every stage (train.TrainOptions.residual_warp_quantities)
+    residual_warp: tuple = ()
 
 
 PRESETS = {
@@ -91,11 +93,12 @@ def _stage_epochs(meta) -> list:
     return out[::-1]
 
 
-def _warped_blocks(model, selection=None) -> set:
-    """The blocks ``model`` warps, or (with ``selection``) those the selection would warp."""
+def _warped_blocks(model, selection=None, residual=False) -> set:
+    """The blocks ``model`` warps (with ``residual``: those it warps as a residual), or
+    (with ``selection``) those the selection would warp."""
     from oomech.surrogate import warp
     if selection is None:
-        return {model.blocks[b] for b, _ in model.warp_layout}
+        return {model.blocks[b] for b, _ in (model.residual_layout if residual else model.warp_layout)}
     return {blk for blk in model.blocks if warp.selects(selection, *blk)}
 
 
@@ -191,7 +194,9 @@ class Runner:
             if committed.exists():
                 m = modelfile.load(committed)
                 same = (m.meta.get("campaign_sha") == ds_info["sha"] and m.warp_knots == p.warp_knots
-                        and _warped_blocks(m) == _warped_blocks(m, _warp_stages(p)[-1] if p.warp_knots else ())
+                        and _warped_blocks(m) == _warped_blocks(m, _warp_stages(p)[-1] + p.residual_warp
+                                                                if p.warp_knots else ())
+                        and _warped_blocks(m, residual=True) == _warped_blocks(m, p.residual_warp if p.warp_knots else ())
                         and len(_stage_epochs(m.meta)) == 1 + (p.later_stages if p.later_epochs else 0)
                         and (p.hidden is None or tuple(int(W.shape[2]) for W, _ in m.ensemble.layers[:-1]) == p.hidden))
                 if same:
@@ -204,11 +209,13 @@ class Runner:
             width = {} if p.hidden is None else {"hidden": tuple(p.hidden)}
             cfg = network.TrainConfig(members=p.members, max_epochs=p.epochs, **width)
             stages = _warp_stages(p)
-            tr = train.train(cs, train.TrainOptions(config=cfg, warp_knots=p.warp_knots, warp_quantities=stages[0]))
+            res = {"residual_warp_quantities": tuple(p.residual_warp)}
+            tr = train.train(cs, train.TrainOptions(config=cfg, warp_knots=p.warp_knots, warp_quantities=stages[0],
+                                                    **res))
             later = dataclasses.replace(cfg, lr=p.later_lr, lr_final=p.later_lr / 100.0, max_epochs=p.later_epochs)
             for _ in range(p.later_stages if p.later_epochs else 0):
                 tr = train.train(cs, train.TrainOptions(config=later, warp_knots=p.warp_knots,
-                                                        warp_quantities=stages[-1]), start=tr.model)
+                                                        warp_quantities=stages[-1], **res), start=tr.model)
             model = dataclasses.replace(tr.model, meta=tr.model.meta | {"campaign_sha": ds_info["sha"]})
             modelfile.save(model, target)
             from oomech import io
@@ -219,7 +226,8 @@ class Runner:
             return {"model": str(target), "reused": "", "test": tr.test, "solver": ds_info.get("solver", {})}
         extra = ([] if p.hidden is None else [list(p.hidden)]) + ([p.warp_knots] if p.warp_knots else []) \
             + ([list(p.warp_later), p.later_lr, p.later_epochs] if p.later_epochs else []) \
-            + ([p.later_stages] if p.later_epochs and p.later_stages != 1 else [])
+            + ([p.later_stages] if p.later_epochs and p.later_stages != 1 else []) \
+            + ([list(p.residual_warp)] if p.residual_warp else [])
         key = _key(ds_info["key"], p.members, p.epochs, *extra)
         return self.stage("surrogate", key, run, ["surrogate.npz"], force)
 

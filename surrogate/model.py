@@ -46,6 +46,10 @@ class Surrogate:
     #: none) and the blocks the network's extra outputs warp (quantity or tag/quantity)
     warp_knots: int = 0
     warp_quantities: tuple = ()
+    #: blocks warped as a residual (quantity or tag/quantity; these take precedence over
+    #: ``warp_quantities``): their leading ``smooth_modes`` POD modes stay on the fixed grid
+    residual_quantities: tuple = ()
+    smooth_modes: int = 0
 
     def with_out_of_box(self, mode: str) -> "Surrogate":
         if mode not in OUT_OF_BOX:
@@ -76,8 +80,22 @@ class Surrogate:
     def warp_layout(self) -> tuple:
         """((block index, slice of the network's outputs holding its warp logits), ...)."""
         from oomech.surrogate import warp
-        return warp.layout(self.blocks, self.breakpoints, self.warp_quantities, self.warp_knots,
-                           start=int(self.coef_scale.size))
+        return warp.layout(self.blocks, self.breakpoints, tuple(self.warp_quantities) + tuple(self.residual_quantities),
+                           self.warp_knots, start=int(self.coef_scale.size))
+
+    @functools.cached_property
+    def residual_layout(self) -> tuple:
+        """((block index, slice of the network's outputs holding its smooth coefficients),
+        ...) of the blocks warped as a residual, behind every warp's logits."""
+        from oomech.surrogate import warp
+        end = int(self.coef_scale.size) + sum(sl.stop - sl.start for _, sl in self.warp_layout)
+        return warp.residual_layout(self.blocks, [p.modes for p in self.pods], self.residual_quantities,
+                                    self.smooth_modes, self.warp_knots, start=end)
+
+    @property
+    def n_outputs(self) -> int:
+        """The network's outputs: coefficients, warp logits, smooth coefficients."""
+        return int(self.coef_scale.size) + sum(sl.stop - sl.start for _, sl in self.warp_layout + self.residual_layout)
 
     @functools.cached_property
     def _warped_blocks(self) -> frozenset:
@@ -249,18 +267,27 @@ class Surrogate:
         """Every warped block, read side by side in one pass: (block indices, their grids
         ((breakpoints, points), ...), their logit columns, and per dtype their decoders
         (modes, P + 1), their means (sum (P + 1),), both with the end point repeated
-        (:class:`oomech.surrogate.warp.Reader`), and per output point the squared spread
-        scale / (M - 1))."""
+        (:class:`oomech.surrogate.warp.Reader`; zero for a residual warp, whose mean stays
+        on the fixed grid), per output point the squared spread scale / (M - 1), and per
+        residual block (its index among them, its smooth coefficients' columns, its mean
+        (P,) and the decoder (smooth modes, P) of its leading modes))."""
         M = self.ensemble.members
         bs = tuple(b for b, _ in self.warp_layout)
         grids = tuple((tuple(int(x) for x in self.breakpoints[self.blocks[b][0]]), self.pods[b].mean.size) for b in bs)
         lcols = np.concatenate([np.arange(sl.start, sl.stop) for _, sl in self.warp_layout])
         Ds = [self.pods[b].scale * self.pods[b].basis for b in bs]
         Ds = [np.concatenate([D, D[:, -1:]], axis=1) for D in Ds]
-        mean = np.concatenate([np.append(self.pods[b].mean, self.pods[b].mean[-1]) for b in bs])
+        smooth = dict(self.residual_layout)
+        mean = np.concatenate([np.zeros(self.pods[b].mean.size + 1) if b in smooth else
+                               np.append(self.pods[b].mean, self.pods[b].mean[-1]) for b in bs])
         f2 = np.concatenate([np.full(self.pods[b].mean.size, self.spread_scale.get(self.blocks[b][1], 1.0) ** 2
                                      / max(M - 1, 1)) for b in bs])
-        return bs, grids, lcols, {dt: (tuple(D.astype(dt) for D in Ds), mean.astype(dt), f2.astype(dt))
+        # a smooth coefficient is scaled as the block's POD coefficients (sqrt(points))
+        res = [(g, smooth[b], self.pods[b].mean,
+                np.sqrt(self.pods[b].mean.size) * self.pods[b].scale * self.pods[b].basis[:smooth[b].stop - smooth[b].start])
+               for g, b in enumerate(bs) if b in smooth]
+        return bs, grids, lcols, {dt: (tuple(D.astype(dt) for D in Ds), mean.astype(dt), f2.astype(dt),
+                                       tuple((g, sl, m.astype(dt), D1.astype(dt)) for g, sl, m, D1 in res))
                                   for dt in (np.float64, np.float32)}
 
     def _warped(self, out, C, logits, spread, member, chunk_points: int = 1 << 17):
@@ -273,7 +300,7 @@ class Surrogate:
         M, n = C.shape[:2]
         dt = C.dtype.type
         bs, grids, lcols, per_dtype = self._warp_plan
-        Ds, mean0, f2 = per_dtype[dt]
+        Ds, mean0, f2, residual = per_dtype[dt]
         m = sum(P for _, P in grids)
         c = max(1, min(n, int(chunk_points) // (M * m)))
         rd = warp.reader(M * c, grids, self.warp_knots, dt)
@@ -288,6 +315,10 @@ class Surrogate:
                 np.matmul(C[:, r, self.slices[b]], Ds[g], out=R[:, :, cols[g]])
             R += mean0
             V = rd(logits[:, r].take(lcols, axis=-1).reshape(M * k, -1)).reshape(M, k, m)
+            for g, sl, m_b, D1 in residual:          # the smooth part, on the fixed grid
+                v = V[:, :, outs[g]]
+                v += np.matmul(logits[:, r, sl], D1)
+                v += m_b
             mean = np.mean(V, axis=0, out=buf[:k])
             pick = mean if member is None else V[member]
             for g, b in enumerate(bs):

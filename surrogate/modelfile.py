@@ -36,7 +36,8 @@ def save(model, path) -> Path:
               "blocks": [list(k) for k in model.blocks], "layers": len(model.ensemble.layers), "tags": tags,
               "protocols": model.protocols, "fixed": model.fixed, "meta": model.meta,
               "spread_scale": model.spread_scale,
-              "warp": {"knots": int(model.warp_knots), "quantities": list(model.warp_quantities)}}
+              "warp": {"knots": int(model.warp_knots), "quantities": list(model.warp_quantities),
+                       "residual": list(model.residual_quantities), "smooth_modes": int(model.smooth_modes)}}
     return npzfile.write(path, arrays, header)
 
 
@@ -64,13 +65,19 @@ def load(path):
         k = sum(p.modes for p in pods)
         wh = h.get("warp", {"knots": 0, "quantities": []})     # files before warps: none
         knots, wq = wh["knots"], tuple(wh["quantities"])
+        rq, sm = tuple(wh.get("residual", ())), wh.get("smooth_modes", 0)      # files before residual warps: none
         if not (isinstance(knots, int) and not isinstance(knots, bool) and 0 <= knots <= 64) or \
-                not all(isinstance(q, str) for q in wq):
-            raise InputError("model", f"{path}: warp must hold knots in [0, 64] and quantity names, got {wh!r}")
+                not all(isinstance(q, str) for q in wq + rq) or \
+                not (isinstance(sm, int) and not isinstance(sm, bool) and 0 <= sm <= 1000):
+            raise InputError("model", f"{path}: warp must hold knots in [0, 64], quantity names and "
+                                      f"smooth_modes in [0, 1000], got {wh!r}")
         from oomech.surrogate import warp
         bps = {t: arrays[f"breakpoints{j}"] for j, t in enumerate(h["tags"])}
-        wl = warp.layout(tuple(tuple(b) for b in h["blocks"]), bps, wq, knots, start=k)
+        blocks = tuple(tuple(b) for b in h["blocks"])
+        wl = warp.layout(blocks, bps, wq + rq, knots, start=k)
         n_out = k + sum(s.stop - s.start for _, s in wl)
+        rl = warp.residual_layout(blocks, [p.modes for p in pods], rq, sm, knots, start=n_out)
+        n_out += sum(s.stop - s.start for _, s in rl)
         problems = []
         if any(a.shape != (d,) for a in (box.low, box.high, box.log)):
             problems.append(f"box arrays must have shape ({d},)")
@@ -96,7 +103,8 @@ def load(path):
     model = Surrogate(box, tuple(tuple(b) for b in h["blocks"]), pods, arrays["coef_scale"].astype(float),
                       Ensemble(layers), {t: arrays[f"phase{j}"] for j, t in enumerate(h["tags"])},
                       {t: arrays[f"breakpoints{j}"] for j, t in enumerate(h["tags"])}, h["protocols"], h["fixed"],
-                      h["meta"], warp_knots=knots if wl else 0, warp_quantities=wq if wl else ())
+                      h["meta"], warp_knots=knots if wl else 0, warp_quantities=wq if wl else (),
+                      residual_quantities=rq if rl else (), smooth_modes=sm if rl else 0)
     scales = h.get("spread_scale", {})          # files before it: the ensemble's own spread
     if not isinstance(scales, dict):
         raise InputError("model", f"{path}: spread_scale must be a table of quantity -> factor")

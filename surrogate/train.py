@@ -34,11 +34,21 @@ class TrainOptions:
     #: (431 points, 27 per piece) rise, so the relaxations' ZP blocks are the default
     warp_knots: int = 0
     warp_quantities: tuple = ("compression_relaxation/volume_zp", "indentation_relaxation/volume_zp")
+    #: blocks warped as a residual (:mod:`oomech.surrogate.warp`; these take precedence over
+    #: ``warp_quantities``): the leading ``smooth_modes`` POD modes stay on the fixed grid and
+    #: the warp reads the rest (benchmarks/residual_warp_screen.json: the cycles' ZP blocks)
+    residual_warp_quantities: tuple = ()
+    smooth_modes: int = 8
 
     def check(self) -> "TrainOptions":
         from oomech.errors import InputError
-        if not (isinstance(self.warp_knots, int) and 0 <= self.warp_knots <= 64):
+        if not (isinstance(self.warp_knots, int) and not isinstance(self.warp_knots, bool)
+                and 0 <= self.warp_knots <= 64):
             raise InputError("warp_knots", f"allowed range is integers in [0, 64], got {self.warp_knots!r}")
+        if not (isinstance(self.smooth_modes, int) and not isinstance(self.smooth_modes, bool)
+                and 1 <= self.smooth_modes <= self.max_modes):
+            raise InputError("smooth_modes", f"allowed range is integers in [1, {self.max_modes}] (max_modes), "
+                                             f"got {self.smooth_modes!r}")
         return self
 
     def floor(self, quantity):
@@ -103,18 +113,22 @@ def train(cs: CurveSet, options: TrainOptions = TrainOptions(), progress=None, s
     keys = tuple(cs.blocks)
     pods, scale = fit_pods(tr, keys, options)
     quantities = {q for _, q in keys}
-    bad = [s for s in options.warp_quantities if s.rsplit("/", 1)[-1] not in quantities]
-    if options.warp_knots and bad:          # a protocol the campaign lacks just selects no block
-        from oomech.errors import InputError
-        raise InputError("warp_quantities", f"must name output quantities ({', '.join(sorted(quantities))}) "
-                                            f"or tag/quantity blocks, got {', '.join(bad)}")
-    wl = warp.layout(keys, cs.breakpoints, options.warp_quantities, options.warp_knots, start=int(scale.size))
+    for field in ("warp_quantities", "residual_warp_quantities"):
+        bad = [s for s in getattr(options, field) if s.rsplit("/", 1)[-1] not in quantities]
+        if options.warp_knots and bad:          # a protocol the campaign lacks just selects no block
+            from oomech.errors import InputError
+            raise InputError(field, f"must name output quantities ({', '.join(sorted(quantities))}) "
+                                    f"or tag/quantity blocks, got {', '.join(bad)}")
+    selection = tuple(options.warp_quantities) + tuple(options.residual_warp_quantities)
+    wl = warp.layout(keys, cs.breakpoints, selection, options.warp_knots, start=int(scale.size))
+    rl = warp.residual_layout(keys, [p.modes for p in pods], options.residual_warp_quantities, options.smooth_modes,
+                              options.warp_knots, start=int(scale.size) + sum(s.stop - s.start for _, s in wl))
     if options.warp_knots and not wl:
         log.warning("warp_quantities %s select no block of this campaign: trained without warps",
-                    ", ".join(options.warp_quantities))
-    init = None if start is None else _start_from(start, keys, scale, wl, options)
+                    ", ".join(selection))
+    init = None if start is None else _start_from(start, keys, scale, wl, rl, options)
     if wl:
-        head, n_out = _warp_head(keys, pods, scale, cs.breakpoints, wl, options.warp_knots)
+        head, n_out = _warp_head(keys, pods, scale, cs.breakpoints, wl, rl, options.warp_knots)
         U, O = tr.box.to_unit(tr.X), warped_targets(tr, keys, pods, scale, wl)
         Uv, Ov = (va.box.to_unit(va.X), warped_targets(va, keys, pods, scale, wl)) if va.n else (U, O)
         res = network.train_ensemble(U, O, Uv, Ov, options.config, progress, head=head, n_out=n_out,
@@ -130,7 +144,9 @@ def train(cs: CurveSet, options: TrainOptions = TrainOptions(), progress=None, s
     model = Surrogate(cs.box, keys, pods, scale, res.ensemble, dict(cs.phase), dict(cs.breakpoints), protocols,
                       {k: float(v) for k, v in cs.spec.get("fixed", [])}, {},
                       warp_knots=options.warp_knots if wl else 0,
-                      warp_quantities=tuple(options.warp_quantities) if wl else ())
+                      warp_quantities=tuple(options.warp_quantities) if wl else (),
+                      residual_quantities=tuple(options.residual_warp_quantities) if rl else (),
+                      smooth_modes=options.smooth_modes if rl else 0)
     val = evaluate(model, va) if va.n else {}
     scales, spread = {}, {}
     if va.n and res.ensemble.members > 1:
@@ -149,7 +165,9 @@ def train(cs: CurveSet, options: TrainOptions = TrainOptions(), progress=None, s
         "config": dataclasses.asdict(options.config) | {"energy": options.energy, "max_modes": options.max_modes,
                                                          "floors": [list(f) for f in options.floors],
                                                          "warp_knots": options.warp_knots,
-                                                         "warp_quantities": list(options.warp_quantities)},
+                                                         "warp_quantities": list(options.warp_quantities),
+                                                         "residual_warp_quantities": list(options.residual_warp_quantities),
+                                                         "smooth_modes": options.smooth_modes},
         "epochs": int(res.train_loss.shape[0]), "best_epoch": [int(e) for e in res.best_epoch],
         # a continued training: what it continued from (its own recipe and epochs)
         "start": None if start is None else {k: start.meta.get(k) for k in ("config", "epochs", "start", "dataset_hash")},
@@ -162,10 +180,12 @@ def train(cs: CurveSet, options: TrainOptions = TrainOptions(), progress=None, s
     return Trained(model, res, val, tst, time.perf_counter() - t0)
 
 
-def _start_from(start, keys, scale, wl, options: TrainOptions):
+def _start_from(start, keys, scale, wl, rl, options: TrainOptions):
     """``start``'s ensemble with its outputs placed where this training's layout has them:
-    the coefficients first, then its warp logits at their blocks' new columns (a block
-    warped now but not in ``start`` gets zero weights: the identity warp)."""
+    the coefficients first, then its warp logits and smooth coefficients at their blocks'
+    new columns (a block warped now but not in ``start`` gets zero weights: the identity
+    warp, and for a residual warp no smooth part, which is the plain POD expansion). A
+    block ``start`` warps must be warped the same way (whole or residual) now."""
     from oomech.errors import InputError
     if tuple(start.blocks) != tuple(keys) or start.coef_scale.shape != scale.shape \
             or not np.allclose(start.coef_scale, scale):
@@ -174,19 +194,29 @@ def _start_from(start, keys, scale, wl, options: TrainOptions):
     if start.warp_layout and start.warp_knots != options.warp_knots:
         raise InputError("start", f"the model to continue from has {start.warp_knots} warp pieces per segment, "
                                   f"this training {options.warp_knots}")
-    new = dict(wl)
+    new, new_r = dict(wl), dict(rl)
     cols = list(range(scale.size))
+    old_r = dict(start.residual_layout)
     for b, sl in start.warp_layout:
         if b not in new:
             raise InputError("start", f"the model to continue from warps {'/'.join(start.blocks[b])}, "
                                       "which warp_quantities leaves out")
+        if (b in old_r) != (b in new_r):
+            kinds = ("as a residual", "whole") if b in old_r else ("whole", "as a residual")
+            raise InputError("start", f"the model to continue from warps {'/'.join(start.blocks[b])} {kinds[0]}, "
+                                      f"this training {kinds[1]}")
         cols += list(range(new[b].start, new[b].stop))
+    for b, sl in start.residual_layout:
+        if sl.stop - sl.start != new_r[b].stop - new_r[b].start:
+            raise InputError("start", f"the model to continue from keeps {start.smooth_modes} smooth modes, "
+                                      f"this training {options.smooth_modes}")
+        cols += list(range(new_r[b].start, new_r[b].stop))
     hidden = tuple(int(W.shape[2]) for W, _ in start.ensemble.layers[:-1])
     if hidden != tuple(options.config.hidden) or start.ensemble.members != options.config.members:
         raise InputError("start", f"the model to continue from has {start.ensemble.members} members of hidden "
                                   f"layers {hidden}, this training {options.config.members} of "
                                   f"{tuple(options.config.hidden)}")
-    n_out = int(scale.size) + sum(s.stop - s.start for _, s in wl)
+    n_out = int(scale.size) + sum(s.stop - s.start for _, s in wl + rl)
     return start.ensemble.with_outputs(n_out, cols)
 
 
@@ -204,11 +234,12 @@ def warped_targets(cs: CurveSet, keys, pods, scale, wl) -> np.ndarray:
     return np.concatenate(cols, axis=1)
 
 
-def _warp_head(keys, pods, scale, breakpoints, wl, knots):
-    """(torch head mapping network outputs to :func:`warped_targets`' columns, outputs)."""
+def _warp_head(keys, pods, scale, breakpoints, wl, rl, knots):
+    """(torch head mapping network outputs to :func:`warped_targets`' columns, outputs);
+    the same arithmetic as :meth:`Surrogate._warped` (a test checks that they agree)."""
     import torch
 
-    logits = dict(wl)
+    logits, smooth = dict(wl), dict(rl)
     sl, a = [], 0
     for p in pods:
         sl.append(slice(a, a + p.modes))
@@ -224,11 +255,18 @@ def _warp_head(keys, pods, scale, breakpoints, wl, knots):
                 parts.append(h[..., sl[b]])
                 continue
             basis, m_s, root = consts[b]
-            R = m_s + (h[..., sl[b]] * cs_t[sl[b]]) @ basis          # (M, n, P): curve / scale
+            R = (h[..., sl[b]] * cs_t[sl[b]]) @ basis                # (M, n, P): curve / scale - mean
+            if b not in smooth:                                       # the whole curve is warped
+                R = R + m_s
             pos = warp.positions_torch(h[..., logits[b]], breakpoints[k[0]], knots, p.mean.size)
-            parts.append((warp.read_at_torch(R, pos) - m_s) / root)
+            V = warp.read_at_torch(R, pos)
+            if b in smooth:                                           # plus the smooth part, unwarped
+                s = smooth[b]
+                parts.append(V / root + h[..., s] @ basis[:s.stop - s.start])
+            else:
+                parts.append((V - m_s) / root)
         return torch.cat(parts, -1)
-    return head, int(scale.size) + sum(s.stop - s.start for _, s in wl)
+    return head, int(scale.size) + sum(s.stop - s.start for _, s in wl + rl)
 
 
 def scale_spread(model, cs: CurveSet):

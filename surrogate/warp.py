@@ -10,8 +10,16 @@ reference curve is read by linear interpolation between its points. Positions ar
 point-index units throughout (the grid's own spacing, which is already finer where the
 protocol changes fastest).
 
+A residual warp keeps a smooth part on the fixed grid and warps only the rest: the curve
+is mean + c1 Phi1 + R(c Phi) at the warped positions, Phi1 the block's leading POD
+modes and Phi all of them, so the warp moves the kinks that the smooth part leaves
+instead of the curve's depth (benchmarks/residual_warp_screen.json: the cycles' ZP
+curves, which a warp of the whole curve fits worse than the fixed grid). At zero logits
+and zero c1 it is the plain POD expansion, so it can be added to a trained model.
+
 The network that predicts a warped block's POD coefficients predicts its S K logits
-too; :func:`layout` fixes where they sit in its outputs. Two implementations of the same
+too, and for a residual warp its smooth coefficients c1; :func:`layout` and
+:func:`residual_layout` fix where they sit in its outputs. Two implementations of the same
 arithmetic: numpy (prediction) and torch (training, differentiable); a test checks that
 they agree.
 """
@@ -47,6 +55,22 @@ def layout(blocks, breakpoints: dict, selection, knots: int, start: int) -> tupl
     for b, (tag, q) in enumerate(blocks):
         if selects(selection, tag, q):
             m = n_logits(breakpoints[tag], knots)
+            out.append((b, slice(a, a + m)))
+            a += m
+    return tuple(out)
+
+
+def residual_layout(blocks, modes, selection, smooth_modes: int, knots: int, start: int) -> tuple:
+    """((block index, slice of its smooth coefficients in the network's outputs), ...) for
+    every block that ``selection`` names (:func:`selects`), in block order, from output
+    column ``start``: a residual warp reads only what its block's leading ``smooth_modes``
+    POD modes (``modes[b]`` at most), kept on the fixed grid, leave (none without warps)."""
+    out, a = [], start
+    if knots <= 0 or smooth_modes <= 0:
+        return ()
+    for b, (tag, q) in enumerate(blocks):
+        if selects(selection, tag, q):
+            m = min(int(smooth_modes), int(modes[b]))
             out.append((b, slice(a, a + m)))
             a += m
     return tuple(out)

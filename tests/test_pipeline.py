@@ -98,6 +98,29 @@ def test_surrogate_stage_trains_in_two_stages_with_warps_added_later(tmp_path, t
     assert m.meta["start"]["config"]["warp_quantities"] == list(pipeline._warp_stages(p)[-1])
 
 
+def test_surrogate_stage_warps_residually_in_every_stage_and_reuses_only_such_a_model(tmp_path, toy_campaign):
+    """A preset with a residual warp trains it from the first stage on and keeps it in the
+    later one; its model is reused by that preset and not by one without the residual warp."""
+    import dataclasses
+
+    from oomech import pipeline
+    from oomech.surrogate import modelfile
+    p = dataclasses.replace(pipeline.PRESETS["smoke"], name="residual", surrogate="no/such/model.npz", members=2,
+                            epochs=3, hidden=(8, 8), warp_knots=2, later_epochs=2,
+                            residual_warp=("compression_cyclic/volume_zp",))
+    ds = {"key": "toy", "sha": pipeline.sha256_file(toy_campaign), "campaign": str(toy_campaign)}
+    info = pipeline.Runner(p, tmp_path / "p").surrogate(ds)
+    m = modelfile.load(info["model"])
+    assert pipeline._warped_blocks(m, residual=True) == {("compression_cyclic", "volume_zp")}
+    assert pipeline._warped_blocks(m) == {("compression_relaxation", "volume_zp"), ("compression_cyclic", "volume_zp")}
+    assert m.meta["start"]["config"]["residual_warp_quantities"] == list(p.residual_warp)
+    assert m.meta["config"]["residual_warp_quantities"] == list(p.residual_warp)
+    committed = dataclasses.replace(p, surrogate=info["model"])
+    assert pipeline.Runner(committed, tmp_path / "q").surrogate(ds)["reused"] == info["model"]
+    plain = dataclasses.replace(committed, residual_warp=())
+    assert not pipeline.Runner(plain, tmp_path / "r").surrogate(ds)["reused"]
+
+
 def test_synth_stage_measures_with_the_surrogates_fom(tmp_path, monkeypatch):
     """The synth stage passes the surrogate's solver table to the virtual experiment and
     keys on it, so data made on one FOM is never reused for another."""

@@ -256,3 +256,107 @@ def test_a_batch_split_between_threads_predicts_what_one_thread_does(warped, toy
         m.predict(X, check=False, workers=0)
     with pytest.raises(InputError, match="member"):
         m.predict(X, check=False, member=m.ensemble.members)
+
+
+# -- residual warps ---------------------------------------------------------------------
+
+def test_residual_layout_sits_behind_the_logits_and_caps_the_smooth_modes():
+    blocks = (("a", "force"), ("a", "volume_zp"), ("b", "force"), ("b", "volume_zp"))
+    modes = (5, 12, 4, 3)
+    assert warp.residual_layout(blocks, modes, ("volume_zp",), 8, 4, start=40) == ((1, slice(40, 48)),
+                                                                                   (3, slice(48, 51)))
+    assert warp.residual_layout(blocks, modes, ("b/volume_zp",), 2, 4, start=7) == ((3, slice(7, 9)),)
+    assert warp.residual_layout(blocks, modes, ("volume_zp",), 8, 0, start=7) == ()
+
+
+RESIDUAL = train.TrainOptions(config=network.TrainConfig(members=3, hidden=(32, 32), max_epochs=200, patience=100),
+                              warp_knots=4, residual_warp_quantities=("compression_cyclic/volume_zp",),
+                              smooth_modes=3)
+
+
+@pytest.fixture(scope="module")
+def residual(toy):
+    return train.train(toy, RESIDUAL)
+
+
+def test_residual_warp_is_a_smooth_part_plus_a_warped_rest_in_numpy_and_torch(residual, toy, tmp_path):
+    """A residual-warped block is mean + c1 Phi1 + (c Phi read at the warped positions),
+    per member: recomputed by hand (numpy) and by the torch head that training
+    differentiates; the whole-warped relaxation is unchanged; the file round-trips it."""
+    import torch
+
+    m = residual.model
+    cyc, rel = ("compression_cyclic", "volume_zp"), ("compression_relaxation", "volume_zp")
+    assert m.residual_quantities == RESIDUAL.residual_warp_quantities and m.smooth_modes == 3
+    assert {m.blocks[b] for b, _ in m.warp_layout} == {cyc, rel}
+    (b, ssl), = m.residual_layout
+    assert m.blocks[b] == cyc and ssl.stop - ssl.start == 3 and ssl.start == max(s.stop for _, s in m.warp_layout)
+    assert m.ensemble.layers[-1][0].shape[-1] == m.n_outputs == ssl.stop
+    X = toy.X[:5]
+    C, H = m._outputs(X, "float64")
+    pod, lsl = m.pods[b], dict(m.warp_layout)[b]
+    assert np.abs(H[..., ssl]).max() > 0 and np.abs(H[..., lsl]).max() > 0     # both trained off zero
+    pos = warp.positions(H[..., lsl], m.breakpoints[cyc[0]], 4, pod.mean.size)
+    V = pod.mean + pod.scale * (np.sqrt(pod.mean.size) * H[..., ssl] @ pod.basis[:3]
+                                + warp.read_at(C[:, :, m.slices[b]] @ pod.basis, pos))
+    p = m.predict(X, spread=True, check=False, precision="float64")
+    np.testing.assert_allclose(p[cyc], V.mean(0), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(p[cyc + ("std",)], V.std(0, ddof=1) * m.spread_scale.get("volume_zp", 1.0),
+                               rtol=1e-10, atol=1e-14)
+    for i in range(m.ensemble.members):
+        np.testing.assert_allclose(m.predict(X, spread=False, check=False, member=i, precision="float64")[cyc],
+                                   V[i], rtol=0, atol=1e-12)
+    # the torch head on the same outputs gives the training targets' columns of each member
+    head, n_out = train._warp_head(m.blocks, m.pods, m.coef_scale, m.breakpoints, m.warp_layout,
+                                   m.residual_layout, m.warp_knots)
+    assert n_out == m.n_outputs
+    T = head(torch.as_tensor(H)).numpy()
+    a = sum(m.pods[j].modes if j not in dict(m.warp_layout) else m.pods[j].mean.size for j in range(b))
+    cols = T[..., a:a + pod.mean.size]
+    np.testing.assert_allclose(pod.mean + pod.scale * np.sqrt(pod.mean.size) * cols, V, rtol=0, atol=1e-10)
+    back = modelfile.load(modelfile.save(m, tmp_path / "residual.npz"))
+    assert back.residual_layout == m.residual_layout and back.smooth_modes == 3
+    q = back.predict(X, spread=True, check=False, precision="float64")
+    assert all(np.array_equal(p[k], q[k]) for k in p)
+
+
+def test_a_residual_warp_added_to_a_model_starts_exactly_where_it_stopped(warped, residual, toy):
+    """At zero logits and zero smooth coefficients a residual warp is the plain POD
+    expansion: continued from a model without it, the curves are that model's."""
+    from oomech.errors import InputError
+
+    start = warped.model
+    cfg = network.TrainConfig(members=3, hidden=(32, 32), max_epochs=1, lr=1e-14, lr_final=1e-14)
+    more = train.train(toy, train.TrainOptions(config=cfg, warp_knots=4, smooth_modes=3,
+                                               residual_warp_quantities=("compression_cyclic/volume_zp",)),
+                       start=start).model
+    assert len(more.residual_layout) == 1
+    a = start.predict(toy.X, spread=False, check=False, precision="float64")
+    b = more.predict(toy.X, spread=False, check=False, precision="float64")
+    for k in start.blocks:
+        np.testing.assert_allclose(b[k], a[k], rtol=0, atol=1e-9 * max(1.0, float(np.abs(a[k]).max())))
+    # and a residual model continues with its own smooth part in place
+    again = train.train(toy, dataclasses_replace(RESIDUAL, config=cfg), start=residual.model).model
+    a = residual.model.predict(toy.X, spread=False, check=False, precision="float64")
+    b = again.predict(toy.X, spread=False, check=False, precision="float64")
+    for k in start.blocks:
+        np.testing.assert_allclose(b[k], a[k], rtol=0, atol=1e-9 * max(1.0, float(np.abs(a[k]).max())))
+    with pytest.raises(InputError, match="start"):         # warped whole there, as a residual here
+        train.train(toy, train.TrainOptions(config=cfg, warp_knots=4,
+                                            residual_warp_quantities=("compression_relaxation/volume_zp",)),
+                    start=start)
+    with pytest.raises(InputError, match="start"):         # another number of smooth modes
+        train.train(toy, dataclasses_replace(RESIDUAL, config=cfg, smooth_modes=2), start=residual.model)
+
+
+def dataclasses_replace(obj, **kw):
+    import dataclasses
+    return dataclasses.replace(obj, **kw)
+
+
+def test_bad_residual_warp_options_are_refused(toy):
+    from oomech.errors import InputError
+    with pytest.raises(InputError, match="smooth_modes"):
+        train.train(toy, train.TrainOptions(warp_knots=2, smooth_modes=0))
+    with pytest.raises(InputError, match="residual_warp_quantities"):
+        train.train(toy, train.TrainOptions(warp_knots=2, residual_warp_quantities=("pressure",)))
