@@ -360,3 +360,32 @@ def test_bad_residual_warp_options_are_refused(toy):
         train.train(toy, train.TrainOptions(warp_knots=2, smooth_modes=0))
     with pytest.raises(InputError, match="residual_warp_quantities"):
         train.train(toy, train.TrainOptions(warp_knots=2, residual_warp_quantities=("pressure",)))
+
+
+def test_the_committed_residual_warp_model_scores_what_it_records():
+    """datasets/reference/gridded/surrogate_rwarp8.npz (the cycles' ZP curves warped as a
+    residual, the relaxations' whole; docs/surrogate.md): its layout is that, and its
+    recorded held-out metrics are its own, recomputed on the campaign's test split."""
+    from pathlib import Path
+
+    from oomech.surrogate import metrics
+
+    root = Path(__file__).resolve().parent.parent / "datasets" / "reference" / "gridded"
+    path, campaign = root / "surrogate_rwarp8.npz", root / "run" / "campaign.nc"
+    if not (path.exists() and campaign.exists()):
+        pytest.skip("the committed gridded campaign or model is absent")
+    m = modelfile.load(path)
+    cycles = {("compression_cyclic", "volume_zp"), ("indentation_cyclic", "volume_zp")}
+    assert {m.blocks[b] for b, _ in m.residual_layout} == cycles and m.smooth_modes == 8
+    assert {m.blocks[b] for b, _ in m.warp_layout} == cycles | {("compression_relaxation", "volume_zp"),
+                                                                ("indentation_relaxation", "volume_zp")}
+    cs = curves.from_campaign(store.open_campaign(campaign))
+    assert m.meta["dataset_hash"] == cs.spec_hash
+    te = cs.where("test")
+    got = train.evaluate(m, te)
+    for k in ("volume_zp_max_error_pp", "force_nrmse"):
+        assert got[k] == pytest.approx(m.meta["test"][k], rel=1e-9)
+    assert got["volume_zp_max_error_pp"] < 0.5            # below the fixed-grid models' 0.6 pp
+    cyc = m.predict(te.X, spread=False, check=False, precision="float64")
+    for k in cycles:                                      # the cycles meet the 0.3 pp goal on the test split
+        assert 100.0 * np.abs(cyc[k] - te.blocks[k]).max() < 0.3
