@@ -368,8 +368,6 @@ def test_the_committed_residual_warp_model_scores_what_it_records():
     recorded held-out metrics are its own, recomputed on the campaign's test split."""
     from pathlib import Path
 
-    from oomech.surrogate import metrics
-
     root = Path(__file__).resolve().parent.parent / "datasets" / "reference" / "gridded"
     path, campaign = root / "surrogate_rwarp8.npz", root / "run" / "campaign.nc"
     if not (path.exists() and campaign.exists()):
