@@ -1,5 +1,7 @@
 """Learned time warps: identity at zero logits, monotone, breakpoints fixed, numpy = torch,
 a moving kink followed, and the warped surrogate's train / save / load round trip."""
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -336,7 +338,7 @@ def test_a_residual_warp_added_to_a_model_starts_exactly_where_it_stopped(warped
     for k in start.blocks:
         np.testing.assert_allclose(b[k], a[k], rtol=0, atol=1e-9 * max(1.0, float(np.abs(a[k]).max())))
     # and a residual model continues with its own smooth part in place
-    again = train.train(toy, dataclasses_replace(RESIDUAL, config=cfg), start=residual.model).model
+    again = train.train(toy, dataclasses.replace(RESIDUAL, config=cfg), start=residual.model).model
     a = residual.model.predict(toy.X, spread=False, check=False, precision="float64")
     b = again.predict(toy.X, spread=False, check=False, precision="float64")
     for k in start.blocks:
@@ -346,12 +348,7 @@ def test_a_residual_warp_added_to_a_model_starts_exactly_where_it_stopped(warped
                                             residual_warp_quantities=("compression_relaxation/volume_zp",)),
                     start=start)
     with pytest.raises(InputError, match="start"):         # another number of smooth modes
-        train.train(toy, dataclasses_replace(RESIDUAL, config=cfg, smooth_modes=2), start=residual.model)
-
-
-def dataclasses_replace(obj, **kw):
-    import dataclasses
-    return dataclasses.replace(obj, **kw)
+        train.train(toy, dataclasses.replace(RESIDUAL, config=cfg, smooth_modes=2), start=residual.model)
 
 
 def test_bad_residual_warp_options_are_refused(toy):
