@@ -220,55 +220,76 @@ class Surrogate:
                 out[key + ("std",)] = std[:, cols]
         return out
 
+    @functools.cached_property
+    def _plain_plan(self) -> dict:
+        """Per dtype, for the blocks that are not warped: the number of their points, per
+        block (its columns in the shared array, its columns among those points, its
+        coefficients' columns, scale * basis, its mean) and per point the squared spread
+        scale / (M - 1)."""
+        mean, parts = self._decoder[np.float64]
+        f = self._spread_factor[np.float64]
+        plain, a = [], 0
+        for b, ((cols, B), sl) in enumerate(zip(parts, self.slices)):
+            if b not in self._warped_blocks:
+                w = cols.stop - cols.start
+                plain.append((cols, slice(a, a + w), sl, B, mean[cols]))
+                a += w
+        fc = np.concatenate([f[cols] for cols, *_ in plain]) if plain else np.zeros(0)
+        return {dt: (a, tuple((cols, cc, sl, B.astype(dt), m.astype(dt)) for cols, cc, sl, B, m in plain), fc.astype(dt))
+                for dt in (np.float64, np.float32)}
+
     def _predict_rows(self, X, curves, std, member, precision):
         """Write the mean (or one member's) curves of the rows X into ``curves`` and, when
         ``std`` is given, the scaled ensemble spread into it (both (n, all points))."""
         C, logits = self._outputs(X, precision)
         M, n, k = C.shape
+        spread = std is not None
+        dt = C.dtype.type
+        width, plain, f = self._plain_plan[dt]
         Cm = C.mean(axis=0)
-        # curves are linear in the coefficients: the members' spread is that of their
+        A = Cm if member is None else C[member]
+        # the blocks that are not warped (those are decoded per member in _warped): curves
+        # are linear in the coefficients, so the members' spread is that of their
         # deviations from the mean; the mean (or one member) and the deviations are
         # decoded together, one (rows, modes) x (modes, points) product per block, into
-        # one (rows, all points) array
-        spread = std is not None
-        dev = spread and M > 1
-        A = Cm if member is None else C[member]
-        if dev:
+        # one array of those blocks' points
+        if spread and M > 1:
             A = np.concatenate([A, (C - Cm).reshape(M * n, k)])
-        dt = C.dtype.type
-        mean, parts = self._decoder[dt]
-        R = np.empty((A.shape[0], mean.size), dt)
-        warped = self._warped_blocks
-        for b, ((cols, B), sl) in enumerate(zip(parts, self.slices)):
-            if b in warped:                  # decoded per member below
-                R[:, cols] = 0.0
-            else:
-                np.matmul(A[:, sl], B, out=R[:, cols])
-        np.add(R[:n], mean, out=curves)
-        if spread:
-            if dev:
-                d = R[n:]
-                d *= d
-                np.sum(d.reshape(M, n, -1), axis=0, out=std)
-                std *= self._spread_factor[dt]
-                np.sqrt(std, out=std)
-            else:
+            R = np.empty((A.shape[0], width), dt)
+            for cols, cc, sl, B, mb in plain:
+                np.matmul(A[:, sl], B, out=R[:, cc])
+                np.add(R[:n, cc], mb, out=curves[:, cols])
+            d = R[n:]
+            d *= d
+            s = np.sum(d.reshape(M, n, -1), axis=0, out=R[:n])
+            s *= f
+            np.sqrt(s, out=s)
+            for cols, cc, *_ in plain:
+                std[:, cols] = s[:, cc]
+        else:
+            for cols, cc, sl, B, mb in plain:
+                o = curves[:, cols]
+                np.matmul(A[:, sl], B, out=o)
+                o += mb
+            if spread:                       # one member: no spread, the warped blocks' included
                 std[...] = 0.0
         if self.warp_layout:
+            _, parts = self._decoder[dt]
             out = {}
-            for key, (cols, _) in zip(self.blocks, parts):
-                out[key] = curves[:, cols]
-                if spread:
-                    out[key + ("std",)] = std[:, cols]
+            for b, (cols, _) in enumerate(parts):
+                if b in self._warped_blocks:
+                    out[self.blocks[b]] = curves[:, cols]
+                    if spread:
+                        out[self.blocks[b] + ("std",)] = std[:, cols]
             self._warped(out, C, logits, spread, member)
 
     @functools.cached_property
     def _warp_plan(self) -> tuple:
         """Every warped block, read side by side in one pass: (block indices, their grids
         ((breakpoints, points), ...), their logit columns, and per dtype their decoders
-        (modes, P + 1), their means (sum (P + 1),), both with the end point repeated
-        (:class:`oomech.surrogate.warp.Reader`; zero for a residual warp, whose mean stays
-        on the fixed grid), per output point the squared spread scale / (M - 1), and per
+        (modes, P + 1) and the whole-warped ones' means (P + 1,) ((index among them, mean),
+        ...), both with the end point repeated (:class:`oomech.surrogate.warp.Reader`; a
+        residual warp's mean stays on the fixed grid), per output point the squared spread scale / (M - 1), and per
         residual block (its index among them, its smooth coefficients' columns, its mean
         (P,) and the decoder (smooth modes, P) of its leading modes))."""
         M = self.ensemble.members
@@ -278,16 +299,17 @@ class Surrogate:
         Ds = [self.pods[b].scale * self.pods[b].basis for b in bs]
         Ds = [np.concatenate([D, D[:, -1:]], axis=1) for D in Ds]
         smooth = dict(self.residual_layout)
-        mean = np.concatenate([np.zeros(self.pods[b].mean.size + 1) if b in smooth else
-                               np.append(self.pods[b].mean, self.pods[b].mean[-1]) for b in bs])
+        # the mean of a residual block is added after the read, once (it is on the fixed grid
+        # and the same for every member: the spread does not see it)
+        whole = [(g, np.append(self.pods[b].mean, self.pods[b].mean[-1])) for g, b in enumerate(bs) if b not in smooth]
         f2 = np.concatenate([np.full(self.pods[b].mean.size, self.spread_scale.get(self.blocks[b][1], 1.0) ** 2
                                      / max(M - 1, 1)) for b in bs])
         # a smooth coefficient is scaled as the block's POD coefficients (sqrt(points))
         res = [(g, smooth[b], self.pods[b].mean,
                 np.sqrt(self.pods[b].mean.size) * self.pods[b].scale * self.pods[b].basis[:smooth[b].stop - smooth[b].start])
                for g, b in enumerate(bs) if b in smooth]
-        return bs, grids, lcols, {dt: (tuple(D.astype(dt) for D in Ds), mean.astype(dt), f2.astype(dt),
-                                       tuple((g, sl, m.astype(dt), D1.astype(dt)) for g, sl, m, D1 in res))
+        return bs, grids, lcols, {dt: (tuple(D.astype(dt) for D in Ds), tuple((g, m.astype(dt)) for g, m in whole),
+                                       f2.astype(dt), tuple((g, sl, m.astype(dt), D1.astype(dt)) for g, sl, m, D1 in res))
                                   for dt in (np.float64, np.float32)}
 
     def _warped(self, out, C, logits, spread, member, chunk_points: int = 1 << 17):
@@ -300,29 +322,34 @@ class Surrogate:
         M, n = C.shape[:2]
         dt = C.dtype.type
         bs, grids, lcols, per_dtype = self._warp_plan
-        Ds, mean0, f2, residual = per_dtype[dt]
+        Ds, whole, f2, residual = per_dtype[dt]
         m = sum(P for _, P in grids)
         c = max(1, min(n, int(chunk_points) // (M * m)))
         rd = warp.reader(M * c, grids, self.warp_knots, dt)
         cols = [rd.columns(g) for g in range(len(bs))]
         outs = [rd.outputs(g) for g in range(len(bs))]
+        smooth_mean = {g: m_b for g, _, m_b, _ in residual}
         buf = np.empty((c, m), dt)
+        sbuf = {g: np.empty((M, c, D1.shape[1]), dt) for g, _, _, D1 in residual}
         for r0 in range(0, n, c):
             r = slice(r0, min(r0 + c, n))
             k = r.stop - r.start
             R = rd.curves(M * k).reshape(M, k, -1)
             for g, b in enumerate(bs):
                 np.matmul(C[:, r, self.slices[b]], Ds[g], out=R[:, :, cols[g]])
-            R += mean0
+            for g, mean_g in whole:
+                R[:, :, cols[g]] += mean_g
             V = rd(logits[:, r].take(lcols, axis=-1).reshape(M * k, -1)).reshape(M, k, m)
-            for g, sl, m_b, D1 in residual:          # the smooth part, on the fixed grid
-                v = V[:, :, outs[g]]
-                v += np.matmul(logits[:, r, sl], D1)
-                v += m_b
+            for g, sl, _, D1 in residual:            # the smooth part, on the fixed grid
+                sm = np.matmul(logits[:, r, sl], D1, out=sbuf[g][:, :k])
+                V[:, :, outs[g]] += sm
             mean = np.mean(V, axis=0, out=buf[:k])
             pick = mean if member is None else V[member]
             for g, b in enumerate(bs):
-                out[self.blocks[b]][r] = pick[:, outs[g]]
+                if g in smooth_mean:
+                    np.add(pick[:, outs[g]], smooth_mean[g], out=out[self.blocks[b]][r])
+                else:
+                    out[self.blocks[b]][r] = pick[:, outs[g]]
             if spread and M > 1:
                 V -= mean
                 V *= V

@@ -153,18 +153,22 @@ def read_at(R, pos) -> np.ndarray:
 
 
 @functools.lru_cache(maxsize=64)
-def _knot_matrix(grids: tuple, knots: int, dtype) -> np.ndarray:
-    """The positions of several grids side by side as one product: the block diagonal of
-    their :func:`_interpolation` matrices, with their offsets as one more row (for the
-    knot values of every grid's segments followed by a 1)."""
-    parts = [_interpolation(bp, knots, P) for bp, P in grids]
-    out = np.zeros((sum(A.shape[0] for A, _ in parts) + 1, sum(P for _, P in grids)))
-    r = c = 0
-    for A, a in parts:
-        out[r:r + A.shape[0], c:c + A.shape[1]] = A
-        out[-1, c:c + A.shape[1]] = a
-        r, c = r + A.shape[0], c + A.shape[1]
-    return out.astype(dtype)
+def _segments(grids: tuple, knots: int, dtype) -> tuple:
+    """The positions of several grids side by side, one product per segment: ((its points'
+    columns in the outputs, the (K + 1, points) block of its grid's :func:`_interpolation`
+    matrix, its start), ...) for every segment of every grid in order (each point depends on its own segment's knot values only, so the
+    blocks are all that is not zero of one product for all grids)."""
+    out, c = [], 0
+    for bp, P in grids:
+        A, _ = _interpolation(bp, knots, P)
+        S = len(bp) - 1
+        for j in range(S):
+            s, e = bp[j], bp[j + 1]
+            w = e - s + int(j == S - 1)
+            block = np.ascontiguousarray(A[j * (knots + 1):(j + 1) * (knots + 1), s:s + w], dtype=dtype)
+            out.append((slice(c, c + w), block, s))
+            c += w
+    return tuple(out)
 
 
 def _grids(grids) -> tuple:
@@ -198,16 +202,23 @@ class Reader:
             raise ValueError(f"{n} rows of {self.width} points: flat indices would not be exact in {self.dtype}")
         self._starts = np.cumsum([0] + [P + 1 for P in Ps])[:-1]  # each grid's first column in curves
         self._outs = np.cumsum([0] + Ps)[:-1]                     # and in the outputs
-        self._A = _knot_matrix(self.grids, K, self.dtype.type)
+        self._segs = _segments(self.grids, K, self.dtype.type)
         m = sum(Ps)
         self._R = np.empty((n, self.width), self.dtype)
         self._pos, self._fl, self._lo, self._hi = (np.empty((n, m), self.dtype) for _ in range(4))
         self._idx = np.empty((n, m), np.intp)
+        # the flat index of a point's position's first column: its row's, its grid's and
+        # its segment's start (the products give positions within the segment)
         cols = np.concatenate([np.full(P, s) for s, P in zip(self._starts, Ps)])
+        cols += np.concatenate([np.full(sl.stop - sl.start, a) for sl, _, a in self._segs])
         self._offs = (np.arange(n)[:, None] * self.width + cols).astype(self.dtype)
-        self._y = np.zeros((n, S * (K + 1) + 1), self.dtype)       # knot values, then a 1
-        self._y[:, K::K + 1] = 1.0                                # each segment's end, exactly
-        self._y[:, -1] = 1.0
+        # knot values per segment, the rows last: the softmax and its cumulative sum run
+        # over K across all rows at once, and each segment's product reads its (K + 1, n)
+        # block as the transposed operand
+        self._w = np.empty((S, K, n), self.dtype)
+        self._m = np.empty((S, 1, n), self.dtype)
+        self._y = np.zeros((S, K + 1, n), self.dtype)
+        self._y[:, K] = 1.0                                       # each segment's end, exactly
 
     def columns(self, g: int) -> slice:
         """Grid g's columns in :meth:`curves` (its points and the repeated end point)."""
@@ -226,14 +237,16 @@ class Reader:
         if n > self.rows:
             raise ValueError(f"at most {self.rows} rows at a time, got {n}")
         S, K = self.segments, self.knots
-        L = np.asarray(logits, self.dtype).reshape(n, S, K)
-        w = L - L.max(axis=-1, keepdims=True)
+        w, mx, y = self._w[..., :n], self._m[..., :n], self._y[..., :n]
+        np.copyto(w, np.asarray(logits).reshape(n, S, K).transpose(1, 2, 0), casting="same_kind")
+        np.max(w, axis=1, keepdims=True, out=mx)                  # softmax over each segment's K
+        w -= mx
         np.exp(w, out=w)
-        w /= w.sum(axis=-1, keepdims=True)
-        y = self._y[:n]
-        np.cumsum(w[..., :-1], axis=-1, out=y[:, :-1].reshape(n, S, K + 1)[..., 1:-1])
+        w /= np.sum(w, axis=1, keepdims=True, out=mx)
+        np.cumsum(w[:, :-1], axis=1, out=y[:, 1:-1])
         pos, fl, idx, lo, hi = self._pos[:n], self._fl[:n], self._idx[:n], self._lo[:n], self._hi[:n]
-        np.matmul(y, self._A, out=pos)                            # positions within each grid
+        for j, (cs, B, _) in enumerate(self._segs):               # positions within each segment
+            np.matmul(y[j].T, B, out=pos[:, cs])
         np.floor(pos, out=fl)
         pos -= fl                                                 # the fraction in its interval
         fl += self._offs[:n]

@@ -155,6 +155,18 @@ def test_warped_training_predicts_and_round_trips_through_the_file(warped, toy, 
     np.testing.assert_allclose(p[key], V.mean(0), atol=1e-12)
     np.testing.assert_allclose(p[key + ("std",)], V.std(0, ddof=1) * m.spread_scale.get("volume_zp", 1.0),
                                rtol=1e-10, atol=1e-14)
+    # every block that is not warped: the members' decoded curves' mean and spread
+    for j in set(range(len(m.blocks))) - {b}:
+        q, pj = m.blocks[j][1], m.pods[j]
+        Rj = pj.mean + pj.scale * (C[:, :, m.slices[j]] @ pj.basis)
+        np.testing.assert_allclose(p[m.blocks[j]], Rj.mean(0), rtol=1e-12, atol=1e-12 * np.abs(Rj).max())
+        np.testing.assert_allclose(p[m.blocks[j] + ("std",)], Rj.std(0, ddof=1) * m.spread_scale.get(q, 1.0),
+                                   rtol=1e-9, atol=1e-12 * np.abs(Rj).max())
+    # one member alone has no spread, on the warped block too
+    one = dataclasses.replace(m, ensemble=network.Ensemble(tuple((W[:1], c[:1]) for W, c in m.ensemble.layers)))
+    p1 = one.predict(toy.X[:4], spread=True, check=False, precision="float64")
+    assert all(np.all(p1[k + ("std",)] == 0) for k in m.blocks)
+    np.testing.assert_allclose(p1[key], V[0], atol=1e-12)
     path = modelfile.save(m, tmp_path / "warped.npz")
     back = modelfile.load(path)
     assert back.warp_knots == 4 and back.warp_layout == m.warp_layout
