@@ -260,17 +260,67 @@ class Reader:
         return hi
 
 
+class CompiledReader(Reader):
+    """A :class:`Reader` whose reads run in one compiled pass per point (numba,
+    :func:`compiled`): the same positions and reads, with the knot values, positions and
+    interpolation in double precision before the result is stored in the curves' dtype."""
+
+    def __init__(self, rows: int, grids, knots: int, dtype=np.float32):
+        super().__init__(rows, grids, knots, dtype)
+        K = self.knots
+        knot, frac, base, length = [], [], [], []
+        j = 0                                              # segment index over all grids
+        for g, (bp, P) in enumerate(self.grids):
+            for k in range(len(bp) - 1):
+                s, e = bp[k], bp[k + 1]
+                i0, f = _segment_grid(s, e, k == len(bp) - 2, K)
+                knot.append(j * (K + 1) + i0)
+                frac.append(f)
+                base.append(np.full(i0.size, float(self._starts[g] + s)))
+                length.append(np.full(i0.size, float(e - s)))
+                j += 1
+        self._tables = (K, np.concatenate(knot).astype(np.uint32), np.concatenate(frac),
+                        np.concatenate(base), np.concatenate(length))
+
+    def __call__(self, logits) -> np.ndarray:
+        n = logits.shape[0]
+        if n > self.rows:
+            raise ValueError(f"at most {self.rows} rows at a time, got {n}")
+        out = self._hi[:n]
+        compiled()(np.ascontiguousarray(logits, self.dtype), self._R[:n], out, *self._tables)
+        return out
+
+
+def compiled():
+    """The compiled read (numba), or None: numba not importable, or ``OOMECH_NO_JIT=1``."""
+    import os
+    if os.environ.get("OOMECH_NO_JIT", "") not in ("", "0"):
+        return None
+    return _kernel()
+
+
+@functools.lru_cache(maxsize=None)
+def _kernel():
+    try:
+        from oomech.surrogate import _warp_jit
+    except ImportError:                                    # pragma: no cover - numba is in the fast extra
+        return None
+    return _warp_jit.read
+
+
 def reader(rows: int, grids, knots: int, dtype=np.float32) -> Reader:
-    """A :class:`Reader`; small ones (up to :data:`CACHED_READER_POINTS` points) are made
-    once per thread and reused, the sixteen most recent kept."""
+    """A :class:`CompiledReader` where :func:`compiled` is available, else a
+    :class:`Reader`; small ones (up to :data:`CACHED_READER_POINTS` points) are made once
+    per thread and reused, the sixteen most recent kept."""
     rows, knots, grids = int(rows), int(knots), _grids(grids)
+    kind = CompiledReader if compiled() is not None else Reader
     if rows * sum(P + 1 for _, P in grids) > CACHED_READER_POINTS:
-        return Reader(rows, grids, knots, dtype)
-    key = (rows, grids, knots, np.dtype(dtype).str)
+        return kind(rows, grids, knots, dtype)
+    key = (kind, rows, grids, knots, np.dtype(dtype).str)
     cache = _local.__dict__.setdefault("readers", {})
     r = cache.pop(key, None)
     if r is None:
-        r = Reader(rows, grids, knots, dtype)
+        r = kind(rows, grids, knots, dtype)
     cache[key] = r                                     # most recent last
     while len(cache) > 16:
         cache.pop(next(iter(cache)))

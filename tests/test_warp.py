@@ -49,12 +49,17 @@ def test_numpy_and_torch_agree_and_torch_is_differentiable():
     assert abs(Lt.grad[idx].item() - fd) < 1e-6 * max(1.0, abs(fd))
 
 
+READERS = [warp.Reader, pytest.param(warp.CompiledReader, marks=pytest.mark.skipif(
+    warp.compiled() is None, reason="numba not installed"))]
+
+
+@pytest.mark.parametrize("kind", READERS)
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
-def test_the_chunked_reader_reads_what_positions_and_read_at_read(dtype):
+def test_the_chunked_reader_reads_what_positions_and_read_at_read(dtype, kind):
     """The prediction's reader (work arrays made once, the end point repeated in place of
-    a clamp, several grids side by side) gives read_at at positions, in its own dtype, for
-    fewer rows than it holds, at the identity warp and where a segment's pieces collapse
-    onto its end."""
+    a clamp, several grids side by side), numpy or compiled, gives read_at at positions,
+    in its own dtype, for fewer rows than it holds, at the identity warp and where a
+    segment's pieces collapse onto its end."""
     K, n = 4, 9
     rng = np.random.default_rng(3)
     L = 3.0 * rng.standard_normal((n, 2 * K))
@@ -67,7 +72,7 @@ def test_the_chunked_reader_reads_what_positions_and_read_at_read(dtype):
     L2 = 2.0 * rng.standard_normal((n, 3 * K))
     R2 = rng.standard_normal((n, P2))
     ref2 = warp.read_at(R2, warp.positions(L2, bps2, K, P2))
-    reader = warp.Reader(n + 3, ((BPS, P), (bps2, P2)), K, dtype)
+    reader = kind(n + 3, ((BPS, P), (bps2, P2)), K, dtype)
     for g, ref_curves in enumerate((R, R2)):
         c = reader.columns(g)
         reader.curves(n)[:, c] = np.concatenate([ref_curves, ref_curves[:, -1:]], axis=1)
@@ -84,6 +89,20 @@ def test_the_chunked_reader_reads_what_positions_and_read_at_read(dtype):
     np.testing.assert_allclose(V2[:, bps2], R2[:, bps2], atol=tol)
     with pytest.raises(ValueError, match="at most 12 rows"):
         reader(np.zeros((13, 5 * K), dtype))
+
+
+def test_the_reader_is_compiled_where_numba_is_and_not_when_switched_off(monkeypatch):
+    grids = ((BPS, P),)
+    assert type(warp.reader(10, grids, 4)) is (warp.Reader if warp.compiled() is None else warp.CompiledReader)
+    if warp.compiled() is not None:          # a NaN logit reads NaN on its segment, never out of the row
+        r = warp.CompiledReader(2, grids, 4)
+        r.curves(2)[:] = 1.0
+        L = np.zeros((2, 8), np.float32)
+        L[1, 5] = np.nan
+        V = r(L)
+        assert np.all(V[0] == 1) and np.all(np.isnan(V[1, BPS[1]:])) and np.all(V[1, :BPS[1]] == 1)
+    monkeypatch.setenv("OOMECH_NO_JIT", "1")
+    assert warp.compiled() is None and type(warp.reader(10, grids, 4)) is warp.Reader
 
 
 def test_small_readers_are_reused_within_a_thread_only():
