@@ -1,8 +1,9 @@
 """numba-compiled warped read (the arithmetic of :class:`oomech.surrogate.warp.Reader`);
 imported only by :func:`oomech.surrogate.warp.compiled`, so numba is imported at first
-use. Per row: the knot values, then the positions, then the reads, each one loop instead
-of a numpy pass per step (about 6 times faster for a single prediction, 1.5 times for
-large batches); compiled code is cached on disk next to this file."""
+use. Within a piece of a segment the warp is linear in the point index, so each point
+costs one multiply-add for its position and one linear interpolation for its value, in
+one loop, in the curves' own precision (mixing float32 values with float64 positions
+costs twice as much per point); compiled code is cached on disk next to this file."""
 import numpy as np
 from numba import njit
 
@@ -10,50 +11,80 @@ _jit = njit(cache=True, nogil=True)
 
 
 @_jit
-def read(logits, R, out, knots, col_knot, col_frac, col_base, col_length):
-    """out[r, c] = R[r] read by linear interpolation at point c's warped position.
+def knot_values(lr, a, K, y):
+    """y_0 = 0 < ... < y_K = 1: the cumulative sums of the softmax of lr[a:a + K]."""
+    mx = np.float64(lr[a])
+    for i in range(1, K):
+        mx = max(mx, np.float64(lr[a + i]))
+    tot = 0.0
+    for i in range(K):
+        e = np.exp(np.float64(lr[a + i]) - mx)
+        y[i + 1] = e
+        tot += e
+    y[0] = 0.0
+    acc = 0.0
+    for i in range(1, K):
+        acc += y[i] / tot
+        y[i] = acc
+    y[K] = 1.0
 
-    The S (K + 1) knot values of a row are, per segment j, the cumulative sums of the
-    softmax of its K = ``knots`` logits (columns j K ... j K + K - 1 of ``logits``), 0
-    first and 1 last. Point c's position in R's columns is col_base[c] + col_length[c]
-    (y_q (1 - f) + y_(q+1) f), q = ``col_knot[c]`` the index of the knot value below it
-    and f = ``col_frac[c]`` its fraction of the piece (:func:`oomech.surrogate.warp.
-    _segment_grid`); the base is its grid's first column plus its segment's start.
-    Indices derived from positions are unsigned (no negative-index wraparound)."""
-    n, m = out.shape
-    K = knots
-    S = logits.shape[1] // K
-    y = np.empty(S * (K + 1))
-    pos = np.empty(m)
-    for r in range(n):
+
+@_jit
+def read32(logits, R, out, knots, seg_first, seg_base, seg_length, piece_first, piece_stop):
+    """out[r, c] = R[r] read by linear interpolation at point c's warped position (float32).
+
+    Segment j's knot values y are :func:`knot_values` of its K = ``knots`` logits
+    (columns j K ... j K + K - 1 of ``logits``). Its point x = c - seg_first[j] (output
+    column c) lies in piece i (output columns piece_first[j K + i] ... piece_stop[j K + i]
+    - 1) at tau = x K / L, L = seg_length[j], so its position in R's columns is
+    seg_base[j] + L (y_i + (tau - i) d) = seg_base[j] + L (y_i - i d) + K d x,
+    d = y_(i+1) - y_i (the base is its grid's first column plus the segment's start).
+    Indices derived from positions are unsigned (no negative-index wraparound); a piece
+    whose ends are not inside the row (NaN logits) reads NaN."""
+    K, S = knots, seg_length.shape[0]
+    y = np.empty(K + 1)
+    for r in range(out.shape[0]):
         lr, Rr, orow = logits[r], R[r], out[r]
+        last = np.float32(Rr.shape[0] - 1)
         for j in range(S):
-            a, b = j * K, j * (K + 1)
-            mx = np.float64(lr[a])
-            for i in range(1, K):
-                mx = max(mx, np.float64(lr[a + i]))
-            tot = 0.0
+            knot_values(lr, j * K, K, y)
+            L, x0 = seg_length[j], seg_first[j]
             for i in range(K):
-                e = np.exp(np.float64(lr[a + i]) - mx)
-                y[b + i + 1] = e
-                tot += e
-            y[b] = 0.0
-            acc = 0.0
-            for i in range(1, K):
-                acc += y[b + i] / tot
-                y[b + i] = acc
-            y[b + K] = 1.0
-        for c in range(m):
-            q = col_knot[c]
-            f = col_frac[c]
-            pos[c] = col_base[c] + col_length[c] * (y[q] * (1.0 - f) + y[q + np.uint32(1)] * f)
+                d = y[i + 1] - y[i]
+                A, B = np.float32(seg_base[j] + L * (y[i] - i * d)), np.float32(K * d)
+                ca, cb = piece_first[j * K + i], piece_stop[j * K + i]
+                if cb > ca and not (A + B * np.float32(ca - x0) >= 0 and A + B * np.float32(cb - 1 - x0) < last):
+                    orow[ca:cb] = np.nan             # linear in c: the ends bound the positions
+                    continue
+                for c in range(ca, cb):
+                    p = A + B * np.float32(c - x0)
+                    i0 = np.uint32(p)                # p >= 0: truncation is the floor
+                    t = p - np.float32(i0)
+                    lo = Rr[i0]
+                    orow[c] = lo + t * (Rr[i0 + np.uint32(1)] - lo)
+
+
+@_jit
+def read64(logits, R, out, knots, seg_first, seg_base, seg_length, piece_first, piece_stop):
+    """:func:`read32` in float64."""
+    K, S = knots, seg_length.shape[0]
+    y = np.empty(K + 1)
+    for r in range(out.shape[0]):
+        lr, Rr, orow = logits[r], R[r], out[r]
         last = np.float64(Rr.shape[0] - 1)
-        for c in range(m):
-            p = pos[c]
-            if not (p >= 0.0 and p < last):          # never outside the row, even for NaN logits
-                orow[c] = np.nan
-                continue
-            i0 = np.uint32(p)                        # positions are >= 0: truncation is the floor
-            t = p - np.float64(i0)
-            lo = Rr[i0]
-            orow[c] = lo + t * (Rr[i0 + np.uint32(1)] - lo)
+        for j in range(S):
+            knot_values(lr, j * K, K, y)
+            L, x0 = seg_length[j], seg_first[j]
+            for i in range(K):
+                d = y[i + 1] - y[i]
+                A, B = seg_base[j] + L * (y[i] - i * d), K * d
+                ca, cb = piece_first[j * K + i], piece_stop[j * K + i]
+                if cb > ca and not (A + B * np.float64(ca - x0) >= 0 and A + B * np.float64(cb - 1 - x0) < last):
+                    orow[ca:cb] = np.nan             # linear in c: the ends bound the positions
+                    continue
+                for c in range(ca, cb):
+                    p = A + B * np.float64(c - x0)
+                    i0 = np.uint32(p)
+                    t = p - np.float64(i0)
+                    lo = Rr[i0]
+                    orow[c] = lo + t * (Rr[i0 + np.uint32(1)] - lo)

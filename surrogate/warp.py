@@ -268,31 +268,33 @@ class CompiledReader(Reader):
     def __init__(self, rows: int, grids, knots: int, dtype=np.float32):
         super().__init__(rows, grids, knots, dtype)
         K = self.knots
-        knot, frac, base, length = [], [], [], []
-        j = 0                                              # segment index over all grids
+        first, base, length, pieces = [], [], [], []
         for g, (bp, P) in enumerate(self.grids):
             for k in range(len(bp) - 1):
                 s, e = bp[k], bp[k + 1]
-                i0, f = _segment_grid(s, e, k == len(bp) - 2, K)
-                knot.append(j * (K + 1) + i0)
-                frac.append(f)
-                base.append(np.full(i0.size, float(self._starts[g] + s)))
-                length.append(np.full(i0.size, float(e - s)))
-                j += 1
-        self._tables = (K, np.concatenate(knot).astype(np.uint32), np.concatenate(frac),
-                        np.concatenate(base), np.concatenate(length))
+                i0, _ = _segment_grid(s, e, k == len(bp) - 2, K)
+                c0 = int(self._outs[g]) + s                 # the segment's first output column
+                first.append(c0)
+                base.append(float(self._starts[g] + s))
+                length.append(float(e - s))
+                # each piece's points: a contiguous run of the segment's (i0 rises)
+                pieces.append(c0 + np.searchsorted(i0, np.arange(K + 1)))
+        edges = np.array(pieces, np.intp)
+        self._tables = (K, np.array(first, np.intp), np.array(base), np.array(length),
+                        edges[:, :-1].ravel().copy(), edges[:, 1:].ravel().copy())
 
     def __call__(self, logits) -> np.ndarray:
         n = logits.shape[0]
         if n > self.rows:
             raise ValueError(f"at most {self.rows} rows at a time, got {n}")
         out = self._hi[:n]
-        compiled()(np.ascontiguousarray(logits, self.dtype), self._R[:n], out, *self._tables)
+        compiled()[self.dtype == np.float64](np.ascontiguousarray(logits, self.dtype), self._R[:n], out, *self._tables)
         return out
 
 
 def compiled():
-    """The compiled read (numba), or None: numba not importable, or ``OOMECH_NO_JIT=1``."""
+    """The compiled reads (numba; float32, float64), or None: numba not importable, or
+    ``OOMECH_NO_JIT=1``."""
     import os
     if os.environ.get("OOMECH_NO_JIT", "") not in ("", "0"):
         return None
@@ -305,7 +307,7 @@ def _kernel():
         from oomech.surrogate import _warp_jit
     except ImportError:                                    # pragma: no cover - numba is in the fast extra
         return None
-    return _warp_jit.read
+    return _warp_jit.read32, _warp_jit.read64
 
 
 def reader(rows: int, grids, knots: int, dtype=np.float32) -> Reader:
