@@ -95,7 +95,8 @@ class Surrogate:
     @property
     def n_outputs(self) -> int:
         """The network's outputs: coefficients, warp logits, smooth coefficients."""
-        return int(self.coef_scale.size) + sum(sl.stop - sl.start for _, sl in self.warp_layout + self.residual_layout)
+        from oomech.surrogate import warp
+        return warp.n_outputs(self.coef_scale.size, self.warp_layout, self.residual_layout)
 
     @functools.cached_property
     def _warped_blocks(self) -> frozenset:

@@ -75,9 +75,8 @@ def load(path):
         bps = {t: arrays[f"breakpoints{j}"] for j, t in enumerate(h["tags"])}
         blocks = tuple(tuple(b) for b in h["blocks"])
         wl = warp.layout(blocks, bps, wq + rq, knots, start=k)
-        n_out = k + sum(s.stop - s.start for _, s in wl)
-        rl = warp.residual_layout(blocks, [p.modes for p in pods], rq, sm, knots, start=n_out)
-        n_out += sum(s.stop - s.start for _, s in rl)
+        rl = warp.residual_layout(blocks, [p.modes for p in pods], rq, sm, knots, start=warp.n_outputs(k, wl))
+        n_out = warp.n_outputs(k, wl, rl)
         problems = []
         if any(a.shape != (d,) for a in (box.low, box.high, box.log)):
             problems.append(f"box arrays must have shape ({d},)")

@@ -122,7 +122,7 @@ def train(cs: CurveSet, options: TrainOptions = TrainOptions(), progress=None, s
     selection = tuple(options.warp_quantities) + tuple(options.residual_warp_quantities)
     wl = warp.layout(keys, cs.breakpoints, selection, options.warp_knots, start=int(scale.size))
     rl = warp.residual_layout(keys, [p.modes for p in pods], options.residual_warp_quantities, options.smooth_modes,
-                              options.warp_knots, start=int(scale.size) + sum(s.stop - s.start for _, s in wl))
+                              options.warp_knots, start=warp.n_outputs(scale.size, wl))
     if options.warp_knots and not wl:
         log.warning("warp_quantities %s select no block of this campaign: trained without warps",
                     ", ".join(selection))
@@ -216,8 +216,7 @@ def _start_from(start, keys, scale, wl, rl, options: TrainOptions):
         raise InputError("start", f"the model to continue from has {start.ensemble.members} members of hidden "
                                   f"layers {hidden}, this training {options.config.members} of "
                                   f"{tuple(options.config.hidden)}")
-    n_out = int(scale.size) + sum(s.stop - s.start for _, s in wl + rl)
-    return start.ensemble.with_outputs(n_out, cols)
+    return start.ensemble.with_outputs(warp.n_outputs(scale.size, wl, rl), cols)
 
 
 def warped_targets(cs: CurveSet, keys, pods, scale, wl) -> np.ndarray:
@@ -266,7 +265,7 @@ def _warp_head(keys, pods, scale, breakpoints, wl, rl, knots):
             else:
                 parts.append((V - m_s) / root)
         return torch.cat(parts, -1)
-    return head, int(scale.size) + sum(s.stop - s.start for _, s in wl + rl)
+    return head, warp.n_outputs(scale.size, wl, rl)
 
 
 def scale_spread(model, cs: CurveSet):

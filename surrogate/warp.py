@@ -76,6 +76,12 @@ def residual_layout(blocks, modes, selection, smooth_modes: int, knots: int, sta
     return tuple(out)
 
 
+def n_outputs(coefficients: int, *layouts) -> int:
+    """The network's outputs: its ``coefficients`` POD coefficients, then the columns that
+    the :func:`layout` and :func:`residual_layout` results ``layouts`` name."""
+    return int(coefficients) + sum(sl.stop - sl.start for lay in layouts for _, sl in lay)
+
+
 def _check(breakpoints, points: int):
     bp = np.asarray(breakpoints, int)
     if bp.ndim != 1 or bp.size < 2 or bp[0] != 0 or bp[-1] != points - 1 or np.any(np.diff(bp) <= 0):
