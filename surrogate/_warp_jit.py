@@ -30,8 +30,9 @@ def knot_values(lr, a, K, y):
 
 
 @_jit
-def read32(logits, R, out, knots, seg_first, seg_base, seg_length, piece_first, piece_stop):
-    """out[r, c] = R[r] read by linear interpolation at point c's warped position (float32).
+def read(logits, R, out, knots, seg_first, seg_base, seg_length, piece_first, piece_stop):
+    """out[r, c] = R[r] read by linear interpolation at point c's warped position, in R's
+    precision.
 
     Segment j's knot values y are :func:`knot_values` of its K = ``knots`` logits
     (columns j K ... j K + K - 1 of ``logits``). Its point x = c - seg_first[j] (output
@@ -41,50 +42,25 @@ def read32(logits, R, out, knots, seg_first, seg_base, seg_length, piece_first, 
     d = y_(i+1) - y_i (the base is its grid's first column plus the segment's start).
     Indices derived from positions are unsigned (no negative-index wraparound); a piece
     whose ends are not inside the row (NaN logits) reads NaN."""
+    ft = R.dtype.type
     K, S = knots, seg_length.shape[0]
     y = np.empty(K + 1)
     for r in range(out.shape[0]):
         lr, Rr, orow = logits[r], R[r], out[r]
-        last = np.float32(Rr.shape[0] - 1)
+        last = ft(Rr.shape[0] - 1)
         for j in range(S):
             knot_values(lr, j * K, K, y)
             L, x0 = seg_length[j], seg_first[j]
             for i in range(K):
                 d = y[i + 1] - y[i]
-                A, B = np.float32(seg_base[j] + L * (y[i] - i * d)), np.float32(K * d)
+                A, B = ft(seg_base[j] + L * (y[i] - i * d)), ft(K * d)
                 ca, cb = piece_first[j * K + i], piece_stop[j * K + i]
-                if cb > ca and not (A + B * np.float32(ca - x0) >= 0 and A + B * np.float32(cb - 1 - x0) < last):
+                if cb > ca and not (A + B * ft(ca - x0) >= 0 and A + B * ft(cb - 1 - x0) < last):
                     orow[ca:cb] = np.nan             # linear in c: the ends bound the positions
                     continue
                 for c in range(ca, cb):
-                    p = A + B * np.float32(c - x0)
+                    p = A + B * ft(c - x0)
                     i0 = np.uint32(p)                # p >= 0: truncation is the floor
-                    t = p - np.float32(i0)
-                    lo = Rr[i0]
-                    orow[c] = lo + t * (Rr[i0 + np.uint32(1)] - lo)
-
-
-@_jit
-def read64(logits, R, out, knots, seg_first, seg_base, seg_length, piece_first, piece_stop):
-    """:func:`read32` in float64."""
-    K, S = knots, seg_length.shape[0]
-    y = np.empty(K + 1)
-    for r in range(out.shape[0]):
-        lr, Rr, orow = logits[r], R[r], out[r]
-        last = np.float64(Rr.shape[0] - 1)
-        for j in range(S):
-            knot_values(lr, j * K, K, y)
-            L, x0 = seg_length[j], seg_first[j]
-            for i in range(K):
-                d = y[i + 1] - y[i]
-                A, B = seg_base[j] + L * (y[i] - i * d), K * d
-                ca, cb = piece_first[j * K + i], piece_stop[j * K + i]
-                if cb > ca and not (A + B * np.float64(ca - x0) >= 0 and A + B * np.float64(cb - 1 - x0) < last):
-                    orow[ca:cb] = np.nan             # linear in c: the ends bound the positions
-                    continue
-                for c in range(ca, cb):
-                    p = A + B * np.float64(c - x0)
-                    i0 = np.uint32(p)
-                    t = p - np.float64(i0)
+                    t = p - ft(i0)
                     lo = Rr[i0]
                     orow[c] = lo + t * (Rr[i0 + np.uint32(1)] - lo)

@@ -294,13 +294,12 @@ class CompiledReader(Reader):
         if n > self.rows:
             raise ValueError(f"at most {self.rows} rows at a time, got {n}")
         out = self._hi[:n]
-        compiled()[self.dtype == np.float64](np.ascontiguousarray(logits, self.dtype), self._R[:n], out, *self._tables)
+        compiled()(np.ascontiguousarray(logits, self.dtype), self._R[:n], out, *self._tables)
         return out
 
 
 def compiled():
-    """The compiled reads (numba; float32, float64), or None: numba not importable, or
-    ``OOMECH_NO_JIT=1``."""
+    """The compiled read (numba), or None: numba not importable, or ``OOMECH_NO_JIT=1``."""
     import os
     if os.environ.get("OOMECH_NO_JIT", "") not in ("", "0"):
         return None
@@ -313,7 +312,7 @@ def _kernel():
         from oomech.surrogate import _warp_jit
     except ImportError:                                    # pragma: no cover - numba is in the fast extra
         return None
-    return _warp_jit.read32, _warp_jit.read64
+    return _warp_jit.read
 
 
 def reader(rows: int, grids, knots: int, dtype=np.float32) -> Reader:
