@@ -10,7 +10,6 @@ time for that model's 1064 warped points.
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import time
 

@@ -2,8 +2,8 @@
 imported only by :func:`oomech.surrogate.warp.compiled`, so numba is imported at first
 use. Within a piece of a segment the warp is linear in the point index, so each point
 costs one multiply-add for its position and one linear interpolation for its value, in
-one loop, in the curves' own precision (mixing float32 values with float64 positions
-costs twice as much per point); compiled code is cached on disk next to this file."""
+one loop, in the curves' own precision (float32 values with float64 positions cost
+1.1-1.3 times as much per point); compiled code is cached on disk next to this file."""
 import numpy as np
 from numba import njit
 
