@@ -290,8 +290,8 @@ class Surrogate:
         ((breakpoints, points), ...), their logit columns, and per dtype their decoders
         (modes, P + 1) and the whole-warped ones' means (P + 1,) ((index among them, mean),
         ...), both with the end point repeated (:class:`oomech.surrogate.warp.Reader`; a
-        residual warp's mean stays on the fixed grid), per output point the squared spread scale / (M - 1), and per
-        residual block (its index among them, its smooth coefficients' columns, its mean
+        residual warp's mean stays on the fixed grid), per output point the squared spread
+        scale / (M - 1), and per residual block (its index among them, its smooth coefficients' columns, its mean
         (P,) and the decoder (smooth modes, P) of its leading modes))."""
         M = self.ensemble.members
         bs = tuple(b for b, _ in self.warp_layout)

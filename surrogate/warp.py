@@ -162,8 +162,9 @@ def read_at(R, pos) -> np.ndarray:
 def _segments(grids: tuple, knots: int, dtype) -> tuple:
     """The positions of several grids side by side, one product per segment: ((its points'
     columns in the outputs, the (K + 1, points) block of its grid's :func:`_interpolation`
-    matrix, its start), ...) for every segment of every grid in order (each point depends on its own segment's knot values only, so the
-    blocks are all that is not zero of one product for all grids)."""
+    matrix, its start), ...) for every segment of every grid in order (each point depends
+    on its own segment's knot values only, so the blocks are all that is not zero of one
+    product for all grids)."""
     out, c = [], 0
     for bp, P in grids:
         A, _ = _interpolation(bp, knots, P)
@@ -203,15 +204,21 @@ class Reader:
         Ps = [P for _, P in self.grids]
         self.segments = sum(len(bp) - 1 for bp, _ in self.grids)
         self.width = sum(Ps) + len(Ps)                            # every grid's points and its pad
-        n, S, K = self.rows, self.segments, self.knots
+        n = self.rows
         if n * self.width >= (2 ** 24 if self.dtype == np.float32 else 2 ** 53):
             raise ValueError(f"{n} rows of {self.width} points: flat indices would not be exact in {self.dtype}")
         self._starts = np.cumsum([0] + [P + 1 for P in Ps])[:-1]  # each grid's first column in curves
         self._outs = np.cumsum([0] + Ps)[:-1]                     # and in the outputs
+        self._R = np.empty((n, self.width), self.dtype)
+        self._hi = np.empty((n, sum(Ps)), self.dtype)              # the warped values
+        self._prepare()
+
+    def _prepare(self):
+        """The numpy read's work arrays and tables."""
+        n, S, K, Ps = self.rows, self.segments, self.knots, [P for _, P in self.grids]
         self._segs = _segments(self.grids, K, self.dtype.type)
         m = sum(Ps)
-        self._R = np.empty((n, self.width), self.dtype)
-        self._pos, self._fl, self._lo, self._hi = (np.empty((n, m), self.dtype) for _ in range(4))
+        self._pos, self._fl, self._lo = (np.empty((n, m), self.dtype) for _ in range(3))
         self._idx = np.empty((n, m), np.intp)
         # the flat index of a point's position's first column: its row's, its grid's and
         # its segment's start (the products give positions within the segment)
@@ -267,12 +274,13 @@ class Reader:
 
 
 class CompiledReader(Reader):
-    """A :class:`Reader` whose reads run in one compiled pass per point (numba,
-    :func:`compiled`): the same positions and reads, with the knot values, positions and
-    interpolation in double precision before the result is stored in the curves' dtype."""
+    """A :class:`Reader` whose reads run in one compiled loop per row (numba,
+    :func:`compiled`): the same positions and reads, the knot values in double precision,
+    the positions and the interpolation in the curves' dtype."""
 
-    def __init__(self, rows: int, grids, knots: int, dtype=np.float32):
-        super().__init__(rows, grids, knots, dtype)
+    def _prepare(self):
+        """The compiled read's tables: per segment its first output column, its first
+        column in :meth:`curves` and its length, per piece its output columns."""
         K = self.knots
         first, base, length, pieces = [], [], [], []
         for g, (bp, P) in enumerate(self.grids):
