@@ -30,6 +30,30 @@ def knot_values(lr, a, K, y):
 
 
 @_jit
+def read_row(lr, Rr, orow, knots, seg_first, seg_base, seg_length, piece_first, piece_stop, y):
+    """One row of :func:`read` (``y``: (K + 1,) work array)."""
+    ft = Rr.dtype.type
+    K, S = knots, seg_length.shape[0]
+    last = ft(Rr.shape[0] - 1)
+    for j in range(S):
+        knot_values(lr, j * K, K, y)
+        L, x0 = seg_length[j], seg_first[j]
+        for i in range(K):
+            d = y[i + 1] - y[i]
+            A, B = ft(seg_base[j] + L * (y[i] - i * d)), ft(K * d)
+            ca, cb = piece_first[j * K + i], piece_stop[j * K + i]
+            if cb > ca and not (A + B * ft(ca - x0) >= 0 and A + B * ft(cb - 1 - x0) < last):
+                orow[ca:cb] = np.nan                 # linear in c: the ends bound the positions
+                continue
+            for c in range(ca, cb):
+                p = A + B * ft(c - x0)
+                i0 = np.uint32(p)                    # p >= 0: truncation is the floor
+                t = p - ft(i0)
+                lo = Rr[i0]
+                orow[c] = lo + t * (Rr[i0 + np.uint32(1)] - lo)
+
+
+@_jit
 def read(logits, R, out, knots, seg_first, seg_base, seg_length, piece_first, piece_stop):
     """out[r, c] = R[r] read by linear interpolation at point c's warped position, in R's
     precision.
@@ -42,25 +66,48 @@ def read(logits, R, out, knots, seg_first, seg_base, seg_length, piece_first, pi
     d = y_(i+1) - y_i (the base is its grid's first column plus the segment's start).
     Indices derived from positions are unsigned (no negative-index wraparound); a piece
     whose ends are not inside the row (NaN logits) reads NaN."""
-    ft = R.dtype.type
-    K, S = knots, seg_length.shape[0]
-    y = np.empty(K + 1)
+    y = np.empty(knots + 1)
     for r in range(out.shape[0]):
-        lr, Rr, orow = logits[r], R[r], out[r]
-        last = ft(Rr.shape[0] - 1)
-        for j in range(S):
-            knot_values(lr, j * K, K, y)
-            L, x0 = seg_length[j], seg_first[j]
-            for i in range(K):
-                d = y[i + 1] - y[i]
-                A, B = ft(seg_base[j] + L * (y[i] - i * d)), ft(K * d)
-                ca, cb = piece_first[j * K + i], piece_stop[j * K + i]
-                if cb > ca and not (A + B * ft(ca - x0) >= 0 and A + B * ft(cb - 1 - x0) < last):
-                    orow[ca:cb] = np.nan             # linear in c: the ends bound the positions
-                    continue
-                for c in range(ca, cb):
-                    p = A + B * ft(c - x0)
-                    i0 = np.uint32(p)                # p >= 0: truncation is the floor
-                    t = p - ft(i0)
-                    lo = Rr[i0]
-                    orow[c] = lo + t * (Rr[i0 + np.uint32(1)] - lo)
+        read_row(logits[r], R[r], out[r], knots, seg_first, seg_base, seg_length, piece_first, piece_stop, y)
+
+
+@_jit
+def member_stats(logits, lcols, R, r0, smooth, scol, post, colmap, f2, member, spread, curves, std,
+                 knots, seg_first, seg_base, seg_length, piece_first, piece_stop):
+    """Rows r0 ... r0 + k - 1 of a batch, every member's curves read and reduced in one pass.
+
+    ``logits`` (M, n, outputs) are the network's outputs, ``lcols`` the warp logits'
+    columns, R (M k, width) the decoded curves (member b's row r at b k + r), ``smooth``
+    (M, k, points) the smooth parts that output column c adds from its column ``scol[c]``
+    (none where it is negative). Writes the members' mean, or member ``member``'s curve
+    (``member`` >= 0), plus ``post[c]`` into curves[r0 + r, colmap[c]] and, with
+    ``spread``, sqrt(f2[c] sum_b (v_b - mean)^2) into std[r0 + r, colmap[c]] (two passes
+    over the members, the sums in double precision)."""
+    M = logits.shape[0]
+    k = R.shape[0] // M
+    m, nl = colmap.shape[0], lcols.shape[0]
+    lg = np.empty(nl, R.dtype)
+    V = np.empty((M, m), R.dtype)
+    y = np.empty(knots + 1)
+    for r in range(k):
+        for b in range(M):
+            for q in range(nl):
+                lg[q] = logits[b, r0 + r, lcols[q]]
+            vb = V[b]
+            read_row(lg, R[b * k + r], vb, knots, seg_first, seg_base, seg_length, piece_first, piece_stop, y)
+            for c in range(m):
+                s = scol[c]
+                if s >= 0:
+                    vb[c] += smooth[b, r, s]
+        for c in range(m):
+            acc = 0.0
+            for b in range(M):
+                acc += V[b, c]
+            mu = acc / M
+            curves[r0 + r, colmap[c]] = (mu if member < 0 else V[member, c]) + post[c]
+            if spread:
+                ss = 0.0
+                for b in range(M):
+                    d = V[b, c] - mu
+                    ss += d * d
+                std[r0 + r, colmap[c]] = np.sqrt(f2[c] * ss)

@@ -275,14 +275,7 @@ class Surrogate:
             if spread:                       # one member: no spread, the warped blocks' included
                 std[...] = 0.0
         if self.warp_layout:
-            _, parts = self._decoder[dt]
-            out = {}
-            for b, (cols, _) in enumerate(parts):
-                if b in self._warped_blocks:
-                    out[self.blocks[b]] = curves[:, cols]
-                    if spread:
-                        out[self.blocks[b] + ("std",)] = std[:, cols]
-            self._warped(out, C, logits, spread, member)
+            self._warped(curves, std, C, logits, member)
 
     @functools.cached_property
     def _warp_plan(self) -> tuple:
@@ -313,11 +306,33 @@ class Surrogate:
                                        f2.astype(dt), tuple((g, sl, m.astype(dt), D1.astype(dt)) for g, sl, m, D1 in res))
                                   for dt in (np.float64, np.float32)}
 
-    def _warped(self, out, C, logits, spread, member, chunk_points: int = 1 << 17):
-        """Overwrite the warped blocks of ``out`` (in place): each member's curve is read
-        at its own warped positions, so the mean and spread are over the warped curves.
-        All warped blocks go through one :class:`~oomech.surrogate.warp.Reader`, as many
-        rows at a time as keep its work arrays near ``chunk_points`` points (in cache)."""
+    @functools.cached_property
+    def _warp_columns(self) -> tuple:
+        """For the compiled reduction (:func:`oomech.surrogate._warp_jit.member_stats`): per
+        warped output point its column in the shared array, its column among the residual
+        blocks' smooth parts (-1: none) and per residual block (index among the warped
+        ones, first column there)."""
+        bs, grids, _, _ = self._warp_plan
+        _, parts = self._decoder[np.float64]
+        smooth = dict(self.residual_layout)
+        colmap, scol, soff, a = [], [], [], 0
+        for g, (b, (_, P)) in enumerate(zip(bs, grids)):
+            colmap.append(np.arange(parts[b][0].start, parts[b][0].stop))
+            if b in smooth:
+                scol.append(np.arange(a, a + P))
+                soff.append((g, a))
+                a += P
+            else:
+                scol.append(np.full(P, -1))
+        return np.concatenate(colmap).astype(np.intp), np.concatenate(scol).astype(np.intp), tuple(soff), a
+
+    def _warped(self, curves, std, C, logits, member, chunk_points: int = 1 << 17):
+        """Write the warped blocks' curves into ``curves`` and, unless ``std`` is None,
+        their spread into ``std`` (both (n, all points)): each member's curve is read at its
+        own warped positions, so the mean and spread are over the warped curves. All warped
+        blocks go through one :class:`~oomech.surrogate.warp.Reader`, as many rows at a time
+        as keep its work arrays near ``chunk_points`` points (in cache); with the compiled
+        read the members' curves are read and reduced in one compiled pass per row."""
         from oomech.surrogate import warp
 
         M, n = C.shape[:2]
@@ -329,9 +344,25 @@ class Surrogate:
         rd = warp.reader(M * c, grids, self.warp_knots, dt)
         cols = [rd.columns(g) for g in range(len(bs))]
         outs = [rd.outputs(g) for g in range(len(bs))]
-        smooth_mean = {g: m_b for g, _, m_b, _ in residual}
-        buf = np.empty((c, m), dt)
-        sbuf = {g: np.empty((M, c, D1.shape[1]), dt) for g, _, _, D1 in residual}
+        spread = std is not None and M > 1
+        fused = isinstance(rd, warp.CompiledReader)
+        if fused:
+            colmap, scol, soff, m_res = self._warp_columns
+            post = np.zeros(m, dt)
+            for g, _, m_b, _ in residual:
+                post[outs[g]] = m_b
+            sbuf = np.empty((M, c, max(m_res, 1)), dt)
+            soff = dict(soff)
+        else:
+            smooth_mean = {g: m_b for g, _, m_b, _ in residual}
+            _, parts = self._decoder[dt]
+            out = {}
+            for b in bs:
+                out[self.blocks[b]] = curves[:, parts[b][0]]
+                if spread:
+                    out[self.blocks[b] + ("std",)] = std[:, parts[b][0]]
+            buf = np.empty((c, m), dt)
+            sbuf = {g: np.empty((M, c, D1.shape[1]), dt) for g, _, _, D1 in residual}
         for r0 in range(0, n, c):
             r = slice(r0, min(r0 + c, n))
             k = r.stop - r.start
@@ -340,6 +371,12 @@ class Surrogate:
                 np.matmul(C[:, r, self.slices[b]], Ds[g], out=R[:, :, cols[g]])
             for g, mean_g in whole:
                 R[:, :, cols[g]] += mean_g
+            if fused:
+                for g, sl, _, D1 in residual:        # the smooth part, on the fixed grid
+                    np.matmul(logits[:, r, sl], D1, out=sbuf[:, :k, soff[g]:soff[g] + D1.shape[1]])
+                rd.member_stats(logits, lcols, r0, k, sbuf[:, :k], scol, post, colmap, f2,
+                                -1 if member is None else int(member), spread, curves, std)
+                continue
             V = rd(logits[:, r].take(lcols, axis=-1).reshape(M * k, -1)).reshape(M, k, m)
             for g, sl, _, D1 in residual:            # the smooth part, on the fixed grid
                 sm = np.matmul(logits[:, r, sl], D1, out=sbuf[g][:, :k])
@@ -351,7 +388,7 @@ class Surrogate:
                     np.add(pick[:, outs[g]], smooth_mean[g], out=out[self.blocks[b]][r])
                 else:
                     out[self.blocks[b]][r] = pick[:, outs[g]]
-            if spread and M > 1:
+            if spread:
                 V -= mean
                 V *= V
                 d = np.sum(V, axis=0, out=buf[:k])

@@ -306,6 +306,16 @@ class CompiledReader(Reader):
         return out
 
 
+    def member_stats(self, logits, lcols, r0, k, smooth, scol, post, colmap, f2, member, spread, curves, std):
+        """The members' curves of the k rows from r0 (decoded into :meth:`curves`, member
+        b's row r at b k + r) read and reduced into ``curves`` and ``std`` in one compiled
+        pass per row (:func:`oomech.surrogate._warp_jit.member_stats`, whose arguments
+        these are; ``std`` None: no spread)."""
+        M = logits.shape[0]
+        _kernel_stats()(logits, lcols, self._R[:M * k], int(r0), smooth, scol, post, colmap, f2, int(member),
+                        bool(spread and std is not None), curves, curves if std is None else std, *self._tables)
+
+
 def compiled():
     """The compiled read (numba), or None: numba not importable, or ``OOMECH_NO_JIT=1``."""
     import os
@@ -321,6 +331,11 @@ def _kernel():
     except ImportError:                                    # pragma: no cover - numba is in the fast extra
         return None
     return _warp_jit.read
+
+
+def _kernel_stats():
+    from oomech.surrogate import _warp_jit
+    return _warp_jit.member_stats
 
 
 def reader(rows: int, grids, knots: int, dtype=np.float32) -> Reader:

@@ -353,6 +353,38 @@ def test_residual_warp_is_a_smooth_part_plus_a_warped_rest_in_numpy_and_torch(re
     assert all(np.array_equal(p[k], q[k]) for k in p)
 
 
+@pytest.mark.skipif(warp.compiled() is None, reason="numba not installed")
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+def test_the_compiled_reduction_predicts_what_numpy_does(residual, toy, monkeypatch, precision):
+    """The members' warped curves read and reduced in one compiled pass (mean, one
+    member, spread; a residual and a whole-warped block) against the numpy passes, on a
+    batch that spans several chunks."""
+    import functools
+
+    from oomech.surrogate.model import Surrogate
+
+    m = residual.model
+    assert {m.blocks[b][0] for b, _ in m.warp_layout} == {"compression_cyclic", "compression_relaxation"}
+    X = toy.X[np.arange(40) % toy.n]
+    points = sum(p.mean.size for b, p in enumerate(m.pods) if b in m._warped_blocks)
+    # three rows per chunk: the reduction's row offsets within a thread's rows
+    monkeypatch.setattr(Surrogate, "_warped", functools.partialmethod(Surrogate._warped,
+                                                                      chunk_points=3 * m.ensemble.members * points))
+    tol = 1e-12 if precision == "float64" else 2e-6
+    for member in (None, 1):
+        got = m.predict(X, spread=True, check=False, precision=precision, member=member)
+        with monkeypatch.context() as mp:
+            mp.setenv("OOMECH_NO_JIT", "1")
+            want = m.predict(X, spread=True, check=False, precision=precision, member=member)
+        assert set(got) == set(want)
+        for key in want:
+            assert np.all(np.isfinite(got[key]))
+            scale = np.abs(want[key if key[-1] != "std" else key[:2]]).max()     # the curve's size
+            np.testing.assert_allclose(got[key], want[key], rtol=0, atol=tol * scale, err_msg=str((key, member)))
+        warped = [m.blocks[b] for b, _ in m.warp_layout]
+        assert all(np.abs(got[k + ("std",)]).max() > 0 for k in warped)          # the spread is there
+
+
 def test_a_residual_warp_added_to_a_model_starts_exactly_where_it_stopped(warped, residual, toy):
     """At zero logits and zero smooth coefficients a residual warp is the plain POD
     expansion: continued from a model without it, the curves are that model's."""
