@@ -68,11 +68,14 @@ PRESETS = {
     "smoke": Preset("smoke", "datasets/reference/run/campaign.nc", False, "datasets/reference/surrogate.npz",
                     5, 4000, 1, 1, "coarse", 20, (("indentation", "relaxation"),), False),
     # the same path on the accurate time integration: the gridded reference campaign and its
-    # surrogate; the synthetic data and every FOM run take the campaign's solver table
+    # surrogate; the synthetic data and every FOM run take the campaign's solver table. The
+    # relaxations' ZP curves warped whole, the cycles' as a residual (16 of 76 held-out
+    # samples above 0.3 pp against 21 without, benchmarks/surrogate_splits_rwarp8.json)
     "accurate": Preset("accurate", "datasets/reference/gridded/run/campaign.nc", False,
-                       "datasets/reference/gridded/surrogate_warp8.npz", 5, 6000, 3, 1, "coarse", 100,
+                       "datasets/reference/gridded/surrogate_rwarp8.npz", 5, 6000, 3, 1, "coarse", 100,
                        discrepancy=False, rom=False, hidden=(256, 256, 256, 256, 256), warp_knots=8,
-                       later_epochs=3000, later_stages=2),
+                       later_epochs=3000, later_stages=2,
+                       residual_warp=("compression_cyclic/volume_zp", "indentation_cyclic/volume_zp")),
 }
 
 

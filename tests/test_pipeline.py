@@ -71,8 +71,14 @@ def test_the_accurate_preset_runs_on_the_accurate_fom(tmp_path):
         r = pipeline.Runner(p, tmp_path / "p")
         info = r.surrogate(r.dataset())
         assert info["reused"] == str(model)
+        # the relaxations' ZP curves warped whole, the cycles' as a residual
         assert [m.blocks[b] for b, _ in m.warp_layout] == [("compression_relaxation", "volume_zp"),
-                                                            ("indentation_relaxation", "volume_zp")]
+                                                            ("compression_cyclic", "volume_zp"),
+                                                            ("indentation_relaxation", "volume_zp"),
+                                                            ("indentation_cyclic", "volume_zp")]
+        assert [m.blocks[b] for b, _ in m.residual_layout] == [("compression_cyclic", "volume_zp"),
+                                                                ("indentation_cyclic", "volume_zp")]
+        assert m.smooth_modes == 8
 
 
 def test_surrogate_stage_trains_in_two_stages_with_warps_added_later(tmp_path, toy_campaign):
