@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import functools
 import logging
-import os
 
 import numpy as np
 
@@ -27,7 +26,8 @@ _FULL = np.array([[0, 3, 4], [3, 1, 5], [4, 5, 2]])
 def enabled() -> bool:
     """Whether the compiled path is used (numba importable, not switched off by
     ``OOMECH_NO_JIT=1``)."""
-    if os.environ.get("OOMECH_NO_JIT", "") not in ("", "0"):
+    from oomech import jit
+    if jit.switched_off():
         return False
     return _kernel() is not None
 

@@ -302,9 +302,8 @@ class CompiledReader(Reader):
         if n > self.rows:
             raise ValueError(f"at most {self.rows} rows at a time, got {n}")
         out = self._hi[:n]
-        compiled()(np.ascontiguousarray(logits, self.dtype), self._R[:n], out, *self._tables)
+        _kernels().read(np.ascontiguousarray(logits, self.dtype), self._R[:n], out, *self._tables)
         return out
-
 
     def member_stats(self, logits, lcols, r0, k, smooth, scol, post, colmap, f2, member, spread, curves, std):
         """The members' curves of the k rows from r0 (decoded into :meth:`curves`, member
@@ -312,30 +311,25 @@ class CompiledReader(Reader):
         pass per row (:func:`oomech.surrogate._warp_jit.member_stats`, whose arguments
         these are; ``std`` None: no spread)."""
         M = logits.shape[0]
-        _kernel_stats()(logits, lcols, self._R[:M * k], int(r0), smooth, scol, post, colmap, f2, int(member),
-                        bool(spread and std is not None), curves, curves if std is None else std, *self._tables)
+        _kernels().member_stats(logits, lcols, self._R[:M * k], int(r0), smooth, scol, post, colmap, f2, int(member),
+                               bool(spread and std is not None), curves, curves if std is None else std,
+                               *self._tables)
 
 
 def compiled():
-    """The compiled read (numba), or None: numba not importable, or ``OOMECH_NO_JIT=1``."""
-    import os
-    if os.environ.get("OOMECH_NO_JIT", "") not in ("", "0"):
-        return None
-    return _kernel()
+    """The compiled loops (the module :mod:`oomech.surrogate._warp_jit`), or None: numba
+    not importable, or ``OOMECH_NO_JIT=1`` (:func:`oomech.jit.switched_off`)."""
+    from oomech import jit
+    return None if jit.switched_off() else _kernels()
 
 
 @functools.lru_cache(maxsize=None)
-def _kernel():
+def _kernels():
     try:
         from oomech.surrogate import _warp_jit
     except ImportError:                                    # pragma: no cover - numba is in the fast extra
         return None
-    return _warp_jit.read
-
-
-def _kernel_stats():
-    from oomech.surrogate import _warp_jit
-    return _warp_jit.member_stats
+    return _warp_jit
 
 
 def reader(rows: int, grids, knots: int, dtype=np.float32) -> Reader:
