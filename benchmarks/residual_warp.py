@@ -13,6 +13,7 @@ and training samples, their median and how many are above 0.3 pp.
 
 Run: python benchmarks/residual_warp.py [--block compression_cyclic] [--smooth-modes 8]
          [--members 3] [--width 128] [--epochs 6000] [--threads 1] [--seed 0] [--fixed-basis]
+         [--segments protocol|whole] [--knots 8]
          [--out benchmarks/residual_warp_BLOCK.json]
 """
 import json
@@ -98,6 +99,9 @@ def main():
     ap.add_argument("--knots", type=int, default=8)
     ap.add_argument("--width", type=int, default=128)
     ap.add_argument("--depth", type=int, default=5)
+    ap.add_argument("--segments", choices=("protocol", "whole"), default="protocol",
+                    help="warp each protocol segment onto itself (the ramp's end fixed), or the "
+                         "whole curve as one segment (kinks may cross the ramp's end)")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--fixed-basis", dest="learn_basis", action="store_false",
@@ -114,6 +118,8 @@ def main():
     mean = Y[tr].mean(0)
     _, _, Vt = np.linalg.svd(Y[tr] - mean, full_matrices=False)
     bps = [int(b) for b in cs.breakpoints[a.block]]
+    if a.segments == "whole":
+        bps = [bps[0], bps[-1]]
     t0 = time.perf_counter()
     pred, ep = fit_resid(U[tr], Y[tr], U[va], Y[va], mean, Vt[:a.modes], a.smooth_modes, bps, a, a.seed)
     P = pred(U)
