@@ -139,6 +139,10 @@ class FomModel:
         """A copy marching target j on ``step_times[j]`` (None: the adaptive control)."""
         return self._derived(step_times=tuple(step_times))
 
+    def on_mesh(self, mesh: str) -> "FomModel":
+        """A copy running on the refinement level ``mesh`` (the same targets, steps and solver)."""
+        return self._derived(mesh=mesh)
+
     def with_exact_volumes(self) -> "FomModel":
         """A copy whose volumes are the exact FE ones (no imaging), sharing nothing mutable."""
         return self._derived(imaging=False)

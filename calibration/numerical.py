@@ -1,4 +1,4 @@
-"""Numerical uncertainty of the estimate: the FOM's time-discretisation error.
+"""Numerical uncertainty of the estimate: the FOM's time- and mesh-discretisation errors.
 
 The FOM is run at the estimate on the steps the adaptive control chose, and again with
 every step bisected once and twice. The observed order p = log2(|y - y_2| / |y_2 - y_4|)
@@ -16,6 +16,16 @@ On the coarse mesh with the default step control this part is not small: the for
 error is several times the RMS of 0.2 uN sensor noise, largest early in the hold.
 Synthetic data made by the same discretisation share most of it, so for them the part is
 conservative; for measured data it is the honest part.
+
+The mesh part (:func:`mesh_discretisation`) is the same construction in space: the FOM at
+the estimate on its mesh and on the next finer one (:func:`oomech.fom.mesh.finer`), both
+on the steps the adaptive control chose on the first, so the difference holds no time
+error. The finer run is the reference (a two-grid estimate), so the finer mesh's own error
+is left out: for the reference campaign's ZP volume curves it was a fifth to a seventh of
+the coarse mesh's (default -> fine against coarse -> default, two samples;
+benchmarks/zp_mesh_error.json). On the coarse mesh the part is not small: from coarse to
+default those curves move by 0.3-1.5 pp, the force by 2-3 % of its peak
+(benchmarks/zp_kinks.json).
 """
 from __future__ import annotations
 
@@ -37,6 +47,16 @@ class TimeDiscretisation:
     shift: np.ndarray          # du: the estimate's linearised response to it (unit coordinates)
     cov_u: np.ndarray          # du du^T
     order: dict                # target tag -> observed order (force), clipped
+    force_error_rms: dict      # target tag -> RMS of the force error / RMS of the force residual
+
+
+@dataclasses.dataclass(frozen=True)
+class MeshDiscretisation:
+    error: np.ndarray          # two-grid estimate of the residuals' mesh error (mesh minus finer)
+    shift: np.ndarray          # du: the estimate's linearised response to it (unit coordinates)
+    cov_u: np.ndarray          # du du^T
+    mesh: str                  # the FOM's mesh
+    finer: str                 # the reference mesh
     force_error_rms: dict      # target tag -> RMS of the force error / RMS of the force residual
 
 
@@ -88,6 +108,52 @@ def time_discretisation(fom_model, objective, u, jacobian, row_weights) -> TimeD
         rms[t.tag] = float(np.sqrt(np.nanmean(e[f] ** 2) / np.nanmean(r1[f] ** 2)))
     du = linear_shift(jacobian, row_weights, e)
     return TimeDiscretisation(e, du, np.outer(du, du), order, rms)
+
+
+def mesh_discretisation(fom_model, objective, u, jacobian, row_weights, finer: str | None = None) -> MeshDiscretisation:
+    """Two FOM runs per target at ``u`` (exact FE volumes): on the model's mesh with the
+    adaptive steps, and on ``finer`` (default: the next level) on those same steps; the
+    difference of their residuals is the mesh error of the first, and its effect on the
+    estimate the mesh part of the numerical uncertainty. Targets whose first run failed
+    contribute no error; rows where the finer run did not converge are left out."""
+    from oomech.errors import InputError
+    from oomech.fom import mesh as mesh_mod
+    from oomech.calibration.uncertainty import block_sizes
+
+    levels = list(mesh_mod.LEVELS)
+    ref = mesh_mod.finer(fom_model.mesh) if finer is None else finer
+    if ref not in levels or levels.index(ref) <= levels.index(fom_model.mesh):
+        raise InputError("finer", f"must be a level finer than the FOM's {fom_model.mesh!r} "
+                                  f"({', '.join(levels[levels.index(fom_model.mesh) + 1:]) or 'none'}), got {ref!r}")
+    targets = fom_model.targets
+    base = fom_model.with_exact_volumes()
+    u = np.asarray(u, float)
+
+    def first(p):
+        return [{q: np.asarray(v)[0] for q, v in d.items()} for d in p]
+    r1 = objective.residuals(targets, first(base.predict(u[None, :])))
+    runs = base.runs[-len(targets):]
+    steps = tuple(ds.step_time.values[1:] if ds.attrs["status"] == "ok" else None for _, _, ds in runs)
+    rf = objective.residuals(targets, first(base.on_steps(steps).on_mesh(ref).predict(u[None, :])))
+    e = np.where(np.isfinite(rf), r1 - rf, np.nan)
+    rms = {}
+    sizes = iter(block_sizes(objective, targets))
+    n = 0
+    for t, st in zip(targets, steps):
+        blocks = {}
+        for q in objective.quantities:
+            m = next(sizes)
+            blocks[q] = slice(n, n + m)
+            n += m
+        if st is None:
+            for sl in blocks.values():
+                e[sl] = 0.0
+            rms[t.tag] = float("nan")
+            continue
+        f = blocks["force"]
+        rms[t.tag] = float(np.sqrt(np.nanmean(e[f] ** 2) / np.nanmean(r1[f] ** 2)))
+    du = linear_shift(jacobian, row_weights, e)
+    return MeshDiscretisation(e, du, np.outer(du, du), fom_model.mesh, ref, rms)
 
 
 def linear_shift(jacobian, row_weights, e) -> np.ndarray:

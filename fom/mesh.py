@@ -108,6 +108,16 @@ def thickness_grading(m: int, focus: float = 0.628, width: float = 0.08) -> np.n
     return np.interp(np.linspace(0.0, cum[-1], m + 1), cum, x)
 
 
+def finer(level: str) -> str:
+    """The next refinement level after ``level`` (each halves the element size: twice the
+    arc cells and ZP layers), for a mesh-refinement study."""
+    from oomech.errors import InputError
+    names = list(LEVELS)
+    if level not in names[:-1]:
+        raise InputError("mesh", f"must be one of {', '.join(names[:-1])} (a level with a finer one), got {level!r}")
+    return names[names.index(level) + 1]
+
+
 def build(case: str = "compression", geometry: Geometry | None = None, level: str = "default",
           n: int | None = None, m: int | None = None) -> CellMesh:
     from oomech.errors import InputError

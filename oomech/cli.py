@@ -473,7 +473,8 @@ def cmd_calibrate(args) -> int:
     if args.per_specimen:
         return _calibrate_specimens(args, sur, free, quantities, progress)
     res = workflow.run(sur, tg, free=free, held=_float_assignments(args.hold, "--hold"), objective=objective.Objective(quantities=quantities),
-                       verify=args.verify, mesh=args.mesh, seed=args.seed, polish=args.polish, progress=progress)
+                       verify=args.verify, mesh=args.mesh, seed=args.seed, polish=args.polish,
+                       mesh_error=args.mesh_error, progress=progress)
     table = report.write(res, args.out)
     if val:
         u = res.verification.u if res.verification is not None else res.fit.u
@@ -502,7 +503,8 @@ def _calibrate_specimens(args, sur, free, quantities, progress) -> int:
     tg = targets.load_specimens(args.data[0])
     pop = population.calibrate_specimens(sur, tg, free=free, held=_float_assignments(args.hold, "--hold"),
                                          objective=objective.Objective(quantities=quantities), verify=args.verify,
-                                         mesh=args.mesh, seed=args.seed, polish=args.polish, progress=progress,
+                                         mesh=args.mesh, seed=args.seed, polish=args.polish,
+                                         mesh_error=args.mesh_error, progress=progress,
                                          on_specimen=lambda k, n: log.info("specimens done: %d/%d", k, n))
     out = Path(args.out)
     for k, r in zip(pop.indices, pop.specimens):
@@ -848,6 +850,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--surrogate", required=False, help="surrogate model file")
     s.add_argument("--verify", choices=["fom", "none"], default="fom")
     s.add_argument("--mesh", choices=["coarse", "default", "fine"], default="coarse", help="FOM mesh of the verification")
+    s.add_argument("--mesh-error", action="store_true",
+                   help="add the verifying FOM's mesh-discretisation error to the uncertainty (the FOM at the "
+                        "estimate on the next finer mesh too, about 4-5 times a run on --mesh; not with --mesh fine)")
     s.add_argument("--polish", type=int, default=0,
                    help="at most this many steps on the FOM's chi^2 after the verification (default 0: none; "
                         "experimental, see docs/calibration.md)")

@@ -14,7 +14,8 @@ def parameters_toml(result) -> str:
     lines = ["# oomech calibration: calibrated parameters (SI; D, t_zp in um).",
              "# Values are FOM-verified where [verification] says so; sd_log is the sd of ln(value)",
              "# (data part from the Laplace approximation, surrogate part from the ensemble members,",
-             "# numerical part from the FOM's time-discretisation error).", ""]
+             "# numerical part from the FOM's time-discretisation error, mesh part from its",
+             "# mesh-discretisation error where it was estimated).", ""]
     vals = result.values
     lines.append("[parameters]")
     for e in result.estimates:
@@ -25,7 +26,7 @@ def parameters_toml(result) -> str:
     for e in result.estimates:
         lines += [f"[uncertainty.{e.name}]", f"status = \"{e.status}\"", f"sd_log = {e.sd_log!r}",
                   f"sd_log_data = {e.sd_log_data!r}", f"sd_log_surrogate = {e.sd_log_surrogate!r}",
-                  f"sd_log_numerical = {e.sd_log_numerical!r}",
+                  f"sd_log_numerical = {e.sd_log_numerical!r}", f"sd_log_mesh = {e.sd_log_mesh!r}",
                   f"interval95 = [{e.interval[0]!r}, {e.interval[1]!r}]",
                   f"profile_interval95 = [{e.profile_interval[0]!r}, {e.profile_interval[1]!r}]",
                   f"box = [{e.box[0]!r}, {e.box[1]!r}]", ""]
@@ -61,25 +62,28 @@ def verification_table(result) -> dict:
             "seconds": result.seconds, "evaluations": result.fit.n_evals, "method": result.fit.method,
             "estimates": [{"name": e.name, "value": result.values[e.name], "sd_log": e.sd_log, "status": e.status,
                            "sd_log_data": e.sd_log_data, "sd_log_surrogate": e.sd_log_surrogate,
-                           "sd_log_numerical": e.sd_log_numerical,
+                           "sd_log_numerical": e.sd_log_numerical, "sd_log_mesh": e.sd_log_mesh,
                            "interval95": list(e.interval), "profile_interval95": list(e.profile_interval)}
                           for e in result.estimates],
             "correlation": np.nan_to_num(result.laplace.correlation).tolist(), "free": list(result.space.free),
             "correlated_pairs": uncertainty.correlated_pairs(result.laplace.correlation, list(result.space.free)),
             "residual_lag1": list(result.laplace.rho), "n_eff": result.laplace.n_eff,
-            "time_discretisation_force_error_rms": {} if result.numerical is None else result.numerical.force_error_rms}
+            "time_discretisation_force_error_rms": {} if result.numerical is None else result.numerical.force_error_rms,
+            "mesh_discretisation": {} if result.mesh is None else
+            {"mesh": result.mesh.mesh, "finer": result.mesh.finer, "force_error_rms": result.mesh.force_error_rms}}
 
 
 def markdown(table) -> str:
     out = ["# Calibration", "", f"Search: {table['method']}, {table['evaluations']} surrogate evaluations, "
            f"{table['seconds']['search']:.1f} s; uncertainty {table['seconds']['uncertainty']:.1f} s; "
            f"verification {table['seconds']['verification']:.1f} s.", "",
-           "| parameter | value | sd(ln) | of which data / surrogate / numerical | 95 % interval | status |",
+           "| parameter | value | sd(ln) | of which data / surrogate / numerical (time, mesh) | 95 % interval | status |",
            "|---|---|---|---|---|---|"]
     for e in table["estimates"]:
         iv = e["interval95"] if e["status"] == "identifiable" else e["profile_interval95"]
         val = f"{e['value']:.4g}" if e["status"] == "identifiable" else "(not determined)"
         parts = " / ".join(f"{e.get(k, float('nan')):.3g}" for k in ("sd_log_data", "sd_log_surrogate", "sd_log_numerical"))
+        parts += f", {e.get('sd_log_mesh', 0.0):.3g}"
         out.append(f"| {e['name']} | {val} | {e['sd_log']:.3g} | {parts} | [{iv[0]:.4g}, {iv[1]:.4g}] | {e['status']} |")
     out += _pairs_lines(table.get("correlated_pairs", []))
     out += ["", "| protocol | quantity | value |", "|---|---|---|"]
@@ -96,6 +100,12 @@ def markdown(table) -> str:
                     "step), force RMS relative to the residual RMS: "
                     + ", ".join(f"{k} {v:.2f}" for k, v in td.items())
                     + "; its effect on the estimate is the numerical part of sd(ln)."]
+    md = table.get("mesh_discretisation") or {}
+    if md:
+        out += ["", f"Mesh-discretisation error of the FOM at the estimate ({md['mesh']} mesh against {md['finer']}, "
+                    "on the same steps), force RMS relative to the residual RMS: "
+                    + ", ".join(f"{k} {v:.2f}" for k, v in md["force_error_rms"].items())
+                    + "; its effect on the estimate is the mesh part of sd(ln)."]
     steps = [st for st in table.get("polish", []) if st["accepted"]]
     if steps:
         out += ["", f"Steps on the FOM ({steps[0].get('model', '')}): {len(steps)}, chi^2 {steps[0]['chi2_before']:.6g} -> "

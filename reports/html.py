@@ -104,7 +104,7 @@ def write_report(out, state, preset="") -> Path:
               f"<p>{html.escape(c.get('method', ''))}; truth of the synthetic data: "
               f"{html.escape(json.dumps(state.get('synth', {}).get('truth', {})))}</p>",
               _table(c.get("estimates", []), ["name", "value", "sd_log", "sd_log_data", "sd_log_surrogate",
-                                              "sd_log_numerical", "interval95", "status"]),
+                                              "sd_log_numerical", "sd_log_mesh", "interval95", "status"]),
               _table(c.get("rows", [])), _img(out / "calibrate" / "fit.png", "fit: data, surrogate, FOM")]
     if c.get("correlated_pairs"):
         from oomech.reports.calibration import pairs_sentence
@@ -115,6 +115,13 @@ def write_report(out, state, preset="") -> Path:
                      "numerical part is the effect of the FOM's time-discretisation error at the estimate "
                      "(Richardson from bisected steps), whose force RMS is "
                      + ", ".join(f"{html.escape(k)} {v:.2f}" for k, v in td.items())
+                     + " times the residual RMS.</p>")
+    md = c.get("mesh_discretisation") or {}
+    if md:
+        parts.append(f"<p>sd_log_mesh is the effect of the FOM's mesh-discretisation error at the estimate "
+                     f"({html.escape(md['mesh'])} mesh against {html.escape(md['finer'])} on the same steps), "
+                     "whose force RMS is "
+                     + ", ".join(f"{html.escape(k)} {v:.2f}" for k, v in md["force_error_rms"].items())
                      + " times the residual RMS.</p>")
     if c.get("refined"):
         parts.append(f"<p>The surrogate–FOM gap exceeded the tolerance; refined with {len(c.get('refinement', [])) - 1} "
