@@ -69,34 +69,50 @@ def observed_order(y1, y2, y4) -> float:
     return MIN_ORDER if np.linalg.norm(np.subtract(y1, y2)) > 0.0 else 2.0
 
 
-def time_discretisation(fom_model, objective, u, jacobian, row_weights) -> TimeDiscretisation:
-    """Three FOM runs per target at ``u`` (adaptive steps, bisected once, twice; exact FE
-    volumes, smooth in the solution), the Richardson error of the first and its effect
-    on the estimate. Targets whose runs failed contribute no error."""
+def _first(pred) -> list:
+    """The first (here the only) row of each target's predictions."""
+    return [{q: np.asarray(v)[0] for q, v in d.items()} for d in pred]
+
+
+def _residual_blocks(objective, targets) -> list:
+    """Per target, each quantity's slice of the stacked residuals."""
     from oomech.calibration.uncertainty import block_sizes
 
-    targets = fom_model.targets
-    base = fom_model.with_exact_volumes()
-    u = np.asarray(u, float)
-
-    def first(p):
-        return [{q: np.asarray(v)[0] for q, v in d.items()} for d in p]
-    r1 = objective.residuals(targets, first(base.predict(u[None, :])))
-    runs = base.runs[-len(targets):]
-    g2 = tuple(bisected(ds.step_time.values[1:]) if ds.attrs["status"] == "ok" else None for _, _, ds in runs)
-    g4 = tuple(None if g is None else bisected(g) for g in g2)
-    r2 = objective.residuals(targets, first(base.on_steps(g2).predict(u[None, :])))
-    r4 = objective.residuals(targets, first(base.on_steps(g4).predict(u[None, :])))
-    e = np.zeros_like(r1)
-    order, rms = {}, {}
-    sizes = iter(block_sizes(objective, targets))
-    n = 0
-    for t, g in zip(targets, g2):
+    sizes, out, n = iter(block_sizes(objective, targets)), [], 0
+    for _ in targets:
         blocks = {}
         for q in objective.quantities:
             m = next(sizes)
             blocks[q] = slice(n, n + m)
             n += m
+        out.append(blocks)
+    return out
+
+
+def _at_point(fom_model, objective, u) -> tuple:
+    """The model's copy with exact FE volumes, its residuals at ``u`` (one run per target,
+    the adaptive steps) and each run's step times after 0 (None where it failed)."""
+    base = fom_model.with_exact_volumes()
+    r = objective.residuals(fom_model.targets, _first(base.predict(np.asarray(u, float)[None, :])))
+    steps = tuple(ds.step_time.values[1:] if ds.attrs["status"] == "ok" else None
+                  for _, _, ds in base.runs[-len(fom_model.targets):])
+    return base, r, steps
+
+
+def time_discretisation(fom_model, objective, u, jacobian, row_weights) -> TimeDiscretisation:
+    """Three FOM runs per target at ``u`` (adaptive steps, bisected once, twice; exact FE
+    volumes, smooth in the solution), the Richardson error of the first and its effect
+    on the estimate. Targets whose runs failed contribute no error."""
+    targets = fom_model.targets
+    u = np.asarray(u, float)
+    base, r1, steps = _at_point(fom_model, objective, u)
+    g2 = tuple(None if st is None else bisected(st) for st in steps)
+    g4 = tuple(None if g is None else bisected(g) for g in g2)
+    r2 = objective.residuals(targets, _first(base.on_steps(g2).predict(u[None, :])))
+    r4 = objective.residuals(targets, _first(base.on_steps(g4).predict(u[None, :])))
+    e = np.zeros_like(r1)
+    order, rms = {}, {}
+    for t, g, blocks in zip(targets, g2, _residual_blocks(objective, targets)):
         if g is None:
             order[t.tag], rms[t.tag] = float("nan"), float("nan")
             continue
@@ -118,7 +134,6 @@ def mesh_discretisation(fom_model, objective, u, jacobian, row_weights, finer: s
     contribute no error; rows where the finer run did not converge are left out."""
     from oomech.errors import InputError
     from oomech.fom import mesh as mesh_mod
-    from oomech.calibration.uncertainty import block_sizes
 
     levels = list(mesh_mod.LEVELS)
     ref = mesh_mod.finer(fom_model.mesh) if finer is None else finer
@@ -126,25 +141,12 @@ def mesh_discretisation(fom_model, objective, u, jacobian, row_weights, finer: s
         raise InputError("finer", f"must be a level finer than the FOM's {fom_model.mesh!r} "
                                   f"({', '.join(levels[levels.index(fom_model.mesh) + 1:]) or 'none'}), got {ref!r}")
     targets = fom_model.targets
-    base = fom_model.with_exact_volumes()
     u = np.asarray(u, float)
-
-    def first(p):
-        return [{q: np.asarray(v)[0] for q, v in d.items()} for d in p]
-    r1 = objective.residuals(targets, first(base.predict(u[None, :])))
-    runs = base.runs[-len(targets):]
-    steps = tuple(ds.step_time.values[1:] if ds.attrs["status"] == "ok" else None for _, _, ds in runs)
-    rf = objective.residuals(targets, first(base.on_steps(steps).on_mesh(ref).predict(u[None, :])))
+    base, r1, steps = _at_point(fom_model, objective, u)
+    rf = objective.residuals(targets, _first(base.on_steps(steps).on_mesh(ref).predict(u[None, :])))
     e = np.where(np.isfinite(rf), r1 - rf, np.nan)
     rms = {}
-    sizes = iter(block_sizes(objective, targets))
-    n = 0
-    for t, st in zip(targets, steps):
-        blocks = {}
-        for q in objective.quantities:
-            m = next(sizes)
-            blocks[q] = slice(n, n + m)
-            n += m
+    for t, st, blocks in zip(targets, steps, _residual_blocks(objective, targets)):
         if st is None:
             for sl in blocks.values():
                 e[sl] = 0.0
