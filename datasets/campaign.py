@@ -227,17 +227,17 @@ def _run_dask(todo, spec, parts, scheduler, workers, progress, done0, total):
 
     cluster = None
     if scheduler:
-        client = Client(scheduler)
+        client = Client(scheduler, set_as_default=False)
     else:
         cluster = LocalCluster(n_workers=workers or 1, threads_per_worker=1, processes=True,
                                dashboard_address=None, silence_logs=logging.WARNING)
-        client = Client(cluster)
+        client = Client(cluster, set_as_default=False)
     try:
         t0 = time.perf_counter()
         futures = [client.submit(run_task, t, spec, str(parts), key=f"oomech-{spec.hash}-{t.key(spec)}",
                                  retries=2, pure=False) for t in todo]
         done = done0
-        for fut in as_completed(futures):
+        for fut in as_completed(futures, loop=client.loop):
             res = fut.result()
             done += 1
             if progress is not None:

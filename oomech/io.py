@@ -57,9 +57,21 @@ def write_netcdf(ds, path, encoding=None) -> Path:
     missing = [n for n, v in ds.variables.items() if "units" not in v.attrs]
     if missing:
         raise ValueError(f"variables without a 'units' attribute: {missing}")
-    with atomic_path(path, suffix=".nc.tmp") as tmp:
-        ds.to_netcdf(tmp, format="NETCDF4", engine="netcdf4", encoding=encoding)
+    with atomic_path(path, suffix=".nc.tmp") as tmp, _local_scheduler():
+        ds.load().to_netcdf(tmp, format="NETCDF4", engine="netcdf4", encoding=encoding)
     return Path(path)
+
+
+def _local_scheduler():
+    """The write's own scheduler: the data are loaded into memory first and written by
+    the calling thread, whatever dask scheduler the process holds (a distributed Client
+    set as default, or a config naming one whose client is gone, would otherwise be asked
+    for a lock). Without dask there is nothing to pin."""
+    try:
+        import dask
+    except ImportError:
+        return contextlib.nullcontext()
+    return dask.config.set(scheduler="synchronous")
 
 
 def save_figure(fig, path, **kw) -> Path:

@@ -224,7 +224,7 @@ def loopback_cluster():
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         from distributed import Client
-        with Client(addr, timeout=60) as c:
+        with Client(addr, timeout=60, set_as_default=False) as c:
             c.wait_for_workers(1, timeout=60)
         yield addr
     finally:
@@ -296,8 +296,9 @@ def test_a_dying_worker_is_replaced_and_its_sample_retried(tmp_path, loopback_cl
     spec = spec_mod.load(write_spec(tmp_path, samples=4))
     out = tmp_path / "out"
     result = {}
-    with Client(addr, timeout=60) as c:
-        th = threading.Thread(target=lambda: result.setdefault("path", campaign.generate(spec, out, scheduler=addr)))
+    with Client(addr, timeout=60, set_as_default=False) as c:
+        th = threading.Thread(target=lambda: result.setdefault("path", campaign.generate(spec, out, scheduler=addr)),
+                              daemon=True)
         th.start()
         t0 = time.time()
         while time.time() - t0 < 120 and len(list((out / "parts").glob("*.nc"))) < 1:
@@ -305,6 +306,7 @@ def test_a_dying_worker_is_replaced_and_its_sample_retried(tmp_path, loopback_cl
         for pid in c.run(os.getpid).values():
             os.kill(pid, signal.SIGKILL)
         th.join(300)
+    assert not th.is_alive(), "the campaign did not finish within 300 s of the kill"
     ds = store.open_campaign(result["path"])
     tag = "compression_" + spec.protocols[0].label
     assert list(ds[f"status_{tag}"].values) == ["ok"] * 4
@@ -570,3 +572,24 @@ def test_atomic_writes_leave_no_temporary_and_the_usual_permissions(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r.json", "r.nc"]
     for name in ("r.json", "r.nc"):
         assert (tmp_path / name).stat().st_mode & 0o777 == 0o640, name
+
+
+def test_netcdf_writes_ignore_the_process_dask_scheduler(tmp_path):
+    """A process whose dask config names the distributed scheduler with no client alive
+    (what a finished or crashed campaign, or a notebook, can leave behind) still writes
+    netCDF, lazy (dask-backed) variables included, and the file reads back equal."""
+    dask = pytest.importorskip("dask")
+    pytest.importorskip("distributed")
+    import dask.array as da
+    import xarray as xr
+
+    from oomech import io
+    ds = xr.Dataset({"x": ("t", da.from_array(np.arange(6.0), chunks=2), {"units": "1"}),
+                     "y": ("t", np.linspace(0, 1, 6), {"units": "s"})})
+    with dask.config.set(scheduler="dask.distributed"):
+        with pytest.raises((RuntimeError, ValueError)):       # the state is really set
+            da.ones(3, chunks=1).sum().compute()
+        io.write_netcdf(ds, tmp_path / "r.nc")
+    with xr.open_dataset(tmp_path / "r.nc") as back:
+        np.testing.assert_array_equal(back.x.values, np.arange(6.0))
+        np.testing.assert_array_equal(back.y.values, ds.y.values)

@@ -23,7 +23,7 @@ def test_schema_units_and_attributes(relax):
         assert "units" in v.attrs and "long_name" in v.attrs, name
     assert ds.force.attrs["units"] == "uN" and ds.time.attrs["units"] == "s"
     assert np.allclose(np.diff(ds.time), 0.1)                        # 10 Hz
-    assert ds.time[-1] == pytest.approx(ds.step_time[-1], abs=0.1)
+    assert float(ds.time[-1]) == pytest.approx(float(ds.step_time[-1]), abs=0.1)
     assert ds.attrs["status"] == "ok" and ds.attrs["param_c0"] == 16450.0
     assert 0 < ds.attrs["newton_iterations_per_step"] <= 8
     for name in ("force", "volume_zp", "volume_op", "force_step"):
