@@ -1,6 +1,8 @@
 """numba-compiled point loop of the ZP response; imported only by ``zona_kernel``
 (numba is imported here, at first use of the compiled path). Compiled code is cached on
 disk next to this file."""
+import math
+
 import numpy as np
 from numba import njit as _njit
 
@@ -20,10 +22,11 @@ def pow3(b, p):
 
 
 @njit
-def families_at_g(lam, s_n, X, lo, g, dt, s_prev, pw2, pw1, s_out, pref, c_fd, q, p, rtol, maxiter):
+def families_at_g(lam, s_n, X, lo, g, dt, s_prev, pw2, pw1, s_out, pref, c_fd, q, p, rtol, maxiter,
+                  implicit, beta):
     """Per-family monotone Newton at frozen g (``ZonaPellucida._families_at_g``);
     pw2, pw1 hold <s_prev lam - 1>^(p-2), ^(p-1) (``pow3``), so that the powers at the
-    start are not computed twice."""
+    start are not computed twice. ``implicit``: X at the end of the sub-step."""
     ok_all = True
     Eg = dt * np.exp(q * g)
     for i in range(lam.shape[0]):
@@ -32,7 +35,10 @@ def families_at_g(lam, s_n, X, lo, g, dt, s_prev, pw2, pw1, s_out, pref, c_fd, q
         s = s_prev[i]
         known = True                       # pw2[i], pw1[i] are the powers at s
         bp1 = pw1[i]
-        r = s + aC * s * s * bp1 - s_n[i]
+        if implicit:
+            r = -math.expm1(beta * (1.0 / s - 1.0 / s_n[i])) / beta + aC * bp1
+        else:
+            r = s + aC * s * s * bp1 - s_n[i]
         if not (r >= 0.0):
             s = s_n[i]
             known = False
@@ -52,8 +58,13 @@ def families_at_g(lam, s_n, X, lo, g, dt, s_prev, pw2, pw1, s_out, pref, c_fd, q
             else:
                 bp2 = 0.0
                 bp1 = 0.0
-            r = s + aC * s * s * bp1 - s_n[i]
-            d = 1.0 + aC * s * (2.0 * bp1 + s * (p - 1.0) * bp2 * lam[i])
+            if implicit:
+                a = beta * (1.0 / s - 1.0 / s_n[i])
+                r = -math.expm1(a) / beta + aC * bp1
+                d = math.exp(a) / (s * s) + aC * (p - 1.0) * bp2 * lam[i]
+            else:
+                r = s + aC * s * s * bp1 - s_n[i]
+                d = 1.0 + aC * s * (2.0 * bp1 + s * (p - 1.0) * bp2 * lam[i])
             s_new = s - r / d
             if s_new < lo[i]:
                 s_new = lo[i]
@@ -67,6 +78,25 @@ def families_at_g(lam, s_n, X, lo, g, dt, s_prev, pw2, pw1, s_out, pref, c_fd, q
         s_out[i] = s
         ok_all = ok_all and done
     return ok_all
+
+
+@njit
+def residual_parts(implicit, s, s0, lam, X, bp1, bp2, E, hs, pref, c_fd, q, p, beta):
+    """(dr/ds at frozen g, dr/dg, dr/dlam, dr/ds0) of one family's sub-step residual
+    (``ZonaPellucida._residual_parts``)."""
+    dlnX = beta / (s0 * s0) if -beta * (1.0 / s0 - 1.0) < 700.0 else 0.0
+    if implicit:
+        Q = pref * X * c_fd * lam * bp1
+        dQ_ds = pref * X * c_fd * lam * lam * (p - 1.0) * bp2
+        dQ_dl = pref * X * c_fd * (bp1 + (p - 1.0) * bp2 * s * lam)
+        ea = math.exp(beta * (1.0 / s - 1.0 / s0))
+        return (ea / (s * s) + hs * E * dQ_ds, hs * E * q * Q, hs * E * dQ_dl,
+                -ea / (s0 * s0) + hs * E * Q * dlnX)
+    K = pref * X * c_fd * s * lam * bp1
+    dK_ds = pref * X * c_fd * lam * (bp1 + s * (p - 1.0) * bp2 * lam)
+    dK_dl = pref * X * c_fd * s * (bp1 + (p - 1.0) * bp2 * s * lam)
+    return (1.0 + hs * E * (K + s * dK_ds), s * hs * K * E * q, s * hs * E * dK_dl,
+            s * hs * E * K * dlnX - 1.0)
 
 
 @njit
@@ -87,7 +117,7 @@ def g_fd_of(pw0, w, c3, c_fd):
 
 @njit
 def _solve_substep(lam, s0, X, lo, s, s_try, s_guess, use_guess, g0, hs, w, c3, c_fd, pref, q, p, rtol, maxiter,
-                   pw2, pw1, pw0):
+                   pw2, pw1, pw0, implicit, beta):
     """One backward-Euler sub-step of the fibre variables from s0 over hs, X = X(s0)
     (nested monotone scheme of ``ZonaPellucida._update``); s holds the start on entry and
     the root on return, and pw2, pw1, pw0 (``powers_at``) hold the powers at s0 on entry
@@ -113,7 +143,7 @@ def _solve_substep(lam, s0, X, lo, s, s_try, s_guess, use_guess, g0, hs, w, c3, 
     for it in range(maxiter):
         its = it + 1
         inner_ok = families_at_g(lam, s0, X, lo, g, hs, s, pw2, pw1, s_try, pref, c_fd, q, p,
-                                 rtol, maxiter)
+                                 rtol, maxiter, implicit, beta)
         for i in range(nf):
             s[i] = s_try[i]
         powers_at(lam, s, p, pw2, pw1, pw0)
@@ -125,11 +155,9 @@ def _solve_substep(lam, s0, X, lo, s, s_try, s_guess, use_guess, g0, hs, w, c3, 
         dphi = 1.0
         for i in range(nf):
             bp2, bp1 = pw2[i], pw1[i]
-            K = pref * X[i] * c_fd * s[i] * lam[i] * bp1
-            dK = pref * X[i] * c_fd * lam[i] * (bp1 + s[i] * (p - 1.0) * bp2 * lam[i])
-            D = 1.0 + hs * E * (K + s[i] * dK)
+            D, u, _, _ = residual_parts(implicit, s[i], s0[i], lam[i], X[i], bp1, bp2, E, hs, pref, c_fd, q, p, beta)
             dg = 2.0 * c_fd * w[i] * bp1 * lam[i]
-            dphi += dg * s[i] * hs * K * E * q / D
+            dphi += dg * u / D
         g_new = g - phi_g / dphi
         if g_new <= lo_g or g_new >= hi_g:
             g_new = 0.5 * (lo_g + hi_g)
@@ -143,7 +171,7 @@ def _solve_substep(lam, s0, X, lo, s, s_try, s_guess, use_guess, g0, hs, w, c3, 
 
 @njit
 def _chain_substep(lam, mm, s, s0, X, ds, hs, g0, w, c1, c3, c_f, c_fd, Jm, Ci, VI, VJ, eye_v, ap1,
-                   pref, q, p, beta, first, h, Dv, uv, vv, rhs, pw2, pw1, pw0):
+                   pref, q, p, beta, first, h, Dv, uv, vv, rhs, pw2, pw1, pw0, implicit):
     """ds/dC after a sub-step from s0 to s (``ZonaPellucida._ds_dC``): the implicit
     function theorem on r_i = s_i (1 + hs K_i E) - s0_i, whose start s0 depends on C
     through the earlier sub-steps (ds holds ds0/dC on entry, ds/dC on return).
@@ -159,17 +187,13 @@ def _chain_substep(lam, mm, s, s0, X, ds, hs, g0, w, c1, c3, c_f, c_fd, Jm, Ci, 
     num_den = 0.0
     for i in range(nf):
         bp2, bp1 = pw2[i], pw1[i]
-        K = pref * X[i] * c_fd * s[i] * lam[i] * bp1
-        dK_ds = pref * X[i] * c_fd * lam[i] * (bp1 + s[i] * (p - 1.0) * bp2 * lam[i])
-        dK_dl = pref * X[i] * c_fd * s[i] * (bp1 + (p - 1.0) * bp2 * s[i] * lam[i])
+        D, u, dr_dl, dr_ds0 = residual_parts(implicit, s[i], s0[i], lam[i], X[i], bp1, bp2, E, hs, pref, c_fd,
+                                             q, p, beta)
         vv[i] = 2.0 * c_fd * w[i] * bp1 * lam[i]
-        Dv[i] = 1.0 + hs * E * (K + s[i] * dK_ds)
-        uv[i] = s[i] * hs * K * E * q
-        c_l = s[i] * hs * E * dK_dl / (2.0 * lam[i])
-        c_s = 0.0
-        if not first:
-            dlnX = beta / (s0[i] * s0[i]) if -beta * (1.0 / s0[i] - 1.0) < 700.0 else 0.0
-            c_s = s[i] * hs * E * K * dlnX - 1.0
+        Dv[i] = D
+        uv[i] = u
+        c_l = dr_dl / (2.0 * lam[i])
+        c_s = 0.0 if first else dr_ds0
         for a in range(6):
             rhs[i, a] = c_l * mm[i, a] + uv[i] * h[a] + c_s * ds[i, a]      # dr_i/dC
         num_den += vv[i] * uv[i] / Dv[i]
@@ -183,7 +207,7 @@ def _chain_substep(lam, mm, s, s0, X, ds, hs, g0, w, c1, c3, c_f, c_fd, Jm, Ci, 
 
 
 @njit
-def kernel(F, M, w, paired, s_n, s_guess, use_guess, dt, n_sub, viscous, mat, rtol, maxiter, VI, VJ, FULL,
+def kernel(F, M, w, paired, s_n, s_guess, use_guess, dt, n_sub, viscous, implicit, mat, rtol, maxiter, VI, VJ, FULL,
            S_out, P_out, sig_out, Cv_out, A_out, s_out, conv_out, it_out):
     phi, q, c0, c1, c2, c3, c_f, c_fd, nu, beta, N, c_U, xi_U = (
         mat[0], mat[1], mat[2], mat[3], mat[4], mat[5], mat[6], mat[7], mat[8], mat[9],
@@ -268,11 +292,12 @@ def kernel(F, M, w, paired, s_n, s_guess, use_guess, dt, n_sub, viscous, mat, rt
                     s0[i] = s[i]
                     X[i] = np.exp(min(-beta * (1.0 / s0[i] - 1.0), 700.0))
                 ok_k, its_k = _solve_substep(lam, s0, X, lo, s, s_try, s_guess[pt], use_guess and k == n_sub - 1,
-                                             g0, hs, w, c3, c_fd, pref, q, p, rtol, maxiter, pw2, pw1, pw0)
+                                             g0, hs, w, c3, c_fd, pref, q, p, rtol, maxiter, pw2, pw1, pw0,
+                                             implicit, beta)
                 ok = ok and ok_k
                 its = max(its, its_k)
                 _chain_substep(lam, mm, s, s0, X, ds, hs, g0, w, c1, c3, c_f, c_fd, Jm, Ci, VI, VJ, eye_v,
-                               ap1, pref, q, p, beta, k == 0, h, Dv, uv, vv, dS, pw2, pw1, pw0)
+                               ap1, pref, q, p, beta, k == 0, h, Dv, uv, vv, dS, pw2, pw1, pw0, implicit)
         conv_out[pt] = ok
         it_out[pt] = its
         for i in range(nf):

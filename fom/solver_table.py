@@ -12,7 +12,9 @@ import numpy as np
 SOLVER_RANGES = {"newton_maxiter": (1, 1000), "newton_rtol": (1e-16, 1e-2), "linesearch_max": (0, 100),
                  "viscous_substeps": (1, 1000), "max_delta_step": (1e-6, 1.0), "dt_hold_initial": (1e-8, 1e4),
                  "dt_max": (1e-6, 1e6), "max_cuts": (0, 100), "force_tol": (1e-9, 1e6), "volume_tol": (1e-12, 1.0)}
-SOLVER_TOLERANCES = ("newton_maxiter", "newton_rtol", "linesearch_max", "viscous_substeps")
+SOLVER_TOLERANCES = ("newton_maxiter", "newton_rtol", "linesearch_max", "viscous_substeps", "viscous_scheme")
+#: keys of a solver table that take one of a few words (overrides of oomech.tolerances)
+SOLVER_CHOICES = {"viscous_scheme": ("lagged", "implicit")}
 
 
 def solver_settings(table) -> tuple[dict, dict]:
@@ -23,8 +25,13 @@ def solver_settings(table) -> tuple[dict, dict]:
 
     tol, step = {}, {}
     for k, v in dict(table or {}).items():
+        if k in SOLVER_CHOICES:
+            if v not in SOLVER_CHOICES[k]:
+                raise InputError(f"solver.{k}", f"must be one of {', '.join(SOLVER_CHOICES[k])}, got {v!r}")
+            tol[k] = v
+            continue
         if k not in SOLVER_RANGES:
-            raise InputError(f"solver.{k}", f"unknown key; allowed: {', '.join(sorted(SOLVER_RANGES))}")
+            raise InputError(f"solver.{k}", f"unknown key; allowed: {', '.join(sorted(SOLVER_RANGES | SOLVER_CHOICES))}")
         lo, hi = SOLVER_RANGES[k]
         integral = isinstance(lo, int)
         if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) \

@@ -206,32 +206,66 @@ class ZonaPellucida:
         E = np.exp(self.q * g)
         return K, dK_ds, dK_dlam, dg_ds, E
 
+    def implicit_x(self) -> bool:
+        """Whether the fibre update takes X = exp(-beta (1/s - 1)) at the end of each
+        sub-step (``tolerances.viscous_scheme = "implicit"``) instead of at its start
+        ("lagged", the default). The implicit form needs beta < -2, where its residual is convex;
+        other beta fall back to the lagged form."""
+        return tolerances.get().viscous_scheme == "implicit" and self.beta < -2.0
+
+    def _residual_parts(self, kin, w, s, s_n, g, dt):
+        """Partial derivatives of one sub-step's residual r_i (see :meth:`update`):
+        (dr_i/ds_i at frozen g, dr_i/dg, dr_i/dlam_i, dr_i/ds_n,i, dg/ds_i), arrays (..., n).
+
+        lagged:   r_i = s_i (1 + dt K_i E) - s_n,i, X_i at s_n,i (in K_i);
+        implicit: r_i = D_i(s_i) + dt E Q_i(s_i), D_i = (1 - exp(beta (1/s_i - 1/s_n,i))) / beta,
+                  Q_i = X_i(s_n,i) phi c0 c_fd lam_i <s_i lam_i - 1>^(p-1) / (N nu),
+        with E = e^{qg}."""
+        K, dK_ds, dK_dlam, dg_ds, E = self._viscous_terms(kin, w, s, s_n, g)
+        Ee = E[..., None]
+        ok_x = -self.beta * (1.0 / s_n - 1.0) < 700.0
+        dlnX = np.where(ok_x, self.beta / s_n**2, 0.0)
+        if not self.implicit_x():
+            return (1.0 + dt * Ee * (K + s * dK_ds), s * dt * K * Ee * self.q, s * dt * Ee * dK_dlam,
+                    s * dt * Ee * K * dlnX - 1.0, dg_ds)
+        Q = K / s
+        dQ_ds = (dK_ds - Q) / s
+        dQ_dlam = dK_dlam / s
+        ea = np.exp(self.beta * (1.0 / s - 1.0 / s_n))
+        return (ea / s**2 + dt * Ee * dQ_ds, dt * Ee * self.q * Q, dt * Ee * dQ_dlam,
+                -ea / s_n**2 + dt * Ee * Q * dlnX, dg_ds)
+
     def update(self, F, M, w, s_n, dt) -> ViscousUpdate:
         """Implicit update of s over dt at the end-of-step F (MODEL.md §3, Eq. 7, 12).
 
-        Scheme: backward Euler, s_i (1 + dt Gamma_i) = s_n,i, with Gamma_i evaluated at the
-        end of the step except for its stretch-ratio factor exp(-beta (1/s - 1)), which is
-        taken at the start of the step. Why: with beta = -156 that factor grows by e every
-        0.6 % of relaxation, and the fully implicit equation then has up to three roots
-        per family for moderate dt (the continued root vanishes in a fold, so s(C) jumps
-        and Newton's method has no consistent target). With the factor lagged, dt Gamma s
-        is increasing and convex in every s_j (tr sigma_fd ~ s^2 <s lam - 1>^{2c3-1} and
-        e^{qg} with g convex in s), so the root is unique and lies in
-        [min(s_n, 1/lam), s_n]. It is found by nesting two monotone scalar problems
-        (see :meth:`_update`), which converges for every state tried, including families
-        collapsing onto lam_fd -> 1 in long holds after large stretches. The scheme is first-order accurate like
-        backward Euler (the lag is O(dt)) and unconditionally bounded. The families of a
-        point couple through e^{qg}; in the tangent (implicit function theorem) the
-        Jacobian is diagonal plus rank one and is solved by Sherman-Morrison. Non-converged points are flagged,
-        never NaN.
+        Two schemes (``tolerances.viscous_scheme``), both backward Euler at the end-of-step
+        F and first order, both with one root per family found by the same nested monotone
+        iteration (:meth:`_update`):
 
-        The lag's error constant is large: X changes by e every 0.6 % of relaxation, and in
-        the early hold, where families collapse within fractions of a second, one update
-        per FE step is what made the FOM's force error 12 % of its peak.
-        :meth:`response` therefore splits the step into ``tolerances.viscous_substeps``
-        equal sub-steps at the end-of-step F, each one such update with X at its own start;
-        ds/dC chains through them (the start of each depends on C through the earlier
-        ones). This method is one sub-step.
+        * "implicit": the ODE written for w = 1/X = exp(beta (1/s - 1)) is
+          dw/dt = beta e^{qg} T(s), T = phi c0 c_fd lam <s lam - 1>^(p-1) / (N nu): its rate
+          has no exponential factor (X cancels), so backward Euler in w, X taken at the end
+          of the step, is accurate where X changes by orders of magnitude. Divided by
+          -beta w_n it reads r(s) = (1 - exp(beta (1/s - 1/s_n))) / beta + dt e^{qg} X(s_n) T(s)
+          = 0, increasing in s, and convex for beta < -2 (the paper's -156): the root is
+          unique and lies in [min(s_n, 1/lam), s_n]. For beta >= -2 the lagged form is used.
+        * "lagged" (default): s (1 + dt Gamma(s)) = s_n with Gamma's stretch-ratio factor
+          X = exp(-beta (1/s - 1)) taken at the start of the step (every campaign made
+          before 2026-12-22). With beta = -156, X grows by e every 0.6 % of relaxation and
+          its lag is what made the FOM's force error 12 % of its peak at one update per step
+          (the implicit form at one update: 3.9 % on the coarse compression relaxation's
+          own steps against 14 %, benchmarks/fom_convergence.py).
+
+        The fully implicit equation in s itself (X at the end, backward Euler in s) has up
+        to three roots per family for moderate dt (the continued root vanishes in a fold,
+        so s(C) jumps and Newton's method has no consistent target); in w it has one.
+
+        The families of a point couple through e^{qg}; in the tangent (implicit function
+        theorem) the Jacobian is diagonal plus rank one and is solved by Sherman-Morrison.
+        Non-converged points are flagged, never NaN. :meth:`response` splits the step into
+        ``tolerances.viscous_substeps`` equal sub-steps at the end-of-step F; ds/dC chains
+        through them (the start of each depends on C through the earlier ones). This method
+        is one sub-step.
         """
         kin = self.kinematics(F, M, w)
         w = _weights(w)
@@ -283,10 +317,8 @@ class ZonaPellucida:
                 ok_a[act] = ok
                 lo_g = np.where(phi_g < 0.0, ga, g_lo[act])
                 hi_g = np.where(phi_g > 0.0, ga, g_hi[act])
-                K, dK_ds, _, dg_ds, E = self._viscous_terms(ka, w, sa, sna, ga)
-                Ee = E[..., None]
-                D = 1.0 + dt * Ee * (K + sa * dK_ds)
-                dphi = 1.0 + np.sum(dg_ds * sa * dt * K * Ee * self.q / D, axis=-1)
+                D, u, _, _, dg_ds = self._residual_parts(ka, w, sa, sna, ga, dt)
+                dphi = 1.0 + np.sum(dg_ds * u / D, axis=-1)
                 g_new = ga - phi_g / dphi
                 outside = (g_new <= lo_g) | (g_new >= hi_g)
                 g_new = np.where(outside, 0.5 * (lo_g + hi_g), g_new)
@@ -315,11 +347,19 @@ class ZonaPellucida:
         aC = (dt * np.exp(self.q * g))[..., None] * C
         lam = kin.lam
 
+        implicit, beta = self.implicit_x(), self.beta
+
         def res(s, lam, aC, s_n):
             b = s * lam - 1.0
             pos = b > 0.0
             bp2 = np.where(pos, np.where(pos, b, 1.0) ** (p - 2.0), 0.0)
             bp1 = np.where(pos, b, 0.0) * bp2
+            if implicit:
+                # D(s) + dt E Q(s), both increasing and convex in s (beta < -2)
+                a = beta * (1.0 / s - 1.0 / s_n)
+                r = -np.expm1(a) / beta + aC * bp1
+                d = np.exp(a) / s**2 + aC * (p - 1.0) * bp2 * lam
+                return r, d
             r = s + aC * s * s * bp1 - s_n
             d = 1.0 + aC * s * (2.0 * bp1 + s * (p - 1.0) * bp2 * lam)
             return r, d
@@ -351,18 +391,13 @@ class ZonaPellucida:
         if not self._viscous(dt):
             return np.zeros(kin.lam.shape + (6,)) if ds_n is None else ds_n
         g = self._g(kin, w, s) if g is None else g
-        K, dK_ds, dK_dlam, dg_ds, E = self._viscous_terms(kin, w, s, s_n, g)
+        D, u, dr_dlam, dr_ds0, dg_ds = self._residual_parts(kin, w, s, s_n, g, dt)
         h_v = self._h(kin, w, s) if h_v is None else h_v
-        Ee = E[..., None]
-        D = 1.0 + dt * Ee * (K + s * dK_ds)
-        u = s * dt * K * Ee * self.q
-        # dr_i/dC = s_i dt [E dK_i/dlam_i M_i(x)M_i / (2 lam_i) + K_i E q h]
-        dr_dC = (s * dt * Ee * dK_dlam / (2.0 * kin.lam))[..., None] * kin.mm \
-            + (s * dt * K * Ee * self.q)[..., None] * h_v[..., None, :]
+        # dr_i/dC = dr_i/dlam_i M_i(x)M_i / (2 lam_i) + dr_i/dg h (+ dr_i/ds_n,i ds_n,i/dC)
+        dr_dC = (dr_dlam / (2.0 * kin.lam))[..., None] * kin.mm + u[..., None] * h_v[..., None, :]
         if ds_n is not None:
-            # r_i depends on the sub-step's start s_n,i through -s_n,i and X_i(s_n,i)
-            dlnX = np.where(-self.beta * (1.0 / s_n - 1.0) < 700.0, self.beta / s_n**2, 0.0)
-            dr_dC = dr_dC + (s * dt * Ee * K * dlnX - 1.0)[..., None] * ds_n
+            # r_i depends on the sub-step's start s_n,i (through X_i(s_n,i), and -s_n,i or D_i)
+            dr_dC = dr_dC + dr_ds0[..., None] * ds_n
         return -_sherman_morrison(D[..., None], u[..., None], dg_ds[..., None], dr_dC, axis=-2)
 
     def substeps(self, dt) -> int:

@@ -57,5 +57,5 @@ def response(law, F, M, w, paired, s_n, dt, rtol, maxiter, s_guess=None):
     k(np.ascontiguousarray(F, dtype=float), np.ascontiguousarray(M, dtype=float),
       np.ascontiguousarray(w, dtype=float), bool(paired), np.ascontiguousarray(s_n, dtype=float),
       np.ascontiguousarray(s_n if s_guess is None else s_guess, dtype=float), s_guess is not None,
-      float(dt), int(law.substeps(dt)), viscous, mat, float(rtol), int(maxiter), _VI, _VJ, _FULL, *out)
+      float(dt), int(law.substeps(dt)), viscous, bool(law.implicit_x()), mat, float(rtol), int(maxiter), _VI, _VJ, _FULL, *out)
     return out

@@ -270,8 +270,8 @@ def cmd_dataset_compare(args) -> int:
 
 def _solver_table(args) -> dict:
     """The solver table of the --substeps / --force-tol / --volume-tol options."""
-    return {k: v for k, v in (("viscous_substeps", args.substeps), ("force_tol", args.force_tol),
-                              ("volume_tol", args.volume_tol)) if v is not None}
+    return {k: v for k, v in (("viscous_substeps", args.substeps), ("viscous_scheme", args.fibre_scheme),
+                              ("force_tol", args.force_tol), ("volume_tol", args.volume_tol)) if v is not None}
 
 
 @contextlib.contextmanager
@@ -282,7 +282,8 @@ def _solver_options():
         yield
     except InputError as exc:
         if exc.field.startswith("solver."):
-            opt = {"viscous_substeps": "--substeps"}.get(exc.field[7:], "--" + exc.field[7:].replace("_", "-"))
+            opt = {"viscous_substeps": "--substeps", "viscous_scheme": "--fibre-scheme"}.get(
+                exc.field[7:], "--" + exc.field[7:].replace("_", "-"))
             raise InputError(opt, exc.message) from None
         raise
 
@@ -290,6 +291,9 @@ def _solver_options():
 def _add_solver_options(s):
     s.add_argument("--substeps", type=int, default=None,
                    help="sub-steps of the fibre update per time step (default 1; 8 for accurate holds)")
+    s.add_argument("--fibre-scheme", dest="fibre_scheme", choices=("lagged", "implicit"), default=None,
+                   help="fibre update: the stretch-ratio factor X at the start (lagged, the default) or the end "
+                        "(implicit, backward Euler in 1/X) of each sub-step")
     s.add_argument("--force-tol", dest="force_tol", type=float, default=None,
                    help="local-error step control: largest local error of the force per step, uN (default off)")
     s.add_argument("--volume-tol", dest="volume_tol", type=float, default=None,

@@ -21,6 +21,12 @@ class Tolerances:
     #: equal sub-steps of the local fibre update within one time step, each with the
     #: stretch-ratio factor exp(-beta (1/s - 1)) taken at its start (see ZonaPellucida.update)
     viscous_substeps: int = 1
+    #: where each fibre sub-step takes the stretch-ratio factor X = exp(-beta (1/s - 1))
+    #: of Eq. 12: "lagged" (at its start; every committed campaign and model) or
+    #: "implicit" (at its end: backward Euler in w = 1/X, whose rate has no exponential;
+    #: 4.5 times closer to the converged curve at one update per step, becomes the
+    #: default with the campaigns rebuilt on it, issue 45); see ZonaPellucida.update
+    viscous_scheme: str = "lagged"
     #: tolerance of scalar material-point equilibrium solves (e.g. sigma_rr = 0 in the strip)
     point_rtol: float = 1e-12
     point_maxiter: int = 100

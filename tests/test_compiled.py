@@ -23,11 +23,12 @@ def _states(law, paired, n=400, seed=3):
 @pytest.mark.parametrize("paired", [False, True])
 @pytest.mark.parametrize("dt", [0.0, 0.3, 30.0])
 @pytest.mark.parametrize("substeps", [1, 4])
-def test_compiled_response_matches_numpy(paired, dt, substeps):
+@pytest.mark.parametrize("scheme", ["implicit", "lagged"])
+def test_compiled_response_matches_numpy(paired, dt, substeps, scheme):
     from oomech import tolerances
     law = zona.from_params(Parameters().solver())
     F, M, fam, s_n = _states(law, paired)
-    with tolerances.override(viscous_substeps=substeps):
+    with tolerances.override(viscous_substeps=substeps, viscous_scheme=scheme):
         a = law.response(F, M, fam, s_n, dt)
         b = law.response_numpy(F, M, fam, s_n, dt)
         c = law.response(F, M, fam, s_n, dt, s_guess=a.s) if dt > 0 else None

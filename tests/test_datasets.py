@@ -77,15 +77,18 @@ def test_simulate_refuses_a_bad_solver_table():
         simulate("compression", "relaxation", mesh="coarse", solver={"viscous_substeps": 0})
     with pytest.raises(InputError, match=r"solver\.bogus"):
         simulate("compression", "relaxation", mesh="coarse", solver={"bogus": 1})
+    with pytest.raises(InputError, match=r"solver\.viscous_scheme.*lagged, implicit"):
+        simulate("compression", "relaxation", mesh="coarse", solver={"viscous_scheme": "explicit"})
 
 
 def test_solver_table_splits_into_tolerances_and_stepping(tmp_path):
     from oomech import tolerances
     from oomech.fom.solver import Stepping
-    s = spec_mod.load(write_spec(tmp_path, extra="[solver]\nviscous_substeps = 8\nforce_tol = 0.5\nnewton_maxiter = 30.0\n"))
+    s = spec_mod.load(write_spec(tmp_path, extra="[solver]\nviscous_substeps = 8\nforce_tol = 0.5\nnewton_maxiter = 30.0\n"
+                                                 "viscous_scheme = \"implicit\"\n"))
     tol, step = spec_mod.solver_settings(s.solver)
-    assert tol == {"viscous_substeps": 8, "newton_maxiter": 30} and step == {"force_tol": 0.5}
-    assert all(type(v) is int for v in tol.values())
+    assert tol == {"viscous_substeps": 8, "newton_maxiter": 30, "viscous_scheme": "implicit"} and step == {"force_tol": 0.5}
+    assert all(type(v) is int for k, v in tol.items() if k != "viscous_scheme")
     with tolerances.override(**tol):
         assert tolerances.get().viscous_substeps == 8
     assert Stepping(**step).force_tol == 0.5

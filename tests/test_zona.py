@@ -23,12 +23,15 @@ def test_material_tangent_vs_finite_differences(law):
 
 
 @pytest.mark.parametrize("dt", [0.01, 1.0, 100.0])
-def test_algorithmic_tangent_of_viscous_update(law, dt):
+@pytest.mark.parametrize("scheme", ["implicit", "lagged"])
+def test_algorithmic_tangent_of_viscous_update(law, dt, scheme):
+    from oomech import tolerances
     F, M, fam, s = random_states(12, seed=3, s_low=0.97)
-    R = law.response(F, M, fam.weights, s, dt)
-    assert R.converged.all()
-    assert np.any(np.abs(R.s - s) > 1e-6)        # the update did something
-    Afd = fd_tangent(lambda G: law.response(G, M, fam.weights, s, dt).P, F)
+    with tolerances.override(viscous_scheme=scheme):
+        R = law.response(F, M, fam.weights, s, dt)
+        assert R.converged.all()
+        assert np.any(np.abs(R.s - s) > 1e-6)        # the update did something
+        Afd = fd_tangent(lambda G: law.response(G, M, fam.weights, s, dt).P, F)
     assert rel(R.A, Afd) < 1e-6
 
 
@@ -157,40 +160,58 @@ def test_inputs_not_modified(law):
     assert np.array_equal(F, F0) and np.array_equal(M, M0) and np.array_equal(s, s0)
 
 
-def test_update_converges_in_long_holds_after_large_stretch(law):
-    """Families collapsing onto lambda_fd -> 1 (the lagged factor reaches e^100 and more)
-    used to make the coupled Newton cycle; the nested monotone scheme must converge at
-    every point and step, and satisfy the backward-Euler equation it claims to solve."""
+@pytest.mark.parametrize("scheme", ["implicit", "lagged"])
+def test_update_converges_in_long_holds_after_large_stretch(law, scheme):
+    """Families collapsing onto lambda_fd -> 1 (the factor X reaches e^100 and more) used
+    to make the coupled Newton cycle; the nested monotone scheme must converge at every
+    point and step, and satisfy the backward-Euler equation it claims to solve: with X at
+    the start of the step (lagged), s (1 + dt Gamma(s; X(s_n))) = s_n; with X at its end
+    (implicit), backward Euler in w = 1/X, w(s) = w(s_n) - dt |beta| e^{qg} T(s) with
+    T = phi c0 c_fd lam <s lam - 1>^(p-1) / (N nu) (MODEL.md §3 written in w)."""
+    from oomech import tolerances
     F1, M, fam, _ = random_states(150, seed=3, spread=0.25)
     s = np.ones((150, fam.n))
     steps = [(k / 10, 1.6) for k in range(1, 11)] + [(1.0, 0.2)] * 30 + [(1.0, 30.0)] * 10
+    p = 2.0 * law.c3
+    pref = law.phi * law.c0 / (law.N * law.nu)
     for a, dt in steps:
         F = np.eye(3) + a * (F1 - np.eye(3))
-        r = law.response(F, M, fam, s, dt)
+        with tolerances.override(viscous_scheme=scheme):
+            r = law.response(F, M, fam, s, dt)
         assert r.converged.all() and np.isfinite(r.s).all() and np.isfinite(r.A).all()
         # each family's residual changes sign within a relative 1e-10 of s (r is
         # increasing in s_i at frozen g), and g is consistent with s
         kin = law.kinematics(F, M, fam)
         g = law._g(kin, fam.weights, r.s)
         E = np.exp(law.q * g)[:, None]
+        lam = kin.lam
+
         def resid(x):
-            K = law._viscous_terms(kin, fam.weights, x, s, g)[0]
-            return x * (1.0 + dt * K * E) - s
+            T = pref * law.c_fd * lam * np.maximum(x * lam - 1.0, 0.0) ** (p - 1.0)
+            if scheme == "lagged":
+                X = np.exp(-law.beta * (1.0 / s - 1.0))
+                return x * (1.0 + dt * X * x * T * E) - s
+            w, w_n = np.exp(law.beta * (1.0 / x - 1.0)), np.exp(law.beta * (1.0 / s - 1.0))
+            return (w - w_n + dt * abs(law.beta) * E * T) / w_n      # increasing in x
+
         assert np.all(resid(r.s * (1 + 1e-10)) >= 0.0) and np.all(resid(r.s * (1 - 1e-10)) <= 0.0)
         s = r.s
     assert s.min() < 0.6          # the hold did drive families far into relaxation
 
 
-def test_substeps_are_repeated_single_updates(law):
-    """m sub-steps of one response over dt are m single updates over dt/m, each with the
-    stretch-ratio factor taken at its own start, and the tangent chains through them."""
+@pytest.mark.parametrize("scheme", ["implicit", "lagged"])
+def test_substeps_are_repeated_single_updates(law, scheme):
+    """m sub-steps of one response over dt are m single updates over dt/m, each started
+    from the one before (and with the stretch-ratio factor at its own start or end), and
+    the tangent chains through them."""
     from oomech import tolerances
     F, M, fam, s = random_states(12, seed=3, s_low=0.97)
     dt, m = 1.0, 5
     seq = s
-    for _ in range(m):
-        seq = law.update(F, M, fam.weights, seq, dt / m).s
-    with tolerances.override(viscous_substeps=m):
+    with tolerances.override(viscous_scheme=scheme):
+        for _ in range(m):
+            seq = law.update(F, M, fam.weights, seq, dt / m).s
+    with tolerances.override(viscous_substeps=m, viscous_scheme=scheme):
         R = law.response(F, M, fam.weights, s, dt)
         assert R.converged.all()
         assert np.max(np.abs(R.s - seq)) <= 1e-13
@@ -218,6 +239,25 @@ def test_substeps_converge_to_ode_at_first_order(law):
     one = np.abs(law.response(F, M, fam.weights, np.ones((1, 32)), T_end).s[0] - ref).max()
     assert errs[-1] < 1e-3 < one
     assert 0.85 < order < 1.15, (order, errs)
+
+
+def test_implicit_x_is_closer_to_the_ode_than_the_lagged_factor(law):
+    """The default fibre update (X at the end of each sub-step, backward Euler in w = 1/X)
+    against the lagged one (X at its start), same sub-steps, one step of a 5 s hold at a
+    large stretch: both first order, the implicit one several times closer to the ODE
+    (measured 5.5-6x at 1, 4 and 16 sub-steps)."""
+    from oomech import tolerances
+    F, M, fam = _held_stretch_point(law)
+    T_end = 5.0
+    ref = solve_ivp(_exact_rate(law, F, M, fam.weights), (0, T_end), np.ones(32), method="Radau",
+                    rtol=1e-12, atol=1e-14).y[:, -1]
+    assert 1.0 - ref.min() > 5e-4                            # the hold does relax the fibres
+    for m in (1, 4, 16):
+        err = {}
+        for scheme in ("implicit", "lagged"):
+            with tolerances.override(viscous_substeps=m, viscous_scheme=scheme):
+                err[scheme] = np.abs(law.response(F, M, fam.weights, np.ones((1, 32)), T_end).s[0] - ref).max()
+        assert err["implicit"] * 4.0 < err["lagged"], (m, err)
 
 
 def test_fibre_relaxation_accelerates_itself_at_negative_beta():

@@ -1,0 +1,309 @@
+"""FOM discretisation error of a solver setting against a reference converged in mesh and time.
+
+Question: how far is a solver setting (mesh level, fibre sub-steps, step control) from the
+converged answer, on every protocol and across the reference campaign's box, and what
+does it cost?
+
+Reference, per (point, case, protocol), built once and kept in
+``benchmarks/fom_convergence/`` (one compact netCDF per curve, resumable: a curve already
+there is not recomputed). The time and mesh errors are converged separately and added
+(the fine mesh with bisected steps costs hours a curve on this machine):
+
+1. time, on the default mesh (``--ref-substeps`` fibre sub-steps per step): the default
+   step control's grid bisected ``--ref-first-bisection`` times and then twice more
+   (``solver.bisected``; the sub-steps halve with the steps). The scheme is first order
+   (the three levels' observed order is recorded), so 2 L_(k+1) - L_k removes the
+   leading error; the two such extrapolations differ by three times the remaining error
+   of the finer one, which is the reference (estimate recorded; goal below
+   ``--ref-force-rtol`` of the peak force and ``--ref-zp-pp``);
+2. mesh: the coarse, default and fine meshes on one step grid (the accurate
+   integration's on the default mesh); the default -> fine change is added to the time
+   reference, and divided by 2^p - 1 (p observed from the three meshes) it estimates
+   the fine mesh's own error (recorded).
+
+Scoring: each setting runs the same curves; on the reference's 10 Hz grid it reports
+max |dF| / F_peak (%), force RMS (uN), max |dV_ZP| (pp) and the CPU time of the run
+(``time.process_time``, BLAS at one thread while marching).
+
+    python benchmarks/fom_convergence.py reference                  # build / extend the reference
+    python benchmarks/fom_convergence.py score --out benchmarks/fom_convergence.json
+    python benchmarks/fom_convergence.py score --setting accurate-coarse --points table1
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import logging
+import os
+import platform
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+
+log = logging.getLogger("fom_convergence")
+HERE = Path(__file__).resolve().parent
+REF_DIR = HERE / "fom_convergence"
+
+#: Table 1 and points of the reference campaign's box (datasets/reference/gridded/spec.toml):
+#: the fibres relax fastest at small nu, large c_fd and beta = -200 (X grows fastest), and
+#: slowest at the opposite corner; the other two mix stiffness, permeability and geometry
+POINTS = {
+    "table1": {},
+    "fast": {"nu": 1.1e6, "c_fd": 280.0, "beta": -200.0, "c0": 3.2e4, "c_f": 220.0, "k_ref": 3.3e-13},
+    "slow": {"nu": 4.4e6, "c_fd": 70.0, "beta": -110.0, "c0": 8.0e3, "c_f": 60.0, "k_ref": 1.3e-12},
+    "fast_soft_large": {"nu": 1.1e6, "c_fd": 280.0, "beta": -200.0, "c0": 8.0e3, "c_f": 60.0, "k_ref": 1.3e-12,
+                        "D": 154.2, "t_zp": 12.85},
+    "slow_stiff_small": {"nu": 4.4e6, "c_fd": 70.0, "beta": -110.0, "c0": 3.2e4, "c_f": 220.0, "k_ref": 3.3e-13,
+                         "D": 131.2, "t_zp": 16.0},
+}
+CURVES = [("compression", "relaxation"), ("compression", "cyclic"), ("indentation", "relaxation"),
+          ("indentation", "cyclic")]
+
+#: named solver settings: (mesh, solver table); "defaults" is simulate() with no solver flags
+SETTINGS = {
+    "defaults": (None, None),
+    "default-coarse": ("coarse", {"viscous_substeps": 1}),
+    "accurate-coarse": ("coarse", {"viscous_substeps": 8, "force_tol": 0.5, "volume_tol": 5e-4}),
+    "default-default": ("default", {"viscous_substeps": 1}),
+    "accurate-default": ("default", {"viscous_substeps": 8, "force_tol": 0.5, "volume_tol": 5e-4}),
+    "implicit-coarse": ("coarse", {"viscous_scheme": "implicit", "viscous_substeps": 1}),
+    "implicit-default": ("default", {"viscous_scheme": "implicit", "viscous_substeps": 1}),
+    "implicit2-tol0.5-default": ("default", {"viscous_scheme": "implicit", "viscous_substeps": 2, "force_tol": 0.5,
+                                             "volume_tol": 5e-4}),
+    "implicit2-tol0.2-default": ("default", {"viscous_scheme": "implicit", "viscous_substeps": 2, "force_tol": 0.2,
+                                             "volume_tol": 2e-4}),
+}
+
+
+def _split(point: dict):
+    from oomech.fom import mesh as mesh_mod
+    v = dict(point)
+    geo = mesh_mod.Geometry(v.pop("D", 142.71), v.pop("t_zp", 14.43))
+    return v, geo
+
+
+def _run(case, protocol, point, mesh=None, solver=None, step_times=None):
+    from oomech.fom.parameters import Parameters
+    from oomech.fom.simulate import simulate
+    params, geo = _split(point)
+    kw = {} if mesh is None else {"mesh": mesh}
+    t0 = time.process_time()
+    ds = simulate(case, protocol, Parameters(params), geometry=geo, solver=solver, step_times=step_times, **kw)
+    cpu = time.process_time() - t0
+    if ds.attrs["status"] != "ok":
+        raise RuntimeError(f"{case} {protocol} {point}: {ds.attrs.get('reason')}")
+    return ds, cpu
+
+
+def _curves(ds):
+    return ds.time.values, ds.force.values, ds.volume_zp.values, ds.volume_op.values
+
+
+def _diff(a, b):
+    """(max |dF| / F_peak in %, force RMS uN, max |dV_ZP| pp) of curves a against b on b's times."""
+    t, Fb, Vb = b[0], b[1], b[2]
+    Fa = np.interp(t, a[0], a[1])
+    Va = np.interp(t, a[0], a[2])
+    peak = float(np.max(np.abs(Fb)))
+    dF = Fa - Fb
+    return {"force_error_max_pct": float(100 * np.max(np.abs(dF)) / peak),
+            "force_error_rms_uN": float(np.sqrt(np.mean(dF ** 2))),
+            "volume_zp_error_max_pp": float(100 * np.max(np.abs(Va - Vb)))}
+
+
+def _ref_path(point, case, protocol) -> Path:
+    return REF_DIR / f"{point}_{case}_{protocol}.nc"
+
+
+def build_reference(point: str, case: str, protocol: str, a) -> Path:
+    """The converged curve of one (point, case, protocol); see the module docstring."""
+    import xarray as xr
+
+    from oomech import io, tolerances
+    from oomech.fom.solver import ACCURATE, bisected, observed_order
+    path = _ref_path(point, case, protocol)
+    if path.exists():
+        log.info("%s: kept", path.name)
+        return path
+    pt = POINTS[point]
+    m = a.ref_substeps
+    name = f"{point} {case} {protocol}"
+    cpu = {}
+    # 1. time, on the default mesh: the default step control's grid bisected k, k+1, k+2
+    # times (first order: the differences halve), Richardson-extrapolated twice
+    log.info("%s: base grid (default step control, %d fibre sub-steps)", name, m)
+    ds, cpu["base"] = _run(case, protocol, pt, mesh="default", solver={"viscous_substeps": m})
+    steps = ds.step_time.values[1:]
+    for _ in range(a.ref_first_bisection):
+        steps = bisected(steps)
+    levels = []
+    for k in range(3):
+        log.info("%s: level %d (%d steps)", name, k, steps.size)
+        ds, cpu[f"level_{k}"] = _run(case, protocol, pt, mesh="default", solver={"viscous_substeps": m},
+                                     step_times=steps)
+        levels.append((_curves(ds), steps))
+        steps = bisected(steps)
+    L = [lv[0] for lv in levels]
+    tq = L[2][0]
+    on = lambda cur, i: np.interp(tq, cur[0], cur[i])        # noqa: E731
+    ext = [tuple([tq] + [2.0 * on(L[j + 1], i) - on(L[j], i) for i in (1, 2, 3)]) for j in (0, 1)]
+    order = {q: observed_order(on(L[0], i), on(L[1], i), on(L[2], i)) for q, i in (("force", 1), ("volume_zp", 2))}
+    # error of the twice-extrapolated curve (second order: a third of the two extrapolations' difference)
+    est = {k: v / 3.0 for k, v in _diff(ext[0], ext[1]).items()}
+    est_first = _diff(L[1], L[2])             # first-order estimate of the finest level's error
+    log.info("%s: observed order %s; error estimate of the reference %s (finest level %s)", name, order, est, est_first)
+    t, F, V, Vop = ext[1]
+    # 2. mesh: coarse, default and fine on one step grid (the accurate integration's, on
+    # the default mesh), the default -> fine change added to the time reference
+    acc = dict(ACCURATE)
+    log.info("%s: mesh correction, default mesh on the accurate integration", name)
+    dd, cpu["mesh_default"] = _run(case, protocol, pt, mesh="default", solver=acc)
+    grid_a = dd.step_time.values[1:]
+    sub = {"viscous_substeps": acc["viscous_substeps"]}
+    log.info("%s: mesh correction, fine mesh on the same %d steps", name, grid_a.size)
+    df, cpu["mesh_fine"] = _run(case, protocol, pt, mesh="fine", solver=sub, step_times=grid_a)
+    dc, cpu["mesh_coarse"] = _run(case, protocol, pt, mesh="coarse", solver=sub, step_times=grid_a)
+    c, d, f = _curves(dc), _curves(dd), _curves(df)
+    on_t = lambda cur, i: np.interp(t, cur[0], cur[i])        # noqa: E731
+    dF, dV, dVop = (on_t(f, i) - on_t(d, i) for i in (1, 2, 3))
+    F, V, Vop = F + dF, V + dV, Vop + dVop
+    p_obs = {q: observed_order(on_t(c, i), on_t(d, i), on_t(f, i)) for q, i in (("force", 1), ("volume_zp", 2))}
+    p = min([v for v in p_obs.values() if np.isfinite(v)] or [2.0])
+    mesh_diff = _diff(d, f)
+    meta = {"point": point, "params": json.dumps(pt), "case": case, "protocol": protocol,
+            "recipe": "default mesh: Richardson extrapolation of three bisected step grids; "
+                      "+ (fine - default) on the accurate integration's step grid",
+            "viscous_substeps": m, "viscous_scheme": tolerances.get().viscous_scheme,
+            "steps": json.dumps([int(lv[1].size) for lv in levels]), "mesh_steps": int(grid_a.size),
+            "cpu_s": float(sum(cpu.values())), "cpu_parts_s": json.dumps(cpu),
+            "time_observed_order": json.dumps(order), "time_error_estimate": json.dumps(est),
+            "time_error_estimate_finest_level": json.dumps(est_first),
+            "converged_in_time": int(est["force_error_max_pct"] < 100 * a.ref_force_rtol
+                                     and est["volume_zp_error_max_pp"] < a.ref_zp_pp),
+            "mesh_difference_default_to_fine": json.dumps(mesh_diff),
+            "mesh_difference_coarse_to_default": json.dumps(_diff(c, d)),
+            "mesh_observed_order": json.dumps(p_obs),
+            "mesh_error_estimate": json.dumps({k: v / (2 ** p - 1) for k, v in mesh_diff.items()}),
+            "command": "python benchmarks/fom_convergence.py reference", "date": datetime.date.today().isoformat()}
+    out = xr.Dataset({"force": ("time", F, {"units": "uN", "long_name": "reaction force"}),
+                      "volume_zp": ("time", V, {"units": "1", "long_name": "ZP V/V0"}),
+                      "volume_op": ("time", Vop, {"units": "1", "long_name": "OP V/V0"})},
+                     coords={"time": ("time", t, {"units": "s", "long_name": "time"})}, attrs=meta)
+    enc = {v: {"zlib": True, "complevel": 6} for v in ("force", "volume_zp", "volume_op")}
+    io.write_netcdf(out, path, encoding=enc)
+    log.info("%s: written (%.0f s CPU)", path.name, meta["cpu_s"])
+    return path
+
+
+def load_reference(point, case, protocol):
+    import xarray as xr
+    path = _ref_path(point, case, protocol)
+    if not path.exists():
+        return None
+    with xr.open_dataset(path) as d:
+        d = d.load()
+    return (d.time.values, d.force.values, d.volume_zp.values, d.volume_op.values), dict(d.attrs)
+
+
+def _selected(a):
+    points = list(POINTS) if a.points == "all" else a.points.split(",")
+    curves = CURVES if a.curves == "all" else [tuple(c.split(":")) for c in a.curves.split(",")]
+    return points, curves
+
+
+def cmd_reference(a):
+    from oomech import tolerances
+    points, curves = _selected(a)
+    REF_DIR.mkdir(exist_ok=True)
+    with tolerances.override(viscous_scheme="implicit"):      # the more accurate fibre update
+        for point in points:
+            for case, protocol in curves:
+                build_reference(point, case, protocol, a)
+
+
+def cmd_score(a):
+    from oomech import io
+    points, curves = _selected(a)
+    names = list(SETTINGS) if a.setting == "all" else a.setting.split(",")
+    out = {"question": __doc__.splitlines()[0], "command": "python benchmarks/fom_convergence.py score "
+           + " ".join(f"--{k.replace('_', '-')} {v}" for k, v in vars(a).items() if k in ("setting", "points", "curves")),
+           "machine": f"{platform.node()} ({platform.machine()}, {os.cpu_count()} cores)",
+           "date": datetime.datetime.now().isoformat(timespec="seconds"), "commit": _commit(),
+           "limits": {"force_error_max_pct": 1.0, "volume_zp_error_max_pp": 0.3}, "settings": {}}
+    for name in names:
+        mesh, tab = SETTINGS[name]
+        rows = {}
+        for point in points:
+            for case, protocol in curves:
+                ref = load_reference(point, case, protocol)
+                if ref is None:
+                    log.warning("no reference for %s %s %s (run 'reference' first)", point, case, protocol)
+                    continue
+                ds, cpu = _run(case, protocol, POINTS[point], mesh=mesh, solver=tab)
+                r = _diff(_curves(ds), ref[0]) | {"cpu_s": cpu, "steps": int(ds.step_time.size - 1),
+                                                  "newton_iterations_per_step": float(ds.attrs["newton_iterations_per_step"])}
+                r["within_limits"] = bool(r["force_error_max_pct"] <= 1.0 and r["volume_zp_error_max_pp"] <= 0.3)
+                rows[f"{point}/{case}_{protocol}"] = r
+                log.info("%s %s/%s_%s: %s", name, point, case, protocol, r)
+        if rows:
+            out["settings"][name] = {"mesh": mesh, "solver": tab, "curves": rows,
+                                     "force_error_max_pct": max(r["force_error_max_pct"] for r in rows.values()),
+                                     "volume_zp_error_max_pp": max(r["volume_zp_error_max_pp"] for r in rows.values()),
+                                     "cpu_s": sum(r["cpu_s"] for r in rows.values()),
+                                     "all_within_limits": all(r["within_limits"] for r in rows.values())}
+    refs = {}
+    for point in points:
+        for case, protocol in curves:
+            ref = load_reference(point, case, protocol)
+            if ref is not None:
+                at = ref[1]
+                refs[f"{point}/{case}_{protocol}"] = {
+                    "steps": json.loads(at["steps"]), "time_observed_order": json.loads(at["time_observed_order"]),
+                    "converged_in_time": bool(at["converged_in_time"]),
+                    "time_error_estimate": json.loads(at["time_error_estimate"]),
+                    "mesh_error_estimate": json.loads(at["mesh_error_estimate"])}
+    out["reference"] = refs
+    base = out["settings"].get(a.baseline)
+    if base:
+        for s in out["settings"].values():
+            s["cpu_ratio_to_" + a.baseline] = s["cpu_s"] / base["cpu_s"]
+    io.write_json(out, a.out)
+    log.info("wrote %s", a.out)
+
+
+def _commit():
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                              cwd=HERE, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    for name in ("reference", "score"):
+        p = sub.add_parser(name)
+        p.add_argument("--points", default="all", help=f"comma-separated of {', '.join(POINTS)} (default all)")
+        p.add_argument("--curves", default="all", help="comma-separated case:protocol (default all four)")
+        if name == "reference":
+            p.add_argument("--ref-substeps", type=int, default=2, help="fibre sub-steps per step")
+            p.add_argument("--ref-first-bisection", type=int, default=2,
+                           help="bisections of the default step grid before the first level")
+            p.add_argument("--ref-force-rtol", type=float, default=1e-3)
+            p.add_argument("--ref-zp-pp", type=float, default=0.03)
+        else:
+            p.add_argument("--setting", default="all", help=f"comma-separated of {', '.join(SETTINGS)} (default all)")
+            p.add_argument("--baseline", default="accurate-coarse")
+            p.add_argument("--out", default=str(HERE / "fom_convergence.json"))
+    a = ap.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
+    logging.getLogger("skfem").setLevel(logging.WARNING)
+    {"reference": cmd_reference, "score": cmd_score}[a.cmd](a)
+
+
+if __name__ == "__main__":
+    main()
