@@ -209,8 +209,8 @@ class ZonaPellucida:
     def implicit_x(self) -> bool:
         """Whether the fibre update takes X = exp(-beta (1/s - 1)) at the end of each
         sub-step (``tolerances.viscous_scheme = "implicit"``) instead of at its start
-        ("lagged", the default). The implicit form needs beta < -2, where its residual is convex;
-        other beta fall back to the lagged form."""
+        ("lagged", the default). The implicit form needs beta < -2, where its residual
+        is convex; other beta fall back to the lagged form."""
         return tolerances.get().viscous_scheme == "implicit" and self.beta < -2.0
 
     def _residual_parts(self, kin, w, s, s_n, g, dt):
@@ -254,7 +254,7 @@ class ZonaPellucida:
           before 2026-12-22). With beta = -156, X grows by e every 0.6 % of relaxation and
           its lag is what made the FOM's force error 12 % of its peak at one update per step
           (the implicit form at one update: 3.9 % on the coarse compression relaxation's
-          own steps against 14 %, benchmarks/fom_convergence.py).
+          own steps against 14 %, benchmarks/studies/fibre_scheme.py).
 
         The fully implicit equation in s itself (X at the end, backward Euler in s) has up
         to three roots per family for moderate dt (the continued root vanishes in a fold,
