@@ -21,6 +21,9 @@ from oomech.datasets import sampling
 
 log = logging.getLogger(__name__)
 
+#: wall-time budget of one sample's run, s (the reference campaign's longest take minutes)
+DEFAULT_TASK_TIME_LIMIT = 3600.0
+
 
 @dataclasses.dataclass(frozen=True)
 class Task:
@@ -44,9 +47,10 @@ def tasks(spec) -> list[Task]:
     return out
 
 
-def run_task(task: Task, spec, parts_dir: str) -> dict:
+def run_task(task: Task, spec, parts_dir: str, time_limit: float | None = DEFAULT_TASK_TIME_LIMIT) -> dict:
     """Run one FOM simulation and store its curves on the protocol-aligned grid (executed
-    on a worker)."""
+    on a worker). ``time_limit`` (s, None: none): the run's wall-time budget; a run over it
+    is stored as failed with its reason and what converged."""
     import xarray as xr
 
     from oomech.datasets import grid
@@ -67,7 +71,7 @@ def run_task(task: Task, spec, parts_dir: str) -> dict:
         want_fields = task.sample < spec.fields_samples
         steps = spec.step_times(spec.protocols[task.protocol], prot)
         ds = simulate(task.case, prot, params, mesh=spec.mesh, geometry=geo, solver=dict(spec.solver),
-                      fields=want_fields, step_times=steps)
+                      fields=want_fields, step_times=steps, max_wall=time_limit)
         status, reason = ds.attrs["status"], ds.attrs["reason"]
         if want_fields:
             nodes = spec.grid_nodes(spec.protocols[task.protocol])
@@ -126,27 +130,96 @@ def _write_fields(ds, t_grid, breakpoints, spec, path):
     io.write_netcdf(out, path)
 
 
-def generate(spec, out_dir, scheduler: str | None = None, workers: int | None = None, progress=None) -> Path:
-    """Run all missing tasks of the campaign and assemble ``DIR/campaign.nc``."""
-    from oomech import io
+def generate(spec, out_dir, scheduler: str | None = None, workers: int | None = None, progress=None,
+             task_time_limit: float | None = DEFAULT_TASK_TIME_LIMIT) -> Path:
+    """Run all missing tasks of the campaign and assemble ``DIR/campaign.nc``.
+    ``task_time_limit`` (s, None: none): each run's wall-time budget (see :func:`run_task`)."""
+    from oomech.datasets import lock
 
     out = Path(out_dir)
-    parts = out / "parts"
-    parts.mkdir(parents=True, exist_ok=True)
+    (out / "parts").mkdir(parents=True, exist_ok=True)
+    with lock.held(out, spec.hash):
+        return _generate(spec, out, scheduler, workers, progress, task_time_limit)
+
+
+def folder_identity(spec) -> dict:
+    """What ``DIR/spec.json`` records: the spec (and its hash) and the FOM revision."""
+    from oomech.fom import REVISION
+    return {"hash": spec.hash, "fom_revision": REVISION, "spec": spec.as_dict()}
+
+
+def _check_folder(spec, out):
+    """Refuse a folder holding another campaign or another FOM revision's curves; a
+    grown Sobol campaign may extend its earlier samples. Records the identity."""
+    from oomech import io
+    from oomech.errors import InputError
+    from oomech.fom import REVISION
+
     spec_file = out / "spec.json"
     if spec_file.exists():
-        old = json.loads(spec_file.read_text())
+        try:
+            old = json.loads(spec_file.read_text())
+            if not isinstance(old, dict):
+                raise ValueError("not a table")
+        except (OSError, ValueError) as exc:
+            raise InputError("out", f"{spec_file} is unreadable ({exc}); remove the folder or choose another --out") \
+                from None
+        rev = old.get("fom_revision", 1)             # folders before revisions: the first
+        if rev != REVISION:
+            raise InputError("out", f"{out} holds curves of FOM revision {rev!r}; this oomech computes revision "
+                                    f"{REVISION}: generate into a new folder")
         if old.get("hash") != spec.hash:
             from oomech.datasets.spec import grows_from
             if not grows_from(spec, old.get("spec", {})):
-                from oomech.errors import InputError
                 raise InputError("out", f"{out} holds a different campaign (hash {old.get('hash')}, this spec "
                                         f"{spec.hash}; only more samples of a Sobol design, with grown_from, "
                                         f"can extend it)")
             log.info("growing campaign %s from %d to %d samples", spec.name, old["spec"]["samples"], spec.samples)
-            io.write_json({"hash": spec.hash, "spec": spec.as_dict()}, spec_file)
-    else:
-        io.write_json({"hash": spec.hash, "spec": spec.as_dict()}, spec_file)
+        else:
+            return
+    elif any((out / "parts").glob("*.nc")):
+        raise InputError("out", f"{out} holds parts but no spec.json: not a campaign folder this spec can resume")
+    io.write_json(folder_identity(spec), spec_file)
+
+
+def _is_part(d) -> bool:
+    return "status" in d.attrs and "time" in d.coords
+
+
+def _is_fields_part(d) -> bool:
+    return "x" in d.data_vars and "n_u" in d.attrs
+
+
+def set_aside_corrupt_parts(parts_dir, complete=_is_part) -> list:
+    """Rename part files that cannot be read as a finished part (truncated, corrupted,
+    ``complete(dataset)`` false) to ``<name>.corrupt`` so they are recomputed; returns the
+    new paths."""
+    import xarray as xr
+
+    moved = []
+    for p in sorted(Path(parts_dir).glob("*.nc")):
+        try:
+            with xr.open_dataset(p) as d:
+                ok = complete(d)
+        except Exception:                 # noqa: BLE001  (any reader failure: a broken file)
+            ok = False
+        if not ok:
+            dest = p.with_name(p.name + ".corrupt")
+            k = 1
+            while dest.exists():
+                dest, k = p.with_name(f"{p.name}.corrupt{k}"), k + 1
+            p.rename(dest)
+            moved.append(dest)
+            log.warning("part %s is unreadable: set aside as %s and recomputed", p.name, dest.name)
+    return moved
+
+
+def _generate(spec, out, scheduler, workers, progress, task_time_limit):
+    parts = out / "parts"
+    _check_folder(spec, out)
+    set_aside_corrupt_parts(parts)
+    if (out / "parts_fields").is_dir():
+        set_aside_corrupt_parts(out / "parts_fields", _is_fields_part)
     all_tasks = tasks(spec)
     restore_parts(spec, out)
     refields = _missing_fields(spec, out, all_tasks)
@@ -157,7 +230,8 @@ def generate(spec, out_dir, scheduler: str | None = None, workers: int | None = 
     todo = [t for t in all_tasks if not (parts / f"{t.key(spec)}.nc").exists()]
     log.info("campaign %s: %d tasks, %d to run", spec.name, len(all_tasks), len(todo))
     if todo:
-        _run_dask(todo, spec, parts, scheduler, workers, progress, len(all_tasks) - len(todo), len(all_tasks))
+        _run_dask(todo, spec, parts, scheduler, workers, progress, len(all_tasks) - len(todo), len(all_tasks),
+                  task_time_limit)
     return assemble(spec, out)
 
 
@@ -195,6 +269,11 @@ def restore_parts(spec, out) -> int:
         return 0
     with xr.open_dataset(path) as ds:
         ds = ds.load()
+    from oomech.fom import REVISION
+    if int(ds.attrs.get("fom_revision", 1)) != REVISION:
+        log.warning("%s holds curves of FOM revision %s, not %d: not restored", path, ds.attrs.get("fom_revision"),
+                    REVISION)
+        return 0
     if ds.attrs.get("spec_hash") != spec.hash:
         from oomech.datasets.spec import grows_from
         if not grows_from(spec, json.loads(ds.attrs.get("spec", "{}"))):
@@ -222,7 +301,7 @@ def restore_parts(spec, out) -> int:
     return n
 
 
-def _run_dask(todo, spec, parts, scheduler, workers, progress, done0, total):
+def _run_dask(todo, spec, parts, scheduler, workers, progress, done0, total, time_limit):
     from distributed import Client, LocalCluster, as_completed
 
     cluster = None
@@ -234,7 +313,7 @@ def _run_dask(todo, spec, parts, scheduler, workers, progress, done0, total):
         client = Client(cluster, set_as_default=False)
     try:
         t0 = time.perf_counter()
-        futures = [client.submit(run_task, t, spec, str(parts), key=f"oomech-{spec.hash}-{t.key(spec)}",
+        futures = [client.submit(run_task, t, spec, str(parts), time_limit, key=f"oomech-{spec.hash}-{t.key(spec)}",
                                  retries=2, pure=False) for t in todo]
         done = done0
         for fut in as_completed(futures, loop=client.loop):
@@ -256,6 +335,7 @@ def assemble(spec, out_dir) -> Path:
 
     from oomech import __version__, io
     from oomech.datasets import grid
+    from oomech.fom import REVISION
 
     out = Path(out_dir)
     parts = out / "parts"
@@ -305,7 +385,7 @@ def assemble(spec, out_dir) -> Path:
         log.warning("%d parts missing (first: %s); assembled with status 'missing'", len(missing), missing[0])
     ds = xr.Dataset(data, coords=coords, attrs={
         "oomech_campaign": 1, "name": spec.name, "spec": json.dumps(spec.as_dict(), sort_keys=True),
-        "spec_hash": spec.hash, "version": __version__, "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "spec_hash": spec.hash, "fom_revision": REVISION, "version": __version__, "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "cases": json.dumps(list(spec.cases)), "protocols": json.dumps([p.label for p in spec.protocols])})
     _assemble_fields(spec, out)
     path = out / "campaign.nc"

@@ -89,6 +89,9 @@ class ProtocolSpec:
             return P.relaxation(D, **o)
         if self.kind == "cyclic":
             return P.cyclic(D, **o)
+        if "sha256" in o and _digest(Path(o["path"])) != o["sha256"]:
+            raise InputError("protocol", f"{o['path']} changed since the campaign spec was read (its identity "
+                                         f"covers the file's contents): reload the spec, into a new folder")
         return P.from_file(o["path"])
 
 
@@ -183,13 +186,19 @@ def _require(table, key, kind, where):
     return v
 
 
+def _digest(path: Path) -> str:
+    """SHA-256 of a protocol file's bytes: the spec's identity covers its contents."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
 def _protocol(entry, where) -> ProtocolSpec:
     if isinstance(entry, str):
         if entry in ("relaxation", "cyclic"):
             return ProtocolSpec(entry)
         if not Path(entry).is_file():
             raise InputError(where, f"must be 'relaxation', 'cyclic', a table or an existing file, got {entry!r}")
-        return ProtocolSpec("file", (("path", str(Path(entry).resolve())),))
+        path = Path(entry).resolve()
+        return ProtocolSpec("file", (("path", str(path)), ("sha256", _digest(path))))
     if not isinstance(entry, dict):
         raise InputError(where, f"must be a name or a table, got {entry!r}")
     kind = entry.get("kind")
@@ -429,6 +438,12 @@ def load(path) -> CampaignSpec:
         raise InputError("spec", f"file not found: {path}")
     try:
         data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise InputError("spec", f"{path} is not valid TOML: {exc}") from None
-    return parse(data, path.parent)
+    try:
+        return parse(data, path.parent)
+    except InputError:
+        raise
+    except (TypeError, ValueError, AttributeError, KeyError, OverflowError) as exc:
+        # a value of the wrong kind somewhere parse() does not name it
+        raise InputError("spec", f"{path}: malformed spec ({type(exc).__name__}: {exc})") from None

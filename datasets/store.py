@@ -84,10 +84,11 @@ def info(ds) -> str:
         for p in prots:
             tag = f"{c}_{p}"
             st = ds[f"status_{tag}"].values
-            F = ds[f"force_{tag}"].values
+            F = ds[f"force_{tag}"].values[st == "ok"]          # converged runs only
+            peak = f"{np.nanmax(F):.4g} uN" if np.isfinite(F).any() else "none (no converged run)"
             lines.append(f"  {tag}: {int(np.sum(st == 'ok'))} ok, {int(np.sum(st == 'failed'))} failed, "
                          f"{int(np.sum(st == 'missing'))} missing; {ds.sizes[f'point_{tag}']} points; "
-                         f"peak force {np.nanmax(F) if np.isfinite(F).any() else float('nan'):.4g} uN")
+                         f"peak force of the converged runs {peak}")
     lines.append(f"  FOM solver table: {solver_table(ds) or 'defaults'}")
     steps = dict(json.loads(ds.attrs["spec"]).get("steps", []))
     lines.append(f"  FOM steps: {f'on a fixed grid {steps}' if steps else 'adaptive control'}")

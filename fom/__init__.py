@@ -5,3 +5,8 @@ Modules: ``parameters`` (Table 1, validated), ``units`` (solver unit system),
 ``fibres`` (Eq. 5-6), ``zona`` (Eq. 8-12), ``barrier`` (U(J)), ``permeability``
 (Eq. 14), ``ooplasm`` (Eq. 15, mixed split), ``strip`` (Sec. 5.4 benchmark).
 """
+
+#: revision of the FOM's answer: raised when a change of the code or of a default changes
+#: the curves of a campaign spec (one without a [solver] table, say). Campaign folders
+#: record it; a folder made by another revision is refused instead of mixed with it.
+REVISION = 1

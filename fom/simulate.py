@@ -26,6 +26,8 @@ log = logging.getLogger(__name__)
 SPHERE_RADIUS = 25.0          # µm (Ø 50 µm indenter)
 #: default contact penalty, MPa/µm (see the penalty convergence check)
 DEFAULT_PENALTY = 1.0
+#: default wall-time budget of one run, s (the default mesh's longest protocol takes minutes)
+DEFAULT_MAX_WALL = 3600.0
 
 
 def obstacles(case: str, geometry: mesh_mod.Geometry):
@@ -54,8 +56,12 @@ def relaxation_problem(level="coarse", params=None, penalty=DEFAULT_PENALTY):
 
 def simulate(case="compression", protocol="relaxation", params=None, mesh="default", fields=False,
              geometry=None, penalty=DEFAULT_PENALTY, stepping=None, sample_rate=10.0, progress=None,
-             step_times=None, solver=None):
+             step_times=None, solver=None, max_wall=DEFAULT_MAX_WALL):
     """Run the FOM and return an :class:`xarray.Dataset` (see module docstring).
+
+    ``max_wall`` (s; None: no limit): the run's wall-time budget. A run that exceeds it,
+    or whose step is cut below ``Stepping.dt_min``, stops with ``status = "failed"``,
+    the reason, and the steps that converged.
 
     ``solver``: a solver table (``solver.SOLVER_RANGES``; e.g. ``solver.ACCURATE``, or a
     campaign's [solver]): tolerance overrides for this run, and Stepping fields replacing
@@ -74,11 +80,11 @@ def simulate(case="compression", protocol="relaxation", params=None, mesh="defau
     stepping = dataclasses.replace(stepping or solver_mod.Stepping(), **step)
     with tolerances.override(**tol):
         return _simulate(case, protocol, params, mesh, fields, geometry, penalty, stepping, sample_rate,
-                         progress, step_times)
+                         progress, step_times, max_wall)
 
 
 def _simulate(case, protocol, params, mesh, fields, geometry, penalty, stepping, sample_rate, progress,
-              step_times):
+              step_times, max_wall):
     from oomech.errors import InputError
     from oomech.fom import problem, solver, spaces
 
@@ -96,6 +102,8 @@ def _simulate(case, protocol, params, mesh, fields, geometry, penalty, stepping,
         protocol = protocol_mod.named(protocol, geo.D)
     if not (np.isfinite(penalty) and penalty > 0):
         raise InputError("penalty", f"allowed range is (0, inf) MPa/um, got {penalty!r}")
+    if max_wall is not None and not (isinstance(max_wall, (int, float)) and max_wall > 0):
+        raise InputError("max_wall", f"allowed range is (0, inf] s or None, got {max_wall!r}")
     if not (np.isfinite(sample_rate) and sample_rate > 0):
         raise InputError("sample_rate", f"allowed range is (0, inf) Hz, got {sample_rate!r}")
     if step_times is not None:
@@ -110,7 +118,7 @@ def _simulate(case, protocol, params, mesh, fields, geometry, penalty, stepping,
     S = spaces.build_spaces(cm)
     P = problem.CellProblem(S, params, penalty, None)
     traj = solver.integrate(P, protocol, obstacles(case, geo), stepping,
-                            keep_fields=fields, progress=progress, step_times=step_times)
+                            keep_fields=fields, progress=progress, step_times=step_times, max_wall=max_wall)
     wall = _time.perf_counter() - wall0
     return trajectory_dataset(traj, case, protocol, params, cm, S, P.timers, penalty, sample_rate, wall, fields,
                               extra_attrs=time_integration_attrs(stepping, step_times is not None))

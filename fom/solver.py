@@ -38,6 +38,11 @@ class Stepping:
     hard_iterations: int = 12        # shrink the next step after a step this hard
     cut: float = 0.25
     max_cuts: int = 10
+    #: step-length floor (s): a step cut or shortened below it stops the run (failed, with
+    #: what converged kept). Cuts from dt_hold_initial reach 4.8e-8 s after max_cuts, so
+    #: the floor matters where tiny steps converge between failures (the cut count then
+    #: restarts) and the step would otherwise shrink towards round-off
+    dt_min: float = 1e-8
     blas_threads: int | None = 1     # BLAS threads while marching (oomech.threads; None: unchanged)
     #: local time-discretisation error control (None: off, the step follows the Newton
     #: iteration counts only): the largest estimated local error per step of the reaction
@@ -361,6 +366,9 @@ def _march(protocol, stepping, attempt, accept, progress, step_times, max_wall, 
                                       f"in {stepping.max_rejections} ever shorter steps (last dt "
                                       f"{t_next - t:.3g} s, error ratio {ratio:.3g})"), n_cuts
                 dt = (t_next - t) * _error_factor(ratio)
+                if dt < stepping.dt_min:
+                    return "failed", (f"at t = {t:.6g} s: the local time error needs steps below the "
+                                      f"floor dt_min = {stepping.dt_min:g} s (error ratio {ratio:.3g})"), n_cuts
                 continue
             if not ok:
                 cuts_here += 1
@@ -370,6 +378,9 @@ def _march(protocol, stepping, attempt, accept, progress, step_times, max_wall, 
                 if cuts_here > stepping.max_cuts:
                     return "failed", f"at t = {t:.6g} s: {why} after {stepping.max_cuts} step cuts", n_cuts
                 dt = (t_next - t) * stepping.cut
+                if dt < stepping.dt_min:
+                    return "failed", (f"at t = {t:.6g} s: {why}; the step was cut below the floor "
+                                      f"dt_min = {stepping.dt_min:g} s"), n_cuts
                 continue
             step_dt = t_next - t
             history = ([(accept(t, t_next, result), step_dt)] + history)[:2]
@@ -413,9 +424,11 @@ def local_error_control(stepping: Stepping, records, observe):
 
 
 def integrate(problem: CellProblem, protocol, delta_to_obstacles, stepping: Stepping = Stepping(),
-              keep_fields: bool = False, progress=None, step_times=None) -> Trajectory:
+              keep_fields: bool = False, progress=None, step_times=None, max_wall=None) -> Trajectory:
     """Integrate the protocol; ``delta_to_obstacles(delta)`` places the rigid bodies.
-    ``step_times``: march on these times instead of the adaptive control (see :func:`march`).
+    ``step_times``: march on these times instead of the adaptive control (see :func:`march`);
+    ``max_wall`` (s, None: no limit): the run's wall-time budget, after which it stops as
+    failed with what converged.
 
     Works on a shallow copy of ``problem`` (the caller's object is not modified; the
     copy shares its spaces, sparsity patterns and timers)."""
@@ -450,5 +463,6 @@ def integrate(problem: CellProblem, protocol, delta_to_obstacles, stepping: Step
         return before.x
 
     error = local_error_control(stepping, records, lambda res: (res.evaluation.forces, problem.volumes(res.x)))
-    status, reason, n_cuts = march(protocol, stepping, attempt, accept, progress, step_times, error=error)
+    status, reason, n_cuts = march(protocol, stepping, attempt, accept, progress, step_times, max_wall,
+                                   error=error)
     return Trajectory(records, status, reason, n_cuts, timings, state)

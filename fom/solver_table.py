@@ -11,7 +11,7 @@ import numpy as np
 #: V/V0 switch on the local-error step control)
 SOLVER_RANGES = {"newton_maxiter": (1, 1000), "newton_rtol": (1e-16, 1e-2), "linesearch_max": (0, 100),
                  "viscous_substeps": (1, 1000), "max_delta_step": (1e-6, 1.0), "dt_hold_initial": (1e-8, 1e4),
-                 "dt_max": (1e-6, 1e6), "max_cuts": (0, 100), "force_tol": (1e-9, 1e6), "volume_tol": (1e-12, 1.0)}
+                 "dt_max": (1e-6, 1e6), "max_cuts": (0, 100), "dt_min": (1e-15, 1.0), "force_tol": (1e-9, 1e6), "volume_tol": (1e-12, 1.0)}
 SOLVER_TOLERANCES = ("newton_maxiter", "newton_rtol", "linesearch_max", "viscous_substeps", "viscous_scheme")
 #: keys of a solver table that take one of a few words (overrides of oomech.tolerances)
 SOLVER_CHOICES = {"viscous_scheme": ("lagged", "implicit")}

@@ -40,6 +40,28 @@ def _umask() -> int:
     return mask
 
 
+def check_output(path, field: str) -> Path:
+    """Refuse, before any work, an output path that cannot be written: one under an
+    existing file, or whose nearest existing folder does not take a new file (read-only,
+    no permission). Probes with a temporary file it removes; creates nothing else.
+    Raises InputError naming ``field``."""
+    from oomech.errors import InputError
+
+    path = Path(path)
+    anc = path if path.is_dir() else path.parent
+    while not anc.exists():
+        anc = anc.parent
+    if not anc.is_dir():
+        raise InputError(field, f"{path} is under {anc}, which is a file, not a folder")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".oomech-probe.", dir=anc)
+    except OSError as exc:
+        raise InputError(field, f"{path}: cannot write in {anc} ({exc.strerror or exc})") from None
+    os.close(fd)
+    os.unlink(probe)
+    return path
+
+
 def write_json(obj, path) -> Path:
     with atomic_path(path) as tmp:
         tmp.write_text(json.dumps(obj, indent=2, sort_keys=True, default=_json_default) + "\n")

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -33,7 +34,7 @@ def read(path, field: str, fmt: str, version: int, what: str):
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
-    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
+    except (zipfile.BadZipFile, zlib.error, OSError, ValueError, EOFError, KeyError, RuntimeError) as exc:
         raise InputError(field, f"{path} is not a readable {what} file (truncated or corrupted?): "
                                 f"{type(exc).__name__}: {exc}") from None
     if "header" not in arrays:
@@ -53,3 +54,22 @@ def require(arrays, names, path, field):
     missing = [k for k in names if k not in arrays]
     if missing:
         raise InputError(field, f"{path}: arrays missing: {', '.join(missing[:5])}")
+
+
+def check_header(h: dict, schema: dict, path, field: str) -> None:
+    """The header's keys against ``schema`` (key -> type or tuple of types; a key ending
+    in ``?`` is optional): one InputError naming ``field`` that lists every problem."""
+    problems = []
+    for key, kind in schema.items():
+        optional = key.endswith("?")
+        key = key.rstrip("?")
+        if key not in h:
+            if not optional:
+                problems.append(f"{key!r} missing")
+            continue
+        kinds = kind if isinstance(kind, tuple) else (kind,)
+        v = h[key]
+        if isinstance(v, bool) and bool not in kinds or not isinstance(v, kinds):
+            problems.append(f"{key!r} must be {' or '.join(k.__name__ for k in kinds)}, got {type(v).__name__}")
+    if problems:
+        raise InputError(field, f"{path}: malformed header: " + "; ".join(problems))

@@ -14,6 +14,10 @@ FORMAT = "oomech-rom-podregression"
 FORMAT_VERSION = 1
 GALERKIN_FORMAT = "oomech-rom-galerkin"
 GALERKIN_VERSION = 1
+#: the headers' keys and their JSON types (``?``: optional; older files lack them)
+HEADER = {"kernel": str, "layout": dict, "meta": dict, "n": list, "names": list, "protocol": dict, "tag": str}
+GALERKIN_HEADER = {"case": str, "level": str, "protocol": dict, "blocks": dict, "n_supremizers": int,
+                   "names": list, "meta": dict, "sampling?": str}
 
 
 def kind(path) -> str:
@@ -46,6 +50,7 @@ def load_galerkin(path):
 
     path = Path(path)
     a, h = npzfile.read(path, "rom", GALERKIN_FORMAT, GALERKIN_VERSION, "ROM")
+    npzfile.check_header(h, GALERKIN_HEADER, path, "rom")
     try:
         npzfile.require(a, ["V", "box_low", "box_high", "box_log"], path, "rom")
         blocks = {k: tuple(int(x) for x in v) for k, v in h["blocks"].items()}
@@ -70,7 +75,7 @@ def load_galerkin(path):
                        a["box_log"].astype(bool))
         return GalerkinROM(h["case"], h["level"], h["protocol"], V, blocks, int(h["n_supremizers"]), box,
                            meta=h.get("meta", {}), **samp)
-    except (KeyError, TypeError, ValueError) as exc:
+    except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
         if isinstance(exc, InputError):
             raise
         raise InputError("rom", f"{path}: malformed ROM file ({type(exc).__name__}: {exc})") from None
@@ -94,6 +99,7 @@ def load(path):
 
     path = Path(path)
     a, h = npzfile.read(path, "rom", FORMAT, FORMAT_VERSION, "ROM")
+    npzfile.check_header(h, HEADER, path, "rom")
     try:
         need = ["box_low", "box_high", "box_log", "U", "Y", "points", "phase", "breakpoints"]
         need += [f"{x}_{f}" for f in FIELDS for x in ("modes", "sv")]
@@ -113,7 +119,7 @@ def load(path):
                 problems.append(f"modes of {f} have shape {m.shape}, expected (k, {n}) with {(e - s) // max(ns, 1)} modes")
         if problems:
             raise InputError("rom", f"{path}: " + "; ".join(problems))
-    except (KeyError, TypeError, ValueError) as exc:
+    except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
         if isinstance(exc, InputError):
             raise
         raise InputError("rom", f"{path}: malformed ROM file ({type(exc).__name__}: {exc})") from None

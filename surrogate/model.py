@@ -130,7 +130,28 @@ class Surrogate:
         n = max(c.size for c in cols)
         return np.stack([np.broadcast_to(c, (n,)) for c in cols], axis=1)
 
+    def check_domain(self, X) -> None:
+        """Refuse inputs outside the physics whatever ``out_of_box`` says: non-finite
+        values, parameters outside their Table 1 range, non-positive geometry."""
+        from oomech.datasets.spec import GEOMETRY
+        from oomech.fom.parameters import SPECS
+
+        X = np.atleast_2d(np.asarray(X, float))
+        for j, name in enumerate(self.box.names):
+            col = X[:, j]
+            if not np.all(np.isfinite(col)):
+                raise InputError(name, f"must be finite, got {col[~np.isfinite(col)][0]!r} (refused also with "
+                                       f"out_of_box='flag')")
+            if name in SPECS:
+                for v in (col.min(), col.max()):
+                    SPECS[name].check(float(v))
+            elif name in GEOMETRY and not (col.min() >= GEOMETRY[name][0] and col.max() <= GEOMETRY[name][1]):
+                lo, hi = GEOMETRY[name]
+                raise InputError(name, f"allowed range is [{lo:g}, {hi:g}] um, got "
+                                       f"{col.min() if col.min() < lo else col.max():g}")
+
     def check_box(self, X) -> list[str]:
+        self.check_domain(X)
         bad = self.box.outside(X)
         if bad and self.out_of_box == "refuse":
             raise InputError(bad[0].split(" = ")[0], bad[0] + " (pass out_of_box='flag' to predict anyway, flagged)")

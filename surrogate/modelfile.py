@@ -16,6 +16,9 @@ from oomech.errors import InputError
 
 FORMAT = "oomech-surrogate"
 FORMAT_VERSION = 1
+#: the header's keys and their JSON types (``?``: optional, files before it have none)
+HEADER = {"names": list, "blocks": list, "layers": int, "tags": list, "protocols": dict, "fixed": dict,
+          "meta": dict, "spread_scale?": dict, "warp?": dict}
 
 
 def save(model, path) -> Path:
@@ -50,7 +53,17 @@ def load(path):
 
     path = Path(path)
     arrays, h = npzfile.read(path, "model", FORMAT, FORMAT_VERSION, "surrogate")
+    npzfile.check_header(h, HEADER, path, "model")
     try:
+        if not all(isinstance(n, str) for n in h["names"]) or not all(isinstance(t, str) for t in h["tags"]):
+            raise InputError("model", f"{path}: malformed header: names and tags must be lists of strings")
+        if sorted(h["protocols"]) != sorted(h["tags"]) or not all(
+                isinstance(v, dict) and isinstance(v.get("case"), str) and isinstance(v.get("label"), str)
+                for v in h["protocols"].values()):
+            raise InputError("model", f"{path}: malformed header: protocols must give case and label for every tag")
+        if not all(isinstance(k, str) and isinstance(v, (int, float)) and not isinstance(v, bool)
+                   for k, v in h["fixed"].items()):
+            raise InputError("model", f"{path}: malformed header: fixed must map names to numbers")
         d = len(h["names"])
         need = ["box_low", "box_high", "box_log", "coef_scale"]
         need += [f"pod{b}_{x}" for b in range(len(h["blocks"])) for x in ("mean", "basis", "sv", "scale")]
@@ -95,15 +108,15 @@ def load(path):
             problems.append("non-finite numbers in the weights")
         if problems:
             raise InputError("model", f"{path}: " + "; ".join(problems))
+        model = Surrogate(box, tuple(tuple(b) for b in h["blocks"]), pods, arrays["coef_scale"].astype(float),
+                          Ensemble(layers), {t: arrays[f"phase{j}"] for j, t in enumerate(h["tags"])},
+                          {t: arrays[f"breakpoints{j}"] for j, t in enumerate(h["tags"])}, h["protocols"], h["fixed"],
+                          h["meta"], warp_knots=knots if wl else 0, warp_quantities=wq if wl else (),
+                          residual_quantities=rq if rl else (), smooth_modes=sm if rl else 0)
     except (KeyError, TypeError, IndexError, AttributeError, ValueError) as exc:
         if isinstance(exc, InputError):
             raise
         raise InputError("model", f"{path}: malformed surrogate file ({type(exc).__name__}: {exc})") from None
-    model = Surrogate(box, tuple(tuple(b) for b in h["blocks"]), pods, arrays["coef_scale"].astype(float),
-                      Ensemble(layers), {t: arrays[f"phase{j}"] for j, t in enumerate(h["tags"])},
-                      {t: arrays[f"breakpoints{j}"] for j, t in enumerate(h["tags"])}, h["protocols"], h["fixed"],
-                      h["meta"], warp_knots=knots if wl else 0, warp_quantities=wq if wl else (),
-                      residual_quantities=rq if rl else (), smooth_modes=sm if rl else 0)
     scales = h.get("spread_scale", {})          # files before it: the ensemble's own spread
     if not isinstance(scales, dict):
         raise InputError("model", f"{path}: spread_scale must be a table of quantity -> factor")
