@@ -7,6 +7,7 @@ are evaluated.
 from __future__ import annotations
 
 import dataclasses
+import warnings
 
 import numpy as np
 
@@ -42,6 +43,42 @@ class Target:
             return None
 
 
+def check_plausible(ds) -> None:
+    """Refuse a measurement whose numbers cannot be one: non-finite or negative times,
+    |force| above ``datasets.measurements.FORCE_LIMIT_UN``, volumes outside its ``VOLUME_RANGE``,
+    geometry outside the FOM's range (InputError naming ``data: <variable>``)."""
+    from oomech.datasets.measurements import FORCE_LIMIT_UN, VOLUME_RANGE
+    from oomech.datasets.spec import GEOMETRY
+
+    t = np.asarray(ds.time.values, float)
+    if not np.all(np.isfinite(t)) or np.any(t < 0):
+        raise InputError("data: time", "times must be finite and >= 0 s")
+    for v in ("force", "force_mean"):
+        if v not in ds:
+            continue
+        F = np.asarray(ds[v].values, float)
+        big = np.abs(F) > FORCE_LIMIT_UN          # inf included; NaN marks a missing sample
+        if np.any(big):
+            raise InputError(f"data: {v}", f"{F[big].flat[0]:.4g} uN is not a plausible oocyte force (|F| <= "
+                                           f"{FORCE_LIMIT_UN:g} uN; a unit or corrupted number?)")
+    for v in ("volume_zp", "volume_op"):
+        if v in ds:
+            x = np.asarray(ds[v].values, float)
+            lo, hi = VOLUME_RANGE
+            bad = np.isinf(x) | (x <= lo) | (x > hi)
+            if np.any(bad):
+                raise InputError(f"data: {v}", f"relative volumes V/V0 must lie in ({lo:g}, {hi:g}], got "
+                                               f"{x[bad].flat[0]:.4g}")
+    for v, key in (("D", "D"), ("t_zp", "t_zp")):
+        x = np.asarray(ds[v].values, float)
+        lo, hi = GEOMETRY[key]
+        if not np.all(np.isfinite(x)) or np.any(x < lo) or np.any(x > hi):
+            raise InputError(f"data: {v}", f"allowed range is [{lo:g}, {hi:g}] um")
+    ti = np.asarray(ds.image_time.values, float)
+    if np.any(np.isinf(ti)) or np.any(ti < 0):
+        raise InputError("data: image_time", "image times must be finite and >= 0 s")
+
+
 def from_measurement(ds) -> Target:
     """Mean curves of a measurement Dataset (``oomech synth`` or the CSV import)."""
     for v in ("force", "volume_zp", "image_time", "D", "t_zp"):
@@ -50,10 +87,12 @@ def from_measurement(ds) -> Target:
     for a in ("case", "protocol"):
         if a not in ds.attrs:
             raise InputError("data", f"attribute {a!r} missing: not a measurement file")
+    check_plausible(ds)
     F = ds["force_mean"].values if "force_mean" in ds else np.nanmean(ds.force.values, axis=0)
-    Vz = ds["volume_zp_mean"].values if "volume_zp_mean" in ds else np.nanmean(ds.volume_zp.values, axis=0)
-    Vo = np.nanmean(ds.volume_op.values, axis=0) if "volume_op" in ds else np.full_like(Vz, np.nan)
-    ti = np.nanmean(ds.image_time.values, axis=0)
+    ti_all = np.atleast_2d(ds.image_time.values).astype(float)
+    Vz_all = np.atleast_2d(ds.volume_zp.values).astype(float)
+    Vo_all = np.atleast_2d(ds.volume_op.values).astype(float) if "volume_op" in ds else np.full_like(Vz_all, np.nan)
+    ti, Vz, Vo = mean_images(ti_all, Vz_all, Vo_all)
     t = ds.time.values.astype(float)
     ok = np.isfinite(F)
     if ok.sum() < 2:
@@ -61,6 +100,40 @@ def from_measurement(ds) -> Target:
     return Target(str(ds.attrs["case"]), str(ds.attrs["protocol"]), t[ok], F[ok].astype(float), ti.astype(float),
                   Vz.astype(float), Vo.astype(float), float(np.mean(ds.D.values)), float(np.mean(ds.t_zp.values)),
                   float(ds.attrs["pixel_um"]) if "pixel_um" in ds.attrs else None)
+
+
+def mean_images(ti, Vz, Vo):
+    """Mean image curves of specimens imaged at (possibly) different times, padded with
+    NaN: where all specimens share the times, the plain mean; otherwise each specimen's
+    volumes interpolated linearly onto the times of the specimen with the most images,
+    within its own imaged span, then averaged. Times without any value are dropped."""
+    ti, Vz, Vo = (np.atleast_2d(np.asarray(a, float)) for a in (ti, Vz, Vo))
+    if ti.shape[1] == 0:
+        return np.zeros(0), np.zeros(0), np.zeros(0)
+    same = np.allclose(np.nan_to_num(ti, nan=-1.0), np.nan_to_num(ti[:1], nan=-1.0), rtol=0, atol=1e-9)
+    if same:
+        ref = ti[0]
+        on = [Vz, Vo]
+    else:
+        ref = ti[int(np.argmax(np.isfinite(ti).sum(axis=1)))]
+        ref = ref[np.isfinite(ref)]
+
+        def onto(V):
+            out = np.full((ti.shape[0], ref.size), np.nan)
+            for k in range(ti.shape[0]):
+                ok = np.isfinite(ti[k]) & np.isfinite(V[k])
+                if ok.sum() >= 2:
+                    inside = (ref >= ti[k][ok].min() - 1e-9) & (ref <= ti[k][ok].max() + 1e-9)
+                    out[k, inside] = np.interp(ref[inside], ti[k][ok], V[k][ok])
+                elif ok.sum() == 1:
+                    out[k, np.isclose(ref, ti[k][ok][0], atol=1e-9)] = V[k][ok][0]
+            return out
+        on = [onto(Vz), onto(Vo)]
+    with warnings.catch_warnings():          # an all-NaN column (no image there) is dropped below
+        warnings.simplefilter("ignore", RuntimeWarning)
+        mz, mo = (np.nanmean(a, axis=0) for a in on)
+    keep = np.isfinite(ref) & np.isfinite(mz)
+    return ref[keep], mz[keep], mo[keep]
 
 
 def specimens(ds) -> list:
@@ -74,6 +147,7 @@ def specimens(ds) -> list:
             raise InputError("data", f"variable {v!r} missing: not a measurement file (see oomech synth)")
     if "specimen" not in ds["force"].dims:
         raise InputError("data", "force has no 'specimen' dimension: per-specimen curves are needed")
+    check_plausible(ds)
     t = ds.time.values.astype(float)
     F = np.atleast_2d(ds.force.values)
     Vz, ti = np.atleast_2d(ds.volume_zp.values), np.atleast_2d(ds.image_time.values)
@@ -86,9 +160,10 @@ def specimens(ds) -> list:
         if ok.sum() < 2:
             logging.getLogger(__name__).warning("specimen %d: fewer than two finite force samples, left out", k)
             continue
+        im = np.isfinite(ti[k]) & np.isfinite(Vz[k])          # images of this specimen (NaN: padding)
         out.append(Target(str(ds.attrs["case"]), str(ds.attrs["protocol"]), t[ok], F[k, ok].astype(float),
-                          ti[k].astype(float), Vz[k].astype(float), Vo[k].astype(float), float(D[k]), float(tz[k]),
-                          pixel))
+                          ti[k, im].astype(float), Vz[k, im].astype(float), Vo[k, im].astype(float), float(D[k]),
+                          float(tz[k]), pixel))
     return out
 
 
@@ -102,10 +177,11 @@ def _read(path, convert):
     try:
         with xr.open_dataset(path) as ds:
             return convert(ds.load())
-    except (OSError, ValueError) as exc:
+    except (OSError, ValueError, KeyError, TypeError, AttributeError, IndexError, RuntimeError) as exc:
         if isinstance(exc, InputError):
             raise
-        raise InputError("data", f"{path} is not a readable netCDF measurement: {exc}") from None
+        raise InputError("data", f"{path} is not a readable netCDF measurement: {type(exc).__name__}: {exc}") \
+            from None
 
 
 def load(path) -> Target:

@@ -12,6 +12,11 @@ from oomech.errors import OomechError
 
 log = logging.getLogger("oomech")
 
+#: options that name a file or folder a command writes (checked before the command runs)
+OUTPUT_OPTIONS = ("out", "record")
+#: exit code of an operating-system I/O failure (a disk full, a file vanished)
+IO_EXIT_CODE = 4
+
 
 def _load_params(args):
     from oomech.fom.parameters import Parameters, parse_assignments
@@ -81,7 +86,8 @@ def cmd_simulate(args) -> int:
     out = Path(args.out)
     with _solver_options():
         ds = simulate(args.case, prot, params, mesh=args.mesh, fields=args.fields, geometry=geo,
-                      penalty=args.penalty, progress=None if args.quiet else _Progress(), solver=_solver_table(args))
+                      penalty=args.penalty, progress=None if args.quiet else _Progress(), solver=_solver_table(args),
+                      max_wall=_max_wall(args.max_wall, "--max-wall"))
     io.write_netcdf(ds, out)
     s = summary(ds)
     print(f"{args.case} {prot.name}: {s.line()}; status {ds.attrs['status']}; wrote {out}")
@@ -187,7 +193,8 @@ def cmd_dataset_generate(args) -> int:
         sys.stderr.flush()
 
     path = campaign.generate(spec, args.out, scheduler=args.scheduler, workers=args.workers,
-                             progress=None if args.quiet else progress)
+                             progress=None if args.quiet else progress,
+                             task_time_limit=_max_wall(args.task_time_limit, "--task-time-limit"))
     ds = store.open_campaign(path)
     print(store.info(ds))
     print(f"wrote {path}")
@@ -298,6 +305,44 @@ def _add_solver_options(s):
                    help="local-error step control: largest local error of the force per step, uN (default off)")
     s.add_argument("--volume-tol", dest="volume_tol", type=float, default=None,
                    help="local-error step control: largest local error of the volumes per step, V/V0 (default off)")
+
+
+def cmd_import(args) -> int:
+    import numpy as np
+
+    from oomech import io
+    from oomech.datasets import measurements
+
+    t0 = args.t0
+    if t0 != "auto":
+        try:
+            t0 = float(t0)
+        except ValueError:
+            from oomech.errors import InputError
+            raise InputError("--t0", f"must be 'auto' or a time in s, got {args.t0!r}") from None
+    meas = measurements.import_csv(args.force, args.specimens, args.volumes, case=args.case, protocol=args.protocol,
+                                   t0=t0, baseline=not args.keep_baseline, rate_hz=args.rate, pixel_um=args.pixel)
+    io.write_netcdf(meas, args.out)
+    labels = meas.attrs["specimen_labels"].split(", ")
+    for k, lab in enumerate(labels):
+        print(f"  {lab}: start {float(meas.trigger_time[k]):.3f} s on the file's clock, baseline "
+              f"{float(meas.force_baseline[k]):+.3g} uN, noise {float(meas.force_noise_sd[k]):.2g} uN, "
+              f"{int(np.isfinite(meas.image_time.values[k]).sum())} images")
+    print(f"{len(labels)} specimens ({args.case}, {args.protocol}), {meas.sizes['time']} samples at "
+          f"{meas.attrs['sampling_hz']:g} Hz over 0-{float(meas.time[-1]):.1f} s; wrote {args.out}")
+    return 0
+
+
+def _max_wall(value, flag):
+    """A wall-time budget option (s; 0: no limit) as simulate()'s ``max_wall``."""
+    import math
+
+    if value is None:
+        return None
+    if not (math.isfinite(value) and value >= 0):
+        from oomech.errors import InputError
+        raise InputError(flag, f"allowed range is [0, inf) s (0: no limit), got {value!r}")
+    return None if value == 0 else float(value)
 
 
 def cmd_synth(args) -> int:
@@ -712,9 +757,28 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--penalty", type=float, default=1.0, help="contact penalty, MPa/um")
     s.add_argument("--fields", action="store_true", help="store field snapshots (u, mu, p)")
     _add_solver_options(s)
+    s.add_argument("--max-wall", dest="max_wall", type=float, default=3600.0,
+                   help="wall-time budget of the run, s (0: no limit); a run over it stops as failed with what "
+                        "converged (default 3600)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.add_argument("--out", default="out/run.nc", help="netCDF output")
     s.set_defaults(func=cmd_simulate)
+
+    s = sub.add_parser("import", help="a lab's CSV exports (force, specimens, volumes) as a measurement file")
+    s.add_argument("force", help="CSV: specimen, time_<s|ms|min>, force_<uN|mN|nN|N> (other columns ignored)")
+    s.add_argument("--specimens", required=True, help="CSV: specimen, D_um, t_zp_um [, t0_s: start of the loading]")
+    s.add_argument("--volumes", default=None, help="CSV: specimen, time_<unit>, volume_zp [, volume_op] (V/V0)")
+    s.add_argument("--case", choices=["compression", "indentation"], required=True)
+    s.add_argument("--protocol", default="relaxation", help="relaxation, cyclic, or a file of (time s, delta) breakpoints")
+    s.add_argument("--t0", default="auto",
+                   help="start of the loading on the files' clock, s, for every specimen; auto: detected from each "
+                        "force record unless the specimens file gives t0_s (default auto)")
+    s.add_argument("--keep-baseline", dest="keep_baseline", action="store_true",
+                   help="keep the force offset before the start (default: subtracted)")
+    s.add_argument("--rate", type=float, default=10.0, help="output sampling rate, Hz (default 10)")
+    s.add_argument("--pixel", type=float, default=None, help="pixel size of the images the volumes come from, um")
+    s.add_argument("--out", required=True, help="measurement netCDF (the schema of 'oomech synth')")
+    s.set_defaults(func=cmd_import)
 
     s = sub.add_parser("fields", help="export field snapshots of a run (--fields) to VTU/XDMF and plot J")
     s.add_argument("run", help="netCDF written by 'oomech simulate --fields'")
@@ -734,6 +798,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True, help="campaign folder (parts/, spec.json, campaign.nc)")
     s.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
     s.add_argument("--workers", type=int, default=None, help="worker processes of the embedded LocalCluster")
+    s.add_argument("--task-time-limit", dest="task_time_limit", type=float, default=3600.0,
+                   help="wall-time budget of each sample's run, s (0: no limit); a sample over it is recorded as "
+                        "failed and the campaign goes on (default 3600)")
     s.add_argument("--quiet", action="store_true")
     s.set_defaults(func=cmd_dataset_generate)
     s = dsub.add_parser("enrich", help="a campaign spec of new samples where a surrogate's ensemble spread or "
@@ -913,10 +980,18 @@ def main(argv=None) -> int:
     logging.getLogger("skfem").setLevel(logging.WARNING)
     logging.getLogger("distributed").setLevel(logging.WARNING)
     try:
+        from oomech import io
+        for name in OUTPUT_OPTIONS:          # every output path is checked before any work
+            if getattr(args, name, None):
+                io.check_output(getattr(args, name), f"--{name}")
         return args.func(args)
     except OomechError as exc:
         print(f"oomech: error: {exc}", file=sys.stderr)
         return exc.exit_code
+    except OSError as exc:                   # I/O failures: one line, not a traceback
+        where = f": {exc.filename}" if getattr(exc, "filename", None) else ""
+        print(f"oomech: error: {exc.strerror or exc}{where}", file=sys.stderr)
+        return IO_EXIT_CODE
 
 
 if __name__ == "__main__":

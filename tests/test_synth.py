@@ -27,26 +27,6 @@ def test_synth_writes_a_measurement_without_the_truth(tmp_path):
     assert "truth" in rec.read_text()
 
 
-def test_csv_import_matches_the_measurement_schema(tmp_path):
-    import pytest
-
-    from oomech.datasets.measurements import from_csv
-    from oomech.errors import InputError
-
-    rows = ["specimen,time_s,force_uN"] + [f"{s},{t / 10:.1f},{(s + 1) * t / 10:.3f}" for s in (0, 1) for t in range(31)]
-    (tmp_path / "f.csv").write_text("\n".join(rows) + "\n")
-    vrows = ["specimen,time_s,volume_zp,volume_op"] + [f"{s},{t},{1 - 0.01 * t},1.0" for s in (0, 1) for t in (0, 1, 2)]
-    (tmp_path / "v.csv").write_text("\n".join(vrows) + "\n")
-    m = from_csv(tmp_path / "f.csv", tmp_path / "v.csv")
-    assert m.force.shape == (2, 31) and np.allclose(m.force.values[1, 10], 2.0)
-    assert m.volume_zp.shape == (2, 3) and np.allclose(m.volume_zp_mean.values, [1, 0.99, 0.98])
-    for v in m.variables.values():
-        assert "units" in v.attrs
-    (tmp_path / "bad.csv").write_text("specimen,time,force\n0,0,0\n")
-    with pytest.raises(InputError, match="missing column"):
-        from_csv(tmp_path / "bad.csv")
-
-
 def test_a_hidden_effect_changes_the_data_but_is_never_written(tmp_path):
     import json
     prot = tmp_path / "ramp.csv"
