@@ -57,12 +57,12 @@ class CalibrationResult:
 
 def default_held(surrogate, free) -> dict:
     """Non-free inputs: Table 1 value if inside the box, else the box centre."""
-    from oomech.surrogate.model import _defaults
+    from oomech.datasets.inputs import defaults
     held = {}
     for n, lo, hi, lg in zip(surrogate.box.names, surrogate.box.low, surrogate.box.high, surrogate.box.log):
         if n in free or n in ("D", "t_zp"):
             continue
-        v = _defaults([n])[n]
+        v = defaults([n])[n]
         held[n] = v if lo <= v <= hi else (float(np.sqrt(lo * hi)) if lg else 0.5 * (lo + hi))
     return held
 

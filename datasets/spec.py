@@ -186,6 +186,11 @@ def _require(table, key, kind, where):
     return v
 
 
+def label_of(stored: dict) -> str:
+    """The label of a protocol as a spec stores it (``as_dict``: kind and options)."""
+    return ProtocolSpec(stored["kind"], tuple(tuple(o) for o in stored["options"])).label
+
+
 def _digest(path: Path) -> str:
     """SHA-256 of a protocol file's bytes: the spec's identity covers its contents."""
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()

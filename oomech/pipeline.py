@@ -414,11 +414,8 @@ def rom_summary(repeats: int = 20) -> dict:
     for _ in range(repeats):
         m.predict(x, fields=True)
     secs = (time.perf_counter() - t0) / repeats
-    galerkin = ROOT / "benchmarks" / "rom_galerkin.json"
-    g = json.loads(galerkin.read_text()).get("summary", {}) if galerkin.exists() else {}
-    return {"status": "POD regression (RBF), compression relaxation (the intrusive POD-Galerkin ROM: "
-                      "benchmarks/rom_galerkin.json)",
-            "galerkin_benchmark": g,
+    return {"status": "POD regression (RBF), compression relaxation (the intrusive POD-Galerkin ROM is "
+                      "measured by a benchmark, not by the pipeline: benchmarks/rom_galerkin.json)",
             "file": str(ROM_FILE), "modes": m.meta["modes"], "n_train": m.meta["n_train"],
             "test": m.meta.get("metrics", {}).get("test", {}), "seconds_online_with_fields": secs}
 

@@ -83,10 +83,6 @@ def write_report(out, state, preset="") -> Path:
         parts.append(_table([{"metric": k, "value": v} for k, v in rom["test"].items() if not isinstance(v, dict)]))
         parts.append(f"<p>modes {html.escape(json.dumps(rom.get('modes')))}, {rom.get('n_train')} training samples, "
                      f"online time with fields {rom.get('seconds_online_with_fields', float('nan')) * 1e3:.2f} ms.</p>")
-    if rom.get("galerkin_benchmark"):
-        parts += ["<p>Intrusive POD-Galerkin ROM, plain and with ECSW (held-out samples, from "
-                  "benchmarks/rom_galerkin.json):</p>",
-                  _table([{"model": k, **v} for k, v in rom["galerkin_benchmark"].items()])]
     s = state.get("surrogate", {})
     parts += ["<h2>Surrogate (held-out test split)</h2>",
               _table([{"metric": k, "value": v} for k, v in s.get("test", {}).items() if not isinstance(v, dict)]),

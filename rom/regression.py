@@ -61,7 +61,7 @@ def load_snapshots(campaign_dir, case="compression", protocol="relaxation") -> S
 
     from oomech.datasets import store
     from oomech.surrogate import curves
-    from oomech.surrogate.train import _label
+    from oomech.datasets.spec import label_of
 
     d = Path(campaign_dir)
     ds = store.open_campaign(d / "campaign.nc")
@@ -81,7 +81,7 @@ def load_snapshots(campaign_dir, case="compression", protocol="relaxation") -> S
     rows = [int(np.nonzero(cs.sample == fs[i])[0][0]) for i in keep]
     spec = cs.spec
     label = protocol
-    ps = next(p for p in spec["protocols"] if _label(p) == label)
+    ps = next(p for p in spec["protocols"] if label_of(p) == label)
     return Snapshots(tag, cs.X[rows], cs.split[rows], x[keep],
                      {q: cs.blocks[(tag, q)][rows][:, pts] for q in OUTPUTS}, pts, n_u, n_mu, n_p, cs.box,
                      cs.phase[tag], cs.breakpoints[tag],
@@ -228,16 +228,16 @@ def to_dataset(model, case, protocol, params=None, fields: bool = False, sample_
 
     from oomech import __version__
     from oomech.datasets.spec import ProtocolSpec
-    from oomech.surrogate.model import _defaults
+    from oomech.datasets.inputs import defaults
 
     label = protocol if isinstance(protocol, str) else getattr(protocol, "name", protocol)
     if f"{case}_{label}" != model.tag:
         raise InputError("protocol", f"this ROM was built for {model.tag}, not {case}_{label}")
     params = dict(params or {})
-    vals = {n: float(params[n]) if n in params else _defaults([n])[n] for n in model.box.names}
+    vals = {n: float(params[n]) if n in params else defaults([n])[n] for n in model.box.names}
     X = np.array([[vals[n] for n in model.box.names]])
     pred = model.predict(X, fields=fields)
-    D = vals.get("D", _defaults(["D"])["D"])
+    D = vals.get("D", defaults(["D"])["D"])
     p = model.protocol
     prot = ProtocolSpec(p["kind"], tuple((k, v) for k, v in p["options"])).build(D)
     ts = model.times(D)

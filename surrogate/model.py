@@ -15,6 +15,7 @@ import logging
 
 import numpy as np
 
+from oomech.datasets import inputs
 from oomech.errors import InputError
 from oomech.surrogate.curves import UNITS, InputBox
 
@@ -117,14 +118,14 @@ class Surrogate:
         params = dict(params or {})
         unknown = [k for k in params if k not in self.box.names]
         for k in unknown:            # a non-input is fine where it equals what the campaign held
-            base = self.fixed[k] if k in self.fixed else _defaults([k]).get(k) if _known(k) else None
+            base = self.fixed[k] if k in self.fixed else inputs.defaults([k]).get(k) if inputs.known(k) else None
             if base is not None and np.allclose(np.asarray(params[k], float), base, rtol=1e-12):
                 continue
             held = f"held at {base:g} in training" if base is not None else "not an input of this surrogate"
             raise InputError(k, f"{held}; inputs are {', '.join(self.box.names)}")
         missing = [k for k in self.box.names if k not in params]
         if missing:
-            defaults = _defaults(missing)
+            defaults = inputs.defaults(missing)
             params |= defaults
         cols = [np.atleast_1d(np.asarray(params[k], float)) for k in self.box.names]
         n = max(c.size for c in cols)
@@ -455,7 +456,7 @@ class Surrogate:
         flagged = self.check_box(X)
         pred = self.predict(X, spread=True, check=False, precision="float64")   # the FOM's float64 schema
         vals = dict(zip(self.box.names, X[0]))
-        D = vals.get("D", self.fixed.get("D", _defaults(["D"])["D"]))
+        D = vals.get("D", self.fixed.get("D", inputs.defaults(["D"])["D"]))
         ts = self.times(tag, D)
         from oomech.datasets.spec import ProtocolSpec
         p = self.protocols[tag]
@@ -486,24 +487,6 @@ class Surrogate:
 def _json(d):
     import json
     return json.dumps(d, sort_keys=True)
-
-
-def _known(name) -> bool:
-    from oomech.fom.parameters import SPECS
-    return name in SPECS or name in ("D", "t_zp")
-
-
-def _defaults(names) -> dict:
-    from oomech.fom.mesh import Geometry
-    from oomech.fom.parameters import Parameters
-    p, g = Parameters(), Geometry()
-    out = {}
-    for n in names:
-        if n in ("D", "t_zp"):
-            out[n] = getattr(g, n)
-        else:
-            out[n] = float(p[n])
-    return out
 
 
 def prediction_threads(n: int, workers: int | None = None) -> int:

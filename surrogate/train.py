@@ -11,6 +11,7 @@ import time
 
 import numpy as np
 
+from oomech.datasets.spec import label_of
 from oomech.surrogate import curvepod, metrics, network, warp
 from oomech.surrogate.curves import CurveSet
 
@@ -139,7 +140,7 @@ def train(cs: CurveSet, options: TrainOptions = TrainOptions(), progress=None, s
         res = network.train_ensemble(U, O, Uv, Ov, options.config, progress, init=init)
     protocols = {}
     for tag, (case, label) in cs.protocols.items():
-        ps = next(p for p in cs.spec["protocols"] if _label(p) == label)
+        ps = next(p for p in cs.spec["protocols"] if label_of(p) == label)
         protocols[tag] = {"case": case, "label": label, "kind": ps["kind"], "options": [list(o) for o in ps["options"]]}
     model = Surrogate(cs.box, keys, pods, scale, res.ensemble, dict(cs.phase), dict(cs.breakpoints), protocols,
                       {k: float(v) for k, v in cs.spec.get("fixed", [])}, {},
@@ -284,11 +285,6 @@ def evaluate(model, cs: CurveSet) -> dict:
     """Metrics of the ensemble mean on the samples of ``cs``."""
     pred = model.predict(cs.X, spread=False, check=False, precision="float64")
     return metrics.summary({k: pred[k] for k in cs.blocks}, cs.blocks)
-
-
-def _label(p: dict) -> str:
-    from oomech.datasets.spec import ProtocolSpec
-    return ProtocolSpec(p["kind"], tuple(tuple(o) for o in p["options"])).label
 
 
 # -- baselines on the same split ------------------------------------------------------

@@ -20,3 +20,27 @@ def test_no_top_level_import_names_taken(tmp_path):
             f"    assert s is None or not str(s.origin or '').startswith({str(ROOT)!r}), n\n"
             "import oomech.datasets, oomech.surrogate, oomech.reports\n")
     subprocess.run([sys.executable, "-c", code], cwd=tmp_path, check=True)
+
+
+PACKAGES = ("fom", "datasets", "rom", "surrogate", "calibration", "discrepancy", "reports", "oomech")
+
+
+def test_no_private_name_is_imported_across_packages():
+    """``from oomech.<other package>... import _name`` couples a package to another's
+    internals; within a package it is fine."""
+    import ast
+
+    bad = []
+    for pkg in PACKAGES:
+        for path in (ROOT / pkg).rglob("*.py"):
+            for node in ast.walk(ast.parse(path.read_text())):
+                if not (isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("oomech.")):
+                    continue
+                parts = node.module.split(".")
+                other = parts[1] if parts[1] in PACKAGES else "oomech"
+                if other == pkg:
+                    continue
+                names = [a.name for a in node.names] + [p for p in parts[2:]]
+                bad += [f"{path.relative_to(ROOT)}:{node.lineno} {node.module}.{n}" for n in names
+                        if n.startswith("_")]
+    assert not bad, bad
