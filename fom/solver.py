@@ -63,6 +63,8 @@ class NewtonResult:
     evaluation: object
     reason: str = ""
     timings: dict = dataclasses.field(default_factory=dict)
+    #: the state the step started from (``integrate``: the BDF2 start state, or the last one)
+    start: object = None
 
 
 def linear_solve(K, b, permc_spec="MMD_AT_PLUS_A"):
@@ -221,6 +223,11 @@ class Trajectory:
 
 #: damping of the rate extrapolation on holds (see :func:`predictor`)
 HOLD_EXTRAPOLATION = 0.5
+
+
+#: largest ratio of a step to the one before it that BDF2 takes (variable-step BDF2 is
+#: zero-stable below 1 + sqrt(2)); a longer step is a backward-Euler step
+BDF2_MAX_RATIO = 2.0
 
 
 def predictor(x, history, dt, moving):
@@ -441,12 +448,36 @@ def integrate(problem: CellProblem, protocol, delta_to_obstacles, stepping: Step
     records = [StepRecord(0.0, 0.0, tuple(0.0 for _ in delta_to_obstacles(0.0)),
                           problem.volumes(state.x), 0, 0.0, 0.0, state.x.copy() if keep_fields else None)]
     timings = {"evaluate": 0.0, "solve": 0.0}
+    bdf2 = tolerances.get().time_scheme == "bdf2"
+    if bdf2 and (tolerances.get().viscous_substeps != 1 or getattr(problem, "op_visc", None) is not None):
+        from oomech.errors import InputError
+        raise InputError("solver.time_scheme", "BDF2 needs one fibre update per step and no ooplasm viscous "
+                                               "branch (its update is backward Euler only)")
+    previous = {"state": None}            # the state before ``state``, same segment (BDF2)
+
+    def stepping_state(t, t_next, history):
+        """The state a step starts from: ``state`` itself (backward Euler), or with BDF2 and
+        a previous step on this segment, the backward-Euler form of BDF2: internal
+        variables and J at their BDF2 start values, time moved so the step is dt_eff."""
+        if not (bdf2 and history and previous["state"] is not None):
+            return state
+        dt, h1 = t_next - t, history[0][1]
+        omega = dt / h1
+        if not 0.0 < omega <= BDF2_MAX_RATIO:
+            return state
+        a = (1.0 + omega) ** 2 / (1.0 + 2.0 * omega)
+        b = omega ** 2 / (1.0 + 2.0 * omega)
+        prev = previous["state"]
+        return dataclasses.replace(state, time=t_next - dt * (1.0 + omega) / (1.0 + 2.0 * omega),
+                                   s=problem.zona.bdf2_start(state.s, prev.s, omega), J=a * state.J - b * prev.J)
 
     def attempt(t, t_next, moving, history):
         x0 = predictor(state.x, history, t_next - t, moving)
-        res = newton(problem, state, t_next, x0=x0)
+        start = stepping_state(t, t_next, history)
+        res = newton(problem, start, t_next, x0=x0)
         if not res.converged and x0 is not None:
-            res = newton(problem, state, t_next)
+            res = newton(problem, start, t_next)
+        res.start = start
         for k in timings:
             timings[k] += res.timings.get(k, 0.0)
         return res.converged, res.iterations, res.reason, res
@@ -456,6 +487,10 @@ def integrate(problem: CellProblem, protocol, delta_to_obstacles, stepping: Step
         ev = res.evaluation
         before = state
         outflow = problem.outflow(ev, before)
+        if res.start is not before:
+            # the reactions balance J - J* under BDF2; the step's own outflow balances J - J_n
+            outflow -= float(np.sum(problem.spaces.zp.w * (res.start.J - before.J)))
+        previous["state"] = before
         state = State(t_next, res.x, ev.s, ev.J, problem.contact_status(res.x, t_next), ev.extra)
         records.append(StepRecord(t_next, float(protocol(t_next)), ev.forces, problem.volumes(res.x),
                                   res.iterations, t_next - t, outflow, res.x.copy() if keep_fields else None,

@@ -12,9 +12,10 @@ import numpy as np
 SOLVER_RANGES = {"newton_maxiter": (1, 1000), "newton_rtol": (1e-16, 1e-2), "linesearch_max": (0, 100),
                  "viscous_substeps": (1, 1000), "max_delta_step": (1e-6, 1.0), "dt_hold_initial": (1e-8, 1e4),
                  "dt_max": (1e-6, 1e6), "max_cuts": (0, 100), "dt_min": (1e-15, 1.0), "force_tol": (1e-9, 1e6), "volume_tol": (1e-12, 1.0)}
-SOLVER_TOLERANCES = ("newton_maxiter", "newton_rtol", "linesearch_max", "viscous_substeps", "viscous_scheme")
+SOLVER_TOLERANCES = ("newton_maxiter", "newton_rtol", "linesearch_max", "viscous_substeps", "viscous_scheme",
+                     "time_scheme")
 #: keys of a solver table that take one of a few words (overrides of oomech.tolerances)
-SOLVER_CHOICES = {"viscous_scheme": ("lagged", "implicit")}
+SOLVER_CHOICES = {"viscous_scheme": ("lagged", "implicit"), "time_scheme": ("backward_euler", "bdf2")}
 
 
 def solver_settings(table) -> tuple[dict, dict]:
@@ -38,6 +39,9 @@ def solver_settings(table) -> tuple[dict, dict]:
                 or not (lo <= v <= hi) or (integral and v != int(v)):
             raise InputError(f"solver.{k}", f"allowed range is [{lo:g}, {hi:g}]{' (integer)' if integral else ''}, got {v!r}")
         (tol if k in SOLVER_TOLERANCES else step)[k] = int(v) if integral else float(v)
+    if tol.get("time_scheme") == "bdf2" and tol.get("viscous_substeps", 1) != 1:
+        raise InputError("solver.viscous_substeps", f"BDF2 (time_scheme) takes one fibre update per step, got "
+                                                    f"{tol['viscous_substeps']}")
     return tol, step
 
 

@@ -213,6 +213,27 @@ class ZonaPellucida:
         is convex; other beta fall back to the lagged form."""
         return tolerances.get().viscous_scheme == "implicit" and self.beta < -2.0
 
+    def bdf2_start(self, s_n, s_prev, omega: float) -> np.ndarray:
+        """The start value s* that turns one backward-Euler update over dt_eff = dt (1 + omega)
+        / (1 + 2 omega) into the variable-step BDF2 update over dt (omega = dt / previous
+        dt): y* = ((1 + omega)^2 y_n - omega^2 y_(n-1)) / (1 + 2 omega) of the variable the
+        update is backward Euler in (w = 1/X with the implicit form, else s), mapped back
+        to s. Where y* leaves the variable's range (w collapsing more than (1 + omega)^2 /
+        omega^2-fold in a step) the point starts from s_n (backward Euler over dt_eff)."""
+        a = (1.0 + omega) ** 2 / (1.0 + 2.0 * omega)
+        b = omega ** 2 / (1.0 + 2.0 * omega)
+        s_n = np.asarray(s_n, float)
+        s_prev = np.asarray(s_prev, float)
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            if self.implicit_x():
+                lw = lambda x: self.beta * (1.0 / x - 1.0)             # noqa: E731  log w
+                w_star = a * np.exp(np.minimum(lw(s_n), 700.0)) - b * np.exp(np.minimum(lw(s_prev), 700.0))
+                den = 1.0 + np.log(np.where(w_star > 0, w_star, 1.0)) / self.beta
+                s_star = np.where((w_star > 0) & (den > 0), 1.0 / den, s_n)
+            else:
+                s_star = a * s_n - b * s_prev
+        return np.where(np.isfinite(s_star) & (s_star > 0), s_star, s_n)
+
     def _residual_parts(self, kin, w, s, s_n, g, dt):
         """Partial derivatives of one sub-step's residual r_i (see :meth:`update`):
         (dr_i/ds_i at frozen g, dr_i/dg, dr_i/dlam_i, dr_i/ds_n,i, dg/ds_i), arrays (..., n).

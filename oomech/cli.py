@@ -278,6 +278,7 @@ def cmd_dataset_compare(args) -> int:
 def _solver_table(args) -> dict:
     """The solver table of the --substeps / --force-tol / --volume-tol options."""
     return {k: v for k, v in (("viscous_substeps", args.substeps), ("viscous_scheme", args.fibre_scheme),
+                              ("time_scheme", getattr(args, "time_scheme", None)),
                               ("force_tol", args.force_tol), ("volume_tol", args.volume_tol)) if v is not None}
 
 
@@ -301,6 +302,9 @@ def _add_solver_options(s):
     s.add_argument("--fibre-scheme", dest="fibre_scheme", choices=("lagged", "implicit"), default=None,
                    help="fibre update: the stretch-ratio factor X at the start (lagged, the default) or the end "
                         "(implicit, backward Euler in 1/X) of each sub-step")
+    s.add_argument("--time-scheme", dest="time_scheme", choices=("backward_euler", "bdf2"), default=None,
+                   help="time integration: backward Euler (first order, the default) or variable-step BDF2 (second "
+                        "order; with --fibre-scheme implicit and one sub-step)")
     s.add_argument("--force-tol", dest="force_tol", type=float, default=None,
                    help="local-error step control: largest local error of the force per step, uN (default off)")
     s.add_argument("--volume-tol", dest="volume_tol", type=float, default=None,

@@ -27,6 +27,11 @@ class Tolerances:
     #: 4.5 times closer to the converged curve at one update per step, becomes the
     #: default with the campaigns rebuilt on it, issue 45); see ZonaPellucida.update
     viscous_scheme: str = "lagged"
+    #: time integration of the FE step: "backward_euler" (first order; every committed
+    #: campaign and model) or "bdf2" (variable-step BDF2, second order, started with a
+    #: backward-Euler step on each protocol segment; needs one fibre update per step),
+    #: see oomech.fom.solver.integrate
+    time_scheme: str = "backward_euler"
     #: tolerance of scalar material-point equilibrium solves (e.g. sigma_rr = 0 in the strip)
     point_rtol: float = 1e-12
     point_maxiter: int = 100

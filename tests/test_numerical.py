@@ -3,6 +3,7 @@
 step, which the Richardson estimate assumes; the estimate's linearised response to an error
 is exact for an error that a parameter change would produce."""
 import numpy as np
+import pytest
 
 from oomech.calibration import numerical
 from oomech.fom import protocol
@@ -94,3 +95,43 @@ def test_error_control_that_cannot_be_met_fails_and_keeps_what_converged():
     assert accepted and abs(accepted[-1] - 1.0) < 1e-12         # the ramp converged and is kept
     ok = solver.march(prot, st, attempt, lambda t, tn, r: tn, error=lambda t, r, s: 0.5)
     assert ok[0] == "ok"
+
+
+def _order_of_bisections(scheme):
+    """Observed order (max norm, 10 Hz output past the ramp's end) of the force under two
+    bisections of the adaptive grid of the paper's fibres, with elastic fibres (nu = inf):
+    the 30 s hold is then a poroelastic consolidation, smooth in time. (On D = 141 um and a
+    10 s hold a contact change in the hold costs BDF2 its order: 1.05 on the steps.)"""
+    from oomech.fom.parameters import Parameters
+    from oomech.fom.solver import bisected, observed_order
+
+    base = protocol.relaxation(142.71)
+    prot = protocol.Protocol("r", [0.0, base.times[1], base.times[1] + 30.0], base.delta)
+    grid = simulate("compression", prot, mesh="coarse", solver={"viscous_scheme": "implicit"}).step_time.values[1:]
+    runs = []
+    for _ in range(3):
+        runs.append(simulate("compression", prot, Parameters({"nu": float("inf")}), mesh="coarse",
+                             solver={"viscous_scheme": "implicit", "time_scheme": scheme}, step_times=grid))
+        grid = bisected(grid)
+    t = runs[-1].time.values
+    t = t[t > base.times[1] + 0.5]                     # past the ramp's end, a kink in time
+    F = [np.interp(t, r.time.values, r.force.values) for r in runs]
+    e = [np.max(np.abs(F[0] - F[1])), np.max(np.abs(F[1] - F[2]))]
+    return float(np.log2(e[0] / e[1])), observed_order(*F)
+
+
+@pytest.mark.slow
+def test_bdf2_is_second_order_where_the_response_is_smooth():
+    """BDF2's differences fall four-fold per bisection, backward Euler's two-fold
+    (measured 3.83 against 1.93). With the paper's viscous fibres both are first order:
+    families collapse in bursts (docs/studies/2026-12-22-fibre-scheme.md)."""
+    p_max, p_l2 = _order_of_bisections("bdf2")
+    assert p_max > 1.7 and p_l2 > 1.7
+    p_max, p_l2 = _order_of_bisections("backward_euler")
+    assert 0.8 < p_max < 1.2 and 0.8 < p_l2 < 1.2
+
+
+def test_bdf2_refuses_fibre_substeps():
+    from oomech.errors import InputError
+    with pytest.raises(InputError, match="solver.viscous_substeps"):
+        simulate("compression", mesh="coarse", solver={"time_scheme": "bdf2", "viscous_substeps": 2})
