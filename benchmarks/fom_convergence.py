@@ -75,6 +75,10 @@ SETTINGS = {
                                              "volume_tol": 5e-4}),
     "implicit2-tol0.2-default": ("default", {"viscous_scheme": "implicit", "viscous_substeps": 2, "force_tol": 0.2,
                                              "volume_tol": 2e-4}),
+    # finer ramp steps with the error control (benchmarks/studies/ramp_steps.py: 1.06 % on the coarse mesh's time)
+    "implicit2-ramp0.005-tol0.5-default": ("default", {"viscous_scheme": "implicit", "viscous_substeps": 2,
+                                                       "max_delta_step": 0.005, "force_tol": 0.5,
+                                                       "volume_tol": 5e-4}),
 }
 
 

@@ -337,6 +337,29 @@ def cmd_import(args) -> int:
     return 0
 
 
+def cmd_params(args) -> int:
+    from oomech.fom.parameters import SPECS
+
+    rows = [(s.name, f"{s.default:g}", s.unit, s.range_text(), s.description) for s in SPECS.values()]
+    from oomech.datasets.spec import GEOMETRY
+    from oomech.fom.mesh import Geometry
+    g = Geometry()
+    rows += [(n, f"{getattr(g, n):g}", "um", f"[{GEOMETRY[n][0]:g}, {GEOMETRY[n][1]:g}] um", d) for n, d in
+             (("D", "outer diameter (geometry; simulate --D)"), ("t_zp", "zona thickness (geometry; simulate --t-zp)"))]
+    if args.name:
+        rows = [r for r in rows if r[0] in args.name]
+        unknown = sorted(set(args.name) - {r[0] for r in rows})
+        if unknown:
+            from oomech.errors import InputError
+            raise InputError("name", f"unknown parameter {unknown[0]!r}; 'oomech params' lists them")
+    w = [max(len(r[i]) for r in rows + [("name", "default", "unit", "allowed", "")]) for i in range(4)]
+    print("  ".join(h.ljust(w[i]) for i, h in enumerate(("name", "default", "unit", "allowed"))) + "  description")
+    for r in rows:
+        print("  ".join(r[i].ljust(w[i]) for i in range(4)) + "  " + r[4])
+    print("SI units; set with --set NAME=VALUE or a --params TOML file.")
+    return 0
+
+
 def _max_wall(value, flag):
     """A wall-time budget option (s; 0: no limit) as simulate()'s ``max_wall``."""
     import math
@@ -768,6 +791,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default="out/run.nc", help="netCDF output")
     s.set_defaults(func=cmd_simulate)
 
+    s = sub.add_parser("params", help="the model's parameters: defaults (Table 1), units, allowed ranges")
+    s.add_argument("name", nargs="*", help="only these parameters")
+    s.set_defaults(func=cmd_params)
+
     s = sub.add_parser("import", help="a lab's CSV exports (force, specimens, volumes) as a measurement file")
     s.add_argument("force", help="CSV: specimen, time_<s|ms|min>, force_<uN|mN|nN|N> (other columns ignored)")
     s.add_argument("--specimens", required=True, help="CSV: specimen, D_um, t_zp_um [, t0_s: start of the loading]")
@@ -976,8 +1003,29 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Every option's help ends with its default, where it has one worth showing."""
+
+    def _get_help_string(self, action):
+        h = action.help or ""
+        if action.default in (None, False, argparse.SUPPRESS) or "default" in h:
+            return h
+        return super()._get_help_string(action)
+
+
+def _with_defaults_in_help(parser):
+    parser.formatter_class = _HelpFormatter
+    for action in parser._actions:
+        if action.help is None and action.choices and not isinstance(action, argparse._SubParsersAction):
+            action.help = "one of " + ", ".join(map(str, action.choices))
+        if isinstance(action, argparse._SubParsersAction):
+            for sp in action.choices.values():
+                _with_defaults_in_help(sp)
+    return parser
+
+
 def main(argv=None) -> int:
-    parser = build_parser()
+    parser = _with_defaults_in_help(build_parser())
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
                         format="%(levelname)s %(name)s: %(message)s")

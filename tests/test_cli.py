@@ -107,3 +107,24 @@ def test_simulate_failure_exit_3_keeps_converged_part(tmp_path):
     with xr.open_dataset(out) as ds:
         assert ds.attrs["status"] == "failed" and ds.attrs["reason"]
         assert all(bool(ds[v].notnull().all()) for v in ds.data_vars)
+
+
+def test_params_lists_every_parameter_with_its_unit_and_range(capsys):
+    from oomech.cli import main
+    from oomech.fom.parameters import SPECS
+
+    assert main(["params"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    names = {line.split()[0] for line in out[1:-1]}
+    assert names == set(SPECS) | {"D", "t_zp"}
+    c0 = next(line for line in out if line.startswith("c0 "))
+    assert "16450" in c0 and "Pa" in c0 and "(0, inf)" in c0
+    assert main(["params", "nope"]) == 2
+
+
+def test_every_option_help_shows_its_default_or_choices():
+    from oomech.cli import _with_defaults_in_help, build_parser
+
+    text = _with_defaults_in_help(build_parser())._subparsers._group_actions[0].choices["simulate"].format_help()
+    assert "(default: 142.71)" in " ".join(text.split())
+    assert "one of compression, indentation (default: compression)" in " ".join(text.split())
