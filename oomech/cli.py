@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 from oomech.errors import OomechError
+from oomech.progress import Progress
 
 log = logging.getLogger("oomech")
 
@@ -55,25 +56,6 @@ def cmd_strip(args) -> int:
     return 0
 
 
-class _Progress:
-    """A one-line progress bar on stderr: time reached, percentage, ETA."""
-
-    def __init__(self, stream=sys.stderr, every=0.5):
-        self.stream, self.every, self.last = stream, every, -1.0
-
-    def __call__(self, t, t_end, wall):
-        if wall - self.last < self.every and t < t_end:
-            return
-        self.last = wall
-        frac = t / t_end if t_end > 0 else 1.0
-        eta = wall * (1.0 - frac) / frac if frac > 0 else float("nan")
-        bar = "#" * int(30 * frac)
-        self.stream.write(f"\r[{bar:<30}] t = {t:8.2f} / {t_end:.1f} s  {100 * frac:5.1f} %  ETA {eta:6.1f} s")
-        if t >= t_end:
-            self.stream.write("\n")
-        self.stream.flush()
-
-
 def cmd_simulate(args) -> int:
     from oomech import io
     from oomech.fom import mesh as mesh_mod
@@ -84,10 +66,10 @@ def cmd_simulate(args) -> int:
     geo = mesh_mod.Geometry(args.D, args.t_zp).check()
     prot = protocol_mod.named(args.protocol, geo.D)
     out = Path(args.out)
-    with _solver_options():
+    with _solver_options(), Progress(f"simulate {args.case} {prot.name}", prot.duration, "s") as bar:
         ds = simulate(args.case, prot, params, mesh=args.mesh, fields=args.fields, geometry=geo,
-                      penalty=args.penalty, progress=None if args.quiet else _Progress(), solver=_solver_table(args),
-                      max_wall=_max_wall(args.max_wall, "--max-wall"))
+                      penalty=args.penalty, progress=None if args.quiet else (lambda t, t_end, wall: bar.update(t)),
+                      solver=_solver_table(args), max_wall=_max_wall(args.max_wall, "--max-wall"))
     io.write_netcdf(ds, out)
     s = summary(ds)
     print(f"{args.case} {prot.name}: {s.line()}; status {ds.attrs['status']}; wrote {out}")
@@ -186,15 +168,13 @@ def cmd_dataset_generate(args) -> int:
         from oomech.errors import InputError
         raise InputError("--workers", f"allowed range is [1, 256], got {args.workers}")
 
-    def progress(done, total, elapsed, eta, res):
-        sys.stderr.write(f"\rsamples {done}/{total}  elapsed {elapsed:6.0f} s  ETA {eta:6.0f} s  last {res['key']}: {res['status']}   ")
-        if done == total:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
+    with Progress(f"campaign {spec.name}", None, "runs") as bar:
+        def progress(done, total, elapsed, eta, res):
+            bar.update(done, f"last {res['key']}: {res['status']}", total=total)
 
-    path = campaign.generate(spec, args.out, scheduler=args.scheduler, workers=args.workers,
-                             progress=None if args.quiet else progress,
-                             task_time_limit=_max_wall(args.task_time_limit, "--task-time-limit"))
+        path = campaign.generate(spec, args.out, scheduler=args.scheduler, workers=args.workers,
+                                 progress=None if args.quiet else progress,
+                                 task_time_limit=_max_wall(args.task_time_limit, "--task-time-limit"))
     ds = store.open_campaign(path)
     print(store.info(ds))
     print(f"wrote {path}")
@@ -403,15 +383,14 @@ def cmd_synth(args) -> int:
     return 0
 
 
-def epoch_progress(stream=sys.stderr):
-    t0 = time.perf_counter()
+def epoch_progress(bar=None):
+    """The training's progress(epoch, total, train loss, validation loss) on ``bar`` (a
+    Progress; default plain log lines)."""
+    bar = Progress("surrogate train", None, "epochs", terminal=False) if bar is None else bar
 
     def progress(epoch, total, train_loss, val_loss):
-        el = time.perf_counter() - t0
-        eta = el / epoch * (total - epoch)
-        stream.write(f"\repoch {epoch}/{total}  train {train_loss:.3e}  validation {val_loss:.3e}  "
-                     f"elapsed {el:5.0f} s  ETA (at most) {eta:5.0f} s   ")
-        stream.flush()
+        bar.update(epoch, f"train {train_loss:.3e}, validation {val_loss:.3e} (ETA at most: early stopping)",
+                   total=total)
     return progress
 
 
@@ -452,7 +431,8 @@ def cmd_surrogate_train(args) -> int:
         wq["smooth_modes"] = args.smooth_modes
     opts = train.TrainOptions(train_size=args.train_size, config=cfg, warp_knots=args.warp_knots, **wq).check()
     start = None if args.start is None else modelfile.load(args.start)
-    tr = train.train(cs, opts, progress=None if args.quiet else epoch_progress(), start=start)
+    with Progress("surrogate train", None, "epochs") as bar:
+        tr = train.train(cs, opts, progress=None if args.quiet else epoch_progress(bar), start=start)
     if not args.quiet:
         sys.stderr.write("\n")
     from oomech.pipeline import sha256_file
