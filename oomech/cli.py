@@ -511,10 +511,11 @@ def cmd_calibrate(args) -> int:
     from oomech.reports import calibration as report
     from oomech.surrogate import modelfile
 
-    if args.model != "surrogate":
-        raise InputError("--model", f"the search runs on 'surrogate' (the FOM verifies: --verify fom), got {args.model!r}")
-    if not args.surrogate:
-        raise InputError("--surrogate", "a model file from 'oomech surrogate train' is required")
+    if args.model not in ("surrogate", "fom"):
+        raise InputError("--model", f"must be 'surrogate' (search on a surrogate, the FOM verifies) or 'fom' (the "
+                                    f"FOM in the loop), got {args.model!r}")
+    if args.model == "fom" or not args.surrogate:
+        return _calibrate_fom(args, "--model fom" if args.model == "fom" else "no --surrogate given")
     sur = modelfile.load(args.surrogate)
     tg = [targets.load(p) for p in args.data]
     val = [targets.load(p) for p in (args.validate or [])]
@@ -543,6 +544,29 @@ def cmd_calibrate(args) -> int:
         for k, v in pv.items():
             print(f"  {k}: " + json.dumps({kk: round(x, 4) for kk, x in v["fom"].items()}))
     print(f"wrote {args.out}/parameters.toml, calibration.nc, verification.md/.json, fit.png")
+    return 0
+
+
+def _calibrate_fom(args, why) -> int:
+    from oomech.calibration import fom_fit, objective, targets
+    from oomech.errors import InputError
+    from oomech.reports import fom_calibration as report
+
+    if args.per_specimen or args.validate or args.polish or args.mesh_error:
+        raise InputError("--model", "the FOM route fits the mean curves only (no --per-specimen, --validate, "
+                                    "--polish or --mesh-error yet)")
+    tg = [targets.load(p) for p in args.data]
+    quantities = tuple(q.strip() for q in args.quantities.split(","))
+    free = tuple(f.strip() for f in args.free.split(",")) if args.free else ("c0", "k_ref")
+    held = _float_assignments(args.hold, "--hold")
+    log.info("calibration route: the FOM in the loop (%s); %d target(s), free %s", why, len(tg), ", ".join(free))
+    res = fom_fit.calibrate(tg, free=free, held=held, objective=objective.Objective(quantities=quantities),
+                            mesh=args.mesh, progress=lambda n, tag: log.info("FOM run %d (%s)", n, tag))
+    s = report.write(res, args.out, why)
+    for e in res.estimates:
+        print(f"  {e.name} = {e.value:.4g}  95 % [{e.interval[0]:.4g}, {e.interval[1]:.4g}]  {e.status}")
+    print(f"route: {s['route']} ({why}); {res.fom_runs} FOM runs, {res.seconds:.0f} s; wrote {args.out}/"
+          f"parameters.toml, calibration.json, fit.png")
     return 0
 
 
@@ -928,7 +952,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("calibrate", help="calibrate against measured data: surrogate search, FOM verification")
     s.add_argument("data", nargs="+", help="measurement netCDF(s) (oomech synth or the CSV import) to fit")
-    s.add_argument("--model", default="surrogate", help="model of the search (surrogate)")
+    s.add_argument("--model", choices=["surrogate", "fom"], default="surrogate",
+                   help="surrogate: search on --surrogate, the FOM verifies; fom: least squares with the FOM in the "
+                        "loop (any protocol; taken when no --surrogate is given)")
     s.add_argument("--surrogate", required=False, help="surrogate model file")
     s.add_argument("--verify", choices=["fom", "none"], default="fom")
     s.add_argument("--mesh", choices=["coarse", "default", "fine"], default="coarse", help="FOM mesh of the verification")

@@ -1,0 +1,143 @@
+"""Calibration with the FOM in the loop, for data whose protocols no surrogate covers (a
+lab's own rates, depths and holds).
+
+Bounded least squares (trust-region reflective, ``scipy.optimize.least_squares``) on the
+Eq. 16 objective, in the unit box of the free parameters (log scale), from Table 1 (or a
+given start). The FOM marches on the step grid its adaptive control chose at the start
+(``FomModel.frozen_steps``), so the responses are smooth in the parameters and finite
+differences mean something (``passes`` > 1 refreezes them at each optimum and fits again). Uncertainty: the Laplace approximation at the optimum with the
+AR(1)-effective noise model of :mod:`uncertainty`; a parameter whose 95 % interval reaches
+both ends of its bounds is not identifiable, one end: bounded on one side. Each objective
+evaluation costs one FOM run per target; a Jacobian, one more per free parameter.
+"""
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+
+import numpy as np
+
+from oomech.calibration import models, objective as objective_mod, search, uncertainty
+from oomech.errors import InputError
+
+log = logging.getLogger(__name__)
+
+#: default search bounds (SI): the reference campaign's box (datasets/reference/gridded/spec.toml)
+DEFAULT_BOUNDS = {"c0": (8.0e3, 3.2e4), "c_f": (60.0, 220.0), "c_fd": (70.0, 280.0), "nu": (1.1e6, 4.4e6),
+                  "beta": (-200.0, -110.0), "k_ref": (3.3e-13, 1.3e-12)}
+
+
+@dataclasses.dataclass(frozen=True)
+class FomEstimate:
+    name: str
+    value: float
+    sd_log: float             # sd of ln(value) (of value on a linear scale), Laplace
+    interval: tuple           # 95 %, clipped to the bounds
+    status: str               # identifiable | bounded on one side | not identifiable
+    log_scale: bool
+    bounds: tuple
+
+
+@dataclasses.dataclass(frozen=True)
+class FomCalibration:
+    targets: list
+    space: object
+    fit: search.Fit
+    laplace: uncertainty.Laplace
+    estimates: list
+    predictions: list         # the FOM's curves at the optimum, per target
+    quality: dict             # R^2, NRMSE, max errors per target (objective.fit_quality)
+    fom_runs: int
+    seconds: float
+    route: str = "FOM in the loop"
+
+    @property
+    def values(self) -> dict:
+        return dict(self.fit.values)
+
+
+def _box(free, held, bounds):
+    from oomech.surrogate.curves import InputBox
+
+    names = tuple(free) + tuple(n for n in held if n not in free)
+    lo, hi, lg = [], [], []
+    for n in names:
+        if n in free:
+            if n not in bounds:
+                raise InputError("free", f"no bounds for {n!r}; give them (defaults exist for "
+                                         f"{', '.join(DEFAULT_BOUNDS)})")
+            a, b = (float(x) for x in bounds[n])
+            if not a < b:
+                raise InputError(f"bounds.{n}", f"needs low < high, got [{a:g}, {b:g}]")
+        else:
+            a = b = float(held[n])
+            a, b = (a - 1.0, a + 1.0) if a == 0 else sorted((0.5 * a, 2.0 * a))
+        lo.append(a)
+        hi.append(b)
+        lg.append(bool(a > 0 and b > 0))
+    return InputBox(names, np.array(lo), np.array(hi), np.array(lg))
+
+
+def calibrate(targets, free=("c0", "k_ref"), held=None, bounds=None, objective=objective_mod.Objective(),
+              mesh: str = "coarse", solver=None, start=None, max_nfev: int = 30, diff_step: float = 1e-3,
+              passes: int = 1, progress=None) -> FomCalibration:
+    """Fit ``free`` to ``targets`` (calibration.targets.Target) with the FOM; see the
+    module docstring. ``held``: values of other parameters (default Table 1);
+    ``bounds``: name -> (low, high), default :data:`DEFAULT_BOUNDS`; ``start``: name ->
+    value (default Table 1, clipped into the bounds); ``passes``: fits, each on the steps
+    frozen at the previous one's optimum (the first at the start)."""
+    from oomech.datasets.inputs import defaults
+    from oomech.fom.parameters import SPECS
+
+    t0 = time.perf_counter()
+    free = tuple(free)
+    if not free:
+        raise InputError("free", "at least one parameter to calibrate")
+    for n in free:
+        if n not in SPECS:
+            raise InputError("free", f"{n!r} is not a model parameter ('oomech params' lists them)")
+    if not (isinstance(passes, int) and 1 <= passes <= 5):
+        raise InputError("passes", f"allowed range is [1, 5], got {passes!r}")
+    if not (isinstance(max_nfev, int) and 1 <= max_nfev <= 1000):
+        raise InputError("max_nfev", f"allowed range is [1, 1000], got {max_nfev!r}")
+    bounds = dict(DEFAULT_BOUNDS, **(bounds or {}))
+    held = {n: v for n, v in (held or {}).items() if n not in free}
+    box = _box(free, held, bounds)
+    space = models.ParameterSpace(box, free, held)
+    start = dict(start or {})
+    x0 = {n: float(np.clip(start.get(n, defaults([n])[n]), *sorted(bounds[n]))) for n in free}
+    u0 = space.unit_of(x0)
+    base = models.FomModel(box, targets, space, mesh=mesh, progress=progress, solver=solver)
+    u, runs = u0, 0
+    for k in range(passes):
+        # the steps the adaptive control takes at the current point, frozen: smooth in the
+        # parameters; refrozen at the first optimum, so data and model share a grid near it
+        fm = base.frozen_steps(u)
+        fit = search.calibrate(fm, objective, global_method="none", starts=0, start=u, diff_step=diff_step,
+                               max_nfev=max_nfev)
+        runs += len(fm.runs) + len(targets)
+        log.info("FOM-in-the-loop pass %d: objective %.4g, %s", k + 1, fit.objective,
+                 {n: f"{v:.4g}" for n, v in fit.values.items()})
+        u = fit.u
+    lap = uncertainty.laplace(fit, objective, fm.targets)
+    preds = fm.predict(fit.u[None, :])
+    runs += len(targets)
+    preds = [{q: v[0] for q, v in p.items()} for p in preds]
+    est = []
+    for j, n in enumerate(free):
+        i = space.idx[j]
+        lo, hi, lg = float(box.low[i]), float(box.high[i]), bool(box.log[i])
+        half = 0.5 * ((np.log(hi) - np.log(lo)) if lg else (hi - lo))
+        sd = float(lap.sd_u[j] * half)
+        v = fit.values[n]
+        c, a, b = (np.log(v), np.log(lo), np.log(hi)) if lg else (v, lo, hi)
+        ends = (c - 1.96 * sd, c + 1.96 * sd)
+        iv = tuple(float(np.exp(x)) if lg else float(x) for x in np.clip(ends, a, b))
+        status = ("not identifiable" if ends[0] <= a and ends[1] >= b else
+                  "bounded on one side" if ends[0] <= a or ends[1] >= b else "identifiable")
+        est.append(FomEstimate(n, float(v), sd, iv, status, lg, (lo, hi)))
+    secs = time.perf_counter() - t0
+    log.info("FOM-in-the-loop calibration: objective %.4g, %d FOM runs, %.0f s", fit.objective, runs, secs)
+    return FomCalibration(list(targets), space, fit, lap, est, preds, objective_mod.fit_quality(targets, preds),
+                          runs, secs)
