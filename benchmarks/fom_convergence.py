@@ -79,6 +79,11 @@ SETTINGS = {
     "implicit2-ramp0.005-tol0.5-default": ("default", {"viscous_scheme": "implicit", "viscous_substeps": 2,
                                                        "max_delta_step": 0.005, "force_tol": 0.5,
                                                        "volume_tol": 5e-4}),
+    "implicit1-ramp0.005-tol0.5-default": ("default", {"viscous_scheme": "implicit", "viscous_substeps": 1,
+                                                       "max_delta_step": 0.005, "force_tol": 0.5,
+                                                       "volume_tol": 5e-4}),
+    "implicit1-ramp0.0025-default": ("default", {"viscous_scheme": "implicit", "viscous_substeps": 1,
+                                                 "max_delta_step": 0.0025}),
 }
 
 
