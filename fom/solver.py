@@ -230,6 +230,13 @@ HOLD_EXTRAPOLATION = 0.5
 BDF2_MAX_RATIO = 2.0
 
 
+def bdf2_weights(omega: float) -> tuple:
+    """(a, b, c) of variable-step BDF2 in backward-Euler form, omega = dt / previous dt:
+    y* = a y_n - b y_(n-1), step dt_eff = c dt."""
+    return (1.0 + omega) ** 2 / (1.0 + 2.0 * omega), omega ** 2 / (1.0 + 2.0 * omega), \
+        (1.0 + omega) / (1.0 + 2.0 * omega)
+
+
 def predictor(x, history, dt, moving):
     """Initial Newton iterate for a step of length dt from the converged state x.
 
@@ -465,11 +472,10 @@ def integrate(problem: CellProblem, protocol, delta_to_obstacles, stepping: Step
         omega = dt / h1
         if not 0.0 < omega <= BDF2_MAX_RATIO:
             return state
-        a = (1.0 + omega) ** 2 / (1.0 + 2.0 * omega)
-        b = omega ** 2 / (1.0 + 2.0 * omega)
+        a, b, c = bdf2_weights(omega)
         prev = previous["state"]
-        return dataclasses.replace(state, time=t_next - dt * (1.0 + omega) / (1.0 + 2.0 * omega),
-                                   s=problem.zona.bdf2_start(state.s, prev.s, omega), J=a * state.J - b * prev.J)
+        return dataclasses.replace(state, time=t_next - c * dt, s=problem.zona.bdf2_start(state.s, prev.s, a, b),
+                                   J=a * state.J - b * prev.J)
 
     def attempt(t, t_next, moving, history):
         x0 = predictor(state.x, history, t_next - t, moving)

@@ -213,15 +213,14 @@ class ZonaPellucida:
         is convex; other beta fall back to the lagged form."""
         return tolerances.get().viscous_scheme == "implicit" and self.beta < -2.0
 
-    def bdf2_start(self, s_n, s_prev, omega: float) -> np.ndarray:
+    def bdf2_start(self, s_n, s_prev, a: float, b: float) -> np.ndarray:
         """The start value s* that turns one backward-Euler update over dt_eff = dt (1 + omega)
         / (1 + 2 omega) into the variable-step BDF2 update over dt (omega = dt / previous
         dt): y* = ((1 + omega)^2 y_n - omega^2 y_(n-1)) / (1 + 2 omega) of the variable the
         update is backward Euler in (w = 1/X with the implicit form, else s), mapped back
         to s. Where y* leaves the variable's range (w collapsing more than (1 + omega)^2 /
-        omega^2-fold in a step) the point starts from s_n (backward Euler over dt_eff)."""
-        a = (1.0 + omega) ** 2 / (1.0 + 2.0 * omega)
-        b = omega ** 2 / (1.0 + 2.0 * omega)
+        omega^2-fold in a step) the point starts from s_n (backward Euler over dt_eff).
+        ``a``, ``b``: the weights of y_n and y_(n-1) (``solver.bdf2_weights``)."""
         s_n = np.asarray(s_n, float)
         s_prev = np.asarray(s_prev, float)
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
