@@ -79,6 +79,10 @@ SETTINGS = {
     "implicit2-ramp0.005-tol0.5-default": ("default", {"viscous_scheme": "implicit", "viscous_substeps": 2,
                                                        "max_delta_step": 0.005, "force_tol": 0.5,
                                                        "volume_tol": 5e-4}),
+    # the same integration on the mesh graded towards the equator (docs/studies/2026-12-22-mesh-grading.md)
+    "implicit2-ramp0.005-tol0.5-graded": ("graded", {"viscous_scheme": "implicit", "viscous_substeps": 2,
+                                                     "max_delta_step": 0.005, "force_tol": 0.5,
+                                                     "volume_tol": 5e-4}),
     "implicit1-ramp0.005-tol0.5-default": ("default", {"viscous_scheme": "implicit", "viscous_substeps": 1,
                                                        "max_delta_step": 0.005, "force_tol": 0.5,
                                                        "volume_tol": 5e-4}),

@@ -135,11 +135,11 @@ def mesh_discretisation(fom_model, objective, u, jacobian, row_weights, finer: s
     from oomech.errors import InputError
     from oomech.fom import mesh as mesh_mod
 
-    levels = list(mesh_mod.LEVELS)
     ref = mesh_mod.finer(fom_model.mesh) if finer is None else finer
-    if ref not in levels or levels.index(ref) <= levels.index(fom_model.mesh):
+    allowed = mesh_mod.refinements(fom_model.mesh)
+    if ref not in allowed:
         raise InputError("finer", f"must be a level finer than the FOM's {fom_model.mesh!r} "
-                                  f"({', '.join(levels[levels.index(fom_model.mesh) + 1:]) or 'none'}), got {ref!r}")
+                                  f"({', '.join(allowed) or 'none'}), got {ref!r}")
     targets = fom_model.targets
     u = np.asarray(u, float)
     base, r1, steps = _at_point(fom_model, objective, u)

@@ -9,8 +9,10 @@ an input. Axisymmetric about z; coordinates (r, z) in µm, cell centre at the or
 Construction (deterministic, structured):
 * the OP quarter disc is a tensor grid of the unit square mapped onto it by the
   elliptical-grid ("squircle") map, with grid lines chosen so that the arc nodes are
-  equally spaced in angle (n cells on each half of the arc);
-* the ZP annulus is a structured polar grid on the same 2n arc divisions with m layers,
+  equally spaced in angle on each half of the arc: ``n_eq`` cells on the half next to the
+  equator (0-45 degrees from the symmetry plane) and ``n_pole`` on the half next to the
+  pole (45-90 degrees);
+* the ZP annulus is a structured polar grid on the same n_eq + n_pole arc divisions with m layers,
   graded through the thickness by equidistributing a density that clusters layers at the
   steep part of the inclination profile (Eq. 6, t^ = 0.628) and at the loaded surface.
 
@@ -23,8 +25,14 @@ import dataclasses
 
 import numpy as np
 
-#: (n arc cells per octant, m ZP layers) of each refinement level
-LEVELS = {"coarse": (8, 4), "default": (16, 8), "fine": (32, 16)}
+#: (arc cells on the equator half, arc cells on the pole half, ZP layers) of each level.
+#: "graded" keeps the default mesh's equator half and layers and halves the pole half:
+#: under compression and indentation the mesh error sits where the ZP bulges at the
+#: equator, not under the platens (docs/studies/2026-12-22-mesh-grading.md)
+LEVELS = {"coarse": (8, 8, 4), "default": (16, 16, 8), "fine": (32, 32, 16),
+          "graded": (16, 8, 8), "graded-fine": (32, 16, 16)}
+#: each level's refinement (every cell halved in both directions), for mesh-error estimates
+FINER = {"coarse": "default", "default": "fine", "graded": "graded-fine"}
 CASES = ("compression", "indentation")
 
 
@@ -109,17 +117,27 @@ def thickness_grading(m: int, focus: float = 0.628, width: float = 0.08) -> np.n
 
 
 def finer(level: str) -> str:
-    """The next refinement level after ``level`` (each halves the element size: twice the
-    arc cells and ZP layers), for a mesh-refinement study."""
+    """The refinement of ``level`` (each halves the element size: twice the arc cells and
+    ZP layers), for a mesh-refinement study."""
     from oomech.errors import InputError
-    names = list(LEVELS)
-    if level not in names[:-1]:
-        raise InputError("mesh", f"must be one of {', '.join(names[:-1])} (a level with a finer one), got {level!r}")
-    return names[names.index(level) + 1]
+    if level not in FINER:
+        raise InputError("mesh", f"must be one of {', '.join(FINER)} (a level with a finer one), got {level!r}")
+    return FINER[level]
+
+
+def refinements(level: str) -> list[str]:
+    """The levels reached from ``level`` by successive refinement, nearest first."""
+    out = []
+    while level in FINER:
+        level = FINER[level]
+        out.append(level)
+    return out
 
 
 def build(case: str = "compression", geometry: Geometry | None = None, level: str = "default",
-          n: int | None = None, m: int | None = None) -> CellMesh:
+          n: int | None = None, m: int | None = None, n_pole: int | None = None) -> CellMesh:
+    """The mesh of ``case`` at a named ``level``, or with ``n`` arc cells on the equator
+    half, ``n_pole`` (default ``n``) on the pole half and ``m`` ZP layers."""
     from oomech.errors import InputError
     geometry = (geometry or Geometry()).check()
     if case not in CASES:
@@ -127,8 +145,12 @@ def build(case: str = "compression", geometry: Geometry | None = None, level: st
     if n is None or m is None:
         if level not in LEVELS:
             raise InputError("mesh", f"must be one of {', '.join(LEVELS)}, got {level!r}")
-        n, m = LEVELS[level]
-    p, t, zp, op = _quarter(geometry, n, m)
+        n, n_pole, m = LEVELS[level]
+    n_pole = n if n_pole is None else n_pole
+    for name, v in (("n", n), ("n_pole", n_pole), ("m", m)):
+        if not (isinstance(v, (int, np.integer)) and v >= 1):
+            raise InputError(f"mesh.{name}", f"must be a positive integer, got {v!r}")
+    p, t, zp, op = _quarter(geometry, int(n), int(n_pole), int(m))
     if case == "indentation":
         p, t, zp, op = _mirror(p, t, zp, op)
     return CellMesh(case, level, geometry, p, t, zp, op)
@@ -158,17 +180,21 @@ def column(radius: float = 10.0, height: float = 14.43, base: float = 2.0, nr: i
     return CellMesh("column", f"column-{nr}x{nz}", geo, p, t, np.nonzero(in_zp)[0], np.nonzero(~in_zp)[0])
 
 
-def _quarter(geo: Geometry, n: int, m: int):
+def _quarter(geo: Geometry, n: int, n_pole: int, m: int):
     Ri, Ro = geo.R_in, geo.R_out
-    # OP: tensor grid, coordinates sqrt(2) sin(alpha) so that arc nodes are equiangular
-    a = np.sqrt(2.0) * np.sin(np.linspace(0.0, np.pi / 4.0, n + 1))
-    X, Y = np.meshgrid(a, a, indexing="ij")                       # (i, j)
+    # OP: tensor grid, coordinates sqrt(2) sin(alpha) so that arc nodes are equiangular on
+    # each half: X = 1 (i = n_pole) is the equator half, the node at j lies at angle
+    # alpha_j from the symmetry plane; Y = 1 (j = n) is the pole half, the node at i at
+    # angle alpha_i from the axis
+    a_eq = np.sqrt(2.0) * np.sin(np.linspace(0.0, np.pi / 4.0, n + 1))
+    a_pole = np.sqrt(2.0) * np.sin(np.linspace(0.0, np.pi / 4.0, n_pole + 1))
+    X, Y = np.meshgrid(a_pole, a_eq, indexing="ij")               # (i, j)
     r = Ri * X * np.sqrt(1.0 - Y**2 / 2.0)
     z = Ri * Y * np.sqrt(1.0 - X**2 / 2.0)
-    op_id = np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
+    op_id = np.arange((n_pole + 1) * (n + 1)).reshape(n_pole + 1, n + 1)
     pts = [np.stack([r.ravel(), z.ravel()])]
     tris_op = []
-    for i in range(n):
+    for i in range(n_pole):
         for j in range(n):
             v00, v10, v01, v11 = op_id[i, j], op_id[i + 1, j], op_id[i, j + 1], op_id[i + 1, j + 1]
             if (i + j) % 2 == 0:
@@ -176,16 +202,20 @@ def _quarter(geo: Geometry, n: int, m: int):
             else:
                 tris_op += [(v00, v10, v01), (v10, v11, v01)]
     # arc of the OP from angle 0 (on z = 0) to pi/2 (on the axis)
-    arc = [op_id[n, j] for j in range(n + 1)] + [op_id[i, n] for i in range(n - 1, -1, -1)]
-    ang = np.linspace(0.0, np.pi / 2.0, 2 * n + 1)
+    arc = [op_id[n_pole, j] for j in range(n + 1)] + [op_id[i, n] for i in range(n_pole - 1, -1, -1)]
+    if n_pole == n:                 # one spacing (the same floating-point nodes as one linspace)
+        ang = np.linspace(0.0, np.pi / 2.0, 2 * n + 1)
+    else:
+        ang = np.concatenate([np.linspace(0.0, np.pi / 4.0, n + 1), np.linspace(np.pi / 4.0, np.pi / 2.0, n_pole + 1)[1:]])
+    na = ang.size
     rho = Ri + geo.t_zp * thickness_grading(m)
     nv = pts[0].shape[1]
-    ring = np.empty((m + 1, 2 * n + 1), dtype=int)
+    ring = np.empty((m + 1, na), dtype=int)
     ring[0] = arc
     layer_pts = []
     for k in range(1, m + 1):
-        ring[k] = nv + np.arange(2 * n + 1)
-        nv += 2 * n + 1
+        ring[k] = nv + np.arange(na)
+        nv += na
         layer_pts.append(np.stack([rho[k] * np.cos(ang), rho[k] * np.sin(ang)]))
     pts = np.concatenate(pts + layer_pts, axis=1)
     # snap exact boundary values
@@ -193,7 +223,7 @@ def _quarter(geo: Geometry, n: int, m: int):
     pts[1, np.abs(pts[1]) < 1e-12 * Ro] = 0.0
     tris_zp = []
     for k in range(m):
-        for i in range(2 * n):
+        for i in range(na - 1):
             v00, v10, v01, v11 = ring[k, i], ring[k, i + 1], ring[k + 1, i], ring[k + 1, i + 1]
             if (i + k) % 2 == 0:
                 tris_zp += [(v00, v10, v11), (v00, v11, v01)]

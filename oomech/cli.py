@@ -8,7 +8,9 @@ import sys
 import time
 from pathlib import Path
 
+from oomech import schema
 from oomech.errors import OomechError
+from oomech.fom.mesh import LEVELS as MESH_LEVELS
 from oomech.progress import Progress
 
 log = logging.getLogger("oomech")
@@ -125,7 +127,7 @@ def cmd_fields(args) -> int:
     png = out / "J.png"
     io.save_figure(fig, png, dpi=130)
     from oomech.fom.parameters import Parameters
-    params = Parameters({n[6:]: a[n] for n in a if n.startswith("param_") and not n.endswith("_units")})
+    params = Parameters(schema.params_of(ds))
     sl = postprocess.scan_line(S, params, xs[k])
     ref_out, def_out = postprocess.nucleus_outline(S, xs[k])
     derived = xr.Dataset(
@@ -782,7 +784,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="relaxation, cyclic, or a file of (time s, delta) breakpoints")
     s.add_argument("--params", help="TOML file of parameters (SI units)")
     s.add_argument("--set", action="append", metavar="NAME=VALUE", help="override one parameter (SI)")
-    s.add_argument("--mesh", choices=["coarse", "default", "fine"], default="default")
+    s.add_argument("--mesh", choices=list(MESH_LEVELS), default="default")
     s.add_argument("--D", type=float, default=142.71, help="outer diameter, um")
     s.add_argument("--t-zp", dest="t_zp", type=float, default=14.43, help="zona thickness, um")
     s.add_argument("--penalty", type=float, default=1.0, help="contact penalty, MPa/um")
@@ -875,7 +877,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--set", action="append", metavar="NAME=VALUE")
     s.add_argument("--pixel", type=float, default=0.5, help="image pixel size, um")
     s.add_argument("--noise", type=float, default=0.2, help="force sensor noise sd, uN")
-    s.add_argument("--mesh", choices=["coarse", "default", "fine"], default="coarse")
+    s.add_argument("--mesh", choices=list(MESH_LEVELS), default="coarse")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--out", default="out/synth.nc")
     s.add_argument("--record", default=None, help="JSON for the generator record (truth); kept out of --out")
@@ -957,7 +959,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "loop (any protocol; taken when no --surrogate is given)")
     s.add_argument("--surrogate", required=False, help="surrogate model file")
     s.add_argument("--verify", choices=["fom", "none"], default="fom")
-    s.add_argument("--mesh", choices=["coarse", "default", "fine"], default="coarse", help="FOM mesh of the verification")
+    s.add_argument("--mesh", choices=list(MESH_LEVELS), default="coarse", help="FOM mesh of the verification")
     s.add_argument("--mesh-error", action="store_true",
                    help="add the verifying FOM's mesh-discretisation error to the uncertainty (the FOM at the "
                         "estimate on the next finer mesh too, about 4-5 times a run on --mesh; not with --mesh fine)")
@@ -989,7 +991,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--calibration", default=None, help="tag of the calibration protocol (default: the first file)")
     s.add_argument("--surrogate", default=None, help="calibrate the baseline on this surrogate (else by the FOM)")
     s.add_argument("--free", default="c0,k_ref", help="baseline parameters refitted with each candidate")
-    s.add_argument("--mesh", choices=["coarse", "default", "fine"], default="coarse")
+    s.add_argument("--mesh", choices=list(MESH_LEVELS), default="coarse")
     s.add_argument("--out", default="out/discrepancy")
     s.set_defaults(func=cmd_discrepancy)
 

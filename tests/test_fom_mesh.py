@@ -28,17 +28,45 @@ def test_geometry_is_an_input():
 
 
 def test_tags_and_levels():
-    sizes = []
+    sizes = {}
     for level in mesh.LEVELS:
         cm = mesh.build("compression", level=level)
         m = cm.skfem()
         assert set(m.boundaries) == {"outer", "axis", "symmetry", "interface"}
-        n, mm = mesh.LEVELS[level]
-        assert len(m.boundaries["outer"]) == 2 * n == len(m.boundaries["interface"])
+        n, n_pole, layers = mesh.LEVELS[level]
+        assert len(m.boundaries["outer"]) == n + n_pole == len(m.boundaries["interface"])
+        assert len(cm.zp) == 2 * (n + n_pole) * layers and len(cm.op) == 2 * n * n_pole
         assert len(cm.zp) + len(cm.op) == m.t.shape[1]
-        sizes.append(spaces.build_spaces(cm).n_dofs)
-    assert sizes[0] < sizes[1] < sizes[2]
-    assert 3500 < sizes[1] < 6500          # "default" is the ~5k-dof level
+        sizes[level] = spaces.build_spaces(cm).n_dofs
+    assert sizes["coarse"] < sizes["graded"] < sizes["default"] < sizes["fine"]
+    assert 3500 < sizes["default"] < 6500          # "default" is the ~5k-dof level
+    assert mesh.refinements("coarse") == ["default", "fine"] and mesh.finer("graded") == "graded-fine"
+
+
+@pytest.mark.parametrize("case", ["compression", "indentation"])
+def test_graded_arc_nodes_lie_at_their_angles(case):
+    """The graded level: n equiangular arc cells from the equator to 45 degrees, n_pole from
+    45 degrees to the pole, on the OP boundary and on every ZP layer; the mesh areas
+    stay exact to the P2 geometry error."""
+    geo = mesh.Geometry()
+    n, n_pole, _ = mesh.LEVELS["graded"]
+    cm = mesh.build(case, geo, "graded")
+    rad = np.hypot(*cm.p)
+    on_in = np.isclose(rad, geo.R_in, rtol=1e-12)
+    ang = np.sort(np.degrees(np.arctan2(np.abs(cm.p[1][on_in]), cm.p[0][on_in])))
+    ang = np.unique(np.round(ang, 9))
+    expect = np.concatenate([np.linspace(0, 45, n + 1), np.linspace(45, 90, n_pole + 1)[1:]])
+    np.testing.assert_allclose(ang, expect, atol=1e-9)
+    S = spaces.build_spaces(cm)
+    fraction = 0.25 if case == "compression" else 0.5
+    exact_zp = fraction * 2 * 4 / 3 * np.pi * (geo.R_out**3 - geo.R_in**3)
+    exact_op = fraction * 2 * 4 / 3 * np.pi * geo.R_in**3
+    assert abs(S.zp.w.sum() / exact_zp - 1) < 1e-5 and abs(S.op.w.sum() / exact_op - 1) < 1e-5
+
+
+def test_bad_arc_counts_name_the_field():
+    with pytest.raises(InputError, match="mesh.n_pole"):
+        mesh.build("compression", n=8, m=4, n_pole=0)
 
 
 def test_zp_layers_are_graded_at_the_inclination_transition():
