@@ -1,14 +1,11 @@
 """``simulate(case, protocol, params, ...)``: run the full-order model, return a Dataset.
 
-The Dataset schema is the one the reduced and surrogate models share:
-
-* coordinate ``time`` (s), the experiment's 10 Hz grid over the converged part;
-* ``delta`` (1), ``displacement`` (µm, total approach u = delta D), ``force`` (µN,
-  reaction on the loading plate/sphere), ``volume_zp`` and ``volume_op`` (V/V0);
-* the raw converged steps on ``step_time`` (``*_step`` variables, Newton iterations);
-* optional field snapshots on ``step_time`` x ``node`` / ``zp_vertex`` / ``op_vertex``;
-* attributes: parameters (``param_<name>``, SI), geometry, mesh, solver statistics,
-  ``status`` ("ok" or "failed") and ``reason``.
+The Dataset is the run schema every model shares (:mod:`oomech.schema`): outputs on the
+10 Hz ``time`` grid over the converged part and at the converged steps (``step_time``),
+parameters as ``param_<name>`` (SI), geometry, ``status`` ("ok" or "failed") and
+``reason``; the FOM adds the mesh and solver statistics, the outflow, friction work and
+Newton iterations per step, and with ``fields`` the field snapshots on ``step_time`` x
+``node`` / ``zp_vertex`` / ``op_vertex`` / ``element``.
 """
 from __future__ import annotations
 
@@ -18,8 +15,9 @@ import time as _time
 
 import numpy as np
 
-from oomech.fom import contact, mesh as mesh_mod, protocol as protocol_mod
-from oomech.fom.parameters import SPECS, Parameters
+from oomech import schema
+from oomech.fom import contact, mesh as mesh_mod, postprocess, protocol as protocol_mod
+from oomech.fom.parameters import Parameters
 
 log = logging.getLogger(__name__)
 
@@ -139,36 +137,16 @@ def time_integration_attrs(stepping, fixed_steps: bool = False) -> dict:
 
 def trajectory_dataset(traj, case, protocol, params, cm, S, timers, penalty, sample_rate, wall, fields,
                        model="fom", extra_attrs=None):
-    """The Dataset schema of :func:`simulate` from a solver trajectory (also used by the
+    """The run Dataset (:mod:`oomech.schema`) of a solver trajectory (also used by the
     POD-Galerkin ROM, whose trajectories have the same records)."""
-    import xarray as xr
-
-    from oomech import __version__
-    geo = cm.geometry
+    var = schema.variable
     rec = traj.records
     t_step = np.array([r.time for r in rec])
-    force_step = np.array([r.forces[0] for r in rec])
-    vzp = np.array([r.volumes[0][0] / r.volumes[0][1] for r in rec])
-    vop = np.array([r.volumes[1][0] / r.volumes[1][1] for r in rec])
     its = np.array([r.iterations for r in rec])
-    t_end = t_step[-1]
-    n_samples = int(np.floor(t_end * sample_rate + 1e-9)) + 1
-    time = np.arange(n_samples) / sample_rate
-    delta = protocol(time)
-
-    def var(dims, data, units, long_name):
-        return (dims, np.asarray(data, dtype=float), {"units": units, "long_name": long_name})
-
-    data_vars = {
-        "delta": var("time", delta, "1", "global strain u/D"),
-        "displacement": var("time", delta * geo.D, "um", "total approach of the rigid bodies u = delta D"),
-        "force": var("time", np.interp(time, t_step, force_step), "uN", "reaction force on the loading body"),
-        "volume_zp": var("time", np.interp(time, t_step, vzp), "1", "relative zona volume V/V0"),
-        "volume_op": var("time", np.interp(time, t_step, vop), "1", "relative ooplasm volume V/V0"),
-        "delta_step": var("step_time", [r.delta for r in rec], "1", "global strain at converged steps"),
-        "force_step": var("step_time", force_step, "uN", "reaction force at converged steps"),
-        "volume_zp_step": var("step_time", vzp, "1", "relative zona volume at converged steps"),
-        "volume_op_step": var("step_time", vop, "1", "relative ooplasm volume at converged steps"),
+    outputs = {"force": np.array([r.forces[0] for r in rec]),
+               "volume_zp": np.array([r.volumes[0][0] / r.volumes[0][1] for r in rec]),
+               "volume_op": np.array([r.volumes[1][0] / r.volumes[1][1] for r in rec])}
+    step_vars = {
         "outflow_zp_step": var("step_time", np.cumsum([r.outflow for r in rec]), "um3",
                                "cumulative fluid volume that left the zona through its free surface"),
         "friction_work_step": var("step_time", np.cumsum([r.friction_work for r in rec]), "pJ",
@@ -178,45 +156,38 @@ def trajectory_dataset(traj, case, protocol, params, cm, S, timers, penalty, sam
         "newton_iterations": var("step_time", its, "1", "Newton iterations of each converged step"),
     }
     if case == "indentation":
-        data_vars["support_force_step"] = var("step_time", [-r.forces[1] for r in rec], "uN",
+        step_vars["support_force_step"] = var("step_time", [-r.forces[1] for r in rec], "uN",
                                               "reaction force on the support plate")
-    coords = {
-        "time": ("time", time, {"units": "s", "long_name": "time"}),
-        "step_time": ("step_time", t_step, {"units": "s", "long_name": "time of converged solver steps"}),
-    }
+    coords = {}
     if fields:
         X = np.stack([r.x for r in rec])
         u = X[:, : S.n_u].reshape(len(rec), -1, 2)
         coords["node_r"] = ("node", S.node_xy[0], {"units": "um", "long_name": "reference radius of P2 nodes"})
         coords["node_z"] = ("node", S.node_xy[1], {"units": "um", "long_name": "reference height of P2 nodes"})
-        data_vars["u_r"] = var(("step_time", "node"), u[..., 0], "um", "radial displacement")
-        data_vars["u_z"] = var(("step_time", "node"), u[..., 1], "um", "axial displacement")
-        data_vars["mu"] = var(("step_time", "zp_vertex"), X[:, S.mu_offset:S.p_offset], "MPa",
+        step_vars["u_r"] = var(("step_time", "node"), u[..., 0], "um", "radial displacement")
+        step_vars["u_z"] = var(("step_time", "node"), u[..., 1], "um", "axial displacement")
+        step_vars["mu"] = var(("step_time", "zp_vertex"), X[:, S.mu_offset:S.p_offset], "MPa",
                               "fluid chemical potential in the zona")
-        data_vars["p"] = var(("step_time", "op_vertex"), X[:, S.p_offset:], "MPa", "ooplasm pressure")
-        from oomech.fom import postprocess
-        data_vars["J"] = var(("step_time", "element"), [postprocess.element_J(S, x) for x in X], "1",
+        step_vars["p"] = var(("step_time", "op_vertex"), X[:, S.p_offset:], "MPa", "ooplasm pressure")
+        step_vars["J"] = var(("step_time", "element"), [postprocess.element_J(S, x) for x in X], "1",
                              "element-mean volume ratio J")
         coords["element_in_zp"] = ("element", np.isin(np.arange(cm.t.shape[1]), cm.zp).astype(float),
                                    {"units": "1", "long_name": "1 for zona elements, 0 for ooplasm"})
         coords["zp_vertex_node"] = ("zp_vertex", S.mu_vertices.astype(float), {"units": "1", "long_name": "P2 node of each mu dof"})
         coords["op_vertex_node"] = ("op_vertex", S.p_vertices.astype(float), {"units": "1", "long_name": "P2 node of each p dof"})
-    attrs = {f"param_{k}": v for k, v in params.items()}
-    attrs.update({f"param_{k}_units": SPECS[k].unit for k in params})
-    attrs.update({
-        "model": model, "case": case, "protocol": protocol.name,
-        "protocol_times": protocol.times, "protocol_delta": protocol.delta,
-        "D_um": geo.D, "t_zp_um": geo.t_zp, "mesh_level": cm.level,
-        "n_elements": int(cm.t.shape[1]), "n_dofs": int(S.n_dofs), "penalty_MPa_per_um": float(penalty),
-        "n_steps": int(len(rec) - 1), "n_step_cuts": int(traj.n_cuts),
+    attrs = {
+        "mesh_level": cm.level, "n_elements": int(cm.t.shape[1]), "n_dofs": int(S.n_dofs),
+        "penalty_MPa_per_um": float(penalty), "n_steps": int(len(rec) - 1), "n_step_cuts": int(traj.n_cuts),
         "newton_iterations_per_step": float(its[1:].mean()) if len(rec) > 1 else 0.0,
         "wall_time_s": wall, "time_evaluate_s": traj.timings["evaluate"], "time_solve_s": traj.timings["solve"],
         "time_constitutive_s": timers["constitutive"], "time_assembly_s": timers["assembly"],
-        "n_newton_iterations": int(its.sum()), "linear_solver": "SuperLU, scaled, no pivoting, METIS nested dissection (MMD(A^T+A) without pymetis); COLAMD fallback",
-        "status": traj.status, "reason": traj.reason, "version": __version__,
-    })
+        "n_newton_iterations": int(its.sum()),
+        "linear_solver": "SuperLU, scaled, no pivoting, METIS nested dissection (MMD(A^T+A) without pymetis); COLAMD fallback",
+    }
     attrs.update(extra_attrs or {})
-    return xr.Dataset(data_vars, coords=coords, attrs=attrs)
+    return schema.run_dataset(model, case, protocol, cm.geometry, params, t_step, outputs, sample_rate=sample_rate,
+                              delta_step=[r.delta for r in rec], status=traj.status, reason=traj.reason,
+                              step_variables=step_vars, coords=coords, attrs=attrs)
 
 
 def volume_overshoot(ds) -> float:

@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 
+from oomech import schema
 from oomech.fom import analytic, mesh as mesh_mod, protocol as protocol_mod
 from oomech.fom.parameters import Parameters
 from oomech.fom.simulate import dissipated_work, simulate, volume_overshoot
@@ -223,7 +224,7 @@ def scan_line_check(ds_fields) -> Check:
     x = np.zeros(S.n_dofs)
     x[0:S.n_u:2] = ds_fields.u_r.values[k]
     x[1:S.n_u:2] = ds_fields.u_z.values[k]
-    params = Parameters({n[len("param_"):]: a[n] for n in a if n.startswith("param_") and not n.endswith("_units")})
+    params = Parameters(schema.params_of(ds_fields))
     sl = postprocess.scan_line(S, params, x)
     ref, dfm = sl.radial_zone()
     return _check("radial_zone_shrinks", dfm / ref, 0.999, "thickness fraction with theta_def < 45 deg: deformed / reference",

@@ -18,7 +18,11 @@ import logging
 
 import numpy as np
 
+from oomech import schema
+from oomech.datasets.inputs import defaults
+from oomech.datasets.spec import ProtocolSpec
 from oomech.errors import InputError
+from oomech.fom.mesh import Geometry
 from oomech.rom.pod import PODResult, captured_energy, pod
 
 log = logging.getLogger(__name__)
@@ -223,13 +227,8 @@ def header(model) -> str:
 
 
 def to_dataset(model, case, protocol, params=None, fields: bool = False, sample_rate: float = 10.0):
-    """The FOM's Dataset schema for one parameter set (fields at the snapshot points with ``fields``)."""
-    import xarray as xr
-
-    from oomech import __version__
-    from oomech.datasets.spec import ProtocolSpec
-    from oomech.datasets.inputs import defaults
-
+    """The run Dataset (:mod:`oomech.schema`) for one parameter set (fields at the snapshot
+    points with ``fields``); inputs outside the ROM's box at Table 1."""
     label = protocol if isinstance(protocol, str) else getattr(protocol, "name", protocol)
     if f"{case}_{label}" != model.tag:
         raise InputError("protocol", f"this ROM was built for {model.tag}, not {case}_{label}")
@@ -237,30 +236,22 @@ def to_dataset(model, case, protocol, params=None, fields: bool = False, sample_
     vals = {n: float(params[n]) if n in params else defaults([n])[n] for n in model.box.names}
     X = np.array([[vals[n] for n in model.box.names]])
     pred = model.predict(X, fields=fields)
-    D = vals.get("D", defaults(["D"])["D"])
+    geo = defaults(["D", "t_zp"]) | {k: vals[k] for k in ("D", "t_zp") if k in vals}
+    geometry = Geometry(geo["D"], geo["t_zp"])
     p = model.protocol
-    prot = ProtocolSpec(p["kind"], tuple((k, v) for k, v in p["options"])).build(D)
-    ts = model.times(D)
-    t = np.arange(int(np.floor(prot.duration * sample_rate + 1e-9)) + 1) / sample_rate
-    long = {"force": "reaction force", "volume_zp": "ZP volume V/V0", "volume_op": "OP volume V/V0"}
-    units = {"force": "uN", "volume_zp": "1", "volume_op": "1"}
-    data = {"delta": ("time", prot(t), {"units": "1", "long_name": "global strain u/D"}),
-            "displacement": ("time", prot(t) * D, {"units": "um", "long_name": "total approach u"}),
-            "delta_step": ("step_time", prot(ts), {"units": "1", "long_name": "global strain at snapshot points"})}
-    for q in OUTPUTS:
-        data[q] = ("time", np.interp(t, ts, pred[q][0]), {"units": units[q], "long_name": long[q]})
-        data[f"{q}_step"] = ("step_time", pred[q][0], {"units": units[q], "long_name": f"{long[q]} at snapshot points"})
+    prot = dataclasses.replace(ProtocolSpec(p["kind"], tuple((k, v) for k, v in p["options"])).build(geometry.D),
+                               name=label)
+    ts = model.times(geometry.D)
+    step_vars = {}
     if fields:
         x = pred["x"][0]
         u = x[:, : model.n_u].reshape(x.shape[0], -1, 2)
-        data["u_r"] = (("step_time", "node"), u[..., 0], {"units": "um", "long_name": "radial displacement"})
-        data["u_z"] = (("step_time", "node"), u[..., 1], {"units": "um", "long_name": "axial displacement"})
-        data["mu"] = (("step_time", "zp_vertex"), x[:, model.n_u:model.n_u + model.n_mu], {"units": "MPa", "long_name": "ZP fluid chemical potential"})
-        data["p"] = (("step_time", "op_vertex"), x[:, model.n_u + model.n_mu:], {"units": "MPa", "long_name": "OP pressure"})
-    ds = xr.Dataset(data, coords={"time": ("time", t, {"units": "s", "long_name": "time"}),
-                                  "step_time": ("step_time", ts, {"units": "s", "long_name": "snapshot time"})})
-    ds.attrs = {"model": "rom", "rom_kind": "POD regression (RBF)", "case": case, "protocol": label, "status": "ok",
-                "reason": "", "version": __version__, "params": json.dumps(vals, sort_keys=True), "D_um": float(D),
-                "protocol_times": prot.times.tolist(), "protocol_delta": prot.delta.tolist(),
-                "dataset_hash": model.meta.get("dataset_hash", "")}
-    return ds
+        step_vars["u_r"] = schema.variable(("step_time", "node"), u[..., 0], "um", "radial displacement")
+        step_vars["u_z"] = schema.variable(("step_time", "node"), u[..., 1], "um", "axial displacement")
+        step_vars["mu"] = schema.variable(("step_time", "zp_vertex"), x[:, model.n_u:model.n_u + model.n_mu], "MPa",
+                                          "fluid chemical potential in the zona")
+        step_vars["p"] = schema.variable(("step_time", "op_vertex"), x[:, model.n_u + model.n_mu:], "MPa",
+                                         "ooplasm pressure")
+    return schema.run_dataset("rom", case, prot, geometry, vals, ts, {q: pred[q][0] for q in OUTPUTS},
+                              sample_rate=sample_rate, step_variables=step_vars,
+                              attrs={"rom_kind": "POD regression (RBF)", "dataset_hash": model.meta.get("dataset_hash", "")})

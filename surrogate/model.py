@@ -15,9 +15,10 @@ import logging
 
 import numpy as np
 
+from oomech import schema
 from oomech.datasets import inputs
 from oomech.errors import InputError
-from oomech.surrogate.curves import UNITS, InputBox
+from oomech.surrogate.curves import InputBox
 
 log = logging.getLogger(__name__)
 OUT_OF_BOX = ("refuse", "flag")
@@ -444,10 +445,10 @@ class Surrogate:
         return tag
 
     def to_dataset(self, case, protocol, params=None, sample_rate: float = 10.0):
-        """The FOM's Dataset schema for one parameter set (plus ``*_std`` ensemble spread)."""
-        import xarray as xr
-
-        from oomech import __version__
+        """The run Dataset (:mod:`oomech.schema`) for one parameter set, plus the ensemble
+        spread ``<output>_std``; inputs held fixed in training (or at Table 1) fill the rest."""
+        from oomech.datasets.spec import ProtocolSpec
+        from oomech.fom.mesh import Geometry
 
         tag = self.tag_for(case, protocol)
         X = self.inputs(params)
@@ -455,38 +456,22 @@ class Surrogate:
             raise InputError("params", "to_dataset takes one parameter set; use predict() for batches")
         flagged = self.check_box(X)
         pred = self.predict(X, spread=True, check=False, precision="float64")   # the FOM's float64 schema
-        vals = dict(zip(self.box.names, X[0]))
-        D = vals.get("D", self.fixed.get("D", inputs.defaults(["D"])["D"]))
-        ts = self.times(tag, D)
-        from oomech.datasets.spec import ProtocolSpec
+        vals = {k: float(v) for k, v in self.fixed.items()} | {k: float(v) for k, v in zip(self.box.names, X[0])}
+        geo = inputs.defaults(["D", "t_zp"]) | {k: vals[k] for k in ("D", "t_zp") if k in vals}
+        geometry = Geometry(geo["D"], geo["t_zp"])
+        ts = self.times(tag, geometry.D)
         p = self.protocols[tag]
-        prot = ProtocolSpec(p["kind"], tuple((k, v) for k, v in p["options"])).build(D)
-        t = np.arange(int(np.floor(prot.duration * sample_rate + 1e-9)) + 1) / sample_rate
-        delta_t = prot(t)
-        data = {
-            "delta": ("time", delta_t, {"units": "1", "long_name": "global strain u/D"}),
-            "displacement": ("time", delta_t * D, {"units": "um", "long_name": "total approach u"}),
-            "delta_step": ("step_time", prot(ts), {"units": "1", "long_name": "global strain at grid points"}),
-        }
-        long = {"force": "reaction force", "volume_zp": "ZP volume V/V0", "volume_op": "OP volume V/V0"}
-        for q in ("force", "volume_zp", "volume_op"):
-            m, s = pred[(tag, q)][0], pred[(tag, q, "std")][0]
-            data[q] = ("time", np.interp(t, ts, m), {"units": UNITS[q], "long_name": long[q]})
-            data[f"{q}_std"] = ("time", np.interp(t, ts, s), {"units": UNITS[q], "long_name": f"ensemble spread of {q}"})
-            data[f"{q}_step"] = ("step_time", m, {"units": UNITS[q], "long_name": f"{long[q]} at grid points"})
-        ds = xr.Dataset(data, coords={"time": ("time", t, {"units": "s", "long_name": "time"}),
-                                      "step_time": ("step_time", ts, {"units": "s", "long_name": "grid point time"})})
-        ds.attrs = {"model": "surrogate", "case": case, "protocol": p["label"], "status": "ok", "reason": "",
-                    "version": __version__, "params": _json({k: float(v) for k, v in vals.items()} | self.fixed),
-                    "dataset_hash": self.meta.get("dataset_hash", ""), "members": int(self.ensemble.members),
-                    "out_of_box": "; ".join(flagged), "D_um": float(D),
-                    "protocol_times": prot.times.tolist(), "protocol_delta": prot.delta.tolist()}
-        return ds
-
-
-def _json(d):
-    import json
-    return json.dumps(d, sort_keys=True)
+        prot = ProtocolSpec(p["kind"], tuple((k, v) for k, v in p["options"])).build(geometry.D)
+        prot = dataclasses.replace(prot, name=p["label"])
+        outputs = {q: pred[(tag, q)][0] for q in ("force", "volume_zp", "volume_op")}
+        t = np.arange(int(np.floor(float(ts[-1]) * sample_rate + 1e-9)) + 1) / sample_rate
+        spread = {f"{q}_std": schema.variable("time", np.interp(t, ts, pred[(tag, q, "std")][0]), schema.OUTPUTS[q][0],
+                                              f"ensemble spread of {q}")
+                  for q in outputs}
+        attrs = {"dataset_hash": self.meta.get("dataset_hash", ""), "members": int(self.ensemble.members),
+                 "out_of_box": "; ".join(flagged), "mesh_level": str(self.meta.get("fom", {}).get("mesh", ""))}
+        return schema.run_dataset("surrogate", case, prot, geometry, vals, ts, outputs, sample_rate=sample_rate,
+                                  time_variables=spread, attrs=attrs)
 
 
 def prediction_threads(n: int, workers: int | None = None) -> int:

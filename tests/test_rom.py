@@ -139,3 +139,43 @@ def test_rom_build_command_writes_the_model_and_its_singular_value_decay(campaig
     g = tmp_path / "galerkin.npz"          # the intrusive ROM's bases get the same figure
     assert main(["rom", "build", str(d), "--protocol", label, "--kind", "galerkin", "--out", str(g)]) == 0
     assert (tmp_path / "galerkin.singular_values.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_every_model_answers_in_one_schema(campaign_dir, snap):
+    """The FOM, the POD regression ROM, the POD-Galerkin ROM and the surrogate, asked the
+    same case through ``oomech.api.simulate``: the same core variables with the same units
+    and long names, the same core and parameter attributes (and their values where the
+    models share them), and only the attributes :data:`oomech.schema.MODEL_ATTRS` lists."""
+    import dataclasses
+
+    from oomech import api, schema
+    from oomech.datasets import store
+    from oomech.rom import galerkin
+    from oomech.surrogate import curves, network, train
+    from oomech.datasets.spec import load
+
+    spec = load(campaign_dir[0].parent / "spec.toml")
+    ps = spec.protocols[0]
+    vals = dict(zip(snap.box.names, snap.X[0]))
+    prot = dataclasses.replace(ps.build(142.71), name=ps.label)
+    options = train.TrainOptions(config=network.TrainConfig(members=2, hidden=(16,), max_epochs=50, patience=20))
+    sur = train.train(curves.from_campaign(store.open_campaign(campaign_dir[0] / "campaign.nc")), options).model
+    runs = {"fom": api.simulate("compression", prot, vals, model="fom", mesh="coarse"),
+            "rom": api.simulate("compression", prot, vals, model="rom", rom=regression.build(snap)),
+            "rom-galerkin": api.simulate("compression", prot, vals, model="rom",
+                                         rom=galerkin.reduce(snap, max_modes=(10, 6, 3))),
+            "surrogate": api.simulate("compression", prot, vals, model="surrogate", surrogate=sur)}
+    fom = runs["fom"]
+    for name, ds in runs.items():
+        for v in schema.CORE_VARIABLES:
+            assert ds[v].attrs == fom[v].attrs, (name, v)
+        params = {k for k in ds.attrs if k.startswith("param_")}
+        assert params == {k for k in fom.attrs if k.startswith("param_")} and params
+        assert set(schema.CORE_ATTRS) <= set(ds.attrs), name
+        extra = set(ds.attrs) - set(schema.CORE_ATTRS) - params
+        assert extra <= set(schema.MODEL_ATTRS[ds.attrs["model"]]), (name, extra - set(schema.MODEL_ATTRS[ds.attrs["model"]]))
+        for k in ("case", "protocol", "D_um", "t_zp_um", "status", "Conventions"):
+            assert ds.attrs[k] == fom.attrs[k], (name, k)
+        assert schema.params_of(ds) == schema.params_of(fom), name
+        np.testing.assert_allclose(ds.attrs["protocol_times"], fom.attrs["protocol_times"])
+        assert all("units" in ds[v].attrs for v in ds.variables), name
