@@ -52,10 +52,6 @@ def _data(target, q):
     return {"force": target.force, "volume_zp": target.volume_zp, "volume_op": target.volume_op}[q]
 
 
-def times_of(target, q):
-    return target.time if q == "force" else target.image_time
-
-
 def r_squared(data, model) -> float:
     data, model = np.asarray(data, float), np.asarray(model, float)
     ok = np.isfinite(data) & np.isfinite(model)

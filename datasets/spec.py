@@ -52,13 +52,11 @@ from pathlib import Path
 
 from oomech.errors import InputError
 from oomech.fom.parameters import SPECS, Parameters
-from oomech.fom.solver_table import SOLVER_RANGES, solver_settings  # noqa: F401  (re-exported)
+from oomech.fom.solver_table import solver_settings
 
 GEOMETRY = {"D": (10.0, 1000.0), "t_zp": (0.1, 100.0)}
 SAMPLERS = ("sobol", "lhs", "listed")
 CASES = ("compression", "indentation")
-#: [solver] keys: see oomech.fom.solver.SOLVER_RANGES
-SOLVER_KEYS = set(SOLVER_RANGES)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -170,9 +168,6 @@ class CampaignSpec:
             return None
         from oomech.datasets import grid
         return grid.times(protocol, grid.unit_nodes(ps.build(self.reference_D), self.grid_rule(**dict(self.steps))))
-
-    def base_parameters(self) -> Parameters:
-        return Parameters({k: v for k, v in self.fixed if k in SPECS})
 
 
 def _require(table, key, kind, where):

@@ -104,9 +104,6 @@ class CellMesh:
     def n_vertices(self) -> int:
         return self.p.shape[1]
 
-    def with_level(self, level: str) -> "CellMesh":
-        return build(self.case, self.geometry, level)
-
 
 def thickness_grading(m: int, focus: float = 0.628, width: float = 0.08) -> np.ndarray:
     """m+1 normalised radial positions t^ in [0, 1], denser near ``focus`` and near 1."""

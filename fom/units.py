@@ -18,21 +18,6 @@ TO_SOLVER = {
     "m4 N-1 s-1": 1e18,    # m⁴/(N s) -> µm⁴/(µN s): 1e24 / 1e6
 }
 
-SOLVER_UNIT = {
-    "1": "1",
-    "deg": "deg",
-    "Pa": "MPa",
-    "Pa s": "MPa s",
-    "m": "um",
-    "s": "s",
-    "N": "uN",
-    "m4 N-1 s-1": "um4 uN-1 s-1",
-}
-
 
 def to_solver(value: float, si_unit: str) -> float:
     return value * TO_SOLVER[si_unit]
-
-
-def from_solver(value: float, si_unit: str) -> float:
-    return value / TO_SOLVER[si_unit]

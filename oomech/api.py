@@ -1,7 +1,7 @@
 """One interface for every model: ``simulate(case, protocol, params, model=...)``.
 
 The full-order model, the POD reduced model and the neural surrogate answer the same
-question and return the same Dataset schema (see :mod:`oomech.fom.simulate`), so
+question and return the same Dataset schema (:mod:`oomech.schema`), so
 calibration, screening and reports never care which one they hold.
 """
 from __future__ import annotations
@@ -28,8 +28,6 @@ def simulate(case="compression", protocol="relaxation", params=None, model="fom"
         return regression.to_dataset(which, case, protocol, _values(params), **options)
     if model == "surrogate":
         return _surrogate(options.pop("surrogate", None), options).to_dataset(case, protocol, _values(params), **options)
-    if model in MODELS:
-        raise InputError("model", f"{model!r} is not available yet in this version; use 'fom'")
     raise InputError("model", f"must be one of {', '.join(MODELS)}, got {model!r}")
 
 
