@@ -55,7 +55,7 @@ def main(argv=None):
         ap.error(f"--model times a saved model without training; {', '.join(given)} would be ignored")
 
     from oomech import io
-    from oomech.cli import epoch_progress
+    from oomech.progress import epoch_progress
     from oomech.datasets import store
     from oomech.surrogate import curves, metrics, modelfile, network, train
     from oomech.surrogate.model import prediction_threads

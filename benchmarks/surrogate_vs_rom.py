@@ -51,7 +51,7 @@ def main(argv=None):
     logging.basicConfig(level=logging.WARNING)
 
     from oomech import io
-    from oomech.cli import epoch_progress
+    from oomech.progress import epoch_progress
     from oomech.datasets import store
     from oomech.rom import regression
     from oomech.surrogate import curves, metrics, network, train

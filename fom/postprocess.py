@@ -86,3 +86,30 @@ def nucleus_outline(spaces: Spaces, x, n=64):
     P = basis.probes(pts)
     u = x[: spaces.n_u].reshape(-1, 2)
     return pts, pts + np.stack([P @ u[:, 0], P @ u[:, 1]])
+
+
+def states_of(spaces: Spaces, ds) -> list:
+    """The FE state vector at each ``step_time`` of a run Dataset with fields (``u_r``,
+    ``u_z``, ``mu``, ``p``; :mod:`oomech.schema`), in the layout of ``spaces``."""
+    S = spaces
+    if S.n_nodes != ds.sizes["node"]:
+        raise ValueError(f"the run has {ds.sizes['node']} nodes, the mesh {S.n_nodes}")
+    out = []
+    for k in range(ds.sizes["step_time"]):
+        x = np.zeros(S.n_dofs)
+        x[0:S.n_u:2] = ds.u_r.values[k]
+        x[1:S.n_u:2] = ds.u_z.values[k]
+        x[S.mu_offset:S.p_offset] = ds.mu.values[k]
+        x[S.p_offset:] = ds.p.values[k]
+        out.append(x)
+    return out
+
+
+def field_snapshot(spaces: Spaces, x):
+    """(point data, cell data) of one state for a field export: displacement (3 components,
+    um), the nodal fluid chemical potential, element J and the zona indicator."""
+    S = spaces
+    u = x[: S.n_u].reshape(-1, 2)
+    zona = np.isin(np.arange(S.mesh.t.shape[1]), S.mesh.zp).astype(float)
+    return ({"displacement": np.column_stack([u, np.zeros(S.n_nodes)]), "mu": np.nan_to_num(nodal_mu(S, x))},
+            {"J": element_J(S, x), "zona": zona})

@@ -249,3 +249,10 @@ def _surface(m, full, cm, mu_vertices, npts, name="outer"):
     mu_local = np.searchsorted(mu_vertices, verts)
     Nf = np.broadcast_to(N, (len(f),) + N.shape).copy()
     return SurfaceBlock(f, X, w, Nf, nodes, udofs, mu_local)
+
+
+def p2_cells(cell_mesh) -> np.ndarray:
+    """The 6-node (quadratic) triangles of a :class:`oomech.fom.mesh.CellMesh` as
+    (n_cells, 6) node indices, in the P2 node numbering of :func:`build_spaces`."""
+    from skfem import Basis, ElementTriP2
+    return Basis(cell_mesh.skfem(), ElementTriP2(), intorder=1).element_dofs.T

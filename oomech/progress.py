@@ -81,3 +81,14 @@ class Progress:
         if self._bar is not None:
             self._bar.stop()
         return False
+
+
+def epoch_progress(bar=None):
+    """The training's progress(epoch, total, train loss, validation loss) on ``bar`` (a
+    Progress; default plain log lines)."""
+    bar = Progress("surrogate train", None, "epochs", terminal=False) if bar is None else bar
+
+    def progress(epoch, total, train_loss, val_loss):
+        bar.update(epoch, f"train {train_loss:.3e}, validation {val_loss:.3e} (ETA at most: early stopping)",
+                   total=total)
+    return progress

@@ -25,3 +25,19 @@ def j_figure(points, triangles, u, J, title=""):
     if title:
         fig.suptitle(title)
     return fig
+
+
+def derived_dataset(scan, outline_ref, outline_def, time_s: float):
+    """The derived fields of one snapshot as a Dataset: the fibre inclination along the
+    equatorial scan line (reference and deformed, :class:`oomech.fom.postprocess.ScanLine`)
+    and the nucleus sector outline (reference and deformed)."""
+    import numpy as np
+    import xarray as xr
+    return xr.Dataset(
+        {"theta_ref": ("scan_point", scan.theta_ref, {"units": "deg", "long_name": "reference fibre inclination"}),
+         "theta_def": ("scan_point", scan.theta_def, {"units": "deg", "long_name": "deformed mean fibre angle to e_R"}),
+         "nucleus_ref": (("coord", "outline_point"), outline_ref, {"units": "um", "long_name": "nucleus sector outline, reference"}),
+         "nucleus_def": (("coord", "outline_point"), outline_def, {"units": "um", "long_name": "nucleus sector outline, deformed"})},
+        coords={"t_hat": ("scan_point", scan.t_hat, {"units": "1", "long_name": "normalised ZP thickness coordinate"}),
+                "coord": ("coord", np.array(["r", "z"]), {"units": "1", "long_name": "component"})},
+        attrs={"time_s": float(time_s), "scan_line": "equator, perpendicular to the load"})

@@ -611,6 +611,22 @@ def sampled(rom: GalerkinROM, training: ECSWTraining, tol: float) -> GalerkinROM
               "training_failed": [str(r) for r in training.failed]})
 
 
+def training_inputs(snap, n: int | None = None):
+    """(parameter dicts, geometries) of the first ``n`` training samples of ``snap``
+    (``rom.regression.Snapshots``): the inputs of :func:`train_ecsw`'s runs, geometry split
+    off the parameters (inputs not varied at their defaults)."""
+    from oomech.fom import mesh as mesh_mod
+    tr = snap.where("train")
+    names = list(snap.box.names)
+    g0 = mesh_mod.Geometry()
+    params, geometries = [], []
+    for x in tr.X[:n]:
+        p = dict(zip(names, (float(v) for v in x)))
+        geometries.append(mesh_mod.Geometry(D=p.pop("D", g0.D), t_zp=p.pop("t_zp", g0.t_zp)))
+        params.append(p)
+    return params, geometries
+
+
 def train_ecsw(rom: GalerkinROM, params_list, geometries=None, tol=1e-3, protocol=None, every=1,
                progress=None, unit: str = "element") -> GalerkinROM:
     """ECSW sample and weights from plain-Galerkin runs at ``params_list`` over

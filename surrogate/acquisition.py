@@ -78,3 +78,59 @@ def fit_error_model(model, cs, quantity: str = "volume_zp", seed: int = 0) -> Er
         warnings.simplefilter("ignore", ConvergenceWarning)
         gp.fit(model.box.to_unit(tr.X), np.log(np.maximum(e, floor)))
     return ErrorModel(gp, model.box, quantity, e)
+
+
+@dataclasses.dataclass(frozen=True)
+class Proposal:
+    """New samples for a campaign: the enrichment spec, the picks and how they were scored."""
+
+    spec: object                # datasets.spec.CampaignSpec of the picks (listed design, all training)
+    selection: object           # datasets.enrich.Selection (indices into the candidates, their scores)
+    candidate_scores: np.ndarray
+    what: str                   # the score, in words
+
+
+def check_model_box(spec, model) -> None:
+    """A surrogate can score candidates of a campaign only if it learned the same box."""
+    names = tuple(r.name for r in spec.vary)
+    if tuple(model.box.names) != names or not (
+            np.allclose(model.box.low, [r.low for r in spec.vary], rtol=1e-12, atol=0)
+            and np.allclose(model.box.high, [r.high for r in spec.vary], rtol=1e-12, atol=0)):
+        raise InputError("surrogate", f"its box ({', '.join(model.box.names)}) is not the spec's [vary] box")
+
+
+def propose(spec, model, samples: int, acquisition: str = "spread", quantity: str = "volume_zp",
+            candidates: int = 8192, min_distance: float = 0.2, power: float = 2.0, seed: int = 1,
+            curves=None, name: str | None = None) -> Proposal:
+    """``samples`` new points of ``spec``'s box where ``model`` (trained on it) would learn
+    most: greedily by its ensemble spread (``acquisition="spread"``), or drawn with a density
+    following its error predicted from the training samples' errors (``"error"``; needs the
+    base campaign's ``curves``, :func:`oomech.surrogate.curves.from_campaign`), at least
+    ``min_distance`` apart and from the campaign's own samples (unit cube)."""
+    from oomech.datasets import enrich, sampling
+
+    check_model_box(spec, model)
+    if acquisition not in ("spread", "error"):
+        raise InputError("acquisition", f"must be spread or error, got {acquisition!r}")
+    if not (np.isfinite(power) and 0.0 < power <= 10.0):
+        raise InputError("power", f"allowed range is (0, 10], got {power}")
+    names = tuple(r.name for r in spec.vary)
+    X = enrich.candidates(spec, candidates, seed)
+    have = sampling.design(spec)
+    existing = enrich.to_unit(spec, np.stack([have[n] for n in names], axis=1)) if names else None
+    U = enrich.to_unit(spec, X)
+    if acquisition == "spread":
+        score = spread_score(model, X, quantity)
+        sel = enrich.select(U, score, samples, min_distance, existing)
+        what = f"spread of {quantity}"
+    else:
+        if curves is None:
+            raise InputError("campaign", "the error acquisition needs the base campaign's curves (campaign.nc)")
+        if curves.spec_hash != model.meta.get("dataset_hash"):
+            raise InputError("campaign", f"is campaign {curves.spec_hash}, the surrogate learned {model.meta.get('dataset_hash')}")
+        em = fit_error_model(model, curves, quantity, seed=seed)
+        score = em(X)
+        sel = enrich.thin(U, score ** power, samples, min_distance, existing, seed=seed)
+        sel = enrich.Selection(sel.index, score[sel.index], sel.skipped_close)
+        what = f"predicted {quantity} error (fitted to {em.errors.size} training samples, density ~ error^{power:g})"
+    return Proposal(enrich.enriched_spec(spec, X[sel.index], name), sel, score, what)

@@ -1,0 +1,199 @@
+"""``oomech calibrate | screen | discrepancy``: from measurements to parameters and missing physics."""
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+from oomech.cli.common import float_assignments
+from oomech.fom.mesh import LEVELS as MESH_LEVELS
+
+log = logging.getLogger("oomech")
+
+
+def cmd_calibrate(args) -> int:
+    import json
+
+    from oomech import io
+    from oomech.calibration import objective, targets, validation, workflow
+    from oomech.errors import InputError
+    from oomech.reports import calibration as report
+    from oomech.surrogate import modelfile
+
+    if args.model not in ("surrogate", "fom"):
+        raise InputError("--model", f"must be 'surrogate' (search on a surrogate, the FOM verifies) or 'fom' (the "
+                                    f"FOM in the loop), got {args.model!r}")
+    if args.model == "fom" or not args.surrogate:
+        return _calibrate_fom(args, "--model fom" if args.model == "fom" else "no --surrogate given")
+    sur = modelfile.load(args.surrogate)
+    tg = [targets.load(p) for p in args.data]
+    val = [targets.load(p) for p in (args.validate or [])]
+    quantities = tuple(q.strip() for q in args.quantities.split(","))
+    for q in quantities:
+        if q not in ("force", "volume_zp", "volume_op"):
+            raise InputError("--quantities", f"entries must be force, volume_zp or volume_op; got {q!r}")
+    free = tuple(f.strip() for f in args.free.split(",")) if args.free else None
+
+    def progress(n, tag):
+        log.info("FOM run %d (%s) done", n, tag)
+    if args.per_specimen:
+        return _calibrate_specimens(args, sur, free, quantities, progress)
+    res = workflow.run(sur, tg, free=free, held=float_assignments(args.hold, "--hold"), objective=objective.Objective(quantities=quantities),
+                       verify=args.verify, mesh=args.mesh, seed=args.seed, polish=args.polish,
+                       mesh_error=args.mesh_error, progress=progress)
+    table = report.write(res, args.out)
+    if val:
+        u = res.verification.u if res.verification is not None else res.fit.u
+        pv = validation.predict_protocols(res.space, u, val, mesh=args.mesh, surrogate=sur)
+        io.write_json({k: {kk: vv for kk, vv in v.items() if not kk.endswith("pred")} for k, v in pv.items()},
+                      Path(args.out) / "validation.json")
+    print(report.markdown(table))
+    if val:
+        print("validation predictions (FOM at the calibrated parameters):")
+        for k, v in pv.items():
+            print(f"  {k}: " + json.dumps({kk: round(x, 4) for kk, x in v["fom"].items()}))
+    print(f"wrote {args.out}/parameters.toml, calibration.nc, verification.md/.json, fit.png")
+    return 0
+
+def _calibrate_fom(args, why) -> int:
+    from oomech.calibration import fom_fit, objective, targets
+    from oomech.errors import InputError
+    from oomech.reports import fom_calibration as report
+
+    if args.per_specimen or args.validate or args.polish or args.mesh_error:
+        raise InputError("--model", "the FOM route fits the mean curves only (no --per-specimen, --validate, "
+                                    "--polish or --mesh-error yet)")
+    tg = [targets.load(p) for p in args.data]
+    quantities = tuple(q.strip() for q in args.quantities.split(","))
+    free = tuple(f.strip() for f in args.free.split(",")) if args.free else ("c0", "k_ref")
+    held = float_assignments(args.hold, "--hold")
+    log.info("calibration route: the FOM in the loop (%s); %d target(s), free %s", why, len(tg), ", ".join(free))
+    res = fom_fit.calibrate(tg, free=free, held=held, objective=objective.Objective(quantities=quantities),
+                            mesh=args.mesh, progress=lambda n, tag: log.info("FOM run %d (%s)", n, tag))
+    s = report.write(res, args.out, why)
+    for e in res.estimates:
+        print(f"  {e.name} = {e.value:.4g}  95 % [{e.interval[0]:.4g}, {e.interval[1]:.4g}]  {e.status}")
+    print(f"route: {s['route']} ({why}); {res.fom_runs} FOM runs, {res.seconds:.0f} s; wrote {args.out}/"
+          f"parameters.toml, calibration.json, fit.png")
+    return 0
+
+def _calibrate_specimens(args, sur, free, quantities, progress) -> int:
+    """``calibrate --per-specimen``: every specimen of one measurement file at its own
+    geometry, then the population (calibration.population)."""
+    from oomech import io
+    from oomech.calibration import objective, population, targets
+    from oomech.errors import InputError
+    from oomech.reports import calibration as report
+
+    if len(args.data) != 1 or args.validate:
+        raise InputError("--per-specimen", "takes exactly one measurement file and no --validate")
+    tg = targets.load_specimens(args.data[0])
+    pop = population.calibrate_specimens(sur, tg, free=free, held=float_assignments(args.hold, "--hold"),
+                                         objective=objective.Objective(quantities=quantities), verify=args.verify,
+                                         mesh=args.mesh, seed=args.seed, polish=args.polish,
+                                         mesh_error=args.mesh_error, progress=progress,
+                                         on_specimen=lambda k, n: log.info("specimens done: %d/%d", k, n))
+    out = Path(args.out)
+    for k, r in zip(pop.indices, pop.specimens):
+        report.write(r, out / f"specimen_{k:02d}")
+    tab = population.table(pop)
+    io.write_json(tab, out / "population.json")
+    print(f"{tab['n_specimens']} specimens calibrated, {len(pop.skipped)} skipped")
+    for k, r in pop.skipped:
+        print(f"  skipped specimen {k}: {r}")
+    print("| parameter | centre | 95 % interval of the centre | between-specimen sd | within (fit) sd | identifiable in |")
+    print("|---|---|---|---|---|---|")
+    for e in pop.estimates:
+        lo, hi = e.interval95
+        print(f"| {e.name} | {e.centre:.4g} | [{lo:.4g}, {hi:.4g}] | {e.sd_between:.3g} | {e.sd_within:.3g} | "
+              f"{e.n_identifiable}/{len(e.values)} |")
+    print("(sd of ln(value) for log-scale parameters)")
+    print(f"wrote {out}/population.json and specimen_NN/ (parameters.toml, verification.md/.json, fit.png)")
+    return 0
+
+def cmd_screen(args) -> int:
+    from oomech import io
+    from oomech.calibration import screening
+    from oomech.reports import calibration as report
+    from oomech.surrogate import modelfile
+
+    sur = modelfile.load(args.model)
+    ds = screening.screen(sur, args.method, n=args.n, seed=args.seed, case=args.case)
+    out = Path(args.out)
+    io.write_netcdf(ds, out / f"screening_{args.method}.nc")
+    report.screening_figure(ds, out / f"screening_{args.method}.png")
+    rank = screening.ranking(ds)
+    io.write_json({"ranking": rank, "influential": screening.influential(ds), "method": args.method,
+                   "samples": ds.attrs["samples"]}, out / f"screening_{args.method}.json")
+    for o, ps in rank.items():
+        print(f"{o}: {', '.join(ps) if ps else '(none above 5 %)'}")
+    print(f"{ds.attrs['samples']} surrogate evaluations; wrote {out}/screening_{args.method}.nc/.png/.json")
+    return 0
+
+def cmd_discrepancy(args) -> int:
+    from oomech.calibration import targets
+    from oomech.discrepancy import workflow
+    from oomech.errors import InputError
+    from oomech.reports import discrepancy as report
+
+    tg = [targets.load(p) for p in args.data]
+    if len({t.tag for t in tg}) != len(tg):
+        raise InputError("data", "one measurement file per (case, protocol)")
+    if len(tg) < 2:
+        raise InputError("data", "needs at least two protocols (one to calibrate, others to compare)")
+    sur = None
+    if args.surrogate:
+        from oomech.surrogate import modelfile
+        sur = modelfile.load(args.surrogate)
+    free = tuple(f.strip() for f in args.free.split(","))
+    settings = workflow.Settings(free=free, mesh=args.mesh, calibration=args.calibration)
+    res = workflow.run(tg, settings, surrogate=sur, progress=lambda n, tag: log.info("FOM run %d (%s)", n, tag))
+    f = report.write(res, args.out)
+    print(report.markdown(f))
+    print(f"{res.fom_runs} FOM runs, {res.seconds:.0f} s; wrote {args.out}/discrepancy.json, .md and gap.png")
+    return 0
+
+
+def add_parsers(sub) -> None:
+    """The sub-commands of this group on ``sub``."""
+    s = sub.add_parser("calibrate", help="calibrate against measured data: surrogate search, FOM verification")
+    s.add_argument("data", nargs="+", help="measurement netCDF(s) (oomech synth or the CSV import) to fit")
+    s.add_argument("--model", choices=["surrogate", "fom"], default="surrogate",
+                   help="surrogate: search on --surrogate, the FOM verifies; fom: least squares with the FOM in the "
+                        "loop (any protocol; taken when no --surrogate is given)")
+    s.add_argument("--surrogate", required=False, help="surrogate model file")
+    s.add_argument("--verify", choices=["fom", "none"], default="fom")
+    s.add_argument("--mesh", choices=list(MESH_LEVELS), default="coarse", help="FOM mesh of the verification")
+    s.add_argument("--mesh-error", action="store_true",
+                   help="add the verifying FOM's mesh-discretisation error to the uncertainty (the FOM at the "
+                        "estimate on the next finer mesh too, about 4-5 times a run on --mesh; not with --mesh fine)")
+    s.add_argument("--polish", type=int, default=0,
+                   help="at most this many steps on the FOM's chi^2 after the verification (default 0: none; "
+                        "experimental, see docs/calibration.md)")
+    s.add_argument("--free", default=None, help="comma-separated parameters to calibrate (default: all but geometry)")
+    s.add_argument("--hold", action="append", metavar="NAME=VALUE", help="value of a non-free surrogate input")
+    s.add_argument("--quantities", default="force,volume_zp", help="fitted quantities (Eq. 16 terms)")
+    s.add_argument("--validate", nargs="*", default=None, help="measurements predicted with the calibrated parameters")
+    s.add_argument("--per-specimen", action="store_true",
+                   help="calibrate every specimen of the (one) file at its own geometry and pool them: population "
+                        "centre and between-specimen scatter, instead of fitting the mean curve")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--out", default="out/calibration")
+    s.set_defaults(func=cmd_calibrate)
+
+    s = sub.add_parser("screen", help="Morris / Sobol screening of the observables on a surrogate (SALib)")
+    s.add_argument("model", help="surrogate model file")
+    s.add_argument("--method", choices=["morris", "sobol"], default="morris")
+    s.add_argument("--n", type=int, default=None, help="trajectories (Morris, default 200) or base samples (Sobol, 1024)")
+    s.add_argument("--case", choices=["compression", "indentation"], default="compression")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--out", default="out/screening")
+    s.set_defaults(func=cmd_screen)
+
+    s = sub.add_parser("discrepancy", help="find where model and data disagree, name the missing effect, add it")
+    s.add_argument("data", nargs="+", help="measurement files, one per (case, protocol)")
+    s.add_argument("--calibration", default=None, help="tag of the calibration protocol (default: the first file)")
+    s.add_argument("--surrogate", default=None, help="calibrate the baseline on this surrogate (else by the FOM)")
+    s.add_argument("--free", default="c0,k_ref", help="baseline parameters refitted with each candidate")
+    s.add_argument("--mesh", choices=list(MESH_LEVELS), default="coarse")
+    s.add_argument("--out", default="out/discrepancy")
+    s.set_defaults(func=cmd_discrepancy)

@@ -1,0 +1,86 @@
+"""What the command groups share: parameter and solver options, number parsing."""
+from __future__ import annotations
+
+import contextlib
+import logging
+
+log = logging.getLogger("oomech")
+
+
+def load_params(args):
+    from oomech.fom.parameters import Parameters, parse_assignments
+
+    overrides = parse_assignments(getattr(args, "set", None))
+    if getattr(args, "params", None):
+        return Parameters.from_toml(args.params, **overrides)
+    return Parameters(overrides)
+
+def solver_table(args) -> dict:
+    """The solver table of the --substeps / --force-tol / --volume-tol options."""
+    return {k: v for k, v in (("viscous_substeps", args.substeps), ("viscous_scheme", args.fibre_scheme),
+                              ("time_scheme", getattr(args, "time_scheme", None)),
+                              ("force_tol", args.force_tol), ("volume_tol", args.volume_tol)) if v is not None}
+
+@contextlib.contextmanager
+def solver_options():
+    """An invalid solver-table entry is reported under its option's name."""
+    from oomech.errors import InputError
+    try:
+        yield
+    except InputError as exc:
+        if exc.field.startswith("solver."):
+            opt = {"viscous_substeps": "--substeps", "viscous_scheme": "--fibre-scheme"}.get(
+                exc.field[7:], "--" + exc.field[7:].replace("_", "-"))
+            raise InputError(opt, exc.message) from None
+        raise
+
+def add_solver_options(s):
+    s.add_argument("--substeps", type=int, default=None,
+                   help="sub-steps of the fibre update per time step (default 1; 8 for accurate holds)")
+    s.add_argument("--fibre-scheme", dest="fibre_scheme", choices=("lagged", "implicit"), default=None,
+                   help="fibre update: the stretch-ratio factor X at the start (lagged, the default) or the end "
+                        "(implicit, backward Euler in 1/X) of each sub-step")
+    s.add_argument("--time-scheme", dest="time_scheme", choices=("backward_euler", "bdf2"), default=None,
+                   help="time integration: backward Euler (first order, the default) or variable-step BDF2 (second "
+                        "order; with --fibre-scheme implicit and one sub-step)")
+    s.add_argument("--force-tol", dest="force_tol", type=float, default=None,
+                   help="local-error step control: largest local error of the force per step, uN (default off)")
+    s.add_argument("--volume-tol", dest="volume_tol", type=float, default=None,
+                   help="local-error step control: largest local error of the volumes per step, V/V0 (default off)")
+
+def max_wall(value, flag):
+    """A wall-time budget option (s; 0: no limit) as simulate()'s ``max_wall``."""
+    import math
+
+    if value is None:
+        return None
+    if not (math.isfinite(value) and value >= 0):
+        from oomech.errors import InputError
+        raise InputError(flag, f"allowed range is [0, inf) s (0: no limit), got {value!r}")
+    return None if value == 0 else float(value)
+
+def float_assignments(items, option):
+    """NAME=VALUE strings to floats (names checked by the model that takes them)."""
+    from oomech.errors import InputError
+    out = {}
+    for item in items or []:
+        if "=" not in item:
+            raise InputError(option, f"expected NAME=VALUE, got {item!r}")
+        k, v = item.split("=", 1)
+        try:
+            out[k.strip()] = float(v)
+        except ValueError:
+            raise InputError(k.strip(), f"must be a number, got {v!r}") from None
+    return out
+
+
+@contextlib.contextmanager
+def option_names(names: dict):
+    """An input error of a library field is reported under the option that set it."""
+    from oomech.errors import InputError
+    try:
+        yield
+    except InputError as exc:
+        if exc.field in names:
+            raise InputError(names[exc.field], exc.message) from None
+        raise

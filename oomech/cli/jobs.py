@@ -1,0 +1,52 @@
+"""``oomech pipeline | report``: the main job and its HTML report."""
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+
+log = logging.getLogger("oomech")
+
+
+def cmd_pipeline(args) -> int:
+    from oomech import pipeline
+    from oomech.reports import html
+
+    path, state = pipeline.run(args.preset, args.out, stage=args.stage, workers=args.workers)
+    m = html.metrics(state)
+    for k, v in m.items():
+        if v is not None and not k.startswith("validation."):
+            print(f"  {k}: {v:.4g}" if isinstance(v, float) else f"  {k}: {v}")
+    print(f"pipeline ({args.preset}) done in {state['total_seconds']:.0f} s; report: {path}")
+    return 0
+
+def cmd_report(args) -> int:
+    import json
+
+    from oomech.errors import InputError
+    from oomech.reports import html
+
+    d = Path(args.dir)
+    if not (d / "pipeline.json").is_file():
+        raise InputError("dir", f"{d} holds no pipeline.json (run 'oomech pipeline --out {d}' first)")
+    state = json.loads((d / "pipeline.json").read_text())
+    path = html.write_report(d, state)
+    print(f"wrote {path} and {d / 'report.json'}")
+    return 0
+
+
+def add_parsers(sub) -> None:
+    """The sub-commands of this group on ``sub``."""
+    s = sub.add_parser("pipeline", help="the main job: dataset, surrogate, screening, calibration, verification, report")
+    s.add_argument("--preset", choices=["quick", "paper", "smoke", "accurate"], default="quick",
+                   help="quick: committed campaign and model, 3 + 3 virtual oocytes (<= 10 min); paper: full campaign; "
+                        "smoke: the tests' minimal run; accurate: quick on the gridded campaign, data and FOM on the "
+                        "accurate time integration")
+    s.add_argument("--out", default="out/pipeline")
+    s.add_argument("--stage", default=None, help="rerun this stage alone (others are reused when up to date)")
+    s.add_argument("--workers", type=int, default=2, help="Dask workers when the campaign is generated")
+    s.set_defaults(func=cmd_pipeline)
+
+    s = sub.add_parser("report", help="(re)write the HTML report of a pipeline folder")
+    s.add_argument("dir", nargs="?", default="out/pipeline")
+    s.set_defaults(func=cmd_report)
