@@ -17,7 +17,24 @@ import time
 from pathlib import Path
 
 log = logging.getLogger(__name__)
-ROOT = Path(__file__).resolve().parent.parent
+#: environment variable naming another folder that holds ``datasets/reference/...``
+DATA_ENV = "OOMECH_DATA"
+
+
+def data_root() -> Path:
+    """The folder the presets' committed campaigns and models are read from: ``$OOMECH_DATA``
+    when set, else the folder above the installed ``oomech.datasets`` package (the checkout
+    in an editable install; the installed ``oomech`` package, whose data they are, otherwise)."""
+    import os
+
+    from oomech import datasets
+    env = os.environ.get(DATA_ENV)
+    return Path(env).expanduser().resolve() if env else Path(datasets.__file__).resolve().parent.parent
+
+
+def _data(rel: str) -> Path:
+    """A preset's path below the data root, with the same layout in a checkout and installed."""
+    return data_root() / rel
 STAGES = ("dataset", "rom", "surrogate", "screen", "synth", "calibrate", "validate", "fields", "discrepancy", "report")
 
 # the truth of the synthetic experiment: inside the reference box, not Table 1
@@ -164,13 +181,14 @@ class Runner:
         p = self.p
         if p.generate:
             from oomech.datasets import campaign, spec as spec_mod
-            spec = spec_mod.load(ROOT / p.campaign)
+            spec = spec_mod.load(_data(p.campaign))
 
             def run(d):
-                path = campaign.generate(spec, ROOT / "datasets/reference/run", workers=self.workers)
+                # generated into the run's own folder, never into the source tree or the package
+                path = campaign.generate(spec, self.out / "campaign", workers=self.workers)
                 return {"campaign": str(path), "sha": sha256_file(path), "solver": dict(spec.solver)}
             return self.stage("dataset", _key("generate", spec.hash), run, [], force)
-        path = ROOT / p.campaign
+        path = _data(p.campaign)
 
         def reuse(d):
             from oomech.datasets import store
@@ -189,7 +207,7 @@ class Runner:
 
     def surrogate(self, ds_info, force=False):
         p = self.p
-        committed = ROOT / p.surrogate
+        committed = _data(p.surrogate)
 
         def run(d):
             from oomech.surrogate import modelfile
@@ -396,18 +414,19 @@ class Runner:
                 "mesh": self.p.mesh, "fom_solver": _solver_of(s_info)}
 
 
-ROM_FILE = ROOT / "datasets/reference/rom_compression_relaxation.npz"
+ROM_FILE = "datasets/reference/rom_compression_relaxation.npz"
 
 
 def rom_summary(repeats: int = 20) -> dict:
     """The committed POD-regression ROM (compression relaxation): held-out metrics and
     its online time with fields, measured here."""
-    if not ROM_FILE.exists():
+    rom_file = _data(ROM_FILE)
+    if not rom_file.exists():
         return {"status": "no ROM committed (oomech rom build datasets/reference/fields --out ...)"}
     import numpy as np
 
     from oomech.rom import modelfile
-    m = modelfile.load(ROM_FILE)
+    m = modelfile.load(_data(ROM_FILE))
     x = m.box.from_unit(np.zeros((1, len(m.box.names))))
     m.predict(x)
     t0 = time.perf_counter()
@@ -416,7 +435,7 @@ def rom_summary(repeats: int = 20) -> dict:
     secs = (time.perf_counter() - t0) / repeats
     return {"status": "POD regression (RBF), compression relaxation (the intrusive POD-Galerkin ROM is "
                       "measured by a benchmark, not by the pipeline: benchmarks/rom_galerkin.json)",
-            "file": str(ROM_FILE), "modes": m.meta["modes"], "n_train": m.meta["n_train"],
+            "file": ROM_FILE, "modes": m.meta["modes"], "n_train": m.meta["n_train"],
             "test": m.meta.get("metrics", {}).get("test", {}), "seconds_online_with_fields": secs}
 
 
@@ -482,14 +501,14 @@ def rom_predictions(values, held, targets):
     """POD-ROM curves at the given parameters for the targets whose protocol the committed
     ROM covers (tag -> {"force", "volume_zp"} on the target's time / image grids), through
     the common ``simulate(..., model="rom")``; parameters outside its box are skipped."""
-    if not ROM_FILE.exists():
+    if not _data(ROM_FILE).exists():
         return {}
     import numpy as np
 
     from oomech.api import simulate
     from oomech.errors import InputError
     from oomech.rom import modelfile
-    m = modelfile.load(ROM_FILE)
+    m = modelfile.load(_data(ROM_FILE))
     out = {}
     for t in targets:
         if t.tag != m.tag:

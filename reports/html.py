@@ -154,7 +154,7 @@ def write_report(out, state, preset="") -> Path:
                   _table(dsc.get("gap", [])), _img(out / "discrepancy" / "gap.png", "systematic gap before and after the addition")]
     else:
         parts.append(f"<p class='na'>{html.escape(dsc.get('status', 'not run'))}</p>")
-    ver = ROOT / "reports" / "verification" / "verification.json"
+    ver = ROOT / "docs" / "verification" / "verification.json"
     if ver.exists():
         vj = json.loads(ver.read_text())
         checks = vj.get("checks", vj if isinstance(vj, list) else [])

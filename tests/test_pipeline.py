@@ -52,14 +52,14 @@ def test_the_accurate_preset_runs_on_the_accurate_fom(tmp_path):
     from oomech.datasets import store
     from oomech.fom.solver_table import ACCURATE
     p = pipeline.PRESETS["accurate"]
-    ds = store.open_campaign(pipeline.ROOT / p.campaign)
+    ds = store.open_campaign(pipeline.data_root() / p.campaign)
     assert store.solver_table(ds) == ACCURATE
     assert not p.rom and not p.generate
-    model = pipeline.ROOT / p.surrogate
+    model = pipeline.data_root() / p.surrogate
     if model.exists():
         from oomech.surrogate import modelfile
         m = modelfile.load(model)
-        assert m.meta["campaign_sha"] == pipeline.sha256_file(pipeline.ROOT / p.campaign)
+        assert m.meta["campaign_sha"] == pipeline.sha256_file(pipeline.data_root() / p.campaign)
         assert m.meta["fom"]["solver"] == ACCURATE
         # the reused model has the architecture the stage would train
         assert tuple(int(W.shape[2]) for W, _ in m.ensemble.layers[:-1]) == p.hidden
@@ -146,3 +146,20 @@ def test_synth_stage_measures_with_the_surrogates_fom(tmp_path, monkeypatch):
     n = 1 + len(p.validation)                     # data sets per synth stage
     assert seen == [()] * n + [(("force_tol", 0.5), ("viscous_substeps", 8))] * n
     assert a["key"] != b["key"]
+
+
+def test_presets_read_their_data_from_the_data_root_and_ship_it(tmp_path, monkeypatch):
+    """Every file a preset reads lies below the data root and is package data of
+    oomech.datasets (so ``pip install .`` carries it); OOMECH_DATA moves the root."""
+    import tomllib
+    from pathlib import Path
+
+    from oomech import pipeline
+    root = Path(__file__).resolve().parent.parent
+    shipped = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]["oomech.datasets"]
+    needed = {pipeline.ROM_FILE} | {p.campaign for p in pipeline.PRESETS.values()} | {p.surrogate for p in pipeline.PRESETS.values()}
+    for rel in needed:
+        assert rel.startswith("datasets/") and rel[len("datasets/"):] in shipped, rel
+        assert (pipeline.data_root() / rel).is_file(), rel
+    monkeypatch.setenv(pipeline.DATA_ENV, str(tmp_path))
+    assert pipeline.data_root() == tmp_path.resolve()
