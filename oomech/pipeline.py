@@ -16,6 +16,8 @@ import logging
 import time
 from pathlib import Path
 
+from oomech.progress import Progress
+
 log = logging.getLogger(__name__)
 #: environment variable naming another folder that holds ``datasets/reference/...``
 DATA_ENV = "OOMECH_DATA"
@@ -150,6 +152,7 @@ class Runner:
         self.p = preset
         self.out = Path(out)
         self.out.mkdir(parents=True, exist_ok=True)
+        self.bar = None                 # a oomech.progress.Progress over STAGES, while running
         self.state_file = self.out / "pipeline.json"
         self.state = json.loads(self.state_file.read_text()) if self.state_file.exists() else {}
         self.workers = workers
@@ -174,6 +177,8 @@ class Runner:
         self.state[name] = info
         self._save()
         log.info("[%s] done in %.1f s", name, info["seconds"])
+        if self.bar is not None:
+            self.bar.update(STAGES.index(name) + 1, f"{name} done in {info['seconds']:.0f} s")
         return info
 
     # ---------------------------------------------------------------- stages
@@ -533,6 +538,12 @@ def run(preset: str = "quick", out="out/pipeline", stage: str | None = None, wor
     if stage is not None and stage not in STAGES:
         raise InputError("--stage", f"must be one of {', '.join(STAGES)}, got {stage!r}")
     r = Runner(PRESETS[preset], out, workers)
+    with Progress(f"pipeline {preset}", len(STAGES), "stages", terminal=False) as bar:
+        r.bar = bar
+        return _run_stages(r, preset, stage)
+
+
+def _run_stages(r, preset, stage):
 
     def f(name):
         return stage == name

@@ -5,6 +5,7 @@ import logging
 from pathlib import Path
 
 from oomech.cli.common import float_assignments
+from oomech.progress import Progress
 from oomech.fom.mesh import LEVELS as MESH_LEVELS
 
 log = logging.getLogger("oomech")
@@ -33,13 +34,14 @@ def cmd_calibrate(args) -> int:
             raise InputError("--quantities", f"entries must be force, volume_zp or volume_op; got {q!r}")
     free = tuple(f.strip() for f in args.free.split(",")) if args.free else None
 
-    def progress(n, tag):
-        log.info("FOM run %d (%s) done", n, tag)
-    if args.per_specimen:
-        return _calibrate_specimens(args, sur, free, quantities, progress)
-    res = workflow.run(sur, tg, free=free, held=float_assignments(args.hold, "--hold"), objective=objective.Objective(quantities=quantities),
-                       verify=args.verify, mesh=args.mesh, seed=args.seed, polish=args.polish,
-                       mesh_error=args.mesh_error, progress=progress)
+    with Progress("calibrate: FOM runs", None, "runs") as bar:
+        def progress(n, tag):
+            bar.update(n, f"last {tag}")
+        if args.per_specimen:
+            return _calibrate_specimens(args, sur, free, quantities, progress)
+        res = workflow.run(sur, tg, free=free, held=float_assignments(args.hold, "--hold"),
+                           objective=objective.Objective(quantities=quantities), verify=args.verify, mesh=args.mesh,
+                           seed=args.seed, polish=args.polish, mesh_error=args.mesh_error, progress=progress)
     table = report.write(res, args.out)
     if val:
         u = res.verification.u if res.verification is not None else res.fit.u
@@ -67,8 +69,9 @@ def _calibrate_fom(args, why) -> int:
     free = tuple(f.strip() for f in args.free.split(",")) if args.free else ("c0", "k_ref")
     held = float_assignments(args.hold, "--hold")
     log.info("calibration route: the FOM in the loop (%s); %d target(s), free %s", why, len(tg), ", ".join(free))
-    res = fom_fit.calibrate(tg, free=free, held=held, objective=objective.Objective(quantities=quantities),
-                            mesh=args.mesh, progress=lambda n, tag: log.info("FOM run %d (%s)", n, tag))
+    with Progress("calibrate (FOM in the loop): FOM runs", None, "runs") as bar:
+        res = fom_fit.calibrate(tg, free=free, held=held, objective=objective.Objective(quantities=quantities),
+                                mesh=args.mesh, progress=lambda n, tag: bar.update(n, f"last {tag}"))
     s = report.write(res, args.out, why)
     for e in res.estimates:
         print(f"  {e.name} = {e.value:.4g}  95 % [{e.interval[0]:.4g}, {e.interval[1]:.4g}]  {e.status}")
