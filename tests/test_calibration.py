@@ -345,3 +345,38 @@ def test_the_calibration_differences_the_surrogate_in_float64(sur):
         scale = float(np.abs(d[1e-4]).max())
         assert scale > 0.0
         np.testing.assert_allclose(d[1e-6], d[1e-4], rtol=0, atol=1e-5 * scale)
+
+
+def test_route_takes_the_surrogate_only_where_it_covers_the_data(sur, tmp_path):
+    """calibration.route.choose: the toy surrogate (compression relaxation and cycle, D in
+    [130, 150] um, t_zp fixed) covers the toy target; another protocol, a diameter outside
+    its box or a thickness it was not trained at send the data to the FOM, saying why."""
+    import dataclasses
+
+    from oomech.calibration import route
+    t = toy_target()
+    assert route.choose(sur, [t]).name == "surrogate"
+    assert route.choose(None, [t]) == route.Route("fom", "no surrogate given")
+    ramp = tmp_path / "lab_ramp.txt"
+    ramp.write_text("0 0\n25 0.5\n145 0.5\n")
+    cases = {"not compression_" + str(ramp): dataclasses.replace(t, protocol=str(ramp)),
+             "outside its box": dataclasses.replace(t, D=160.0),
+             "trained at t_zp": dataclasses.replace(t, t_zp=16.0),
+             "not indentation_relaxation": dataclasses.replace(t, case="indentation")}
+    for why, target in cases.items():
+        r = route.choose(sur, [t, target])
+        assert r.name == "fom" and why in r.reason, (why, r.reason)
+
+
+def test_a_protocol_the_fom_cannot_run_is_refused_before_any_run(tmp_path):
+    import dataclasses
+
+    from oomech.calibration import route
+    t = toy_target()
+    route.check_fom_runnable([t])
+    deep = tmp_path / "deep.txt"
+    deep.write_text("0 0\n20 0.9\n")
+    with pytest.raises(InputError, match=r"protocol.delta: reaches 0.9; the FOM is run to delta <= 0.8"):
+        route.check_fom_runnable([dataclasses.replace(t, protocol=str(deep))])
+    with pytest.raises(InputError, match="protocol: file not found"):
+        route.check_fom_runnable([dataclasses.replace(t, protocol=str(tmp_path / "missing.txt"))])

@@ -15,7 +15,7 @@ def cmd_calibrate(args) -> int:
     import json
 
     from oomech import io
-    from oomech.calibration import objective, targets, validation, workflow
+    from oomech.calibration import objective, route, targets, validation, workflow
     from oomech.errors import InputError
     from oomech.reports import calibration as report
     from oomech.surrogate import modelfile
@@ -23,11 +23,16 @@ def cmd_calibrate(args) -> int:
     if args.model not in ("surrogate", "fom"):
         raise InputError("--model", f"must be 'surrogate' (search on a surrogate, the FOM verifies) or 'fom' (the "
                                     f"FOM in the loop), got {args.model!r}")
-    if args.model == "fom" or not args.surrogate:
-        return _calibrate_fom(args, "--model fom" if args.model == "fom" else "no --surrogate given")
-    sur = modelfile.load(args.surrogate)
     tg = [targets.load(p) for p in args.data]
     val = [targets.load(p) for p in (args.validate or [])]
+    route.check_fom_runnable(tg + val)                   # before any run
+    if args.model == "fom":
+        return _calibrate_fom(args, "--model fom")
+    sur = modelfile.load(args.surrogate) if args.surrogate else None
+    r = route.choose(sur, tg)
+    if r.name == "fom":
+        return _calibrate_fom(args, r.reason)
+    log.info("calibration route: surrogate search, FOM-verified (%s)", r.reason)
     quantities = tuple(q.strip() for q in args.quantities.split(","))
     for q in quantities:
         if q not in ("force", "volume_zp", "volume_op"):
@@ -53,7 +58,8 @@ def cmd_calibrate(args) -> int:
         print("validation predictions (FOM at the calibrated parameters):")
         for k, v in pv.items():
             print(f"  {k}: " + json.dumps({kk: round(x, 4) for kk, x in v["fom"].items()}))
-    print(f"wrote {args.out}/parameters.toml, calibration.nc, verification.md/.json, fit.png")
+    print(f"route: surrogate search, FOM-verified ({r.reason}); wrote {args.out}/parameters.toml, calibration.nc, "
+          f"verification.md/.json, fit.png")
     return 0
 
 def _calibrate_fom(args, why) -> int:

@@ -1,0 +1,89 @@
+"""Which calibration a data set gets, and what the FOM is refused before any run.
+
+* :func:`choose`: the surrogate search (FOM-verified) where a surrogate covers every
+  target (its load case and protocol, the same breakpoints at the target's diameter, the
+  target's geometry inside its box or at its fixed value), else the FOM in the loop; the
+  answer says why.
+* :func:`check_fom_runnable`: a target whose protocol the FOM cannot run is refused:
+  a protocol that cannot be resolved, or one that compresses beyond :data:`MAX_DELTA`,
+  the largest strain the FOM has been run to and converged on both load cases here.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from oomech.datasets.inputs import defaults
+from oomech.datasets.spec import ProtocolSpec
+from oomech.errors import InputError
+from oomech.fom import protocol as protocol_mod
+
+#: the largest global strain delta = u/D a calibration's FOM runs are allowed to reach
+#: (the paper's protocols reach 0.6; coarse-mesh ramps at 5.25 um/s converge to 0.85 on
+#: both load cases: benchmarks/studies/deep_ramps.json)
+MAX_DELTA = 0.8
+#: relative difference of breakpoint times below which a surrogate's protocol is the data's
+PROTOCOL_RTOL = 1e-3
+#: relative difference of a geometry a surrogate holds fixed below which it stands for the
+#: data's (2 %: 0.3 um of a 14.4 um zona, about the pixel size the thickness is read at)
+GEOMETRY_RTOL = 0.02
+
+
+@dataclasses.dataclass(frozen=True)
+class Route:
+    name: str            # "surrogate" or "fom"
+    reason: str
+
+
+def check_fom_runnable(targets) -> None:
+    """Refuse, naming the target and field, what the FOM cannot run (before any run)."""
+    for t in targets:
+        try:
+            prot = protocol_mod.named(t.protocol, t.D)
+        except InputError as exc:
+            raise InputError(f"{t.tag}: {exc.field}", exc.message) from None
+        peak = float(np.max(prot.delta))
+        if peak > MAX_DELTA:
+            raise InputError(f"{t.tag}: protocol.delta", f"reaches {peak:g}; the FOM is run to delta <= {MAX_DELTA:g} "
+                                                         f"(larger compressions are not verified to converge)")
+
+
+def _covers(surrogate, t) -> str:
+    """'' if ``surrogate`` can stand for the FOM on target ``t``, else why not."""
+    tags = list(surrogate.protocols)
+    if t.tag not in surrogate.protocols:
+        return f"it knows {', '.join(tags)}, not {t.tag}"
+    p = surrogate.protocols[t.tag]
+    have = ProtocolSpec(p["kind"], tuple((k, v) for k, v in p["options"])).build(t.D)
+    try:
+        want = protocol_mod.named(t.protocol, t.D)
+    except InputError:
+        want = None
+    if want is not None and (want.times.shape != have.times.shape
+                             or not np.allclose(want.times, have.times, rtol=PROTOCOL_RTOL)
+                             or not np.allclose(want.delta, have.delta, rtol=PROTOCOL_RTOL, atol=1e-9)):
+        return f"its {t.tag} has other breakpoints than the data's protocol"
+    names = list(surrogate.box.names)
+    for g, value in (("D", t.D), ("t_zp", t.t_zp)):
+        if g in names:
+            j = names.index(g)
+            lo, hi = float(surrogate.box.low[j]), float(surrogate.box.high[j])
+            if not lo <= value <= hi:
+                return f"{t.tag}'s {g} = {value:g} um is outside its box [{lo:g}, {hi:g}] um"
+        else:
+            held = float(surrogate.fixed.get(g, defaults([g])[g]))
+            if abs(value - held) > GEOMETRY_RTOL * held:
+                return f"{t.tag}'s {g} = {value:g} um, it was trained at {g} = {held:g} um only"
+    return ""
+
+
+def choose(surrogate, targets) -> Route:
+    """The surrogate search where ``surrogate`` covers every target, else the FOM in the loop."""
+    if surrogate is None:
+        return Route("fom", "no surrogate given")
+    for t in targets:
+        why = _covers(surrogate, t)
+        if why:
+            return Route("fom", f"the surrogate does not cover the data: {why}")
+    return Route("surrogate", "the surrogate covers every target's protocol and geometry")
