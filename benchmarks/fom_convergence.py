@@ -83,6 +83,10 @@ SETTINGS = {
     "implicit2-ramp0.005-tol0.5-graded": ("graded", {"viscous_scheme": "implicit", "viscous_substeps": 2,
                                                      "max_delta_step": 0.005, "force_tol": 0.5,
                                                      "volume_tol": 5e-4}),
+    "implicit2-ramp0.01-tol0.5-graded": ("graded", {"viscous_scheme": "implicit", "viscous_substeps": 2,
+                                                    "max_delta_step": 0.01, "force_tol": 0.5, "volume_tol": 5e-4}),
+    "implicit2-tol0.5-graded": ("graded", {"viscous_scheme": "implicit", "viscous_substeps": 2, "force_tol": 0.5,
+                                           "volume_tol": 5e-4}),
     "implicit1-ramp0.005-tol0.5-default": ("default", {"viscous_scheme": "implicit", "viscous_substeps": 1,
                                                        "max_delta_step": 0.005, "force_tol": 0.5,
                                                        "volume_tol": 5e-4}),
@@ -242,7 +246,8 @@ def cmd_score(a):
     points, curves = _selected(a)
     names = list(SETTINGS) if a.setting == "all" else a.setting.split(",")
     out = {"question": __doc__.splitlines()[0], "command": "python benchmarks/fom_convergence.py score "
-           + " ".join(f"--{k.replace('_', '-')} {v}" for k, v in vars(a).items() if k in ("setting", "points", "curves")),
+           + " ".join(f"--{k.replace('_', '-')} {v}" for k, v in vars(a).items() if k in ("setting", "points", "curves"))
+           + (" --merge" if a.merge else ""),
            "machine": f"{platform.node()} ({platform.machine()}, {os.cpu_count()} cores)",
            "date": datetime.datetime.now().isoformat(timespec="seconds"), "commit": _commit(),
            "limits": {"force_error_max_pct": 1.0, "volume_zp_error_max_pp": 0.3}, "settings": {}}
@@ -262,14 +267,23 @@ def cmd_score(a):
                 rows[f"{point}/{case}_{protocol}"] = r
                 log.info("%s %s/%s_%s: %s", name, point, case, protocol, r)
         if rows:
-            out["settings"][name] = {"mesh": mesh, "solver": tab, "curves": rows,
-                                     "force_error_max_pct": max(r["force_error_max_pct"] for r in rows.values()),
-                                     "volume_zp_error_max_pp": max(r["volume_zp_error_max_pp"] for r in rows.values()),
-                                     "cpu_s": sum(r["cpu_s"] for r in rows.values()),
-                                     "all_within_limits": all(r["within_limits"] for r in rows.values())}
+            out["settings"][name] = {"mesh": mesh, "solver": tab, "curves": rows}
+    if a.merge and Path(a.out).is_file():
+        # curves scored earlier (other references, other runs) are kept where this run has none
+        old = json.loads(Path(a.out).read_text())
+        for name, s in old.get("settings", {}).items():
+            new = out["settings"].setdefault(name, {"mesh": s["mesh"], "solver": s["solver"], "curves": {}})
+            new["curves"] = s["curves"] | new["curves"]
+        out["merged_from"] = sorted(set(old.get("merged_from", [old.get("commit", "?")])) | {old.get("commit", "?")})
+    for s in out["settings"].values():
+        rows = s["curves"]
+        s.update({"force_error_max_pct": max(r["force_error_max_pct"] for r in rows.values()),
+                  "volume_zp_error_max_pp": max(r["volume_zp_error_max_pp"] for r in rows.values()),
+                  "cpu_s": sum(r["cpu_s"] for r in rows.values()),
+                  "all_within_limits": all(r["within_limits"] for r in rows.values())})
     refs = {}
-    for point in points:
-        for case, protocol in curves:
+    for point in POINTS:                      # every reference there is (a merged file spans runs)
+        for case, protocol in CURVES:
             ref = load_reference(point, case, protocol)
             if ref is not None:
                 at = ref[1]
@@ -281,8 +295,12 @@ def cmd_score(a):
     out["reference"] = refs
     base = out["settings"].get(a.baseline)
     if base:
+        # the ratio of CPU times over the curves both settings ran
         for s in out["settings"].values():
-            s["cpu_ratio_to_" + a.baseline] = s["cpu_s"] / base["cpu_s"]
+            common = sorted(set(s["curves"]) & set(base["curves"]))
+            s["cpu_ratio_to_" + a.baseline] = (sum(s["curves"][c]["cpu_s"] for c in common)
+                                               / sum(base["curves"][c]["cpu_s"] for c in common)) if common else None
+            s["cpu_ratio_curves"] = len(common)
     io.write_json(out, a.out)
     log.info("wrote %s", a.out)
 
@@ -312,6 +330,8 @@ def main(argv=None):
             p.add_argument("--setting", default="all", help=f"comma-separated of {', '.join(SETTINGS)} (default all)")
             p.add_argument("--baseline", default="accurate-coarse")
             p.add_argument("--out", default=str(HERE / "fom_convergence.json"))
+            p.add_argument("--merge", action="store_true",
+                           help="keep the curves of an existing --out file that this run does not score")
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
     logging.getLogger("skfem").setLevel(logging.WARNING)
