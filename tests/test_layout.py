@@ -44,3 +44,18 @@ def test_no_private_name_is_imported_across_packages():
                 bad += [f"{path.relative_to(ROOT)}:{node.lineno} {node.module}.{n}" for n in names
                         if n.startswith("_")]
     assert not bad, bad
+
+
+def test_every_relative_link_in_the_readme_and_docs_resolves():
+    """A manual whose links point nowhere is not one: every relative Markdown link of the
+    README and docs/ names a file or folder that exists."""
+    import re
+    from pathlib import Path
+    root = Path(__file__).resolve().parent.parent
+    bad = []
+    for md in [root / "README.md", *sorted((root / "docs").rglob("*.md"))]:
+        for m in re.finditer(r"\]\(([^)#\s]+)(?:#[^)]*)?\)", md.read_text()):
+            target = m.group(1)
+            if not target.startswith(("http://", "https://", "mailto:")) and not (md.parent / target).exists():
+                bad.append(f"{md.relative_to(root)}: {target}")
+    assert not bad, bad
