@@ -38,7 +38,7 @@ def test_calibrate_without_a_surrogate_takes_the_fom_route_and_recovers_the_trut
     assert cli.main(["calibrate", str(lab_file), "--free", "c0,k_ref", "--quantities", "force",
                      "--out", str(out)]) == 0
     s = json.loads((out / "calibration.json").read_text())
-    assert s["route"] == "FOM in the loop" and s["why"] == "no --surrogate given"
+    assert s["route"] == "FOM in the loop" and s["why"] == "no surrogate given"
     truth = {"c0": 2.2e4, "k_ref": 9.0e-13}
     est = {e["name"]: e for e in s["estimates"]}
     for name, e in est.items():
