@@ -6,6 +6,7 @@ from hypothesis import given, settings, strategies as st
 
 from oomech import io, schema
 from oomech.fom import mesh, protocol
+from oomech.fom.parameters import Parameters
 
 
 def _run(step_time, force, params=None, geometry=None, **kw):
@@ -24,7 +25,7 @@ def test_core_variables_and_attributes():
     # linear between grid points; delta is the protocol's at both grids
     assert float(ds.force.interp(time=10.0)) == pytest.approx(20.0 + 60.0 * 5.0 / 11.3)
     np.testing.assert_allclose(ds.delta_step.values, protocol.relaxation(142.71)(t))
-    assert schema.params_of(ds)["c0"] == 2e4 and schema.params_of(ds)["k_ref"] == pytest.approx(9.3e-13, rel=0.5)
+    assert schema.params_of(ds)["c0"] == 2e4 and schema.params_of(ds)["k_ref"] == Parameters()["k_ref"]   # the rest at Table 1
     assert schema.geometry_of(ds) == mesh.Geometry(140.0, 13.0)
     assert ds.attrs["Conventions"] == schema.CONVENTIONS and ds.attrs["param_c0_units"] == "Pa"
     with pytest.raises(ValueError, match="volume_op"):

@@ -62,6 +62,7 @@ def cmd_calibrate(args) -> int:
           f"verification.md/.json, fit.png")
     return 0
 
+
 def _calibrate_fom(args, why) -> int:
     from oomech.calibration import fom_fit, objective, targets
     from oomech.errors import InputError
@@ -84,6 +85,7 @@ def _calibrate_fom(args, why) -> int:
     print(f"route: {s['route']} ({why}); {res.fom_runs} FOM runs, {res.seconds:.0f} s; wrote {args.out}/"
           f"parameters.toml, calibration.json, fit.png")
     return 0
+
 
 def _calibrate_specimens(args, sur, free, quantities, progress) -> int:
     """``calibrate --per-specimen``: every specimen of one measurement file at its own
@@ -119,6 +121,7 @@ def _calibrate_specimens(args, sur, free, quantities, progress) -> int:
     print(f"wrote {out}/population.json and specimen_NN/ (parameters.toml, verification.md/.json, fit.png)")
     return 0
 
+
 def cmd_screen(args) -> int:
     from oomech import io
     from oomech.calibration import screening
@@ -137,6 +140,7 @@ def cmd_screen(args) -> int:
         print(f"{o}: {', '.join(ps) if ps else '(none above 5 %)'}")
     print(f"{ds.attrs['samples']} surrogate evaluations; wrote {out}/screening_{args.method}.nc/.png/.json")
     return 0
+
 
 def cmd_discrepancy(args) -> int:
     from oomech.calibration import targets

@@ -15,24 +15,20 @@ def load_params(args):
         return Parameters.from_toml(args.params, **overrides)
     return Parameters(overrides)
 
+
 def solver_table(args) -> dict:
     """The solver table of the --substeps / --force-tol / --volume-tol options."""
     return {k: v for k, v in (("viscous_substeps", args.substeps), ("viscous_scheme", args.fibre_scheme),
                               ("time_scheme", getattr(args, "time_scheme", None)),
                               ("force_tol", args.force_tol), ("volume_tol", args.volume_tol)) if v is not None}
 
-@contextlib.contextmanager
+
 def solver_options():
-    """An invalid solver-table entry is reported under its option's name."""
-    from oomech.errors import InputError
-    try:
-        yield
-    except InputError as exc:
-        if exc.field.startswith("solver."):
-            opt = {"viscous_substeps": "--substeps", "viscous_scheme": "--fibre-scheme"}.get(
-                exc.field[7:], "--" + exc.field[7:].replace("_", "-"))
-            raise InputError(opt, exc.message) from None
-        raise
+    """An invalid solver-table entry (field ``solver.<key>``) is reported under its option's name."""
+    special = {"viscous_substeps": "--substeps", "viscous_scheme": "--fibre-scheme"}
+    return option_names(lambda field: special.get(field[7:], "--" + field[7:].replace("_", "-"))
+                        if field.startswith("solver.") else None)
+
 
 def add_solver_options(s):
     s.add_argument("--substeps", type=int, default=None,
@@ -48,6 +44,7 @@ def add_solver_options(s):
     s.add_argument("--volume-tol", dest="volume_tol", type=float, default=None,
                    help="local-error step control: largest local error of the volumes per step, V/V0 (default off)")
 
+
 def max_wall(value, flag):
     """A wall-time budget option (s; 0: no limit) as simulate()'s ``max_wall``."""
     import math
@@ -58,6 +55,7 @@ def max_wall(value, flag):
         from oomech.errors import InputError
         raise InputError(flag, f"allowed range is [0, inf) s (0: no limit), got {value!r}")
     return None if value == 0 else float(value)
+
 
 def float_assignments(items, option):
     """NAME=VALUE strings to floats (names checked by the model that takes them)."""
@@ -75,12 +73,15 @@ def float_assignments(items, option):
 
 
 @contextlib.contextmanager
-def option_names(names: dict):
-    """An input error of a library field is reported under the option that set it."""
+def option_names(names):
+    """An input error of a library field is reported under the option that set it;
+    ``names``: field -> option, a dict or a function (None: keep the field)."""
     from oomech.errors import InputError
+    rename = names.get if isinstance(names, dict) else names
     try:
         yield
     except InputError as exc:
-        if exc.field in names:
-            raise InputError(names[exc.field], exc.message) from None
+        opt = rename(exc.field)
+        if opt is not None:
+            raise InputError(opt, exc.message) from None
         raise

@@ -35,6 +35,7 @@ def cmd_import(args) -> int:
           f"{meas.attrs['sampling_hz']:g} Hz over 0-{float(meas.time[-1]):.1f} s; wrote {args.out}")
     return 0
 
+
 def cmd_dataset_generate(args) -> int:
     from oomech.datasets import campaign, spec as spec_mod, store
 
@@ -55,12 +56,14 @@ def cmd_dataset_generate(args) -> int:
     print(f"wrote {path}")
     return 0
 
+
 def cmd_dataset_info(args) -> int:
     from oomech.datasets import store
 
     ds = store.open_campaign(args.file)
     print(store.info(ds))
     return 0
+
 
 def cmd_dataset_enrich(args) -> int:
     import numpy as np
@@ -105,6 +108,7 @@ def cmd_dataset_compare(args) -> int:
         io.write_json({"a": str(args.a), "b": str(args.b)} | cmp.attrs | {"summary": res}, args.out)
         print(f"wrote {args.out}")
     return 0
+
 
 def cmd_synth(args) -> int:
     from oomech import io

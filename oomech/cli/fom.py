@@ -41,6 +41,7 @@ def cmd_strip(args) -> int:
           f"{out.with_suffix('.json')}, {out.with_suffix('.png')}")
     return 0
 
+
 def cmd_simulate(args) -> int:
     from oomech import io
     from oomech.fom import mesh as mesh_mod
@@ -63,6 +64,7 @@ def cmd_simulate(args) -> int:
         return 3
     return 0
 
+
 def cmd_params(args) -> int:
     from oomech.fom.parameters import SPECS
 
@@ -84,6 +86,7 @@ def cmd_params(args) -> int:
         print("  ".join(r[i].ljust(w[i]) for i in range(4)) + "  " + r[4])
     print("SI units; set with --set NAME=VALUE or a --params TOML file.")
     return 0
+
 
 def cmd_fields(args) -> int:
     import numpy as np

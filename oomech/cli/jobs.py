@@ -20,6 +20,7 @@ def cmd_pipeline(args) -> int:
     print(f"pipeline ({args.preset}) done in {state['total_seconds']:.0f} s; report: {path}")
     return 0
 
+
 def cmd_report(args) -> int:
     import json
 

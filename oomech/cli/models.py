@@ -78,6 +78,7 @@ def cmd_surrogate_train(args) -> int:
         io.write_json(json.loads(json.dumps(m)), args.metrics)
     return 0
 
+
 def cmd_surrogate_predict(args) -> int:
     import numpy as np
 
@@ -102,6 +103,7 @@ def cmd_surrogate_predict(args) -> int:
             io.write_netcdf(ds, args.out)
             print(f"wrote {args.out}")
     return 0
+
 
 def cmd_rom_build(args) -> int:
     import json
@@ -137,6 +139,7 @@ def cmd_rom_build(args) -> int:
     print(f"wrote {args.out}")
     return 0
 
+
 def _singular_values_png(out, bases, title):
     """The singular-value decay of a ROM's bases beside its file (ROM.singular_values.png)."""
     from pathlib import Path
@@ -145,6 +148,7 @@ def _singular_values_png(out, bases, title):
     png = Path(out).with_suffix(".singular_values.png")
     singular_value_figure(bases, png, title)
     print(f"wrote {png}")
+
 
 def _rom_build_galerkin(args, snap) -> int:
     import numpy as np
