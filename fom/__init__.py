@@ -9,4 +9,7 @@ Modules: ``parameters`` (Table 1, validated), ``units`` (solver unit system),
 #: revision of the FOM's answer: raised when a change of the code or of a default changes
 #: the curves of a campaign spec (one without a [solver] table, say). Campaign folders
 #: record it; a folder made by another revision is refused instead of mixed with it.
-REVISION = 1
+#: 2: the FE Newton tolerance 1e-9 -> 1e-6 (oomech.tolerances.newton_rtol): the curves move
+#: by about 1e-6 of peak force at fixed steps, but the adaptive control can take other steps
+#: (126 -> 121 on the coarse accurate compression relaxation)
+REVISION = 2

@@ -2,8 +2,15 @@
 
 Axisymmetric five-component notation (see :mod:`oomech.fom.spaces`): a tensor T_iJ is
 represented by T5 = T[F5_INDEX], a fourth-order A_iJkL by A55[c, d] = A[i_c J_c i_d J_d].
+
+``deformation_gradient``, ``volume_map`` and ``darcy`` run a numba-compiled point loop
+(:mod:`oomech.fom._forms_jit`) for real input when numba is importable and not switched
+off (``OOMECH_NO_JIT=1``); their ``*_numpy`` forms are the reference, and the only path
+for complex input (complex-step checks).
 """
 from __future__ import annotations
+
+import functools
 
 import numpy as np
 
@@ -24,8 +31,34 @@ def contract(subscripts, *operands):
     return np.einsum(subscripts, *operands, optimize=path)
 
 
+@functools.lru_cache(maxsize=None)
+def _compiled():
+    from oomech import jit
+    if jit.switched_off():
+        return None
+    try:
+        from oomech.fom import _forms_jit
+    except ImportError:                                    # pragma: no cover
+        return None
+    return _forms_jit
+
+
+def _use(*arrays):
+    return _compiled() is not None and all(np.isrealobj(a) for a in arrays)
+
+
 def deformation_gradient(Bu, u_loc):
     """F5 and the full F (..., 3, 3) from local displacement dofs (ne, 12)."""
+    if not _use(Bu, u_loc) or Bu.ndim != 4:
+        return deformation_gradient_numpy(Bu, u_loc)
+    ne, nq = Bu.shape[:2]
+    F5, F = np.empty((ne, nq, 5)), np.zeros((ne, nq, 3, 3))
+    _compiled().deformation_gradient(np.ascontiguousarray(Bu, dtype=float), np.ascontiguousarray(u_loc, dtype=float),
+                                     I5, _I, _J, F5, F)
+    return F5, F
+
+
+def deformation_gradient_numpy(Bu, u_loc):
     F5 = I5 + np.einsum("eqai,ea->eqi", Bu, u_loc)
     F = np.zeros(F5.shape[:-1] + (3, 3))
     F[..., _I, _J] = F5
@@ -42,6 +75,16 @@ def to55(A):
 
 def volume_map(F):
     """J, the cofactor J F^{-T} (five components) and its derivative (..., 5, 5)."""
+    if not _use(F):
+        return volume_map_numpy(F)
+    lead = F.shape[:-2]
+    Ff = np.ascontiguousarray(F, dtype=float).reshape(-1, 3, 3)
+    J, cof5, dcof = np.empty(Ff.shape[0]), np.empty((Ff.shape[0], 5)), np.empty((Ff.shape[0], 5, 5))
+    _compiled().volume_map(Ff, _I, _J, J, cof5, dcof)
+    return J.reshape(lead), cof5.reshape(lead + (5,)), dcof.reshape(lead + (5, 5))
+
+
+def volume_map_numpy(F):
     J = T.det3(F)
     Fit = np.swapaxes(T.inv3(F), -1, -2)
     cof5 = J[..., None] * to5(Fit)
@@ -60,6 +103,19 @@ def darcy(F, J, k, dk, grad_mu, N=None, ratio=1.0):
     (..., 2) and ``ratio`` != 1 the spatial conductivity is k (I + (ratio - 1) n (x) n),
     n = F N / |F N|, which pulls back to Q = k J [C^{-1} + (ratio - 1) N (x) N / (N.C N)] Grad mu.
     """
+    if not _use(F, J, k, dk, grad_mu):
+        return darcy_numpy(F, J, k, dk, grad_mu, N, ratio)
+    lead = F.shape[:-2]
+    n = int(np.prod(lead))
+    flat = lambda a, *tail: np.ascontiguousarray(np.broadcast_to(a, lead + tail), dtype=float).reshape((n,) + tail)  # noqa: E731
+    aniso = N is not None and ratio != 1.0
+    Q, dQ5, dQG = np.empty((n, 2)), np.empty((n, 2, 5)), np.empty((n, 2, 2))
+    _compiled().darcy(flat(F, 3, 3), flat(J), flat(k), flat(dk), flat(grad_mu, 2),
+                      flat(N, 2) if aniso else np.zeros((1, 2)), float(ratio), aniso, _I, _J, Q, dQ5, dQG)
+    return Q.reshape(lead + (2,)), dQ5.reshape(lead + (2, 5)), dQG.reshape(lead + (2, 2))
+
+
+def darcy_numpy(F, J, k, dk, grad_mu, N=None, ratio=1.0):
     Cinv = T.inv3(T.right_cauchy_green(F))
     Fit = np.swapaxes(T.inv3(F), -1, -2)
     G = np.zeros(F.shape[:-1])

@@ -21,6 +21,7 @@ import time as _time
 
 import numpy as np
 
+from oomech.fom import blocks as element_blocks
 from oomech.fom import contact as contact_law
 from oomech.fom import fibres, forms, ooplasm, permeability, zona
 from oomech.fom.assembly import Scatter, scatter_vector
@@ -190,22 +191,14 @@ class CellProblem:
         P5 = forms.to5(P_m) - mu[..., None] * cof5
         k, dk = self.perm.k_and_derivative(J)
         Q, dQ5, dQG = forms.darcy(F, J, k, dk, G, self.N_thick, self.perm.ratio)
-        w = zp.w
-        ru = np.einsum("eq,eqai,eqi->ea", w, zp.Bu, P5)
-        rq = -np.einsum("eq,eqa->ea", w * (J - state.J), zp.Nq) - dt * np.einsum("eq,eqad,eqd->ea", w, zp.Gq, Q)
+        A = forms.to55(A_m) - mu[..., None, None] * dcof if jacobian else None
+        ru, rq, au, aq, K = element_blocks.mixed(zp.w, zp.Bu, zp.Nq, P5, cof5, J - state.J, np.abs(J - state.J), -1.0,
+                                                 A, flux=(zp.Gq, Q, dQ5, dQG, dt))
         res += scatter_vector(n, zp.udofs, ru) + scatter_vector(n, zp.qdofs, rq)
         elem = [np.concatenate([ru, rq], axis=1)] if element_residuals else None
-        absres += scatter_vector(n, zp.udofs, np.einsum("eq,eqai,eqi->ea", w, np.abs(zp.Bu), np.abs(P5)))
-        absres += scatter_vector(n, zp.qdofs, np.einsum("eq,eqa->ea", w * np.abs(J - state.J), zp.Nq)
-                                 + dt * np.einsum("eq,eqad,eqd->ea", w, np.abs(zp.Gq), np.abs(Q)))
+        absres += scatter_vector(n, zp.udofs, au) + scatter_vector(n, zp.qdofs, aq)
         if jacobian:
-            A = forms.to55(A_m) - mu[..., None, None] * dcof
-            wB = zp.Bu * w[..., None, None]
-            Kuu = ((wB @ A) @ np.swapaxes(zp.Bu, -1, -2)).sum(axis=1)
-            Kuq = -forms.contract("eqai,eqi,eqb->eab", wB, cof5, zp.Nq)
-            Kqu = Kuq.transpose(0, 2, 1) - dt * forms.contract("eq,eqad,eqdj,eqbj->eab", w, zp.Gq, dQ5, zp.Bu)
-            Kqq = -dt * forms.contract("eq,eqad,eqdc,eqbc->eab", w, zp.Gq, dQG, zp.Gq)
-            blocks.append(np.block([[Kuu, Kuq], [Kqu, Kqq]]).reshape(ne, -1))
+            blocks.append(K)
         # ---- OP
         op = sp.op
         u_loc, p_loc = x[op.udofs], x[op.qdofs]
@@ -219,21 +212,16 @@ class CellProblem:
             Pdev, Adev = Pdev + Pb, Adev + Ab
         t_const += _time.perf_counter() - tc
         P5o = forms.to5(Pdev) + pr[..., None] * cof5o
-        w = op.w
-        ru = np.einsum("eq,eqai,eqi->ea", w, op.Bu, P5o)
-        rp = np.einsum("eq,eqa->ea", w * ((Jo - 1.0) - pr / self.ooplasm.kappa), op.Nq)
+        kappa = self.ooplasm.kappa
+        A = forms.to55(Adev) + pr[..., None, None] * dcofo if jacobian else None
+        ru, rp, au, ap, K = element_blocks.mixed(op.w, op.Bu, op.Nq, P5o, cof5o, (Jo - 1.0) - pr / kappa,
+                                                 np.abs(Jo - 1.0) + np.abs(pr) / kappa, 1.0, A, mass=-1.0 / kappa)
         res += scatter_vector(n, op.udofs, ru) + scatter_vector(n, op.qdofs, rp)
         if elem is not None:
             elem.append(np.concatenate([ru, rp], axis=1))
-        absres += scatter_vector(n, op.udofs, np.einsum("eq,eqai,eqi->ea", w, np.abs(op.Bu), np.abs(P5o)))
-        absres += scatter_vector(n, op.qdofs, np.einsum("eq,eqa->ea", w * (np.abs(Jo - 1.0) + np.abs(pr) / self.ooplasm.kappa), op.Nq))
+        absres += scatter_vector(n, op.udofs, au) + scatter_vector(n, op.qdofs, ap)
         if jacobian:
-            A = forms.to55(Adev) + pr[..., None, None] * dcofo
-            wB = op.Bu * w[..., None, None]
-            Kuu = ((wB @ A) @ np.swapaxes(op.Bu, -1, -2)).sum(axis=1)
-            Kup = forms.contract("eqai,eqi,eqb->eab", wB, cof5o, op.Nq)
-            Kpp = -np.einsum("eq,eqa,eqb->eab", w / self.ooplasm.kappa, op.Nq, op.Nq)
-            blocks.append(np.block([[Kuu, Kup], [Kup.transpose(0, 2, 1), Kpp]]).reshape(op.shape[0], -1))
+            blocks.append(K)
         # ---- contact
         surf = sp.surface
         un = x[: sp.n_u].reshape(-1, 2)[surf.nodes]                      # (nf, 3, 2)

@@ -35,8 +35,16 @@ class Tolerances:
     #: tolerance of scalar material-point equilibrium solves (e.g. sigma_rr = 0 in the strip)
     point_rtol: float = 1e-12
     point_maxiter: int = 100
-    #: Newton's method of the FE step: residual tolerance relative to the internal-force scale
-    newton_rtol: float = 1e-9
+    #: Newton's method of the FE step: residual tolerance relative to the internal-force scale.
+    #: 1e-6 leaves the curves within 2.3e-6 % of peak force and 8e-7 pp of ZP volume of
+    #: those at 1e-9, at 3.34 instead of 3.99 iterations a step (0.89x the CPU time); 1e-5
+    #: moves them by 0.09 % (the step control takes other steps). The graded mesh's
+    #: compression relaxation, docs/studies/2026-12-23-time-error-at-the-soft-corner.md
+    newton_rtol: float = 1e-6
+    #: the same for the POD-Galerkin ROM's reduced Newton, kept at its former value (only
+    #: the FOM's was measured). A basis that keeps modes down to 1e-6 of the energy
+    #: (tests/test_galerkin.py) needs snapshots solved tighter than the FOM's default
+    reduced_newton_rtol: float = 1e-9
     #: absolute floors of the momentum (µN) and fluid/pressure (µm³) residuals
     newton_atol_force: float = 1e-10
     newton_atol_volume: float = 1e-10

@@ -356,14 +356,14 @@ def _newton(R, rom, state, time, a0, kappa_rel=KAPPA_REL):
             return a, False, it, history, ev, "local viscous update did not converge"
         if kappa is None:
             kappa = kappa_rel * R.mu_diagonal(ev.coo)
-            ref_u = max(tol.newton_atol_force / tol.newton_rtol, ev.scale_u)
-            ref_q = max(tol.newton_atol_volume / tol.newton_rtol, ev.scale_q)
+            ref_u = max(tol.newton_atol_force / tol.reduced_newton_rtol, ev.scale_u)
+            ref_q = max(tol.newton_atol_volume / tol.reduced_newton_rtol, ev.scale_q)
         r = reduced(x, ev)
         ru, rq = norms(r)
         history.append((ru, rq))
         ref_u, ref_q = max(ref_u, ev.scale_u), max(ref_q, ev.scale_q)
-        if ru <= max(tol.newton_rtol * ref_u, tol.newton_atol_force) and \
-                rq <= max(tol.newton_rtol * ref_q, tol.newton_atol_volume):
+        if ru <= max(tol.reduced_newton_rtol * ref_u, tol.newton_atol_force) and \
+                rq <= max(tol.reduced_newton_rtol * ref_q, tol.newton_atol_volume):
             return a, True, it, history, ev, ""
         if it == tol.newton_maxiter:
             break

@@ -1,8 +1,9 @@
-"""The compiled ZP point loop and the nested-dissection solve agree with the references."""
+"""The compiled ZP point loop, the compiled element blocks and the nested-dissection solve
+agree with the references."""
 import numpy as np
 import pytest
 
-from oomech.fom import fibres, solver, zona, zona_kernel
+from oomech.fom import blocks, fibres, solver, zona, zona_kernel
 from oomech.fom.parameters import Parameters
 
 
@@ -70,3 +71,52 @@ def test_compiled_ooplasm_matches_numpy():
     for x, y in zip(law.deviatoric(F), law.deviatoric_numpy(F)):
         assert x.shape == y.shape
         assert np.max(np.abs(x - y)) <= 1e-13 * np.max(np.abs(y))
+
+
+@pytest.mark.skipif(not zona_kernel.enabled(), reason="numba not installed")
+@pytest.mark.parametrize("field", ["zp", "op"])
+@pytest.mark.parametrize("jacobian", [True, False])
+def test_compiled_element_blocks_match_numpy(field, jacobian):
+    """Residuals, their absolute scales and the element matrices of the mixed blocks, with
+    and without the ZP's seepage terms, on random point data."""
+    rng = np.random.default_rng(7)
+    ne, nq = 23, 6
+    g = lambda *shape: rng.standard_normal((ne, nq) + shape)         # noqa: E731
+    args = (np.abs(g()), g(12, 5), np.abs(g(3)), g(5), g(5), g(), np.abs(g()), -1.0 if field == "zp" else 1.0)
+    kw = {"A55": g(5, 5) if jacobian else None}
+    if field == "zp":
+        kw["flux"] = (g(3, 2), g(2), g(2, 5), g(2, 2), 0.37)
+    else:
+        kw["mass"] = -1.0 / 0.05
+    ref = blocks.mixed(*args, compiled=False, **kw)
+    got = blocks.mixed(*args, compiled=True, **kw)
+    for x, y in zip(got, ref):
+        if y is None:
+            assert x is None
+            continue
+        assert x.shape == y.shape
+        assert np.max(np.abs(x - y)) <= 1e-13 * np.max(np.abs(y))
+
+
+@pytest.mark.skipif(not zona_kernel.enabled(), reason="numba not installed")
+@pytest.mark.parametrize("ratio", [1.0, 3.5])
+def test_compiled_point_forms_match_numpy(ratio):
+    """F from the dofs, the volume map and the Darcy term with its derivatives (isotropic
+    and transversely isotropic conductivity) against their numpy forms."""
+    from oomech.fom import forms
+
+    rng = np.random.default_rng(11)
+    ne, nq = 17, 6
+    Bu, u = 0.1 * rng.standard_normal((ne, nq, 12, 5)), rng.standard_normal((ne, 12))
+    got, ref = forms.deformation_gradient(Bu, u), forms.deformation_gradient_numpy(Bu, u)
+    F = ref[1]
+    pairs = list(zip(got, ref))
+    pairs += list(zip(forms.volume_map(F), forms.volume_map_numpy(F)))
+    J = forms.volume_map_numpy(F)[0]
+    k, dk, G = np.abs(rng.standard_normal((ne, nq))), rng.standard_normal((ne, nq)), rng.standard_normal((ne, nq, 2))
+    N = rng.standard_normal((ne, nq, 2))
+    N /= np.linalg.norm(N, axis=-1, keepdims=True)
+    pairs += list(zip(forms.darcy(F, J, k, dk, G, N, ratio), forms.darcy_numpy(F, J, k, dk, G, N, ratio)))
+    for x, y in pairs:
+        assert x.shape == y.shape
+        assert np.max(np.abs(x - y)) <= 1e-12 * np.max(np.abs(y))

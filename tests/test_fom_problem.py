@@ -4,6 +4,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from oomech import tolerances
 from oomech.fom import mesh, problem, protocol, solver, spaces
 from oomech.fom.parameters import Parameters
 
@@ -87,7 +88,8 @@ def test_rigid_translation_is_stress_free(setup):
 
 def test_newton_converges_quadratically(setup):
     S, P, st = setup
-    r = solver.newton(P, st, 2.0)
+    with tolerances.override(newton_rtol=1e-9):         # iterate into the quadratic phase
+        r = solver.newton(P, st, 2.0)
     assert r.converged
     res = np.array([h[0] / r.history[0][0] for h in r.history])
     # observed order of the last Newton steps, log(r_k+1/r_k) / log(r_k/r_k-1)

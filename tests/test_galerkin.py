@@ -5,6 +5,7 @@ import copy
 import numpy as np
 import pytest
 
+from oomech import tolerances
 from oomech.fom import protocol as protocol_mod
 from oomech.fom.parameters import Parameters
 from oomech.fom.simulate import simulate
@@ -19,6 +20,14 @@ C0 = (1.2e4, 2.4e4)           # training values (Pa); the held-out one lies betw
 def _x(ds):
     n = ds.sizes["step_time"]
     return np.concatenate([np.stack([ds.u_r.values, ds.u_z.values], -1).reshape(n, -1), ds.mu.values, ds.p.values], 1)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def tight_newton():
+    """These checks compare the ROM with the FOM's discrete solution to 1e-4 of peak
+    force and below: both are solved to 1e-9 of the force scale, not the default 1e-6."""
+    with tolerances.override(newton_rtol=1e-9):
+        yield
 
 
 @pytest.fixture(scope="module")
