@@ -83,6 +83,11 @@ SETTINGS = {
     "implicit2-ramp0.005-tol0.5-graded": ("graded", {"viscous_scheme": "implicit", "viscous_substeps": 2,
                                                      "max_delta_step": 0.005, "force_tol": 0.5,
                                                      "volume_tol": 5e-4}),
+    # ramp steps halved: the slow corner's compression cycle and the soft large corner are
+    # first order in the ramp step (docs/studies/2026-12-23-time-error-at-the-soft-corner.md)
+    "implicit2-ramp0.0025-tol0.5-graded": ("graded", {"viscous_scheme": "implicit", "viscous_substeps": 2,
+                                                      "max_delta_step": 0.0025, "force_tol": 0.5,
+                                                      "volume_tol": 5e-4}),
     "implicit2-ramp0.01-tol0.5-graded": ("graded", {"viscous_scheme": "implicit", "viscous_substeps": 2,
                                                     "max_delta_step": 0.01, "force_tol": 0.5, "volume_tol": 5e-4}),
     "implicit2-tol0.5-graded": ("graded", {"viscous_scheme": "implicit", "viscous_substeps": 2, "force_tol": 0.5,

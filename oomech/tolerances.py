@@ -42,8 +42,8 @@ class Tolerances:
     #: compression relaxation, docs/studies/2026-12-23-time-error-at-the-soft-corner.md
     newton_rtol: float = 1e-6
     #: the same for the POD-Galerkin ROM's reduced Newton, kept at its former value (only
-    #: the FOM's was measured). A basis that keeps modes down to 1e-6 of the energy
-    #: (tests/test_galerkin.py) needs snapshots solved tighter than the FOM's default
+    #: the FOM's was measured). Bases that keep modes down to 1e-12 of the energy
+    #: (tests/test_galerkin.py) need snapshots solved tighter than the FOM's default
     reduced_newton_rtol: float = 1e-9
     #: absolute floors of the momentum (µN) and fluid/pressure (µm³) residuals
     newton_atol_force: float = 1e-10
