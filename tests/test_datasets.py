@@ -8,6 +8,7 @@ import time
 import numpy as np
 import pytest
 
+from oomech import tolerances
 from oomech.datasets import campaign, sampling, spec as spec_mod, store
 from oomech.errors import InputError
 
@@ -544,7 +545,11 @@ def test_a_committed_reference_sample_regenerates(tmp_path, campaign_dir):
                 and s.protocols[t.protocol].kind == "relaxation")
     tag = f"compression_{s.protocols[task.protocol].label}"
     assert str(ds[f"status_{tag}"].values[0]) == "ok"
-    assert campaign.run_task(task, s, str(tmp_path))["status"] == "ok"
+    # the committed campaigns are FOM revision 1, whose Newton iteration stopped at 1e-9
+    # (revision 2: 1e-6, oomech.tolerances.newton_rtol); at that setting they regenerate
+    assert int(ds.attrs.get("fom_revision", 1)) == 1
+    with tolerances.override(newton_rtol=1e-9):
+        assert campaign.run_task(task, s, str(tmp_path))["status"] == "ok"
     part = xr.open_dataset(next(tmp_path.glob("*.nc")))
     n = int(ds[f"length_{tag}"].values[0])
     assert part.sizes["time"] == n

@@ -134,7 +134,9 @@ def test_the_calibration_report_states_the_steps_on_the_fom():
 def test_frozen_steps_march_on_the_steps_chosen_at_the_point():
     """FomModel.frozen_steps: runs at other parameters march on exactly the step times the
     adaptive control chose at u (so finite differences see no step-control jumps), and
-    the copy shares no run log with the original."""
+    the copy shares no run log with the original. With the local-error control on, the
+    adaptive steps depend on the parameters (without it, on this protocol, the Newton
+    iteration counts alone choose the same 61 steps everywhere in the box)."""
     from oomech.calibration import models
     from oomech.surrogate import curves
 
@@ -142,7 +144,7 @@ def test_frozen_steps_march_on_the_steps_chosen_at_the_point():
                           np.array([4.0e4, 1.2e-12, 160.0, 17.0]), np.array([True, True, False, False]))
     tg = target()
     space = models.ParameterSpace(box, ("c0", "k_ref"), {})
-    fm = models.FomModel(box, [tg], space, mesh="coarse", imaging=False)
+    fm = models.FomModel(box, [tg], space, mesh="coarse", imaging=False, solver={"force_tol": 0.5, "volume_tol": 5e-4})
     u = np.array([0.1, -0.2])
     frozen = fm.frozen_steps(u)
     adaptive_elsewhere = fm.simulate(np.array([0.6, 0.5]), tg).step_time.values
