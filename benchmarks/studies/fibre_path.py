@@ -71,6 +71,9 @@ VARIANTS = {
     "slow corner cycle, end-of-step stretch (the candidate)": ("slow", "compression:cyclic", False, {}),
     "slow corner cycle, along the path, 2 sub-steps": ("slow", "compression:cyclic", True, {}),
     "Table 1 compression relaxation, along the path, 2 sub-steps": ("table1", "compression:relaxation", True, {}),
+    "fast corner indentation relaxation, along the path, 2 sub-steps": ("fast", "indentation:relaxation", True, {}),
+    "Table 1 indentation cycle, along the path, 2 sub-steps": ("table1", "indentation:cyclic", True, {}),
+    "slow corner compression relaxation, along the path, 2 sub-steps": ("slow", "compression:relaxation", True, {}),
 }
 
 
