@@ -15,10 +15,9 @@ round-off) and is used when numba is importable (``OOMECH_NO_JIT=1`` switches it
 """
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 
+from oomech import jit
 from oomech.fom import forms
 
 
@@ -58,16 +57,9 @@ def _numpy(w, Bu, Nq, P5, cof5, vol, absvol, sign, A55, flux, mass):
     return ru, rm, au, am, np.block([[Kuu, Kum], [Kmu, Kmm]]).reshape(Bu.shape[0], -1)
 
 
-@functools.lru_cache(maxsize=None)
 def _kernel():
-    from oomech import jit
-    if jit.switched_off():
-        return None
-    try:
-        from oomech.fom import _blocks_jit
-    except ImportError:                                    # pragma: no cover
-        return None
-    return _blocks_jit.mixed
+    k = jit.module("oomech.fom._blocks_jit")
+    return None if k is None else k.mixed
 
 
 def _compiled(w, Bu, Nq, P5, cof5, vol, absvol, sign, A55, flux, mass):

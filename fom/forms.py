@@ -10,10 +10,9 @@ for complex input (complex-step checks).
 """
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 
+from oomech import jit
 from oomech.fom import tensors as T
 from oomech.fom.spaces import F5_INDEX, I5
 
@@ -31,16 +30,8 @@ def contract(subscripts, *operands):
     return np.einsum(subscripts, *operands, optimize=path)
 
 
-@functools.lru_cache(maxsize=None)
 def _compiled():
-    from oomech import jit
-    if jit.switched_off():
-        return None
-    try:
-        from oomech.fom import _forms_jit
-    except ImportError:                                    # pragma: no cover
-        return None
-    return _forms_jit
+    return jit.module("oomech.fom._forms_jit")
 
 
 def _use(*arrays):

@@ -36,7 +36,7 @@ class Tolerances:
     point_rtol: float = 1e-12
     point_maxiter: int = 100
     #: Newton's method of the FE step: residual tolerance relative to the internal-force scale.
-    #: 1e-6 leaves the curves within 2.3e-6 % of peak force and 8e-7 pp of ZP volume of
+    #: 1e-6 leaves the curves within 2.2e-6 % of peak force and 8e-7 pp of ZP volume of
     #: those at 1e-9, at 3.34 instead of 3.99 iterations a step (0.89x the CPU time); 1e-5
     #: moves them by 0.09 % (the step control takes other steps). The graded mesh's
     #: compression relaxation, docs/studies/2026-12-23-time-error-at-the-soft-corner.md

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import json
 import os
 import platform
 import subprocess
@@ -44,7 +45,7 @@ def main(argv=None):
     ap.add_argument("--out", default="benchmarks/studies/soft_corner.json")
     a = ap.parse_args(argv)
     names = list(VARIANTS) if a.variants == "all" else a.variants.split(",")
-    ref, _ = fc.load_reference("fast_soft_large", "compression", "relaxation")
+    ref, attrs = fc.load_reference("fast_soft_large", "compression", "relaxation")
     t, F_ref = ref[0], ref[1]
     peak = float(np.max(np.abs(F_ref)))
     rows = {}
@@ -70,14 +71,9 @@ def main(argv=None):
                    "reference": {"peak_force_uN": peak, "time_of_peak_s": float(t[int(np.argmax(F_ref))]),
                                  "force_falls_before_the_peak_at_s": [float(drops.min()), float(drops.max())]
                                  if drops.size else None,
-                                 "time_error_estimate": _attrs("time_error_estimate"),
-                                 "mesh_error_estimate": _attrs("mesh_error_estimate")},
+                                 "time_error_estimate": json.loads(attrs["time_error_estimate"]),
+                                 "mesh_error_estimate": json.loads(attrs["mesh_error_estimate"])},
                    "variants": rows}, a.out)
-
-
-def _attrs(key):
-    import json
-    return json.loads(fc.load_reference("fast_soft_large", "compression", "relaxation")[1][key])
 
 
 if __name__ == "__main__":
