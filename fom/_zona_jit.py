@@ -171,17 +171,19 @@ def _solve_substep(lam, s0, X, lo, s, s_try, s_guess, use_guess, g0, hs, w, c3, 
 
 @njit
 def _chain_substep(lam, mm, s, s0, X, ds, hs, g0, w, c1, c3, c_f, c_fd, Jm, Ci, VI, VJ, eye_v, ap1,
-                   pref, q, p, beta, first, h, Dv, uv, vv, rhs, pw2, pw1, pw0, implicit):
+                   pref, q, p, beta, first, h, Dv, uv, vv, rhs, pw2, pw1, pw0, implicit, share, lam_end):
     """ds/dC after a sub-step from s0 to s (``ZonaPellucida._ds_dC``): the implicit
     function theorem on r_i = s_i (1 + hs K_i E) - s0_i, whose start s0 depends on C
-    through the earlier sub-steps (ds holds ds0/dC on entry, ds/dC on return).
+    through the earlier sub-steps (ds holds ds0/dC on entry, ds/dC on return). ``lam`` is
+    the sub-step's fibre stretch of the non-equilibrium branch, ``lam_end`` the step's:
+    along the path lam^2 = lam_n^2 + share (lam_end^2 - lam_n^2), so d lam^2/dC = share M(x)M.
     h, Dv, uv, vv, rhs are scratch; pw2, pw1, pw0 are the powers at s (``powers_at``)."""
     nf = lam.shape[0]
     E = np.exp(q * (g0 + g_fd_of(pw0, w, c3, c_fd)))
     for a in range(6):
         h[a] = c1 * (eye_v[a] - Jm * Ci[VI[a], VJ[a]])
     for i in range(nf):
-        om = (c_f * ap1[i] + c_fd * s[i] * pw1[i]) / lam[i]
+        om = c_f * ap1[i] / lam_end[i] + share * c_fd * s[i] * pw1[i] / lam[i]
         for a in range(6):
             h[a] += w[i] * om * mm[i, a]
     num_den = 0.0
@@ -192,7 +194,7 @@ def _chain_substep(lam, mm, s, s0, X, ds, hs, g0, w, c1, c3, c_f, c_fd, Jm, Ci, 
         vv[i] = 2.0 * c_fd * w[i] * bp1 * lam[i]
         Dv[i] = D
         uv[i] = u
-        c_l = dr_dl / (2.0 * lam[i])
+        c_l = share * dr_dl / (2.0 * lam[i])
         c_s = 0.0 if first else dr_ds0
         for a in range(6):
             rhs[i, a] = c_l * mm[i, a] + uv[i] * h[a] + c_s * ds[i, a]      # dr_i/dC
@@ -208,7 +210,7 @@ def _chain_substep(lam, mm, s, s0, X, ds, hs, g0, w, c1, c3, c_f, c_fd, Jm, Ci, 
 
 @njit
 def kernel(F, M, w, paired, s_n, s_guess, use_guess, dt, n_sub, viscous, implicit, mat, rtol, maxiter, VI, VJ, FULL,
-           S_out, P_out, sig_out, Cv_out, A_out, s_out, conv_out, it_out):
+           S_out, P_out, sig_out, Cv_out, A_out, s_out, conv_out, it_out, F_n, path):
     phi, q, c0, c1, c2, c3, c_f, c_fd, nu, beta, N, c_U, xi_U = (
         mat[0], mat[1], mat[2], mat[3], mat[4], mat[5], mat[6], mat[7], mat[8], mat[9],
         mat[10], mat[11], mat[12])
@@ -242,6 +244,9 @@ def kernel(F, M, w, paired, s_n, s_guess, use_guess, dt, n_sub, viscous, implici
     pw1 = np.empty(nf)
     pw0 = np.empty(nf)
     G4 = np.empty((3, 3, 3, 3))
+    lamk = np.empty(nf)
+    lam2n = np.empty(nf)
+    Cn = np.empty((3, 3))
     for pt in range(F.shape[0]):
         Fp = F[pt]
         # ---- kinematics
@@ -266,6 +271,21 @@ def kernel(F, M, w, paired, s_n, s_guess, use_guess, dt, n_sub, viscous, implici
             s[i] = s_n[pt, i]
             if s_n[pt, i] * lam[i] > 1.0:
                 any_active = True
+        if path:
+            # the stretch at the step's start (the fd branch's path is linear in lam^2;
+            # its largest value is at one end)
+            Fq = F_n[pt]
+            for a in range(3):
+                for b in range(3):
+                    Cn[a, b] = Fq[0, a] * Fq[0, b] + Fq[1, a] * Fq[1, b] + Fq[2, a] * Fq[2, b]
+            for i in range(nf):
+                acc = 0.0
+                for a in range(3):
+                    for b in range(3):
+                        acc += M[pt, i, a] * Cn[a, b] * M[pt, i, b]
+                lam2n[i] = acc
+                if s_n[pt, i] * s_n[pt, i] * acc > 1.0:
+                    any_active = True
         # fixed over the point: <lam - 1> powers, g without fd
         Jm = J ** (-2.0 * c2)
         g0 = c1 * ((I1 - 3.0) + (Jm - 1.0) / c2)
@@ -288,16 +308,22 @@ def kernel(F, M, w, paired, s_n, s_guess, use_guess, dt, n_sub, viscous, implici
         if viscous and any_active:
             hs = dt / n_sub
             for k in range(n_sub):
+                share = (k + 1.0) / n_sub if path else 1.0
                 for i in range(nf):
                     s0[i] = s[i]
                     X[i] = np.exp(min(-beta * (1.0 / s0[i] - 1.0), 700.0))
-                ok_k, its_k = _solve_substep(lam, s0, X, lo, s, s_try, s_guess[pt], use_guess and k == n_sub - 1,
+                    lamk[i] = lam[i] if k == n_sub - 1 or not path else \
+                        math.sqrt(lam2n[i] + share * (lam[i] * lam[i] - lam2n[i]))
+                if path:
+                    powers_at(lamk, s, p, pw2, pw1, pw0)
+                ok_k, its_k = _solve_substep(lamk, s0, X, lo, s, s_try, s_guess[pt], use_guess and k == n_sub - 1,
                                              g0, hs, w, c3, c_fd, pref, q, p, rtol, maxiter, pw2, pw1, pw0,
                                              implicit, beta)
                 ok = ok and ok_k
                 its = max(its, its_k)
-                _chain_substep(lam, mm, s, s0, X, ds, hs, g0, w, c1, c3, c_f, c_fd, Jm, Ci, VI, VJ, eye_v,
-                               ap1, pref, q, p, beta, k == 0, h, Dv, uv, vv, dS, pw2, pw1, pw0, implicit)
+                _chain_substep(lamk, mm, s, s0, X, ds, hs, g0, w, c1, c3, c_f, c_fd, Jm, Ci, VI, VJ, eye_v,
+                               ap1, pref, q, p, beta, k == 0, h, Dv, uv, vv, dS, pw2, pw1, pw0, implicit, share,
+                               lam)
         conv_out[pt] = ok
         it_out[pt] = its
         for i in range(nf):

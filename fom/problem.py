@@ -171,9 +171,11 @@ class CellProblem:
         ne, nq = zp.shape
         nf = self.families.n
         tc = _time.perf_counter()
+        F_n = forms.deformation_gradient(zp.Bu, state.x[zp.udofs])[1].reshape(-1, 3, 3) \
+            if self.zona.follows_path() else None
         r = self.zona.response(F.reshape(-1, 3, 3), self.M.reshape(-1, nf, 3), self.families,
                                state.s.reshape(-1, nf), dt,
-                               None if s_guess is None else s_guess.reshape(-1, nf))
+                               None if s_guess is None else s_guess.reshape(-1, nf), F_n)
         t_const = _time.perf_counter() - tc
         shp = (ne, nq)
         J, cof5, dcof = forms.volume_map(F)

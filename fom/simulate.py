@@ -129,6 +129,7 @@ def time_integration_attrs(stepping, fixed_steps: bool = False) -> dict:
 
     return {"viscous_substeps": int(tolerances.get().viscous_substeps),
             "viscous_scheme": str(tolerances.get().viscous_scheme),
+            "viscous_stretch": str(tolerances.get().viscous_stretch),
             "time_scheme": str(tolerances.get().time_scheme),
             "step_force_tol_uN": 0.0 if fixed_steps or stepping.force_tol is None else float(stepping.force_tol),
             "step_volume_tol": 0.0 if fixed_steps or stepping.volume_tol is None else float(stepping.volume_tol),

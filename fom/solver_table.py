@@ -13,9 +13,10 @@ SOLVER_RANGES = {"newton_maxiter": (1, 1000), "newton_rtol": (1e-16, 1e-2), "lin
                  "viscous_substeps": (1, 1000), "max_delta_step": (1e-6, 1.0), "dt_hold_initial": (1e-8, 1e4),
                  "dt_max": (1e-6, 1e6), "max_cuts": (0, 100), "dt_min": (1e-15, 1.0), "force_tol": (1e-9, 1e6), "volume_tol": (1e-12, 1.0)}
 SOLVER_TOLERANCES = ("newton_maxiter", "newton_rtol", "linesearch_max", "viscous_substeps", "viscous_scheme",
-                     "time_scheme")
+                     "viscous_stretch", "time_scheme")
 #: keys of a solver table that take one of a few words (overrides of oomech.tolerances)
-SOLVER_CHOICES = {"viscous_scheme": ("lagged", "implicit"), "time_scheme": ("backward_euler", "bdf2")}
+SOLVER_CHOICES = {"viscous_scheme": ("lagged", "implicit"), "viscous_stretch": ("end", "path"),
+                  "time_scheme": ("backward_euler", "bdf2")}
 
 
 def solver_settings(table) -> tuple[dict, dict]:

@@ -45,6 +45,22 @@ class Kinematics(NamedTuple):
     I1: np.ndarray
     lam: np.ndarray     # fibre stretches (..., n)
     mm: np.ndarray      # Voigt of M (x) M, (..., n, 6)
+    #: the fibre stretch the non-equilibrium (fd) branch sees within a fibre sub-step along
+    #: the path (None: ``lam``), with d lam_fd^2 / dC = share M (x) M (see :meth:`ZonaPellucida.response`)
+    lam_fd: np.ndarray | None = None
+    share: float = 1.0
+
+    @property
+    def stretch_fd(self) -> np.ndarray:
+        return self.lam if self.lam_fd is None else self.lam_fd
+
+    def on_path(self, lam2_n, share: float) -> "Kinematics":
+        """The kinematics of a fibre sub-step that ends at ``share`` of the way from the
+        squared stretches ``lam2_n`` (step start) to this state's (step end), linear in
+        lam^2 (share 1: this state)."""
+        if share >= 1.0:
+            return self._replace(lam_fd=None, share=1.0)
+        return self._replace(lam_fd=np.sqrt(lam2_n + share * (self.lam**2 - lam2_n)), share=float(share))
 
 
 class Stress(NamedTuple):
@@ -110,7 +126,7 @@ class ZonaPellucida:
     def _g(self, kin, w, s):
         p = 2.0 * self.c3
         a = kin.lam - 1.0
-        b = s * kin.lam - 1.0
+        b = s * kin.stretch_fd - 1.0
         g_s = self.c1 * ((kin.I1 - 3.0) + (kin.J ** (-2.0 * self.c2) - 1.0) / self.c2)
         g_f = self.c_f / self.c3 * np.sum(w * _mpow(a, p), axis=-1)
         g_fd = self.c_fd / self.c3 * np.sum(w * _mpow(b, p), axis=-1)
@@ -128,8 +144,9 @@ class ZonaPellucida:
     # ------------------------------------------------------------------ stresses
     def _h(self, kin, w, s):
         p = 2.0 * self.c3
-        A = self.c_f * _mpow(kin.lam - 1.0, p - 1.0) + self.c_fd * s * _mpow(s * kin.lam - 1.0, p - 1.0)
-        omega = A / kin.lam
+        lf = kin.stretch_fd
+        omega = self.c_f * _mpow(kin.lam - 1.0, p - 1.0) / kin.lam \
+            + kin.share * self.c_fd * s * _mpow(s * lf - 1.0, p - 1.0) / lf
         h_v = self.c1 * (T.to_voigt(np.broadcast_to(np.eye(3), kin.C.shape))
                          - kin.J[..., None] ** (-2.0 * self.c2) * T.to_voigt(kin.Cinv))
         h_v = h_v + np.einsum("n,...n,...na->...a", w, omega, kin.mm)
@@ -192,7 +209,7 @@ class ZonaPellucida:
         at the start of the step (see :meth:`update`).
         """
         p = 2.0 * self.c3
-        lam = kin.lam
+        lam = kin.stretch_fd
         b = s * lam - 1.0
         bp1 = _mpow(b, p - 1.0)
         bp2 = _mpow(b, p - 2.0)
@@ -311,15 +328,15 @@ class ZonaPellucida:
         if not self._viscous(dt):
             return s, converged, iterations
         flat = lambda a: a.reshape((-1,) + a.shape[len(shape):])  # noqa: E731
-        kin_f = Kinematics(*(flat(x) for x in kin))
+        kin_f = _map(kin, flat)
         sn_f = flat(s_n)
         s_f = sn_f.copy()
         conv_f = converged.reshape(-1).copy()
-        idx = np.nonzero(np.any(sn_f * kin_f.lam > 1.0, axis=-1))[0]
+        idx = np.nonzero(np.any(sn_f * kin_f.stretch_fd > 1.0, axis=-1))[0]
         if idx.size:
-            kin_a = Kinematics(*(x[idx] for x in kin_f))
+            kin_a = _take(kin_f, idx)
             sn_a = sn_f[idx]
-            lo_a = np.minimum(sn_a, 1.0 / kin_a.lam)
+            lo_a = np.minimum(sn_a, 1.0 / kin_a.stretch_fd)
             g_hi = self._g(kin_a, w, sn_a)
             g_lo = self._g(kin_a, w, lo_a)
             g = g_hi.copy()
@@ -328,7 +345,7 @@ class ZonaPellucida:
             act = np.arange(idx.size)          # points still iterating
             for it in range(tol.viscous_maxiter):
                 iterations = it + 1
-                ka = Kinematics(*(x[act] for x in kin_a))
+                ka = _take(kin_a, act)
                 sna, ga = sn_a[act], g[act]
                 sa, inner_ok = self._families_at_g(ka, w, sna, lo_a[act], ga, dt, s_a[act])
                 s_a[act] = sa
@@ -363,9 +380,9 @@ class ZonaPellucida:
         p = 2.0 * self.c3
         pref = self.phi * self.c0 / (self.N * self.nu)
         X = np.exp(np.minimum(-self.beta * (1.0 / s_n - 1.0), 700.0))
-        C = (pref * self.c_fd) * X * kin.lam
+        lam = kin.stretch_fd
+        C = (pref * self.c_fd) * X * lam
         aC = (dt * np.exp(self.q * g))[..., None] * C
-        lam = kin.lam
 
         implicit, beta = self.implicit_x(), self.beta
 
@@ -414,7 +431,7 @@ class ZonaPellucida:
         D, u, dr_dlam, dr_ds0, dg_ds = self._residual_parts(kin, w, s, s_n, g, dt)
         h_v = self._h(kin, w, s) if h_v is None else h_v
         # dr_i/dC = dr_i/dlam_i M_i(x)M_i / (2 lam_i) + dr_i/dg h (+ dr_i/ds_n,i ds_n,i/dC)
-        dr_dC = (dr_dlam / (2.0 * kin.lam))[..., None] * kin.mm + u[..., None] * h_v[..., None, :]
+        dr_dC = (kin.share * dr_dlam / (2.0 * kin.stretch_fd))[..., None] * kin.mm + u[..., None] * h_v[..., None, :]
         if ds_n is not None:
             # r_i depends on the sub-step's start s_n,i (through X_i(s_n,i), and -s_n,i or D_i)
             dr_dC = dr_dC + dr_ds0[..., None] * ds_n
@@ -424,9 +441,24 @@ class ZonaPellucida:
         """Equal sub-steps of the local fibre update over a step dt (``tolerances.viscous_substeps``)."""
         return int(tolerances.get().viscous_substeps) if self._viscous(dt) else 1
 
-    def response(self, F, M, w, s_n, dt, s_guess=None) -> Response:
+    def follows_path(self) -> bool:
+        """Whether the fibre sub-steps follow the stretch along the step
+        (``tolerances.viscous_stretch = "path"``; :meth:`response` then needs the step's
+        start ``F_n``)."""
+        return tolerances.get().viscous_stretch == "path"
+
+    def response(self, F, M, w, s_n, dt, s_guess=None, F_n=None) -> Response:
         """Update s over dt (in ``tolerances.viscous_substeps`` sub-steps, see :meth:`update`),
         then return stresses and the consistent algorithmic tangent.
+
+        Where the sub-steps take the stretch (``tolerances.viscous_stretch``): "end", every
+        sub-step at the end-of-step F (more sub-steps then resolve the fibres' relaxation at
+        a fixed stretch, not the loading within the step); "path", sub-step k of m at the
+        stretch lam_k^2 = lam_n^2 + (k/m) (lam^2 - lam_n^2) of the non-equilibrium branch,
+        lam_n from ``F_n`` (the deformation gradient at the step's start), so that the
+        fibres relax along the loading (the matrix part and the equilibrium fibres of g stay
+        at the end of the step; the tangent takes lam_k's share k/m of d lam^2/dC). Without
+        ``F_n`` the sub-steps take the end-of-step stretch.
 
         ``s_guess`` (same shape as s_n, optional) warm-starts the compiled viscous update;
         the root is unique, so it changes only the number of iterations.
@@ -438,10 +470,10 @@ class ZonaPellucida:
         from oomech.fom import zona_kernel
 
         if not (np.iscomplexobj(F) or np.iscomplexobj(s_n)) and zona_kernel.enabled():
-            return self._response_compiled(F, M, w, s_n, dt, s_guess)
-        return self.response_numpy(F, M, w, s_n, dt)
+            return self._response_compiled(F, M, w, s_n, dt, s_guess, F_n)
+        return self.response_numpy(F, M, w, s_n, dt, F_n)
 
-    def _response_compiled(self, F, M, w, s_n, dt, s_guess=None) -> Response:
+    def _response_compiled(self, F, M, w, s_n, dt, s_guess=None, F_n=None) -> Response:
         from oomech.fom import zona_kernel
 
         tol = tolerances.get()
@@ -452,29 +484,34 @@ class ZonaPellucida:
         n = int(np.prod(shape, dtype=int))
         Mf = np.broadcast_to(M, shape + (nf, 3)).reshape(n, nf, 3)
         sf = np.broadcast_to(np.asarray(s_n, dtype=float), shape + (nf,)).reshape(n, nf)
+        Fn = np.asarray(F_n, dtype=float).reshape(n, 3, 3) if F_n is not None and self.follows_path() else None
         S, P, sigma, Cv, A, s, conv, its = zona_kernel.response(
             self, F.reshape(n, 3, 3), Mf, _weights(w), getattr(w, "paired", False), sf, float(dt),
             tol.viscous_rtol, tol.viscous_maxiter,
-            None if s_guess is None else np.broadcast_to(np.asarray(s_guess, dtype=float), shape + (nf,)).reshape(n, nf))
+            None if s_guess is None else np.broadcast_to(np.asarray(s_guess, dtype=float), shape + (nf,)).reshape(n, nf),
+            Fn)
         return Response(S.reshape(shape + (3, 3)), P.reshape(shape + (3, 3)), sigma.reshape(shape + (3, 3)),
                         Cv.reshape(shape + (6, 6)), A.reshape(shape + (3, 3, 3, 3)), s.reshape(shape + (nf,)),
                         conv.reshape(shape), int(its.max(initial=0)))
 
-    def response_numpy(self, F, M, w, s_n, dt) -> Response:
+    def response_numpy(self, F, M, w, s_n, dt, F_n=None) -> Response:
         """:meth:`response` as vectorised numpy (the reference form)."""
         kin = self.kinematics(F, M, w)
+        path = F_n is not None and self.follows_path()
+        lam2_n = self.kinematics(np.broadcast_to(F_n, np.shape(F)), M, w).lam ** 2 if path else None
         w = _weights(w)
         s_n = np.broadcast_to(np.asarray(s_n, dtype=float), kin.lam.shape)
         m = self.substeps(dt)
         h = dt / m
         s, ds_dC = s_n, None
         converged, iterations = np.ones(kin.J.shape, dtype=bool), 0
-        for _ in range(m):
-            s_k, ok, its = self._update(kin, w, s, h)
+        for k in range(m):
+            kin_k = kin.on_path(lam2_n, (k + 1) / m) if path else kin
+            s_k, ok, its = self._update(kin_k, w, s, h)
             converged &= ok
             iterations = max(iterations, its)
             if self._viscous(dt):
-                ds_dC = self._ds_dC(kin, w, s_k, s, h, ds_n=ds_dC)
+                ds_dC = self._ds_dC(kin_k, w, s_k, s, h, ds_n=ds_dC)
             s = s_k
         S_v, h_v, g, E, dU, d2U = self._second_piola(kin, w, s)
         Cv = self._material_tangent(kin, w, s, h_v, E, dU, d2U)
@@ -524,6 +561,15 @@ class MullinsDamage:
 def damage_from_params(p):
     d = float(p.get("damage_max", 0.0))
     return MullinsDamage(d, float(p.get("damage_energy", 1e-3))) if d > 0.0 else None
+
+
+def _map(kin, f):
+    """``kin`` with ``f`` applied to its arrays (``lam_fd`` where set)."""
+    return kin._replace(**{k: f(v) for k, v in kin._asdict().items() if isinstance(v, np.ndarray)})
+
+
+def _take(kin, idx):
+    return _map(kin, lambda a: a[idx])
 
 
 def _weights(w):

@@ -42,11 +42,12 @@ def _kernel():
     return _zona_jit.kernel
 
 
-def response(law, F, M, w, paired, s_n, dt, rtol, maxiter, s_guess=None):
+def response(law, F, M, w, paired, s_n, dt, rtol, maxiter, s_guess=None, F_n=None):
     """Arrays (S, P, sigma, Cv, A, s, converged, iterations) for ``law`` at points
     F (n, 3, 3), M (n, nf, 3), s_n (n, nf); ``w`` (nf,) family weights. ``s_guess``
     (n, nf), e.g. the previous Newton iterate's s, warm-starts the viscous update (the
-    root is unique, so only the iteration count changes)."""
+    root is unique, so only the iteration count changes). ``F_n`` (n, 3, 3), the step's
+    start: the fibre sub-steps follow the stretch along the step (``ZonaPellucida.response``)."""
     k = _kernel()
     n, nf = s_n.shape
     out = (np.empty((n, 3, 3)), np.empty((n, 3, 3)), np.empty((n, 3, 3)), np.empty((n, 6, 6)),
@@ -57,5 +58,6 @@ def response(law, F, M, w, paired, s_n, dt, rtol, maxiter, s_guess=None):
     k(np.ascontiguousarray(F, dtype=float), np.ascontiguousarray(M, dtype=float),
       np.ascontiguousarray(w, dtype=float), bool(paired), np.ascontiguousarray(s_n, dtype=float),
       np.ascontiguousarray(s_n if s_guess is None else s_guess, dtype=float), s_guess is not None,
-      float(dt), int(law.substeps(dt)), viscous, bool(law.implicit_x()), mat, float(rtol), int(maxiter), _VI, _VJ, _FULL, *out)
+      float(dt), int(law.substeps(dt)), viscous, bool(law.implicit_x()), mat, float(rtol), int(maxiter), _VI, _VJ, _FULL, *out,
+      np.ascontiguousarray(F if F_n is None else F_n, dtype=float), F_n is not None)
     return out

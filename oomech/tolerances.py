@@ -27,6 +27,12 @@ class Tolerances:
     #: 4.5 times closer to the converged curve at one update per step, becomes the
     #: default with the campaigns rebuilt on it, issue 45); see ZonaPellucida.update
     viscous_scheme: str = "lagged"
+    #: the fibre stretch each sub-step takes: "end" (the end-of-step stretch; every
+    #: committed campaign and model) or "path" (sub-step k of m at lam_k^2 = lam_n^2 +
+    #: (k/m) (lam^2 - lam_n^2), so the fibres relax along the loading within the step and
+    #: the ramp's time error falls with the sub-steps, not only with the steps; see
+    #: ZonaPellucida.response)
+    viscous_stretch: str = "end"
     #: time integration of the FE step: "backward_euler" (first order; every committed
     #: campaign and model) or "bdf2" (variable-step BDF2, second order, started with a
     #: backward-Euler step on each protocol segment; needs one fibre update per step),

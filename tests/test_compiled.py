@@ -25,14 +25,17 @@ def _states(law, paired, n=400, seed=3):
 @pytest.mark.parametrize("dt", [0.0, 0.3, 30.0])
 @pytest.mark.parametrize("substeps", [1, 4])
 @pytest.mark.parametrize("scheme", ["implicit", "lagged"])
-def test_compiled_response_matches_numpy(paired, dt, substeps, scheme):
+@pytest.mark.parametrize("stretch", ["end", "path"])
+def test_compiled_response_matches_numpy(paired, dt, substeps, scheme, stretch):
     from oomech import tolerances
     law = zona.from_params(Parameters().solver())
     F, M, fam, s_n = _states(law, paired)
-    with tolerances.override(viscous_substeps=substeps, viscous_scheme=scheme):
-        a = law.response(F, M, fam, s_n, dt)
-        b = law.response_numpy(F, M, fam, s_n, dt)
-        c = law.response(F, M, fam, s_n, dt, s_guess=a.s) if dt > 0 else None
+    # the step's start: some fibres stretched more, some less than at its end
+    F_n = F + 0.05 * np.random.default_rng(4).standard_normal(F.shape) * (np.arange(3) != 2)
+    with tolerances.override(viscous_substeps=substeps, viscous_scheme=scheme, viscous_stretch=stretch):
+        a = law.response(F, M, fam, s_n, dt, F_n=F_n)
+        b = law.response_numpy(F, M, fam, s_n, dt, F_n=F_n)
+        c = law.response(F, M, fam, s_n, dt, s_guess=a.s, F_n=F_n) if dt > 0 else None
     for name in ("S", "P", "sigma", "Cv", "A", "s"):
         x, y = getattr(a, name), getattr(b, name)
         assert np.max(np.abs(x - y)) <= 1e-12 * np.max(np.abs(y)), name

@@ -241,6 +241,62 @@ def test_substeps_converge_to_ode_at_first_order(law):
     assert 0.85 < order < 1.15, (order, errs)
 
 
+@pytest.mark.parametrize("scheme", ["implicit", "lagged"])
+def test_path_substeps_tangent_vs_finite_differences(law, scheme):
+    """Sub-steps along the stretch path (step start F_n held fixed): the algorithmic
+    tangent, with each sub-step's share of d lam^2/dC, is dP/dF; and the path changes the
+    answer against end-of-step sub-steps."""
+    from oomech import tolerances
+    F, M, fam, s = random_states(12, seed=3, s_low=0.97)
+    F_n = 0.5 * (F + np.eye(3))
+    with tolerances.override(viscous_substeps=4, viscous_scheme=scheme, viscous_stretch="path"):
+        R = law.response(F, M, fam.weights, s, 1.0, F_n=F_n)
+        assert R.converged.all()
+        assert np.max(np.abs(R.s - law.response(F, M, fam.weights, s, 1.0).s)) > 1e-3   # no F_n: the end's stretch
+        Afd = fd_tangent(lambda G: law.response(G, M, fam.weights, s, 1.0, F_n=F_n).P, F)
+    assert rel(R.A, Afd) < 1e-6
+
+
+def _path_rate(law, F, F_n, M, w, T_end):
+    """The fibre ODE along a step whose squared fibre stretches grow linearly in time from
+    those of F_n to those of F, the matrix part of g held at F (what path sub-steps
+    integrate)."""
+    kin = law.kinematics(F, M)
+    lam2_n = law.kinematics(F_n, M).lam ** 2
+
+    def rhs(t, s):
+        k = kin.on_path(lam2_n, min(t / T_end, 1.0 - 1e-15))
+        s = s[None]
+        K, *_, E = law._viscous_terms(k, w, s, s, law._g(k, w, s))
+        return (-K * E[..., None] * s)[0]
+    return rhs
+
+
+def test_path_substeps_follow_the_loading_at_first_order(law):
+    """One step of a slow ramp from rest to a large stretch: sub-steps along the path
+    converge to the ODE along the ramp at first order in the sub-step; sub-steps at the
+    end-of-step stretch converge to another curve (the stretch held from the start), so
+    their error against the ramp stalls."""
+    from oomech import tolerances
+    F, M, fam = _held_stretch_point(law)
+    F_n = np.eye(3)[None]
+    T_end = 50.0
+    ref = solve_ivp(_path_rate(law, F, F_n, M, fam.weights, T_end), (0, T_end), np.ones(32), method="Radau",
+                    rtol=1e-12, atol=1e-14).y[:, -1]
+    assert ref.min() < 0.997            # the fibres relax during the ramp
+    errs, end_errs, counts = [], [], [16, 32, 64, 128]
+    for m in counts:
+        for stretch, out in (("path", errs), ("end", end_errs)):
+            with tolerances.override(viscous_substeps=m, viscous_scheme="implicit", viscous_stretch=stretch):
+                r = law.response(F, M, fam.weights, np.ones((1, 32)), T_end, F_n=F_n)
+            assert r.converged.all()
+            out.append(np.abs(r.s[0] - ref).max())
+    order = -np.polyfit(np.log(counts), np.log(errs), 1)[0]
+    assert 0.85 < order < 1.15, (order, errs)
+    assert errs[-1] < 0.1 * end_errs[-1], (errs, end_errs)
+    assert end_errs[-1] > 0.5 * end_errs[0], end_errs           # no convergence to the ramp
+
+
 def test_implicit_x_is_closer_to_the_ode_than_the_lagged_factor(law):
     """The default fibre update (X at the end of each sub-step, backward Euler in w = 1/X)
     against the lagged one (X at its start), same sub-steps, one step of a 5 s hold at a

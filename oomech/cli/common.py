@@ -19,13 +19,15 @@ def load_params(args):
 def solver_table(args) -> dict:
     """The solver table of the --substeps / --force-tol / --volume-tol options."""
     return {k: v for k, v in (("viscous_substeps", args.substeps), ("viscous_scheme", args.fibre_scheme),
+                              ("viscous_stretch", getattr(args, "fibre_stretch", None)),
                               ("time_scheme", getattr(args, "time_scheme", None)),
                               ("force_tol", args.force_tol), ("volume_tol", args.volume_tol)) if v is not None}
 
 
 def solver_options():
     """An invalid solver-table entry (field ``solver.<key>``) is reported under its option's name."""
-    special = {"viscous_substeps": "--substeps", "viscous_scheme": "--fibre-scheme"}
+    special = {"viscous_substeps": "--substeps", "viscous_scheme": "--fibre-scheme",
+               "viscous_stretch": "--fibre-stretch"}
     return option_names(lambda field: special.get(field[7:], "--" + field[7:].replace("_", "-"))
                         if field.startswith("solver.") else None)
 
@@ -36,6 +38,9 @@ def add_solver_options(s):
     s.add_argument("--fibre-scheme", dest="fibre_scheme", choices=("lagged", "implicit"), default=None,
                    help="fibre update: the stretch-ratio factor X at the start (lagged, the default) or the end "
                         "(implicit, backward Euler in 1/X) of each sub-step")
+    s.add_argument("--fibre-stretch", dest="fibre_stretch", choices=("end", "path"), default=None,
+                   help="fibre sub-steps at the end-of-step stretch (end, the default) or along the step's "
+                        "stretch path (path: more sub-steps then also follow the loading)")
     s.add_argument("--time-scheme", dest="time_scheme", choices=("backward_euler", "bdf2"), default=None,
                    help="time integration: backward Euler (first order, the default) or variable-step BDF2 (second "
                         "order; with --fibre-scheme implicit and one sub-step)")
