@@ -19,7 +19,10 @@ there is not recomputed). The time and mesh errors are converged separately and 
 2. mesh: the coarse, default and fine meshes on one step grid (the accurate
    integration's on the default mesh); the default -> fine change is added to the time
    reference, and divided by 2^p - 1 (p observed from the three meshes) it estimates
-   the fine mesh's own error (recorded).
+   the fine mesh's own error (recorded). With ``--ref-mesh fine`` step 1 runs on the fine
+   mesh and nothing is added: where a sharp feature (a force drop of collapsing fibres)
+   sits at slightly different times on the two meshes, their difference is a spurious
+   spike (the soft large corner, docs/studies/2026-12-23-time-error-at-the-soft-corner.md).
 
 Scoring: each setting runs the same curves; on the reference's 10 Hz grid it reports
 max |dF| / F_peak (%), force RMS (uN), max |dV_ZP| (pp) and the CPU time of the run
@@ -155,24 +158,26 @@ def build_reference(point: str, case: str, protocol: str, a) -> Path:
     from oomech import io, tolerances
     from oomech.fom.solver import ACCURATE, bisected, observed_order
     path = _ref_path(point, case, protocol)
-    if path.exists():
+    if path.exists() and point not in a.ref_replace.split(","):
         log.info("%s: kept", path.name)
         return path
     pt = POINTS[point]
     m = a.ref_substeps
+    mesh = a.ref_mesh
     name = f"{point} {case} {protocol}"
     cpu = {}
-    # 1. time, on the default mesh: the default step control's grid bisected k, k+1, k+2
-    # times (first order: the differences halve), Richardson-extrapolated twice
-    log.info("%s: base grid (default step control, %d fibre sub-steps)", name, m)
-    ds, cpu["base"] = _run(case, protocol, pt, mesh="default", solver={"viscous_substeps": m})
+    # 1. time, on one mesh: the default step control's grid bisected k, k+1, k+2 times
+    # (first order: the differences halve), Richardson-extrapolated twice
+    log.info("%s: base grid on the %s mesh (default step control, %d fibre sub-steps, %s stretch)", name, mesh, m,
+             tolerances.get().viscous_stretch)
+    ds, cpu["base"] = _run(case, protocol, pt, mesh=mesh, solver={"viscous_substeps": m})
     steps = ds.step_time.values[1:]
     for _ in range(a.ref_first_bisection):
         steps = bisected(steps)
     levels = []
     for k in range(3):
         log.info("%s: level %d (%d steps)", name, k, steps.size)
-        ds, cpu[f"level_{k}"] = _run(case, protocol, pt, mesh="default", solver={"viscous_substeps": m},
+        ds, cpu[f"level_{k}"] = _run(case, protocol, pt, mesh=mesh, solver={"viscous_substeps": m},
                                      step_times=steps)
         levels.append((_curves(ds), steps))
         steps = bisected(steps)
@@ -198,15 +203,19 @@ def build_reference(point: str, case: str, protocol: str, a) -> Path:
     dc, cpu["mesh_coarse"] = _run(case, protocol, pt, mesh="coarse", solver=sub, step_times=grid_a)
     c, d, f = _curves(dc), _curves(dd), _curves(df)
     on_t = lambda cur, i: np.interp(t, cur[0], cur[i])        # noqa: E731
-    dF, dV, dVop = (on_t(f, i) - on_t(d, i) for i in (1, 2, 3))
-    F, V, Vop = F + dF, V + dV, Vop + dVop
+    if mesh == "default":
+        dF, dV, dVop = (on_t(f, i) - on_t(d, i) for i in (1, 2, 3))
+        F, V, Vop = F + dF, V + dV, Vop + dVop
     p_obs = {q: observed_order(on_t(c, i), on_t(d, i), on_t(f, i)) for q, i in (("force", 1), ("volume_zp", 2))}
     p = min([v for v in p_obs.values() if np.isfinite(v)] or [2.0])
     mesh_diff = _diff(d, f)
     meta = {"point": point, "params": json.dumps(pt), "case": case, "protocol": protocol,
             "recipe": "default mesh: Richardson extrapolation of three bisected step grids; "
-                      "+ (fine - default) on the accurate integration's step grid",
-            "viscous_substeps": m, "viscous_scheme": tolerances.get().viscous_scheme,
+                      "+ (fine - default) on the accurate integration's step grid" if mesh == "default" else
+                      f"{mesh} mesh: Richardson extrapolation of three bisected step grids (no mesh correction; the "
+                      "mesh error estimate is from coarse, default and fine on the accurate integration's grid)",
+            "mesh": mesh, "viscous_substeps": m, "viscous_scheme": tolerances.get().viscous_scheme,
+            "viscous_stretch": tolerances.get().viscous_stretch,
             "steps": json.dumps([int(lv[1].size) for lv in levels]), "mesh_steps": int(grid_a.size),
             "cpu_s": float(sum(cpu.values())), "cpu_parts_s": json.dumps(cpu),
             "time_observed_order": json.dumps(order), "time_error_estimate": json.dumps(est),
@@ -248,7 +257,7 @@ def cmd_reference(a):
     from oomech import tolerances
     points, curves = _selected(a)
     REF_DIR.mkdir(exist_ok=True)
-    with tolerances.override(viscous_scheme="implicit"):      # the more accurate fibre update
+    with tolerances.override(viscous_scheme="implicit", viscous_stretch=a.ref_stretch):   # the more accurate update
         for point in points:
             for case, protocol in curves:
                 build_reference(point, case, protocol, a)
@@ -339,6 +348,12 @@ def main(argv=None):
                            help="bisections of the default step grid before the first level")
             p.add_argument("--ref-force-rtol", type=float, default=1e-3)
             p.add_argument("--ref-zp-pp", type=float, default=0.03)
+            p.add_argument("--ref-mesh", default="default",
+                           help="mesh of the time levels: default (+ the fine mesh's difference added) or fine "
+                                "(nothing added: a sharp feature that moves with the mesh is not blurred)")
+            p.add_argument("--ref-stretch", default="end", choices=("end", "path"),
+                           help="fibre sub-steps at the step's end stretch or along its path (tolerances.viscous_stretch)")
+            p.add_argument("--ref-replace", default="", help="comma-separated points whose references are rebuilt")
         else:
             p.add_argument("--setting", default="all", help=f"comma-separated of {', '.join(SETTINGS)} (default all)")
             p.add_argument("--baseline", default="accurate-coarse")
