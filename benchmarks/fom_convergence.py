@@ -65,48 +65,56 @@ POINTS = {
 CURVES = [("compression", "relaxation"), ("compression", "cyclic"), ("indentation", "relaxation"),
           ("indentation", "cyclic")]
 
+#: the solver before FOM revision 3 (solver_table.FAST): the named settings below start
+#: from it, so that they mean what they meant when they were scored
+_OLD = {"viscous_scheme": "lagged", "viscous_substeps": 1, "viscous_stretch": "end", "max_delta_step": 0.02,
+        "force_tol": 0, "volume_tol": 0}
+
+
 #: named solver settings: (mesh, solver table); "defaults" is simulate() with no solver flags
+#: (since FOM revision 3 the graded mesh, 2 implicit fibre sub-steps along the path, ramp
+#: steps of delta 0.005 and the local-error control at 0.5 uN / 5e-4)
 SETTINGS = {
     "defaults": (None, None),
-    "default-coarse": ("coarse", {"viscous_substeps": 1}),
-    "accurate-coarse": ("coarse", {"viscous_substeps": 8, "force_tol": 0.5, "volume_tol": 5e-4}),
-    "default-default": ("default", {"viscous_substeps": 1}),
-    "accurate-default": ("default", {"viscous_substeps": 8, "force_tol": 0.5, "volume_tol": 5e-4}),
-    "implicit-coarse": ("coarse", {"viscous_scheme": "implicit", "viscous_substeps": 1}),
-    "implicit-default": ("default", {"viscous_scheme": "implicit", "viscous_substeps": 1}),
-    "implicit2-tol0.5-default": ("default", {"viscous_scheme": "implicit", "viscous_substeps": 2, "force_tol": 0.5,
+    "default-coarse": ("coarse", _OLD | {"viscous_substeps": 1}),
+    "accurate-coarse": ("coarse", _OLD | {"viscous_substeps": 8, "force_tol": 0.5, "volume_tol": 5e-4}),
+    "default-default": ("default", _OLD | {"viscous_substeps": 1}),
+    "accurate-default": ("default", _OLD | {"viscous_substeps": 8, "force_tol": 0.5, "volume_tol": 5e-4}),
+    "implicit-coarse": ("coarse", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 1}),
+    "implicit-default": ("default", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 1}),
+    "implicit2-tol0.5-default": ("default", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 2, "force_tol": 0.5,
                                              "volume_tol": 5e-4}),
-    "implicit2-tol0.2-default": ("default", {"viscous_scheme": "implicit", "viscous_substeps": 2, "force_tol": 0.2,
+    "implicit2-tol0.2-default": ("default", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 2, "force_tol": 0.2,
                                              "volume_tol": 2e-4}),
     # finer ramp steps with the error control (benchmarks/studies/ramp_steps.py: 1.06 % on the coarse mesh's time)
-    "implicit2-ramp0.005-tol0.5-default": ("default", {"viscous_scheme": "implicit", "viscous_substeps": 2,
+    "implicit2-ramp0.005-tol0.5-default": ("default", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 2,
                                                        "max_delta_step": 0.005, "force_tol": 0.5,
                                                        "volume_tol": 5e-4}),
     # the same integration on the mesh graded towards the equator (docs/studies/2026-12-22-mesh-grading.md)
-    "implicit2-ramp0.005-tol0.5-graded": ("graded", {"viscous_scheme": "implicit", "viscous_substeps": 2,
+    "implicit2-ramp0.005-tol0.5-graded": ("graded", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 2,
                                                      "max_delta_step": 0.005, "force_tol": 0.5,
                                                      "volume_tol": 5e-4}),
     # ramp steps halved: the slow corner's compression cycle and the soft large corner are
     # first order in the ramp step (docs/studies/2026-12-23-time-error-at-the-soft-corner.md)
-    "implicit2-ramp0.0025-tol0.5-graded": ("graded", {"viscous_scheme": "implicit", "viscous_substeps": 2,
+    "implicit2-ramp0.0025-tol0.5-graded": ("graded", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 2,
                                                       "max_delta_step": 0.0025, "force_tol": 0.5,
                                                       "volume_tol": 5e-4}),
     # fibre sub-steps along the step's stretch path (tolerances.viscous_stretch = "path",
     # benchmarks/studies/fibre_path.py): the ramp's error falls with the sub-steps
-    "implicit2-path-ramp0.005-tol0.5-graded": ("graded", {"viscous_scheme": "implicit", "viscous_substeps": 2,
+    "implicit2-path-ramp0.005-tol0.5-graded": ("graded", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 2,
                                                           "viscous_stretch": "path", "max_delta_step": 0.005,
                                                           "force_tol": 0.5, "volume_tol": 5e-4}),
-    "implicit4-path-ramp0.005-tol0.5-graded": ("graded", {"viscous_scheme": "implicit", "viscous_substeps": 4,
+    "implicit4-path-ramp0.005-tol0.5-graded": ("graded", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 4,
                                                           "viscous_stretch": "path", "max_delta_step": 0.005,
                                                           "force_tol": 0.5, "volume_tol": 5e-4}),
-    "implicit2-ramp0.01-tol0.5-graded": ("graded", {"viscous_scheme": "implicit", "viscous_substeps": 2,
+    "implicit2-ramp0.01-tol0.5-graded": ("graded", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 2,
                                                     "max_delta_step": 0.01, "force_tol": 0.5, "volume_tol": 5e-4}),
-    "implicit2-tol0.5-graded": ("graded", {"viscous_scheme": "implicit", "viscous_substeps": 2, "force_tol": 0.5,
+    "implicit2-tol0.5-graded": ("graded", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 2, "force_tol": 0.5,
                                            "volume_tol": 5e-4}),
-    "implicit1-ramp0.005-tol0.5-default": ("default", {"viscous_scheme": "implicit", "viscous_substeps": 1,
+    "implicit1-ramp0.005-tol0.5-default": ("default", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 1,
                                                        "max_delta_step": 0.005, "force_tol": 0.5,
                                                        "volume_tol": 5e-4}),
-    "implicit1-ramp0.0025-default": ("default", {"viscous_scheme": "implicit", "viscous_substeps": 1,
+    "implicit1-ramp0.0025-default": ("default", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 1,
                                                  "max_delta_step": 0.0025}),
 }
 
@@ -170,7 +178,10 @@ def build_reference(point: str, case: str, protocol: str, a) -> Path:
     # (first order: the differences halve), Richardson-extrapolated twice
     log.info("%s: base grid on the %s mesh (default step control, %d fibre sub-steps, %s stretch)", name, mesh, m,
              tolerances.get().viscous_stretch)
-    ds, cpu["base"] = _run(case, protocol, pt, mesh=mesh, solver={"viscous_substeps": m})
+    # the base grid: the step control before FOM revision 3 (ramp steps of delta 0.02, no
+    # local-error control), as for the references built before it
+    base = {"viscous_substeps": m, "max_delta_step": 0.02, "force_tol": 0, "volume_tol": 0}
+    ds, cpu["base"] = _run(case, protocol, pt, mesh=mesh, solver=base)
     steps = ds.step_time.values[1:]
     for _ in range(a.ref_first_bisection):
         steps = bisected(steps)
@@ -193,7 +204,7 @@ def build_reference(point: str, case: str, protocol: str, a) -> Path:
     t, F, V, Vop = ext[1]
     # 2. mesh: coarse, default and fine on one step grid (the accurate integration's, on
     # the default mesh), the default -> fine change added to the time reference
-    acc = dict(ACCURATE)
+    acc = dict(ACCURATE) | {"max_delta_step": 0.02}
     log.info("%s: mesh correction, default mesh on the accurate integration", name)
     dd, cpu["mesh_default"] = _run(case, protocol, pt, mesh="default", solver=acc)
     grid_a = dd.step_time.values[1:]

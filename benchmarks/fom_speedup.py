@@ -3,7 +3,9 @@
 Question: how much CPU time does a change of the FOM save (or cost) on given solver
 settings and curves, and where does the time go before and after?
 
-The earlier commit is checked out into a temporary worktree and installed there (not
+Settings are named as in ``fom_convergence.SETTINGS``; "defaults" is each tree's own
+(since FOM revision 3 the converged defaults of issue 45; before it the fast ones), the
+others mean the same solver in both trees. The earlier commit is checked out into a temporary worktree and installed there (not
 editable, no dependencies: the environment's packages serve both). Each (tree, setting,
 curve) runs in its own Python process, from a neutral directory, the trees alternating
 over ``--repeats`` rounds; the least CPU time (``time.process_time`` in the child) of each
@@ -94,7 +96,7 @@ def main(argv=None):
                     for point, case, protocol in curves:
                         key = f"{name} {point}/{case}_{protocol}"
                         for label, path in (("baseline", str(target)), ("this tree", None)):
-                            r = _child(path, mesh, tab, point, case, protocol)
+                            r = _child(path, mesh, _as_before(tab, fc) if path else tab, point, case, protocol)
                             old = rows.setdefault(key, {}).get(label)
                             if old is None or r["cpu_s"] < old["cpu_s"]:
                                 rows[key][label] = r
@@ -119,6 +121,16 @@ def main(argv=None):
                    "machine": f"{platform.node()} ({platform.machine()}, {os.cpu_count()} cores)",
                    "repeats": a.repeats, "runs": rows, "cpu_s": total,
                    "cpu_ratio": total["this tree"] / total["baseline"], "cpu_ratios": cross}, a.out)
+
+
+def _as_before(tab, fc):
+    """A setting's table as a tree before FOM revision 3 takes it: the entries that only
+    restate that tree's defaults (``fom_convergence._OLD``) dropped, as it knows neither
+    ``viscous_stretch`` nor 0 for a switched-off control. "defaults" (None) stays the
+    baseline's own defaults."""
+    if tab is None:
+        return None
+    return {k: v for k, v in tab.items() if k not in fc._OLD or fc._OLD[k] != v}
 
 
 def _keys(curves):

@@ -237,7 +237,7 @@ def parse(data: dict, base_dir: Path | None = None) -> CampaignSpec:
     seed = c.get("seed", 0)
     if not isinstance(seed, int) or seed < 0:
         raise InputError("campaign.seed", f"must be an integer >= 0, got {seed!r}")
-    mesh = c.get("mesh", "coarse")
+    mesh = c.get("mesh", "graded")
     from oomech.fom.mesh import LEVELS
     if mesh not in LEVELS:
         raise InputError("campaign.mesh", f"must be one of {', '.join(LEVELS)}, got {mesh!r}")

@@ -69,6 +69,14 @@ def solver_table(ds) -> dict:
     return {str(k): v for k, v in json.loads(ds.attrs["spec"]).get("solver", [])}
 
 
+def fom_solver(ds) -> dict:
+    """The solver table that reproduces a campaign's runs with this FOM: its [solver], with
+    the defaults of the FOM revision that made it filled in where they have changed since
+    (``solver_table.of_revision``)."""
+    from oomech.fom.solver_table import of_revision
+    return of_revision(solver_table(ds), int(ds.attrs.get("fom_revision", 1)))
+
+
 def info(ds) -> str:
     cases, prots = json.loads(ds.attrs["cases"]), json.loads(ds.attrs["protocols"])
     lines = [f"campaign {ds.attrs.get('name')} (hash {ds.attrs['spec_hash']}, oomech {ds.attrs['version']}, "

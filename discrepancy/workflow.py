@@ -42,6 +42,7 @@ class Settings:
     workers: int = 2                         # processes for independent FOM runs
     imaging: bool = True                     # FOM volumes measured like image data (see fom_run)
     refine: int = 3                          # chord refinements of each candidate's signature (at most)
+    solver: tuple = ()                       # FOM solver table of every run (pairs; empty: the defaults)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -63,18 +64,20 @@ def protocol_of(t):
     return protocol_mod.named(t.protocol, t.D)
 
 
-def fom_run(t, values, mesh, imaging: bool = True) -> dict:
+def fom_run(t, values, mesh, imaging: bool = True, solver=None) -> dict:
     """One FOM run at the target's geometry; curves at the target's times (NaN beyond
     what converged). ``imaging``: where the data's volumes come from images (the target's
     ``pixel_um``), the run's are measured the same way (torus cubature on pixelised images
     of the deformed outline, :func:`oomech.datasets.synth.imaged_volumes`), so the
-    imaging's systematic error is shared by model and data instead of read as an effect."""
+    imaging's systematic error is shared by model and data instead of read as an effect.
+    ``solver``: the FOM's solver table (``simulate(..., solver=...)``)."""
     from oomech.fom import mesh as mesh_mod
     from oomech.fom.parameters import Parameters
     from oomech.fom.simulate import simulate
     imaged = imaging and getattr(t, "pixel_um", None) is not None
     geo = mesh_mod.Geometry(t.D, t.t_zp)
-    ds = simulate(t.case, protocol_of(t), Parameters(values), mesh=mesh, geometry=geo, fields=imaged)
+    ds = simulate(t.case, protocol_of(t), Parameters(values), mesh=mesh, geometry=geo, fields=imaged,
+                  solver=dict(solver or {}))
     ts = ds.step_time.values
     out = {}
     for q, tt in (("force", t.time), ("volume_zp", t.image_time)):
@@ -97,8 +100,9 @@ class FOM:
     (starting a spawned process costs about a FOM run of the short protocols), until
     :meth:`close` or the end of a ``with`` block."""
 
-    def __init__(self, mesh, progress=None, workers: int = 1, imaging: bool = True):
+    def __init__(self, mesh, progress=None, workers: int = 1, imaging: bool = True, solver=None):
         self.mesh, self.runs, self.progress, self.workers, self.imaging = mesh, 0, progress, workers, imaging
+        self.solver = dict(solver or {})
         self._pool = None
 
     def __call__(self, t, values) -> dict:
@@ -122,9 +126,9 @@ class FOM:
                 import multiprocessing as mp
                 self._pool = ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn"))
             out = list(self._pool.map(fom_run, [t for t, _ in jobs], [v for _, v in jobs], [self.mesh] * len(jobs),
-                                      [self.imaging] * len(jobs)))
+                                      [self.imaging] * len(jobs), [self.solver] * len(jobs)))
         else:
-            out = [fom_run(t, v, self.mesh, self.imaging) for t, v in jobs]
+            out = [fom_run(t, v, self.mesh, self.imaging, self.solver) for t, v in jobs]
         for (t, _), _o in zip(jobs, out):
             self.runs += 1
             if self.progress:
@@ -177,7 +181,8 @@ def calibrate_baseline(targets, settings: Settings, fom: FOM, surrogate=None) ->
     base = dict(settings.start)
     if surrogate is not None:
         from oomech.calibration import workflow
-        res = workflow.run(surrogate, cal, verify="fom", mesh=settings.mesh, numerical=False)   # values only
+        res = workflow.run(surrogate, cal, verify="fom", mesh=settings.mesh, numerical=False,   # values only
+                           solver=dict(settings.solver) or None)
         return dict(res.space.held) | res.values | base
     from scipy.optimize import least_squares
 
@@ -238,7 +243,7 @@ def gap_table(targets, preds, window: int = 21) -> list:
 
 
 def run(targets, settings: Settings = Settings(), surrogate=None, progress=None) -> DiscrepancyResult:
-    with FOM(settings.mesh, progress, settings.workers, settings.imaging) as fom:
+    with FOM(settings.mesh, progress, settings.workers, settings.imaging, settings.solver) as fom:
         return _run(targets, settings, surrogate, fom, time.perf_counter())
 
 

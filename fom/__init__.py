@@ -12,4 +12,7 @@ Modules: ``parameters`` (Table 1, validated), ``units`` (solver unit system),
 #: 2: the FE Newton tolerance 1e-9 -> 1e-6 (oomech.tolerances.newton_rtol): the curves move
 #: by about 1e-6 of peak force at fixed steps, but the adaptive control can take other steps
 #: (126 -> 121 on the coarse accurate compression relaxation)
-REVISION = 2
+#: 3: converged defaults (issue 45): the implicit fibre update in 2 sub-steps along the step's
+#: stretch path, ramp steps of delta 0.005, the local-error control on (0.5 uN, 5e-4), the
+#: graded mesh (``simulate``; a campaign spec names its mesh); solver_table.FAST is the old
+REVISION = 3

@@ -30,7 +30,8 @@ log = logging.getLogger(__name__)
 class Stepping:
     """Adaptive time-step control (s, unless stated)."""
 
-    max_delta_step: float = 0.02     # largest change of delta per step on moving segments
+    #: largest change of delta per step on moving segments (0.02 before FOM revision 3)
+    max_delta_step: float = 0.005
     dt_hold_initial: float = 0.05    # first step after a change of direction / into a hold
     dt_max: float = 30.0
     growth: float = 1.5              # after an easy step (<= easy_iterations)
@@ -45,10 +46,11 @@ class Stepping:
     dt_min: float = 1e-8
     blas_threads: int | None = 1     # BLAS threads while marching (oomech.threads; None: unchanged)
     #: local time-discretisation error control (None: off, the step follows the Newton
-    #: iteration counts only): the largest estimated local error per step of the reaction
-    #: force (uN) and of the ZP and OP volumes (V/V0); see :func:`local_error_ratio`
-    force_tol: float | None = None
-    volume_tol: float | None = None
+    #: iteration counts only; off before FOM revision 3): the largest estimated local
+    #: error per step of the reaction force (uN) and of the ZP and OP volumes (V/V0); see
+    #: :func:`local_error_ratio`
+    force_tol: float | None = 0.5
+    volume_tol: float | None = 5e-4
     #: converged steps rejected in a row by the error control before the run fails (a
     #: model whose estimate does not fall with the step, e.g. a too small reduced basis)
     max_rejections: int = 30

@@ -14,6 +14,8 @@ SOLVER_RANGES = {"newton_maxiter": (1, 1000), "newton_rtol": (1e-16, 1e-2), "lin
                  "dt_max": (1e-6, 1e6), "max_cuts": (0, 100), "dt_min": (1e-15, 1.0), "force_tol": (1e-9, 1e6), "volume_tol": (1e-12, 1.0)}
 SOLVER_TOLERANCES = ("newton_maxiter", "newton_rtol", "linesearch_max", "viscous_substeps", "viscous_scheme",
                      "viscous_stretch", "time_scheme")
+#: Stepping fields that a solver table switches off with 0
+SWITCHABLE = ("force_tol", "volume_tol")
 #: keys of a solver table that take one of a few words (overrides of oomech.tolerances)
 SOLVER_CHOICES = {"viscous_scheme": ("lagged", "implicit"), "viscous_stretch": ("end", "path"),
                   "time_scheme": ("backward_euler", "bdf2")}
@@ -34,11 +36,15 @@ def solver_settings(table) -> tuple[dict, dict]:
             continue
         if k not in SOLVER_RANGES:
             raise InputError(f"solver.{k}", f"unknown key; allowed: {', '.join(sorted(SOLVER_RANGES | SOLVER_CHOICES))}")
+        if k in SWITCHABLE and isinstance(v, (int, float)) and not isinstance(v, bool) and v == 0:
+            step[k] = None                       # 0: the control is off
+            continue
         lo, hi = SOLVER_RANGES[k]
         integral = isinstance(lo, int)
         if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) \
                 or not (lo <= v <= hi) or (integral and v != int(v)):
-            raise InputError(f"solver.{k}", f"allowed range is [{lo:g}, {hi:g}]{' (integer)' if integral else ''}, got {v!r}")
+            raise InputError(f"solver.{k}", f"allowed range is [{lo:g}, {hi:g}]{' (integer)' if integral else ''}"
+                                            f"{' or 0 (off)' if k in SWITCHABLE else ''}, got {v!r}")
         (tol if k in SOLVER_TOLERANCES else step)[k] = int(v) if integral else float(v)
     if tol.get("time_scheme") == "bdf2" and tol.get("viscous_substeps", 1) != 1:
         raise InputError("solver.viscous_substeps", f"BDF2 (time_scheme) takes one fibre update per step, got "
@@ -50,3 +56,18 @@ def solver_settings(table) -> tuple[dict, dict]:
 #: reference campaign): sub-steps of the fibre update per step (``tolerances``) and the
 #: local-error tolerances of the step control (Stepping.force_tol, uN; volume_tol, V/V0)
 ACCURATE = {"viscous_substeps": 8, "force_tol": 0.5, "volume_tol": 5e-4}
+
+#: the defaults before FOM revision 3 (one lagged fibre update per step at the end-of-step
+#: stretch, ramp steps of delta 0.02, no local-error control): 12 % of the peak force off
+#: the converged curve, several times cheaper; for tests and quick looks, and to
+#: reproduce campaigns made before revision 3 (with their mesh)
+FAST = {"viscous_scheme": "lagged", "viscous_substeps": 1, "viscous_stretch": "end", "max_delta_step": 0.02,
+        "force_tol": 0, "volume_tol": 0}
+
+
+def of_revision(table, revision: int) -> dict:
+    """The solver table that reproduces runs made by FOM revision ``revision`` with
+    ``table`` (a campaign's [solver], a model's FOM table): before revision 3 the defaults
+    were :data:`FAST`'s, so those fill what ``table`` leaves out."""
+    table = dict(table or {})
+    return FAST | table if int(revision) < 3 else table

@@ -16,6 +16,7 @@ import logging
 import time
 from pathlib import Path
 
+from oomech.fom.solver_table import FAST
 from oomech.progress import Progress
 
 log = logging.getLogger(__name__)
@@ -204,7 +205,7 @@ class Runner:
             if int((cs.split == "train").sum()) < 20:
                 raise InputError("campaign", f"{path} has only {int((cs.split == 'train').sum())} usable training samples")
             return {"campaign": str(path), "sha": sha256_file(path), "usable_samples": int(cs.n),
-                    "solver": store.solver_table(ds)}
+                    "solver": store.fom_solver(ds)}
         if not path.exists():
             from oomech.errors import InputError
             raise InputError("campaign", f"{path} not found; run the 'paper' preset or 'oomech dataset generate'")
@@ -227,8 +228,9 @@ class Runner:
                         and (p.hidden is None or tuple(int(W.shape[2]) for W, _ in m.ensemble.layers[:-1]) == p.hidden))
                 if same:
                     target.write_bytes(committed.read_bytes())
+                    from oomech.surrogate.model import fom_solver
                     return {"model": str(target), "reused": str(committed), "test": m.meta.get("test", {}),
-                            "solver": m.meta.get("fom", {}).get("solver", ds_info.get("solver", {}))}
+                            "solver": fom_solver(m.meta) if "fom" in m.meta else ds_info.get("solver", {})}
             from oomech.datasets import store
             from oomech.surrogate import curves, network, train
             cs = curves.from_campaign(store.open_campaign(ds_info["campaign"]))
@@ -389,10 +391,12 @@ class Runner:
             if self.p.name == "paper":
                 tg = [targets.load(f["file"]) for f in y_info["files"]]
                 label = "measured protocols"
+                solver = ()
             else:
                 tg = _blind_demo(d, hidden)
-                label = f"blind demo: short protocols, hidden effect {hidden}"
-            res = workflow.run(tg, workflow.Settings(free=("c0", "k_ref"), workers=self.workers))
+                label = f"blind demo: short protocols, fast integration, hidden effect {hidden}"
+                solver = DEMO_SOLVER
+            res = workflow.run(tg, workflow.Settings(free=("c0", "k_ref"), workers=self.workers, solver=solver))
             f = rep.write(res, d)
             return {"answer": f["answer"], "reason": f["reason"], "gap": f["gap"], "case": label,
                     "fom_runs": f["fom_runs"]}
@@ -444,6 +448,11 @@ def rom_summary(repeats: int = 20) -> dict:
             "test": m.meta.get("metrics", {}).get("test", {}), "seconds_online_with_fields": secs}
 
 
+#: the blind demo's FOM (data and workflow): the fast integration on the coarse mesh and
+#: short protocols, as in tests/test_discrepancy.py's blind cases
+DEMO_SOLVER = tuple(sorted(FAST.items()))
+
+
 def _blind_demo(d, hidden):
     from oomech.calibration import targets as T
     from oomech.datasets import synth
@@ -454,7 +463,7 @@ def _blind_demo(d, hidden):
     out = []
     for i, (case, prot) in enumerate(plan):
         spec = synth.SynthSpec(n_specimens=1, case=case, protocol=str(prot), mesh="coarse", seed=10 + i, scatter=(),
-                               D_sd=0.0, t_zp_sd=0.0, force_noise_uN=0.05)
+                               D_sd=0.0, t_zp_sd=0.0, force_noise_uN=0.05, solver=DEMO_SOLVER)
         meas, _ = synth.generate(spec, truth=Parameters({"c0": 2.0e4, "k_ref": 8e-13}),
                                  extra_effect=lambda p: p.replace(**hidden))
         out.append(T.from_measurement(meas))

@@ -18,21 +18,20 @@ class Tolerances:
     viscous_rtol: float = 1e-13
     #: maximum Newton iterations of the local viscous update
     viscous_maxiter: int = 100
-    #: equal sub-steps of the local fibre update within one time step, each with the
-    #: stretch-ratio factor exp(-beta (1/s - 1)) taken at its start (see ZonaPellucida.update)
-    viscous_substeps: int = 1
+    #: equal sub-steps of the local fibre update within one time step (ZonaPellucida.response)
+    viscous_substeps: int = 2
     #: where each fibre sub-step takes the stretch-ratio factor X = exp(-beta (1/s - 1))
-    #: of Eq. 12: "lagged" (at its start; every committed campaign and model) or
-    #: "implicit" (at its end: backward Euler in w = 1/X, whose rate has no exponential;
-    #: 4.5 times closer to the converged curve at one update per step, becomes the
-    #: default with the campaigns rebuilt on it, issue 45); see ZonaPellucida.update
-    viscous_scheme: str = "lagged"
-    #: the fibre stretch each sub-step takes: "end" (the end-of-step stretch; every
-    #: committed campaign and model) or "path" (sub-step k of m at lam_k^2 = lam_n^2 +
-    #: (k/m) (lam^2 - lam_n^2), so the fibres relax along the loading within the step and
-    #: the ramp's time error falls with the sub-steps, not only with the steps; see
-    #: ZonaPellucida.response)
-    viscous_stretch: str = "end"
+    #: of Eq. 12: "implicit" (the default since FOM revision 3: at its end, backward Euler
+    #: in w = 1/X, whose rate has no exponential) or "lagged" (at its start: every campaign
+    #: and model made before revision 3; 4.5 times farther from the converged curve at one
+    #: update per step); see ZonaPellucida.update
+    viscous_scheme: str = "implicit"
+    #: the fibre stretch each sub-step takes: "path" (the default since revision 3:
+    #: sub-step k of m at lam_k^2 = lam_n^2 + (k/m) (lam^2 - lam_n^2), so the fibres relax
+    #: along the loading within the step and the ramp's time error falls with the
+    #: sub-steps) or "end" (the end-of-step stretch, before revision 3); see
+    #: ZonaPellucida.response
+    viscous_stretch: str = "path"
     #: time integration of the FE step: "backward_euler" (first order; every committed
     #: campaign and model) or "bdf2" (variable-step BDF2, second order, started with a
     #: backward-Euler step on each protocol segment; needs one fibre update per step),

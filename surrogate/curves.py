@@ -73,6 +73,8 @@ class CurveSet:
     dropped: int                  # samples left out (a block failed or is missing)
     #: campaigns whose samples were added by :func:`combine`: ((name, spec hash, samples), ...)
     added: tuple = ()
+    #: the FOM revision that made the curves (oomech.fom.REVISION; folders before revisions: 1)
+    fom_revision: int = 1
 
     def subset(self, mask) -> "CurveSet":
         mask = np.asarray(mask)
@@ -110,7 +112,7 @@ def from_campaign(ds) -> CurveSet:
                 blocks[(tag, q)] = Y
     return CurveSet(box, X[good], ds.sample.values[good], ds.split.values[good].astype(str),
                     {k: v[good] for k, v in blocks.items()}, phase, bps, prots, spec, ds.attrs["spec_hash"],
-                    int((~good).sum()))
+                    int((~good).sum()), fom_revision=int(ds.attrs.get("fom_revision", 1)))
 
 
 #: spec keys that may differ between a campaign and one combined with it: the design
@@ -149,6 +151,9 @@ def combine(base: CurveSet, *extra: CurveSet) -> CurveSet:
         if q0 != q1:
             diff = sorted(k for k in set(q0) | set(q1) if q0.get(k) != q1.get(k))
             raise InputError(where, f"is not the same FOM question as the first campaign (differs in {', '.join(diff)})")
+        if cs.fom_revision != base.fom_revision:
+            raise InputError(where, f"was made by FOM revision {cs.fom_revision}, the first campaign by "
+                                    f"{base.fom_revision}: their solver defaults differ")
         if set(cs.blocks) != set(base.blocks) or any(
                 not _same_grid(cs.phase[t], base.phase[t]) or not np.array_equal(cs.breakpoints[t], base.breakpoints[t])
                 for t in base.phase):

@@ -474,6 +474,15 @@ class Surrogate:
                                   time_variables=spread, attrs=attrs)
 
 
+def fom_solver(meta) -> dict:
+    """The FOM solver table that reproduces the runs a model learned (its ``meta["fom"]``):
+    the campaign's [solver] with the defaults of the FOM revision that made it filled in
+    where they have changed since (models trained before revisions were recorded: 1)."""
+    from oomech.fom.solver_table import of_revision
+    fom = meta.get("fom", {})
+    return of_revision(fom.get("solver", {}), int(fom.get("revision", 1)))
+
+
 def prediction_threads(n: int, workers: int | None = None) -> int:
     """Threads that :meth:`Surrogate.predict` splits a batch of ``n`` rows between."""
     return len(_row_ranges(int(n), _workers(workers))) if _has_threadpoolctl() else 1

@@ -176,6 +176,7 @@ def train(cs: CurveSet, options: TrainOptions = TrainOptions(), progress=None, s
         "spread_calibration": spread,
         # the FOM the model emulates: the campaign's mesh level and solver table ({}: defaults)
         "fom": {"mesh": cs.spec.get("mesh"), "solver": {str(k): v for k, v in cs.spec.get("solver", [])},
+                "revision": int(cs.fom_revision),
                 "steps": {str(k): v for k, v in cs.spec.get("steps", [])}}}
     model = dataclasses.replace(model, meta=meta)
     return Trained(model, res, val, tst, time.perf_counter() - t0)

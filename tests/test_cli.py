@@ -49,14 +49,15 @@ def test_simulate_and_fields_commands(tmp_path, capsys):
     out = tmp_path / "run.nc"
     prot = _short_protocol(tmp_path)
     assert main(["simulate", "--mesh", "coarse", "--protocol", str(prot), "--fields", "--quiet",
-                 "--substeps", "4", "--force-tol", "0.5", "--fibre-scheme", "implicit", "--out", str(out)]) == 0
+                 "--substeps", "4", "--force-tol", "0.3", "--volume-tol", "0", "--fibre-scheme", "lagged",
+                 "--fibre-stretch", "end", "--out", str(out)]) == 0
     line = capsys.readouterr().out
     assert "peak force" in line and "xi" in line and "wall time" in line
     with xr.open_dataset(out) as ds:
         assert ds.attrs["status"] == "ok" and "u_r" in ds and "J" in ds
-        assert ds.attrs["viscous_substeps"] == 4 and ds.attrs["step_force_tol_uN"] == 0.5
-        assert ds.attrs["viscous_scheme"] == "implicit"
-        assert ds.attrs["step_volume_tol"] == 0.0                      # off
+        assert ds.attrs["viscous_substeps"] == 4 and ds.attrs["step_force_tol_uN"] == 0.3
+        assert ds.attrs["viscous_scheme"] == "lagged" and ds.attrs["viscous_stretch"] == "end"
+        assert ds.attrs["step_volume_tol"] == 0.0                      # switched off
         assert float(ds.J.isel(step_time=-1).where(ds.element_in_zp == 1).min()) < 0.99
         assert float(ds.force.max()) > 0
     assert main(["fields", str(out), "--out", str(tmp_path / "f")]) == 0

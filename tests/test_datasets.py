@@ -95,6 +95,41 @@ def test_solver_table_splits_into_tolerances_and_stepping(tmp_path):
     assert Stepping(**step).force_tol == 0.5
 
 
+def test_a_zero_tolerance_switches_the_error_control_off_and_old_tables_get_their_defaults():
+    """0 for force_tol / volume_tol is "off" (None); a negative value is refused naming the
+    field and the allowed values. A table of FOM revision 1 or 2 is completed with that
+    revision's defaults (solver_table.FAST), one of revision 3 is itself."""
+    from oomech.fom.solver_table import FAST, of_revision, solver_settings
+    assert solver_settings({"force_tol": 0, "volume_tol": 0.0})[1] == {"force_tol": None, "volume_tol": None}
+    with pytest.raises(InputError, match=r"solver\.force_tol.*or 0 \(off\)"):
+        solver_settings({"force_tol": -1.0})
+    with pytest.raises(InputError, match=r"solver\.viscous_stretch.*end, path"):
+        solver_settings({"viscous_stretch": "start"})
+    acc = {"viscous_substeps": 8, "force_tol": 0.5}
+    old = of_revision(acc, 1)
+    assert old == FAST | acc and old["viscous_scheme"] == "lagged" and old["max_delta_step"] == 0.02
+    assert of_revision(acc, 3) == acc and of_revision(None, 3) == {}
+
+
+def test_the_defaults_are_the_converged_setting_and_are_recorded(tmp_path):
+    """simulate() without solver flags runs the graded mesh, 2 implicit fibre sub-steps
+    along the path, ramp steps of delta 0.005 and the local-error control (FOM revision
+    3), and says so in the attributes; FAST's table restores the old ones."""
+    from oomech.fom import REVISION, protocol
+    from oomech.fom.simulate import simulate
+    from oomech.fom.solver_table import FAST
+    prot = protocol.Protocol("short", np.array([0.0, 1.0]), np.array([0.0, 0.05]))
+    ds = simulate("compression", prot)
+    a = ds.attrs
+    assert REVISION == 3 and a["status"] == "ok" and a["mesh_level"] == "graded"
+    assert (a["viscous_scheme"], a["viscous_substeps"], a["viscous_stretch"]) == ("implicit", 2, "path")
+    assert a["step_force_tol_uN"] == 0.5 and a["step_volume_tol"] == 5e-4
+    assert ds.sizes["step_time"] - 1 >= 10                  # delta 0.05 in steps of at most 0.005
+    b = simulate("compression", prot, mesh="coarse", solver=FAST).attrs
+    assert (b["viscous_scheme"], b["viscous_substeps"], b["viscous_stretch"]) == ("lagged", 1, "end")
+    assert b["step_force_tol_uN"] == 0.0 and b["step_volume_tol"] == 0.0
+
+
 def test_design_is_seeded_and_in_range(tmp_path):
     s = spec_mod.load(write_spec(tmp_path, samples=64))
     a, b = sampling.design(s), sampling.design(s)
@@ -546,10 +581,15 @@ def test_a_committed_reference_sample_regenerates(tmp_path, campaign_dir):
     tag = f"compression_{s.protocols[task.protocol].label}"
     assert str(ds[f"status_{tag}"].values[0]) == "ok"
     # the committed campaigns are FOM revision 1, whose Newton iteration stopped at 1e-9
-    # (revision 2: 1e-6, oomech.tolerances.newton_rtol); at that setting they regenerate
+    # (revision 2: 1e-6, oomech.tolerances.newton_rtol) and whose solver defaults were
+    # solver_table.FAST (revision 3 changed them); at those settings they regenerate
+    import dataclasses
+
+    from oomech.fom.solver_table import FAST
     assert int(ds.attrs.get("fom_revision", 1)) == 1
+    then = dataclasses.replace(s, solver=tuple(sorted((FAST | dict(s.solver)).items())))
     with tolerances.override(newton_rtol=1e-9):
-        assert campaign.run_task(task, s, str(tmp_path))["status"] == "ok"
+        assert campaign.run_task(task, then, str(tmp_path))["status"] == "ok"
     part = xr.open_dataset(next(tmp_path.glob("*.nc")))
     n = int(ds[f"length_{tag}"].values[0])
     assert part.sizes["time"] == n

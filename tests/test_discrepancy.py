@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from oomech.discrepancy import localise, naming
+from oomech.fom.solver_table import FAST
 
 
 def _linear_case(kind, seed=0, bounds=(0.0, 3.0)):
@@ -57,6 +58,11 @@ def short_protocols(tmp_path_factory):
             ("indentation", str(d / "relax.txt"))]
 
 
+#: the FOM of the blind cases, data and workflow alike: the fast integration, as the cases
+#: check the naming on the FOM's own discrete answer (CI's cost: short protocols, coarse mesh)
+BLIND_SOLVER = tuple(sorted(FAST.items()))
+
+
 def blind_data(plan, hidden, seed=10):
     from oomech.calibration import targets as T
     from oomech.datasets import synth
@@ -65,7 +71,7 @@ def blind_data(plan, hidden, seed=10):
     out = []
     for i, (case, prot) in enumerate(plan):
         spec = synth.SynthSpec(n_specimens=1, case=case, protocol=prot, mesh="coarse", seed=seed + i, scatter=(),
-                               D_sd=0.0, t_zp_sd=0.0, force_noise_uN=0.05)
+                               D_sd=0.0, t_zp_sd=0.0, force_noise_uN=0.05, solver=BLIND_SOLVER)
         meas, _ = synth.generate(spec, truth=truth, extra_effect=(lambda p: p.replace(**hidden)) if hidden else None)
         out.append(T.from_measurement(meas))
     return out
@@ -73,7 +79,7 @@ def blind_data(plan, hidden, seed=10):
 
 def check_blind_case(plan, hidden, expected):
     from oomech.discrepancy import workflow
-    res = workflow.run(blind_data(plan, hidden), workflow.Settings(free=("c0", "k_ref")))
+    res = workflow.run(blind_data(plan, hidden), workflow.Settings(free=("c0", "k_ref"), solver=BLIND_SOLVER))
     assert res.answer == expected, res.reason
     assert res.baseline["c0"] == pytest.approx(2.0e4, rel=0.03)
     if hidden:
@@ -104,8 +110,8 @@ def test_fom_volumes_are_measured_like_the_image_data(short_protocols):
     t = blind_data(short_protocols[:1], {})[0]
     assert t.pixel_um is not None
     truth = {"c0": 2.0e4, "k_ref": 8e-13}
-    imaged = workflow.fom_run(t, truth, "coarse", imaging=True)["volume_zp"]
-    exact = workflow.fom_run(t, truth, "coarse", imaging=False)["volume_zp"]
+    imaged = workflow.fom_run(t, truth, "coarse", imaging=True, solver=BLIND_SOLVER)["volume_zp"]
+    exact = workflow.fom_run(t, truth, "coarse", imaging=False, solver=BLIND_SOLVER)["volume_zp"]
     np.testing.assert_allclose(imaged, t.volume_zp, rtol=0, atol=1e-12)
     assert np.max(np.abs(exact - t.volume_zp)) > 1e-5
 
@@ -134,13 +140,13 @@ def test_fom_batches_keep_their_processes_and_the_order_of_the_jobs(short_protoc
     from oomech.discrepancy import workflow
     t = blind_data(short_protocols[:1], {})[0]
     a, b = {"c0": 1.6e4, "k_ref": 8e-13}, {"c0": 2.4e4, "k_ref": 8e-13}
-    with workflow.FOM("coarse", workers=2, imaging=False) as fom:
+    with workflow.FOM("coarse", workers=2, imaging=False, solver=BLIND_SOLVER) as fom:
         first = fom.batch([(t, a), (t, b)])
         pool = fom._pool
         again = fom.batch([(t, b), (t, a)])
         assert fom._pool is pool and fom.runs == 4
     assert fom._pool is None
-    serial = [workflow.fom_run(t, v, "coarse", imaging=False) for v in (a, b)]
+    serial = [workflow.fom_run(t, v, "coarse", imaging=False, solver=BLIND_SOLVER) for v in (a, b)]
     for got, want in ((first[0], serial[0]), (first[1], serial[1]), (again[0], serial[1]), (again[1], serial[0])):
         np.testing.assert_array_equal(got["force"], want["force"])
     assert np.max(np.abs(serial[1]["force"] - serial[0]["force"])) > 0.1 * np.max(np.abs(serial[0]["force"]))

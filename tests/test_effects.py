@@ -131,8 +131,10 @@ def test_damage_softens_the_second_cycle_below_the_previous_maximum():
     def at(ds, time):
         return float(np.interp(time, ds.step_time.values, ds.force_step.values))
     # elastic without damage: both cycles alike; with damage the reloading is softer
-    assert at(base, 5.0) == pytest.approx(at(base, 1.0), rel=0.02)
-    assert at(dam, 5.0) < 0.97 * at(dam, 1.0)
+    # (measured: 1.20 % at the default steps, 1.22 % at ramp steps of delta 0.0025; the old
+    # default steps of delta 0.02 overstated it, 4.0 %)
+    assert at(base, 5.0) == pytest.approx(at(base, 1.0), rel=1e-3)
+    assert at(dam, 5.0) < (1.0 - 0.008) * at(dam, 1.0)
     assert at(dam, 2.0) < at(base, 2.0)              # softening in the first loading too
     zero = simulate("compression", p, {"nu": float("inf"), "damage_max": 0.0}, mesh="coarse")
     np.testing.assert_allclose(zero.force.values, base.force.values, rtol=1e-12, atol=1e-12)

@@ -218,6 +218,9 @@ def test_combine_appends_samples_and_refuses_another_question(toy_campaign, tmp_
     fine = dataclasses.replace(extra, spec=extra.spec | {"mesh": "default"})
     with pytest.raises(InputError, match="mesh"):
         curves.combine(base, fine)
+    older = dataclasses.replace(extra, fom_revision=base.fom_revision - 1)     # other solver defaults
+    with pytest.raises(InputError, match="FOM revision"):
+        curves.combine(base, older)
     t = next(iter(base.phase))
     for rel, ok in ((1e-14, True), (1e-6, False)):       # round-off of the D scaling, or another grid
         moved = dataclasses.replace(extra, phase=extra.phase | {t: extra.phase[t] * (1.0 + rel)})

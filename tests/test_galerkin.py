@@ -9,12 +9,16 @@ from oomech import tolerances
 from oomech.fom import protocol as protocol_mod
 from oomech.fom.parameters import Parameters
 from oomech.fom.simulate import simulate
+from oomech.fom.solver_table import FAST
 from oomech.rom import galerkin, modelfile
 from oomech.rom.regression import Snapshots
 from oomech.surrogate.curves import InputBox
 
 PROT = protocol_mod.Protocol("short", np.array([0.0, 3.0, 8.0]), np.array([0.0, 0.3, 0.3]))
 C0 = (1.2e4, 2.4e4)           # training values (Pa); the held-out one lies between
+#: the snapshots' FOM solver (the ROM integrates with its snapshots' table): the fast one,
+#: as these checks compare the ROM with the FOM's own discrete solution, not the converged one
+SOLVER = FAST
 
 
 def _x(ds):
@@ -32,7 +36,7 @@ def tight_newton():
 
 @pytest.fixture(scope="module")
 def fom_runs():
-    return {c0: simulate("compression", PROT, Parameters({"c0": c0}), mesh="coarse", fields=True)
+    return {c0: simulate("compression", PROT, Parameters({"c0": c0}), mesh="coarse", fields=True, solver=SOLVER)
             for c0 in C0 + (1.7e4,)}
 
 
@@ -45,7 +49,8 @@ def _snapshots(runs, solver=None, case="compression"):
     return Snapshots(f"{case}_short", np.array([[c] for c in C0]), np.array(["train"] * 2),
                      np.stack([x[:ns] for x in X]), {}, np.arange(ns), n_u, n_mu, n_p, box,
                      np.zeros(ns), np.array([0, ns - 1]), {"case": case, "label": "short", "kind": "file",
-                                                           "options": [], "mesh": "coarse", "solver": solver or {}},
+                                                           "options": [], "mesh": "coarse",
+                                                           "solver": SOLVER if solver is None else solver},
                      "test")
 
 
@@ -158,7 +163,7 @@ def test_the_rom_of_the_indentation_case_does_the_same():
     small cap), measured: training parameter to 9e-6 in force, held-out force error 20 %,
     0.50 %, 0.47 % with 2, 6, 20 u and mu modes."""
     prot = protocol_mod.Protocol("short", np.array([0.0, 3.0, 8.0]), np.array([0.0, 0.2, 0.2]))
-    runs = {c0: simulate("indentation", prot, Parameters({"c0": c0}), mesh="coarse", fields=True)
+    runs = {c0: simulate("indentation", prot, Parameters({"c0": c0}), mesh="coarse", fields=True, solver=SOLVER)
             for c0 in C0 + (1.7e4,)}
     rom = galerkin.reduce(_snapshots(runs, case="indentation"), energy=1.0 - 1e-12, max_modes=(80, 40, 10))
     assert rom.case == "indentation"
@@ -174,7 +179,7 @@ def test_the_rom_follows_an_unloading_cycle():
     crawls through contact onset at t = 0.7 s, as on the relaxation in
     benchmarks/rom_galerkin.json, so it is left out)."""
     prot = protocol_mod.Protocol("cycle", np.array([0.0, 3.0, 6.0]), np.array([0.0, 0.3, 0.0]))
-    runs = {c0: simulate("compression", prot, Parameters({"c0": c0}), mesh="coarse", fields=True)
+    runs = {c0: simulate("compression", prot, Parameters({"c0": c0}), mesh="coarse", fields=True, solver=SOLVER)
             for c0 in C0 + (1.7e4,)}
     ref = runs[1.7e4].force_step.values
     assert ref[-1] < 0.2 * ref.max()                       # the unloading really unloads
@@ -291,7 +296,7 @@ def test_one_ecsw_training_serves_several_tolerances(rom):
 def test_rom_integrates_with_the_solver_table_of_its_snapshots():
     # snapshots of the FOM with the fibre update in 4 sub-steps: the ROM records that table
     # and, on the FOM's steps, reproduces a training run only when it uses it too
-    table = {"viscous_substeps": 4}
+    table = SOLVER | {"viscous_substeps": 4}
     runs = {c0: simulate("compression", PROT, Parameters({"c0": c0}), mesh="coarse", fields=True, solver=table)
             for c0 in C0}
     rom = galerkin.reduce(_snapshots(runs, table), energy=1.0 - 1e-12, max_modes=(80, 40, 10))
@@ -299,7 +304,7 @@ def test_rom_integrates_with_the_solver_table_of_its_snapshots():
     ref = runs[C0[0]]
     same = galerkin.simulate(rom, protocol=PROT, params={"c0": C0[0]}, step_times=ref.step_time.values)
     other = galerkin.simulate(rom, protocol=PROT, params={"c0": C0[0]}, step_times=ref.step_time.values,
-                              solver={})
+                              solver=SOLVER)
     assert same.attrs["viscous_substeps"] == 4 and other.attrs["viscous_substeps"] == 1
     assert _force_error(same, ref) < 1e-4
     assert _force_error(other, ref) > 10 * _force_error(same, ref)

@@ -140,8 +140,8 @@ def test_import_refuses_bad_options(tmp_path):
 def test_the_own_experiment_example_imports_and_the_fom_at_its_truth_fits_it(tmp_path):
     """examples/own_experiment: the virtual lab's exports (7 specimens, two protocols of its
     own, trigger offsets recorded as t0_s, baselines, mixed rates, mN and ms) import with the
-    commands a user types, and the FOM at the truth (mean geometry) explains the mean force:
-    R^2 >= 0.995 on both protocols."""
+    commands a user types, and the FOM that made them (coarse mesh, solver_table.FAST) at the
+    truth (mean geometry) explains the mean force: R^2 >= 0.995 on both protocols."""
     import tomllib
 
     from oomech import cli
@@ -149,6 +149,7 @@ def test_the_own_experiment_example_imports_and_the_fom_at_its_truth_fits_it(tmp
     from oomech.fom import mesh
     from oomech.fom.parameters import Parameters
     from oomech.fom.simulate import simulate
+    from oomech.fom.solver_table import FAST
     ex = ROOT / "examples" / "own_experiment"
     truth = tomllib.loads((ex / "truth.toml").read_text())["parameters"]
     starts = {r.split(",")[0]: float(r.split(",")[3]) for r in (ex / "specimens.csv").read_text().split()[1:]}
@@ -163,7 +164,7 @@ def test_the_own_experiment_example_imports_and_the_fom_at_its_truth_fits_it(tmp
             np.testing.assert_allclose(m.trigger_time.values, [starts[s] for s in m.attrs["specimen_labels"].split(", ")])
         t = targets.load(out)
         ds = simulate("compression", str(ex / f"{p}.txt"), Parameters(truth), mesh="coarse",
-                      geometry=mesh.Geometry(float(t.D), float(t.t_zp)))
+                      geometry=mesh.Geometry(float(t.D), float(t.t_zp)), solver=FAST)
         F = np.interp(t.time, ds.time.values, ds.force.values)
         ok = np.isfinite(t.force)
         r2 = 1 - np.sum((t.force[ok] - F[ok]) ** 2) / np.sum((t.force[ok] - t.force[ok].mean()) ** 2)

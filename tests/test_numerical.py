@@ -8,6 +8,7 @@ import pytest
 from oomech.calibration import numerical
 from oomech.fom import protocol
 from oomech.fom.simulate import simulate
+from oomech.fom.solver_table import FAST
 
 
 def test_bisection_splits_every_step():
@@ -15,15 +16,16 @@ def test_bisection_splits_every_step():
 
 
 def test_observed_order_of_the_time_discretisation_on_the_coarse_relaxation():
-    """Bisecting every step of the adaptive run: the differences shrink at an order of
-    about 2/3 (below backward Euler's formal 1; measured 0.67 and 0.65 from four levels),
-    and the error is large against 0.2 uN sensor noise, which is why the calibration
-    counts it."""
+    """Bisecting every step of the adaptive run of the fast integration (solver_table.FAST,
+    the default before FOM revision 3): the differences shrink at an order of about 2/3
+    (below backward Euler's formal 1; measured 0.67 and 0.65 from four levels), and the
+    error is large against 0.2 uN sensor noise, which is why the calibration counts it."""
     prot = protocol.relaxation(141.0)
-    base = simulate("compression", prot, mesh="coarse")
+    base = simulate("compression", prot, mesh="coarse", solver=FAST)
     t = base.step_time.values[1:]
-    half = simulate("compression", prot, mesh="coarse", step_times=numerical.bisected(t))
-    quarter = simulate("compression", prot, mesh="coarse", step_times=numerical.bisected(numerical.bisected(t)))
+    half = simulate("compression", prot, mesh="coarse", step_times=numerical.bisected(t), solver=FAST)
+    quarter = simulate("compression", prot, mesh="coarse", step_times=numerical.bisected(numerical.bisected(t)),
+                       solver=FAST)
 
     def at_base(ds):
         return np.interp(t, ds.step_time.values, ds.force_step.values)
@@ -57,14 +59,15 @@ def test_fibre_substeps_remove_most_of_the_hold_time_error():
     is what makes the early hold's time error large: with 8 sub-steps per step (each
     lagging it over dt/8) the force difference between the adaptive steps and their
     bisection, on the 10 Hz output over a 16 s ramp and 10 s hold, falls from 1.6 to
-    0.24 uN RMS (measured; 9x on the full relaxation against a common reference)."""
-    from oomech import tolerances
+    0.24 uN RMS (measured; 9x on the full relaxation against a common reference). The
+    lagged factor and these steps are solver_table.FAST's, the default before revision 3."""
     prot = protocol.relaxation(141.0, hold=10.0)
     rms = {}
     for m in (1, 8):
-        with tolerances.override(viscous_substeps=m):
-            base = simulate("compression", prot, mesh="coarse")
-            half = simulate("compression", prot, mesh="coarse", step_times=numerical.bisected(base.step_time.values[1:]))
+        tab = FAST | {"viscous_substeps": m}
+        base = simulate("compression", prot, mesh="coarse", solver=tab)
+        half = simulate("compression", prot, mesh="coarse", step_times=numerical.bisected(base.step_time.values[1:]),
+                        solver=tab)
         assert base.attrs["viscous_substeps"] == m
         rms[m] = float(np.sqrt(np.mean((base.force.values - half.force.values) ** 2)))
     assert rms[1] > 0.5                       # uN: large against sensor noise
@@ -107,11 +110,12 @@ def _order_of_bisections(scheme):
 
     base = protocol.relaxation(142.71)
     prot = protocol.Protocol("r", [0.0, base.times[1], base.times[1] + 30.0], base.delta)
-    grid = simulate("compression", prot, mesh="coarse", solver={"viscous_scheme": "implicit"}).step_time.values[1:]
+    one = {"viscous_scheme": "implicit", "viscous_substeps": 1}
+    grid = simulate("compression", prot, mesh="coarse", solver=FAST | one).step_time.values[1:]
     runs = []
     for _ in range(3):
         runs.append(simulate("compression", prot, Parameters({"nu": float("inf")}), mesh="coarse",
-                             solver={"viscous_scheme": "implicit", "time_scheme": scheme}, step_times=grid))
+                             solver=one | {"time_scheme": scheme}, step_times=grid))
         grid = bisected(grid)
     t = runs[-1].time.values
     t = t[t > base.times[1] + 0.5]                     # past the ramp's end, a kink in time

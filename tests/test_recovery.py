@@ -19,11 +19,17 @@ def recovered():
     from oomech.pipeline import TRUTH
     from oomech.surrogate import modelfile
 
+    from oomech.surrogate.model import fom_solver
+
     sur = modelfile.load(SUR)
+    # data and verification from the FOM the surrogate learned (its campaign's solver at
+    # the FOM revision that made it), so that the check is of the recovery, not of the model
+    solver = fom_solver(sur.meta)
     spec = synth.SynthSpec(n_specimens=1, case="compression", protocol="relaxation", mesh="coarse", seed=5,
-                           scatter=(), D_sd=0.0, t_zp_sd=0.0, force_noise_uN=0.2)
+                           scatter=(), D_sd=0.0, t_zp_sd=0.0, force_noise_uN=0.2, solver=tuple(sorted(solver.items())))
     meas, _ = synth.generate(spec, truth=Parameters(TRUTH))
-    return workflow.run(sur, [targets.from_measurement(meas)], verify="fom", mesh="coarse", max_refine=2), TRUTH
+    return workflow.run(sur, [targets.from_measurement(meas)], verify="fom", mesh="coarse", max_refine=2,
+                        solver=solver), TRUTH
 
 
 @pytest.mark.slow

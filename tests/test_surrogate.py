@@ -152,7 +152,8 @@ def test_save_load_gives_identical_predictions(trained, toy, tmp_path):
     for k in a:
         assert np.array_equal(a[k], b[k])
     assert back.meta["dataset_hash"] == toy.spec_hash
-    assert back.meta["fom"] == {"mesh": toy.spec["mesh"], "solver": {}, "steps": {}}     # the FOM it emulates
+    assert back.meta["fom"] == {"mesh": toy.spec["mesh"], "solver": {}, "steps": {},    # the FOM it emulates
+                                "revision": toy.fom_revision}
 
 
 def test_dataset_schema_matches_the_fom(trained, toy):

@@ -45,20 +45,24 @@ def test_a_hidden_effect_changes_the_data_but_is_never_written(tmp_path):
 
 def test_synth_takes_the_fom_solver_table_into_the_record_only(tmp_path, capsys):
     """Virtual oocytes on the accurate time integration (--substeps, the local-error
-    control): the same specimens as the default integration, measured differently by the
-    default's time-discretisation error; the table goes to the record, not the data."""
+    control): the same specimens as the fast integration (solver_table.FAST, spelled as
+    options), measured differently by its time-discretisation error; the table goes to the
+    record, not the data."""
     import json
     prot = tmp_path / "ramp.csv"
     prot.write_text("0, 0\n3, 0.3\n5, 0.3\n")
     plain, acc, rec = tmp_path / "plain.nc", tmp_path / "acc.nc", tmp_path / "rec.json"
     args = ["synth", "--n", "1", "--protocol", str(prot), "--noise", "0", "--seed", "3"]
-    assert main(args + ["--out", str(plain)]) == 0
+    assert main(args + ["--out", str(plain), "--substeps", "1", "--fibre-scheme", "lagged", "--fibre-stretch", "end",
+                        "--force-tol", "0", "--volume-tol", "0"]) == 0
     assert main(args + ["--out", str(acc), "--substeps", "8", "--force-tol", "0.5", "--volume-tol", "5e-4",
                         "--record", str(rec)]) == 0
     with xr.open_dataset(plain) as a, xr.open_dataset(acc) as b:
         assert float(a.D[0]) == float(b.D[0])                      # the same specimen
         diff = float(np.abs(b.force - a.force).max()) / float(a.force.max())
-        assert 1e-3 < diff < 0.2, diff
+        # both at the default ramp steps: the fibre update alone moves them (measured 7.1e-4
+        # of the peak; the same table in both would give 0)
+        assert 1e-4 < diff < 0.2, diff
         assert "substeps" not in str(b.attrs) and "tol" not in str(b.attrs)
     assert dict(json.loads(rec.read_text())["spec"]["solver"]) == {"viscous_substeps": 8, "force_tol": 0.5,
                                                                  "volume_tol": 5e-4}

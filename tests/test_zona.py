@@ -176,7 +176,7 @@ def test_update_converges_in_long_holds_after_large_stretch(law, scheme):
     pref = law.phi * law.c0 / (law.N * law.nu)
     for a, dt in steps:
         F = np.eye(3) + a * (F1 - np.eye(3))
-        with tolerances.override(viscous_scheme=scheme):
+        with tolerances.override(viscous_scheme=scheme, viscous_substeps=1):
             r = law.response(F, M, fam, s, dt)
         assert r.converged.all() and np.isfinite(r.s).all() and np.isfinite(r.A).all()
         # each family's residual changes sign within a relative 1e-10 of s (r is

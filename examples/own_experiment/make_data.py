@@ -6,8 +6,8 @@ Seven compressed oocytes, each with its own diameter, zona thickness and matrix 
 * ``ramp_hold.txt``: 2 um/s to delta = 0.5, then a 120 s hold;
 * ``slow_cycle.txt``: 0.5 um/s to delta = 0.4 and back.
 
-For each specimen and protocol the full-order model (coarse mesh, default integration)
-gives the force and the ZP / OP volumes; the lab's recorder adds what real exports have:
+For each specimen and protocol the full-order model (coarse mesh, the fast integration
+``solver_table.FAST``, which was the default when the data were made) gives the force and the ZP / OP volumes; the lab's recorder adds what real exports have:
 a trigger offset (the recorder starts 1-5 s before the loading, a pre-trigger per specimen that
 the specimens table records as ``t0_s``), a force baseline offset,
 sensor noise (0.3 uN), a sampling rate of its own per specimen (10, 20 or 25 Hz, time in
@@ -48,6 +48,7 @@ def main(argv=None):
     from oomech.fom import mesh
     from oomech.fom.parameters import Parameters
     from oomech.fom.simulate import simulate
+    from oomech.fom.solver_table import FAST
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(HERE))
@@ -76,7 +77,7 @@ def main(argv=None):
         params = Parameters(dict(base, c0=c0))
         for name in PROTOCOLS:
             ds = simulate("compression", str(out / f"{name}.txt"), params, mesh="coarse",
-                          geometry=mesh.Geometry(D, t_zp))
+                          geometry=mesh.Geometry(D, t_zp), solver=FAST)
             if ds.attrs["status"] != "ok":
                 raise RuntimeError(f"{label} {name}: {ds.attrs['reason']}")
             t_model, F_model = ds.step_time.values, ds.force_step.values

@@ -165,7 +165,9 @@ def add_parsers(sub) -> None:
                    help="relaxation, cyclic, or a file of (time s, delta) breakpoints")
     s.add_argument("--params", help="TOML file of parameters (SI units)")
     s.add_argument("--set", action="append", metavar="NAME=VALUE", help="override one parameter (SI)")
-    s.add_argument("--mesh", choices=list(MESH_LEVELS), default="default")
+    s.add_argument("--mesh", choices=list(MESH_LEVELS), default="graded",
+                   help="mesh level (default %(default)s: the default mesh's equator half and layers, the pole half "
+                        "halved)")
     s.add_argument("--D", type=float, default=142.71, help="outer diameter, um")
     s.add_argument("--t-zp", dest="t_zp", type=float, default=14.43, help="zona thickness, um")
     s.add_argument("--penalty", type=float, default=1.0, help="contact penalty, MPa/um")
