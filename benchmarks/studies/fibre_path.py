@@ -15,7 +15,7 @@ setting. Graded mesh, the candidate integration of issue 45, scored against the
 committed references.
 
     python benchmarks/studies/fibre_path.py --out benchmarks/studies/fibre_path.json
-    python benchmarks/studies/fibre_path.py --variants NAME,NAME --merge
+    python benchmarks/studies/fibre_path.py --variants "NAME;NAME" --merge
 """
 from __future__ import annotations
 
@@ -60,11 +60,11 @@ def main(argv=None):
     from oomech import io
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--variants", default="all")
+    ap.add_argument("--variants", default="all", help="semicolon-separated names (default all)")
     ap.add_argument("--out", default="benchmarks/studies/fibre_path.json")
     ap.add_argument("--merge", action="store_true", help="keep the other variants of an existing --out")
     a = ap.parse_args(argv)
-    names = list(VARIANTS) if a.variants == "all" else a.variants.split(",")
+    names = list(VARIANTS) if a.variants == "all" else a.variants.split(";")
     old = json.loads(Path(a.out).read_text()) if a.merge and Path(a.out).is_file() else {}
     rows = dict(old.get("variants", {}))
     for name in names:
