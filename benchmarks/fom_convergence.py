@@ -49,6 +49,7 @@ import numpy as np
 log = logging.getLogger("fom_convergence")
 HERE = Path(__file__).resolve().parent
 REF_DIR = HERE / "fom_convergence"
+PART_DIR = REF_DIR / "partial"
 
 #: Table 1 and points of the reference campaign's box (datasets/reference/gridded/spec.toml):
 #: the fibres relax fastest at small nu, large c_fd and beta = -200 (X grows fastest), and
@@ -126,13 +127,14 @@ def _split(point: dict):
     return v, geo
 
 
-def _run(case, protocol, point, mesh=None, solver=None, step_times=None):
+def _run(case, protocol, point, mesh=None, solver=None, step_times=None, max_wall=3600.0):
     from oomech.fom.parameters import Parameters
     from oomech.fom.simulate import simulate
     params, geo = _split(point)
     kw = {} if mesh is None else {"mesh": mesh}
     t0 = time.process_time()
-    ds = simulate(case, protocol, Parameters(params), geometry=geo, solver=solver, step_times=step_times, **kw)
+    ds = simulate(case, protocol, Parameters(params), geometry=geo, solver=solver, step_times=step_times,
+                  max_wall=max_wall, **kw)
     cpu = time.process_time() - t0
     if ds.attrs["status"] != "ok":
         raise RuntimeError(f"{case} {protocol} {point}: {ds.attrs.get('reason')}")
@@ -153,6 +155,33 @@ def _diff(a, b):
     return {"force_error_max_pct": float(100 * np.max(np.abs(dF)) / peak),
             "force_error_rms_uN": float(np.sqrt(np.mean(dF ** 2))),
             "volume_zp_error_max_pp": float(100 * np.max(np.abs(Va - Vb)))}
+
+
+def _stage(tag, case, protocol, point, mesh, solver, step_times=None):
+    """One run of a reference build, as (curves, step times, CPU s), kept in
+    ``REF_DIR/partial/<tag>.npz`` so that a stopped build resumes at the run it reached (a
+    file made with other settings or steps is recomputed). No wall-time limit: the fine
+    mesh's runs take hours here."""
+    import hashlib
+
+    from oomech import tolerances
+    key = json.dumps({"mesh": mesh, "solver": solver, "stretch": tolerances.get().viscous_stretch,
+                      "scheme": tolerances.get().viscous_scheme,
+                      "steps": None if step_times is None else hashlib.sha256(np.asarray(step_times, float).tobytes())
+                      .hexdigest()}, sort_keys=True)
+    path = PART_DIR / f"{tag}.npz"
+    if path.exists():
+        with np.load(path, allow_pickle=False) as z:
+            if str(z["key"]) == key:
+                log.info("%s: kept from an earlier build", path.name)
+                return (z["t"], z["F"], z["V"], z["Vop"]), z["steps"], float(z["cpu"])
+    ds, cpu = _run(case, protocol, point, mesh=mesh, solver=solver, step_times=step_times, max_wall=None)
+    c = _curves(ds)
+    PART_DIR.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez_compressed(tmp, key=key, t=c[0], F=c[1], V=c[2], Vop=c[3], steps=ds.step_time.values, cpu=cpu)
+    tmp.replace(path)
+    return c, ds.step_time.values, cpu
 
 
 def _ref_path(point, case, protocol) -> Path:
@@ -181,16 +210,17 @@ def build_reference(point: str, case: str, protocol: str, a) -> Path:
     # the base grid: the step control before FOM revision 3 (ramp steps of delta 0.02, no
     # local-error control), as for the references built before it
     base = {"viscous_substeps": m, "max_delta_step": 0.02, "force_tol": 0, "volume_tol": 0}
-    ds, cpu["base"] = _run(case, protocol, pt, mesh=mesh, solver=base)
-    steps = ds.step_time.values[1:]
+    tag = f"{point}_{case}_{protocol}"
+    _, st, cpu["base"] = _stage(f"{tag}_base", case, protocol, pt, mesh, base)
+    steps = st[1:]
     for _ in range(a.ref_first_bisection):
         steps = bisected(steps)
     levels = []
     for k in range(3):
         log.info("%s: level %d (%d steps)", name, k, steps.size)
-        ds, cpu[f"level_{k}"] = _run(case, protocol, pt, mesh=mesh, solver={"viscous_substeps": m},
-                                     step_times=steps)
-        levels.append((_curves(ds), steps))
+        cur, _, cpu[f"level_{k}"] = _stage(f"{tag}_level{k}", case, protocol, pt, mesh, {"viscous_substeps": m},
+                                           steps)
+        levels.append((cur, steps))
         steps = bisected(steps)
     L = [lv[0] for lv in levels]
     tq = L[2][0]
@@ -206,13 +236,12 @@ def build_reference(point: str, case: str, protocol: str, a) -> Path:
     # the default mesh), the default -> fine change added to the time reference
     acc = dict(ACCURATE) | {"max_delta_step": 0.02}
     log.info("%s: mesh correction, default mesh on the accurate integration", name)
-    dd, cpu["mesh_default"] = _run(case, protocol, pt, mesh="default", solver=acc)
-    grid_a = dd.step_time.values[1:]
+    d, st, cpu["mesh_default"] = _stage(f"{tag}_mesh_default", case, protocol, pt, "default", acc)
+    grid_a = st[1:]
     sub = {"viscous_substeps": acc["viscous_substeps"]}
     log.info("%s: mesh correction, fine mesh on the same %d steps", name, grid_a.size)
-    df, cpu["mesh_fine"] = _run(case, protocol, pt, mesh="fine", solver=sub, step_times=grid_a)
-    dc, cpu["mesh_coarse"] = _run(case, protocol, pt, mesh="coarse", solver=sub, step_times=grid_a)
-    c, d, f = _curves(dc), _curves(dd), _curves(df)
+    f, _, cpu["mesh_fine"] = _stage(f"{tag}_mesh_fine", case, protocol, pt, "fine", sub, grid_a)
+    c, _, cpu["mesh_coarse"] = _stage(f"{tag}_mesh_coarse", case, protocol, pt, "coarse", sub, grid_a)
     on_t = lambda cur, i: np.interp(t, cur[0], cur[i])        # noqa: E731
     if mesh == "default":
         dF, dV, dVop = (on_t(f, i) - on_t(d, i) for i in (1, 2, 3))
@@ -244,6 +273,8 @@ def build_reference(point: str, case: str, protocol: str, a) -> Path:
                      coords={"time": ("time", t, {"units": "s", "long_name": "time"})}, attrs=meta)
     enc = {v: {"zlib": True, "complevel": 6} for v in ("force", "volume_zp", "volume_op")}
     io.write_netcdf(out, path, encoding=enc)
+    for part in PART_DIR.glob(f"{tag}_*.npz"):          # the curve is done: its runs are not needed
+        part.unlink()
     log.info("%s: written (%.0f s CPU)", path.name, meta["cpu_s"])
     return path
 
