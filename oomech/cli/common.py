@@ -34,20 +34,20 @@ def solver_options():
 
 def add_solver_options(s):
     s.add_argument("--substeps", type=int, default=None,
-                   help="sub-steps of the fibre update per time step (default 1; 8 for accurate holds)")
+                   help="sub-steps of the fibre update per time step (default 2)")
     s.add_argument("--fibre-scheme", dest="fibre_scheme", choices=("lagged", "implicit"), default=None,
-                   help="fibre update: the stretch-ratio factor X at the start (lagged, the default) or the end "
-                        "(implicit, backward Euler in 1/X) of each sub-step")
-    s.add_argument("--fibre-stretch", dest="fibre_stretch", choices=("end", "path"), default=None,
-                   help="fibre sub-steps at the end-of-step stretch (end, the default) or along the step's "
-                        "stretch path (path: more sub-steps then also follow the loading)")
+                   help="fibre update: the stretch-ratio factor X at the end (implicit, backward Euler in 1/X, the "
+                        "default) or the start (lagged, before FOM revision 3) of each sub-step")
+    s.add_argument("--fibre-stretch", dest="fibre_stretch", choices=("path", "end"), default=None,
+                   help="fibre sub-steps along the step's stretch path (path, the default: more sub-steps also "
+                        "follow the loading) or at the end-of-step stretch (end, before FOM revision 3)")
     s.add_argument("--time-scheme", dest="time_scheme", choices=("backward_euler", "bdf2"), default=None,
                    help="time integration: backward Euler (first order, the default) or variable-step BDF2 (second "
-                        "order; with --fibre-scheme implicit and one sub-step)")
+                        "order; with --fibre-scheme implicit and --substeps 1)")
     s.add_argument("--force-tol", dest="force_tol", type=float, default=None,
-                   help="local-error step control: largest local error of the force per step, uN (default off)")
+                   help="local-error step control: largest local error of the force per step, uN (default 0.5; 0: off)")
     s.add_argument("--volume-tol", dest="volume_tol", type=float, default=None,
-                   help="local-error step control: largest local error of the volumes per step, V/V0 (default off)")
+                   help="local-error step control: largest local error of the volumes per step, V/V0 (default 5e-4; 0: off)")
 
 
 def max_wall(value, flag):
