@@ -155,6 +155,16 @@ class CellProblem:
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             return self._evaluate(x, state, time, jacobian, s_guess, element_residuals)
 
+    def _step_start_F(self, state: State):
+        """The ZP points' deformation gradient at the step's start (the path of the fibre
+        sub-steps), computed once per committed state, not at every Newton iteration."""
+        cached = getattr(self, "_F_n", None)
+        if cached is None or cached[0] is not state.x:
+            zp = self.spaces.zp
+            cached = (state.x, forms.deformation_gradient(zp.Bu, state.x[zp.udofs])[1].reshape(-1, 3, 3))
+            self._F_n = cached
+        return cached[1]
+
     def _evaluate(self, x, state: State, time: float, jacobian: bool, s_guess=None,
                   element_residuals: bool = False) -> Evaluation:
         t_start = _time.perf_counter()
@@ -171,8 +181,7 @@ class CellProblem:
         ne, nq = zp.shape
         nf = self.families.n
         tc = _time.perf_counter()
-        F_n = forms.deformation_gradient(zp.Bu, state.x[zp.udofs])[1].reshape(-1, 3, 3) \
-            if self.zona.follows_path() else None
+        F_n = self._step_start_F(state) if self.zona.follows_path() else None
         r = self.zona.response(F.reshape(-1, 3, 3), self.M.reshape(-1, nf, 3), self.families,
                                state.s.reshape(-1, nf), dt,
                                None if s_guess is None else s_guess.reshape(-1, nf), F_n)
