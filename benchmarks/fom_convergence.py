@@ -108,6 +108,13 @@ SETTINGS = {
     "implicit4-path-ramp0.005-tol0.5-graded": ("graded", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 4,
                                                           "viscous_stretch": "path", "max_delta_step": 0.005,
                                                           "force_tol": 0.5, "volume_tol": 5e-4}),
+    # ramp steps doubled back with the path sub-steps (fewer steps: the ramp cap sets most of them)
+    "implicit2-path-ramp0.01-tol0.5-graded": ("graded", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 2,
+                                                         "viscous_stretch": "path", "max_delta_step": 0.01,
+                                                         "force_tol": 0.5, "volume_tol": 5e-4}),
+    "implicit4-path-ramp0.01-tol0.5-graded": ("graded", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 4,
+                                                         "viscous_stretch": "path", "max_delta_step": 0.01,
+                                                         "force_tol": 0.5, "volume_tol": 5e-4}),
     "implicit2-ramp0.01-tol0.5-graded": ("graded", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 2,
                                                     "max_delta_step": 0.01, "force_tol": 0.5, "volume_tol": 5e-4}),
     "implicit2-tol0.5-graded": ("graded", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 2, "force_tol": 0.5,
@@ -118,6 +125,29 @@ SETTINGS = {
     "implicit1-ramp0.0025-default": ("default", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 1,
                                                  "max_delta_step": 0.0025}),
 }
+
+#: settings whose FOM steps lie on a fixed grid (datasets.grid rules, as a campaign's
+#: [steps] table): the defaults' integration without the adaptive control, whose step
+#: sequence moves with the parameters (benchmarks/step_jitter.py)
+STEP_RULES = {
+    "defaults-grid120": {"rate": 0.15, "min_points": 120, "hold_points": 60, "hold_first": 0.05, "move_first": 0.05},
+    "defaults-grid60": {"rate": 0.15, "min_points": 60, "hold_points": 60, "hold_first": 0.05, "move_first": 0.05},
+    "defaults-grid120h80": {"rate": 0.15, "min_points": 120, "hold_points": 80, "hold_first": 0.05, "move_first": 0.05},
+    "defaults-grid120h80f02": {"rate": 0.15, "min_points": 120, "hold_points": 80, "hold_first": 0.02,
+                               "move_first": 0.02},
+    "defaults-grid96": {"rate": 0.15, "min_points": 96, "hold_points": 60, "hold_first": 0.05, "move_first": 0.05},
+    "defaults-grid160": {"rate": 0.15, "min_points": 160, "hold_points": 80, "hold_first": 0.05, "move_first": 0.05},
+}
+for _name in STEP_RULES:
+    SETTINGS[_name] = (None, None)
+
+
+def _grid_steps(name, case, protocol, point):
+    """The step times of a STEP_RULES setting on the protocol of ``point``'s specimen."""
+    from oomech.datasets import grid
+    from oomech.fom import protocol as protocol_mod
+    prot = protocol_mod.named(protocol, _split(point)[1].D)
+    return grid.times(prot, grid.unit_nodes(prot, grid.GridRule(**STEP_RULES[name])))
 
 
 def _split(point: dict):
@@ -324,14 +354,16 @@ def cmd_score(a):
                 if ref is None:
                     log.warning("no reference for %s %s %s (run 'reference' first)", point, case, protocol)
                     continue
-                ds, cpu = _run(case, protocol, POINTS[point], mesh=mesh, solver=tab)
+                steps = _grid_steps(name, case, protocol, POINTS[point]) if name in STEP_RULES else None
+                ds, cpu = _run(case, protocol, POINTS[point], mesh=mesh, solver=tab, step_times=steps)
                 r = _diff(_curves(ds), ref[0]) | {"cpu_s": cpu, "steps": int(ds.step_time.size - 1),
                                                   "newton_iterations_per_step": float(ds.attrs["newton_iterations_per_step"])}
                 r["within_limits"] = bool(r["force_error_max_pct"] <= 1.0 and r["volume_zp_error_max_pp"] <= 0.3)
                 rows[f"{point}/{case}_{protocol}"] = r
                 log.info("%s %s/%s_%s: %s", name, point, case, protocol, r)
         if rows:
-            out["settings"][name] = {"mesh": mesh, "solver": tab, "curves": rows}
+            out["settings"][name] = {"mesh": mesh, "solver": tab, "curves": rows} | (
+                {"steps": STEP_RULES[name]} if name in STEP_RULES else {})
     if a.merge and Path(a.out).is_file():
         # curves scored earlier (other references, other runs) are kept where this run has none
         old = json.loads(Path(a.out).read_text())

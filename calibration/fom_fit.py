@@ -20,6 +20,7 @@ import numpy as np
 
 from oomech.calibration import models, objective as objective_mod, search, uncertainty
 from oomech.errors import InputError
+from oomech.workers import Workers, default_count
 
 log = logging.getLogger(__name__)
 
@@ -81,7 +82,7 @@ def _box(free, held, bounds):
 
 def calibrate(targets, free=("c0", "k_ref"), held=None, bounds=None, objective=objective_mod.Objective(),
               mesh: str = "coarse", solver=None, start=None, max_nfev: int = 30, diff_step: float = 1e-3,
-              passes: int = 1, progress=None) -> FomCalibration:
+              passes: int = 1, progress=None, workers: int | None = None) -> FomCalibration:
     """Fit ``free`` to ``targets`` (calibration.targets.Target) with the FOM; see the
     module docstring. ``held``: values of other parameters (default Table 1);
     ``bounds``: name -> (low, high), default :data:`DEFAULT_BOUNDS`; ``start``: name ->
@@ -108,7 +109,12 @@ def calibrate(targets, free=("c0", "k_ref"), held=None, bounds=None, objective=o
     start = dict(start or {})
     x0 = {n: float(np.clip(start.get(n, defaults([n])[n]), *sorted(bounds[n]))) for n in free}
     u0 = space.unit_of(x0)
-    base = models.FomModel(box, targets, space, mesh=mesh, progress=progress, solver=solver)
+    with Workers(default_count() if workers is None else workers) as pool:
+        base = models.FomModel(box, targets, space, mesh=mesh, progress=progress, solver=solver, workers=pool)
+        return _fit(base, targets, objective, space, box, free, u0, passes, diff_step, max_nfev, t0)
+
+
+def _fit(base, targets, objective, space, box, free, u0, passes, diff_step, max_nfev, t0) -> FomCalibration:
     u, runs = u0, 0
     for k in range(passes):
         # the steps the adaptive control takes at the current point, frozen: smooth in the

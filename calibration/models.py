@@ -13,6 +13,7 @@ import logging
 import numpy as np
 
 from oomech.errors import InputError
+from oomech.workers import Workers
 
 log = logging.getLogger(__name__)
 
@@ -103,36 +104,74 @@ class SurrogateModel:
         return out
 
 
+_SPACES = {}
+
+
+def fom_run(values: dict, t, mesh: str, imaging: bool, solver: dict, step_times):
+    """One FOM run for target ``t`` at the parameter ``values``: (its Dataset without
+    fields, the curves at the target's times). A module-level function, so that worker
+    processes can run it. ``imaging``: volumes measured on pixelised images like the
+    target's (when it has ``pixel_um``)."""
+    from oomech.datasets import synth
+    from oomech.fom import mesh as mesh_mod, protocol as protocol_mod, spaces
+    from oomech.fom.parameters import Parameters
+    from oomech.fom.simulate import simulate
+
+    geo = mesh_mod.Geometry(t.D, t.t_zp)
+    fields = bool(imaging and getattr(t, "pixel_um", None) is not None)
+    ds = simulate(t.case, protocol_mod.named(t.protocol, t.D), Parameters(values), mesh=mesh, geometry=geo,
+                  fields=fields, solver=solver, step_times=step_times)
+    if ds.attrs["status"] != "ok":
+        log.warning("FOM run at %s failed: %s (using what converged)", values, ds.attrs["reason"])
+    ts = ds.step_time.values
+    d = {}
+    for q, tt in (("force", t.time), ("volume_zp", t.image_time), ("volume_op", t.image_time)):
+        v = np.interp(tt, ts, ds[f"{q}_step"].values)
+        v[tt > ts[-1] + 1e-9] = np.nan         # beyond what converged
+        d[q] = v
+    if fields:
+        key = (t.case, t.D, t.t_zp, mesh)
+        if key not in _SPACES:
+            _SPACES[key] = spaces.build_spaces(mesh_mod.build(t.case, geo, mesh))
+        iv = synth.imaged_volumes(ds, _SPACES[key], t.image_time, t.pixel_um)
+        d["volume_zp"], d["volume_op"] = iv[:, 0], iv[:, 1]
+        ds = ds.drop_vars([v for v in ds.data_vars if "node" in ds[v].dims])
+    return ds, d
+
+
 class FomModel:
     """The full model at the same unit vectors (one simulation per row and target)."""
     name = "fom"
 
     def __init__(self, box, targets, space: ParameterSpace, mesh="coarse", progress=None, imaging=True,
-                 step_times=None, solver=None):
+                 step_times=None, solver=None, workers=None):
         """``imaging``: for targets whose volumes come from images (``pixel_um``), the FOM's
         volumes are measured the same way (torus cubature on pixelised images), so model
         and data share the measurement operator and its systematic error. ``step_times``:
         per target, the times to march on (None: the adaptive step control); see
         :meth:`frozen_steps`. ``solver``: the solver table of every run (as a campaign's
-        [solver]; ``simulate(..., solver=...)``), so the FOM is the one a surrogate learned."""
+        [solver]; ``simulate(..., solver=...)``), so the FOM is the one a surrogate learned.
+        ``workers``: a :class:`oomech.workers.Workers` pool that runs the rows and targets
+        of a batch (a finite-difference Jacobian) in parallel, shared by the copies this
+        model derives (None: one process)."""
         from oomech.fom.solver_table import solver_settings
 
         solver_settings(solver)                     # validated now, not at the first run
         self.solver = dict(solver or {})
         self.box = box
         self.imaging = bool(imaging)
-        self._spaces = {}
         self.targets = list(targets)
         self.space = space
         self.mesh = mesh
         self.n_evals = 0
         self.progress = progress
         self.step_times = tuple(step_times) if step_times is not None else (None,) * len(self.targets)
+        self.workers = workers if workers is not None else Workers(1)
         self.runs = []            # (u, target tag, Dataset) of every run, for the reports
 
     def _derived(self, **kw) -> "FomModel":
         args = dict(mesh=self.mesh, progress=self.progress, imaging=self.imaging, step_times=self.step_times,
-                    solver=self.solver)
+                    solver=self.solver, workers=self.workers)
         return FomModel(self.box, self.targets, self.space, **dict(args, **kw))
 
     def on_steps(self, step_times) -> "FomModel":
@@ -144,7 +183,7 @@ class FomModel:
         return self._derived(mesh=mesh)
 
     def with_exact_volumes(self) -> "FomModel":
-        """A copy whose volumes are the exact FE ones (no imaging), sharing nothing mutable."""
+        """A copy whose volumes are the exact FE ones (no imaging); it shares only the worker pool."""
         return self._derived(imaging=False)
 
     def frozen_steps(self, u) -> "FomModel":
@@ -154,58 +193,39 @@ class FomModel:
         of chi^2 units at 0.2 uN sensor noise) when a parameter changes a little; on
         frozen steps they are smooth, as finite differences and trust regions need. A
         target whose run at ``u`` failed keeps the adaptive control."""
-        probe = FomModel(self.box, self.targets, self.space, mesh=self.mesh, imaging=False, solver=self.solver)
-        grids = []
-        for t in self.targets:
-            ds = probe.simulate(u, t)
-            grids.append(ds.step_time.values.copy() if ds.attrs["status"] == "ok" else None)
+        n = len(self.targets)
+        out = self.workers.map(fom_run, [self._values(u, t) for t in self.targets], self.targets, [self.mesh] * n,
+                               [False] * n, [self.solver] * n, [None] * n)
+        grids = [ds.step_time.values.copy() if ds.attrs["status"] == "ok" else None for ds, _ in out]
         return self.on_steps(grids)
 
-    def simulate(self, u, t):
-        from oomech.fom import mesh as mesh_mod
-        from oomech.fom import protocol as protocol_mod
-        from oomech.fom.parameters import Parameters
-        from oomech.fom.simulate import simulate
+    def _values(self, u, t) -> dict:
+        X = self.space.rows(np.atleast_2d(u), {"D": t.D, "t_zp": t.t_zp})[0]
+        return {n: float(v) for n, v in zip(self.box.names, X) if n not in ("D", "t_zp")}
 
-        geo = {"D": t.D, "t_zp": t.t_zp}
-        X = self.space.rows(np.atleast_2d(u), geo)[0]
-        vals = {n: float(v) for n, v in zip(self.box.names, X) if n not in ("D", "t_zp")}
-        prot = protocol_mod.named(t.protocol, t.D)
-        ds = simulate(t.case, prot, Parameters(vals), mesh=self.mesh, geometry=mesh_mod.Geometry(t.D, t.t_zp),
-                      fields=self.imaging and t.pixel_um is not None, solver=self.solver,
-                      step_times=next(g for x, g in zip(self.targets, self.step_times) if x is t))
-        if ds.attrs["status"] != "ok":
-            log.warning("FOM run at %s failed: %s (using what converged)", vals, ds.attrs["reason"])
+    def _steps_of(self, t):
+        return next(g for x, g in zip(self.targets, self.step_times) if x is t)
+
+    def simulate(self, u, t):
+        """The FOM's Dataset at ``u`` for target ``t`` (recorded in :attr:`runs`)."""
+        ds = fom_run(self._values(u, t), t, self.mesh, False, self.solver, self._steps_of(t))[0]
         self.runs.append((np.array(u, float), t.tag, ds))
         return ds
 
-    def _imaged(self, ds, t):
-        """Image volumes of the run measured like the data (same pixel size)."""
-        from oomech.datasets import synth
-        from oomech.fom import mesh as mesh_mod, spaces
-
-        key = (t.case, t.D, t.t_zp)
-        if key not in self._spaces:
-            self._spaces[key] = spaces.build_spaces(mesh_mod.build(t.case, mesh_mod.Geometry(t.D, t.t_zp), self.mesh))
-        return synth.imaged_volumes(ds, self._spaces[key], t.image_time, t.pixel_um)
-
     def predict(self, U) -> list:
         U = np.atleast_2d(U)
+        jobs = [(u, t) for u in U for t in self.targets]
+        n = len(jobs)
+        out = self.workers.map(fom_run, [self._values(u, t) for u, t in jobs], [t for _, t in jobs],
+                               [self.mesh] * n, [self.imaging] * n, [self.solver] * n,
+                               [self._steps_of(t) for _, t in jobs])
         rows = [[] for _ in self.targets]
-        for u in U:
-            self.n_evals += 1
-            for j, t in enumerate(self.targets):
-                ds = self.simulate(u, t)
-                ts = ds.step_time.values
-                d = {}
-                for q, tt in (("force", t.time), ("volume_zp", t.image_time), ("volume_op", t.image_time)):
-                    v = np.interp(tt, ts, ds[f"{q}_step"].values)
-                    v[tt > ts[-1] + 1e-9] = np.nan         # beyond what converged
-                    d[q] = v
-                if "u_r" in ds:
-                    iv = self._imaged(ds, t)
-                    d["volume_zp"], d["volume_op"] = iv[:, 0], iv[:, 1]
-                rows[j].append(d)
-                if self.progress:
-                    self.progress(self.n_evals, t.tag)
+        for k, ((u, t), (ds, d)) in enumerate(zip(jobs, out)):
+            j = k % len(self.targets)
+            if j == 0:
+                self.n_evals += 1
+            self.runs.append((np.array(u, float), t.tag, ds))
+            rows[j].append(d)
+            if self.progress:
+                self.progress(self.n_evals, t.tag)
         return [{q: np.stack([r[q] for r in rr]) for q in rr[0]} for rr in rows]

@@ -39,11 +39,39 @@ def _fun(model, objective):
     return res, obj_batch
 
 
+def _batched_jacobian(model, objective, res, diff_step):
+    """``res`` that remembers its last point, and a forward-difference Jacobian that asks the
+    model for all perturbed rows in one batch (which a model with worker processes runs in
+    parallel). The steps are scipy's '2-point' ones in the unit box: ``diff_step`` towards
+    the box's inside."""
+    last = {}
+
+    def fun(u):
+        r = res(u)
+        last["u"], last["r"] = np.array(u, float), r
+        return r
+
+    def jac(u):
+        u = np.asarray(u, float)
+        f0 = last["r"] if "u" in last and np.array_equal(last["u"], u) else fun(u)
+        h = diff_step * np.where(u >= 0.0, 1.0, -1.0)
+        h = np.where(np.abs(u + h) > 1.0, -h, h)
+        R = objective.residuals(model.targets, model.predict(u[None, :] + np.diag(h)))
+        return ((R - f0[None, :]) / h[:, None]).T
+    return fun, jac
+
+
 def least_squares_from(model, objective, u0, diff_step=1e-4, max_nfev=200):
+    """Bounded least squares (trust-region reflective) from ``u0``; a model with more than
+    one worker process gets its finite-difference Jacobians in one parallel batch."""
     from scipy.optimize import least_squares
 
     res, _ = _fun(model, objective)
-    return least_squares(res, np.clip(u0, -1, 1), bounds=(-1.0, 1.0), method="trf", diff_step=diff_step,
+    jac = "2-point"
+    workers = getattr(model, "workers", None)
+    if workers is not None and workers.n > 1:
+        res, jac = _batched_jacobian(model, objective, res, diff_step)
+    return least_squares(res, np.clip(u0, -1, 1), jac=jac, bounds=(-1.0, 1.0), method="trf", diff_step=diff_step,
                          x_scale=1.0, max_nfev=max_nfev, xtol=1e-10, ftol=1e-12, gtol=1e-10)
 
 

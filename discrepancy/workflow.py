@@ -14,9 +14,11 @@ import time
 
 import numpy as np
 
+from oomech.calibration import models as calibration_models
 from oomech.discrepancy import candidates as cand_mod
 from oomech.discrepancy import localise as loc_mod
 from oomech.discrepancy import naming
+from oomech.workers import Workers
 
 log = logging.getLogger(__name__)
 
@@ -65,45 +67,25 @@ def protocol_of(t):
 
 
 def fom_run(t, values, mesh, imaging: bool = True, solver=None) -> dict:
-    """One FOM run at the target's geometry; curves at the target's times (NaN beyond
-    what converged). ``imaging``: where the data's volumes come from images (the target's
-    ``pixel_um``), the run's are measured the same way (torus cubature on pixelised images
-    of the deformed outline, :func:`oomech.datasets.synth.imaged_volumes`), so the
-    imaging's systematic error is shared by model and data instead of read as an effect.
-    ``solver``: the FOM's solver table (``simulate(..., solver=...)``)."""
-    from oomech.fom import mesh as mesh_mod
-    from oomech.fom.parameters import Parameters
-    from oomech.fom.simulate import simulate
-    imaged = imaging and getattr(t, "pixel_um", None) is not None
-    geo = mesh_mod.Geometry(t.D, t.t_zp)
-    ds = simulate(t.case, protocol_of(t), Parameters(values), mesh=mesh, geometry=geo, fields=imaged,
-                  solver=dict(solver or {}))
-    ts = ds.step_time.values
-    out = {}
-    for q, tt in (("force", t.time), ("volume_zp", t.image_time)):
-        v = np.interp(tt, ts, ds[f"{q}_step"].values)
-        v[tt > ts[-1] + 1e-9] = np.nan
-        out[q] = v
-    if imaged:
-        from oomech.datasets import synth
-        from oomech.fom import spaces
-        sp = spaces.build_spaces(mesh_mod.build(t.case, geo, mesh))
-        out["volume_zp"] = synth.imaged_volumes(ds, sp, t.image_time, t.pixel_um)[:, 0]
-    out["status"] = ds.attrs["status"]
-    return out
+    """One FOM run at the target's geometry (:func:`oomech.calibration.models.fom_run`):
+    force and ZP volume at the target's times (NaN beyond what converged) and the run's
+    status. ``imaging``: where the data's volumes come from images (the target's
+    ``pixel_um``), the run's are measured the same way, so the imaging's systematic error
+    is shared by model and data instead of read as an effect. ``solver``: the FOM's
+    solver table (``simulate(..., solver=...)``)."""
+    ds, d = calibration_models.fom_run(values, t, mesh, imaging, dict(solver or {}), None)
+    return {"force": d["force"], "volume_zp": d["volume_zp"], "status": ds.attrs["status"]}
 
 
 class FOM:
-    """FOM predictions at the targets' times, counted; batches run on ``workers`` processes.
-
-    The processes are started at the first parallel batch and kept for the later ones
-    (starting a spawned process costs about a FOM run of the short protocols), until
-    :meth:`close` or the end of a ``with`` block."""
+    """FOM predictions at the targets' times, counted; batches run on ``workers``
+    processes (:class:`oomech.workers.Workers`: started at the first parallel batch and
+    kept for the later ones, until :meth:`close` or the end of a ``with`` block)."""
 
     def __init__(self, mesh, progress=None, workers: int = 1, imaging: bool = True, solver=None):
         self.mesh, self.runs, self.progress, self.workers, self.imaging = mesh, 0, progress, workers, imaging
         self.solver = dict(solver or {})
-        self._pool = None
+        self._pool = Workers(workers)
 
     def __call__(self, t, values) -> dict:
         return self.batch([(t, values)])[0]
@@ -115,20 +97,12 @@ class FOM:
         self.close()
 
     def close(self):
-        if self._pool is not None:
-            self._pool.shutdown()
-            self._pool = None
+        self._pool.close()
 
     def batch(self, jobs) -> list:
-        if self.workers > 1 and len(jobs) > 1:
-            if self._pool is None:
-                from concurrent.futures import ProcessPoolExecutor
-                import multiprocessing as mp
-                self._pool = ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn"))
-            out = list(self._pool.map(fom_run, [t for t, _ in jobs], [v for _, v in jobs], [self.mesh] * len(jobs),
-                                      [self.imaging] * len(jobs), [self.solver] * len(jobs)))
-        else:
-            out = [fom_run(t, v, self.mesh, self.imaging, self.solver) for t, v in jobs]
+        n = len(jobs)
+        out = self._pool.map(fom_run, [t for t, _ in jobs], [v for _, v in jobs], [self.mesh] * n,
+                             [self.imaging] * n, [self.solver] * n)
         for (t, _), _o in zip(jobs, out):
             self.runs += 1
             if self.progress:

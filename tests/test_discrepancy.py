@@ -142,10 +142,10 @@ def test_fom_batches_keep_their_processes_and_the_order_of_the_jobs(short_protoc
     a, b = {"c0": 1.6e4, "k_ref": 8e-13}, {"c0": 2.4e4, "k_ref": 8e-13}
     with workflow.FOM("coarse", workers=2, imaging=False, solver=BLIND_SOLVER) as fom:
         first = fom.batch([(t, a), (t, b)])
-        pool = fom._pool
+        pool = fom._pool._pool
         again = fom.batch([(t, b), (t, a)])
-        assert fom._pool is pool and fom.runs == 4
-    assert fom._pool is None
+        assert pool is not None and fom._pool._pool is pool and fom.runs == 4
+    assert fom._pool._pool is None
     serial = [workflow.fom_run(t, v, "coarse", imaging=False, solver=BLIND_SOLVER) for v in (a, b)]
     for got, want in ((first[0], serial[0]), (first[1], serial[1]), (again[0], serial[1]), (again[1], serial[0])):
         np.testing.assert_array_equal(got["force"], want["force"])

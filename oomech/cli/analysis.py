@@ -32,6 +32,7 @@ def cmd_calibrate(args) -> int:
     r = route.choose(sur, tg)
     if r.name == "fom":
         return _calibrate_fom(args, r.reason)
+    args.mesh = args.mesh or "coarse"
     log.info("calibration route: surrogate search, FOM-verified (%s)", r.reason)
     quantities = tuple(q.strip() for q in args.quantities.split(","))
     for q in quantities:
@@ -74,11 +75,13 @@ def _calibrate_fom(args, why) -> int:
     tg = [targets.load(p) for p in args.data]
     quantities = tuple(q.strip() for q in args.quantities.split(","))
     free = tuple(f.strip() for f in args.free.split(",")) if args.free else ("c0", "k_ref")
+    mesh = args.mesh or "graded"
     held = float_assignments(args.hold, "--hold")
-    log.info("calibration route: the FOM in the loop (%s); %d target(s), free %s", why, len(tg), ", ".join(free))
+    log.info("calibration route: the FOM in the loop (%s); %d target(s), free %s, %s mesh", why, len(tg),
+             ", ".join(free), mesh)
     with Progress("calibrate (FOM in the loop): FOM runs", None, "runs") as bar:
         res = fom_fit.calibrate(tg, free=free, held=held, objective=objective.Objective(quantities=quantities),
-                                mesh=args.mesh, progress=lambda n, tag: bar.update(n, f"last {tag}"))
+                                mesh=mesh, progress=lambda n, tag: bar.update(n, f"last {tag}"))
     s = report.write(res, args.out, why)
     for e in res.estimates:
         print(f"  {e.name} = {e.value:.4g}  95 % [{e.interval[0]:.4g}, {e.interval[1]:.4g}]  {e.status}")
@@ -175,7 +178,9 @@ def add_parsers(sub) -> None:
                         "loop (any protocol; taken when no --surrogate is given)")
     s.add_argument("--surrogate", required=False, help="surrogate model file")
     s.add_argument("--verify", choices=["fom", "none"], default="fom")
-    s.add_argument("--mesh", choices=list(MESH_LEVELS), default="coarse", help="FOM mesh of the verification")
+    s.add_argument("--mesh", choices=list(MESH_LEVELS), default=None,
+                   help="FOM mesh: of the fits on the FOM route (default graded, the converged default) and of the "
+                        "verification on the surrogate route (default coarse, the committed surrogates' campaigns')")
     s.add_argument("--mesh-error", action="store_true",
                    help="add the verifying FOM's mesh-discretisation error to the uncertainty (the FOM at the "
                         "estimate on the next finer mesh too, about 4-5 times a run on --mesh; not with --mesh fine)")
