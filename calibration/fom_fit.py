@@ -24,6 +24,18 @@ from oomech.workers import Workers, default_count
 
 log = logging.getLogger(__name__)
 
+#: stopping tolerances of the FOM route's least squares (scipy's relative step in the unit
+#: box and relative change of the cost): a step of 1e-4 of the box or a cost change of 1e-4
+#: (a few hundredths of chi^2 at a few hundred effective residuals) is far below the
+#: estimates' intervals, and every further iteration costs a FOM run per target and free
+#: parameter (with the surrogate route's 1e-10 / 1e-12 the tutorial's fit crept along a
+#: bound for eight more iterations)
+XTOL, FTOL = 1e-4, 1e-4
+#: the first trust radius in the unit box: a Gauss-Newton step across half the box is
+#: tried at once (scipy's default from Table 1 is |u0| ~ 0.05, and doubling it to a step
+#: that fits took four Jacobians on the tutorial's data)
+INITIAL_RADIUS = 1.0
+
 #: default search bounds (SI): the reference campaign's box (datasets/reference/gridded/spec.toml)
 DEFAULT_BOUNDS = {"c0": (8.0e3, 3.2e4), "c_f": (60.0, 220.0), "c_fd": (70.0, 280.0), "nu": (1.1e6, 4.4e6),
                   "beta": (-200.0, -110.0), "k_ref": (3.3e-13, 1.3e-12)}
@@ -52,6 +64,9 @@ class FomCalibration:
     fom_runs: int
     seconds: float
     route: str = "FOM in the loop"
+    #: per target, the FOM's curves at the optimum on its own steps (time s, force uN,
+    #: volume_zp, volume_op), for the figures
+    curves: list = dataclasses.field(default_factory=list)
 
     @property
     def values(self) -> dict:
@@ -121,7 +136,7 @@ def _fit(base, targets, objective, space, box, free, u0, passes, diff_step, max_
         # parameters; refrozen at the first optimum, so data and model share a grid near it
         fm = base.frozen_steps(u)
         fit = search.calibrate(fm, objective, global_method="none", starts=0, start=u, diff_step=diff_step,
-                               max_nfev=max_nfev)
+                               max_nfev=max_nfev, xtol=XTOL, ftol=FTOL, initial_radius=INITIAL_RADIUS)
         runs += len(fm.runs) + len(targets)
         log.info("FOM-in-the-loop pass %d: objective %.4g, %s", k + 1, fit.objective,
                  {n: f"{v:.4g}" for n, v in fit.values.items()})
@@ -129,6 +144,8 @@ def _fit(base, targets, objective, space, box, free, u0, passes, diff_step, max_
     lap = uncertainty.laplace(fit, objective, fm.targets)
     preds = fm.predict(fit.u[None, :])
     runs += len(targets)
+    curves = [{"time": ds.step_time.values, "force": ds.force_step.values, "volume_zp": ds.volume_zp_step.values,
+               "volume_op": ds.volume_op_step.values} for _, _, ds in fm.runs[-len(targets):]]
     preds = [{q: v[0] for q, v in p.items()} for p in preds]
     est = []
     for j, n in enumerate(free):
@@ -146,4 +163,4 @@ def _fit(base, targets, objective, space, box, free, u0, passes, diff_step, max_
     secs = time.perf_counter() - t0
     log.info("FOM-in-the-loop calibration: objective %.4g, %d FOM runs, %.0f s", fit.objective, runs, secs)
     return FomCalibration(list(targets), space, fit, lap, est, preds, objective_mod.fit_quality(targets, preds),
-                          runs, secs)
+                          runs, secs, curves=curves)

@@ -219,6 +219,9 @@ class FomModel:
         out = self.workers.map(fom_run, [self._values(u, t) for u, t in jobs], [t for _, t in jobs],
                                [self.mesh] * n, [self.imaging] * n, [self.solver] * n,
                                [self._steps_of(t) for _, t in jobs])
+        log.info("FOM batch of %d run(s): wall %s s, steps %s", n, [round(float(ds.attrs.get("wall_time_s", 0.0)))
+                                                                     for ds, _ in out],
+                 [int(ds.step_time.size - 1) for ds, _ in out])
         rows = [[] for _ in self.targets]
         for k, ((u, t), (ds, d)) in enumerate(zip(jobs, out)):
             j = k % len(self.targets)
@@ -227,5 +230,5 @@ class FomModel:
             self.runs.append((np.array(u, float), t.tag, ds))
             rows[j].append(d)
             if self.progress:
-                self.progress(self.n_evals, t.tag)
+                self.progress(len(self.runs), t.tag)
         return [{q: np.stack([r[q] for r in rr]) for q in rr[0]} for rr in rows]

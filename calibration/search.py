@@ -49,6 +49,7 @@ def _batched_jacobian(model, objective, res, diff_step):
     def fun(u):
         r = res(u)
         last["u"], last["r"] = np.array(u, float), r
+        log.info("least squares: objective %.6g at u = %s", float(np.sum(r ** 2)), np.round(u, 4).tolist())
         return r
 
     def jac(u):
@@ -61,9 +62,15 @@ def _batched_jacobian(model, objective, res, diff_step):
     return fun, jac
 
 
-def least_squares_from(model, objective, u0, diff_step=1e-4, max_nfev=200):
+def least_squares_from(model, objective, u0, diff_step=1e-4, max_nfev=200, xtol=1e-10, ftol=1e-12,
+                       initial_radius=None):
     """Bounded least squares (trust-region reflective) from ``u0``; a model with more than
-    one worker process gets its finite-difference Jacobians in one parallel batch."""
+    one worker process gets its finite-difference Jacobians in one parallel batch.
+    ``xtol``, ``ftol``: scipy's relative step and cost-change tolerances.
+    ``initial_radius``: the first trust radius in the unit box. scipy starts at |u0|, which
+    from the box's centre (Table 1) is a few hundredths, so that the radius has to double
+    for several Jacobians before a Gauss-Newton step fits; the search then runs in
+    coordinates shifted by a constant so that |u0| is this radius (None: unshifted)."""
     from scipy.optimize import least_squares
 
     res, _ = _fun(model, objective)
@@ -71,13 +78,23 @@ def least_squares_from(model, objective, u0, diff_step=1e-4, max_nfev=200):
     workers = getattr(model, "workers", None)
     if workers is not None and workers.n > 1:
         res, jac = _batched_jacobian(model, objective, res, diff_step)
-    return least_squares(res, np.clip(u0, -1, 1), jac=jac, bounds=(-1.0, 1.0), method="trf", diff_step=diff_step,
-                         x_scale=1.0, max_nfev=max_nfev, xtol=1e-10, ftol=1e-12, gtol=1e-10)
+    u0 = np.clip(np.asarray(u0, float), -1, 1)
+    shift = np.zeros_like(u0)
+    if initial_radius is not None:
+        shift[:] = initial_radius / np.sqrt(u0.size)
+    f = (lambda z: res(z - shift))
+    j = jac if isinstance(jac, str) else (lambda z: jac(z - shift))
+    r = least_squares(f, u0 + shift, jac=j, bounds=(-1.0 + shift, 1.0 + shift), method="trf", diff_step=diff_step,
+                      x_scale=1.0, max_nfev=max_nfev, xtol=xtol, ftol=ftol, gtol=1e-10)
+    r.x = r.x - shift
+    return r
 
 
 def calibrate(model, objective, seed: int = 0, starts: int = 4, global_method: str = "de", start=None,
-              diff_step: float = 1e-4, popsize: int = 20, maxiter: int = 200, max_nfev: int = 200) -> Fit:
-    """Calibrate ``model`` (see :mod:`oomech.calibration.models`) in its unit box."""
+              diff_step: float = 1e-4, popsize: int = 20, maxiter: int = 200, max_nfev: int = 200,
+              xtol: float = 1e-10, ftol: float = 1e-12, initial_radius=None) -> Fit:
+    """Calibrate ``model`` (see :mod:`oomech.calibration.models`) in its unit box; ``xtol``,
+    ``ftol``, ``initial_radius``: of the local searches (:func:`least_squares_from`)."""
     from scipy.optimize import differential_evolution
     from scipy.stats import qmc
 
@@ -101,7 +118,8 @@ def calibrate(model, objective, seed: int = 0, starts: int = 4, global_method: s
         firsts += list(qmc.Sobol(p, seed=seed).random(starts) * 2 - 1)
     best, runs = None, []
     for u0 in firsts:
-        r = least_squares_from(model, objective, u0, diff_step, max_nfev)
+        r = least_squares_from(model, objective, u0, diff_step, max_nfev, xtol=xtol, ftol=ftol,
+                               initial_radius=initial_radius)
         val = float(np.sum(r.fun ** 2))
         runs.append((np.asarray(u0).copy(), val))
         if best is None or val < best[0]:

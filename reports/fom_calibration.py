@@ -44,10 +44,16 @@ def figure(res):
                 continue
             m = np.asarray(p[q])
             a.plot(tt, d, ".", ms=3 if q == "force" else 6, color="0.4", label="data")
-            a.plot(tt, m, "-", color="C0", label="FOM at the estimate")
-            a.set_title(f"{t.case}, {name}: {label}")
+            curve = res.curves[j] if getattr(res, "curves", None) else None
+            if q != "force" and t.pixel_um is not None:
+                curve = None                         # the data's volumes are imaged; so are the model's, at its times
+            if curve is not None:                    # the FOM's own steps, not only the data's times
+                a.plot(curve["time"], curve[q], "-", color="C0", label="FOM at the estimate")
+            else:
+                a.plot(tt, m, "-", color="C0", label="FOM at the estimate")
+            a.set_title(f"{name} ({t.case}): {label}", fontsize=10)
             a.set_ylabel(f"{label} ({unit})")
-            r.plot(tt, d - m, ".", ms=3, color="C3")
+            r.plot(tt, d - m, ".", ms=3 if q == "force" else 6, color="C3")
             r.axhline(0, color="0.5", lw=0.8)
             r.set_ylabel(f"data - FOM ({unit})")
             r.set_xlabel("time (s)")

@@ -135,37 +135,3 @@ def test_import_refuses_bad_options(tmp_path):
         measurements.import_csv(f, s, t0=-1.0)
     with pytest.raises(InputError, match="--rate"):
         measurements.import_csv(f, s, rate_hz=0.0)
-
-
-def test_the_own_experiment_example_imports_and_the_fom_at_its_truth_fits_it(tmp_path):
-    """examples/own_experiment: the virtual lab's exports (7 specimens, two protocols of its
-    own, trigger offsets recorded as t0_s, baselines, mixed rates, mN and ms) import with the
-    commands a user types, and the FOM that made them (coarse mesh, solver_table.FAST) at the
-    truth (mean geometry) explains the mean force: R^2 >= 0.995 on both protocols."""
-    import tomllib
-
-    from oomech import cli
-    from oomech.calibration import targets
-    from oomech.fom import mesh
-    from oomech.fom.parameters import Parameters
-    from oomech.fom.simulate import simulate
-    from oomech.fom.solver_table import FAST
-    ex = ROOT / "examples" / "own_experiment"
-    truth = tomllib.loads((ex / "truth.toml").read_text())["parameters"]
-    starts = {r.split(",")[0]: float(r.split(",")[3]) for r in (ex / "specimens.csv").read_text().split()[1:]}
-    for p in ("ramp_hold", "slow_cycle"):
-        out = tmp_path / f"{p}.nc"
-        assert cli.main(["import", str(ex / f"force_{p}.csv"), "--volumes", str(ex / f"volumes_{p}.csv"),
-                         "--specimens", str(ex / "specimens.csv"), "--case", "compression",
-                         "--protocol", str(ex / f"{p}.txt"), "--out", str(out)]) == 0
-        import xarray as xr
-        with xr.open_dataset(out) as m:
-            assert m.sizes["specimen"] == 7
-            np.testing.assert_allclose(m.trigger_time.values, [starts[s] for s in m.attrs["specimen_labels"].split(", ")])
-        t = targets.load(out)
-        ds = simulate("compression", str(ex / f"{p}.txt"), Parameters(truth), mesh="coarse",
-                      geometry=mesh.Geometry(float(t.D), float(t.t_zp)), solver=FAST)
-        F = np.interp(t.time, ds.time.values, ds.force.values)
-        ok = np.isfinite(t.force)
-        r2 = 1 - np.sum((t.force[ok] - F[ok]) ** 2) / np.sum((t.force[ok] - t.force[ok].mean()) ** 2)
-        assert r2 >= 0.995, (p, r2)

@@ -6,8 +6,9 @@ Seven compressed oocytes, each with its own diameter, zona thickness and matrix 
 * ``ramp_hold.txt``: 2 um/s to delta = 0.5, then a 120 s hold;
 * ``slow_cycle.txt``: 0.5 um/s to delta = 0.4 and back.
 
-For each specimen and protocol the full-order model (coarse mesh, the fast integration
-``solver_table.FAST``, which was the default when the data were made) gives the force and the ZP / OP volumes; the lab's recorder adds what real exports have:
+For each specimen and protocol the full-order model at its converged defaults (FOM
+revision 3: the graded mesh and the default solver) gives the force and the ZP / OP
+volumes; the lab's recorder adds what real exports have:
 a trigger offset (the recorder starts 1-5 s before the loading, a pre-trigger per specimen that
 the specimens table records as ``t0_s``), a force baseline offset,
 sensor noise (0.3 uN), a sampling rate of its own per specimen (10, 20 or 25 Hz, time in
@@ -15,7 +16,7 @@ ms, force in mN, an extra temperature column), and ZP volumes read from images a
 irregular times (noise 0.003). The truth is written to ``truth.toml`` beside the data;
 no workflow reads it.
 
-    python examples/own_experiment/make_data.py          # about 2 min on 2 cores
+    python examples/own_experiment/make_data.py          # about 8 min (14 FOM runs in turn)
 """
 from __future__ import annotations
 
@@ -48,7 +49,6 @@ def main(argv=None):
     from oomech.fom import mesh
     from oomech.fom.parameters import Parameters
     from oomech.fom.simulate import simulate
-    from oomech.fom.solver_table import FAST
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(HERE))
@@ -76,8 +76,7 @@ def main(argv=None):
         spec_rows.append(f"{label},{D:.2f},{t_zp:.2f},{lead:.3f},virtual")
         params = Parameters(dict(base, c0=c0))
         for name in PROTOCOLS:
-            ds = simulate("compression", str(out / f"{name}.txt"), params, mesh="coarse",
-                          geometry=mesh.Geometry(D, t_zp), solver=FAST)
+            ds = simulate("compression", str(out / f"{name}.txt"), params, geometry=mesh.Geometry(D, t_zp))
             if ds.attrs["status"] != "ok":
                 raise RuntimeError(f"{label} {name}: {ds.attrs['reason']}")
             t_model, F_model = ds.step_time.values, ds.force_step.values

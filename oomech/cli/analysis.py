@@ -81,7 +81,8 @@ def _calibrate_fom(args, why) -> int:
              ", ".join(free), mesh)
     with Progress("calibrate (FOM in the loop): FOM runs", None, "runs") as bar:
         res = fom_fit.calibrate(tg, free=free, held=held, objective=objective.Objective(quantities=quantities),
-                                mesh=mesh, progress=lambda n, tag: bar.update(n, f"last {tag}"))
+                                mesh=mesh, workers=args.workers,
+                                progress=lambda n, tag: bar.update(n, f"last {tag}"))
     s = report.write(res, args.out, why)
     for e in res.estimates:
         print(f"  {e.name} = {e.value:.4g}  95 % [{e.interval[0]:.4g}, {e.interval[1]:.4g}]  {e.status}")
@@ -195,6 +196,8 @@ def add_parsers(sub) -> None:
                    help="calibrate every specimen of the (one) file at its own geometry and pool them: population "
                         "centre and between-specimen scatter, instead of fitting the mean curve")
     s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--workers", type=int, default=None,
+                   help="processes for the FOM route's runs (default: 2 where there are 2 cores)")
     s.add_argument("--out", default="out/calibration")
     s.set_defaults(func=cmd_calibrate)
 
