@@ -34,9 +34,10 @@ def test_calibrate_without_a_surrogate_takes_the_fom_route_and_recovers_the_trut
 
     out = tmp_path / "cal"
     # force only: with the imaged ZP volumes too the k_ref interval (+-1.3 %) missed the truth
-    # by 4 % (the FOM route has no time-discretisation part in its uncertainty yet)
+    # by 4 % (the FOM route has no time-discretisation part in its uncertainty yet); the
+    # coarse mesh the data were made on (the route's default is graded)
     assert cli.main(["calibrate", str(lab_file), "--free", "c0,k_ref", "--quantities", "force",
-                     "--out", str(out)]) == 0
+                     "--mesh", "coarse", "--out", str(out)]) == 0
     s = json.loads((out / "calibration.json").read_text())
     assert s["route"] == "FOM in the loop" and s["why"] == "no surrogate given"
     truth = {"c0": 2.2e4, "k_ref": 9.0e-13}
