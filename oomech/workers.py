@@ -7,11 +7,25 @@ a batch on ``n`` spawned processes (a spawned process imports the package afresh
 forked numba or BLAS state), started at the first batch of more than one job and kept
 for the later ones (starting one costs about a FOM run of a short protocol), until
 :meth:`close` or the end of a ``with`` block. With ``n = 1`` or a single job it runs in
-this process. Results come back in the order of the jobs.
+this process. Results come back in the order of the jobs. A worker whose parent has gone
+(the command was killed) exits within a second instead of running the jobs left queued.
 """
 from __future__ import annotations
 
 import os
+
+
+def _exit_with_parent(parent: int, period: float = 1.0) -> None:
+    """Worker initializer: a daemon thread that ends this process once ``parent`` is no
+    longer its parent (killed parents leave spawned workers behind, adopted by init)."""
+    import threading
+    import time
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(period)
+        os._exit(1)
+    threading.Thread(target=watch, daemon=True, name="exit-with-parent").start()
 
 
 def default_count() -> int:
@@ -36,7 +50,8 @@ class Workers:
         if self._pool is None:
             import multiprocessing as mp
             from concurrent.futures import ProcessPoolExecutor
-            self._pool = ProcessPoolExecutor(self.n, mp_context=mp.get_context("spawn"))
+            self._pool = ProcessPoolExecutor(self.n, mp_context=mp.get_context("spawn"),
+                                             initializer=_exit_with_parent, initargs=(os.getpid(),))
         return list(self._pool.map(fn, *zip(*jobs)))
 
     def close(self) -> None:

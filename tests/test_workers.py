@@ -28,3 +28,43 @@ def test_one_worker_or_one_job_runs_here():
 def test_a_worker_count_that_is_not_a_whole_number_is_refused(n):
     with pytest.raises(InputError, match="workers"):
         Workers(n)
+
+
+def test_a_worker_whose_parent_is_killed_exits(tmp_path):
+    """A process that started workers and is then killed leaves no worker behind."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    script = tmp_path / "parent.py"
+    script.write_text(
+        "import time\n"
+        "from oomech.workers import Workers\n"
+        "if __name__ == '__main__':\n"
+        "    w = Workers(2)\n"
+        "    w.map(time.sleep, [0.01, 0.01])\n"
+        "    print(' '.join(str(p.pid) for p in w._pool._processes.values()), flush=True)\n"
+        "    w.map(time.sleep, [60, 60, 60, 60])\n")
+    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True)
+    kids = [int(x) for x in proc.stdout.readline().split()]
+    assert len(kids) == 2
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    t0 = time.time()
+    alive = kids
+    while alive and time.time() - t0 < 15:
+        time.sleep(0.2)
+        alive = [k for k in kids if _alive(k)]
+    assert not alive, f"workers {alive} outlived their parent"
+
+
+def _alive(pid: int) -> bool:
+    import os
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    with open(f"/proc/{pid}/stat") as f:          # a zombie has ended
+        return f.read().split(")")[-1].split()[0] != "Z"
