@@ -131,12 +131,7 @@ SETTINGS = {
 #: sequence moves with the parameters (benchmarks/step_jitter.py)
 STEP_RULES = {
     "defaults-grid120": {"rate": 0.15, "min_points": 120, "hold_points": 60, "hold_first": 0.05, "move_first": 0.05},
-    "defaults-grid60": {"rate": 0.15, "min_points": 60, "hold_points": 60, "hold_first": 0.05, "move_first": 0.05},
     "defaults-grid120h80": {"rate": 0.15, "min_points": 120, "hold_points": 80, "hold_first": 0.05, "move_first": 0.05},
-    "defaults-grid120h80f02": {"rate": 0.15, "min_points": 120, "hold_points": 80, "hold_first": 0.02,
-                               "move_first": 0.02},
-    "defaults-grid96": {"rate": 0.15, "min_points": 96, "hold_points": 60, "hold_first": 0.05, "move_first": 0.05},
-    "defaults-grid160": {"rate": 0.15, "min_points": 160, "hold_points": 80, "hold_first": 0.05, "move_first": 0.05},
 }
 for _name in STEP_RULES:
     SETTINGS[_name] = (None, None)

@@ -8,6 +8,7 @@ so the search, the uncertainty and the verification never care which one they ho
 """
 from __future__ import annotations
 
+import functools
 import logging
 
 import numpy as np
@@ -104,7 +105,11 @@ class SurrogateModel:
         return out
 
 
-_SPACES = {}
+@functools.lru_cache(maxsize=8)
+def _spaces(case: str, D: float, t_zp: float, mesh: str):
+    """The FE spaces of one specimen's mesh, for measuring a run's volumes on images."""
+    from oomech.fom import mesh as mesh_mod, spaces
+    return spaces.build_spaces(mesh_mod.build(case, mesh_mod.Geometry(D, t_zp), mesh))
 
 
 def fom_run(values: dict, t, mesh: str, imaging: bool, solver: dict, step_times):
@@ -113,7 +118,7 @@ def fom_run(values: dict, t, mesh: str, imaging: bool, solver: dict, step_times)
     processes can run it. ``imaging``: volumes measured on pixelised images like the
     target's (when it has ``pixel_um``)."""
     from oomech.datasets import synth
-    from oomech.fom import mesh as mesh_mod, protocol as protocol_mod, spaces
+    from oomech.fom import mesh as mesh_mod, protocol as protocol_mod
     from oomech.fom.parameters import Parameters
     from oomech.fom.simulate import simulate
 
@@ -130,10 +135,7 @@ def fom_run(values: dict, t, mesh: str, imaging: bool, solver: dict, step_times)
         v[tt > ts[-1] + 1e-9] = np.nan         # beyond what converged
         d[q] = v
     if fields:
-        key = (t.case, t.D, t.t_zp, mesh)
-        if key not in _SPACES:
-            _SPACES[key] = spaces.build_spaces(mesh_mod.build(t.case, geo, mesh))
-        iv = synth.imaged_volumes(ds, _SPACES[key], t.image_time, t.pixel_um)
+        iv = synth.imaged_volumes(ds, _spaces(t.case, float(t.D), float(t.t_zp), mesh), t.image_time, t.pixel_um)
         d["volume_zp"], d["volume_op"] = iv[:, 0], iv[:, 1]
         ds = ds.drop_vars([v for v in ds.data_vars if "node" in ds[v].dims])
     return ds, d

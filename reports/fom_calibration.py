@@ -44,7 +44,7 @@ def figure(res):
                 continue
             m = np.asarray(p[q])
             a.plot(tt, d, ".", ms=3 if q == "force" else 6, color="0.4", label="data")
-            curve = res.curves[j] if getattr(res, "curves", None) else None
+            curve = res.curves[j] if res.curves else None
             if q != "force" and t.pixel_um is not None:
                 curve = None                         # the data's volumes are imaged; so are the model's, at its times
             if curve is not None:                    # the FOM's own steps, not only the data's times
