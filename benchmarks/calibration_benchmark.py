@@ -18,6 +18,8 @@ import time
 
 import numpy as np
 
+from oomech import provenance
+
 
 def main(argv=None):
     ap = argparse.ArgumentParser()
@@ -27,7 +29,6 @@ def main(argv=None):
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
 
-    from oomech import io
     from oomech.calibration import models, objective, search, targets, workflow
     from oomech.datasets import synth
     from oomech.fom.parameters import Parameters
@@ -73,7 +74,7 @@ def main(argv=None):
            }
     res["speedup_local"] = t_fl / t_sl
     res["calibration.seconds"] = t_full
-    io.write_json(json.loads(json.dumps(res)), a.out)
+    provenance.write(json.loads(json.dumps(res)), a.out)
     print(json.dumps(res, indent=1))
 
 

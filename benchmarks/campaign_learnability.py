@@ -18,6 +18,8 @@ import platform
 
 import numpy as np
 
+from oomech import provenance
+
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -29,7 +31,6 @@ def main(argv=None):
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
 
-    from oomech import io
     from oomech.datasets import store
     from oomech.errors import InputError
     from oomech.surrogate import curves, network, train
@@ -64,7 +65,7 @@ def main(argv=None):
         logging.getLogger("learnability").warning(
             "%s: force NRMSE %.3f %%, force max %.2f %%, ZP max %.3f pp", path, 100 * t["force_nrmse"],
             100 * t["force_max_error"], t["volume_zp_max_error_pp"])
-    io.write_json(out, a.out)
+    provenance.write(out, a.out)
 
 
 if __name__ == "__main__":

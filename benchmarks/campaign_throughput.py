@@ -12,6 +12,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from oomech import provenance
+
 SPEC = """
 [campaign]
 name = "throughput"
@@ -48,7 +50,6 @@ def run(n, workers):
 
 
 def main():
-    from oomech.io import write_json
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--samples", type=int, default=8)
@@ -60,7 +61,7 @@ def main():
            "wall_1_worker_s": t1, "wall_2_workers_s": t2,
            "samples_per_hour_1": 3600 * a.samples / t1, "samples_per_hour_2": 3600 * a.samples / t2,
            "parallel_efficiency_2": t1 / (2 * t2)}
-    write_json(res, a.out)
+    provenance.write(res, a.out)
     print(f"{res['samples_per_hour_1']:.0f} samples/h on 1 worker, {res['samples_per_hour_2']:.0f} on 2 "
           f"(efficiency {100 * res['parallel_efficiency_2']:.0f} %)")
 

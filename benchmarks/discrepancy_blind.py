@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from oomech import provenance
 
 DECOY_C2 = 0.8      # volumetric exponent of the ZP matrix (0.26 in the paper's fit)
 
@@ -38,7 +39,6 @@ def main(argv=None):
         return rescore(a.rescore)
     logging.basicConfig(level=logging.WARNING)
 
-    from oomech import io
     from oomech.calibration import targets as T
     from oomech.datasets import synth
     from oomech.discrepancy import candidates, workflow
@@ -82,7 +82,7 @@ def main(argv=None):
         print(f"{name:32s} -> {res.answer:28s} {'ok' if rows[-1]['correct'] else 'WRONG'} "
               f"shrink {100 * rows[-1]['gap_shrink_force_held_out']:.0f} %  ({rows[-1]['seconds']:.0f} s) | {res.reason}", flush=True)
     res = summarise(rows)
-    io.write_json(json.loads(json.dumps(res)), a.out)
+    provenance.write(json.loads(json.dumps(res)), a.out)
     print(json.dumps({"accuracy": res["accuracy"], "confusion": res["confusion"]}, indent=1))
 
 
@@ -120,9 +120,8 @@ def summarise(rows) -> dict:
 
 def rescore(path):
     """Recompute correctness, confusion matrix and accuracy of a written result file."""
-    from oomech import io
     rows = json.loads(Path(path).read_text())["cases"]
-    io.write_json(json.loads(json.dumps(summarise(rows))), path)
+    provenance.write(json.loads(json.dumps(summarise(rows))), path)
 
 
 if __name__ == "__main__":

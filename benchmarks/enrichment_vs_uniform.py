@@ -32,6 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
+from oomech import provenance
+
 BASE = "datasets/reference/gridded/run/campaign.nc"
 BASE_MODEL = "datasets/reference/gridded/surrogate.npz"
 GROWN = "datasets/reference/gridded_1024/run/campaign.nc"
@@ -61,10 +63,9 @@ def held_out_scores(model, held, goal) -> dict:
 
 
 def main(argv=None):
-    from oomech.datasets import store
-    from oomech.io import write_json
     import torch
 
+    from oomech.datasets import store
     from oomech.surrogate import curves, modelfile, network, train
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -103,12 +104,12 @@ def main(argv=None):
                "new_held_out_zp_max_pp": train.evaluate(tr.model, new_held)["volume_zp_max_error_pp"],
                "error_map": held_out_scores(tr.model, held, a.goal)}
         out["models"][name] = res
-        write_json(out, a.out)
+        provenance.write(out, a.out)
         em = res["error_map"]
         print(f"{name}{a.k}: {em['held_out_above_goal']} of {em['held_out_samples']} above {a.goal} pp, median "
               f"{em['held_out_median_pp']:.3f}, max {em['held_out_max_pp']:.3f}; by r: "
               + ", ".join(f"{b['above_goal']}/{b['samples']}" for b in em["by_r"]), flush=True)
-    write_json(out, a.out)
+    provenance.write(out, a.out)
 
 
 if __name__ == "__main__":

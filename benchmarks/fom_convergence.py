@@ -46,6 +46,8 @@ from pathlib import Path
 
 import numpy as np
 
+from oomech import provenance
+
 log = logging.getLogger("fom_convergence")
 HERE = Path(__file__).resolve().parent
 REF_DIR = HERE / "fom_convergence"
@@ -87,7 +89,7 @@ SETTINGS = {
                                              "volume_tol": 5e-4}),
     "implicit2-tol0.2-default": ("default", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 2, "force_tol": 0.2,
                                              "volume_tol": 2e-4}),
-    # finer ramp steps with the error control (benchmarks/studies/ramp_steps.py: 1.06 % on the coarse mesh's time)
+    # finer ramp steps with the error control (benchmarks/studies/ramp_steps/ramp_steps.py: 1.06 % on the coarse mesh's time)
     "implicit2-ramp0.005-tol0.5-default": ("default", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 2,
                                                        "max_delta_step": 0.005, "force_tol": 0.5,
                                                        "volume_tol": 5e-4}),
@@ -101,7 +103,7 @@ SETTINGS = {
                                                       "max_delta_step": 0.0025, "force_tol": 0.5,
                                                       "volume_tol": 5e-4}),
     # fibre sub-steps along the step's stretch path (tolerances.viscous_stretch = "path",
-    # benchmarks/studies/fibre_path.py): the ramp's error falls with the sub-steps
+    # benchmarks/studies/fibre_path/fibre_path.py): the ramp's error falls with the sub-steps
     "implicit2-path-ramp0.005-tol0.5-graded": ("graded", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 2,
                                                           "viscous_stretch": "path", "max_delta_step": 0.005,
                                                           "force_tol": 0.5, "volume_tol": 5e-4}),
@@ -331,7 +333,6 @@ def cmd_reference(a):
 
 
 def cmd_score(a):
-    from oomech import io
     points, curves = _selected(a)
     names = list(SETTINGS) if a.setting == "all" else a.setting.split(",")
     out = {"question": __doc__.splitlines()[0], "command": "python benchmarks/fom_convergence.py score "
@@ -392,7 +393,7 @@ def cmd_score(a):
             s["cpu_ratio_to_" + a.baseline] = (sum(s["curves"][c]["cpu_s"] for c in common)
                                                / sum(base["curves"][c]["cpu_s"] for c in common)) if common else None
             s["cpu_ratio_curves"] = len(common)
-    io.write_json(out, a.out)
+    provenance.write(out, a.out)
     log.info("wrote %s", a.out)
 
 

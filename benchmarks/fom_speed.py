@@ -19,6 +19,8 @@ import time
 
 import numpy as np
 
+from oomech import provenance
+
 
 def relaxation(level, jit=True):
     if not jit:
@@ -89,7 +91,6 @@ def linear_solvers(level="default", repeat=5):
 
 
 def main():
-    from oomech.io import write_json
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--levels", nargs="+", default=["coarse", "default"])
@@ -102,7 +103,7 @@ def main():
            "linear_solver_default_mesh": linear_solvers("default")}
     out["speedup_compiled_vs_numpy"] = {lvl: out["relaxation_numpy_reference"][lvl]["wall_time_s"]
                                         / out["relaxation"][lvl]["wall_time_s"] for lvl in args.levels}
-    write_json(out, args.out)
+    provenance.write(out, args.out)
     for key in ("relaxation", "relaxation_numpy_reference"):
         for lvl, r in out[key].items():
             print(f"{key} {lvl}: {r['n_dofs']} dofs, {r['wall_time_s']:.1f} s, {r['n_steps']} steps, "

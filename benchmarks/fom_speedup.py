@@ -27,6 +27,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from oomech import provenance
+
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 
@@ -113,8 +115,7 @@ def main(argv=None):
     head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
     dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
                                 capture_output=True, text=True).stdout.strip())
-    from oomech import io
-    io.write_json({"question": __doc__.splitlines()[0],
+    provenance.write({"question": __doc__.splitlines()[0],
                    "command": "python benchmarks/fom_speedup.py " + " ".join(argv if argv is not None else sys.argv[1:]),
                    "baseline": base_sha, "commit": head + ("+changes" if dirty else ""),
                    "date": datetime.datetime.now().isoformat(timespec="seconds"),

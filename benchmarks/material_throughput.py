@@ -12,9 +12,9 @@ import time
 
 import numpy as np
 
+from oomech import provenance
 from oomech.fom import fibres, zona
 from oomech.fom.parameters import Parameters
-from oomech.io import write_json
 
 
 def states(n, fam, seed=0):
@@ -54,7 +54,7 @@ def main():
     ap.add_argument("--out", default="benchmarks/material_throughput.json")
     args = ap.parse_args()
     res = run(args.points)
-    write_json(res, args.out)
+    provenance.write(res, args.out)
     print(json.dumps(res, indent=2))
 
 

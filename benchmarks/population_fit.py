@@ -23,11 +23,12 @@ import time
 
 import numpy as np
 
+from oomech import provenance
+
 log = logging.getLogger("population_fit")
 
 
 def main(argv=None):
-    from oomech import io
     from oomech.calibration import population, targets, workflow
     from oomech.surrogate import modelfile
 
@@ -65,7 +66,7 @@ def main(argv=None):
                            "drawn_sd_log": float(np.std(np.log([own(k, e.name) for k in idx]), ddof=1))
                            if e.log_scale and len(idx) > 1 else None}
                           for e in pop.estimates]}
-    io.write_json(out, a.out)
+    provenance.write(out, a.out)
     for e in out["mean_curve"]:
         log.info("mean curve %-6s %.4g (truth %.4g) %s", e["name"], e["value"], e["truth"], e["status"])
     for sp in out["specimens"]:

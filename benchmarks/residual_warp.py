@@ -26,9 +26,12 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))     # warped_block beside it
 import warped_block as wb  # noqa: E402
 
+from oomech import provenance
+
 
 def fit_resid(U, Y, Uv, Yv, mean, basis, r1, bps, a, seed):
     import torch
+
     from oomech.surrogate import network, warp
     torch.manual_seed(seed)
     dt = torch.float64
@@ -86,9 +89,11 @@ def fit_resid(U, Y, Uv, Yv, mean, basis, r1, bps, a, seed):
 
 
 def main():
-    import argparse, torch
+    import argparse
+
+    import torch
+
     from oomech.datasets import store
-    from oomech.io import write_json
     from oomech.surrogate import curves, modelfile
     ap = argparse.ArgumentParser()
     ap.add_argument("--block", default="compression_cyclic")
@@ -130,7 +135,7 @@ def main():
         e = np.abs(P[m] - Y[m]).max(1)
         res[s] = {"max_pp": float(e.max()), "median_pp": float(np.median(e)), "above_goal": int((e > 0.3).sum())}
     print(json.dumps(res), flush=True)
-    write_json(res, out)
+    provenance.write(res, out)
 
 
 if __name__ == "__main__":

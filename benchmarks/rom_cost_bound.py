@@ -29,6 +29,8 @@ import time
 
 import numpy as np
 
+from oomech import provenance
+
 log = logging.getLogger("rom_cost_bound")
 
 #: ECSW samples (ZP, OP elements) at tolerance 1e-2 of the compression-relaxation benchmark
@@ -52,7 +54,9 @@ def fom_run(level, hold):
     """The FOM on the short protocol, counting residual evaluations: (problem, final
     state, protocol, statistics)."""
     from oomech import tolerances
-    from oomech.fom import mesh as mesh_mod, problem, protocol as protocol_mod, solver, spaces
+    from oomech.fom import mesh as mesh_mod
+    from oomech.fom import problem, solver, spaces
+    from oomech.fom import protocol as protocol_mod
     from oomech.fom.parameters import Parameters
     from oomech.fom.simulate import DEFAULT_PENALTY, obstacles
     from oomech.fom.solver_table import ACCURATE, solver_settings
@@ -147,7 +151,6 @@ def rom_iteration(rom, P, state, t, zp_rows, op_rows, repeats):
 
 
 def main(argv=None):
-    from oomech.io import write_json
     from oomech.threads import limited
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -185,7 +188,7 @@ def main(argv=None):
             out["levels"][level] = {"fom_run": stats, "fom_ms_per_iteration": 1e3 * fom_s,
                                     "fom_ms_evaluate": 1e3 * fom_eval_s, "fom_ms_solve": 1e3 * fom_solve_s,
                                     "samples": rows}
-    write_json(out, a.out)
+    provenance.write(out, a.out)
     log.info("wrote %s", a.out)
 
 

@@ -23,6 +23,8 @@ import time
 
 import numpy as np
 
+from oomech import provenance
+
 
 def errors(ds, ref):
     t = ref.step_time.values
@@ -35,9 +37,9 @@ def errors(ds, ref):
 
 
 def main(argv=None):
-    from oomech.fom import mesh as mesh_mod, solver
+    from oomech.fom import mesh as mesh_mod
+    from oomech.fom import solver
     from oomech.fom.simulate import simulate
-    from oomech.io import write_json
     from oomech.rom import galerkin, regression
 
     ap = argparse.ArgumentParser()
@@ -174,7 +176,7 @@ def main(argv=None):
                               "speedup_mean": float(np.mean([r["fom_seconds"] / r[f"{name}_seconds"] for r in rows]))}
                        for name in models},
            "goal": {"speedup": 100.0, "force_error_max": 0.01, "volume_zp_error_pp": 0.3}}
-    write_json(out, args.out)
+    provenance.write(out, args.out)
     print({k: v for k, v in out["summary"].items()})
 
 

@@ -18,6 +18,8 @@ import sys
 import time
 from pathlib import Path
 
+from oomech import provenance
+
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 COMMANDS = {
@@ -103,8 +105,7 @@ def main(argv=None):
         "dataset.samples_per_hour_1": ct.get("samples_per_hour_1"), "dataset.samples_per_hour_2": ct.get("samples_per_hour_2"),
         "dataset.parallel_efficiency_2": ct.get("parallel_efficiency_2"),
     }
-    from oomech import io
-    io.write_json(res, a.out)
+    provenance.write(res, a.out)
     print(json.dumps({k: v for k, v in res.items() if k != "rom"}, indent=1))
 
 

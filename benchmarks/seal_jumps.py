@@ -23,13 +23,14 @@ from pathlib import Path
 
 import numpy as np
 
+from oomech import provenance
+
 log = logging.getLogger("seal_jumps")
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import step_jitter  # noqa: E402  (benchmarks/ is not a package)
 
 
 def main(argv=None):
-    from oomech import io
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="benchmarks/seal_jumps.json")
@@ -74,7 +75,7 @@ def main(argv=None):
            "curves": {"offsets_log": offsets.tolist(),
                       "volume_zp_end_of_ramp_and_hold": [[float(z[np.argmax(f)]), float(z[-1])]
                                                          for z, f in zip(Z, F)]}}
-    io.write_json(out, a.out)
+    provenance.write(out, a.out)
     log.info("wrote %s", a.out)
 
 

@@ -22,6 +22,8 @@ import time
 
 import numpy as np
 
+from oomech import provenance
+
 log = logging.getLogger("step_jitter")
 
 
@@ -64,7 +66,8 @@ def sample_arguments(ap, spec):
 
 def sample_task(a):
     """(spec, task) of the options of :func:`sample_arguments`."""
-    from oomech.datasets import campaign, spec as spec_mod
+    from oomech.datasets import campaign
+    from oomech.datasets import spec as spec_mod
     spec = spec_mod.load(a.spec)
     return spec, next(t for t in campaign.tasks(spec) if t.sample == a.sample and t.case == a.case
                       and t.protocol == a.protocol)
@@ -119,8 +122,7 @@ def main(argv=None):
             "force_time_error_max_percent_of_peak": float(100 * np.max(np.abs(y0["force"] - ref["force"])) / peak),
             "volume_zp_time_error_max_pp": float(100 * np.max(np.abs(y0["volume_zp"] - ref["volume_zp"])))}
         log.info("%s: %s", name, out["settings"][name])
-    from oomech import io
-    io.write_json(out, a.out)
+    provenance.write(out, a.out)
     log.info("wrote %s", a.out)
 
 

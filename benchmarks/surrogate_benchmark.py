@@ -24,6 +24,8 @@ import time
 
 import numpy as np
 
+from oomech import provenance
+
 
 def main(argv=None):
     ap = argparse.ArgumentParser()
@@ -54,9 +56,8 @@ def main(argv=None):
     if a.model and given:
         ap.error(f"--model times a saved model without training; {', '.join(given)} would be ignored")
 
-    from oomech import io
-    from oomech.progress import epoch_progress
     from oomech.datasets import store
+    from oomech.progress import epoch_progress
     from oomech.surrogate import curves, metrics, modelfile, network, train
     from oomech.surrogate.model import prediction_threads
 
@@ -164,7 +165,7 @@ def main(argv=None):
                          "n_train": int(model.meta["n_train"]),
                          "modes": model.meta["modes"], "members": model.ensemble.members,
                          "hidden": [int(W.shape[2]) for W, _ in model.ensemble.layers[:-1]]}}
-    io.write_json(json.loads(json.dumps(res)), a.out)
+    provenance.write(json.loads(json.dumps(res)), a.out)
     print(json.dumps(res["surrogate"], indent=1))
 
 

@@ -20,6 +20,8 @@ import argparse
 
 import numpy as np
 
+from oomech import provenance
+
 EDGES = (-0.6, -0.2, 0.2, 0.6)      # fifths of the unit range [-1, 1]
 
 
@@ -50,7 +52,6 @@ def main(argv=None):
     from scipy.stats import spearmanr
 
     from oomech.datasets import store
-    from oomech.io import write_json
     from oomech.surrogate import curves, modelfile
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -85,7 +86,7 @@ def main(argv=None):
                                "max_error_pp": float(eh[i]), "max_spread_pp": float(sh[i]),
                                "protocol": worst_block[idx[i]], "unit_inputs": [round(float(x), 3) for x in U[idx[i]]]}
                               for i in order]}
-    write_json(out, a.out)
+    provenance.write(out, a.out)
     print(f"held out: {out['held_out_above_goal']} of {out['held_out_samples']} samples above {a.goal} pp "
           f"(max {out['held_out_max_pp']:.2f}, median {out['held_out_median_pp']:.2f} pp); spread vs error "
           f"Spearman {rho.statistic:.2f}, {len(top_e & top_s)} of the {k} largest errors among the {k} largest spreads")

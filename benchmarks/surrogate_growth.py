@@ -31,6 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
+from oomech import provenance
+
 BASE = "datasets/reference/gridded/run/campaign.nc"
 BASE_MODEL = "datasets/reference/gridded/surrogate.npz"
 GROWN = "datasets/reference/gridded_1024/run/campaign.nc"
@@ -58,7 +60,6 @@ def power_law(n, y) -> float | None:
 
 def main(argv=None):
     from oomech.datasets import store
-    from oomech.io import write_json
     from oomech.surrogate import curves, modelfile, network, train
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -119,7 +120,7 @@ def main(argv=None):
     n = [r["n_train"] for r in grown_rows]
     out["power_law_exponent"] = {q: power_law(n, [r["fixed_held_out"][f"{q}_pp"] for r in grown_rows])
                                  for q in ("median", "q90", "max")}
-    write_json(out, a.out)
+    provenance.write(out, a.out)
 
 
 if __name__ == "__main__":

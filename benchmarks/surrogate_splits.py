@@ -20,6 +20,8 @@ import argparse
 
 import numpy as np
 
+from oomech import provenance
+
 
 def predictions(model, cs) -> dict:
     return model.predict(cs.X, spread=False, check=False, precision="float64")
@@ -51,7 +53,6 @@ def score(P: dict, protocols, cs, goal: float) -> dict:
 
 def main(argv=None):
     from oomech.datasets import store
-    from oomech.io import write_json
     from oomech.surrogate import curves, modelfile
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -90,7 +91,7 @@ def main(argv=None):
         r = score(mean, protocols, cs, a.goal)
         res["average"] = {"models": list(a.models), **r}
         report(f"mean of the {len(preds)} models", r)
-    write_json(res, a.out)
+    provenance.write(res, a.out)
 
 
 if __name__ == "__main__":

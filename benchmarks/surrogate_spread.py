@@ -14,6 +14,8 @@ import dataclasses
 import logging
 import platform
 
+from oomech import provenance
+
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -26,7 +28,6 @@ def main(argv=None):
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
 
-    from oomech import io
     from oomech.datasets import store
     from oomech.errors import InputError
     from oomech.surrogate import curves, metrics, modelfile, train
@@ -51,7 +52,7 @@ def main(argv=None):
         modelfile.save(dataclasses.replace(scaled, meta=scaled.meta | {"spread_scale": scaled.spread_scale}),
                        a.scaled_out)
         out["scaled_model"] = {"path": a.scaled_out, "spread_scale": dict(scaled.spread_scale)}
-    io.write_json(out, a.out)
+    provenance.write(out, a.out)
     for split, v in out["splits"].items():
         logging.getLogger("spread").warning("%s (%d): %s", split, v["samples"], {
             q: round(v[q]["rms_z"], 2) for q in v if q != "samples"})

@@ -22,6 +22,8 @@ import time
 
 import numpy as np
 
+from oomech import provenance
+
 
 def _first_train(snap, n):
     """A copy of ``snap`` whose training split is its first n training samples (the rest
@@ -50,9 +52,8 @@ def main(argv=None):
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
 
-    from oomech import io
-    from oomech.progress import epoch_progress
     from oomech.datasets import store
+    from oomech.progress import epoch_progress
     from oomech.rom import regression
     from oomech.surrogate import curves, metrics, network, train
 
@@ -108,7 +109,7 @@ def main(argv=None):
         out["campaigns"].append({"campaign": d, "dataset_hash": cs.spec_hash, "usable_samples": int(cs.n),
                                  "test_samples": int(te.n), "snapshot_points": {t: int(s.points.size) for t, s in snaps.items()},
                                  "learning_curve": rows})
-        io.write_json(json.loads(json.dumps(out)), a.out)
+        provenance.write(json.loads(json.dumps(out)), a.out)
     print(f"wrote {a.out}")
 
 

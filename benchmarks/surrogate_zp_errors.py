@@ -21,6 +21,8 @@ import argparse
 
 import numpy as np
 
+from oomech import provenance
+
 
 def sharpness(Y):
     """(n, points) |second difference| in pp, zero at the ends."""
@@ -56,7 +58,6 @@ def where_errors_sit(pred, ref, breakpoints, top=6, std=None):
 
 def main(argv=None):
     from oomech.datasets import store
-    from oomech.io import write_json
     from oomech.surrogate import curves, modelfile
 
     ap = argparse.ArgumentParser()
@@ -73,7 +74,7 @@ def main(argv=None):
         out["splits"][split] = {"n": int(s.n), "protocols": {
             k[0]: where_errors_sit(p[k], s.blocks[k], cs.breakpoints[k[0]], std=p[k + ("std",)])
             for k in s.blocks if k[1] == "volume_zp"}}
-    write_json(out, a.out)
+    provenance.write(out, a.out)
     for split, v in out["splits"].items():
         for tag, r in v["protocols"].items():
             print(f"{split} {tag}: max {np.round(r['max_error_pp'][:3], 3)} pp at points as sharp as the sharpest "

@@ -19,6 +19,8 @@ import time
 
 import numpy as np
 
+from oomech import provenance
+
 log = logging.getLogger("time_error")
 
 
@@ -77,8 +79,7 @@ def main(argv=None):
             res[name]["cost_ratio_to_default"] = res[name]["seconds"] / d["seconds"]
             res[name]["force_rms_error_ratio_to_default"] = res[name]["force_error_rms_uN"] / d["force_error_rms_uN"]
         out["cases"][f"{case}_{prot}"] = res
-    from oomech import io
-    io.write_json(out, a.out)
+    provenance.write(out, a.out)
     log.info("wrote %s", a.out)
 
 

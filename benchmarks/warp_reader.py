@@ -15,6 +15,8 @@ import time
 
 import numpy as np
 
+from oomech import provenance
+
 
 def main(argv=None):
     ap = argparse.ArgumentParser()
@@ -30,7 +32,6 @@ def main(argv=None):
 
     from threadpoolctl import threadpool_limits
 
-    from oomech import io
     from oomech.surrogate import modelfile, warp
 
     if warp.compiled() is None:
@@ -64,7 +65,7 @@ def main(argv=None):
                             "seconds_numpy_rounds": times["numpy"], "seconds_compiled_rounds": times["compiled"]})
             print(f"{np.dtype(dt).name} {n:4d} rows: numpy {1e6 * med['numpy']:.1f} us, "
                   f"compiled {1e6 * med['compiled']:.1f} us, x{med['numpy'] / med['compiled']:.2f}", flush=True)
-    io.write_json({"machine": f"{platform.node()} ({platform.processor() or platform.machine()})",
+    provenance.write({"machine": f"{platform.node()} ({platform.processor() or platform.machine()})",
                    "model": a.model, "grids": [[list(bp), P] for bp, P in grids], "knots": m.warp_knots,
                    "rounds": a.rounds, "calls_per_round": a.calls, "results": results}, a.out)
 

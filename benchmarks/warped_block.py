@@ -34,6 +34,8 @@ import time
 
 import numpy as np
 
+from oomech import provenance
+
 CAMPAIGN = "datasets/reference/gridded/run/campaign.nc"
 MODEL = "datasets/reference/gridded/surrogate.npz"
 
@@ -114,7 +116,6 @@ def main(argv=None):
     import torch
 
     from oomech.datasets import store
-    from oomech.io import write_json
     from oomech.surrogate import curves, modelfile
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -178,7 +179,7 @@ def main(argv=None):
     c = out["committed_model"]
     print(f"committed: validation max {c['validation']['max_pp']:.3f} median {c['validation']['median_pp']:.3f}; "
           f"test max {c['test']['max_pp']:.3f} median {c['test']['median_pp']:.3f}")
-    write_json(out, a.out)
+    provenance.write(out, a.out)
 
 
 if __name__ == "__main__":

@@ -34,6 +34,8 @@ import time
 
 import numpy as np
 
+from oomech import provenance
+
 log = logging.getLogger("zp_kinks")
 
 
@@ -92,10 +94,10 @@ def run(spec, task, values, mesh=None, seal=True):
 
 
 def main(argv=None):
-    from oomech import io
-    from oomech.datasets import campaign, grid, spec as spec_mod, store
-    from oomech.surrogate import curves, modelfile
+    from oomech.datasets import campaign, grid, store
+    from oomech.datasets import spec as spec_mod
     from oomech.fom.parameters import SPECS
+    from oomech.surrogate import curves, modelfile
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--spec", default="datasets/reference/gridded/spec.toml")
@@ -162,7 +164,7 @@ def main(argv=None):
                      "points %s pp; %.0f s", sample, name, np.round(d2s, 3), np.round(ts, 2), med,
                      np.round(r["at_campaign_sharp_points_pp"], 3), sec)
         out["samples"].append(row)
-    io.write_json(out, a.out)
+    provenance.write(out, a.out)
 
 
 if __name__ == "__main__":

@@ -25,6 +25,8 @@ import time
 
 import numpy as np
 
+from oomech import provenance
+
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))     # zp_kinks beside it
 log = logging.getLogger("zp_mesh_error")
 
@@ -32,7 +34,9 @@ log = logging.getLogger("zp_mesh_error")
 def job(spec_path: str, sample: int, case: str, pidx: int, mesh: str):
     """One campaign run of ``sample`` on ``mesh``: (times, ZP volume, force, seconds)."""
     import zp_kinks
-    from oomech.datasets import campaign, spec as spec_mod
+
+    from oomech.datasets import campaign
+    from oomech.datasets import spec as spec_mod
     spec = spec_mod.load(spec_path)
     task = next(t for t in campaign.tasks(spec) if t.sample == sample and t.case == case and t.protocol == pidx)
     return zp_kinks.run(spec, task, dict(spec.fixed) | dict(task.values), mesh=mesh)
@@ -46,11 +50,11 @@ def change(a, b) -> tuple:
 
 
 def main(argv=None):
-    from concurrent.futures import ProcessPoolExecutor, as_completed
     import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    from oomech import io
-    from oomech.datasets import spec as spec_mod, store
+    from oomech.datasets import spec as spec_mod
+    from oomech.datasets import store
     from oomech.surrogate import curves, metrics, modelfile
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -145,7 +149,7 @@ def main(argv=None):
            "machine": f"{platform.node()} ({platform.machine()}, {os.cpu_count()} CPUs)",
            "wall_s": time.perf_counter() - t0,
            "summary": {g: stats(g) for g in ("above_goal", "control")}, "samples": rows}
-    io.write_json(out, a.out)
+    provenance.write(out, a.out)
     log.info("summary: %s", out["summary"])
 
 

@@ -18,8 +18,12 @@ import time
 
 import numpy as np
 
-from oomech.calibration import models, objective as objective_mod, search, uncertainty
+from oomech.calibration import models, search, uncertainty
+from oomech.calibration import objective as objective_mod
+from oomech.datasets.inputs import defaults
 from oomech.errors import InputError
+from oomech.fom.parameters import SPECS
+from oomech.surrogate.curves import InputBox
 from oomech.workers import Workers, default_count
 
 log = logging.getLogger(__name__)
@@ -74,8 +78,6 @@ class FomCalibration:
 
 
 def _box(free, held, bounds):
-    from oomech.surrogate.curves import InputBox
-
     names = tuple(free) + tuple(n for n in held if n not in free)
     lo, hi, lg = [], [], []
     for n in names:
@@ -103,9 +105,6 @@ def calibrate(targets, free=("c0", "k_ref"), held=None, bounds=None, objective=o
     ``bounds``: name -> (low, high), default :data:`DEFAULT_BOUNDS`; ``start``: name ->
     value (default Table 1, clipped into the bounds); ``passes``: fits, each on the steps
     frozen at the previous one's optimum (the first at the start)."""
-    from oomech.datasets.inputs import defaults
-    from oomech.fom.parameters import SPECS
-
     t0 = time.perf_counter()
     free = tuple(free)
     if not free:

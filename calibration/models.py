@@ -13,7 +13,14 @@ import logging
 
 import numpy as np
 
+from oomech.datasets import synth
 from oomech.errors import InputError
+from oomech.fom import mesh as mesh_mod
+from oomech.fom import protocol as protocol_mod
+from oomech.fom import spaces
+from oomech.fom.parameters import Parameters
+from oomech.fom.simulate import simulate
+from oomech.fom.solver_table import solver_settings
 from oomech.workers import Workers
 
 log = logging.getLogger(__name__)
@@ -108,7 +115,6 @@ class SurrogateModel:
 @functools.lru_cache(maxsize=8)
 def _spaces(case: str, D: float, t_zp: float, mesh: str):
     """The FE spaces of one specimen's mesh, for measuring a run's volumes on images."""
-    from oomech.fom import mesh as mesh_mod, spaces
     return spaces.build_spaces(mesh_mod.build(case, mesh_mod.Geometry(D, t_zp), mesh))
 
 
@@ -117,11 +123,6 @@ def fom_run(values: dict, t, mesh: str, imaging: bool, solver: dict, step_times)
     fields, the curves at the target's times). A module-level function, so that worker
     processes can run it. ``imaging``: volumes measured on pixelised images like the
     target's (when it has ``pixel_um``)."""
-    from oomech.datasets import synth
-    from oomech.fom import mesh as mesh_mod, protocol as protocol_mod
-    from oomech.fom.parameters import Parameters
-    from oomech.fom.simulate import simulate
-
     geo = mesh_mod.Geometry(t.D, t.t_zp)
     fields = bool(imaging and getattr(t, "pixel_um", None) is not None)
     ds = simulate(t.case, protocol_mod.named(t.protocol, t.D), Parameters(values), mesh=mesh, geometry=geo,
@@ -156,8 +157,6 @@ class FomModel:
         ``workers``: a :class:`oomech.workers.Workers` pool that runs the rows and targets
         of a batch (a finite-difference Jacobian) in parallel, shared by the copies this
         model derives (None: one process)."""
-        from oomech.fom.solver_table import solver_settings
-
         solver_settings(solver)                     # validated now, not at the first run
         self.solver = dict(solver or {})
         self.box = box

@@ -33,6 +33,9 @@ import dataclasses
 
 import numpy as np
 
+from oomech.calibration.uncertainty import block_sizes
+from oomech.errors import InputError
+from oomech.fom import mesh as mesh_mod
 from oomech.fom import solver
 from oomech.fom.solver import bisected  # noqa: F401  (re-exported: the refinement used here)
 
@@ -76,8 +79,6 @@ def _first(pred) -> list:
 
 def _residual_blocks(objective, targets) -> list:
     """Per target, each quantity's slice of the stacked residuals."""
-    from oomech.calibration.uncertainty import block_sizes
-
     sizes, out, n = iter(block_sizes(objective, targets)), [], 0
     for _ in targets:
         blocks = {}
@@ -132,9 +133,6 @@ def mesh_discretisation(fom_model, objective, u, jacobian, row_weights, finer: s
     difference of their residuals is the mesh error of the first, and its effect on the
     estimate the mesh part of the numerical uncertainty. Targets whose first run failed
     contribute no error; rows where the finer run did not converge are left out."""
-    from oomech.errors import InputError
-    from oomech.fom import mesh as mesh_mod
-
     ref = mesh_mod.finer(fom_model.mesh) if finer is None else finer
     allowed = mesh_mod.refinements(fom_model.mesh)
     if ref not in allowed:

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from oomech.datasets.spec import ProtocolSpec
+
 UNITS = {"peak_force": "uN", "relaxed_force": "uN", "volume_zp_ramp_end": "1", "volume_zp_hold_end": "1",
          "xi": "1", "work_per_cycle": "pJ"}
 
@@ -27,8 +29,6 @@ def cyclic_work(F, delta, D) -> np.ndarray:
 
 def surrogate_observables(model, X, case="compression") -> dict:
     """All observables of ``case`` for the (n, d) inputs X (physical)."""
-    from oomech.datasets.spec import ProtocolSpec
-
     names = list(model.box.names)
     D = X[:, names.index("D")] if "D" in names else np.full(X.shape[0], model.fixed.get("D", 142.71))
     pred = model.predict(X, spread=False, check=False)

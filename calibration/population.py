@@ -19,7 +19,9 @@ import dataclasses
 import logging
 
 import numpy as np
+from scipy import stats
 
+from oomech.calibration import workflow
 from oomech.errors import InputError
 
 log = logging.getLogger(__name__)
@@ -39,8 +41,6 @@ class PopulationEstimate:
     @property
     def interval95(self) -> tuple:
         """95 % interval of the centre (t quantile with n - 1 degrees of freedom)."""
-        from scipy import stats
-
         n = len(self.values)
         h = float(stats.t.ppf(0.975, max(n - 1, 1))) * self.se_centre
         c = np.log(self.centre) if self.log_scale else self.centre
@@ -87,8 +87,6 @@ def calibrate_specimens(surrogate, targets, on_specimen=None, **run_kwargs) -> P
     specimen the surrogate cannot take (its geometry outside the training box) is
     skipped with the reason, logged and kept in :attr:`Population.skipped`. ``on_specimen``
     (done, total) is called after each specimen."""
-    from oomech.calibration import workflow
-
     targets = list(targets)
     if len(targets) < 2:
         raise InputError("specimens", f"per-specimen calibration needs at least 2 specimens, got {len(targets)}")

@@ -21,7 +21,7 @@ from oomech.fom import protocol as protocol_mod
 
 #: the largest global strain delta = u/D a calibration's FOM runs are allowed to reach
 #: (the paper's protocols reach 0.6; coarse-mesh ramps at 5.25 um/s converge to 0.85 on
-#: both load cases: benchmarks/studies/deep_ramps.json)
+#: both load cases: benchmarks/studies/deep_ramps/deep_ramps.json)
 MAX_DELTA = 0.8
 #: relative difference of breakpoint times below which a surrogate's protocol is the data's
 PROTOCOL_RTOL = 1e-3

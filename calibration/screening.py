@@ -8,7 +8,9 @@ The result is an xarray Dataset (observable x parameter) with units.
 from __future__ import annotations
 
 import numpy as np
+import xarray as xr
 
+from oomech.calibration.observables import UNITS, surrogate_observables
 from oomech.errors import InputError
 
 METHODS = ("morris", "sobol")
@@ -16,10 +18,6 @@ METHODS = ("morris", "sobol")
 
 def screen(model, method: str = "morris", n: int | None = None, seed: int = 0, case: str = "compression",
            conf_level: float = 0.95):
-    import xarray as xr
-
-    from oomech.calibration.observables import UNITS, surrogate_observables
-
     if method not in METHODS:
         raise InputError("method", f"must be one of {', '.join(METHODS)}, got {method!r}")
     names = list(model.box.names)

@@ -12,6 +12,10 @@ import logging
 import time
 
 import numpy as np
+from scipy.optimize import differential_evolution, least_squares
+from scipy.stats import qmc
+
+from oomech.errors import InputError
 
 log = logging.getLogger(__name__)
 
@@ -71,8 +75,6 @@ def least_squares_from(model, objective, u0, diff_step=1e-4, max_nfev=200, xtol=
     from the box's centre (Table 1) is a few hundredths, so that the radius has to double
     for several Jacobians before a Gauss-Newton step fits; the search then runs in
     coordinates shifted by a constant so that |u0| is this radius (None: unshifted)."""
-    from scipy.optimize import least_squares
-
     res, _ = _fun(model, objective)
     jac = "2-point"
     workers = getattr(model, "workers", None)
@@ -95,11 +97,6 @@ def calibrate(model, objective, seed: int = 0, starts: int = 4, global_method: s
               xtol: float = 1e-10, ftol: float = 1e-12, initial_radius=None) -> Fit:
     """Calibrate ``model`` (see :mod:`oomech.calibration.models`) in its unit box; ``xtol``,
     ``ftol``, ``initial_radius``: of the local searches (:func:`least_squares_from`)."""
-    from scipy.optimize import differential_evolution
-    from scipy.stats import qmc
-
-    from oomech.errors import InputError
-
     if global_method not in ("de", "none"):
         raise InputError("global_method", f"must be 'de' or 'none', got {global_method!r}")
     t0 = time.perf_counter()

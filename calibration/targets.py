@@ -7,11 +7,17 @@ are evaluated.
 from __future__ import annotations
 
 import dataclasses
+import logging
 import warnings
+from pathlib import Path
 
 import numpy as np
+import xarray as xr
 
+from oomech.datasets.measurements import FORCE_LIMIT_UN, VOLUME_RANGE
+from oomech.datasets.spec import GEOMETRY
 from oomech.errors import InputError
+from oomech.fom import protocol as protocol_mod
 
 
 @dataclasses.dataclass(frozen=True)
@@ -35,8 +41,6 @@ class Target:
     def delta(self):
         """Global strain delta(t) = u/D at :attr:`time` from the named protocol (or its
         file), for force-vs-delta plots; None when the protocol cannot be resolved."""
-        from oomech.fom import protocol as protocol_mod
-
         try:
             return np.asarray(protocol_mod.named(self.protocol, self.D)(self.time), dtype=float)
         except (OSError, ValueError, InputError):
@@ -47,9 +51,6 @@ def check_plausible(ds) -> None:
     """Refuse a measurement whose numbers cannot be one: non-finite or negative times,
     |force| above ``datasets.measurements.FORCE_LIMIT_UN``, volumes outside its ``VOLUME_RANGE``,
     geometry outside the FOM's range (InputError naming ``data: <variable>``)."""
-    from oomech.datasets.measurements import FORCE_LIMIT_UN, VOLUME_RANGE
-    from oomech.datasets.spec import GEOMETRY
-
     t = np.asarray(ds.time.values, float)
     if not np.all(np.isfinite(t)) or np.any(t < 0):
         raise InputError("data: time", "times must be finite and >= 0 s")
@@ -140,8 +141,6 @@ def specimens(ds) -> list:
     """One :class:`Target` per specimen of a measurement Dataset, each at its own geometry
     and image times (for per-specimen calibration, :mod:`population`); specimens with
     fewer than two finite force samples are left out, with their index logged."""
-    import logging
-
     for v in ("force", "volume_zp", "image_time", "D", "t_zp"):
         if v not in ds:
             raise InputError("data", f"variable {v!r} missing: not a measurement file (see oomech synth)")
@@ -168,9 +167,6 @@ def specimens(ds) -> list:
 
 
 def _read(path, convert):
-    import xarray as xr
-    from pathlib import Path
-
     path = Path(path)
     if not path.is_file():
         raise InputError("data", f"file not found: {path}")

@@ -14,6 +14,10 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from scipy.optimize import least_squares
+
+from oomech.calibration.models import SurrogateModel
+from oomech.calibration.search import least_squares_from
 
 CHI2_95 = 3.841458820694124
 
@@ -115,9 +119,6 @@ class Profile:
 def member_spread(surrogate, targets, space, objective, fit) -> np.ndarray:
     """Covariance (unit coordinates) of the optima of the individual ensemble members,
     started from the ensemble optimum: the surrogate's own error carried to the parameters."""
-    from oomech.calibration.models import SurrogateModel
-    from oomech.calibration.search import least_squares_from
-
     M = surrogate.ensemble.members
     if M < 2:
         return np.zeros((fit.u.size, fit.u.size))
@@ -129,8 +130,6 @@ def member_spread(surrogate, targets, space, objective, fit) -> np.ndarray:
 def profiles(model, objective, fit, lap: Laplace, points: int = 5, max_nfev: int = 60) -> list:
     """Profile of each free parameter (the others re-optimised by least squares), on a grid
     around the optimum scaled by the Laplace sd plus ``points`` spread over the box."""
-    from scipy.optimize import least_squares
-
     p = fit.u.size
     sq = np.sqrt(lap.row_weights)
     chi2_min = float(np.sum(lap.row_weights * fit.residuals ** 2))

@@ -27,8 +27,11 @@ import dataclasses
 import logging
 
 import numpy as np
+from scipy.optimize import least_squares, lsq_linear
 
 from oomech.calibration import objective as objective_mod
+from oomech.calibration import uncertainty
+from oomech.calibration.search import least_squares_from
 
 log = logging.getLogger(__name__)
 
@@ -85,7 +88,6 @@ def verify(fit, sur_model, fom_model, objective, tol_force: float = 0.01, tol_vo
         refined = True
         corr = [{q: np.asarray(f[q]) - np.asarray(s[q]) for q in f} for f, s in zip(fom, sur)]
         corrected = _Corrected(sur_model, corr)
-        from oomech.calibration.search import least_squares_from
         r = least_squares_from(corrected, objective, u)
         u_new = r.x.copy()
         fom_new = _first(fom_model.predict(u_new[None, :]))
@@ -135,10 +137,6 @@ def polish(fom_model, objective, u, fom, steps: int = 3, h: float = 0.005, radiu
     boundary. The loop stops when chi^2 falls by less than ``chi2_tol``. Returns
     (u, fom, Eq. 16 objective, per-step records, residuals, Jacobian at the last
     linearisation)."""
-    from scipy.optimize import least_squares, lsq_linear
-
-    from oomech.calibration import uncertainty
-
     u = np.array(u, float)
     if hasattr(fom_model, "frozen_steps"):
         fom_model = fom_model.frozen_steps(u)

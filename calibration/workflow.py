@@ -11,8 +11,13 @@ import time
 
 import numpy as np
 
-from oomech.calibration import models, numerical as numerical_mod, objective as objective_mod, search, uncertainty
+from oomech.calibration import models, search, uncertainty
+from oomech.calibration import numerical as numerical_mod
+from oomech.calibration import objective as objective_mod
 from oomech.calibration import verify as verify_mod
+from oomech.datasets.inputs import defaults
+from oomech.errors import InputError
+from oomech.fom import mesh as mesh_mod
 
 log = logging.getLogger(__name__)
 
@@ -57,7 +62,6 @@ class CalibrationResult:
 
 def default_held(surrogate, free) -> dict:
     """Non-free inputs: Table 1 value if inside the box, else the box centre."""
-    from oomech.datasets.inputs import defaults
     held = {}
     for n, lo, hi, lg in zip(surrogate.box.names, surrogate.box.low, surrogate.box.high, surrogate.box.log):
         if n in free or n in ("D", "t_zp"):
@@ -87,15 +91,12 @@ def run(surrogate, targets, free=None, held=None, objective=objective_mod.Object
     and 4 times the steps). ``mesh_error`` (with ``verify="fom"``): add its mesh-discretisation
     error too (two FOM runs per target, on ``mesh`` and on the next finer level, which costs
     about 4-5 times a run on ``mesh``; ``sd_log_mesh``)."""
-    from oomech.errors import InputError
-
     if not (isinstance(polish, int) and 0 <= polish <= 50):
         raise InputError("polish", f"allowed range is [0, 50] steps, got {polish!r}")
 
     if verify not in ("fom", "none"):
         raise InputError("verify", f"must be 'fom' or 'none', got {verify!r}")
     if mesh_error:
-        from oomech.fom import mesh as mesh_mod
         if verify != "fom":
             raise InputError("mesh_error", "needs verify='fom' (it is the verifying FOM's error)")
         mesh_mod.finer(mesh)                     # a level with a finer one, checked before any run

@@ -16,8 +16,15 @@ import time
 from pathlib import Path
 
 import numpy as np
+import xarray as xr
 
-from oomech.datasets import sampling
+from oomech import __version__, fom, io
+from oomech.datasets import grid, lock, sampling
+from oomech.datasets.spec import grows_from
+from oomech.errors import InputError
+from oomech.fom import mesh as mesh_mod
+from oomech.fom.parameters import SPECS, Parameters
+from oomech.fom.simulate import simulate
 
 log = logging.getLogger(__name__)
 
@@ -51,14 +58,6 @@ def run_task(task: Task, spec, parts_dir: str, time_limit: float | None = DEFAUL
     """Run one FOM simulation and store its curves on the protocol-aligned grid (executed
     on a worker). ``time_limit`` (s, None: none): the run's wall-time budget; a run over it
     is stored as failed with its reason and what converged."""
-    import xarray as xr
-
-    from oomech.datasets import grid
-    from oomech import io
-    from oomech.fom import mesh as mesh_mod
-    from oomech.fom.parameters import Parameters
-    from oomech.fom.simulate import simulate
-
     path = Path(parts_dir) / f"{task.key(spec)}.nc"
     if path.exists():
         return {"key": task.key(spec), "status": "present"}
@@ -108,10 +107,6 @@ def snapshot_points(n_points: int, breakpoints, count: int) -> np.ndarray:
 
 def _write_fields(ds, t_grid, breakpoints, spec, path):
     """Unknown vectors [u, mu, p] at points of the aligned grid (linear in time between steps)."""
-    import xarray as xr
-
-    from oomech import io
-
     n = ds.sizes["step_time"]
     X = np.concatenate([np.stack([ds.u_r.values, ds.u_z.values], -1).reshape(n, -1), ds.mu.values, ds.p.values], axis=1)
     ts = t_grid[snapshot_points(t_grid.size, breakpoints, spec.fields_snapshots)]
@@ -134,8 +129,6 @@ def generate(spec, out_dir, scheduler: str | None = None, workers: int | None = 
              task_time_limit: float | None = DEFAULT_TASK_TIME_LIMIT) -> Path:
     """Run all missing tasks of the campaign and assemble ``DIR/campaign.nc``.
     ``task_time_limit`` (s, None: none): each run's wall-time budget (see :func:`run_task`)."""
-    from oomech.datasets import lock
-
     out = Path(out_dir)
     (out / "parts").mkdir(parents=True, exist_ok=True)
     with lock.held(out, spec.hash):
@@ -144,17 +137,12 @@ def generate(spec, out_dir, scheduler: str | None = None, workers: int | None = 
 
 def folder_identity(spec) -> dict:
     """What ``DIR/spec.json`` records: the spec (and its hash) and the FOM revision."""
-    from oomech.fom import REVISION
-    return {"hash": spec.hash, "fom_revision": REVISION, "spec": spec.as_dict()}
+    return {"hash": spec.hash, "fom_revision": fom.REVISION, "spec": spec.as_dict()}
 
 
 def _check_folder(spec, out):
     """Refuse a folder holding another campaign or another FOM revision's curves; a
     grown Sobol campaign may extend its earlier samples. Records the identity."""
-    from oomech import io
-    from oomech.errors import InputError
-    from oomech.fom import REVISION
-
     spec_file = out / "spec.json"
     if spec_file.exists():
         try:
@@ -165,11 +153,10 @@ def _check_folder(spec, out):
             raise InputError("out", f"{spec_file} is unreadable ({exc}); remove the folder or choose another --out") \
                 from None
         rev = old.get("fom_revision", 1)             # folders before revisions: the first
-        if rev != REVISION:
+        if rev != fom.REVISION:
             raise InputError("out", f"{out} holds curves of FOM revision {rev!r}; this oomech computes revision "
-                                    f"{REVISION}: generate into a new folder")
+                                    f"{fom.REVISION}: generate into a new folder")
         if old.get("hash") != spec.hash:
-            from oomech.datasets.spec import grows_from
             if not grows_from(spec, old.get("spec", {})):
                 raise InputError("out", f"{out} holds a different campaign (hash {old.get('hash')}, this spec "
                                         f"{spec.hash}; only more samples of a Sobol design, with grown_from, "
@@ -194,8 +181,6 @@ def set_aside_corrupt_parts(parts_dir, complete=_is_part) -> list:
     """Rename part files that cannot be read as a finished part (truncated, corrupted,
     ``complete(dataset)`` false) to ``<name>.corrupt`` so they are recomputed; returns the
     new paths."""
-    import xarray as xr
-
     moved = []
     for p in sorted(Path(parts_dir).glob("*.nc")):
         try:
@@ -239,8 +224,6 @@ def _missing_fields(spec, out, all_tasks) -> list:
     """Tasks whose curve part exists and ran, that should have kept field snapshots
     (sample < fields_samples) and have none: a fresh clone holds the compact curves only.
     A run that failed keeps no snapshots and is not retried for them."""
-    import xarray as xr
-
     out = Path(out)
     found = []
     for t in all_tasks:
@@ -259,23 +242,17 @@ def _missing_fields(spec, out, all_tasks) -> list:
 def restore_parts(spec, out) -> int:
     """Recreate missing part files from an assembled ``campaign.nc`` of the same spec, so a
     campaign can be resumed from the compact committed file alone. Returns the count."""
-    import xarray as xr
-
-    from oomech import io
-
     out = Path(out)
     path = out / "campaign.nc"
     if not path.exists():
         return 0
     with xr.open_dataset(path) as ds:
         ds = ds.load()
-    from oomech.fom import REVISION
-    if int(ds.attrs.get("fom_revision", 1)) != REVISION:
+    if int(ds.attrs.get("fom_revision", 1)) != fom.REVISION:
         log.warning("%s holds curves of FOM revision %s, not %d: not restored", path, ds.attrs.get("fom_revision"),
-                    REVISION)
+                    fom.REVISION)
         return 0
     if ds.attrs.get("spec_hash") != spec.hash:
-        from oomech.datasets.spec import grows_from
         if not grows_from(spec, json.loads(ds.attrs.get("spec", "{}"))):
             return 0
     n = 0
@@ -331,12 +308,6 @@ def _run_dask(todo, spec, parts, scheduler, workers, progress, done0, total, tim
 
 def assemble(spec, out_dir) -> Path:
     """Merge the parts into one netCDF: per (case, protocol) curves over sample x time."""
-    import xarray as xr
-
-    from oomech import __version__, io
-    from oomech.datasets import grid
-    from oomech.fom import REVISION
-
     out = Path(out_dir)
     parts = out / "parts"
     dv = sampling.design(spec)
@@ -385,7 +356,7 @@ def assemble(spec, out_dir) -> Path:
         log.warning("%d parts missing (first: %s); assembled with status 'missing'", len(missing), missing[0])
     ds = xr.Dataset(data, coords=coords, attrs={
         "oomech_campaign": 1, "name": spec.name, "spec": json.dumps(spec.as_dict(), sort_keys=True),
-        "spec_hash": spec.hash, "fom_revision": REVISION, "version": __version__, "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "spec_hash": spec.hash, "fom_revision": fom.REVISION, "version": __version__, "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "cases": json.dumps(list(spec.cases)), "protocols": json.dumps([p.label for p in spec.protocols])})
     _assemble_fields(spec, out)
     path = out / "campaign.nc"
@@ -399,10 +370,6 @@ def assemble(spec, out_dir) -> Path:
 def _assemble_fields(spec, out):
     """One file per (case, protocol) with snapshots over (sample, snapshot, dof), chunked by
     sample so POD can stream them."""
-    import xarray as xr
-
-    from oomech import io
-
     src = out / "parts_fields"
     if spec.fields_samples == 0 or not src.exists():
         return
@@ -437,5 +404,4 @@ def _assemble_fields(spec, out):
 
 
 def _unit(name):
-    from oomech.fom.parameters import SPECS
     return SPECS[name].unit

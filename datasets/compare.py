@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import xarray as xr
 
 from oomech.errors import InputError
 
@@ -19,8 +20,6 @@ def compare(a, b, rtol: float = 1e-9):
     max |V_ZP,a - V_ZP,b| (percentage points), on the common valid points of the shared
     output grid. The samples must be the same points (parameters and geometry equal to
     ``rtol``); campaigns of different designs are refused."""
-    import xarray as xr
-
     if a.sizes["sample"] == 0 or b.sizes["sample"] == 0:
         raise InputError("campaign", "has no samples")
     n = min(a.sizes["sample"], b.sizes["sample"])

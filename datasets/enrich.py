@@ -20,8 +20,10 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import tomllib
 
 from oomech.datasets import sampling
+from oomech.datasets.spec import dumps, parse
 from oomech.errors import InputError
 
 
@@ -128,6 +130,4 @@ def enriched_spec(spec, X, name: str | None = None):
     design = tuple((r.name, tuple(float(v) for v in X[:, j])) for j, r in enumerate(spec.vary))
     new = dataclasses.replace(spec, name=name or f"{spec.name}-enriched", samples=int(X.shape[0]), sampler="listed",
                               split=(1.0, 0.0, 0.0), grown_from=(), fields_samples=0, design=design)
-    from oomech.datasets.spec import parse, dumps
-    import tomllib
     return parse(tomllib.loads(dumps(new)))          # validated like a file the user wrote

@@ -14,6 +14,7 @@ import dataclasses
 import math
 
 import numpy as np
+from scipy.optimize import brentq
 
 
 @dataclasses.dataclass(frozen=True)
@@ -39,7 +40,6 @@ def _geometric(n: int, T: float, h0: float) -> np.ndarray:
     while a * (hi ** n - 1.0) / (hi - 1.0) < 1.0:
         hi *= 2.0
     f = lambda r: a * math.expm1(n * math.log(r)) / (r - 1.0) - 1.0   # noqa: E731
-    from scipy.optimize import brentq
     r = brentq(f, lo, hi, xtol=1e-15)
     h = a * r ** np.arange(n)
     u = np.concatenate([[0.0], np.cumsum(h)])
@@ -52,7 +52,6 @@ def _graded(n: int, T: float, h0: float, g: float) -> np.ndarray:
     if n * a >= 1.0:
         return np.linspace(0.0, 1.0, n + 1)
     steps = lambda H: np.minimum(a * g ** np.arange(n), H)      # noqa: E731
-    from scipy.optimize import brentq
     H = brentq(lambda H: steps(H).sum() - 1.0, a, 1.0, xtol=1e-15)
     u = np.concatenate([[0.0], np.cumsum(steps(H))])
     return u / u[-1]

@@ -8,13 +8,12 @@ twice: V ~ pi a_p sum_k r_k (Stracuzzi et al., Eq. 1).
 from __future__ import annotations
 
 import numpy as np
+from matplotlib.path import Path as MPath
 
 
 def rasterise(outline, pixel_size: float, origin=(0.0, 0.0)):
     """Pixels of the median-plane image inside a closed outline (2, n) of the half plane
     r >= 0, mirrored to r < 0. Returns pixel-centre radii |x| of the pixels inside."""
-    from matplotlib.path import Path as MPath
-
     h = float(pixel_size)
     r, z = np.asarray(outline, dtype=float)
     full = np.concatenate([np.stack([r, z], 1), np.stack([-r[::-1], z[::-1]], 1)])

@@ -3,18 +3,18 @@ with their default values. Surrogates, ROMs and calibration fill what a caller l
 from here."""
 from __future__ import annotations
 
+from oomech.fom.mesh import Geometry
+from oomech.fom.parameters import SPECS, Parameters
+
 GEOMETRY_NAMES = ("D", "t_zp")
 
 
 def known(name: str) -> bool:
     """Whether ``name`` is a Table 1 parameter or a geometry input."""
-    from oomech.fom.parameters import SPECS
     return name in SPECS or name in GEOMETRY_NAMES
 
 
 def defaults(names) -> dict:
     """name -> default value (Table 1 in SI, geometry in um) for each of ``names``."""
-    from oomech.fom.mesh import Geometry
-    from oomech.fom.parameters import Parameters
     p, g = Parameters(), Geometry()
     return {n: getattr(g, n) if n in GEOMETRY_NAMES else float(p[n]) for n in names}

@@ -32,8 +32,12 @@ import math
 from pathlib import Path
 
 import numpy as np
+import xarray as xr
 
+from oomech.datasets import csvtable, trigger
+from oomech.datasets.spec import GEOMETRY
 from oomech.errors import InputError
+from oomech.fom import protocol as protocol_mod
 
 #: largest plausible |force| of one oocyte test, uN: fifty times the largest converged peak
 #: of the reference campaigns (189 uN, compression relaxation at delta 0.65, stiff corner
@@ -65,9 +69,6 @@ def _by_specimen(table, names, t, what):
 
 def read_specimens(path) -> dict:
     """specimen label -> (D um, t_zp um, t0 s or None)."""
-    from oomech.datasets import csvtable
-    from oomech.datasets.spec import GEOMETRY
-
     tb = csvtable.read(path)
     names = csvtable.labels(tb)
     if len(set(names)) != len(names):
@@ -92,11 +93,6 @@ def import_csv(force_csv, specimens_csv, volume_csv=None, case="compression", pr
     protocol file; ``t0``: "auto" (detected, unless the specimens file gives ``t0_s``)
     or a start time in s for every specimen; ``baseline``: subtract the force offset
     before the start."""
-    import xarray as xr
-
-    from oomech.datasets import csvtable, trigger
-    from oomech.fom import protocol as protocol_mod
-
     if case not in CASES:
         raise InputError("--case", f"must be one of {', '.join(CASES)}, got {case!r}")
     if not (isinstance(rate_hz, (int, float)) and 0.1 <= rate_hz <= 1000):
@@ -169,8 +165,6 @@ def import_csv(force_csv, specimens_csv, volume_csv=None, case="compression", pr
 
 
 def _volumes(path, specimens, starts, t_end) -> dict:
-    from oomech.datasets import csvtable
-
     tb = csvtable.read(path)
     names = csvtable.labels(tb)
     ht, ft = csvtable.quantity_column(tb, "time")

@@ -4,13 +4,12 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
+from scipy.stats import qmc
 
 SPLITS = ("train", "validation", "test")
 
 
 def unit_samples(n: int, d: int, sampler: str, seed: int) -> np.ndarray:
-    from scipy.stats import qmc
-
     if d == 0:
         return np.zeros((n, 0))
     if sampler == "sobol":

@@ -47,10 +47,14 @@ import dataclasses
 import hashlib
 import json
 import math
-import tomllib
 from pathlib import Path
 
+import tomllib
+
+from oomech.datasets import grid
 from oomech.errors import InputError
+from oomech.fom import protocol as P
+from oomech.fom.mesh import LEVELS, Geometry
 from oomech.fom.parameters import SPECS, Parameters
 from oomech.fom.solver_table import solver_settings
 
@@ -81,7 +85,6 @@ class ProtocolSpec:
         return self.kind + "_" + "_".join(f"{k}{v:g}" for k, v in self.options)
 
     def build(self, D: float):
-        from oomech.fom import protocol as P
         o = dict(self.options)
         if self.kind == "relaxation":
             return P.relaxation(D, **o)
@@ -148,16 +151,13 @@ class CampaignSpec:
         for r in self.vary:
             if r.name == "D":
                 return math.sqrt(r.low * r.high) if r.scale == "log" else 0.5 * (r.low + r.high)
-        from oomech.fom.mesh import Geometry
         return Geometry().D
 
     def grid_nodes(self, ps: "ProtocolSpec"):
-        from oomech.datasets import grid
         return grid.unit_nodes(ps.build(self.reference_D), self.grid_rule())
 
     def grid_rule(self, **override):
         """The output grid's rule, with ``override`` (e.g. a [steps] table) replacing keys."""
-        from oomech.datasets import grid
         return grid.GridRule(**({"rate": self.output_rate, "min_points": self.min_points,
                                  "hold_points": self.hold_points, "hold_first": self.hold_first} | override))
 
@@ -166,7 +166,6 @@ class CampaignSpec:
         ``[steps]``, or None for the adaptive step control."""
         if not self.steps:
             return None
-        from oomech.datasets import grid
         return grid.times(protocol, grid.unit_nodes(ps.build(self.reference_D), self.grid_rule(**dict(self.steps))))
 
 
@@ -238,7 +237,6 @@ def parse(data: dict, base_dir: Path | None = None) -> CampaignSpec:
     if not isinstance(seed, int) or seed < 0:
         raise InputError("campaign.seed", f"must be an integer >= 0, got {seed!r}")
     mesh = c.get("mesh", "graded")
-    from oomech.fom.mesh import LEVELS
     if mesh not in LEVELS:
         raise InputError("campaign.mesh", f"must be one of {', '.join(LEVELS)}, got {mesh!r}")
     cases = tuple(c.get("cases", ["compression"]))

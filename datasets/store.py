@@ -5,14 +5,14 @@ import json
 from pathlib import Path
 
 import numpy as np
+import xarray as xr
 
 from oomech.errors import InputError
+from oomech.fom.solver_table import of_revision
 
 
 def open_campaign(path):
     """Load and validate a campaign netCDF; errors say exactly what is wrong."""
-    import xarray as xr
-
     path = Path(path)
     if not path.is_file():
         raise InputError("campaign", f"file not found: {path}")
@@ -73,7 +73,6 @@ def fom_solver(ds) -> dict:
     """The solver table that reproduces a campaign's runs with this FOM: its [solver], with
     the defaults of the FOM revision that made it filled in where they have changed since
     (``solver_table.of_revision``)."""
-    from oomech.fom.solver_table import of_revision
     return of_revision(solver_table(ds), int(ds.attrs.get("fom_revision", 1)))
 
 

@@ -13,8 +13,15 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import xarray as xr
+from skfem import Basis, ElementTriP2
 
 from oomech.datasets import imaging
+from oomech.fom import mesh as mesh_mod
+from oomech.fom import protocol as protocol_mod
+from oomech.fom import spaces as spaces_mod
+from oomech.fom.parameters import Parameters
+from oomech.fom.simulate import simulate
 
 
 @dataclasses.dataclass(frozen=True)
@@ -55,8 +62,6 @@ def image_times(protocol, D) -> np.ndarray:
 
 def outlines(spaces, x):
     """Deformed outer and ZP-OP interface outlines (2, n) in the half plane r >= 0."""
-    from skfem import Basis, ElementTriP2
-
     cm = spaces.mesh
     m = cm.skfem()
     full = Basis(m, ElementTriP2(), intorder=1)
@@ -106,12 +111,6 @@ def imaged_volumes(ds, spaces, times, pixel) -> np.ndarray:
 def generate(spec: SynthSpec, truth=None, extra_effect=None, progress=None):
     """Returns (measurement Dataset, generator record dict). ``extra_effect(params)`` may
     return modified parameters (hook for hidden effects; never written to the output)."""
-    import xarray as xr
-
-    from oomech.fom import mesh as mesh_mod, protocol as protocol_mod, spaces as spaces_mod
-    from oomech.fom.parameters import Parameters
-    from oomech.fom.simulate import simulate
-
     rng = np.random.default_rng(spec.seed)
     truth = truth or Parameters()
     forces, vols, record, t_img_all = [], [], [], []

@@ -6,6 +6,9 @@ from __future__ import annotations
 
 import dataclasses
 
+from oomech.errors import InputError
+from oomech.fom.parameters import Parameters
+
 
 @dataclasses.dataclass(frozen=True)
 class Candidate:
@@ -37,7 +40,6 @@ def value_of(values: dict, name: str) -> float:
     """values[name], or the parameter's default (SI) where it is not given."""
     if name in values:
         return float(values[name])
-    from oomech.fom.parameters import Parameters
     return float(Parameters()[name])
 
 
@@ -58,7 +60,6 @@ LIBRARY = (
 
 
 def by_name(name: str) -> Candidate:
-    from oomech.errors import InputError
     for c in LIBRARY:
         if c.name == name or c.parameter == name:
             return c

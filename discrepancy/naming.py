@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from scipy.optimize import lsq_linear
 
 RIDGE = 1e-6
 BOUND_TOL = 1e-3     # a strength this close (relative) to a non-zero bound counts as pinned there
@@ -34,7 +35,6 @@ class Score:
 
 
 def _fit(r, J, S, rows, bounds):
-    from scipy.optimize import lsq_linear
     p = J.shape[1]
     A = J[rows] if S is None else np.column_stack([J[rows], S[rows]])
     k = A.shape[1]

@@ -13,11 +13,17 @@ import logging
 import time
 
 import numpy as np
+from scipy.optimize import least_squares
 
 from oomech.calibration import models as calibration_models
+from oomech.calibration import objective, workflow
+from oomech.calibration.uncertainty import lag1
 from oomech.discrepancy import candidates as cand_mod
 from oomech.discrepancy import localise as loc_mod
 from oomech.discrepancy import naming
+from oomech.errors import InputError
+from oomech.fom import protocol as protocol_mod
+from oomech.fom.parameters import Parameters
 from oomech.workers import Workers
 
 log = logging.getLogger(__name__)
@@ -62,7 +68,6 @@ class DiscrepancyResult:
 
 
 def protocol_of(t):
-    from oomech.fom import protocol as protocol_mod
     return protocol_mod.named(t.protocol, t.D)
 
 
@@ -136,7 +141,6 @@ def _diff(targets, a, b):
 
 
 def _neff_weights(r, sizes):
-    from oomech.calibration.uncertainty import lag1
     w, a = [], 0
     for n in sizes:
         rho = min(max(lag1(r[a:a + n]), 0.0), 0.999)
@@ -147,20 +151,14 @@ def _neff_weights(r, sizes):
 
 def calibrate_baseline(targets, settings: Settings, fom: FOM, surrogate=None) -> dict:
     """Baseline values: surrogate calibration (FOM-verified) or FOM least squares."""
-    from oomech.calibration import objective
     cal = [t for t in targets if t.tag == (settings.calibration or targets[0].tag)]
     if not cal:
-        from oomech.errors import InputError
         raise InputError("calibration", f"no data for {settings.calibration!r}; have {', '.join(t.tag for t in targets)}")
     base = dict(settings.start)
     if surrogate is not None:
-        from oomech.calibration import workflow
         res = workflow.run(surrogate, cal, verify="fom", mesh=settings.mesh, numerical=False,   # values only
                            solver=dict(settings.solver) or None)
         return dict(res.space.held) | res.values | base
-    from scipy.optimize import least_squares
-
-    from oomech.fom.parameters import Parameters
     p0 = Parameters(base)
     v0 = np.array([p0[n] for n in settings.free], float)
     ob = objective.Objective()

@@ -22,8 +22,12 @@ The mesh carries subdomains ``zp``/``op`` and boundary facets ``outer`` (ZP surf
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import replace
 
 import numpy as np
+from skfem import MeshTri, MeshTri2
+
+from oomech.errors import InputError
 
 #: (arc cells on the equator half, arc cells on the pole half, ZP layers) of each level.
 #: "graded" keeps the default mesh's equator half and layers and halves the pole half:
@@ -53,7 +57,6 @@ class Geometry:
         return 0.5 * self.D - self.t_zp
 
     def check(self) -> "Geometry":
-        from oomech.errors import InputError
         if not (np.isfinite(self.D) and 10.0 <= self.D <= 1000.0):
             raise InputError("D", f"allowed range is [10, 1000] um, got {self.D!r}")
         if not (np.isfinite(self.t_zp) and 0.0 < self.t_zp < 0.4 * self.D):
@@ -80,9 +83,6 @@ class CellMesh:
         ZP-OP interface and the outer surface) get their mid-nodes on that circle, so
         the curved surfaces are represented to third order, not as polygons.
         """
-        from dataclasses import replace
-
-        from skfem import MeshTri, MeshTri2
         m1 = MeshTri(self.p, self.t, sort_t=False)
         m = MeshTri2.from_mesh(m1)
         if self.case == "column":
@@ -116,7 +116,6 @@ def thickness_grading(m: int, focus: float = 0.628, width: float = 0.08) -> np.n
 def finer(level: str) -> str:
     """The refinement of ``level`` (each halves the element size: twice the arc cells and
     ZP layers), for a mesh-refinement study."""
-    from oomech.errors import InputError
     if level not in FINER:
         raise InputError("mesh", f"must be one of {', '.join(FINER)} (a level with a finer one), got {level!r}")
     return FINER[level]
@@ -135,7 +134,6 @@ def build(case: str = "compression", geometry: Geometry | None = None, level: st
           n: int | None = None, m: int | None = None, n_pole: int | None = None) -> CellMesh:
     """The mesh of ``case`` at a named ``level``, or with ``n`` arc cells on the equator
     half, ``n_pole`` (default ``n``) on the pole half and ``m`` ZP layers."""
-    from oomech.errors import InputError
     geometry = (geometry or Geometry()).check()
     if case not in CASES:
         raise InputError("case", f"must be one of {', '.join(CASES)}, got {case!r}")

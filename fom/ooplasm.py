@@ -17,6 +17,7 @@ import dataclasses
 import numpy as np
 
 from oomech.fom import tensors as T
+from oomech.fom import zona_kernel
 
 
 @dataclasses.dataclass(frozen=True)
@@ -41,8 +42,6 @@ class Ooplasm:
         Real float input runs through a compiled point loop when numba is available
         (:mod:`oomech.fom._ooplasm_jit`, same formulas); :meth:`deviatoric_numpy` is the
         reference (and serves complex input)."""
-        from oomech.fom import zona_kernel
-
         F = np.asarray(F)
         if not np.iscomplexobj(F) and zona_kernel.enabled():
             from oomech.fom import _ooplasm_jit

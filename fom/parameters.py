@@ -11,6 +11,8 @@ import math
 from collections.abc import Mapping
 from pathlib import Path
 
+import tomllib
+
 from oomech.errors import InputError
 from oomech.fom import units
 
@@ -170,8 +172,6 @@ class Parameters(Mapping):
     @classmethod
     def from_toml(cls, path: str | Path, **overrides) -> "Parameters":
         """Load SI values from a TOML file (top-level keys or a ``[parameters]`` table)."""
-        import tomllib
-
         path = Path(path)
         try:
             data = tomllib.loads(path.read_text())

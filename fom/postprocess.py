@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from skfem import Basis, ElementTriP2, MeshTri
 
 from oomech.fom import fibres, forms
 from oomech.fom.spaces import Spaces
@@ -71,8 +72,6 @@ def scan_line(spaces: Spaces, params, x, max_angle_deg=6.0) -> ScanLine:
 def nucleus_outline(spaces: Spaces, x, n=64):
     """Reference and deformed outline (2, n) of the tracked nucleus sector: a disc of
     radius ``geometry.nucleus_radius`` on the axis touching the ZP at the loaded pole."""
-    from skfem import Basis, ElementTriP2, MeshTri
-
     geo = spaces.mesh.geometry
     rn = geo.nucleus_radius
     zc = geo.R_in - rn

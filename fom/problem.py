@@ -25,7 +25,7 @@ from oomech.fom import blocks as element_blocks
 from oomech.fom import contact as contact_law
 from oomech.fom import fibres, forms, ooplasm, permeability, zona
 from oomech.fom.assembly import Scatter, scatter_vector
-from oomech.fom.spaces import Spaces
+from oomech.fom.spaces import Spaces, pointwise_array
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,8 +42,6 @@ class State:
     def pointwise(self) -> "State":
         """The same state for the problem on ``Spaces.pointwise()`` (every quadrature
         point a one-point element): internal variables over (elements * points, 1, ...)."""
-        from oomech.fom.spaces import pointwise_array
-
         return dataclasses.replace(self, s=pointwise_array(self.s), J=pointwise_array(self.J),
                                    extra={k: pointwise_array(v) for k, v in self.extra.items()})
 

@@ -15,8 +15,12 @@ import time as _time
 
 import numpy as np
 
-from oomech import schema
-from oomech.fom import contact, mesh as mesh_mod, postprocess, protocol as protocol_mod
+from oomech import schema, tolerances
+from oomech.errors import InputError
+from oomech.fom import contact, postprocess, problem, solver, spaces
+from oomech.fom import mesh as mesh_mod
+from oomech.fom import protocol as protocol_mod
+from oomech.fom import solver as solver_mod
 from oomech.fom.parameters import Parameters
 
 log = logging.getLogger(__name__)
@@ -43,8 +47,6 @@ def obstacles(case: str, geometry: mesh_mod.Geometry):
 def relaxation_problem(level="coarse", params=None, penalty=DEFAULT_PENALTY):
     """The compression problem under the default relaxation protocol, with no time state:
     for checks and benchmarks that drive single Newton steps (``solver.advance``)."""
-    from oomech.fom import problem, spaces
-
     cm = mesh_mod.build("compression", None, level)
     prot = protocol_mod.relaxation(cm.geometry.D)
     place = obstacles("compression", cm.geometry)
@@ -71,9 +73,6 @@ def simulate(case="compression", protocol="relaxation", params=None, mesh="grade
     counts, so its responses jump by the time-discretisation error when a parameter
     changes a little; on a fixed grid they are smooth in the parameters, as finite
     differences need."""
-    from oomech import tolerances
-    from oomech.fom import solver as solver_mod
-
     tol, step = solver_mod.solver_settings(solver)
     stepping = dataclasses.replace(stepping or solver_mod.Stepping(), **step)
     with tolerances.override(**tol):
@@ -83,9 +82,6 @@ def simulate(case="compression", protocol="relaxation", params=None, mesh="grade
 
 def _simulate(case, protocol, params, mesh, fields, geometry, penalty, stepping, sample_rate, progress,
               step_times, max_wall):
-    from oomech.errors import InputError
-    from oomech.fom import problem, solver, spaces
-
     params = Parameters() if params is None else params
     if not isinstance(params, Parameters):
         params = Parameters(params)
@@ -125,8 +121,6 @@ def _simulate(case, protocol, params, mesh, fields, geometry, penalty, stepping,
 def time_integration_attrs(stepping, fixed_steps: bool = False) -> dict:
     """The time-integration settings a run used, as Dataset attributes (netCDF has no
     None: a control that is off is written as 0)."""
-    from oomech import tolerances
-
     return {"viscous_substeps": int(tolerances.get().viscous_substeps),
             "viscous_scheme": str(tolerances.get().viscous_scheme),
             "viscous_stretch": str(tolerances.get().viscous_stretch),

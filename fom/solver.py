@@ -11,17 +11,22 @@ direct solve is robust for the indefinite [u, mu, p] system.
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
 import logging
 import time as _time
 
 import numpy as np
+import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from oomech import tolerances
+from oomech.errors import InputError
 from oomech.fom.problem import CellProblem, State
+
 # solver tables and the accurate integration (a light module of their own; re-exported)
 from oomech.fom.solver_table import ACCURATE, SOLVER_RANGES, SOLVER_TOLERANCES, solver_settings  # noqa: F401
+from oomech.threads import limited
 
 log = logging.getLogger(__name__)
 
@@ -80,8 +85,6 @@ def linear_solve(K, b, permc_spec="MMD_AT_PLUS_A"):
     step of iterative refinement follows. If that factorisation breaks down, partial
     pivoting with COLAMD is the fallback.
     """
-    import scipy.sparse as sp
-
     K = sp.csc_matrix(K)
     d = 1.0 / np.sqrt(np.maximum(np.abs(K.diagonal()), 1e-300))
     cols = np.repeat(np.arange(K.shape[1]), np.diff(K.indptr))
@@ -335,8 +338,6 @@ def march(protocol, stepping: Stepping, attempt, accept, progress=None, step_tim
     next step is limited to the length the estimate allows (error ~ dt^2). Returns (status,
     reason, number of cuts); what converged has been accepted.
     """
-    from oomech.threads import limited
-
     with limited(stepping.blas_threads):
         return _march(protocol, stepping, attempt, accept, progress, step_times, max_wall, error)
 
@@ -448,8 +449,6 @@ def integrate(problem: CellProblem, protocol, delta_to_obstacles, stepping: Step
 
     Works on a shallow copy of ``problem`` (the caller's object is not modified; the
     copy shares its spaces, sparsity patterns and timers)."""
-    import copy
-
     problem = copy.copy(problem)
     problem.obstacles_at = lambda t: delta_to_obstacles(float(protocol(t)))
     state = problem.initial_state()
@@ -459,7 +458,6 @@ def integrate(problem: CellProblem, protocol, delta_to_obstacles, stepping: Step
     timings = {"evaluate": 0.0, "solve": 0.0}
     bdf2 = tolerances.get().time_scheme == "bdf2"
     if bdf2 and (tolerances.get().viscous_substeps != 1 or getattr(problem, "op_visc", None) is not None):
-        from oomech.errors import InputError
         raise InputError("solver.time_scheme", "BDF2 needs one fibre update per step and no ooplasm viscous "
                                                "branch (its update is backward Euler only)")
     previous = {"state": None}            # the state before ``state``, same segment (BDF2)

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from oomech.errors import InputError
+
 #: keys of a solver table (a campaign's [solver], ``simulate(..., solver=...)``) and their
 #: allowed ranges (integers where the low end is an int): overrides of oomech.tolerances
 #: (SOLVER_TOLERANCES) and fields of Stepping (the rest; force_tol in uN and volume_tol in
@@ -25,8 +27,6 @@ def solver_settings(table) -> tuple[dict, dict]:
     """A solver table split into (oomech.tolerances overrides, Stepping keywords), each
     value checked against :data:`SOLVER_RANGES` (InputError names ``solver.<key>``) and
     cast to int where the range is integral."""
-    from oomech.errors import InputError
-
     tol, step = {}, {}
     for k, v in dict(table or {}).items():
         if k in SOLVER_CHOICES:

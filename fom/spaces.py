@@ -18,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from skfem import Basis, ElementTriP1, ElementTriP2
 
 from oomech.fom.mesh import CellMesh
 
@@ -170,8 +171,6 @@ class Spaces:
 
 
 def build_spaces(cm: CellMesh, intorder: int = 4, surface_points: int = 6, zp_intorder: int | None = None) -> Spaces:
-    from skfem import Basis, ElementTriP1, ElementTriP2
-
     m = cm.skfem()
     full = Basis(m, ElementTriP2(), intorder=1)
     n_nodes = full.N
@@ -254,5 +253,4 @@ def _surface(m, full, cm, mu_vertices, npts, name="outer"):
 def p2_cells(cell_mesh) -> np.ndarray:
     """The 6-node (quadratic) triangles of a :class:`oomech.fom.mesh.CellMesh` as
     (n_cells, 6) node indices, in the P2 node numbering of :func:`build_spaces`."""
-    from skfem import Basis, ElementTriP2
     return Basis(cell_mesh.skfem(), ElementTriP2(), intorder=1).element_dofs.T

@@ -13,9 +13,11 @@ import math
 import numpy as np
 
 from oomech import schema
-from oomech.fom import analytic, mesh as mesh_mod, protocol as protocol_mod
+from oomech.fom import analytic, postprocess, solver, spaces
+from oomech.fom import mesh as mesh_mod
+from oomech.fom import protocol as protocol_mod
 from oomech.fom.parameters import Parameters
-from oomech.fom.simulate import dissipated_work, simulate, volume_overshoot
+from oomech.fom.simulate import dissipated_work, relaxation_problem, simulate, volume_overshoot
 from oomech.fom.solver import ACCURATE, Stepping, bisected, observed_order, richardson_factor
 
 log = logging.getLogger(__name__)
@@ -175,9 +177,6 @@ def time_error(runs: dict, force_limit=0.02, volume_limit_pp=0.3, name="time_err
 
 def newton_residuals(level="coarse") -> Check:
     """Residual sequence of one ramp step; the observed order of the last iterations."""
-    from oomech.fom import solver
-    from oomech.fom.simulate import relaxation_problem
-
     P = relaxation_problem(level)
     # up the ramp to t = 3 s in steps of 0.25 s (from rest, a 1 s step at t = 0.5 s does not
     # converge on the default mesh), then the 1 s step whose residuals are looked at
@@ -215,8 +214,6 @@ def paper_facts(comp, ind, cyc) -> list[Check]:
 
 def scan_line_check(ds_fields) -> Check:
     """The radial inner zone (theta_def < 45 deg along the equatorial scan line) shrinks."""
-    from oomech.fom import postprocess, spaces
-
     a = ds_fields.attrs
     cm = mesh_mod.build(a["case"], mesh_mod.Geometry(float(a["D_um"]), float(a["t_zp_um"])), a["mesh_level"])
     S = spaces.build_spaces(cm)

@@ -29,6 +29,7 @@ import numpy as np
 
 from oomech import tolerances
 from oomech.fom import tensors as T
+from oomech.fom import zona_kernel
 from oomech.fom.barrier import barrier
 
 
@@ -291,7 +292,7 @@ class ZonaPellucida:
           before 2026-12-22). With beta = -156, X grows by e every 0.6 % of relaxation and
           its lag is what made the FOM's force error 12 % of its peak at one update per step
           (the implicit form at one update: 3.9 % on the coarse compression relaxation's
-          own steps against 14 %, benchmarks/studies/fibre_scheme.py).
+          own steps against 14 %, benchmarks/studies/fibre_scheme/fibre_scheme.py).
 
         The fully implicit equation in s itself (X at the end, backward Euler in s) has up
         to three roots per family for moderate dt (the continued root vanishes in a fold,
@@ -467,15 +468,11 @@ class ZonaPellucida:
         :mod:`oomech.fom.zona_kernel` (same algorithm, agrees to round-off); complex input
         (complex-step checks), or ``OOMECH_NO_JIT=1``, takes the vectorised numpy form
         :meth:`response_numpy`, the reference."""
-        from oomech.fom import zona_kernel
-
         if not (np.iscomplexobj(F) or np.iscomplexobj(s_n)) and zona_kernel.enabled():
             return self._response_compiled(F, M, w, s_n, dt, s_guess, F_n)
         return self.response_numpy(F, M, w, s_n, dt, F_n)
 
     def _response_compiled(self, F, M, w, s_n, dt, s_guess=None, F_n=None) -> Response:
-        from oomech.fom import zona_kernel
-
         tol = tolerances.get()
         F = np.asarray(F, dtype=float)
         shape = F.shape[:-2]

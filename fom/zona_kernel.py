@@ -15,6 +15,8 @@ import logging
 
 import numpy as np
 
+from oomech import jit
+
 log = logging.getLogger(__name__)
 
 #: Voigt pairs (11, 22, 33, 12, 13, 23), as in ``tensors.VOIGT``
@@ -26,7 +28,6 @@ _FULL = np.array([[0, 3, 4], [3, 1, 5], [4, 5, 2]])
 def enabled() -> bool:
     """Whether the compiled path is used (numba importable, not switched off by
     ``OOMECH_NO_JIT=1``)."""
-    from oomech import jit
     if jit.switched_off():
         return False
     return _kernel() is not None

@@ -6,21 +6,22 @@ calibration, screening and reports never care which one they hold.
 """
 from __future__ import annotations
 
+from oomech.errors import InputError
+from oomech.fom.simulate import simulate as fom_simulate
+from oomech.rom import galerkin, modelfile, regression
+from oomech.surrogate import modelfile as surrogate_file
+from oomech.surrogate.model import Surrogate
+
 MODELS = ("fom", "rom", "surrogate")
 
 
 def simulate(case="compression", protocol="relaxation", params=None, model="fom", **options):
-    from oomech.errors import InputError
-
     if model == "fom":
-        from oomech.fom.simulate import simulate as fom_simulate
         return fom_simulate(case, protocol, params, **options)
     if model == "rom":
-        from oomech.rom import modelfile, regression
         which = options.pop("rom", None)
         if which is None:
             raise InputError("rom", "model='rom' needs rom=PATH (a file from 'oomech rom build') or a loaded ROM")
-        from oomech.rom import galerkin
         if isinstance(which, (str, bytes)) or hasattr(which, "__fspath__"):
             which = modelfile.load_galerkin(which) if modelfile.kind(which) == "galerkin" else modelfile.load(which)
         if isinstance(which, galerkin.GalerkinROM):
@@ -32,13 +33,9 @@ def simulate(case="compression", protocol="relaxation", params=None, model="fom"
 
 
 def _surrogate(which, options):
-    from oomech.errors import InputError
-    from oomech.surrogate import modelfile
-    from oomech.surrogate.model import Surrogate
-
     if which is None:
         raise InputError("surrogate", "model='surrogate' needs surrogate=PATH (a file from 'oomech surrogate train') or a loaded model")
-    m = which if isinstance(which, Surrogate) else modelfile.load(which)
+    m = which if isinstance(which, Surrogate) else surrogate_file.load(which)
     if "out_of_box" in options:
         m = m.with_out_of_box(options.pop("out_of_box"))
     return m

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import meshio
 import numpy as np
 
 from oomech.io import atomic_path
@@ -15,8 +16,6 @@ from oomech.io import atomic_path
 
 def write_series(directory, points, cells, snapshots, times, stem="fields"):
     """points (n, 2); cells (ne, 6) triangle6; snapshots: list of (point_data, cell_data)."""
-    import meshio
-
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     pts3 = np.column_stack([points, np.zeros(len(points))])

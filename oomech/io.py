@@ -7,6 +7,10 @@ import os
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
+from oomech.errors import InputError
+
 
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike, suffix: str | None = None):
@@ -45,8 +49,6 @@ def check_output(path, field: str) -> Path:
     existing file, or whose nearest existing folder does not take a new file (read-only,
     no permission). Probes with a temporary file it removes; creates nothing else.
     Raises InputError naming ``field``."""
-    from oomech.errors import InputError
-
     path = Path(path)
     anc = path if path.is_dir() else path.parent
     while not anc.exists():
@@ -103,8 +105,6 @@ def save_figure(fig, path, **kw) -> Path:
 
 
 def _json_default(o):
-    import numpy as np
-
     if isinstance(o, np.generic):
         return o.item()
     if isinstance(o, np.ndarray):

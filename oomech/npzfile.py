@@ -14,10 +14,10 @@ from pathlib import Path
 import numpy as np
 
 from oomech.errors import InputError
+from oomech.io import atomic_path
 
 
 def write(path, arrays: dict, header: dict) -> Path:
-    from oomech.io import atomic_path
     path = Path(path)
     arrays = dict(arrays, header=np.array(json.dumps(header, sort_keys=True)))
     with atomic_path(path) as tmp:

@@ -13,11 +13,38 @@ import dataclasses
 import hashlib
 import json
 import logging
+import os
 import time
 from pathlib import Path
 
+import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
+
+from oomech import datasets, io
+from oomech.api import simulate
+from oomech.calibration import models, screening, targets, validation, workflow
+from oomech.calibration import objective as objective_mod
+from oomech.calibration import targets as T
+from oomech.datasets import campaign, store, synth
+from oomech.datasets import spec as spec_mod
+from oomech.discrepancy import workflow as discrepancy_workflow
+from oomech.errors import InputError
+from oomech.fom import mesh as mesh_mod
+from oomech.fom import postprocess, spaces
+from oomech.fom.parameters import Parameters
+from oomech.fom.simulate import simulate as fom_simulate
 from oomech.fom.solver_table import FAST
+from oomech.io import save_figure
 from oomech.progress import Progress
+from oomech.reports import calibration as rep
+from oomech.reports import discrepancy as discrepancy_report
+from oomech.reports import html, learning
+from oomech.reports.fields import j_figure
+from oomech.rom import modelfile as rom_file
+from oomech.surrogate import curves, network, train, warp
+from oomech.surrogate import modelfile as surrogate_file
+from oomech.surrogate.model import fom_solver
 
 log = logging.getLogger(__name__)
 #: environment variable naming another folder that holds ``datasets/reference/...``
@@ -28,9 +55,6 @@ def data_root() -> Path:
     """The folder the presets' committed campaigns and models are read from: ``$OOMECH_DATA``
     when set, else the folder above the installed ``oomech.datasets`` package (the checkout
     in an editable install; the installed ``oomech`` package, whose data they are, otherwise)."""
-    import os
-
-    from oomech import datasets
     env = os.environ.get(DATA_ENV)
     return Path(env).expanduser().resolve() if env else Path(datasets.__file__).resolve().parent.parent
 
@@ -38,6 +62,8 @@ def data_root() -> Path:
 def _data(rel: str) -> Path:
     """A preset's path below the data root, with the same layout in a checkout and installed."""
     return data_root() / rel
+
+
 STAGES = ("dataset", "rom", "surrogate", "screen", "synth", "calibrate", "validate", "fields", "discrepancy", "report")
 
 # the truth of the synthetic experiment: inside the reference box, not Table 1
@@ -102,7 +128,6 @@ PRESETS = {
 def _warp_stages(p: Preset) -> tuple:
     """The warp selections of the surrogate's training stages: TrainOptions' default, then
     (with ``warp_later``) that plus the later blocks."""
-    from oomech.surrogate import train
     first = tuple(train.TrainOptions().warp_quantities)
     return (first,) if not p.warp_later else (first, first + tuple(q for q in p.warp_later if q not in first))
 
@@ -119,7 +144,6 @@ def _stage_epochs(meta) -> list:
 def _warped_blocks(model, selection=None, residual=False) -> set:
     """The blocks ``model`` warps (with ``residual``: those it warps as a residual), or
     (with ``selection``) those the selection would warp."""
-    from oomech.surrogate import warp
     if selection is None:
         return {model.blocks[b] for b, _ in (model.residual_layout if residual else model.warp_layout)}
     return {blk for blk in model.blocks if warp.selects(selection, *blk)}
@@ -160,7 +184,6 @@ class Runner:
         self.timing = {}
 
     def _save(self):
-        from oomech import io
         io.write_json(self.state, self.state_file)
 
     def stage(self, name, key, fn, outputs, force=False):
@@ -186,7 +209,6 @@ class Runner:
     def dataset(self, force=False):
         p = self.p
         if p.generate:
-            from oomech.datasets import campaign, spec as spec_mod
             spec = spec_mod.load(_data(p.campaign))
 
             def run(d):
@@ -197,9 +219,6 @@ class Runner:
         path = _data(p.campaign)
 
         def reuse(d):
-            from oomech.datasets import store
-            from oomech.errors import InputError
-            from oomech.surrogate import curves
             ds = store.open_campaign(path)
             cs = curves.from_campaign(ds)
             if int((cs.split == "train").sum()) < 20:
@@ -207,7 +226,6 @@ class Runner:
             return {"campaign": str(path), "sha": sha256_file(path), "usable_samples": int(cs.n),
                     "solver": store.fom_solver(ds)}
         if not path.exists():
-            from oomech.errors import InputError
             raise InputError("campaign", f"{path} not found; run the 'paper' preset or 'oomech dataset generate'")
         return self.stage("dataset", _key("reuse", sha256_file(path)), reuse, [], force)
 
@@ -216,10 +234,9 @@ class Runner:
         committed = _data(p.surrogate)
 
         def run(d):
-            from oomech.surrogate import modelfile
             target = d / "surrogate.npz"
             if committed.exists():
-                m = modelfile.load(committed)
+                m = surrogate_file.load(committed)
                 same = (m.meta.get("campaign_sha") == ds_info["sha"] and m.warp_knots == p.warp_knots
                         and _warped_blocks(m) == _warped_blocks(m, _warp_stages(p)[-1] + p.residual_warp
                                                                 if p.warp_knots else ())
@@ -228,11 +245,8 @@ class Runner:
                         and (p.hidden is None or tuple(int(W.shape[2]) for W, _ in m.ensemble.layers[:-1]) == p.hidden))
                 if same:
                     target.write_bytes(committed.read_bytes())
-                    from oomech.surrogate.model import fom_solver
                     return {"model": str(target), "reused": str(committed), "test": m.meta.get("test", {}),
                             "solver": fom_solver(m.meta) if "fom" in m.meta else ds_info.get("solver", {})}
-            from oomech.datasets import store
-            from oomech.surrogate import curves, network, train
             cs = curves.from_campaign(store.open_campaign(ds_info["campaign"]))
             width = {} if p.hidden is None else {"hidden": tuple(p.hidden)}
             cfg = network.TrainConfig(members=p.members, max_epochs=p.epochs, **width)
@@ -245,9 +259,7 @@ class Runner:
                 tr = train.train(cs, train.TrainOptions(config=later, warp_knots=p.warp_knots,
                                                         warp_quantities=stages[-1], **res), start=tr.model)
             model = dataclasses.replace(tr.model, meta=tr.model.meta | {"campaign_sha": ds_info["sha"]})
-            modelfile.save(model, target)
-            from oomech import io
-            from oomech.reports import learning
+            surrogate_file.save(model, target)
             lc = learning.learning_dataset(tr.result)
             io.write_netcdf(lc, d / "learning.nc")
             learning.learning_figure(lc, d / "learning.png")
@@ -261,11 +273,7 @@ class Runner:
 
     def screen(self, s_info, force=False):
         def run(d):
-            from oomech import io
-            from oomech.calibration import screening
-            from oomech.reports import calibration as rep
-            from oomech.surrogate import modelfile
-            m = modelfile.load(s_info["model"])
+            m = surrogate_file.load(s_info["model"])
             ds = screening.screen(m, "morris", n=self.p.screen_n, seed=0)
             io.write_netcdf(ds, d / "screening.nc")
             rep.screening_figure(ds, d / "screening.png")
@@ -281,9 +289,6 @@ class Runner:
         plan += [(c, pr, p.validation_specimens, "validation") for c, pr in p.validation]
 
         def run(d):
-            from oomech import io
-            from oomech.datasets import synth
-            from oomech.fom.parameters import Parameters
             files = []
             for i, (case, prot, n, role) in enumerate(plan):
                 spec = synth.SynthSpec(n_specimens=n, case=case, protocol=prot, mesh=p.mesh, seed=100 + i,
@@ -304,10 +309,7 @@ class Runner:
         free = tuple((sc_info or {}).get("influential", ())) or None
 
         def run(d):
-            from oomech.calibration import targets, workflow
-            from oomech.reports import calibration as rep
-            from oomech.surrogate import modelfile
-            m = modelfile.load(s_info["model"])
+            m = surrogate_file.load(s_info["model"])
             fit = [targets.load(f["file"]) for f in y_info["files"] if f["role"] == "fit"]
             # the verifying FOM is the one the surrogate's campaign was generated with
             res = workflow.run(m, fit, free=free, verify="fom", mesh=self.p.mesh, solver=_fom_solver(s_info))
@@ -319,11 +321,7 @@ class Runner:
 
     def validate(self, s_info, y_info, c_info, force=False):
         def run(d):
-            import numpy as np
-
-            from oomech.calibration import models, targets, validation
-            from oomech.surrogate import modelfile
-            m = modelfile.load(s_info["model"])
+            m = surrogate_file.load(s_info["model"])
             val = [targets.load(f["file"]) for f in y_info["files"] if f["role"] == "validation"]
             fit = [targets.load(f["file"]) for f in y_info["files"] if f["role"] == "fit"]
             space = models.ParameterSpace(m.box, tuple(c_info["values"]), c_info["held"])
@@ -331,7 +329,6 @@ class Runner:
             pv = validation.predict_protocols(space, space.unit_of(c_info["values"]), fit + val, mesh=self.p.mesh,
                                               surrogate=m, solver=_fom_solver(s_info))
             rom = rom_predictions(c_info["values"], c_info["held"], fit + val) if self.p.rom else {}
-            from oomech.calibration import objective as objective_mod
             for t in fit + val:
                 if t.tag in rom:
                     pv[t.tag]["rom"] = objective_mod.fit_quality([t], [rom[t.tag]])[t.tag]
@@ -351,17 +348,10 @@ class Runner:
 
     def fields(self, c_info, s_info=None, force=False):
         def run(d):
-            import numpy as np
-
-            from oomech import io
-            from oomech.fom import mesh as mesh_mod, postprocess, spaces
-            from oomech.fom.parameters import Parameters
-            from oomech.fom.simulate import simulate
-            from oomech.reports.fields import j_figure
             vals = dict(c_info["held"]) | dict(c_info["values"])
             cm = mesh_mod.build("compression", mesh_mod.Geometry(), self.p.mesh)
             t0 = time.perf_counter()
-            ds = simulate("compression", "relaxation", Parameters(vals), mesh=cm, fields=True,
+            ds = fom_simulate("compression", "relaxation", Parameters(vals), mesh=cm, fields=True,
                           solver=_fom_solver(s_info))
             secs = time.perf_counter() - t0
             S = spaces.build_spaces(cm)
@@ -385,9 +375,6 @@ class Runner:
         hidden = {"mu_f": 0.3}
 
         def run(d):
-            from oomech.calibration import targets
-            from oomech.discrepancy import workflow
-            from oomech.reports import discrepancy as rep
             if self.p.name == "paper":
                 tg = [targets.load(f["file"]) for f in y_info["files"]]
                 label = "measured protocols"
@@ -396,19 +383,15 @@ class Runner:
                 tg = _blind_demo(d, hidden)
                 label = f"blind demo: short protocols, fast integration, hidden effect {hidden}"
                 solver = DEMO_SOLVER
-            res = workflow.run(tg, workflow.Settings(free=("c0", "k_ref"), workers=self.workers, solver=solver))
-            f = rep.write(res, d)
+            res = discrepancy_workflow.run(tg, discrepancy_workflow.Settings(free=("c0", "k_ref"), workers=self.workers, solver=solver))
+            f = discrepancy_report.write(res, d)
             return {"answer": f["answer"], "reason": f["reason"], "gap": f["gap"], "case": label,
                     "fom_runs": f["fom_runs"]}
         return self.stage("discrepancy", _key(self.p.name, y_info["key"], hidden), run, ["gap.png"], force)
 
     def speed(self, s_info):
         """FOM vs surrogate on one compression relaxation, measured in this run."""
-        import numpy as np
-
-        from oomech.fom.simulate import simulate
-        from oomech.surrogate import modelfile
-        m = modelfile.load(s_info["model"])
+        m = surrogate_file.load(s_info["model"])
         x = np.array([[float(np.sqrt(lo * hi)) if lg else 0.5 * (lo + hi)
                        for lo, hi, lg in zip(m.box.low, m.box.high, m.box.log)]])
         m.predict(x)
@@ -417,7 +400,7 @@ class Runner:
             m.predict(x, check=False)
         sur = (time.perf_counter() - t0) / 100
         t0 = time.perf_counter()
-        simulate("compression", "relaxation", None, mesh=self.p.mesh, solver=_fom_solver(s_info))
+        fom_simulate("compression", "relaxation", None, mesh=self.p.mesh, solver=_fom_solver(s_info))
         fom = time.perf_counter() - t0
         return {"fom_seconds_relaxation": fom, "surrogate_seconds_4_protocols": sur, "speedup": fom / sur,
                 "mesh": self.p.mesh, "fom_solver": _solver_of(s_info)}
@@ -429,13 +412,10 @@ ROM_FILE = "datasets/reference/rom_compression_relaxation.npz"
 def rom_summary(repeats: int = 20) -> dict:
     """The committed POD-regression ROM (compression relaxation): held-out metrics and
     its online time with fields, measured here."""
-    rom_file = _data(ROM_FILE)
-    if not rom_file.exists():
+    path = _data(ROM_FILE)
+    if not path.exists():
         return {"status": "no ROM committed (oomech rom build datasets/reference/fields --out ...)"}
-    import numpy as np
-
-    from oomech.rom import modelfile
-    m = modelfile.load(_data(ROM_FILE))
+    m = rom_file.load(path)
     x = m.box.from_unit(np.zeros((1, len(m.box.names))))
     m.predict(x)
     t0 = time.perf_counter()
@@ -454,9 +434,6 @@ DEMO_SOLVER = tuple(sorted(FAST.items()))
 
 
 def _blind_demo(d, hidden):
-    from oomech.calibration import targets as T
-    from oomech.datasets import synth
-    from oomech.fom.parameters import Parameters
     (d / "relax.txt").write_text("0 0\n3 0.4\n9 0.4\n")
     (d / "cycle.txt").write_text("0 0\n4 0.4\n8 0\n")
     plan = [("compression", d / "relax.txt"), ("compression", d / "cycle.txt"), ("indentation", d / "relax.txt")]
@@ -473,9 +450,7 @@ def _blind_demo(d, hidden):
 def _validation_figure(targets, pv, path, rom=None):
     """Per protocol: force vs time, force vs delta and ZP volume: data, FOM prediction,
     surrogate and (where its protocol is covered) the POD ROM at the same parameters."""
-    import matplotlib
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     n = len(targets)
     fig, axes = plt.subplots(n, 3, figsize=(14, 3.4 * n), squeeze=False)
@@ -506,7 +481,6 @@ def _validation_figure(targets, pv, path, rom=None):
         for ax in (a, b, c):
             ax.legend(fontsize=8)
     fig.tight_layout()
-    from oomech.io import save_figure
     save_figure(fig, path, dpi=100)
     plt.close(fig)
 
@@ -517,12 +491,7 @@ def rom_predictions(values, held, targets):
     the common ``simulate(..., model="rom")``; parameters outside its box are skipped."""
     if not _data(ROM_FILE).exists():
         return {}
-    import numpy as np
-
-    from oomech.api import simulate
-    from oomech.errors import InputError
-    from oomech.rom import modelfile
-    m = modelfile.load(_data(ROM_FILE))
+    m = rom_file.load(_data(ROM_FILE))
     out = {}
     for t in targets:
         if t.tag != m.tag:
@@ -540,8 +509,6 @@ def rom_predictions(values, held, targets):
 
 
 def run(preset: str = "quick", out="out/pipeline", stage: str | None = None, workers: int = 2):
-    from oomech.errors import InputError
-
     if preset not in PRESETS:
         raise InputError("--preset", f"must be one of {', '.join(PRESETS)}, got {preset!r}")
     if stage is not None and stage not in STAGES:
@@ -572,7 +539,6 @@ def _run_stages(r, preset, stage):
         r.state["discrepancy"] = {"status": f"not run in the {preset} preset (see tests/test_discrepancy.py)"}
     r.state["speed"] = r.speed(s)
     r._save()
-    from oomech.reports import html
     path = html.write_report(r.out, r.state, preset)
     r.state["report"] = {"file": str(path)}
     r.state["total_seconds"] = time.perf_counter() - t0

@@ -26,6 +26,8 @@ import numpy as np
 import xarray as xr
 
 from oomech import __version__
+from oomech.fom.mesh import Geometry
+from oomech.fom.parameters import SPECS, Parameters
 
 CONVENTIONS = "CF-1.8"
 #: output -> (units, long name)
@@ -58,7 +60,6 @@ def variable(dims, data, units: str, long_name: str):
 def parameter_attrs(params) -> dict:
     """``param_<name>`` (SI) and ``param_<name>_units`` for every Table 1 parameter, those
     not in ``params`` at their defaults."""
-    from oomech.fom.parameters import SPECS, Parameters
     full = Parameters({k: v for k, v in dict(params or {}).items() if k in SPECS})
     out = {}
     for k in SPECS:
@@ -121,5 +122,4 @@ def params_of(ds) -> dict:
 
 def geometry_of(ds):
     """The specimen geometry of a run Dataset."""
-    from oomech.fom.mesh import Geometry
     return Geometry(float(ds.attrs["D_um"]), float(ds.attrs["t_zp_um"]))

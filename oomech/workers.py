@@ -12,15 +12,18 @@ this process. Results come back in the order of the jobs. A worker whose parent 
 """
 from __future__ import annotations
 
+import multiprocessing as mp
 import os
+import threading
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+from oomech.errors import InputError
 
 
 def _exit_with_parent(parent: int, period: float = 1.0) -> None:
     """Worker initializer: a daemon thread that ends this process once ``parent`` is no
     longer its parent (killed parents leave spawned workers behind, adopted by init)."""
-    import threading
-    import time
-
     def watch():
         while os.getppid() == parent:
             time.sleep(period)
@@ -35,8 +38,6 @@ def default_count() -> int:
 
 class Workers:
     def __init__(self, n: int = 1):
-        from oomech.errors import InputError
-
         if not (isinstance(n, int) and n >= 1):
             raise InputError("workers", f"must be a whole number >= 1, got {n!r}")
         self.n = n
@@ -48,8 +49,6 @@ class Workers:
         if self.n <= 1 or len(jobs) <= 1:
             return [fn(*args) for args in jobs]
         if self._pool is None:
-            import multiprocessing as mp
-            from concurrent.futures import ProcessPoolExecutor
             self._pool = ProcessPoolExecutor(self.n, mp_context=mp.get_context("spawn"),
                                              initializer=_exit_with_parent, initargs=(os.getpid(),))
         return list(self._pool.map(fn, *zip(*jobs)))

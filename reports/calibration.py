@@ -5,9 +5,15 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
+import xarray as xr
 
+from oomech import io
 from oomech.calibration import uncertainty
+from oomech.fom.parameters import SPECS
+from oomech.io import atomic_path, save_figure
 
 
 def parameters_toml(result) -> str:
@@ -130,7 +136,6 @@ def _pairs_lines(pairs) -> list:
 
 
 def curves_dataset(result):
-    import xarray as xr
     data, coords = {}, {}
     for j, t in enumerate(result.targets):
         tg = t.tag
@@ -151,14 +156,11 @@ def curves_dataset(result):
 
 
 def _unit(name):
-    from oomech.fom.parameters import SPECS
     return SPECS[name].unit if name in SPECS else "um"
 
 
 def figure(result, path):
-    import matplotlib
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     n = len(result.targets)
     fig, axes = plt.subplots(n, 2, figsize=(10, 3.6 * n), squeeze=False)
@@ -177,15 +179,11 @@ def figure(result, path):
         a.legend()
         b.legend()
     fig.tight_layout()
-    from oomech.io import save_figure
     save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 
 def write(result, out_dir) -> dict:
-    from oomech import io
-    from oomech.io import atomic_path
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     with atomic_path(out / "parameters.toml") as tmp:
@@ -200,10 +198,7 @@ def write(result, out_dir) -> dict:
 
 
 def screening_figure(ds, path):
-    import matplotlib
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
 
     key, conf = ("mu_star", "mu_star_conf") if "mu_star" in ds else ("ST", "ST_conf")
     obs, par = list(ds.observable.values), list(ds.parameter.values)
@@ -217,6 +212,5 @@ def screening_figure(ds, path):
         ax.set_title(str(o), fontsize=9)
         ax.set_xlabel("mu* (normalised)" if key == "mu_star" else "total Sobol index")
     fig.tight_layout()
-    from oomech.io import save_figure
     save_figure(fig, path, dpi=100)
     plt.close(fig)

@@ -3,7 +3,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
+
+from oomech import io
+from oomech.io import atomic_path, save_figure
 
 
 def findings(res) -> dict:
@@ -29,9 +34,7 @@ def markdown(f) -> str:
 
 
 def figure(f, path):
-    import matplotlib
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     labels = [f"{g['protocol']}\n{g['quantity']}" for g in f["gap"]]
     x = np.arange(len(labels))
@@ -42,14 +45,11 @@ def figure(f, path):
     ax.set_ylabel("RMS gap (force: / max; volume: pp)")
     ax.legend()
     fig.tight_layout()
-    from oomech.io import save_figure
     save_figure(fig, path, dpi=100)
     plt.close(fig)
 
 
 def write(res, out_dir) -> dict:
-    from oomech import io
-    from oomech.io import atomic_path
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     f = findings(res)

@@ -1,16 +1,16 @@
 """Plots of FE fields: J in the reference and deformed configurations (Figs. 2c/3c)."""
 from __future__ import annotations
 
+import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
+import xarray as xr
+from matplotlib.tri import Triangulation
 
 
 def j_figure(points, triangles, u, J, title=""):
     """points (n, 2) reference vertices, triangles (ne, 3), u (n, 2), J (ne,) element values."""
-    import matplotlib
-
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.tri import Triangulation
 
     fig, axes = plt.subplots(1, 2, figsize=(9, 4.5), sharey=True)
     vmin, vmax = float(np.min(J)), float(np.max(J))
@@ -31,8 +31,6 @@ def derived_dataset(scan, outline_ref, outline_def, time_s: float):
     """The derived fields of one snapshot as a Dataset: the fibre inclination along the
     equatorial scan line (reference and deformed, :class:`oomech.fom.postprocess.ScanLine`)
     and the nucleus sector outline (reference and deformed)."""
-    import numpy as np
-    import xarray as xr
     return xr.Dataset(
         {"theta_ref": ("scan_point", scan.theta_ref, {"units": "deg", "long_name": "reference fibre inclination"}),
          "theta_def": ("scan_point", scan.theta_def, {"units": "deg", "long_name": "deformed mean fibre angle to e_R"}),

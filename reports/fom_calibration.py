@@ -5,7 +5,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
+
+from oomech import io
 
 
 def parameters_toml(res) -> str:
@@ -25,9 +29,7 @@ def summary(res, why: str) -> dict:
 
 
 def figure(res):
-    import matplotlib
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     n = len(res.targets)
     fig, ax = plt.subplots(2, 2 * n, figsize=(6.5 * n, 5.2), squeeze=False,
@@ -64,8 +66,6 @@ def figure(res):
 
 
 def write(res, out_dir, why: str) -> dict:
-    from oomech import io
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     io.write_text(parameters_toml(res), out / "parameters.toml")

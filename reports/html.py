@@ -7,6 +7,10 @@ import html
 import json
 from pathlib import Path
 
+from oomech import io
+from oomech.io import atomic_path
+from oomech.reports.calibration import pairs_sentence
+
 ROOT = Path(__file__).resolve().parent.parent
 
 CSS = """body{font-family:sans-serif;max-width:1100px;margin:2em auto;color:#222}
@@ -63,9 +67,6 @@ def metrics(state) -> dict:
 
 
 def write_report(out, state, preset="") -> Path:
-    from oomech import io
-    from oomech.io import atomic_path
-
     out = Path(out)
     state = dict(state, preset=preset or state.get("preset"))
     parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>oomech report</title><style>{CSS}</style></head><body>",
@@ -103,7 +104,6 @@ def write_report(out, state, preset="") -> Path:
                                               "sd_log_numerical", "sd_log_mesh", "interval95", "status"]),
               _table(c.get("rows", [])), _img(out / "calibrate" / "fit.png", "fit: data, surrogate, FOM")]
     if c.get("correlated_pairs"):
-        from oomech.reports.calibration import pairs_sentence
         parts.append(f"<p>{html.escape(pairs_sentence(c['correlated_pairs']))}</p>")
     td = c.get("time_discretisation_force_error_rms") or {}
     if td:

@@ -1,11 +1,15 @@
 """Learning curves of a surrogate's training (netCDF data and a PNG)."""
 from __future__ import annotations
 
+import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
+import xarray as xr
+
+from oomech.io import save_figure
 
 
 def learning_dataset(result):
-    import xarray as xr
     e = np.arange(1, result.train_loss.shape[0] + 1)
     return xr.Dataset({"train_loss": (("epoch", "member"), result.train_loss, {"units": "1", "long_name": "training MSE of scaled POD coefficients"}),
                        "validation_loss": (("epoch", "member"), result.val_loss, {"units": "1", "long_name": "validation MSE of scaled POD coefficients"}),
@@ -15,10 +19,7 @@ def learning_dataset(result):
 
 
 def learning_figure(ds, path):
-    import matplotlib
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
 
     fig, ax = plt.subplots(figsize=(6, 4))
     for m in ds.member.values:
@@ -31,6 +32,5 @@ def learning_figure(ds, path):
     ax.legend()
     ax.set_title("surrogate ensemble: learning curves (dots: kept)")
     fig.tight_layout()
-    from oomech.io import save_figure
     save_figure(fig, path, dpi=110)
     plt.close(fig)

@@ -1,7 +1,11 @@
 """Singular-value decay of the POD bases of a reduced model (a PNG)."""
 from __future__ import annotations
 
+import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
+
+from oomech.io import save_figure
 
 
 def decay(singular_values) -> tuple[np.ndarray, np.ndarray]:
@@ -19,11 +23,7 @@ def singular_value_figure(bases: dict, path, title: str = "") -> dict:
     (up to three times the most modes kept, at least 60), with the kept modes marked.
     ``bases``: field -> (singular values, modes kept). Returns the plotted curves,
     field -> (k, sigma_k / sigma_1, energy left out)."""
-    import matplotlib
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from oomech.io import save_figure
 
     curves = {}
     # the decay past a few times the kept modes is round-off: show up to there

@@ -1,12 +1,13 @@
 """Data model and figure of the strip benchmark (Sec. 5.4, like Fig. 12b/c)."""
 from __future__ import annotations
 
+import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
+import xarray as xr
 
 
 def strip_dataset(res, params, version: str):
-    import xarray as xr
-
     ds = xr.Dataset(
         {
             "J": ("t_hat", res.J, {"units": "1", "long_name": f"volume ratio J at stretch {res.stretch}"}),
@@ -47,10 +48,7 @@ def strip_summary(res) -> dict:
 
 
 def strip_figure(res):
-    import matplotlib
-
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
     ax1.plot(res.stretches, res.volume, "k--", label=r"graded $\theta(\hat t)$")

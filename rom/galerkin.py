@@ -38,9 +38,20 @@ import logging
 import time as _time
 
 import numpy as np
+import scipy.sparse.linalg as spla
+from scipy.optimize import nnls
 
 from oomech import tolerances
+from oomech.datasets.spec import ProtocolSpec
 from oomech.errors import InputError
+from oomech.fom import enclosed, problem, solver, solver_table, spaces
+from oomech.fom import mesh as mesh_mod
+from oomech.fom import protocol as protocol_mod
+from oomech.fom.parameters import Parameters
+from oomech.fom.problem import State
+from oomech.fom.simulate import DEFAULT_PENALTY, obstacles, time_integration_attrs, trajectory_dataset
+from oomech.fom.spaces import SAMPLING_UNITS
+from oomech.rom.pod import pod
 
 log = logging.getLogger(__name__)
 
@@ -50,8 +61,6 @@ KAPPA_REL = 1.0e2
 
 
 def _checked_unit(unit: str) -> str:
-    from oomech.fom.spaces import SAMPLING_UNITS
-
     if unit not in SAMPLING_UNITS:
         raise InputError("sampling", f"allowed values are {list(SAMPLING_UNITS)}, got {unit!r}")
     return unit
@@ -127,10 +136,6 @@ def _orthonormalise(W, against=None):
 def reference_blocks(case, level, params=None, geometry=None):
     """A (u free x u free) and B (p x u free) of the FOM Jacobian in the reference state,
     with the free u dofs: the operators of the supremizers and the inf-sup check."""
-    from oomech.fom import mesh as mesh_mod, problem, spaces
-    from oomech.fom.parameters import Parameters
-    from oomech.fom.simulate import DEFAULT_PENALTY, obstacles
-
     cm = mesh_mod.build(case, geometry, level)
     S = spaces.build_spaces(cm)
     P = problem.CellProblem(S, Parameters(params or {}), DEFAULT_PENALTY, lambda t: obstacles(case, cm.geometry)(0.0))
@@ -146,8 +151,6 @@ def reference_blocks(case, level, params=None, geometry=None):
 
 def supremizers(Vp, A, B, uf, n_u):
     """s_i = A^{-1} B^T psi_i for the p modes psi_i (columns of Vp, p dofs only)."""
-    import scipy.sparse.linalg as spla
-
     lu = spla.splu(A)
     rhs = B.T @ Vp
     Sf = np.column_stack([lu.solve(rhs[:, i]) for i in range(rhs.shape[1])]) if rhs.shape[1] else np.zeros((uf.size, 0))
@@ -159,8 +162,6 @@ def supremizers(Vp, A, B, uf, n_u):
 def inf_sup(Vu, Vp, A, B, uf):
     """Reduced inf-sup constant min_q max_v q^T B v / (|q| |v|_A) over the reduced spaces
     (Euclidean norm on p coefficients), and the FOM's on the same pressure space."""
-    import scipy.sparse.linalg as spla
-
     Vuf = Vu[uf]
     Ar = Vuf.T @ (A @ Vuf)
     Br = Vp.T @ (B @ Vuf)
@@ -178,8 +179,6 @@ def reduce(snap, level=None, energy=1.0 - 1e-6, max_modes=(40, 20, 10), with_sup
     ``level``: the snapshots' mesh level (default: the one their campaign records). The
     ROM integrates with the solver table of the snapshots' campaign (``meta["fom_solver"]``),
     so it reproduces the same time discretisation."""
-    from oomech.rom.pod import pod
-
     level = level or snap.protocol.get("mesh", "coarse")
 
     tr = snap.where("train")
@@ -229,9 +228,6 @@ class _Reduced:
     fills (the specimen's spaces are still built once, on the whole mesh)."""
 
     def __init__(self, rom: GalerkinROM, params, geometry, penalty):
-        from oomech.fom import enclosed, mesh as mesh_mod, problem, spaces
-        from oomech.fom.parameters import Parameters
-
         self.cm = mesh_mod.build(rom.case, geometry, rom.level)
         S = spaces.build_spaces(self.cm)
         if S.n_dofs != rom.V.shape[0]:
@@ -258,7 +254,6 @@ class _Reduced:
     def full(self):
         """The FOM problem on every element (built on first use: ECSW training)."""
         if not hasattr(self, "_full"):
-            from oomech.fom import problem
             self._full = self.evp if self.evp.spaces is self.S else \
                 problem.CellProblem(self.S, self.params, self.penalty, self.evp.obstacles_at)
         return self._full
@@ -403,8 +398,6 @@ def integrate(rom: GalerkinROM, params=None, geometry=None, protocol=None, stepp
     run that takes longer (status failed, what converged is kept): a too small basis may
     crawl through contact onset in ever smaller steps. ``solver``: a FOM solver table
     (default: the one of the training snapshots, ``rom.meta["fom_solver"]``)."""
-    from oomech.fom import solver_table
-
     table = rom.meta.get("fom_solver", {}) if solver is None else solver
     tol, step = solver_table.solver_settings(table)
     with tolerances.override(**tol):
@@ -414,11 +407,6 @@ def integrate(rom: GalerkinROM, params=None, geometry=None, protocol=None, stepp
 
 def _integrate(rom, params, geometry, protocol, stepping, keep_fields, penalty, record, progress, step_times,
                max_wall, step):
-    from oomech.datasets.spec import ProtocolSpec
-    from oomech.fom import mesh as mesh_mod, solver
-    from oomech.fom.problem import State
-    from oomech.fom.simulate import DEFAULT_PENALTY, obstacles, time_integration_attrs
-
     geometry = geometry or mesh_mod.Geometry()
     R = _Reduced(rom, params, geometry, DEFAULT_PENALTY if penalty is None else penalty)
     geo = R.cm.geometry
@@ -464,19 +452,14 @@ def _integrate(rom, params, geometry, protocol, stepping, keep_fields, penalty, 
 def simulate(rom: GalerkinROM, case=None, protocol=None, params=None, geometry=None, fields=False, sample_rate=10.0,
              progress=None, step_times=None, stepping=None, max_wall=None, solver=None):
     """The FOM's Dataset schema from the reduced model (``model="rom"`` of the common API)."""
-    from oomech.fom import protocol as protocol_mod
-    from oomech.fom.simulate import trajectory_dataset
-
     if case is not None and case != rom.case:
         raise InputError("case", f"this ROM was built for {rom.case}, not {case}")
     params = dict(params or {})
     geo_keys = {k: params.pop(k) for k in ("D", "t_zp") if k in params}
     if geo_keys:
-        from oomech.fom import mesh as mesh_mod
         g0 = mesh_mod.Geometry()
         geometry = mesh_mod.Geometry(D=geo_keys.get("D", g0.D), t_zp=geo_keys.get("t_zp", g0.t_zp))
     if isinstance(protocol, str):
-        from oomech.fom import mesh as mesh_mod
         protocol = protocol_mod.named(protocol, (geometry or mesh_mod.Geometry()).D)
     t0 = _time.perf_counter()
     traj, R, prot = integrate(rom, params, geometry, protocol, keep_fields=fields, progress=progress,
@@ -499,8 +482,6 @@ def sparse_nnls(G, b, tol, max_columns=None):
     ECSW training problem). While the active set is small one column is added per pass;
     later up to an eighth of its size at once, which keeps the cost of the re-solves
     near linear in the final size. Returns (xi, relative residual)."""
-    from scipy.optimize import nnls
-
     n = G.shape[1]
     xi = np.zeros(n)
     active = []
@@ -528,8 +509,6 @@ def ecsw_matrix(rom: GalerkinROM, runs, unit: str = "element"):
     """G (rows: reduced-residual components of every training step, normalised per step;
     columns: ZP then OP elements, or with ``unit="point"`` ZP then OP quadrature points,
     index e * nq + q) from recorded plain-Galerkin runs [(R, [(state_n, x, t), ...]), ...]."""
-    from oomech.fom import problem
-
     rows = []
     for R, rec in runs:
         if unit == "point":       # the same problem with every point a one-point element
@@ -615,7 +594,6 @@ def training_inputs(snap, n: int | None = None):
     """(parameter dicts, geometries) of the first ``n`` training samples of ``snap``
     (``rom.regression.Snapshots``): the inputs of :func:`train_ecsw`'s runs, geometry split
     off the parameters (inputs not varied at their defaults)."""
-    from oomech.fom import mesh as mesh_mod
     tr = snap.where("train")
     names = list(snap.box.names)
     g0 = mesh_mod.Geometry()

@@ -3,12 +3,18 @@ code (``allow_pickle=False``) and checks the format, version and shapes."""
 from __future__ import annotations
 
 import json
+import zipfile
 from pathlib import Path
 
 import numpy as np
 
 from oomech import npzfile
 from oomech.errors import InputError
+from oomech.fom.spaces import SAMPLING_UNITS
+from oomech.rom.galerkin import GalerkinROM
+from oomech.rom.pod import PODResult, captured_energy
+from oomech.rom.regression import FIELDS, PODRegression, header
+from oomech.surrogate.curves import InputBox
 
 FORMAT = "oomech-rom-podregression"
 FORMAT_VERSION = 1
@@ -22,8 +28,6 @@ GALERKIN_HEADER = {"case": str, "level": str, "protocol": dict, "blocks": dict, 
 
 def kind(path) -> str:
     """"galerkin" or "regression" from a ROM file's header (nothing else is read)."""
-    import zipfile
-
     path = Path(path)
     try:
         with np.load(path, allow_pickle=False) as z:
@@ -45,9 +49,6 @@ def save_galerkin(rom, path) -> Path:
 
 
 def load_galerkin(path):
-    from oomech.rom.galerkin import GalerkinROM
-    from oomech.surrogate.curves import InputBox
-
     path = Path(path)
     a, h = npzfile.read(path, "rom", GALERKIN_FORMAT, GALERKIN_VERSION, "ROM")
     npzfile.check_header(h, GALERKIN_HEADER, path, "rom")
@@ -61,8 +62,6 @@ def load_galerkin(path):
             raise InputError("rom", f"{path}: basis contains non-finite values")
         samp = {}
         if "zp_rows" in a:
-            from oomech.fom.spaces import SAMPLING_UNITS
-
             samp = {k: a[k] for k in ("zp_rows", "zp_weights", "op_rows", "op_weights")}
             if np.any(samp["zp_weights"] <= 0) or np.any(samp["op_weights"] <= 0):
                 raise InputError("rom", f"{path}: ECSW weights must be positive")
@@ -82,8 +81,6 @@ def load_galerkin(path):
 
 
 def save(model, path) -> Path:
-    from oomech.rom.regression import FIELDS, header
-
     arrays = {"box_low": model.box.low, "box_high": model.box.high, "box_log": model.box.log.astype(np.int8),
               "U": model.U, "Y": model.Y, "points": model.points, "phase": model.phase, "breakpoints": model.breakpoints}
     for f in FIELDS:
@@ -93,10 +90,6 @@ def save(model, path) -> Path:
 
 
 def load(path):
-    from oomech.rom.pod import PODResult, captured_energy
-    from oomech.rom.regression import FIELDS, PODRegression
-    from oomech.surrogate.curves import InputBox
-
     path = Path(path)
     a, h = npzfile.read(path, "rom", FORMAT, FORMAT_VERSION, "ROM")
     npzfile.check_header(h, HEADER, path, "rom")

@@ -15,15 +15,20 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
+from pathlib import Path
 
 import numpy as np
+import xarray as xr
+from scipy.interpolate import RBFInterpolator
 
 from oomech import schema
+from oomech.datasets import store
 from oomech.datasets.inputs import defaults
-from oomech.datasets.spec import ProtocolSpec
+from oomech.datasets.spec import ProtocolSpec, label_of
 from oomech.errors import InputError
 from oomech.fom.mesh import Geometry
 from oomech.rom.pod import PODResult, captured_energy, pod
+from oomech.surrogate import curves, metrics
 
 log = logging.getLogger(__name__)
 FIELDS = ("u", "mu", "p")
@@ -60,13 +65,6 @@ class Snapshots:
 
 
 def load_snapshots(campaign_dir, case="compression", protocol="relaxation") -> Snapshots:
-    import xarray as xr
-    from pathlib import Path
-
-    from oomech.datasets import store
-    from oomech.surrogate import curves
-    from oomech.datasets.spec import label_of
-
     d = Path(campaign_dir)
     ds = store.open_campaign(d / "campaign.nc")
     tag = f"{case}_{protocol}"
@@ -116,7 +114,6 @@ class PODRegression:
     def interpolant(self):
         cached = self.__dict__.get("_rbf")
         if cached is None:
-            from scipy.interpolate import RBFInterpolator
             cached = RBFInterpolator(self.U, self.Y, kernel=self.kernel, degree=1)
             object.__setattr__(self, "_rbf", cached)
         return cached
@@ -146,7 +143,6 @@ class PODRegression:
         return out
 
     def times(self, D: float) -> np.ndarray:
-        from oomech.datasets.spec import ProtocolSpec
         p = self.protocol
         prot = ProtocolSpec(p["kind"], tuple((k, v) for k, v in p["options"])).build(D)
         t = np.empty_like(self.phase)
@@ -192,7 +188,6 @@ def field_errors(model, snap: Snapshots) -> dict:
 
 
 def output_errors(model, snap: Snapshots) -> dict:
-    from oomech.surrogate import metrics
     pred = model.predict(snap.X, fields=False)
     return metrics.summary({(snap.tag, q): pred[q] for q in OUTPUTS}, {(snap.tag, q): snap.outputs[q] for q in OUTPUTS})
 

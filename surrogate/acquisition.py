@@ -16,10 +16,13 @@ Two scores of a parameter set:
 from __future__ import annotations
 
 import dataclasses
+import warnings
 
 import numpy as np
 
+from oomech.datasets import enrich, sampling
 from oomech.errors import InputError
+from oomech.surrogate import metrics
 
 
 def spread_score(model, X, quantity: str = "volume_zp", batch: int = 4096) -> np.ndarray:
@@ -55,13 +58,9 @@ class ErrorModel:
 def fit_error_model(model, cs, quantity: str = "volume_zp", seed: int = 0) -> ErrorModel:
     """:class:`ErrorModel` of ``model``'s ensemble-mean errors on the training samples of
     ``cs`` (a CurveSet of the campaign it learned; held-out samples are left out)."""
-    import warnings
-
     from sklearn.exceptions import ConvergenceWarning
     from sklearn.gaussian_process import GaussianProcessRegressor
     from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
-
-    from oomech.surrogate import metrics
 
     if quantity not in {q for _, q in model.blocks}:
         raise InputError("quantity", f"must be one of {', '.join(sorted({q for _, q in model.blocks}))}, got {quantity!r}")
@@ -107,8 +106,6 @@ def propose(spec, model, samples: int, acquisition: str = "spread", quantity: st
     following its error predicted from the training samples' errors (``"error"``; needs the
     base campaign's ``curves``, :func:`oomech.surrogate.curves.from_campaign`), at least
     ``min_distance`` apart and from the campaign's own samples (unit cube)."""
-    from oomech.datasets import enrich, sampling
-
     check_model_box(spec, model)
     if acquisition not in ("spread", "error"):
         raise InputError("acquisition", f"must be spread or error, got {acquisition!r}")

@@ -13,6 +13,9 @@ import json
 
 import numpy as np
 
+from oomech import tolerances
+from oomech.errors import InputError
+
 QUANTITIES = ("force", "volume_zp", "volume_op")
 UNITS = {"force": "uN", "volume_zp": "1", "volume_op": "1"}
 
@@ -123,8 +126,6 @@ _DESIGN_KEYS = ("name", "samples", "sampler", "seed", "split", "design", "grown_
 
 def _same_grid(a, b) -> bool:
     """Two reference time grids are the same up to round-off (``tolerances.grid_rtol``)."""
-    from oomech import tolerances
-
     rtol = tolerances.get().grid_rtol
     return a.shape == b.shape and bool(np.allclose(a, b, rtol=rtol, atol=rtol * float(np.max(np.abs(b), initial=0.0))))
 
@@ -135,8 +136,6 @@ def combine(base: CurveSet, *extra: CurveSet) -> CurveSet:
     FOM question on the same grids over the same box; the result keeps base's spec and
     hash (its validation and test splits are the held-out ones) and lists the others in
     ``added``. Inputs are never modified."""
-    from oomech.errors import InputError
-
     def question(cs):
         return {k: v for k, v in cs.spec.items() if k not in _DESIGN_KEYS}
 

@@ -10,6 +10,7 @@ ZP volume 10.1 and 1.6 pp). ``normalize_y`` standardises every target.
 from __future__ import annotations
 
 import dataclasses
+import warnings
 
 import numpy as np
 
@@ -34,8 +35,6 @@ class GPCoefficients:
 def fit_gp(U, C, slices, seed: int = 0, restarts: int = 2, per_mode: int = 8) -> GPCoefficients:
     """GPs of the coefficients ``C`` (n, k) on unit inputs ``U`` (n, d); ``slices``: the
     columns of each output block. Inputs are never modified."""
-    import warnings
-
     from sklearn.exceptions import ConvergenceWarning
     from sklearn.gaussian_process import GaussianProcessRegressor
     from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel

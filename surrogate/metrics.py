@@ -50,6 +50,7 @@ def summary(pred_blocks: dict, ref_blocks: dict) -> dict:
             e = {f"{q}_max_error_pp_mean": float(pp.mean()), f"{q}_max_error_pp_max": float(pp.max())}
         per_tag.setdefault(tag, {}).update(e)
     out["per_protocol"] = per_tag
+
     def worst(k):          # nan where no block has the quantity (a volumes-only model)
         return float(max((v[k] for v in per_tag.values() if k in v), default=np.nan))
     nr = [v["force_nrmse_mean"] for v in per_tag.values() if "force_nrmse_mean" in v]

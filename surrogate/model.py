@@ -11,14 +11,23 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import importlib.util
 import logging
+import os
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
 from oomech import schema
 from oomech.datasets import inputs
+from oomech.datasets.spec import GEOMETRY, ProtocolSpec
 from oomech.errors import InputError
+from oomech.fom.mesh import Geometry
+from oomech.fom.parameters import SPECS
+from oomech.fom.solver_table import of_revision
+from oomech.surrogate import warp
 from oomech.surrogate.curves import InputBox
+from oomech.surrogate.network import precision_dtype
 
 log = logging.getLogger(__name__)
 OUT_OF_BOX = ("refuse", "flag")
@@ -81,7 +90,6 @@ class Surrogate:
     @functools.cached_property
     def warp_layout(self) -> tuple:
         """((block index, slice of the network's outputs holding its warp logits), ...)."""
-        from oomech.surrogate import warp
         return warp.layout(self.blocks, self.breakpoints, tuple(self.warp_quantities) + tuple(self.residual_quantities),
                            self.warp_knots, start=int(self.coef_scale.size))
 
@@ -89,7 +97,6 @@ class Surrogate:
     def residual_layout(self) -> tuple:
         """((block index, slice of the network's outputs holding its smooth coefficients),
         ...) of the blocks warped as a residual, behind every warp's logits."""
-        from oomech.surrogate import warp
         end = int(self.coef_scale.size) + sum(sl.stop - sl.start for _, sl in self.warp_layout)
         return warp.residual_layout(self.blocks, [p.modes for p in self.pods], self.residual_quantities,
                                     self.smooth_modes, self.warp_knots, start=end)
@@ -97,7 +104,6 @@ class Surrogate:
     @property
     def n_outputs(self) -> int:
         """The network's outputs: coefficients, warp logits, smooth coefficients."""
-        from oomech.surrogate import warp
         return warp.n_outputs(self.coef_scale.size, self.warp_layout, self.residual_layout)
 
     @functools.cached_property
@@ -135,9 +141,6 @@ class Surrogate:
     def check_domain(self, X) -> None:
         """Refuse inputs outside the physics whatever ``out_of_box`` says: non-finite
         values, parameters outside their Table 1 range, non-positive geometry."""
-        from oomech.datasets.spec import GEOMETRY
-        from oomech.fom.parameters import SPECS
-
         X = np.atleast_2d(np.asarray(X, float))
         for j, name in enumerate(self.box.names):
             col = X[:, j]
@@ -212,8 +215,6 @@ class Surrogate:
         own rows with single-threaded BLAS: every pass of the prediction then runs on all
         cores, not only the matrix products. A row's result does not depend on the split
         beyond round-off."""
-        from oomech.surrogate.network import precision_dtype
-
         X = self.inputs(params)
         if check:
             self.check_box(X)
@@ -234,7 +235,6 @@ class Surrogate:
         if limits is None:
             rows(slice(0, n))
         else:
-            from concurrent.futures import ThreadPoolExecutor
             with limits, ThreadPoolExecutor(len(ranges)) as ex:
                 list(ex.map(rows, ranges))
         out = {}
@@ -356,8 +356,6 @@ class Surrogate:
         blocks go through one :class:`~oomech.surrogate.warp.Reader`, as many rows at a time
         as keep its work arrays near ``chunk_points`` points (in cache); with the compiled
         read the members' curves are read and reduced in one compiled pass per row."""
-        from oomech.surrogate import warp
-
         M, n = C.shape[:2]
         dt = C.dtype.type
         bs, grids, lcols, per_dtype = self._warp_plan
@@ -422,7 +420,6 @@ class Surrogate:
 
     def times(self, tag: str, D: float) -> np.ndarray:
         """Times of the grid points of ``tag`` for a specimen of diameter D (um)."""
-        from oomech.datasets.spec import ProtocolSpec
         p = self.protocols[tag]
         prot = ProtocolSpec(p["kind"], tuple((k, v) for k, v in p["options"])).build(D)
         phase, bp = self.phase[tag], self.breakpoints[tag]
@@ -447,9 +444,6 @@ class Surrogate:
     def to_dataset(self, case, protocol, params=None, sample_rate: float = 10.0):
         """The run Dataset (:mod:`oomech.schema`) for one parameter set, plus the ensemble
         spread ``<output>_std``; inputs held fixed in training (or at Table 1) fill the rest."""
-        from oomech.datasets.spec import ProtocolSpec
-        from oomech.fom.mesh import Geometry
-
         tag = self.tag_for(case, protocol)
         X = self.inputs(params)
         if X.shape[0] != 1:
@@ -478,7 +472,6 @@ def fom_solver(meta) -> dict:
     """The FOM solver table that reproduces the runs a model learned (its ``meta["fom"]``):
     the campaign's [solver] with the defaults of the FOM revision that made it filled in
     where they have changed since (models trained before revisions were recorded: 1)."""
-    from oomech.fom.solver_table import of_revision
     fom = meta.get("fom", {})
     return of_revision(fom.get("solver", {}), int(fom.get("revision", 1)))
 
@@ -490,7 +483,6 @@ def prediction_threads(n: int, workers: int | None = None) -> int:
 
 @functools.lru_cache(maxsize=1)
 def _cpus() -> int:
-    import os
     return os.cpu_count() or 1
 
 
@@ -504,7 +496,6 @@ def _workers(workers) -> int:
 
 @functools.lru_cache(maxsize=1)
 def _has_threadpoolctl() -> bool:
-    import importlib.util
     return importlib.util.find_spec("threadpoolctl") is not None
 
 

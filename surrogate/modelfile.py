@@ -13,6 +13,11 @@ import numpy as np
 
 from oomech import npzfile
 from oomech.errors import InputError
+from oomech.surrogate import warp
+from oomech.surrogate.curvepod import CurvePOD
+from oomech.surrogate.curves import InputBox
+from oomech.surrogate.model import Surrogate
+from oomech.surrogate.network import Ensemble
 
 FORMAT = "oomech-surrogate"
 FORMAT_VERSION = 1
@@ -46,11 +51,6 @@ def save(model, path) -> Path:
 
 def load(path):
     """Read and validate a surrogate file; raises :class:`InputError` naming the problem."""
-    from oomech.surrogate.curvepod import CurvePOD
-    from oomech.surrogate.curves import InputBox
-    from oomech.surrogate.model import Surrogate
-    from oomech.surrogate.network import Ensemble
-
     path = Path(path)
     arrays, h = npzfile.read(path, "model", FORMAT, FORMAT_VERSION, "surrogate")
     npzfile.check_header(h, HEADER, path, "model")
@@ -84,7 +84,6 @@ def load(path):
                 not (isinstance(sm, int) and not isinstance(sm, bool) and 0 <= sm <= 1000):
             raise InputError("model", f"{path}: warp must hold knots in [0, 64], quantity names and "
                                       f"smooth_modes in [0, 1000], got {wh!r}")
-        from oomech.surrogate import warp
         bps = {t: arrays[f"breakpoints{j}"] for j, t in enumerate(h["tags"])}
         blocks = tuple(tuple(b) for b in h["blocks"])
         wl = warp.layout(blocks, bps, wq + rq, knots, start=k)

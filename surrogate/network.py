@@ -15,6 +15,8 @@ import time
 
 import numpy as np
 
+from oomech.errors import InputError
+
 log = logging.getLogger(__name__)
 
 
@@ -36,7 +38,6 @@ class TrainConfig:
     loss_power: float = 2.0
 
     def check(self) -> "TrainConfig":
-        from oomech.errors import InputError
         if not (isinstance(self.members, int) and 1 <= self.members <= 100):
             raise InputError("members", f"allowed range is [1, 100], got {self.members!r}")
         if not (isinstance(self.max_epochs, int) and 1 <= self.max_epochs <= 10 ** 7):
@@ -61,7 +62,6 @@ AUTO_FLOAT32_ROWS = 512
 
 def precision_dtype(precision: str, rows: int):
     """The numpy dtype that ``precision`` (one of :data:`PRECISIONS`) gives ``rows`` rows."""
-    from oomech.errors import InputError
     if precision not in PRECISIONS:
         raise InputError("precision", f"must be one of {', '.join(PRECISIONS)}, got {precision!r}")
     if precision == "auto":
@@ -202,7 +202,6 @@ def train_ensemble(U, C, U_val, C_val, config: TrainConfig = TrainConfig(), prog
         with torch.no_grad():
             params[-2][..., zero_from:] = 0.0
     if init is not None:
-        from oomech.errors import InputError
         shapes = [W.shape[1:] for W, _ in init.layers]
         want = [tuple(p.shape[1:]) for p in params[::2]]
         if init.members != M or [tuple(a) for a in shapes] != want:

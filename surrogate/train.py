@@ -11,9 +11,13 @@ import time
 
 import numpy as np
 
+import oomech
 from oomech.datasets.spec import label_of
+from oomech.errors import InputError
 from oomech.surrogate import curvepod, metrics, network, warp
 from oomech.surrogate.curves import CurveSet
+from oomech.surrogate.gp import fit_gp
+from oomech.surrogate.model import Surrogate
 
 log = logging.getLogger(__name__)
 
@@ -42,7 +46,6 @@ class TrainOptions:
     smooth_modes: int = 8
 
     def check(self) -> "TrainOptions":
-        from oomech.errors import InputError
         if not (isinstance(self.warp_knots, int) and not isinstance(self.warp_knots, bool)
                 and 0 <= self.warp_knots <= 64):
             raise InputError("warp_knots", f"allowed range is integers in [0, 64], got {self.warp_knots!r}")
@@ -66,8 +69,6 @@ class Trained:
 
 
 def training_split(cs: CurveSet, train_size: int | None = None):
-    from oomech.errors import InputError
-
     tr, va, te = cs.where("train"), cs.where("validation"), cs.where("test")
     if train_size is not None:
         if not 2 <= train_size <= tr.n:
@@ -105,9 +106,6 @@ def train(cs: CurveSet, options: TrainOptions = TrainOptions(), progress=None, s
     that ``options`` warps and ``start`` did not begin at the identity warp, so training
     continues from ``start``'s curves (e.g. the cycles' warps added to a model whose
     relaxations were warped from the start, with a smaller learning rate)."""
-    import oomech
-    from oomech.surrogate.model import Surrogate
-
     t0 = time.perf_counter()
     options.check()
     tr, va, te = training_split(cs, options.train_size)
@@ -117,7 +115,6 @@ def train(cs: CurveSet, options: TrainOptions = TrainOptions(), progress=None, s
     for field in ("warp_quantities", "residual_warp_quantities"):
         bad = [s for s in getattr(options, field) if s.rsplit("/", 1)[-1] not in quantities]
         if options.warp_knots and bad:          # a protocol the campaign lacks just selects no block
-            from oomech.errors import InputError
             raise InputError(field, f"must name output quantities ({', '.join(sorted(quantities))}) "
                                     f"or tag/quantity blocks, got {', '.join(bad)}")
     selection = tuple(options.warp_quantities) + tuple(options.residual_warp_quantities)
@@ -188,7 +185,6 @@ def _start_from(start, keys, scale, wl, rl, options: TrainOptions):
     new columns (a block warped now but not in ``start`` gets zero weights: the identity
     warp, and for a residual warp no smooth part, which is the plain POD expansion). A
     block ``start`` warps must be warped the same way (whole or residual) now."""
-    from oomech.errors import InputError
     if tuple(start.blocks) != tuple(keys) or start.coef_scale.shape != scale.shape \
             or not np.allclose(start.coef_scale, scale):
         raise InputError("start", "the model to continue from has other blocks or POD modes than this training "
@@ -292,8 +288,6 @@ def evaluate(model, cs: CurveSet) -> dict:
 
 def gp_baseline(cs: CurveSet, options: TrainOptions = TrainOptions(), seed: int = 0):
     """GP on curve-POD coefficients; returns (predict(X) -> blocks, fit seconds)."""
-    from oomech.surrogate.gp import fit_gp
-
     tr, _, _ = training_split(cs, options.train_size)
     keys = tuple(cs.blocks)
     pods, scale = fit_pods(tr, keys, options)

@@ -30,6 +30,8 @@ import threading
 
 import numpy as np
 
+from oomech import jit
+
 #: readers of at most this many curve points are kept for reuse, per thread (small
 #: batches: their set-up would otherwise cost as much as their reads)
 CACHED_READER_POINTS = 1 << 16
@@ -319,7 +321,6 @@ class CompiledReader(Reader):
 def compiled():
     """The compiled loops (the module :mod:`oomech.surrogate._warp_jit`), or None: numba
     not importable, or ``OOMECH_NO_JIT=1`` (:func:`oomech.jit.switched_off`)."""
-    from oomech import jit
     return None if jit.switched_off() else _kernels()
 
 

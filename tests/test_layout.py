@@ -46,6 +46,39 @@ def test_no_private_name_is_imported_across_packages():
     assert not bad, bad
 
 
+#: imported inside functions on purpose: optional dependencies (the ``ml``, ``campaign``,
+#: ``screen``, ``fast`` and ``cli`` extras) and the compiled kernels that need them
+OPTIONAL_IMPORTS = {"torch", "sklearn", "threadpoolctl", "dask", "distributed", "SALib", "numba", "pymetis", "rich"}
+COMPILED_KERNELS = {"oomech.fom._ooplasm_jit", "oomech.fom._zona_jit", "oomech.surrogate._warp_jit"}
+
+
+def test_imports_sit_at_module_level_except_optional_ones():
+    """Inside a function only an optional dependency (or a compiled kernel built on one) is
+    imported, so the package graph is readable from each module's head. The command line's
+    verb modules are the one exception: their handlers import the stage they call, so that
+    ``oomech --help`` does not load every stage."""
+    import ast
+
+    bad = []
+    for pkg in PACKAGES:
+        for path in (ROOT / pkg).rglob("*.py"):
+            if path.is_relative_to(ROOT / "oomech" / "cli"):
+                continue
+            for fn in ast.walk(ast.parse(path.read_text())):
+                if not isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                    continue
+                for node in ast.walk(fn):
+                    if isinstance(node, ast.Import):
+                        names = [a.name for a in node.names]
+                    elif isinstance(node, ast.ImportFrom):
+                        names = [f"{node.module}.{a.name}" for a in node.names]
+                    else:
+                        continue
+                    bad += [f"{path.relative_to(ROOT)}:{node.lineno} {n}" for n in names
+                            if n.split(".")[0] not in OPTIONAL_IMPORTS and n not in COMPILED_KERNELS]
+    assert not bad, bad
+
+
 def test_every_relative_link_in_the_readme_and_docs_resolves():
     """A manual whose links point nowhere is not one: every relative Markdown link of the
     README and docs/ names a file or folder that exists."""

@@ -10,7 +10,7 @@ Each variant runs the curve once; errors against the committed reference
 (benchmarks/fom_convergence/fast_soft_large_compression_relaxation.nc) on its 10 Hz grid,
 with the time of the largest force error and the steps the run took around it.
 
-    python benchmarks/studies/soft_corner.py --out benchmarks/studies/soft_corner.json
+    python benchmarks/studies/soft_corner/soft_corner.py --out benchmarks/studies/soft_corner/soft_corner.json
 """
 from __future__ import annotations
 
@@ -25,8 +25,10 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-import fom_convergence as fc                                  # noqa: E402
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+import fom_convergence as fc  # noqa: E402
+
+from oomech import provenance
 
 CANDIDATE = dict(fc.SETTINGS["implicit2-ramp0.005-tol0.5-graded"][1])
 VARIANTS = {
@@ -38,11 +40,10 @@ VARIANTS = {
 
 
 def main(argv=None):
-    from oomech import io
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--variants", default="all", help="comma-separated names (default all)")
-    ap.add_argument("--out", default="benchmarks/studies/soft_corner.json")
+    ap.add_argument("--out", default="benchmarks/studies/soft_corner/soft_corner.json")
     a = ap.parse_args(argv)
     names = list(VARIANTS) if a.variants == "all" else a.variants.split(",")
     ref, attrs = fc.load_reference("fast_soft_large", "compression", "relaxation")
@@ -65,7 +66,7 @@ def main(argv=None):
     dFdt = np.gradient(F_ref, t)
     drops = t[(dFdt < 0) & (t < t[int(np.argmax(F_ref))])]
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
-    io.write_json({"question": __doc__.splitlines()[0], "command": "python benchmarks/studies/soft_corner.py",
+    provenance.write({"question": __doc__.splitlines()[0], "command": "python benchmarks/studies/soft_corner/soft_corner.py",
                    "commit": commit, "date": datetime.datetime.now().isoformat(timespec="seconds"),
                    "machine": f"{platform.node()} ({platform.machine()}, {os.cpu_count()} cores)",
                    "reference": {"peak_force_uN": peak, "time_of_peak_s": float(t[int(np.argmax(F_ref))]),

@@ -14,8 +14,8 @@ matrix part of g stays at the step's end), which reproduces the prototype's numb
 setting. Graded mesh, the candidate integration of issue 45, scored against the
 committed references.
 
-    python benchmarks/studies/fibre_path.py --out benchmarks/studies/fibre_path.json
-    python benchmarks/studies/fibre_path.py --variants "NAME;NAME" --merge
+    python benchmarks/studies/fibre_path/fibre_path.py --out benchmarks/studies/fibre_path/fibre_path.json
+    python benchmarks/studies/fibre_path/fibre_path.py --variants "NAME;NAME" --merge
 """
 from __future__ import annotations
 
@@ -28,8 +28,10 @@ import subprocess
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-import fom_convergence as fc                                  # noqa: E402
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+import fom_convergence as fc  # noqa: E402
+
+from oomech import provenance
 
 CANDIDATE = dict(fc.SETTINGS["implicit2-ramp0.005-tol0.5-graded"][1]) | {"viscous_stretch": "end"}
 PATH = {"viscous_stretch": "path"}
@@ -57,11 +59,10 @@ VARIANTS = {
 
 
 def main(argv=None):
-    from oomech import io
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--variants", default="all", help="semicolon-separated names (default all)")
-    ap.add_argument("--out", default="benchmarks/studies/fibre_path.json")
+    ap.add_argument("--out", default="benchmarks/studies/fibre_path/fibre_path.json")
     ap.add_argument("--merge", action="store_true", help="keep the other variants of an existing --out")
     a = ap.parse_args(argv)
     names = list(VARIANTS) if a.variants == "all" else a.variants.split(";")
@@ -80,8 +81,8 @@ def main(argv=None):
         print(name, {k: v for k, v in rows[name].items() if k != "solver"}, flush=True)
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
     runs = old.get("runs", [{"commit": old["commit"], "date": old["date"]}] if "commit" in old else [])
-    io.write_json({"question": __doc__.splitlines()[0],
-                   "command": "python benchmarks/studies/fibre_path.py" + (f" --variants '{a.variants}' --merge"
+    provenance.write({"question": __doc__.splitlines()[0],
+                   "command": "python benchmarks/studies/fibre_path/fibre_path.py" + (f" --variants '{a.variants}' --merge"
                                                                            if a.merge else ""),
                    "commit": commit, "date": datetime.datetime.now().isoformat(timespec="seconds"),
                    "runs": runs + [{"commit": commit, "date": datetime.datetime.now().isoformat(timespec="seconds"),

@@ -4,12 +4,18 @@ The coarse compression relaxation with the implicit fibre update (2 sub-steps): 
 step grid bisected 1-4 times; prints the difference of each level to the one before (max |dF|
 over F_peak, on the ramp and in the hold, and max |dV_ZP|) and where it is largest.
 
-    python benchmarks/studies/time_convergence.py compression relaxation coarse 2
+    python benchmarks/studies/time_convergence/time_convergence.py compression relaxation coarse 2
 """
-import sys, time, numpy as np, logging
+import logging
+import sys
+import time
+
+import numpy as np
+
 logging.getLogger("skfem").setLevel(logging.WARNING)
 from oomech.fom.simulate import simulate
 from oomech.fom.solver import bisected
+
 case, prot, mesh, m = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])
 scheme = {"viscous_scheme": "implicit"}
 base = simulate(case, prot, mesh=mesh, solver=scheme | {"viscous_substeps": m})

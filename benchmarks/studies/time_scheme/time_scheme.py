@@ -8,7 +8,7 @@ the max differences of the force (% of the peak) and ZP volume (pp) between succ
 grids on the 10 Hz output past the ramp's end, their ratio (4: second order, 2: first),
 and where the largest falls.
 
-    python benchmarks/studies/time_scheme.py --out benchmarks/studies/time_scheme.json
+    python benchmarks/studies/time_scheme/time_scheme.py --out benchmarks/studies/time_scheme/time_scheme.json
 """
 from __future__ import annotations
 
@@ -20,9 +20,10 @@ import time
 
 import numpy as np
 
+from oomech import provenance
+
 
 def main(argv=None):
-    from oomech import io
     from oomech.fom import protocol
     from oomech.fom.parameters import Parameters
     from oomech.fom.simulate import simulate
@@ -30,7 +31,7 @@ def main(argv=None):
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--hold", type=float, default=30.0)
-    ap.add_argument("--out", default="benchmarks/studies/time_scheme.json")
+    ap.add_argument("--out", default="benchmarks/studies/time_scheme/time_scheme.json")
     a = ap.parse_args(argv)
     base = protocol.relaxation(142.71)
     prot = protocol.Protocol("r", [0.0, base.times[1], base.times[1] + a.hold], base.delta)
@@ -60,7 +61,7 @@ def main(argv=None):
             print(f"{fibres:20s} {scheme:15s} dF {dF[0]:.4f} {dF[1]:.4f} % (ratio {dF[0] / dF[1]:.2f})  "
                   f"dV {dV[0]:.4f} {dV[1]:.4f} pp (ratio {dV[0] / dV[1]:.2f})  at t = {where}", flush=True)
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
-    io.write_json({"question": __doc__.splitlines()[0], "command": "python benchmarks/studies/time_scheme.py",
+    provenance.write({"question": __doc__.splitlines()[0], "command": "python benchmarks/studies/time_scheme/time_scheme.py",
                    "ramp_end_s": float(base.times[1]), "hold_s": a.hold, "results": rows, "commit": commit,
                    "machine": f"{platform.node()} ({platform.machine()})", "date": datetime.date.today().isoformat()},
                   a.out)

@@ -4,7 +4,7 @@ Ramps at the paper's 5.25 um/s to delta = 0.65 ... 0.85 (no hold), coarse mesh, 
 integration, compression and indentation: status, time reached, peak force. The answer
 sets calibration.route.MAX_DELTA, the deepest protocol a calibration runs the FOM on.
 
-    python benchmarks/studies/deep_ramps.py --out benchmarks/studies/deep_ramps.json
+    python benchmarks/studies/deep_ramps/deep_ramps.py --out benchmarks/studies/deep_ramps/deep_ramps.json
 """
 from __future__ import annotations
 
@@ -15,17 +15,18 @@ import subprocess
 import tempfile
 from pathlib import Path
 
+from oomech import provenance
+
 RATE_UM_S = 5.25
 D_UM = 142.71
 
 
 def main(argv=None):
-    from oomech import io
     from oomech.fom.simulate import simulate
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--deltas", default="0.65,0.7,0.75,0.8,0.85")
-    ap.add_argument("--out", default="benchmarks/studies/deep_ramps.json")
+    ap.add_argument("--out", default="benchmarks/studies/deep_ramps/deep_ramps.json")
     a = ap.parse_args(argv)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -39,7 +40,7 @@ def main(argv=None):
                              "peak_force_uN": float(ds.force_step.max()), "steps": int(ds.attrs["n_steps"])})
                 print(rows[-1], flush=True)
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
-    io.write_json({"question": __doc__.splitlines()[0], "command": "python benchmarks/studies/deep_ramps.py",
+    provenance.write({"question": __doc__.splitlines()[0], "command": "python benchmarks/studies/deep_ramps/deep_ramps.py",
                    "date": datetime.datetime.now().isoformat(timespec="seconds"), "commit": commit,
                    "machine": f"{platform.node()} ({platform.machine()})", "rate_um_s": RATE_UM_S, "D_um": D_UM,
                    "mesh": "coarse", "runs": rows}, a.out)

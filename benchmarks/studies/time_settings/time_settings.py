@@ -6,7 +6,7 @@ twice (as benchmarks/fom_convergence.py does on the default mesh); its remaining
 estimated as a third of the two extrapolations' difference. Each setting runs adaptively;
 errors on the 10 Hz output, CPU time per run.
 
-    python benchmarks/studies/time_settings.py --out benchmarks/studies/time_settings.json
+    python benchmarks/studies/time_settings/time_settings.py --out benchmarks/studies/time_settings/time_settings.json
 """
 from __future__ import annotations
 
@@ -18,6 +18,8 @@ import subprocess
 import time
 
 import numpy as np
+
+from oomech import provenance
 
 SETTINGS = {
     "lagged m1 (the default)": {"viscous_scheme": "lagged", "viscous_substeps": 1},
@@ -32,7 +34,6 @@ SETTINGS = {
 
 
 def main(argv=None):
-    from oomech import io
     from oomech.fom.simulate import simulate
     from oomech.fom.solver import bisected
 
@@ -40,7 +41,7 @@ def main(argv=None):
     ap.add_argument("--case", default="compression")
     ap.add_argument("--protocol", default="relaxation")
     ap.add_argument("--mesh", default="coarse")
-    ap.add_argument("--out", default="benchmarks/studies/time_settings.json")
+    ap.add_argument("--out", default="benchmarks/studies/time_settings/time_settings.json")
     a = ap.parse_args(argv)
     logging.getLogger("skfem").setLevel(logging.WARNING)
     ref_tab = {"viscous_scheme": "implicit", "viscous_substeps": 2}
@@ -77,7 +78,7 @@ def main(argv=None):
                       "volume_zp_error_max_pp": float(100 * np.abs(dV).max())}
         print(name, rows[name], flush=True)
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
-    io.write_json({"question": __doc__.splitlines()[0], "command": "python benchmarks/studies/time_settings.py",
+    provenance.write({"question": __doc__.splitlines()[0], "command": "python benchmarks/studies/time_settings/time_settings.py",
                    "date": datetime.datetime.now().isoformat(timespec="seconds"), "commit": commit,
                    "machine": f"{platform.node()} ({platform.machine()})", "case": a.case, "protocol": a.protocol,
                    "mesh": a.mesh, "reference": {"solver": ref_tab, "steps": [int(lv.step_time.size - 1) for lv in levels],

@@ -4,14 +4,19 @@ The coarse compression relaxation, implicit fibre update (2 sub-steps), against 
 Richardson reference as time_settings.py (rebuilt here): finer ramp steps (Stepping.max_delta_step),
 a smaller first hold step, with and without the local-error control. Prints one line per setting.
 
-    python benchmarks/studies/ramp_steps.py
+    python benchmarks/studies/ramp_steps/ramp_steps.py
 """
-import json, time, numpy as np, logging, sys
+import logging
+import time
+
+import numpy as np
+
 logging.getLogger("skfem").setLevel(logging.WARNING)
 from oomech.fom.simulate import simulate
 from oomech.fom.solver import Stepping, bisected
+
 ref_tab = {"viscous_scheme": "implicit", "viscous_substeps": 2}
-# rebuild the same Richardson reference as benchmarks/studies/time_settings.py
+# rebuild the same Richardson reference as benchmarks/studies/time_settings/time_settings.py
 grid = bisected(bisected(simulate("compression", "relaxation", mesh="coarse", solver=ref_tab).step_time.values[1:]))
 L = []
 for _ in range(3):

@@ -9,7 +9,7 @@ layers). Two checks of the usual suspects, on the coarse mesh against a 24 x 12 
 the sealed/drained switch of the surface (every surface vertex kept drained) and the
 contact quadrature (16 points per facet instead of 6).
 
-    python benchmarks/studies/mesh_grading.py --out benchmarks/studies/mesh_grading.json
+    python benchmarks/studies/mesh_grading/mesh_grading.py --out benchmarks/studies/mesh_grading/mesh_grading.json
 """
 from __future__ import annotations
 
@@ -22,8 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
+from oomech import provenance
+
 HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE.parent))
+sys.path.insert(0, str(HERE.parents[1]))
 import fom_convergence as fc  # noqa: E402  (benchmarks/ is not a package)
 
 CANDIDATE = {"viscous_scheme": "implicit", "viscous_substeps": 2, "max_delta_step": 0.005,
@@ -68,7 +70,6 @@ def _check(case, protocol, label, patch=None):
 
 
 def main(argv=None):
-    from oomech import io
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(HERE / "mesh_grading.json"))
     ap.add_argument("--skip-checks", action="store_true", help="only the mesh variants")
@@ -89,7 +90,7 @@ def main(argv=None):
                              ("16 contact points per facet", "contact16")):
             checks[label] = _check("compression", "relaxation", label, patch)
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
-    io.write_json({"question": __doc__.splitlines()[0], "command": "python benchmarks/studies/mesh_grading.py",
+    provenance.write({"question": __doc__.splitlines()[0], "command": "python benchmarks/studies/mesh_grading/mesh_grading.py",
                    "date": datetime.datetime.now().isoformat(timespec="seconds"), "commit": commit,
                    "machine": f"{platform.node()} ({platform.machine()})", "integration": CANDIDATE,
                    "reference": "benchmarks/fom_convergence/table1_*_relaxation.nc",

@@ -11,7 +11,7 @@ on the 10 Hz output with the run at the tightest tolerance. The runs alternate o
 ``--repeats`` rounds and the least CPU time of each is kept (this machine's times vary by
 about 15 % from run to run); the Newton iteration counts are exact.
 
-    python benchmarks/studies/newton_tolerance.py --out benchmarks/studies/newton_tolerance.json
+    python benchmarks/studies/newton_tolerance/newton_tolerance.py --out benchmarks/studies/newton_tolerance/newton_tolerance.json
 """
 from __future__ import annotations
 
@@ -25,19 +25,21 @@ import time
 
 import numpy as np
 
+from oomech import provenance
+
 SOLVER = {"viscous_scheme": "implicit", "viscous_substeps": 2, "max_delta_step": 0.005, "force_tol": 0.5,
           "volume_tol": 5e-4}
 
 
 def main(argv=None):
-    from oomech import io, tolerances
+    from oomech import tolerances
     from oomech.fom.simulate import simulate
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tolerances", default="1e-9,1e-7,1e-6,1e-5", help="newton_rtol values, tightest first")
     ap.add_argument("--mesh", default="graded")
     ap.add_argument("--repeats", type=int, default=2)
-    ap.add_argument("--out", default="benchmarks/studies/newton_tolerance.json")
+    ap.add_argument("--out", default="benchmarks/studies/newton_tolerance/newton_tolerance.json")
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
     simulate("compression", "relaxation", mesh="coarse")          # compile the point loops first
@@ -64,7 +66,7 @@ def main(argv=None):
     for r in rows.values():
         r["cpu_ratio"] = r["cpu_s"] / first["cpu_s"]
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
-    io.write_json({"question": __doc__.splitlines()[0], "command": "python benchmarks/studies/newton_tolerance.py",
+    provenance.write({"question": __doc__.splitlines()[0], "command": "python benchmarks/studies/newton_tolerance/newton_tolerance.py",
                    "commit": commit, "date": datetime.datetime.now().isoformat(timespec="seconds"),
                    "machine": f"{platform.node()} ({platform.machine()}, {os.cpu_count()} cores)",
                    "case": "compression", "protocol": "relaxation", "mesh": a.mesh, "solver": SOLVER,

@@ -8,8 +8,8 @@ SuperLU with its own MMD order, and PARDISO (analysis, factorisation and solve, 
 thread; the FOM's pattern changes with the contact set, so the analysis is not reused).
 
     pip install pypardiso      # (pulls MKL, about 200 MB)
-    OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 python benchmarks/studies/sparse_solvers.py \
-        --out benchmarks/studies/sparse_solvers.json
+    OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 python benchmarks/studies/sparse_solvers/sparse_solvers.py \
+        --out benchmarks/studies/sparse_solvers/sparse_solvers.json
 """
 from __future__ import annotations
 
@@ -19,6 +19,8 @@ import platform
 import time
 
 import numpy as np
+
+from oomech import provenance
 
 
 def capture(case, n=8, seed=0):
@@ -48,10 +50,10 @@ def main(argv=None):
     from oomech.fom.solver import linear_solve
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="benchmarks/studies/sparse_solvers.json")
+    ap.add_argument("--out", default="benchmarks/studies/sparse_solvers/sparse_solvers.json")
     ap.add_argument("--repeats", type=int, default=10)
     a = ap.parse_args(argv)
-    out = {"question": __doc__.splitlines()[0], "command": "python benchmarks/studies/sparse_solvers.py",
+    out = {"question": __doc__.splitlines()[0], "command": "python benchmarks/studies/sparse_solvers/sparse_solvers.py",
            "machine": f"{platform.node()} ({platform.machine()})", "date": datetime.date.today().isoformat(),
            "cases": {}}
     for case in ("compression", "indentation"):
@@ -82,8 +84,7 @@ def main(argv=None):
                 "pardiso_over_fom": row["pardiso_s"] / row["superlu_fom_order_s"]}
         out["cases"][case] = row
         print(case, row)
-    from oomech import io
-    io.write_json(out, a.out)
+    provenance.write(out, a.out)
 
 
 if __name__ == "__main__":

@@ -9,7 +9,7 @@ every run on that grid, so the FE time discretisation is the same and only the f
 update differs; reference: the implicit update with 32 sub-steps per step. Errors on the
 10 Hz output: max |dF| / F_peak (%), max |dV_ZP| (pp); CPU time per run.
 
-    python benchmarks/studies/fibre_scheme.py --out benchmarks/studies/fibre_scheme.json
+    python benchmarks/studies/fibre_scheme/fibre_scheme.py --out benchmarks/studies/fibre_scheme/fibre_scheme.json
 """
 from __future__ import annotations
 
@@ -22,9 +22,11 @@ import time
 
 import numpy as np
 
+from oomech import provenance
+
 
 def main(argv=None):
-    from oomech import io, tolerances
+    from oomech import tolerances
     from oomech.fom.simulate import simulate
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -32,7 +34,7 @@ def main(argv=None):
     ap.add_argument("--protocol", default="relaxation")
     ap.add_argument("--mesh", default="coarse")
     ap.add_argument("--ref-substeps", type=int, default=32)
-    ap.add_argument("--out", default="benchmarks/studies/fibre_scheme.json")
+    ap.add_argument("--out", default="benchmarks/studies/fibre_scheme/fibre_scheme.json")
     a = ap.parse_args(argv)
     logging.getLogger("skfem").setLevel(logging.WARNING)
     with tolerances.override(viscous_scheme="lagged"):
@@ -57,7 +59,7 @@ def main(argv=None):
             "newton_iterations_per_step": float(ds.attrs["newton_iterations_per_step"])}
         print(f"{scheme:8s} m={m}: {rows[f'{scheme}_{m}']}", flush=True)
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
-    io.write_json({"question": __doc__.splitlines()[0], "command": "python benchmarks/studies/fibre_scheme.py",
+    provenance.write({"question": __doc__.splitlines()[0], "command": "python benchmarks/studies/fibre_scheme/fibre_scheme.py",
                    "date": datetime.datetime.now().isoformat(timespec="seconds"), "commit": commit,
                    "machine": f"{platform.node()} ({platform.machine()})", "case": a.case, "protocol": a.protocol,
                    "mesh": a.mesh, "steps": int(grid.size), "reference": {"scheme": "implicit",
