@@ -36,7 +36,9 @@ class Target:
 
     @property
     def tag(self) -> str:
-        return f"{self.case}_{self.protocol}"
+        """``<case>_<protocol>``: the protocol's name, or its file's name without the folder
+        and suffix (``compression_ramp_hold`` for ``.../ramp_hold.txt``)."""
+        return f"{self.case}_{Path(self.protocol).stem}"
 
     def delta(self):
         """Global strain delta(t) = u/D at :attr:`time` from the named protocol (or its

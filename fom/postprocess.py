@@ -12,8 +12,11 @@ import dataclasses
 import numpy as np
 from skfem import Basis, ElementTriP2, MeshTri
 
+from oomech import schema
+from oomech.errors import InputError
 from oomech.fom import fibres, forms
-from oomech.fom.spaces import Spaces
+from oomech.fom import mesh as mesh_mod
+from oomech.fom.spaces import Spaces, build_spaces, p2_cells
 
 
 def element_J(spaces: Spaces, x) -> np.ndarray:
@@ -112,3 +115,29 @@ def field_snapshot(spaces: Spaces, x):
     zona = np.isin(np.arange(S.mesh.t.shape[1]), S.mesh.zp).astype(float)
     return ({"displacement": np.column_stack([u, np.zeros(S.n_nodes)]), "mu": np.nan_to_num(nodal_mu(S, x))},
             {"J": element_J(S, x), "zona": zona})
+
+
+@dataclasses.dataclass(frozen=True)
+class RunFields:
+    """A run's field snapshots on its rebuilt mesh (:func:`run_fields`)."""
+    mesh: object              # fom.mesh.CellMesh
+    spaces: Spaces
+    states: list              # FE state vector per step_time
+    cells: np.ndarray         # P2 triangles (6 nodes each) for an export
+    snapshots: list           # (point data, cell data) per state (:func:`field_snapshot`)
+
+
+def run_fields(ds) -> RunFields:
+    """The fields of a run Dataset saved with ``fields=True``: its mesh rebuilt from the
+    case, geometry and mesh level it records, the state at every step, and one export
+    snapshot per state. InputError when the run has no fields or another mesh."""
+    if "u_r" not in ds:
+        raise InputError("run", "the run has no field snapshots; rerun 'oomech simulate' with --fields")
+    cm = mesh_mod.build(ds.attrs["case"], schema.geometry_of(ds), ds.attrs["mesh_level"])
+    S = build_spaces(cm)
+    try:
+        xs = states_of(S, ds)
+    except ValueError as exc:
+        raise InputError("run", f"mesh of the run does not match the rebuilt mesh ({exc}; different oomech "
+                                f"version?)") from None
+    return RunFields(cm, S, xs, p2_cells(cm), [field_snapshot(S, x) for x in xs])

@@ -94,8 +94,7 @@ def cmd_fields(args) -> int:
 
     from oomech import export, io
     from oomech.errors import InputError
-    from oomech.fom import mesh as mesh_mod
-    from oomech.fom import postprocess, spaces
+    from oomech.fom import postprocess
     from oomech.fom.parameters import Parameters
     from oomech.reports.fields import derived_dataset, j_figure
 
@@ -104,17 +103,11 @@ def cmd_fields(args) -> int:
         raise InputError("run", f"file not found: {path}")
     with xr.open_dataset(path) as ds:
         ds = ds.load()
-    if "u_r" not in ds:
-        raise InputError("run", f"{path} has no field snapshots; rerun 'oomech simulate' with --fields")
-    a = ds.attrs
-    cm = mesh_mod.build(a["case"], schema.geometry_of(ds), a["mesh_level"])
-    S = spaces.build_spaces(cm)
     try:
-        xs = postprocess.states_of(S, ds)
-    except ValueError as exc:
-        raise InputError("run", f"mesh of the run does not match the rebuilt mesh ({exc}; different oomech version?)") from None
-    cells = spaces.p2_cells(cm)
-    snaps = [postprocess.field_snapshot(S, x) for x in xs]
+        rf = postprocess.run_fields(ds)
+    except InputError as exc:
+        raise InputError("run", f"{path}: {exc.message}") from None
+    a, cm, S, xs, cells, snaps = ds.attrs, rf.mesh, rf.spaces, rf.states, rf.cells, rf.snapshots
     out = Path(args.out)
     pvd, xdmf = export.write_series(out, S.node_xy.T, cells, snaps, ds.step_time.values)
     t_plot = float(a["protocol_times"][1]) if args.time is None else args.time

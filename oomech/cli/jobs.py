@@ -4,11 +4,15 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
+from oomech.progress import Progress
 
 log = logging.getLogger("oomech")
+DEFAULT_OUT = "out/pipeline"
 
 
 def cmd_pipeline(args) -> int:
+    if args.data:
+        return _pipeline_data(args)
     from oomech import pipeline
     from oomech.reports import html
 
@@ -18,6 +22,26 @@ def cmd_pipeline(args) -> int:
         if v is not None and not k.startswith("validation."):
             print(f"  {k}: {v:.4g}" if isinstance(v, float) else f"  {k}: {v}")
     print(f"pipeline ({args.preset}) done in {state['total_seconds']:.0f} s; report: {path}")
+    return 0
+
+
+def _pipeline_data(args) -> int:
+    from oomech import experiment
+
+    out = args.out if args.out != DEFAULT_OUT else str(Path(DEFAULT_OUT).parent / "experiment")
+    with Progress("pipeline --data: FOM runs", None, "runs") as bar:
+        s = experiment.run(args.data, out, workers=args.workers,
+                           progress=lambda n, tag: bar.update(n, f"last {tag}"))
+    for e in s["estimates"]:
+        iv = e.get("interval_95")
+        print(f"  {e['name']} = {e['value']:.4g}" + (f"  95 % [{iv[0]:.4g}, {iv[1]:.4g}]  {e.get('status', '')}"
+                                                     if iv else ""))
+    for tag, q in s["validation"].items():
+        print(f"  validation {tag}: force R^2 {q.get('r2_force', float('nan')):.4f}")
+    if s["discrepancy"]:
+        print(f"  discrepancy: {s['discrepancy']['answer']}")
+    print(f"pipeline --data {args.data} done in {s['total_seconds']:.0f} s (route: {s['route']}); report: "
+          f"{out}/report.html")
     return 0
 
 
@@ -43,9 +67,13 @@ def add_parsers(sub) -> None:
                    help="quick: committed campaign and model, 3 + 3 virtual oocytes (<= 10 min); paper: full campaign; "
                         "smoke: the tests' minimal run; accurate: quick on the gridded campaign, data and FOM on the "
                         "accurate time integration")
-    s.add_argument("--out", default="out/pipeline")
+    s.add_argument("--data", default=None, metavar="DIR",
+                   help="a lab's folder with experiment.toml (docs/tutorial.md): import, calibration, validation, "
+                        "discrepancy and report on its files instead of a preset")
+    s.add_argument("--out", default=DEFAULT_OUT, help="output folder (with --data: default out/experiment)")
     s.add_argument("--stage", default=None, help="rerun this stage alone (others are reused when up to date)")
-    s.add_argument("--workers", type=int, default=2, help="Dask workers when the campaign is generated")
+    s.add_argument("--workers", type=int, default=2,
+                   help="Dask workers when the campaign is generated; with --data, processes for the FOM runs")
     s.set_defaults(func=cmd_pipeline)
 
     s = sub.add_parser("report", help="(re)write the HTML report of a pipeline folder")
