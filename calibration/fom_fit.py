@@ -5,8 +5,14 @@ Bounded least squares (trust-region reflective, ``scipy.optimize.least_squares``
 Eq. 16 objective, in the unit box of the free parameters (log scale), from Table 1 (or a
 given start). The FOM marches on the step grid its adaptive control chose at the start
 (``FomModel.frozen_steps``), so the responses are smooth in the parameters and finite
-differences mean something (``passes`` > 1 refreezes them at each optimum and fits again). Uncertainty: the Laplace approximation at the optimum with the
-AR(1)-effective noise model of :mod:`uncertainty`; a parameter whose 95 % interval reaches
+differences mean something (``passes`` > 1 refreezes them at each optimum and fits
+again). With ``start_mesh`` coarser than ``mesh`` the fit runs first on that mesh (runs
+several times cheaper) and then on ``mesh`` from its optimum, which needs few iterations.
+
+Uncertainty: the Laplace approximation at the optimum with the AR(1)-effective noise model
+of :mod:`uncertainty`; where the targets hold three or more specimens' curves, the
+intervals come from the specimens' scatter about the mean curve instead
+(``uncertainty.specimen_spread``, Student t). A parameter whose 95 % interval reaches
 both ends of its bounds is not identifiable, one end: bounded on one side. Each objective
 evaluation costs one FOM run per target; a Jacobian, one more per free parameter.
 """
@@ -22,6 +28,7 @@ from oomech.calibration import models, search, uncertainty
 from oomech.calibration import objective as objective_mod
 from oomech.datasets.inputs import defaults
 from oomech.errors import InputError
+from oomech.fom.mesh import LEVELS
 from oomech.fom.parameters import SPECS
 from oomech.surrogate.curves import InputBox
 from oomech.workers import Workers, default_count
@@ -54,6 +61,12 @@ class FomEstimate:
     status: str               # identifiable | bounded on one side | not identifiable
     log_scale: bool
     bounds: tuple
+    #: the sd from the sensor noise alone (Laplace) and from the specimens' scatter about
+    #: the mean curve (uncertainty.specimen_spread; None: one curve or < 3 specimens)
+    sd_log_noise: float = float("nan")
+    sd_log_specimens: float | None = None
+    #: what the interval rests on
+    interval_basis: str = "sensor noise (Laplace, normal quantile)"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -99,7 +112,8 @@ def _box(free, held, bounds):
 
 def calibrate(targets, free=("c0", "k_ref"), held=None, bounds=None, objective=objective_mod.Objective(),
               mesh: str = "coarse", solver=None, start=None, max_nfev: int = 30, diff_step: float = 1e-3,
-              passes: int = 1, progress=None, workers: int | None = None) -> FomCalibration:
+              passes: int = 1, progress=None, workers: int | None = None,
+              start_mesh: str | None = None) -> FomCalibration:
     """Fit ``free`` to ``targets`` (calibration.targets.Target) with the FOM; see the
     module docstring. ``held``: values of other parameters (default Table 1);
     ``bounds``: name -> (low, high), default :data:`DEFAULT_BOUNDS`; ``start``: name ->
@@ -123,9 +137,19 @@ def calibrate(targets, free=("c0", "k_ref"), held=None, bounds=None, objective=o
     start = dict(start or {})
     x0 = {n: float(np.clip(start.get(n, defaults([n])[n]), *sorted(bounds[n]))) for n in free}
     u0 = space.unit_of(x0)
+    if start_mesh is not None and start_mesh not in LEVELS:
+        raise InputError("start_mesh", f"must be one of {', '.join(LEVELS)} or None, got {start_mesh!r}")
     with Workers(default_count() if workers is None else workers) as pool:
+        runs = 0
+        if start_mesh is not None and start_mesh != mesh:
+            pre = models.FomModel(box, targets, space, mesh=start_mesh, progress=progress, solver=solver, workers=pool)
+            first = _fit(pre, targets, objective, space, box, free, u0, passes, diff_step, max_nfev, t0)
+            u0, runs = first.fit.u, first.fom_runs
+            log.info("FOM-in-the-loop on the %s mesh first: %d runs, %.0f s; now on the %s mesh from %s", start_mesh,
+                     runs, first.seconds, mesh, {n: f"{v:.4g}" for n, v in first.values.items()})
         base = models.FomModel(box, targets, space, mesh=mesh, progress=progress, solver=solver, workers=pool)
-        return _fit(base, targets, objective, space, box, free, u0, passes, diff_step, max_nfev, t0)
+        res = _fit(base, targets, objective, space, box, free, u0, passes, diff_step, max_nfev, t0)
+        return dataclasses.replace(res, fom_runs=res.fom_runs + runs)
 
 
 def _fit(base, targets, objective, space, box, free, u0, passes, diff_step, max_nfev, t0) -> FomCalibration:
@@ -141,6 +165,7 @@ def _fit(base, targets, objective, space, box, free, u0, passes, diff_step, max_
                  {n: f"{v:.4g}" for n, v in fit.values.items()})
         u = fit.u
     lap = uncertainty.laplace(fit, objective, fm.targets)
+    spread = uncertainty.specimen_spread(fit, objective, fm.targets)
     preds = fm.predict(fit.u[None, :])
     runs += len(targets)
     curves = [{"time": ds.step_time.values, "force": ds.force_step.values, "volume_zp": ds.volume_zp_step.values,
@@ -151,14 +176,19 @@ def _fit(base, targets, objective, space, box, free, u0, passes, diff_step, max_
         i = space.idx[j]
         lo, hi, lg = float(box.low[i]), float(box.high[i]), bool(box.log[i])
         half = 0.5 * ((np.log(hi) - np.log(lo)) if lg else (hi - lo))
-        sd = float(lap.sd_u[j] * half)
+        sd_noise = float(lap.sd_u[j] * half)
+        sd_spec = None if spread is None else float(spread.sd_u[j] * half)
+        # the specimens' scatter includes their noise: it is the interval's basis where known
+        sd, q, basis = ((sd_noise, 1.96, "sensor noise (Laplace, normal quantile)") if spread is None else
+                        (sd_spec, spread.t95, f"specimen scatter ({spread.n_specimens} specimens, Student t "
+                                              f"with {spread.n_specimens - 1} degrees of freedom)"))
         v = fit.values[n]
         c, a, b = (np.log(v), np.log(lo), np.log(hi)) if lg else (v, lo, hi)
-        ends = (c - 1.96 * sd, c + 1.96 * sd)
+        ends = (c - q * sd, c + q * sd)
         iv = tuple(float(np.exp(x)) if lg else float(x) for x in np.clip(ends, a, b))
         status = ("not identifiable" if ends[0] <= a and ends[1] >= b else
                   "bounded on one side" if ends[0] <= a or ends[1] >= b else "identifiable")
-        est.append(FomEstimate(n, float(v), sd, iv, status, lg, (lo, hi)))
+        est.append(FomEstimate(n, float(v), sd, iv, status, lg, (lo, hi), sd_noise, sd_spec, basis))
     secs = time.perf_counter() - t0
     log.info("FOM-in-the-loop calibration: objective %.4g, %d FOM runs, %.0f s", fit.objective, runs, secs)
     return FomCalibration(list(targets), space, fit, lap, est, preds, objective_mod.fit_quality(targets, preds),

@@ -33,6 +33,12 @@ class Target:
     t_zp: float
     #: pixel size of the images the volumes were measured on (None: volumes are exact)
     pixel_um: float | None = None
+    #: each specimen's force at :attr:`time` and ZP volume at :attr:`image_time` (rows;
+    #: NaN where a specimen has no value), whose scatter about the mean is the mean
+    #: curve's own sampling error (uncertainty.specimen_spread); None for a single curve
+    force_specimens: np.ndarray | None = None
+    volume_zp_specimens: np.ndarray | None = None
+    specimen_labels: tuple = ()
 
     @property
     def tag(self) -> str:
@@ -95,24 +101,34 @@ def from_measurement(ds) -> Target:
     ti_all = np.atleast_2d(ds.image_time.values).astype(float)
     Vz_all = np.atleast_2d(ds.volume_zp.values).astype(float)
     Vo_all = np.atleast_2d(ds.volume_op.values).astype(float) if "volume_op" in ds else np.full_like(Vz_all, np.nan)
-    ti, Vz, Vo = mean_images(ti_all, Vz_all, Vo_all)
+    ti, Vz, Vo, Vz_k = mean_images(ti_all, Vz_all, Vo_all, per_specimen=True)
     t = ds.time.values.astype(float)
     ok = np.isfinite(F)
     if ok.sum() < 2:
         raise InputError("data", "fewer than two finite force samples")
+    F_k, labels = None, ()
+    if "specimen" in ds["force"].dims and ds.sizes["specimen"] >= 2:
+        F_k = np.atleast_2d(ds.force.values).astype(float)[:, ok]
+        names = str(ds.attrs.get("specimen_labels", "")).split(", ")
+        labels = tuple(names) if len(names) == F_k.shape[0] else tuple(str(k) for k in range(F_k.shape[0]))
+        if Vz_k.shape[0] != F_k.shape[0]:
+            Vz_k = np.full((F_k.shape[0], ti.size), np.nan)
     return Target(str(ds.attrs["case"]), str(ds.attrs["protocol"]), t[ok], F[ok].astype(float), ti.astype(float),
                   Vz.astype(float), Vo.astype(float), float(np.mean(ds.D.values)), float(np.mean(ds.t_zp.values)),
-                  float(ds.attrs["pixel_um"]) if "pixel_um" in ds.attrs else None)
+                  float(ds.attrs["pixel_um"]) if "pixel_um" in ds.attrs else None,
+                  F_k, None if F_k is None else Vz_k, labels)
 
 
-def mean_images(ti, Vz, Vo):
+def mean_images(ti, Vz, Vo, per_specimen: bool = False):
     """Mean image curves of specimens imaged at (possibly) different times, padded with
     NaN: where all specimens share the times, the plain mean; otherwise each specimen's
     volumes interpolated linearly onto the times of the specimen with the most images,
-    within its own imaged span, then averaged. Times without any value are dropped."""
+    within its own imaged span, then averaged. Times without any value are dropped.
+    With ``per_specimen`` also each specimen's ZP volumes at the returned times (rows)."""
     ti, Vz, Vo = (np.atleast_2d(np.asarray(a, float)) for a in (ti, Vz, Vo))
     if ti.shape[1] == 0:
-        return np.zeros(0), np.zeros(0), np.zeros(0)
+        empty = (np.zeros(0), np.zeros(0), np.zeros(0))
+        return empty + (np.zeros((ti.shape[0], 0)),) if per_specimen else empty
     same = np.allclose(np.nan_to_num(ti, nan=-1.0), np.nan_to_num(ti[:1], nan=-1.0), rtol=0, atol=1e-9)
     if same:
         ref = ti[0]
@@ -136,6 +152,8 @@ def mean_images(ti, Vz, Vo):
         warnings.simplefilter("ignore", RuntimeWarning)
         mz, mo = (np.nanmean(a, axis=0) for a in on)
     keep = np.isfinite(ref) & np.isfinite(mz)
+    if per_specimen:
+        return ref[keep], mz[keep], mo[keep], on[0][:, keep]
     return ref[keep], mz[keep], mo[keep]
 
 

@@ -8,12 +8,18 @@ n_eff / n, and s^2 = sum(W r^2) / (sum n_eff - p). Profiles re-optimise the othe
 parameters along a grid of each one; a parameter whose 95 % profile interval
 (Delta chi^2 = 3.84 on the same scale) reaches the box on both sides is reported as not
 identifiable, on one side as bounded on one side only.
+
+A mean curve of a few scattered specimens carries a sampling error the sensor noise does
+not show: :func:`specimen_spread` carries each specimen's deviation from the mean curve
+through the Gauss-Newton step at the optimum (a linearised jackknife over specimens),
+which gives the covariance of the estimate under resampling of the specimens.
 """
 from __future__ import annotations
 
 import dataclasses
 
 import numpy as np
+from scipy import stats
 from scipy.optimize import least_squares
 
 from oomech.calibration.models import SurrogateModel
@@ -188,3 +194,44 @@ def correlated_pairs(correlation, names, threshold: float = 0.95) -> list:
     out = [{"a": names[i], "b": names[j], "r": float(C[i, j])}
            for i in range(len(names)) for j in range(i + 1, len(names)) if abs(C[i, j]) >= threshold]
     return sorted(out, key=lambda p: -abs(p["r"]))
+
+
+@dataclasses.dataclass(frozen=True)
+class SpecimenSpread:
+    cov_u: np.ndarray             # unit coordinates
+    sd_u: np.ndarray
+    n_specimens: int              # the fewest specimens of any target
+    t95: float                    # two-sided 95 % Student t quantile with n_specimens - 1 degrees of freedom
+
+
+def specimen_spread(fit, objective, targets, min_specimens: int = 3) -> SpecimenSpread | None:
+    """Covariance of the optimum under resampling of the specimens whose mean curves were
+    fitted: with d_k the weighted deviation of specimen k's curves from the mean curve in
+    the residual layout (each target's block divided by sqrt(n_j (n_j - 1)), n_j its
+    specimens) and g_k = (J^T J)^+ J^T d_k, Cov = sum_k g_k g_k^T; for a model linear in
+    the parameters it equals the variance of the per-specimen estimates divided by n.
+    Specimens are matched across targets by label (the same specimen in two protocols
+    deviates alike). None where a target has fewer than ``min_specimens`` specimen curves."""
+    if any(t.force_specimens is None or len(t.specimen_labels) < min_specimens for t in targets):
+        return None
+    labels = list(dict.fromkeys(lab for t in targets for lab in t.specimen_labels))
+    rows = np.zeros((len(labels), fit.residuals.size))
+    a = 0
+    for t in targets:
+        n = len(t.specimen_labels)
+        mean = {"force": t.force, "volume_zp": t.volume_zp, "volume_op": t.volume_op}
+        width = sum(b.size for b in objective.residual_blocks(t, mean).values())
+        for k, lab in enumerate(t.specimen_labels):
+            curves = {"force": t.force_specimens[k], "volume_op": t.volume_op,
+                      "volume_zp": t.volume_zp if t.volume_zp_specimens is None else t.volume_zp_specimens[k]}
+            curves = {q: np.where(np.isfinite(v), v, mean[q]) for q, v in curves.items()}   # no value: no deviation
+            d = np.concatenate(list(objective.residual_blocks(t, curves).values()))
+            rows[labels.index(lab), a:a + width] = d / np.sqrt(n * (n - 1))
+        a += width
+    if a != fit.residuals.size:
+        raise ValueError(f"specimen_spread: residual layout of {a} rows, the fit has {fit.residuals.size}")
+    J = np.asarray(fit.jacobian, float)
+    G = np.linalg.pinv(J.T @ J) @ J.T @ rows.T
+    cov = G @ G.T
+    n_min = min(len(t.specimen_labels) for t in targets)
+    return SpecimenSpread(cov, np.sqrt(np.clip(np.diag(cov), 0, None)), n_min, float(stats.t.ppf(0.975, n_min - 1)))

@@ -92,8 +92,8 @@ def decide(baseline: Score, scores: list, adequate: bool, min_dic: float = 10.0,
     gain2 = (1.0 - second.lopo / baseline.lopo) if second and baseline.lopo > 0 else -np.inf
     beats_second = second is None or best.lopo <= (1.0 - min_lopo_margin) * second.lopo
     why = (f"best {best.name}: dIC {dic:.1f} vs baseline, {gap:.1f} vs runner-up "
-           f"{second.name if second else '-'}; leave-one-protocol-out error -{100 * gain:.0f} % "
-           f"(runner-up -{100 * max(gain2, -9.99):.0f} %); strength {best.strength:.2f}")
+           f"{second.name if second else '-'}; leave-one-protocol-out error {-100 * gain:+.0f} % "
+           f"(runner-up {-100 * max(gain2, -9.99):+.0f} %); strength {best.strength:.2f}")
     clears = dic >= min_dic and gain >= min_lopo_gain and gap >= min_gap_dic and beats_second \
         and abs(best.strength) > 1e-3
     if clears and best.at_bound:

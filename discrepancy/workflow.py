@@ -122,6 +122,8 @@ def _blocks(targets, preds):
         for q, data in (("force", t.force), ("volume_zp", t.volume_zp)):
             m = np.nan_to_num(np.asarray(p[q], float), nan=0.0)
             ok = np.isfinite(data)
+            if not ok.any():                  # a quantity the data do not hold (no image file)
+                continue
             w = 1.0 / (np.sqrt(ok.sum()) * np.max(np.abs(data[ok])))
             r.append(w * (data[ok] - m[ok]))
             prot += [t.tag] * int(ok.sum())
@@ -135,6 +137,8 @@ def _diff(targets, a, b):
     for t, pa, pb in zip(targets, a, b):
         for q, data in (("force", t.force), ("volume_zp", t.volume_zp)):
             ok = np.isfinite(data)
+            if not ok.any():
+                continue
             w = 1.0 / (np.sqrt(ok.sum()) * np.max(np.abs(data[ok])))
             out.append(w * (np.nan_to_num(np.asarray(pa[q])[ok]) - np.nan_to_num(np.asarray(pb[q])[ok])))
     return np.concatenate(out)

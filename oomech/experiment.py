@@ -5,6 +5,7 @@ The folder holds the lab's CSV exports and ``experiment.toml``, which names them
     specimens = "specimens.csv"          # specimen, D_um, t_zp_um [, t0_s]
     free = ["c0", "c_f", "k_ref"]        # calibrated (default c0, k_ref)
     mesh = "graded"                      # FOM mesh of the calibration (default graded)
+    start_mesh = "coarse"                # fit on this mesh first (default coarse; "none": mesh only)
     discrepancy = true                   # name a missing effect (needs >= 2 protocols)
 
     [[data]]
@@ -52,8 +53,8 @@ log = logging.getLogger(__name__)
 PLAN_FILE = "experiment.toml"
 USES = ("calibrate", "validate")
 CASES = ("compression", "indentation")
-TOP_KEYS = {"specimens", "free", "mesh", "discrepancy", "discrepancy_free", "discrepancy_mesh", "data", "surrogate",
-            "quantities", "max_nfev"}
+TOP_KEYS = {"specimens", "free", "mesh", "start_mesh", "discrepancy", "discrepancy_free", "discrepancy_mesh", "data",
+            "surrogate", "quantities", "max_nfev"}
 DATA_KEYS = {"name", "force", "volumes", "case", "protocol", "use", "t0"}
 
 
@@ -75,6 +76,7 @@ class Plan:
     data: tuple
     free: tuple = ("c0", "k_ref")
     mesh: str = "graded"
+    start_mesh: str | None = "coarse"       # fit on this mesh first (fom_fit.calibrate); None: on mesh only
     discrepancy: bool = True
     discrepancy_free: tuple = ("c0", "k_ref")
     discrepancy_mesh: str = "coarse"
@@ -154,6 +156,11 @@ def load_plan(folder) -> Plan:
         kw["free"] = _names(f"{path}: free", raw["free"])
     if "discrepancy_free" in raw:
         kw["discrepancy_free"] = _names(f"{path}: discrepancy_free", raw["discrepancy_free"])
+    if "start_mesh" in raw:
+        if raw["start_mesh"] not in (*MESH_LEVELS, "none"):
+            raise InputError(f"{path}: start_mesh", f"must be one of {', '.join(MESH_LEVELS)} or none, got "
+                                                    f"{raw['start_mesh']!r}")
+        kw["start_mesh"] = None if raw["start_mesh"] == "none" else raw["start_mesh"]
     for key in ("mesh", "discrepancy_mesh"):
         if key in raw:
             if raw[key] not in MESH_LEVELS:
@@ -225,7 +232,7 @@ def run(folder, out, workers: int | None = None, progress=None) -> dict:
     t = time.perf_counter()
     if r.name == "fom":
         res = fom_fit.calibrate(cal, free=plan.free, objective=obj, mesh=plan.mesh, workers=workers,
-                                max_nfev=plan.max_nfev, progress=progress)
+                                max_nfev=plan.max_nfev, progress=progress, start_mesh=plan.start_mesh)
         cal_summary = fom_report.write(res, out / "calibration", r.reason)
         space, u, fit, lap, mesh = res.space, res.fit.u, res.fit, res.laplace, plan.mesh
         estimates = cal_summary["estimates"]

@@ -103,6 +103,8 @@ class Preset:
     later_stages: int = 1
     #: blocks warped as a residual in every stage (train.TrainOptions.residual_warp_quantities)
     residual_warp: tuple = ()
+    #: base samples of the Sobol screening beside the Morris one (a power of two)
+    sobol_n: int = 256
 
 
 PRESETS = {
@@ -112,7 +114,7 @@ PRESETS = {
                     5, 8000, 7, 7, "coarse", 400),
     # the smallest end-to-end run, for the tests: one specimen, one validation protocol
     "smoke": Preset("smoke", "datasets/reference/run/campaign.nc", False, "datasets/reference/surrogate.npz",
-                    5, 4000, 1, 1, "coarse", 20, (("indentation", "relaxation"),), False),
+                    5, 4000, 1, 1, "coarse", 20, (("indentation", "relaxation"),), False, sobol_n=64),
     # the same path on the accurate time integration: the gridded reference campaign and its
     # surrogate; the synthetic data and every FOM run take the campaign's solver table. The
     # relaxations' ZP curves warped whole, the cycles' as a residual (16 of 76 held-out
@@ -275,10 +277,14 @@ class Runner:
         def run(d):
             m = surrogate_file.load(s_info["model"])
             ds = screening.screen(m, "morris", n=self.p.screen_n, seed=0)
+            sob = screening.screen(m, "sobol", n=self.p.sobol_n, seed=0)
             io.write_netcdf(ds, d / "screening.nc")
-            rep.screening_figure(ds, d / "screening.png")
-            return {"ranking": screening.ranking(ds), "influential": screening.influential(ds)}
-        return self.stage("screen", _key(s_info["key"], self.p.screen_n), run, ["screening.nc"], force)
+            io.write_netcdf(sob, d / "screening_sobol.nc")
+            rep.screening_figure(ds, d / "screening.png", sobol=sob)
+            return {"ranking": screening.ranking(ds), "influential": screening.influential(ds),
+                    "ranking_sobol": screening.ranking(sob)}
+        return self.stage("screen", _key(s_info["key"], self.p.screen_n, self.p.sobol_n), run,
+                          ["screening.nc", "screening_sobol.nc"], force)
 
     def synth(self, s_info=None, force=False):
         """Virtual oocytes at the truth, on the FOM the surrogate emulates (its campaign's

@@ -160,12 +160,16 @@ def _unit(name):
 
 
 def figure(result, path):
+    """Per target: the force and the ZP volume (data, surrogate, FOM at the optimum), each
+    with a panel of residuals (data - model) under it."""
     matplotlib.use("Agg")
 
     n = len(result.targets)
-    fig, axes = plt.subplots(n, 2, figsize=(10, 3.6 * n), squeeze=False)
+    fig, axes = plt.subplots(2 * n, 2, figsize=(10, 4.6 * n), squeeze=False, sharex="col",
+                             gridspec_kw={"height_ratios": [3, 1] * n})
     for j, t in enumerate(result.targets):
-        a, b = axes[j]
+        a, b = axes[2 * j]
+        ra, rb = axes[2 * j + 1]
         a.plot(t.time, t.force, color="0.6", lw=0.8, label="data (mean)")
         b.plot(t.image_time, t.volume_zp, "ko", label="data (mean)")
         preds = [("surrogate", result.surrogate_pred[j], "C0--")]
@@ -174,10 +178,18 @@ def figure(result, path):
         for name, p, style in preds:
             a.plot(t.time, p["force"], style, lw=1.2, label=name)
             b.plot(t.image_time, p["volume_zp"], style, marker=".", label=name)
-        a.set(xlabel="time (s)", ylabel="force (uN)", title=f"{t.tag}: force")
-        b.set(xlabel="time (s)", ylabel="ZP V/V0", title=f"{t.tag}: ZP volume")
-        a.legend()
-        b.legend()
+            ra.plot(t.time, t.force - np.asarray(p["force"]), style[:2], lw=0.7, label=name)
+            rb.plot(t.image_time, 100 * (t.volume_zp - np.asarray(p["volume_zp"])), style[:2], marker=".",
+                    label=name)
+        a.set(ylabel="force (µN)", title=f"{t.tag}: force")
+        b.set(ylabel="ZP V/V0", title=f"{t.tag}: ZP volume")
+        for r in (ra, rb):
+            r.axhline(0.0, color="0.5", lw=0.8)
+            r.set_xlabel("time (s)")
+        ra.set_ylabel("data - model (µN)")
+        rb.set_ylabel("data - model (pp)")
+        a.legend(fontsize=8)
+        b.legend(fontsize=8)
     fig.tight_layout()
     save_figure(fig, path, dpi=110)
     plt.close(fig)
@@ -197,20 +209,35 @@ def write(result, out_dir) -> dict:
     return table
 
 
-def screening_figure(ds, path):
+def screening_figure(ds, path, sobol=None):
+    """Per observable: Morris mu* and sigma (normalised by the largest mu*) of ``ds``, or its
+    Sobol S1 and ST; with ``sobol`` (a Sobol screening of the same observables) a second
+    row of S1 / ST bars under the Morris one. Error bars: the confidence half-widths."""
     matplotlib.use("Agg")
 
-    key, conf = ("mu_star", "mu_star_conf") if "mu_star" in ds else ("ST", "ST_conf")
+    rows = [ds] + ([sobol] if sobol is not None else [])
     obs, par = list(ds.observable.values), list(ds.parameter.values)
-    fig, axes = plt.subplots(1, len(obs), figsize=(3.2 * len(obs), 3.4), squeeze=False)
-    for ax, o in zip(axes[0], obs):
-        v = ds[key].sel(observable=o).values
-        c = ds[conf].sel(observable=o).values
-        if key == "mu_star" and v.max() > 0:
-            v, c = v / v.max(), c / v.max()
-        ax.barh(par, v, xerr=c, color="C0")
-        ax.set_title(str(o), fontsize=9)
-        ax.set_xlabel("mu* (normalised)" if key == "mu_star" else "total Sobol index")
+    fig, axes = plt.subplots(len(rows), len(obs), figsize=(3.2 * len(obs), 3.0 * len(rows) + 0.4), squeeze=False)
+    y = np.arange(len(par))
+    for r, d in enumerate(rows):
+        morris = "mu_star" in d
+        for ax, o in zip(axes[r], obs):
+            if morris:
+                v, c, sd = (d[k].sel(observable=o).values for k in ("mu_star", "mu_star_conf", "sigma"))
+                scale = v.max() if v.max() > 0 else 1.0
+                ax.barh(y + 0.2, v / scale, 0.4, xerr=c / scale, color="C0", label="μ*")
+                ax.barh(y - 0.2, sd / scale, 0.4, color="C1", label="σ")
+                ax.set_xlabel("Morris μ*, σ (/ max μ*)", fontsize=8)
+            else:
+                for k, dy, col in (("S1", 0.2, "C2"), ("ST", -0.2, "C3")):
+                    ax.barh(y + dy, d[k].sel(observable=o).values, 0.4, xerr=d[f"{k}_conf"].sel(observable=o).values,
+                            color=col, label=k)
+                ax.set_xlabel("Sobol index", fontsize=8)
+            ax.set_yticks(y, par, fontsize=8)
+            units = str(d.observable_units.sel(observable=o).values) if "observable_units" in d.coords else ""
+            ax.set_title(f"{o} ({units})" if units and units != "1" else str(o), fontsize=9)
+            if o == obs[0]:
+                ax.legend(fontsize=7, loc="lower right")
     fig.tight_layout()
     save_figure(fig, path, dpi=100)
     plt.close(fig)

@@ -33,17 +33,31 @@ def markdown(f) -> str:
     return "\n".join(out) + "\n"
 
 
+def protocol_label(tag: str) -> str:
+    """``compression_ramp_hold`` -> ``compression\nramp_hold`` (case over protocol name)."""
+    case, _, name = str(tag).partition("_")
+    return f"{case}\n{name}" if name else case
+
+
 def figure(f, path):
+    """The systematic gap before and after the named addition, per protocol: the force
+    (RMS relative to its maximum, %) and the ZP volume (pp) on separate panels."""
     matplotlib.use("Agg")
 
-    labels = [f"{g['protocol']}\n{g['quantity']}" for g in f["gap"]]
-    x = np.arange(len(labels))
-    fig, ax = plt.subplots(figsize=(max(6, 1.3 * len(labels)), 3.6))
-    ax.bar(x - 0.2, [g["before"] for g in f["gap"]], 0.4, label="baseline")
-    ax.bar(x + 0.2, [g["after"] for g in f["gap"]], 0.4, label=f"with {f['answer']}" if f["added"] else "(nothing added)")
-    ax.set_xticks(x, labels, fontsize=7)
-    ax.set_ylabel("RMS gap (force: / max; volume: pp)")
-    ax.legend()
+    panels = [(q, [g for g in f["gap"] if g["quantity"] == q]) for q in ("force", "volume_zp")]
+    panels = [(q, gs) for q, gs in panels if gs]
+    fig, axes = plt.subplots(1, len(panels), figsize=(max(6, 2.0 * sum(len(gs) for _, gs in panels) + 2), 3.8),
+                             squeeze=False)
+    after = f"with {f['answer']}" if f["added"] else "(nothing added)"
+    for ax, (q, gs) in zip(axes[0], panels):
+        x = np.arange(len(gs))
+        scale = 100.0 if q == "force" else 1.0
+        ax.bar(x - 0.2, [scale * g["before"] for g in gs], 0.4, label="baseline")
+        ax.bar(x + 0.2, [scale * g["after"] for g in gs], 0.4, label=after)
+        ax.set_xticks(x, [protocol_label(g["protocol"]) for g in gs], fontsize=8)
+        ax.set_ylabel("RMS gap (% of the peak force)" if q == "force" else "RMS gap (pp of V/V0)")
+        ax.set_title("force" if q == "force" else "ZP volume", fontsize=10)
+        ax.legend(fontsize=8)
     fig.tight_layout()
     save_figure(fig, path, dpi=100)
     plt.close(fig)

@@ -5,39 +5,16 @@ from __future__ import annotations
 import html
 from pathlib import Path
 
-from oomech.fom.parameters import SPECS
 from oomech.io import atomic_path
+from oomech.reports import html as html_report
 from oomech.reports.html import CSS, _img, _table
-
-QUALITY_COLUMNS = (("r2_force", "force R²", 1.0), ("force_nrmse", "force NRMSE (%)", 100.0),
-                   ("force_max_error", "force max error (% of peak)", 100.0), ("r2_volume_zp", "ZP volume R²", 1.0),
-                   ("volume_zp_max_error_pp", "ZP volume max error (pp)", 1.0))
-
-
-def _sig(v, digits=4) -> str:
-    return f"{v:.{digits}g}" if isinstance(v, (int, float)) and not isinstance(v, bool) else str(v)
 
 
 def estimate_rows(summary) -> list:
-    rows = []
-    for e in summary["estimates"]:
-        unit = SPECS[e["name"]].unit if e["name"] in SPECS else ""
-        iv = e.get("interval_95")
-        rows.append({"parameter": e["name"], "unit": unit, "estimate": _sig(e["value"]),
-                     "95 % interval": f"[{_sig(iv[0])}, {_sig(iv[1])}]" if iv else "",
-                     "identifiability": e.get("status", "")})
-    return rows
+    return html_report.estimate_rows(summary["estimates"])
 
 
-def quality_rows(quality) -> list:
-    rows = []
-    for tag, q in (quality or {}).items():
-        row = {"protocol": tag}
-        for key, label, scale in QUALITY_COLUMNS:
-            if key in q:
-                row[label] = _sig(scale * q[key], 4 if scale == 1.0 else 3)
-        rows.append(row)
-    return rows
+quality_rows = html_report.quality_rows
 
 
 def sensitivity_rows(sens) -> list:

@@ -13,7 +13,8 @@ from oomech import io
 
 
 def parameters_toml(res) -> str:
-    lines = ["# calibrated with the FOM in the loop (oomech calibrate --model fom); 95 % intervals"]
+    basis = res.estimates[0].interval_basis if res.estimates else ""
+    lines = [f"# calibrated with the FOM in the loop (oomech calibrate --model fom); 95 % intervals from the {basis}"]
     for e in res.estimates:
         lines.append(f"{e.name} = {e.value:.6g}    # [{e.interval[0]:.4g}, {e.interval[1]:.4g}], {e.status}")
     return "\n".join(lines) + "\n"
@@ -23,7 +24,9 @@ def summary(res, why: str) -> dict:
     return {"route": res.route, "why": why, "fom_runs": res.fom_runs, "seconds": res.seconds,
             "objective": res.fit.objective, "quality": res.quality,
             "estimates": [{"name": e.name, "value": e.value, "sd_log": e.sd_log, "interval_95": list(e.interval),
-                           "status": e.status, "log_scale": e.log_scale, "bounds": list(e.bounds)}
+                           "status": e.status, "log_scale": e.log_scale, "bounds": list(e.bounds),
+                           "sd_log_noise": e.sd_log_noise, "sd_log_specimens": e.sd_log_specimens,
+                           "interval_basis": e.interval_basis}
                           for e in res.estimates],
             "held": dict(res.space.held)}
 

@@ -7,7 +7,10 @@ import html
 import json
 from pathlib import Path
 
+import numpy as np
+
 from oomech import io
+from oomech.fom.parameters import SPECS
 from oomech.io import atomic_path
 from oomech.reports.calibration import pairs_sentence
 
@@ -15,7 +18,8 @@ ROOT = Path(__file__).resolve().parent.parent
 
 CSS = """body{font-family:sans-serif;max-width:1100px;margin:2em auto;color:#222}
 table{border-collapse:collapse;margin:0.5em 0}td,th{border:1px solid #bbb;padding:3px 8px;font-size:0.9em}
-th{background:#eee}img{max-width:100%;border:1px solid #ddd}.na{color:#a33}h2{border-bottom:1px solid #ccc}"""
+th{background:#eee}img{max-width:100%;border:1px solid #ddd}.na{color:#a33}h2{border-bottom:1px solid #ccc}
+tr.fail td{background:#fbe3e3;color:#a33;font-weight:bold}table{display:block;overflow-x:auto;max-width:100%}"""
 
 
 def _img(path, alt):
@@ -26,19 +30,80 @@ def _img(path, alt):
     return f'<figure><img alt="{html.escape(alt)}" src="data:image/png;base64,{data}"><figcaption>{html.escape(alt)}</figcaption></figure>'
 
 
-def _table(rows, cols=None):
+def _table(rows, cols=None, fail=None):
+    """An HTML table of ``rows`` (dicts); rows where ``fail(row)`` is true are highlighted."""
     if not rows:
         return "<p>(none)</p>"
-    cols = cols or list(rows[0])
+    cols = cols or list(dict.fromkeys(k for r in rows for k in r))
     head = "".join(f"<th>{html.escape(str(c))}</th>" for c in cols)
-    body = "".join("<tr>" + "".join(f"<td>{_fmt(r.get(c, ''))}</td>" for c in cols) + "</tr>" for r in rows)
+    body = "".join(("<tr class='fail'>" if fail is not None and fail(r) else "<tr>")
+                   + "".join(f"<td>{_fmt(r.get(c, ''))}</td>" for c in cols) + "</tr>" for r in rows)
     return f"<table><tr>{head}</tr>{body}</table>"
+
+
+def _sig(v, digits: int = 4) -> str:
+    """``digits`` significant digits: positional between 1e-3 and 1e5 (21530, 0.9997),
+    else a short exponent (3.285e6, 6.506e-13)."""
+    v = float(v)
+    if v == 0 or not np.isfinite(v):
+        return str(v if v else 0)
+    if 1e-3 <= abs(v) < 1e5:
+        return np.format_float_positional(v, precision=digits, unique=False, fractional=False, trim="-")
+    m, e = f"{v:.{digits - 1}e}".split("e")
+    return f"{m.rstrip('0').rstrip('.')}e{int(e)}"
+
+
+def estimate_rows(estimates, truth=None) -> list:
+    """Estimate, 95 % interval, unit and (where known) the truth side by side, rounded to
+    four significant digits; ``covers truth`` says whether the interval holds it."""
+    truth = truth or {}
+    rows = []
+    for e in estimates:
+        n = e["name"]
+        iv = e.get("interval95") or e.get("interval_95")
+        row = {"parameter": n, "unit": SPECS[n].unit if n in SPECS else "", "estimate": _sig(float(e["value"]))}
+        if n in truth:
+            row["truth"] = _sig(float(truth[n]))
+        if iv:
+            row["95 % interval"] = f"[{_sig(float(iv[0]))}, {_sig(float(iv[1]))}]"
+            if n in truth:
+                row["covers truth"] = "yes" if float(iv[0]) <= float(truth[n]) <= float(iv[1]) else "no"
+        row["status"] = e.get("status", "")
+        rows.append(row)
+    return rows
 
 
 def _fmt(v):
     if isinstance(v, float):
         return f"{v:.4g}"
     return html.escape(str(v))
+
+
+#: fit-quality keys (calibration.objective.fit_quality) -> (column, factor)
+QUALITY = {"r2_force": ("force R²", 1.0), "force_nrmse": ("force NRMSE (%)", 100.0),
+           "force_max_error": ("force max error (% of peak)", 100.0), "r2_volume_zp": ("ZP volume R²", 1.0),
+           "volume_zp_max_error_pp": ("ZP volume max error (pp)", 1.0)}
+MODEL_NAMES = {"fom": "FOM", "surrogate": "surrogate", "rom": "POD ROM", "truth": "FOM at the truth"}
+
+
+def quality_rows(quality) -> list:
+    """One row per protocol of a fit-quality table (tag -> objective.fit_quality entry)."""
+    return [{"protocol": k, **{col: _sig(f * float(q[key])) for key, (col, f) in QUALITY.items() if key in q}}
+            for k, q in (quality or {}).items()]
+
+
+def validation_rows(protocols) -> list:
+    """One row per (protocol, model): the fit quality with units, four significant digits."""
+    rows = []
+    for k, e in protocols.items():
+        for model, name in MODEL_NAMES.items():
+            q = e.get(model)
+            if not q:
+                continue
+            row = {"protocol": k, "role": e.get("role", ""), "model": name}
+            row.update({col: _sig(f * float(q[key])) for key, (col, f) in QUALITY.items() if key in q})
+            rows.append(row)
+    return rows
 
 
 def metrics(state) -> dict:
@@ -93,15 +158,22 @@ def write_report(out, state, preset="") -> Path:
     elif s.get("reused"):
         parts.append(f"<p>Committed model reused: {html.escape(s['reused'])}.</p>")
     sc = state.get("screen", {})
-    parts += ["<h2>Screening (Morris, surrogate)</h2>",
-              _table([{"observable": k, "influential parameters": ", ".join(v)} for k, v in sc.get("ranking", {}).items()]),
-              _img(out / "screen" / "screening.png", "Morris mu* per observable")]
+    sob = sc.get("ranking_sobol", {})
+    parts += ["<h2>Screening (Morris and Sobol, surrogate)</h2>",
+              _table([{"observable": k, "influential (Morris μ* > 5 % of the largest)": ", ".join(v),
+                       "influential (Sobol ST > 0.05)": ", ".join(sob.get(k, []))}
+                      for k, v in sc.get("ranking", {}).items()]),
+              _img(out / "screen" / "screening.png", "Morris μ* and σ (top row), Sobol S1 and ST (bottom row) per "
+                                                      "observable")]
     c = state.get("calibrate", {}).get("table", {})
     parts += ["<h2>Calibration (compression relaxation, Eq. 16)</h2>",
               f"<p>{html.escape(c.get('method', ''))}; truth of the synthetic data: "
               f"{html.escape(json.dumps(state.get('synth', {}).get('truth', {})))}</p>",
-              _table(c.get("estimates", []), ["name", "value", "sd_log", "sd_log_data", "sd_log_surrogate",
-                                              "sd_log_numerical", "sd_log_mesh", "interval95", "status"]),
+              _table(estimate_rows(c.get("estimates", []), state.get("synth", {}).get("truth", {}))),
+              "<p>sd of ln(value) by source (data, surrogate, numerical, mesh):</p>",
+              _table([{k: e.get(k, "") for k in ("name", "sd_log", "sd_log_data", "sd_log_surrogate",
+                                                 "sd_log_numerical", "sd_log_mesh")}
+                      for e in c.get("estimates", [])]),
               _table(c.get("rows", [])), _img(out / "calibrate" / "fit.png", "fit: data, surrogate, FOM")]
     if c.get("correlated_pairs"):
         parts.append(f"<p>{html.escape(pairs_sentence(c['correlated_pairs']))}</p>")
@@ -128,13 +200,7 @@ def write_report(out, state, preset="") -> Path:
                      f"{steps[0]['chi2_before']:.6g} → {steps[-1]['chi2_after']:.6g}); the intervals come from "
                      "the FOM's Jacobian.</p>")
     v = state.get("validate", {}).get("protocols", {})
-    rows = []
-    for k, e in v.items():
-        row = {"protocol": k, "role": e.get("role", "")}
-        for model in ("fom", "surrogate", "rom", "truth"):
-            for q, val in e.get(model, {}).items():
-                row[f"{model}.{q}"] = val
-        rows.append(row)
+    rows = validation_rows(v)
     parts += ["<h2>Every protocol at the calibrated parameters: data, FOM, surrogate, POD ROM</h2>",
               "<p>The fitted protocol and the predicted (validation) ones; the ROM appears where its "
               "protocol is covered. Columns: force vs time, force vs δ, ZP volume. On synthetic data, "
@@ -160,7 +226,11 @@ def write_report(out, state, preset="") -> Path:
         checks = vj.get("checks", vj if isinstance(vj, list) else [])
         rows = [{"check": ch.get("name"), "value": ch.get("value"), "limit": ch.get("limit"), "passed": ch.get("passed")}
                 for ch in checks if isinstance(ch, dict)]
-        parts += ["<h2>FOM verification studies (committed report)</h2>", _table(rows)]
+        failed = sum(r["passed"] is False for r in rows)
+        parts += ["<h2>FOM verification studies (committed report)</h2>",
+                  f"<p class='{'na' if failed else ''}'>{failed} of {len(rows)} checks failed"
+                  f"{' (highlighted)' if failed else ''}.</p>",
+                  _table(rows, fail=lambda r: r.get("passed") is False)]
     # a render check (used by the tests in headless Chromium): count the figures that decoded
     parts.append("<script>window.addEventListener('load',function(){var im=document.images,ok=0;"
                  "for(var i=0;i<im.length;i++){if(im[i].complete&&im[i].naturalWidth>0)ok++;}"

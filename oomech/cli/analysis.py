@@ -82,6 +82,7 @@ def _calibrate_fom(args, why) -> int:
     with Progress("calibrate (FOM in the loop): FOM runs", None, "runs") as bar:
         res = fom_fit.calibrate(tg, free=free, held=held, objective=objective.Objective(quantities=quantities),
                                 mesh=mesh, workers=args.workers,
+                                start_mesh=None if args.start_mesh == "none" else args.start_mesh,
                                 progress=lambda n, tag: bar.update(n, f"last {tag}"))
     s = report.write(res, args.out, why)
     for e in res.estimates:
@@ -195,6 +196,8 @@ def add_parsers(sub) -> None:
     s.add_argument("--per-specimen", action="store_true",
                    help="calibrate every specimen of the (one) file at its own geometry and pool them: population "
                         "centre and between-specimen scatter, instead of fitting the mean curve")
+    s.add_argument("--start-mesh", dest="start_mesh", choices=["none", *MESH_LEVELS], default="coarse",
+                   help="FOM route: fit on this mesh first, then on --mesh from its optimum (none: on --mesh only)")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--workers", type=int, default=None,
                    help="processes for the FOM route's runs (default: 2 where there are 2 cores)")
