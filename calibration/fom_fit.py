@@ -23,6 +23,7 @@ import logging
 import time
 
 import numpy as np
+from scipy.optimize import lsq_linear
 
 from oomech.calibration import models, search, uncertainty
 from oomech.calibration import objective as objective_mod
@@ -42,6 +43,13 @@ log = logging.getLogger(__name__)
 #: parameter (with the surrogate route's 1e-10 / 1e-12 the tutorial's fit crept along a
 #: bound for eight more iterations)
 XTOL, FTOL = 1e-4, 1e-4
+#: with a start on a coarser mesh (``start_mesh``) that fit stops at 1e-3, and on ``mesh``
+#: one Gauss-Newton step with its Jacobian follows (:func:`_correct`). On the tutorial's
+#: data a full fit on the graded mesh from the coarse optimum moved it by c0 -0.2 %,
+#: c_f +1.4 % and k_ref along its flat valley to the box's end, within the specimens'
+#: intervals (c0 +-13 %, c_f +-2 %, k_ref [-53 %, 0]), in 44 runs on the graded mesh
+#: (docs/tutorial.md)
+START_TOL = 1e-3
 #: the first trust radius in the unit box: a Gauss-Newton step across half the box is
 #: tried at once (scipy's default from Table 1 is |u0| ~ 0.05, and doubling it to a step
 #: that fits took four Jacobians on the tutorial's data)
@@ -143,31 +151,71 @@ def calibrate(targets, free=("c0", "k_ref"), held=None, bounds=None, objective=o
         runs = 0
         if start_mesh is not None and start_mesh != mesh:
             pre = models.FomModel(box, targets, space, mesh=start_mesh, progress=progress, solver=solver, workers=pool)
-            first = _fit(pre, targets, objective, space, box, free, u0, passes, diff_step, max_nfev, t0)
+            first = _fit(pre, targets, objective, space, box, free, u0, passes, diff_step, max_nfev, t0,
+                         tol=START_TOL)
             u0, runs = first.fit.u, first.fom_runs
             log.info("FOM-in-the-loop on the %s mesh first: %d runs, %.0f s; now on the %s mesh from %s", start_mesh,
                      runs, first.seconds, mesh, {n: f"{v:.4g}" for n, v in first.values.items()})
         base = models.FomModel(box, targets, space, mesh=mesh, progress=progress, solver=solver, workers=pool)
-        res = _fit(base, targets, objective, space, box, free, u0, passes, diff_step, max_nfev, t0)
+        if runs:
+            res = _correct(base, first, targets, objective, space, box, free, t0)
+        else:
+            res = _fit(base, targets, objective, space, box, free, u0, passes, diff_step, max_nfev, t0)
         return dataclasses.replace(res, fom_runs=res.fom_runs + runs)
 
 
-def _fit(base, targets, objective, space, box, free, u0, passes, diff_step, max_nfev, t0) -> FomCalibration:
+def _fit(base, targets, objective, space, box, free, u0, passes, diff_step, max_nfev, t0,
+         tol: float | None = None) -> FomCalibration:
     u, runs = u0, 0
     for k in range(passes):
         # the steps the adaptive control takes at the current point, frozen: smooth in the
         # parameters; refrozen at the first optimum, so data and model share a grid near it
         fm = base.frozen_steps(u)
         fit = search.calibrate(fm, objective, global_method="none", starts=0, start=u, diff_step=diff_step,
-                               max_nfev=max_nfev, xtol=XTOL, ftol=FTOL, initial_radius=INITIAL_RADIUS)
+                               max_nfev=max_nfev, xtol=tol or XTOL, ftol=tol or FTOL,
+                               initial_radius=INITIAL_RADIUS)
         runs += len(fm.runs) + len(targets)
         log.info("FOM-in-the-loop pass %d: objective %.4g, %s", k + 1, fit.objective,
                  {n: f"{v:.4g}" for n, v in fit.values.items()})
         u = fit.u
+    return _finish(fit, fm, targets, objective, space, box, free, runs, t0)
+
+
+def _correct(base, first, targets, objective, space, box, free, t0) -> FomCalibration:
+    """One Gauss-Newton step on ``base``'s mesh from the coarse fit ``first``'s optimum,
+    with the coarse Jacobian (the mesh shifts the responses more than their sensitivities),
+    taken if it lowers the objective; the uncertainty from that Jacobian and the residuals
+    on ``base``'s mesh. Three rounds of runs: the step grid, the start, the step."""
+    u0, J = first.fit.u, first.fit.jacobian
+    fm = base.frozen_steps(u0)
+    p0 = fm.predict(u0[None, :])
+    r0 = objective.residuals(fm.targets, p0)[0]
+    step = lsq_linear(J, -r0, bounds=(-1.0 - u0, 1.0 - u0)).x
+    u1 = np.clip(u0 + step, -1.0, 1.0)
+    p1 = fm.predict(u1[None, :])
+    r1 = objective.residuals(fm.targets, p1)[0]
+    took = float(r1 @ r1) < float(r0 @ r0)
+    u, r, preds = (u1, r1, p1) if took else (u0, r0, p0)
+    if not took:                          # the recorded runs end at the rejected step: rerun the start
+        preds = fm.predict(u0[None, :])
+    log.info("one Gauss-Newton step on the %s mesh with the coarser mesh's Jacobian: objective %.4g -> %.4g (%s)",
+             base.mesh, float(r0 @ r0), float(r1 @ r1), "taken" if took else "refused")
+    fit = search.Fit(u.copy(), space.values(u), float(r @ r), r.copy(), np.asarray(J, float).copy(),
+                     2 * len(targets), time.perf_counter() - t0,
+                     f"least squares on a coarser mesh, then one Gauss-Newton step on the {base.mesh} mesh",
+                     ((u0.copy(), float(r0 @ r0)),))
+    runs = (len(targets) * (3 if took else 4))
+    return _finish(fit, fm, targets, objective, space, box, free, runs, t0, preds=preds)
+
+
+def _finish(fit, fm, targets, objective, space, box, free, runs, t0, preds=None) -> FomCalibration:
+    """Uncertainty, curves and estimates at ``fit``'s optimum on ``fm``'s steps (``preds``:
+    the FOM there, if already run as ``fm``'s last runs)."""
     lap = uncertainty.laplace(fit, objective, fm.targets)
     spread = uncertainty.specimen_spread(fit, objective, fm.targets)
-    preds = fm.predict(fit.u[None, :])
-    runs += len(targets)
+    if preds is None:
+        preds = fm.predict(fit.u[None, :])
+        runs += len(targets)
     curves = [{"time": ds.step_time.values, "force": ds.force_step.values, "volume_zp": ds.volume_zp_step.values,
                "volume_op": ds.volume_op_step.values} for _, _, ds in fm.runs[-len(targets):]]
     preds = [{q: v[0] for q, v in p.items()} for p in preds]

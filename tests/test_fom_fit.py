@@ -63,3 +63,50 @@ def test_fom_in_the_loop_refuses_what_it_cannot_fit(lab_target):
         fom_fit.calibrate([lab_target], free=("q",))
     with pytest.raises(InputError, match="bounds.c0"):
         fom_fit.calibrate([lab_target], free=("c0",), bounds={"c0": (3e4, 1e4)})
+
+
+class _LinearModel:
+    """A stand-in for calibration.models.FomModel whose force is linear in the unit
+    coordinates: force = (2 + u0 + 0.5 u1) g(t) + shift (a 'finer mesh' moves the level)."""
+    mesh = "default"
+
+    def __init__(self, targets, space, shift):
+        self.targets, self.space, self.shift, self.runs = targets, space, shift, []
+        self.g = 1.0 + targets[0].time
+
+    def frozen_steps(self, u):
+        return self
+
+    def predict(self, U):
+        U = np.atleast_2d(U)
+        f = (2.0 + U[:, :1] + 0.5 * U[:, 1:2]) * self.g + self.shift
+        return [{"force": f, "volume_zp": np.ones((U.shape[0], self.targets[0].image_time.size))}]
+
+
+def test_one_gauss_newton_step_with_an_exact_jacobian_reaches_a_linear_models_optimum():
+    """The correction on the finer mesh (fom_fit._correct): from the coarser fit's optimum,
+    one step with its Jacobian lands on the finer model's least-squares optimum when the
+    model is linear."""
+    import types
+
+    from oomech.calibration import fom_fit, models, objective, search, targets
+    from oomech.surrogate.curves import InputBox
+
+    t = np.linspace(0.0, 2.0, 30)
+    g = 1.0 + t
+    data = (2.0 + 0.3 + 0.5 * (-0.2)) * g + 0.05             # the 'fine' model at u = (0.3, -0.2)
+    tg = targets.Target("compression", "relaxation", t, data, np.array([0.0]), np.ones(1), np.ones(1), 140.0, 14.0)
+    box = InputBox(("c0", "c_f"), np.array([1e4, 50.0]), np.array([4e4, 200.0]), np.array([True, True]))
+    space = models.ParameterSpace(box, ("c0", "c_f"), {})
+    obj = objective.Objective(quantities=("force",))
+    coarse = _LinearModel([tg], space, 0.0)
+    u0 = np.array([0.35, -0.3])
+    r0 = obj.residuals([tg], coarse.predict(u0))[0]
+    h = 1e-6
+    J = np.stack([(obj.residuals([tg], coarse.predict(u0 + h * e))[0] - r0) / h for e in np.eye(2)], axis=1)
+    first = types.SimpleNamespace(fit=search.Fit(u0, space.values(u0), float(r0 @ r0), r0, J, 1, 0.0, "", ()),
+                                  space=space)
+    res = fom_fit._correct(_LinearModel([tg], space, 0.05), first, [tg], obj, space, box, ("c0", "c_f"), 0.0)
+    # only 2 + u0 + 0.5 u1 is determined (both coordinates scale g): the optimum is that line
+    assert 2.0 + res.fit.u[0] + 0.5 * res.fit.u[1] == pytest.approx(2.2, abs=1e-6)
+    assert res.fit.objective == pytest.approx(0.0, abs=1e-12) and res.fom_runs == 3

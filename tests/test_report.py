@@ -55,3 +55,18 @@ def test_report_renders_in_headless_chromium_with_every_figure(tmp_path):
     loaded = re.search(r'data-images-loaded="(\d+)"', dom)
     assert total and loaded, out.stderr[-2000:]
     assert int(total.group(1)) == 4 and int(loaded.group(1)) == 4
+
+
+def test_estimates_sit_beside_the_truth_with_units_and_four_digits():
+    rows = html.estimate_rows([{"name": "c0", "value": 21534.7, "interval95": [19330.2, 24860.0], "status": "identifiable"},
+                               {"name": "k_ref", "value": 1.3e-12, "interval95": [4.6e-13, 1.3e-12],
+                                "status": "bounded on one side"}], {"c0": 2.2e4, "k_ref": 1.4e-12})
+    assert rows[0] == {"parameter": "c0", "unit": "Pa", "estimate": "21530", "truth": "22000",
+                       "95 % interval": "[19330, 24860]", "covers truth": "yes", "status": "identifiable"}
+    assert rows[1]["unit"] == "m4 N-1 s-1" and rows[1]["estimate"] == "1.3e-12" and rows[1]["covers truth"] == "no"
+
+
+def test_failed_verification_rows_are_highlighted():
+    page = html._table([{"check": "a", "passed": True}, {"check": "b", "passed": False}],
+                       fail=lambda r: r["passed"] is False)
+    assert page.count("<tr class='fail'>") == 1 and page.index("<tr class='fail'>") > page.index(">a<")

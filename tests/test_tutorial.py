@@ -57,10 +57,8 @@ def test_the_tutorial_imports_its_files_as_written(lab):
             assert m.time.values[0] == 0.0
 
 
-@pytest.mark.skipif(not os.environ.get("OOMECH_FULL"), reason="full-size run (about 16 min): OOMECH_FULL=1")
-@pytest.mark.xfail(strict=True, reason="measured 2026-12-24: c_f's interval ends 0.3 % short of the truth and k_ref "
-                   "runs to its bound; the mean-curve fit's intervals carry the sensor noise only, not the specimens' "
-                   "scatter (docs/tutorial.md, section 4; issue 46)")
+@pytest.mark.skipif(not os.environ.get("OOMECH_FULL"), reason="full-size run (the calibration, about 10 min, then "
+                    "the folder pipeline with its discrepancy stage): OOMECH_FULL=1")
 def test_the_tutorials_calibration_covers_the_known_values(lab):
     """Every command of the tutorial as written; the FOM-in-the-loop calibration's 95 %
     intervals of c0, c_f and k_ref cover the values the data were made from (truth.toml:
