@@ -18,6 +18,7 @@ from oomech.datasets.measurements import FORCE_LIMIT_UN, VOLUME_RANGE
 from oomech.datasets.spec import GEOMETRY
 from oomech.errors import InputError
 from oomech.fom import protocol as protocol_mod
+from oomech.io import probe_netcdf
 
 
 @dataclasses.dataclass(frozen=True)
@@ -190,6 +191,7 @@ def _read(path, convert):
     path = Path(path)
     if not path.is_file():
         raise InputError("data", f"file not found: {path}")
+    probe_netcdf(path, "data")
     try:
         with xr.open_dataset(path) as ds:
             return convert(ds.load())

@@ -9,6 +9,7 @@ import xarray as xr
 
 from oomech.errors import InputError
 from oomech.fom.solver_table import of_revision
+from oomech.io import probe_netcdf
 
 
 def open_campaign(path):
@@ -16,6 +17,7 @@ def open_campaign(path):
     path = Path(path)
     if not path.is_file():
         raise InputError("campaign", f"file not found: {path}")
+    probe_netcdf(path, "campaign")
     try:
         ds = xr.open_dataset(path).load()
     except Exception as exc:          # truncated / corrupted / not netCDF

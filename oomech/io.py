@@ -4,6 +4,8 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import subprocess
+import sys
 import tempfile
 from pathlib import Path
 
@@ -110,3 +112,24 @@ def _json_default(o):
     if isinstance(o, np.ndarray):
         return o.tolist()
     raise TypeError(f"not JSON serialisable: {type(o)}")
+
+
+#: reads every variable of a netCDF file in a child process (see :func:`probe_netcdf`)
+_PROBE = ("import sys, netCDF4\n"
+          "with netCDF4.Dataset(sys.argv[1]) as d:\n"
+          "    for g in [d, *d.groups.values()]:\n"
+          "        for v in g.variables.values():\n"
+          "            v[...]\n")
+
+
+def probe_netcdf(path, field: str) -> None:
+    """Read ``path`` once in a child process before this one opens it: the HDF5 library can
+    crash the process on a damaged file (flipped bits in its metadata), which no exception
+    handler catches. A child killed by a signal means a damaged file: InputError naming
+    ``field``; any other outcome leaves the reading (and its error message) to the caller."""
+    try:
+        r = subprocess.run([sys.executable, "-c", _PROBE, str(path)], capture_output=True, timeout=300)
+    except subprocess.TimeoutExpired:
+        raise InputError(field, f"{path}: reading it did not finish in 300 s (damaged file?)") from None
+    if r.returncode < 0:
+        raise InputError(field, f"{path} is damaged: the netCDF library crashed reading it (signal {-r.returncode})")

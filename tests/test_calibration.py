@@ -359,7 +359,7 @@ def test_route_takes_the_surrogate_only_where_it_covers_the_data(sur, tmp_path):
     assert route.choose(None, [t]) == route.Route("fom", "no surrogate given")
     ramp = tmp_path / "lab_ramp.txt"
     ramp.write_text("0 0\n25 0.5\n145 0.5\n")
-    cases = {"not compression_" + str(ramp): dataclasses.replace(t, protocol=str(ramp)),
+    cases = {"not compression_lab_ramp": dataclasses.replace(t, protocol=str(ramp)),
              "outside its box": dataclasses.replace(t, D=160.0),
              "trained at t_zp": dataclasses.replace(t, t_zp=16.0),
              "not indentation_relaxation": dataclasses.replace(t, case="indentation")}
