@@ -17,10 +17,9 @@ from scipy.optimize import least_squares
 
 from oomech.calibration import models as calibration_models
 from oomech.calibration import objective, workflow
-from oomech.calibration.uncertainty import lag1
 from oomech.discrepancy import candidates as cand_mod
+from oomech.discrepancy import experiments, naming
 from oomech.discrepancy import localise as loc_mod
-from oomech.discrepancy import naming
 from oomech.errors import InputError
 from oomech.fom import protocol as protocol_mod
 from oomech.fom.parameters import Parameters
@@ -37,8 +36,9 @@ class Settings:
     calibration: str | None = None           # tag of the calibration protocol (default: first)
     library: tuple = cand_mod.LIBRARY
     start: tuple = ()                        # (name, SI value) start / held values of the baseline
-    noise_factor: float = 2.0                # baseline adequate if force RMS <= this x the noise estimate
-    volume_tol_pp: float = 1.0               # ... and ZP volume RMS <= this (imaging error)
+    alpha: float = 0.01                      # false-alarm rate of "an effect is missing" (naming.decide)
+    min_gap_ic: float = 6.0                  # IC margin below which two candidates are "ambiguous"
+    propose: bool = True                     # rank the menu's experiments when the answer is ambiguous
     max_fom_fit: int = 40                    # FOM runs of the baseline least squares (no surrogate)
     # its stopping rule: an accepted step that lowers the cost by less than fit_ftol (relative),
     # or changes the log parameters by less than fit_xtol (relative to their norm, scipy's
@@ -49,7 +49,7 @@ class Settings:
     fit_xtol: float = 1e-3
     workers: int = 2                         # processes for independent FOM runs
     imaging: bool = True                     # FOM volumes measured like image data (see fom_run)
-    refine: int = 3                          # chord refinements of each candidate's signature (at most)
+    refine: int = 3                          # chord refinements of each candidate's fit (at most)
     solver: tuple = ()                       # FOM solver table of every run (pairs; empty: the defaults)
 
 
@@ -65,6 +65,9 @@ class DiscrepancyResult:
     added: dict                              # parameters after the addition ({} if none)
     fom_runs: int
     seconds: float
+    evidence: dict = dataclasses.field(default_factory=dict)   # naming.Decision.evidence
+    alternatives: list = dataclasses.field(default_factory=list)  # per named candidate: values, gap after
+    proposal: dict | None = None             # experiments.propose, where the answer is ambiguous
 
 
 def protocol_of(t):
@@ -116,8 +119,10 @@ class FOM:
 
 
 def _blocks(targets, preds):
-    """Weighted residual vector (data - model) and the protocol of each row."""
-    r, prot, sizes = [], [], []
+    """Weighted residual vector (data - model), the protocol of each row, the row count
+    and quantity of each block, and each row's expected squared noise (force rows: the
+    target's noise estimate; NaN for volumes, whose imaging error is not white)."""
+    r, prot, sizes, kinds, noise = [], [], [], [], []
     for t, p in zip(targets, preds):
         for q, data in (("force", t.force), ("volume_zp", t.volume_zp)):
             m = np.nan_to_num(np.asarray(p[q], float), nan=0.0)
@@ -128,7 +133,9 @@ def _blocks(targets, preds):
             r.append(w * (data[ok] - m[ok]))
             prot += [t.tag] * int(ok.sum())
             sizes.append(int(ok.sum()))
-    return np.concatenate(r), np.array(prot), sizes
+            kinds.append(q)
+            noise.append(np.full(int(ok.sum()), (w * _noise(t)) ** 2 if q == "force" else np.nan))
+    return np.concatenate(r), np.array(prot), sizes, kinds, np.concatenate(noise)
 
 
 def _diff(targets, a, b):
@@ -144,20 +151,12 @@ def _diff(targets, a, b):
     return np.concatenate(out)
 
 
-def _neff_weights(r, sizes):
-    w, a = [], 0
-    for n in sizes:
-        rho = min(max(lag1(r[a:a + n]), 0.0), 0.999)
-        w.append(np.full(n, (1 - rho) / (1 + rho)))
-        a += n
-    return np.concatenate(w)
-
-
 def calibrate_baseline(targets, settings: Settings, fom: FOM, surrogate=None) -> dict:
     """Baseline values: surrogate calibration (FOM-verified) or FOM least squares."""
     cal = [t for t in targets if t.tag == (settings.calibration or targets[0].tag)]
     if not cal:
-        raise InputError("calibration", f"no data for {settings.calibration!r}; have {', '.join(t.tag for t in targets)}")
+        have = ", ".join(t.tag for t in targets)
+        raise InputError("calibration", f"no data for {settings.calibration!r}; have {have}")
     base = dict(settings.start)
     if surrogate is not None:
         res = workflow.run(surrogate, cal, verify="fom", mesh=settings.mesh, numerical=False,   # values only
@@ -190,8 +189,20 @@ def calibrate_baseline(targets, settings: Settings, fom: FOM, surrogate=None) ->
     return base | {n: float(v * np.exp(xi)) for n, v, xi in zip(settings.free, v0, sol.x)}
 
 
+def noise_sd(force) -> float:
+    """The sensor noise's standard deviation in a force curve sampled at a fixed rate: the
+    median absolute deviation of its second differences (1.4826 MAD / sqrt(6) for white
+    noise), which the smooth response (ramps, relaxation) hardly enters and the few
+    kinks of the protocol do not move; first differences would count a ramp's slope
+    changes as noise."""
+    d2 = np.diff(np.asarray(force, float)[np.isfinite(force)], 2)
+    if d2.size < 3:
+        return 0.0
+    return float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / np.sqrt(6.0))
+
+
 def _noise(t) -> float:
-    return float(np.std(np.diff(t.force)) / np.sqrt(2.0))
+    return noise_sd(t.force)
 
 
 def gap_table(targets, preds, window: int = 21) -> list:
@@ -223,70 +234,140 @@ def run(targets, settings: Settings = Settings(), surrogate=None, progress=None)
         return _run(targets, settings, surrogate, fom, time.perf_counter())
 
 
-def _run(targets, settings, surrogate, fom, t0) -> DiscrepancyResult:
-    theta = calibrate_baseline(targets, settings, fom, surrogate)
-    log.info("baseline: %s", theta)
-    # every run the naming needs, in one batch: baseline, derivatives, signatures
+@dataclasses.dataclass(frozen=True)
+class Linearisation:
+    """The FOM's answer near the baseline theta: its curves (``base``, per target), the
+    weighted derivatives by the free parameters' logs (``J``) and each candidate's
+    signatures at strength 1 (``nodes``: per candidate [(log shape or None, signature)])."""
+    theta: dict
+    base: list
+    J: np.ndarray
+    nodes: tuple
+
+
+def linearise(targets, theta, settings: Settings, fom: FOM) -> Linearisation:
+    """Every run the naming needs, in one batch: the baseline, its derivatives and each
+    candidate's signature at strength 1 at every node of its shape range."""
+    lib = settings.library
+    nodes_of = [[None] if c.shape is None else list(c.shape.grid()) for c in lib]
     sets = [theta] + [theta | {n: cand_mod.value_of(theta, n) * np.exp(settings.step)} for n in settings.free] \
-        + [c.apply(theta, 1.0) for c in settings.library]
+        + [c.apply(theta, 1.0, z) for c, zs in zip(lib, nodes_of) for z in zs]
     flat = fom.batch([(t, v) for v in sets for t in targets])
     nt = len(targets)
     runs = [flat[i * nt:(i + 1) * nt] for i in range(len(sets))]
     base = runs[0]
-    prots = [protocol_of(t) for t in targets]
-    loc = loc_mod.localise(targets, base, prots)
-    r, rows_prot, sizes = _blocks(targets, base)
-    # baseline parameter derivatives (log) and candidate signatures, all by the FOM
     J = [_diff(targets, runs[1 + i], base) / settings.step for i in range(len(settings.free))]
-    J = np.column_stack(J) if J else np.zeros((r.size, 0))
-    wn = _neff_weights(r, sizes)
-    b_score = naming.score("baseline", r, J, None, rows_prot, wn)
-    scores, sigs = [], {}
-    for j, c in enumerate(settings.library):
-        S = _diff(targets, runs[1 + len(settings.free) + j], base)
-        sigs[c.name] = S
-        scores.append(naming.score(c.name, r, J, S, rows_prot, wn, c.bounds))
-        log.info("candidate %s: strength %.3g, IC %.1f (baseline %.1f)", c.name, scores[-1].strength, scores[-1].ic, b_score.ic)
-    # chord refinement: the effects are nonlinear in their strength, so each candidate's
-    # signature is replaced by the chord to the FOM run at its fitted point (baseline
-    # shift and strength), and the fit repeated; at that point the model is then exact
-    # (candidates the linear fit finds some use for: non-zero strength, IC below the baseline's;
-    # until the strengths settle to 2 %)
-    todo = [j for j, sc in enumerate(scores) if abs(sc.strength) > 1e-3 and sc.ic < b_score.ic]
+    J = np.column_stack(J) if J else np.zeros((_blocks(targets, base)[0].size, 0))
+    k, nodes = 1 + len(settings.free), []
+    for zs in nodes_of:
+        nodes.append(tuple((None if z is None else float(np.log(z)), _diff(targets, runs[k + i], base))
+                           for i, z in enumerate(zs)))
+        k += len(zs)
+    return Linearisation(dict(theta), base, J, tuple(nodes))
+
+
+def fit_candidates(targets, lin: Linearisation, settings: Settings):
+    """The baseline's and every candidate's linear fit to the data's residuals (no FOM
+    runs). Returns (baseline fit, fits, residual layout)."""
+    r, rows_prot, sizes, kinds, noise = _blocks(targets, lin.base)
+    b_fit = naming.fit("baseline", r, lin.J, None, rows_prot)
+    fits = []
+    for c, nodes in zip(settings.library, lin.nodes):
+        if c.shape is None:
+            fits.append(naming.fit(c.name, r, lin.J, nodes[-1][1], rows_prot, c.bounds))
+        else:
+            fits.append(naming.fit_family(c.name, r, lin.J, list(nodes), rows_prot, c.bounds))
+    return b_fit, fits, (sizes, kinds, noise)
+
+
+def refine(targets, lin: Linearisation, settings: Settings, fom: FOM):
+    """Chord refinement: the effects are nonlinear in their strength (and shape), so each
+    candidate's signature at its fitted shape becomes the chord to the FOM run at its fitted
+    point (baseline shift, strength, shape) and the fit is repeated; at that point the
+    model is then exact. Candidates the linear fit finds some use for (non-zero strength,
+    SSR below the baseline's), until strengths and shapes settle to 2 % (at most
+    ``settings.refine`` rounds). Returns the refined linearisation (a copy) and its fits."""
+    lib, nt = settings.library, len(targets)
+    b_fit, fits, layout = fit_candidates(targets, lin, settings)
+    todo = [j for j, f in enumerate(fits) if abs(f.strength) > 1e-3 and f.ssr < b_fit.ssr]
     for _ in range(settings.refine):
         if not todo:
             break
-        points = [settings.library[j].apply(_shifted(theta, settings.free, scores[j].delta), scores[j].strength)
-                  for j in todo]
-        flat = fom.batch([(t, v) for v in points for t in targets])
-        scores_before = {j: scores[j].strength for j in todo}
-        for k, j in enumerate(todo):
-            c, sc = settings.library[j], scores[j]
-            S = (_diff(targets, flat[k * nt:(k + 1) * nt], base) - J @ sc.delta) / sc.strength
-            sigs[c.name] = S
-            scores[j] = naming.score(c.name, r, J, S, rows_prot, wn, c.bounds)
-            log.info("candidate %s refined: strength %.3g, IC %.1f", c.name, scores[j].strength, scores[j].ic)
-        todo = [j for j, old in scores_before.items()
-                if abs(scores[j].strength - old) > 0.02 * abs(old) and abs(scores[j].strength) > 1e-3]
-    before = gap_table(targets, base)
-    force_ok = all(row["rms"] * np.max(np.abs(t.force)) <= settings.noise_factor * _noise(t)
-                   for t in targets for row in before if row["protocol"] == t.tag and row["quantity"] == "force")
-    vol_ok = all(row["rms"] <= settings.volume_tol_pp for row in before if row["quantity"] == "volume_zp")
-    dec = naming.decide(b_score, scores, adequate=force_ok and vol_ok)
-    gap, added = [{"protocol": b["protocol"], "quantity": b["quantity"], "before": b["gap"], "after": b["gap"]}
-                  for b in before], {}
-    if dec.answer not in ("none needed", "unexplained"):
-        c = next(c for c in settings.library if c.name == dec.answer)
-        s = next(s for s in scores if s.name == c.name)
-        added = c.apply(_shifted(theta, settings.free, s.delta), s.strength)
-        after = gap_table(targets, fom.batch([(t, added) for t in targets]))
-        gap = [{"protocol": b["protocol"], "quantity": b["quantity"], "before": b["gap"], "after": a["gap"]}
-               for b, a in zip(before, after)]
+        flat = fom.batch([(t, _point(lin.theta, settings.free, lib[j], fits[j])) for j in todo for t in targets])
+        nodes = list(lin.nodes)
+        for m, j in enumerate(todo):
+            f = fits[j]
+            S = (_diff(targets, flat[m * nt:(m + 1) * nt], lin.base) - lin.J @ f.delta) / f.strength
+            kept = tuple(n for n in nodes[j] if f.shape is not None and abs(n[0] - f.shape) > 1e-9)
+            nodes[j] = kept + ((f.shape, S),)
+        lin = dataclasses.replace(lin, nodes=tuple(nodes))
+        before = fits
+        b_fit, fits, layout = fit_candidates(targets, lin, settings)
+        for j in todo:
+            log.info("candidate %s refined: strength %.3g, shape %s, SSR %.4g (baseline %.4g)", fits[j].name,
+                     fits[j].strength, _shape_si(fits[j]), fits[j].ssr, b_fit.ssr)
+        todo = [j for j in todo if abs(fits[j].strength) > 1e-3 and (
+            abs(fits[j].strength - before[j].strength) > 0.02 * abs(before[j].strength)
+            or (before[j].shape is not None and abs(fits[j].shape - before[j].shape) > 0.02))]
+    return lin, (b_fit, fits, layout)
+
+
+def name(targets, lin: Linearisation, settings: Settings, fitted=None):
+    """The naming's decision for data ``targets`` on the linearisation ``lin`` (no FOM
+    runs; ``fitted``: :func:`fit_candidates`' answer where already computed). Returns
+    (naming.Decision, baseline score, evidence, fits)."""
+    b_fit, fits, (sizes, kinds, noise) = fitted or fit_candidates(targets, lin, settings)
+    b_score, scores, weights = naming.weigh(b_fit, fits, sizes, noise)
+    white = naming.whiteness(b_fit.residual, sizes, kinds)
+    dec = naming.decide(b_score, scores, white, alpha=settings.alpha, min_gap_ic=settings.min_gap_ic)
+    return dec, b_score, dec.evidence | weights, fits
+
+
+def _run(targets, settings, surrogate, fom, t0) -> DiscrepancyResult:
+    theta = calibrate_baseline(targets, settings, fom, surrogate)
+    log.info("baseline: %s", theta)
+    lib, nt = settings.library, len(targets)
+    lin = linearise(targets, theta, settings, fom)
+    loc = loc_mod.localise(targets, lin.base, [protocol_of(t) for t in targets])
+    lin, fitted = refine(targets, lin, settings, fom)
+    dec, b_score, evidence, fits = name(targets, lin, settings, fitted)
+    before = gap_table(targets, lin.base)
+    gap = [{"protocol": b["protocol"], "quantity": b["quantity"], "before": b["gap"], "after": b["gap"]}
+           for b in before]
+    added, alternatives, proposal = {}, [], None
+    if dec.named:
+        points = {n: _point(theta, settings.free, lib[_index(lib, n)], fits[_index(lib, n)]) for n in dec.named}
+        flat = fom.batch([(t, points[n]) for n in dec.named for t in targets])
+        for m, n in enumerate(dec.named):
+            after = gap_table(targets, flat[m * nt:(m + 1) * nt])
+            f, c = fits[_index(lib, n)], lib[_index(lib, n)]
+            alternatives.append({"name": n, "values": points[n], "strength": f.strength, "shape": _shape_si(f),
+                                 "shape_parameter": c.shape.parameter if c.shape is not None else None,
+                                 "gap": [{"protocol": b["protocol"], "quantity": b["quantity"], "before": b["gap"],
+                                          "after": a["gap"]} for b, a in zip(before, after)]})
+        added = points[dec.named[0]]
+        gap = alternatives[0]["gap"]
+        if len(dec.named) > 1 and settings.propose:
+            proposal = experiments.propose(fom, targets[0], {n: points[n] for n in dec.named},
+                                           float(np.mean([_noise(t) for t in targets])))
     cal = settings.calibration or targets[0].tag
-    for g in gap:
+    for g in gap + [g for a in alternatives for g in a["gap"]]:
         g["held_out"] = g["protocol"] != cal
     return DiscrepancyResult(dec.answer, dec.reason, theta, loc, dec.scores, b_score, gap, added, fom.runs,
-                             time.perf_counter() - t0)
+                             time.perf_counter() - t0, evidence, alternatives, proposal)
+
+
+def _index(lib, name) -> int:
+    return next(i for i, c in enumerate(lib) if c.name == name)
+
+
+def _shape_si(f) -> float | None:
+    return None if f.shape is None else float(np.exp(f.shape))
+
+
+def _point(theta, free, c, f) -> dict:
+    """The parameters of candidate c at its fit f: baseline shifted, effect switched on."""
+    return c.apply(_shifted(theta, free, f.delta), f.strength, _shape_si(f))
 
 
 def _shifted(theta: dict, free, delta) -> dict:

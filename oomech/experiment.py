@@ -272,7 +272,8 @@ def run(folder, out, workers: int | None = None, progress=None) -> dict:
                "quality": {label.get(k, k): q for k, q in (cal_summary.get("quality") or {}).items()},
                "sensitivity": sens,
                "validation": val_summary,
-               "discrepancy": None if disc is None else {"answer": disc["answer"], "reason": disc["reason"]},
+               "discrepancy": None if disc is None else {k: disc[k] for k in ("answer", "reason", "scores", "evidence",
+                                                                              "proposal", "gap")},
                "timing_s": timing, "total_seconds": time.perf_counter() - t_start}
     io.write_json(summary, out / "experiment.json")
     experiment_report.write(out, summary)

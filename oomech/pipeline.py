@@ -392,7 +392,8 @@ class Runner:
             res = discrepancy_workflow.run(tg, discrepancy_workflow.Settings(free=("c0", "k_ref"), workers=self.workers, solver=solver))
             f = discrepancy_report.write(res, d)
             return {"answer": f["answer"], "reason": f["reason"], "gap": f["gap"], "case": label,
-                    "fom_runs": f["fom_runs"]}
+                    "fom_runs": f["fom_runs"], "scores": f["scores"], "evidence": f["evidence"],
+                    "proposal": f["proposal"]}
         return self.stage("discrepancy", _key(self.p.name, y_info["key"], hidden), run, ["gap.png"], force)
 
     def speed(self, s_info):

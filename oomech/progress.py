@@ -32,6 +32,7 @@ class Progress:
         self.rich = tty and _rich_available()
         self._bar = None
         self._t0 = self._last = None
+        self.start = 0.0            # work done before this run (a resumed job), not in its rate
 
     def __enter__(self):
         self._t0 = time.perf_counter()
@@ -49,10 +50,14 @@ class Progress:
             self._task = self._bar.add_task(self.what, total=self.total, info="")
         return self
 
-    def update(self, done: float, info: str = "", total: float | None = None) -> None:
-        """Report ``done`` (of ``total``, which a caller may give or change here)."""
+    def update(self, done: float, info: str = "", total: float | None = None, start: float | None = None) -> None:
+        """Report ``done`` (of ``total``, which a caller may give or change here); ``start``:
+        the part of it done before this run began (a resumed job), which the ETA's rate
+        leaves out."""
         if total is not None:
             self.total = total
+        if start is not None:
+            self.start = start
         if self._bar is not None:
             self._bar.update(self._task, completed=done, info=info, total=self.total)
             return
@@ -70,7 +75,8 @@ class Progress:
         u = f" {self.unit}" if self.unit else ""
         if self.total:
             frac = min(done / self.total, 1.0)
-            eta = elapsed * (1.0 - frac) / frac if frac > 0 else math.nan
+            rate = (done - self.start) / elapsed if elapsed > 0 else 0.0
+            eta = max(self.total - done, 0.0) / rate if rate > 0 else math.nan
             head = f"{self.what}: {done:.4g} / {self.total:.4g}{u} ({100 * frac:.1f} %)"
             tail = f", elapsed {elapsed:.0f} s, ETA {eta:.0f} s"
         else:

@@ -9,27 +9,96 @@ import numpy as np
 
 from oomech import io
 from oomech.io import atomic_path, save_figure
+from oomech.reports.tables import markdown_table
 
 
 def findings(res) -> dict:
     return {"answer": res.answer, "reason": res.reason, "baseline": res.baseline, "added": res.added,
-            "scores": [{"name": s.name, "strength": s.strength, "ssr": s.ssr, "lopo": s.lopo, "ic": s.ic}
+            "scores": [{"name": s.name, "strength": s.strength,
+                        "shape": None if s.shape is None else float(np.exp(s.shape)), "ssr": s.ssr, "lopo": s.lopo, "ic": s.ic, "lr": s.lr, "p": s.p, "explained": s.explained,
+                        "lopo_gain": s.lopo_gain, "extra_parameters": s.n_extra}
                        for s in [res.baseline_score] + list(res.scores)],
+            "evidence": res.evidence, "alternatives": res.alternatives, "proposal": res.proposal,
             "localisation": res.localisation, "gap": res.gap, "fom_runs": res.fom_runs, "seconds": res.seconds}
 
 
+def _g(x) -> str:
+    return "-" if x is None else f"{x:.3g}"
+
+
+def _pct(x) -> str:
+    return "-" if x is None or not np.isfinite(x) else f"{100 * x:.0f} %"
+
+
+def evidence_rows(f) -> list:
+    """One row per model (baseline first): fitted strength and shape, the likelihood ratio
+    against the baseline and its p-value, the IC gain, the shares of the misfit explained
+    and of the leave-one-protocol-out error removed, and the two verdicts."""
+    flags = {c["name"]: c for c in (f.get("evidence") or {}).get("candidates", [])}
+    yes = {True: "yes", False: "no"}
+    base_ic = f["scores"][0]["ic"]
+    return [{"model": s["name"], "strength": f"{s['strength']:.3g}", "shape": _g(s.get("shape")),
+             "LR": f"{s.get('lr', 0.0):.1f}", "p": f"{s.get('p', 1.0):.2g}", "dIC": f"{base_ic - s['ic']:+.1f}",
+             "explained": _pct(s.get("explained")), "leave-one-protocol-out gain": _pct(s.get("lopo_gain")),
+             "significant": yes.get(flags.get(s["name"], {}).get("significant"), "-"),
+             "admissible": yes.get(flags.get(s["name"], {}).get("admissible"), "-")} for s in f["scores"]]
+
+
+def evidence_sentence(f) -> str:
+    ev = f.get("evidence") or {}
+    if not ev:
+        return ""
+    n = len(ev.get("candidates", []))
+    return (f"Likelihood ratio against the baseline on {ev.get('n_eff', float('nan')):.0f} effective of "
+            f"{ev.get('n', 0)} residuals (AR(1), from the best-fitting model's residuals), its chi-squared tail "
+            f"tested at {ev['alpha']:g} / {n} candidates = {ev['level_per_candidate']:.2g}. Admissible: inside its "
+            "range, removes at least 75 % of the baseline's misfit beyond the noise and 30 % of its "
+            "leave-one-protocol-out excess (or leaves none). Two admissible candidates within 6 of each other in "
+            "IC are ambiguous.")
+
+
+def proposal_sentence(f) -> str:
+    prop = f.get("proposal")
+    if not prop or not prop.get("best"):
+        return ""
+    b = prop["best"]
+    return (f"Experiment that would separate {prop['models'][0]} from {prop['models'][1]}: {b['case']}, "
+            f"{b['protocol']}. The two fits differ there by up to {b['max_force_difference_uN']:.3g} uN and "
+            f"{b['max_volume_difference_pp']:.2g} pp of ZP volume, a separation of {b['separation']:.1f} noise "
+            f"standard deviations (force noise {prop['noise_uN']:.2g} uN, volume {100 * prop['volume_sd']:.1f} pp).")
+
+
+def proposal_rows(f) -> list:
+    prop = f.get("proposal") or {}
+    return [{"case": r["case"], "protocol": r["protocol"], "separation (noise sd)": f"{r['separation']:.1f}",
+             "max force difference (uN)": f"{r['max_force_difference_uN']:.3g}",
+             "max ZP volume difference (pp)": f"{r['max_volume_difference_pp']:.2g}"} for r in prop.get("table", [])]
+
+
+def gap_rows(f) -> list:
+    return [{"protocol": g["protocol"], "quantity": g["quantity"], "gap before": f"{g['before']:.3g}",
+             "gap after": f"{g['after']:.3g}"} for g in f["gap"]]
+
+
 def markdown(f) -> str:
-    out = ["# Discrepancy", "", f"**Answer: {f['answer']}** — {f['reason']}", "",
-           "| model | strength | SSR | leave-one-protocol-out | IC |", "|---|---|---|---|---|"]
-    for s in f["scores"]:
-        out.append(f"| {s['name']} | {s['strength']:.3g} | {s['ssr']:.3e} | {s['lopo']:.3e} | {s['ic']:.1f} |")
+    out = ["# Discrepancy", "", f"**Answer: {f['answer']}** — {f['reason']}", ""]
+    if f.get("evidence"):
+        out += [evidence_sentence(f), ""]
+    out += markdown_table(evidence_rows(f))
+    ev = f.get("evidence") or {}
+    if ev.get("whiteness"):
+        out += ["", f"Baseline residuals, lag-1 whiteness test at {ev['whiteness_level']:.2g}: " + ", ".join(
+            f"block {w['block']} lag-1 {w['lag1']:.2f} (p {w['p']:.2g})" for w in ev["whiteness"])]
+    for a in f.get("alternatives") or []:
+        shape = f", {a['shape_parameter']} = {a['shape']:.3g}" if a.get("shape") is not None else ""
+        out += ["", f"Fit with {a['name']}: strength {a['strength']:.3g}{shape}."]
+    if proposal_sentence(f):
+        out += ["", f"**{proposal_sentence(f)}**", "", *markdown_table(proposal_rows(f))]
+    rows = [{"protocol": r["protocol"], "phase": r["phase"], "quantity": r["quantity"], "RMS": f"{r['rms']:.3g}",
+             "bias": f"{r['bias']:.3g}", "lag-1": f"{r['lag1']:.2f}"}
+            for r in sorted(f["localisation"]["rows"], key=lambda r: -r["rms"])]
     out += ["", "Where the baseline disagrees (RMS relative to the maximum; volumes in pp):", "",
-            "| protocol | phase | quantity | RMS | bias | lag-1 |", "|---|---|---|---|---|---|"]
-    for r in sorted(f["localisation"]["rows"], key=lambda r: -r["rms"]):
-        out.append(f"| {r['protocol']} | {r['phase']} | {r['quantity']} | {r['rms']:.3g} | {r['bias']:.3g} | {r['lag1']:.2f} |")
-    out += ["", "| protocol | quantity | gap before | gap after |", "|---|---|---|---|"]
-    for g in f["gap"]:
-        out.append(f"| {g['protocol']} | {g['quantity']} | {g['before']:.3g} | {g['after']:.3g} |")
+            *markdown_table(rows), "", *markdown_table(gap_rows(f))]
     return "\n".join(out) + "\n"
 
 

@@ -6,15 +6,9 @@ import html
 from pathlib import Path
 
 from oomech.io import atomic_path
-from oomech.reports import html as html_report
-from oomech.reports.html import CSS, _img, _table
-
-
-def estimate_rows(summary) -> list:
-    return html_report.estimate_rows(summary["estimates"])
-
-
-quality_rows = html_report.quality_rows
+from oomech.reports import discrepancy as discrepancy_report
+from oomech.reports.html import CSS, _img, _table, estimate_rows, quality_rows
+from oomech.reports.tables import markdown_table
 
 
 def sensitivity_rows(sens) -> list:
@@ -22,16 +16,10 @@ def sensitivity_rows(sens) -> list:
 
 
 def markdown(summary) -> str:
-    def table(rows):
-        if not rows:
-            return ["(none)"]
-        cols = list(dict.fromkeys(k for r in rows for k in r))
-        return ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)] + \
-               ["| " + " | ".join(str(r.get(c, "")) for c in cols) + " |" for r in rows]
-
+    table = markdown_table
     out = [f"# Experiment: {summary['folder']}", "",
            f"Route: **{summary['route']}** ({summary['route_reason']}); mesh {summary['mesh']}; "
-           f"{summary['total_seconds']:.0f} s in all.", "", "## Estimates", "", *table(estimate_rows(summary)),
+           f"{summary['total_seconds']:.0f} s in all.", "", "## Estimates", "", *table(estimate_rows(summary["estimates"])),
            "", "## Fit (FOM at the estimate)", "", *table(quality_rows(summary.get("quality"))), "",
            "![fit](calibration/fit.png)", "", f"## Sensitivity ({summary['sensitivity']['kind']})", "",
            *table(sensitivity_rows(summary["sensitivity"]))]
@@ -43,6 +31,10 @@ def markdown(summary) -> str:
     d = summary.get("discrepancy")
     out += ["", "## Discrepancy", "", f"**{d['answer']}**: {d['reason']} ([details](discrepancy/discrepancy.md))"
             if d else "(not run: needs two or more protocols)"]
+    if d and d.get("scores"):
+        out += ["", discrepancy_report.evidence_sentence(d), "", *table(discrepancy_report.evidence_rows(d))]
+        if discrepancy_report.proposal_sentence(d):
+            out += ["", discrepancy_report.proposal_sentence(d), "", *table(discrepancy_report.proposal_rows(d))]
     return "\n".join(out) + "\n"
 
 
@@ -57,7 +49,7 @@ def write(out_dir, summary) -> Path:
              f"<p>Route: <b>{e(summary['route'])}</b> ({e(summary['route_reason'])}); mesh {e(summary['mesh'])}; "
              f"{summary['total_seconds']:.0f} s in all.</p>",
              "<h2>Files</h2>", _table([{"name": k, **v} for k, v in summary["files"].items()]),
-             "<h2>Estimates</h2>", _table(estimate_rows(summary)),
+             "<h2>Estimates</h2>", _table(estimate_rows(summary["estimates"])),
              "<h2>Fit: the FOM at the estimate</h2>", _table(quality_rows(summary.get("quality"))),
              _img(out / "calibration" / "fit.png", "data and the FOM at the estimate, residuals below"),
              f"<h2>Sensitivity ({e(summary['sensitivity']['kind'])})</h2>",
@@ -67,8 +59,14 @@ def write(out_dir, summary) -> Path:
     d = summary.get("discrepancy")
     parts.append("<h2>Discrepancy</h2>")
     if d:
-        parts += [f"<p><b>{e(d['answer'])}</b>: {e(d['reason'])}</p>",
-                  _img(out / "discrepancy" / "gap.png", "gap between data and model, before and after the addition")]
+        parts += [f"<p><b>{e(d['answer'])}</b>: {e(d['reason'])}</p>"]
+        if d.get("scores"):
+            parts += [f"<p>{e(discrepancy_report.evidence_sentence(d))}</p>",
+                      _table(discrepancy_report.evidence_rows(d))]
+            if discrepancy_report.proposal_sentence(d):
+                parts += [f"<p><b>{e(discrepancy_report.proposal_sentence(d))}</b></p>",
+                          _table(discrepancy_report.proposal_rows(d))]
+        parts.append(_img(out / "discrepancy" / "gap.png", "gap between data and model, before and after the addition"))
     else:
         parts.append("<p>(not run: needs two or more protocols)</p>")
     parts.append("</body></html>")

@@ -12,6 +12,7 @@ import numpy as np
 from oomech import io
 from oomech.fom.parameters import SPECS
 from oomech.io import atomic_path
+from oomech.reports import discrepancy as discrepancy_report
 from oomech.reports.calibration import pairs_sentence
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -216,8 +217,16 @@ def write_report(out, state, preset="") -> Path:
     dsc = state.get("discrepancy", {})
     parts += ["<h2>Discrepancy</h2>"]
     if "answer" in dsc:
-        parts += [f"<p>{html.escape(dsc.get('case', ''))}: <b>{html.escape(dsc['answer'])}</b> — {html.escape(dsc['reason'])}</p>",
-                  _table(dsc.get("gap", [])), _img(out / "discrepancy" / "gap.png", "systematic gap before and after the addition")]
+        parts += [f"<p>{html.escape(dsc.get('case', ''))}: <b>{html.escape(dsc['answer'])}</b> — "
+                  f"{html.escape(dsc['reason'])}</p>"]
+        if dsc.get("scores"):
+            parts += [f"<p>{html.escape(discrepancy_report.evidence_sentence(dsc))}</p>",
+                      _table(discrepancy_report.evidence_rows(dsc))]
+            if discrepancy_report.proposal_sentence(dsc):
+                parts += [f"<p><b>{html.escape(discrepancy_report.proposal_sentence(dsc))}</b></p>",
+                          _table(discrepancy_report.proposal_rows(dsc))]
+        parts += [_table(dsc.get("gap", [])),
+                  _img(out / "discrepancy" / "gap.png", "systematic gap before and after the addition")]
     else:
         parts.append(f"<p class='na'>{html.escape(dsc.get('status', 'not run'))}</p>")
     ver = ROOT / "docs" / "verification" / "verification.json"

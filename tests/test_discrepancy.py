@@ -1,37 +1,59 @@
-"""Discrepancy workflow: the naming rule on linear problems, and blind tests on FOM data
+"""Discrepancy workflow: the naming rule and its evidence on linear problems, and blind tests on FOM data
 with a hidden effect (short protocols, coarse mesh, one virtual oocyte per protocol)."""
+import dataclasses
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from oomech.discrepancy import localise, naming
 from oomech.fom.solver_table import FAST
 
+N_LIN, SIGMA = 600, 1e-3
+
+
+def _linear_problem(seed=0):
+    """Three protocols of 200 rows, two baseline directions, white noise SIGMA."""
+    rng = np.random.default_rng(seed)
+    prot = np.repeat(np.array(["a", "b", "c"]), N_LIN // 3)
+    t = np.linspace(0, 1, N_LIN // 3)
+    J = np.column_stack([np.tile(t, 3), np.tile(t ** 2, 3)])
+    r = SIGMA * rng.standard_normal(N_LIN) + J @ np.array([0.01, -0.02])
+    return t, prot, J, r
+
+
+def _signatures(t):
+    return {"one": np.tile(np.sin(6 * t), 3) * np.repeat([1.0, 0.5, 2.0], N_LIN // 3),
+            "two": np.tile(np.exp(-5 * t), 3) * np.repeat([0.2, 1.0, 1.5], N_LIN // 3)}
+
+
+def _decide(r, J, prot, S: dict, bounds=(0.0, 3.0), families=None, **kw):
+    """naming.decide on the linear problem: S {name: signature}, families {name: nodes}."""
+    base = naming.fit("baseline", r, J, None, prot)
+    fits = [naming.fit(k, r, J, v, prot, bounds) for k, v in S.items()]
+    fits += [naming.fit_family(k, r, J, nodes, prot, bounds) for k, nodes in (families or {}).items()]
+    blocks = [N_LIN // 3] * 3
+    b, scores, _ = naming.weigh(base, fits, blocks, np.full(N_LIN, SIGMA ** 2))
+    return naming.decide(b, scores, naming.whiteness(base.residual, blocks), **kw)
+
 
 def _linear_case(kind, seed=0, bounds=(0.0, 3.0)):
-    rng = np.random.default_rng(seed)
-    n = 600
-    prot = np.repeat(np.array(["a", "b", "c"]), n // 3)
-    t = np.linspace(0, 1, n // 3)
-    J = np.column_stack([np.tile(t, 3), np.tile(t ** 2, 3)])
-    S = {"one": np.tile(np.sin(6 * t), 3) * np.repeat([1.0, 0.5, 2.0], n // 3),
-         "two": np.tile(np.exp(-5 * t), 3) * np.repeat([0.2, 1.0, 1.5], n // 3)}
-    noise = 1e-3 * rng.standard_normal(n)
-    r = noise + J @ np.array([0.01, -0.02])
+    t, prot, J, r = _linear_problem(seed)
+    S = _signatures(t)
     if kind == "one":
         r = r + 0.8 * S["one"]
     if kind == "other":
-        r = r + 0.5 * np.tile(np.cos(17 * t), 3) * np.repeat([1.0, -1.0, 0.3], n // 3)
-    w = np.ones(n)
-    base = naming.score("baseline", r, J, None, prot, w)
-    scores = [naming.score(k, r, J, v, prot, w, bounds) for k, v in S.items()]
-    return naming.decide(base, scores, adequate=(kind == "none"))
+        r = r + 0.5 * np.tile(np.cos(17 * t), 3) * np.repeat([1.0, -1.0, 0.3], N_LIN // 3)
+    return _decide(r, J, prot, S, bounds)
 
 
 def test_naming_rule_on_linear_problems():
     d = _linear_case("one")
     assert d.answer == "one" and d.scores[0].strength == pytest.approx(0.8, rel=0.02)
+    assert d.evidence["candidates"][0]["significant"] and d.scores[0].p < 1e-10
     assert _linear_case("none").answer == "none needed"
-    assert _linear_case("other").answer == "unexplained"
+    other = _linear_case("other")
+    assert other.answer == "unexplained", other.reason
 
 
 def test_a_candidate_pinned_at_its_bound_is_not_named():
@@ -41,6 +63,66 @@ def test_a_candidate_pinned_at_its_bound_is_not_named():
     assert d.scores[0].name == "one" and d.scores[0].at_bound
     assert d.scores[0].strength == pytest.approx(0.5)
     assert d.answer == "unexplained" and "pinned" in d.reason
+
+
+def test_a_weak_effect_inside_twice_the_noise_is_named_on_evidence():
+    """The effect's RMS is a third of the noise (data RMS 1.05x the noise, which an
+    RMS-to-noise gate of 2 calls adequate), but over 600 rows the likelihood ratio is
+    decisive: the candidate is named, with its p-value far below alpha."""
+    t, prot, J, r = _linear_problem(1)
+    S = {k: SIGMA * v for k, v in _signatures(t).items()}      # strengths of order 1
+    eff = 0.3 * SIGMA / np.sqrt(np.mean(S["one"] ** 2)) * S["one"]
+    assert np.sqrt(np.mean(eff ** 2)) == pytest.approx(0.3 * SIGMA)
+    d = _decide(r + eff, J, prot, S)
+    assert d.answer == "one", d.reason
+    assert d.scores[0].p < 1e-4
+
+
+def test_false_alarms_on_white_noise_stay_near_the_stated_rate():
+    """200 noise-only problems with two plain candidates and one family (shape fitted over
+    five nodes, a grid of 65 shapes): at alpha = 0.05 no more than 6 % claim an effect
+    (binomial 95 % upper bound on 200 draws at a true 5 %: 8 %), and the baseline's
+    whiteness test sends at most 8 % to "unexplained"."""
+    claimed = unexplained = 0
+    for seed in range(200):
+        t, prot, J, r = _linear_problem(100 + seed)
+        fam = {"fam": [(np.log(tau), np.tile(np.exp(-t / tau), 3)) for tau in (0.05, 0.1, 0.2, 0.4, 0.8)]}
+        d = _decide(r, J, prot, _signatures(t), families=fam, alpha=0.05)
+        claimed += d.answer not in ("none needed", "unexplained")
+        unexplained += d.answer == "unexplained"
+    assert claimed <= 12 and unexplained <= 16, (claimed, unexplained)
+
+
+def test_a_family_recovers_its_shape_and_pays_for_it():
+    """The hidden effect exp(-t / 0.3) at strength 0.05, a family over tau in [0.05, 0.8]
+    (9 log-spaced nodes, piecewise-linear between them): the fitted tau is within 10 % of
+    0.3 and the strength within 5 %; the family is charged one parameter more than a plain
+    candidate at the right shape (IC + log N_eff, same fit)."""
+    t, prot, J, r = _linear_problem(2)
+    true = np.tile(np.exp(-t / 0.3), 3) * np.repeat([1.0, 0.6, 1.4], N_LIN // 3)
+    r = r + 0.05 * true
+    nodes = [(np.log(tau), np.tile(np.exp(-t / tau), 3) * np.repeat([1.0, 0.6, 1.4], N_LIN // 3))
+             for tau in np.geomspace(0.05, 0.8, 9)]
+    fam = naming.fit_family("fam", r, J, nodes, prot)
+    assert np.exp(fam.shape) == pytest.approx(0.3, rel=0.1)
+    assert fam.strength == pytest.approx(0.05, rel=0.05) and fam.n_extra == 2
+    exact = naming.fit("exact", r, J, true, prot)
+    base = naming.fit("baseline", r, J, None, prot)
+    b, (sf, se), w = naming.weigh(base, [dataclasses.replace(exact, name="as family", n_extra=2), exact],
+                                  [N_LIN // 3] * 3)
+    assert sf.ic - se.ic == pytest.approx(np.log(w["n_eff"]))
+
+
+def test_two_candidates_alike_are_ambiguous():
+    """Two signatures that differ by 0.01 % of their size explain the data equally well:
+    the answer names both, and the evidence lists both as admissible."""
+    t, prot, J, r = _linear_problem(3)
+    one = _signatures(t)["one"]
+    twin = one * (1 + 1e-4 * np.tile(t, 3))
+    d = _decide(r + 0.5 * one, J, prot, {"one": one, "twin": twin})
+    assert d.answer in ("ambiguous: one or twin", "ambiguous: twin or one"), d.reason
+    assert set(d.named) == {"one", "twin"}
+    assert sum(c["admissible"] for c in d.evidence["candidates"]) == 2
 
 
 def test_phases_of_the_protocols():
@@ -77,29 +159,49 @@ def blind_data(plan, hidden, seed=10):
     return out
 
 
-def check_blind_case(plan, hidden, expected):
-    from oomech.discrepancy import workflow
-    res = workflow.run(blind_data(plan, hidden), workflow.Settings(free=("c0", "k_ref"), solver=BLIND_SOLVER))
-    assert res.answer == expected, res.reason
-    assert res.baseline["c0"] == pytest.approx(2.0e4, rel=0.03)
-    if hidden:
-        held = [g for g in res.gap if g["held_out"] and g["quantity"] == "force"]
-        before, after = sum(g["before"] for g in held), sum(g["after"] for g in held)
-        assert after <= 0.5 * before, res.gap
+def drawn_benchmark():
+    """benchmarks/discrepancy_drawn.py (a script, loaded by path)."""
+    import importlib.util
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "discrepancy_drawn.py"
+    spec = importlib.util.spec_from_file_location("discrepancy_drawn", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
-# The two blind cases are the suite's longest tests (about 7 min each on 2 cores): one
-# class each, so that pytest-xdist's --dist=loadscope can run them on two workers.
+def drawn_case(case_id):
+    bench = drawn_benchmark()
+    (case,) = [c for c in bench.draw() if c["id"] == case_id]
+    return bench, case
+
+
+# CI's share of the drawn blind benchmark (benchmarks/discrepancy_drawn.py): one drawn
+# effect and one control, each about 3-5 min on 2 cores; one class each, so that
+# pytest-xdist's --dist=loadscope runs them on two workers.
 @pytest.mark.slow
-class TestBlindNoHiddenEffect:
-    def test_nothing_is_added_when_nothing_is_hidden(self, short_protocols):
-        check_blind_case(short_protocols, {}, "none needed")
+class TestDrawnControl:
+    def test_a_drawn_control_is_answered_none_needed(self):
+        bench, case = drawn_case("control-0")
+        row = bench.run_case(case, workers=1)
+        assert row["answer"] == "none needed", row["reason"]
+        assert row["baseline"]["c0"] == pytest.approx(2.0e4, rel=0.03)
+        assert all(c["p"] >= row["evidence"]["level_per_candidate"] for c in row["evidence"]["candidates"])
 
 
 @pytest.mark.slow
-class TestBlindHiddenFriction:
-    def test_hidden_friction_is_named_and_the_gap_shrinks(self, short_protocols):
-        check_blind_case(short_protocols, {"mu_f": 0.3}, "contact friction")
+class TestDrawnEffect:
+    def test_a_slow_ooplasm_relaxation_is_named_with_its_time_and_the_gap_shrinks(self):
+        """The drawn case of a Maxwell branch at 0.59x the reference modulus and 22 s,
+        4.4x the reference's 5 s (the form the damage candidate absorbed before the
+        candidates became families): named, its fitted time within a factor 2 of 22 s, and
+        the held-out force gap at least halved."""
+        bench, case = drawn_case("ooplasm viscoelasticity-2")
+        assert case["hidden"]["op_visc_time"] == pytest.approx(22.0, rel=0.01)
+        row = bench.run_case(case, workers=1)
+        assert row["answer"] == "ooplasm viscoelasticity", row["reason"]
+        (alt,) = row["alternatives"]
+        assert 11.0 < alt["shape"] < 44.0
+        assert row["gap_shrink"] >= 0.5, row
 
 
 def test_fom_volumes_are_measured_like_the_image_data(short_protocols):
@@ -150,3 +252,65 @@ def test_fom_batches_keep_their_processes_and_the_order_of_the_jobs(short_protoc
     for got, want in ((first[0], serial[0]), (first[1], serial[1]), (again[0], serial[1]), (again[1], serial[0])):
         np.testing.assert_array_equal(got["force"], want["force"])
     assert np.max(np.abs(serial[1]["force"] - serial[0]["force"])) > 0.1 * np.max(np.abs(serial[0]["force"]))
+
+
+def test_a_false_alarm_rate_outside_its_range_is_refused_before_any_work(tmp_path, capsys):
+    from oomech.cli import main
+    out = tmp_path / "out"
+    assert main(["discrepancy", "missing_a.nc", "missing_b.nc", "--alpha", "0.7", "--out", str(out)]) == 2
+    assert "--alpha" in capsys.readouterr().err and not out.exists()
+
+
+class _FakeFOM:
+    """The FOM's batch interface with a closed-form answer: force = k * delta(t) * D for
+    values {"k": ...}, plus 1 uN for model "B" on indentation only; ZP volume constant."""
+    def __init__(self):
+        self.runs = 0
+
+    def batch(self, jobs):
+        from oomech.fom import protocol
+        out = []
+        for t, v in jobs:
+            self.runs += 1
+            d = protocol.from_file(t.protocol)(t.time)
+            f = v["k"] * d * t.D + (1.0 if v.get("B") and t.case == "indentation" else 0.0)
+            out.append({"force": f, "volume_zp": np.full(t.image_time.size, 0.99)})
+        return out
+
+
+def test_the_proposed_experiment_is_the_one_that_separates_the_fits_most():
+    """Two models alike in compression and 1 uN apart in indentation, noise 0.1 uN: an
+    indentation protocol ranks first, its separation the noise-weighted distance (10 per
+    sample, sqrt(n) x 10 over n samples), and every menu protocol runs for both models."""
+    from oomech.discrepancy import experiments
+    t = blind_like()
+    fom = _FakeFOM()
+    prop = experiments.propose(fom, t, {"A": {"k": 0.1}, "B": {"k": 0.1, "B": True}}, noise_uN=0.1)
+    menu = experiments.menu(t.D)
+    assert fom.runs == 2 * len(menu) and len(prop["table"]) == len(menu)
+    best = prop["best"]
+    assert best["case"] == "indentation" and best["max_force_difference_uN"] == pytest.approx(1.0)
+    (e,) = [m for m in menu if m.case == "indentation" and m.label == best["protocol"]]
+    n = int(np.floor(e.times[-1] * 10.0)) + 1
+    assert best["separation"] == pytest.approx(10.0 * np.sqrt(n))
+    assert all(r["separation"] == pytest.approx(0.0) for r in prop["table"] if r["case"] == "compression")
+    assert prop["models"] == ["A", "B"]
+
+
+def blind_like():
+    from oomech.calibration.targets import Target
+    z = np.zeros(3)
+    return Target("compression", "relaxation", np.arange(3.0), z, np.arange(3.0), z + 1, z + 1, 142.71, 14.43)
+
+
+def test_menu_protocols_are_valid_histories_a_lab_can_run():
+    """Every menu entry reads back as a protocol (from its own two-column text), starts
+    at rest, stays below delta 0.65 and lasts at most about a minute and a half."""
+    from oomech.discrepancy import experiments
+    from oomech.fom import protocol
+    for e in experiments.menu(142.71):
+        p = protocol.Protocol(e.label, np.array(e.times), np.array(e.delta))
+        again = np.loadtxt(e.text().splitlines())
+        np.testing.assert_allclose(again[:, 0], p.times, rtol=1e-5)
+        np.testing.assert_allclose(again[:, 1], p.delta, rtol=1e-5)
+        assert p.delta.max() <= 0.65 and p.duration <= 90.0

@@ -76,9 +76,24 @@ def test_the_folder_is_calibrated_with_the_fom_and_the_other_file_predicted(tmp_
     assert 0.8 * 22000 < c0["value"] < 1.2 * 22000 and c0["interval_95"][0] < c0["value"] < c0["interval_95"][1]
     assert s["quality"]["ramp_hold"]["r2_force"] > 0.95
     assert s["validation"]["slow_cycle"]["r2_force"] > 0.9
-    assert s["sensitivity"]["share"] == {"c0": 1.0}
+    assert list(s["sensitivity"]["share"]) == ["c0"]
     for f in ("import/ramp_hold.nc", "import/slow_cycle.nc", "calibration/fit.png", "calibration/parameters.toml",
               "validation.json", "report.html", "report.md"):
         assert (out / f).is_file(), f
     page = (out / "report.html").read_text()
     assert "data:image/png;base64" in page and "Pa" in page and "Validation" in page
+
+
+def test_local_sensitivity_shares_the_jacobian_norms_and_lists_correlated_pairs():
+    """Columns of norms 3 and 1 share 0.75 / 0.25; a Laplace correlation of -0.97 is listed
+    as a pair, 0.5 is not."""
+    import types
+
+    import numpy as np
+    fit = types.SimpleNamespace(jacobian=np.array([[3.0, 0.0], [0.0, 1.0]]))
+    lap = types.SimpleNamespace(correlation=np.array([[1.0, -0.97], [-0.97, 1.0]]))
+    out = experiment.local_sensitivity(fit, lap, ["c0", "k_ref"])
+    assert out["share"] == pytest.approx({"c0": 0.75, "k_ref": 0.25})
+    assert out["correlated_pairs"] == [{"a": "c0", "b": "k_ref", "r": -0.97}]
+    lap.correlation = np.array([[1.0, 0.5], [0.5, 1.0]])
+    assert experiment.local_sensitivity(fit, lap, ["c0", "k_ref"])["correlated_pairs"] == []

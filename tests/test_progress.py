@@ -42,3 +42,11 @@ def test_on_a_terminal_a_rich_bar_is_drawn():
         p.update(5.0)
     text = out.getvalue()
     assert "simulate" in text and "10" in text
+
+
+def test_a_resumed_job_estimates_from_this_run_s_rate_only():
+    """1000 runs, 900 done before a restart, 10 more in 100 s: 90 left at 10 s each, 900 s
+    (the whole count's rate, 910 runs in 100 s, would say 10 s)."""
+    p = Progress("campaign", 1000, "runs", stream=io.StringIO())
+    p.update(900, start=900)
+    assert p.line(910, 100.0).endswith("ETA 900 s")

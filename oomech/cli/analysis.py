@@ -153,6 +153,8 @@ def cmd_discrepancy(args) -> int:
     from oomech.errors import InputError
     from oomech.reports import discrepancy as report
 
+    if not 0.0 < args.alpha <= 0.5:
+        raise InputError("--alpha", f"allowed range is (0, 0.5], got {args.alpha:g}")
     tg = [targets.load(p) for p in args.data]
     if len({t.tag for t in tg}) != len(tg):
         raise InputError("data", "one measurement file per (case, protocol)")
@@ -163,7 +165,8 @@ def cmd_discrepancy(args) -> int:
         from oomech.surrogate import modelfile
         sur = modelfile.load(args.surrogate)
     free = tuple(f.strip() for f in args.free.split(","))
-    settings = workflow.Settings(free=free, mesh=args.mesh, calibration=args.calibration)
+    settings = workflow.Settings(free=free, mesh=args.mesh, calibration=args.calibration, alpha=args.alpha,
+                                 propose=not args.no_propose)
     res = workflow.run(tg, settings, surrogate=sur, progress=lambda n, tag: log.info("FOM run %d (%s)", n, tag))
     f = report.write(res, args.out)
     print(report.markdown(f))
@@ -219,5 +222,10 @@ def add_parsers(sub) -> None:
     s.add_argument("--surrogate", default=None, help="calibrate the baseline on this surrogate (else by the FOM)")
     s.add_argument("--free", default="c0,k_ref", help="baseline parameters refitted with each candidate")
     s.add_argument("--mesh", choices=list(MESH_LEVELS), default="coarse")
+    s.add_argument("--alpha", type=float, default=0.01,
+                   help="false-alarm rate of naming an effect where none is missing, (0, 0.5] (default 0.01)")
+    s.add_argument("--no-propose", action="store_true",
+                   help="where two candidates explain the data alike, do not rank the experiments that would "
+                        "separate them (about 16 more FOM runs)")
     s.add_argument("--out", default="out/discrepancy")
     s.set_defaults(func=cmd_discrepancy)

@@ -45,8 +45,12 @@ def cmd_dataset_generate(args) -> int:
         raise InputError("--workers", f"allowed range is [1, 256], got {args.workers}")
 
     with Progress(f"campaign {spec.name}", None, "runs") as bar:
+        first = [True]
+
         def progress(done, total, elapsed, eta, res):
-            bar.update(done, f"last {res['key']}: {res['status']}", total=total)
+            # the first report follows this session's first run: what came before was resumed
+            bar.update(done, f"last {res['key']}: {res['status']}", total=total, start=done - 1 if first[0] else None)
+            first[0] = False
 
         path = campaign.generate(spec, args.out, scheduler=args.scheduler, workers=args.workers,
                                  progress=None if args.quiet else progress,
