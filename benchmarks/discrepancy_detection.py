@@ -93,6 +93,7 @@ def limit(points: list, rate: float = 0.9) -> float | None:
 
 def main(argv=None):
     from oomech.discrepancy import candidates
+    from oomech.reports import discrepancy as report
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--strengths", default="0.1,0.2,0.4,0.7,1.0", help="multiples of the reference strength")
@@ -127,6 +128,7 @@ def main(argv=None):
               "noise_uN": _drawn().NOISE_UN, "seeds": a.seeds,
               "limits": {n: limit(pts) for n, pts in curves.items() if pts}, "curves": curves}
     provenance.write(result, out, argv)
+    report.detection_figure(curves, out.with_suffix(".png"))
     print(json.dumps(result["limits"], indent=1))
 
 

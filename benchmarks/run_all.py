@@ -5,7 +5,7 @@ Run: python benchmarks/run_all.py [--reuse] [--skip discrepancy,...]
 Sub-benchmarks (each writes its own JSON beside this file): fom_speed (coarse, default),
 campaign_throughput, surrogate_benchmark (reference campaign), surrogate_spread (the committed
 model's ensemble spread against its errors), calibration_benchmark,
-discrepancy_blind, and the ROM's held-out metrics and online time (from its model file,
+discrepancy_drawn (the drawn blind benchmark, about 3 h), and the ROM's held-out metrics and online time (from its model file,
 timed here against one FOM run of the same protocol).
 """
 from __future__ import annotations
@@ -30,7 +30,7 @@ COMMANDS = {
     "surrogate_spread": [sys.executable, str(HERE / "surrogate_spread.py"), "--out", str(HERE / "surrogate_spread.json")],
     "calibration_benchmark": [sys.executable, str(HERE / "calibration_benchmark.py"), "--fom-evals", "28",
                               "--out", str(HERE / "calibration_benchmark.json")],
-    "discrepancy_blind": [sys.executable, str(HERE / "discrepancy_blind.py"), "--out", str(HERE / "discrepancy_blind.json")],
+    "discrepancy_drawn": [sys.executable, str(HERE / "discrepancy_drawn.py"), "--out", str(HERE / "discrepancy_drawn.json")],
     "rom_galerkin": [sys.executable, str(HERE / "rom_galerkin.py"), "--out", str(HERE / "rom_galerkin.json")],
 }
 
@@ -70,7 +70,7 @@ def main(argv=None):
         p = HERE / f"{name}.json"
         return json.loads(p.read_text()) if p.exists() else {}
     fs, ct, sb, cb, db, rg, ss = (load(n) for n in ("fom_speed", "campaign_throughput", "surrogate_benchmark",
-                                                    "calibration_benchmark", "discrepancy_blind", "rom_galerkin",
+                                                    "calibration_benchmark", "discrepancy_drawn", "rom_galerkin",
                                                     "surrogate_spread"))
     spread = ss.get("splits", {}).get("test", {})
     rom = rom_numbers()
@@ -101,7 +101,8 @@ def main(argv=None):
         "calibration.fom_r2_force": cb.get("surrogate_workflow", {}).get("fom_r2_force"),
         "calibration.seconds": cb.get("calibration.seconds"),
         "calibration.speedup_local_vs_fom": cb.get("speedup_local"),
-        "discrepancy.accuracy": db.get("accuracy"),
+        "discrepancy.effects_named_rate": db.get("summary", {}).get("effects_named_rate"),
+        "discrepancy.controls_and_decoys_claimed_rate": db.get("summary", {}).get("controls_and_decoys_claimed_rate"),
         "dataset.samples_per_hour_1": ct.get("samples_per_hour_1"), "dataset.samples_per_hour_2": ct.get("samples_per_hour_2"),
         "dataset.parallel_efficiency_2": ct.get("parallel_efficiency_2"),
     }

@@ -7,6 +7,8 @@
 * :func:`check_fom_runnable`: a target whose protocol the FOM cannot run is refused:
   a protocol that cannot be resolved, or one that compresses beyond :data:`MAX_DELTA`,
   the largest strain the FOM has been run to and converged on both load cases here.
+* :func:`calibrate`: the check, the choice and the chosen calibration, one answer
+  (:class:`Routed`) for either route.
 """
 from __future__ import annotations
 
@@ -14,6 +16,8 @@ import dataclasses
 
 import numpy as np
 
+from oomech.calibration import fom_fit, workflow
+from oomech.calibration import objective as objective_mod
 from oomech.datasets.inputs import defaults
 from oomech.datasets.spec import ProtocolSpec
 from oomech.errors import InputError
@@ -87,3 +91,59 @@ def choose(surrogate, targets) -> Route:
         if why:
             return Route("fom", f"the surrogate does not cover the data: {why}")
     return Route("surrogate", "the surrogate covers every target's protocol and geometry")
+
+
+@dataclasses.dataclass(frozen=True)
+class Routed:
+    """A calibration and the route that made it: ``result`` is a
+    :class:`oomech.calibration.workflow.CalibrationResult` (surrogate search, FOM-verified)
+    or a :class:`oomech.calibration.fom_fit.FomCalibration` (the FOM in the loop);
+    ``mesh``: the FOM mesh of its fit or verification."""
+    route: Route
+    result: object
+    mesh: str
+
+    @property
+    def space(self):
+        return self.result.space
+
+    @property
+    def fit(self):
+        return self.result.fit
+
+    @property
+    def laplace(self):
+        return self.result.laplace
+
+    @property
+    def u(self):
+        """The estimate's unit coordinates: the FOM-verified point where there is one."""
+        ver = getattr(self.result, "verification", None)
+        return ver.u if ver is not None else self.result.fit.u
+
+
+def calibrate(targets, surrogate=None, model: str = "auto", free=None, held=None,
+              objective=objective_mod.Objective(), mesh: str | None = None, workers: int | None = None,
+              start_mesh: str | None = "coarse", max_nfev: int = 30, progress=None, **search) -> Routed:
+    """Calibrate ``targets``: refused first where the FOM cannot run them; then the
+    surrogate search (FOM-verified; ``search``: the options of
+    :func:`oomech.calibration.workflow.run`) where ``surrogate`` covers every target and
+    ``model`` is not "fom", else the FOM in the loop (:func:`oomech.calibration.fom_fit.calibrate`:
+    ``free`` default c0, k_ref; ``mesh`` default graded, fitted on ``start_mesh`` first).
+    ``mesh`` of the surrogate route is its verification's (default coarse); ``search``
+    is not used on the FOM route."""
+    if model not in ("auto", "surrogate", "fom"):
+        raise InputError("--model", f"must be 'surrogate' (search on a surrogate, the FOM verifies) or 'fom' (the "
+                                    f"FOM in the loop), got {model!r}")
+    check_fom_runnable(targets)
+    r = Route("fom", "--model fom") if model == "fom" else choose(surrogate, targets)
+    if r.name == "fom":
+        mesh = mesh or "graded"
+        res = fom_fit.calibrate(targets, free=tuple(free) if free else ("c0", "k_ref"), held=held, objective=objective,
+                                mesh=mesh, workers=workers, max_nfev=max_nfev, progress=progress,
+                                start_mesh=start_mesh)
+        return Routed(r, res, mesh)
+    mesh = mesh or "coarse"
+    res = workflow.run(surrogate, targets, free=tuple(free) if free else None, held=held, objective=objective,
+                       mesh=mesh, progress=progress, **search)
+    return Routed(r, res, mesh)

@@ -50,6 +50,7 @@ class Settings:
     workers: int = 2                         # processes for independent FOM runs
     imaging: bool = True                     # FOM volumes measured like image data (see fom_run)
     refine: int = 3                          # chord refinements of each candidate's fit (at most)
+    screen_p: float = 0.2                    # ... of those whose linear fit's LR tail is below this
     solver: tuple = ()                       # FOM solver table of every run (pairs; empty: the defaults)
 
 
@@ -206,10 +207,11 @@ def _noise(t) -> float:
 
 
 def gap_table(targets, preds, window: int = 21) -> list:
-    """Systematic gap per (protocol, quantity): RMS of the residual after a running mean
-    over ``window`` force samples (2 s at 10 Hz), which removes the sensor noise but keeps
-    any systematic misfit; relative to the maximum force. Volumes (a few images): the RMS
-    residual in percentage points. ``rms`` is the raw RMS of the force residual."""
+    """Systematic gap per (protocol, quantity). Force: the RMS of the residual after a
+    running mean over ``window`` samples (2 s at 10 Hz; ``smoothed``), less the part the
+    sensor noise leaves in such a mean (``noise_floor`` = sigma / sqrt(window), sigma from
+    :func:`noise_sd`) in quadrature, relative to the maximum force; ``rms`` is the raw RMS
+    of the residual. Volumes (a few images): the RMS residual in percentage points."""
     rows = []
     for t, p in zip(targets, preds):
         for q, data in (("force", t.force), ("volume_zp", t.volume_zp)):
@@ -219,9 +221,10 @@ def gap_table(targets, preds, window: int = 21) -> list:
                 scale = np.max(np.abs(data[ok]))
                 r = (m[ok] - data[ok]) / scale
                 w = min(window, r.size)
-                smooth = np.convolve(r, np.ones(w) / w, mode="valid")
-                rows.append({"protocol": t.tag, "quantity": q, "gap": float(np.sqrt(np.mean(smooth ** 2))),
-                             "rms": float(np.sqrt(np.mean(r ** 2)))})
+                smooth = float(np.sqrt(np.mean(np.convolve(r, np.ones(w) / w, mode="valid") ** 2)))
+                floor = noise_sd(data[ok]) / (np.sqrt(w) * scale)
+                gap = float(np.sqrt(max(smooth ** 2 - floor ** 2, 0.0)))
+                rows.append({"protocol": t.tag, "quantity": q, "gap": gap, "smoothed": smooth, "noise_floor": float(floor), "rms": float(np.sqrt(np.mean(r ** 2)))})
             else:
                 r = (m[ok] - data[ok]) / 0.01
                 rows.append({"protocol": t.tag, "quantity": q, "gap": float(np.sqrt(np.mean(r ** 2))),
@@ -285,11 +288,16 @@ def refine(targets, lin: Linearisation, settings: Settings, fom: FOM):
     candidate's signature at its fitted shape becomes the chord to the FOM run at its fitted
     point (baseline shift, strength, shape) and the fit is repeated; at that point the
     model is then exact. Candidates the linear fit finds some use for (non-zero strength,
-    SSR below the baseline's), until strengths and shapes settle to 2 % (at most
+    SSR below the baseline's, likelihood-ratio tail below ``settings.screen_p``), until
+    strengths and shapes settle to 2 % (at most
     ``settings.refine`` rounds). Returns the refined linearisation (a copy) and its fits."""
     lib, nt = settings.library, len(targets)
     b_fit, fits, layout = fit_candidates(targets, lin, settings)
-    todo = [j for j, f in enumerate(fits) if abs(f.strength) > 1e-3 and f.ssr < b_fit.ssr]
+    # screened by the linear fit's own evidence: a candidate with no sign of use there
+    # (likelihood-ratio tail above settings.screen_p) is not refined
+    _, pre, _ = naming.weigh(b_fit, fits, layout[0], layout[2])
+    todo = [j for j, f in enumerate(fits) if abs(f.strength) > 1e-3 and f.ssr < b_fit.ssr
+            and pre[j].p < settings.screen_p]
     for _ in range(settings.refine):
         if not todo:
             break

@@ -36,7 +36,7 @@ import numpy as np
 import tomllib
 
 from oomech import io
-from oomech.calibration import fom_fit, objective, route, targets, validation, workflow
+from oomech.calibration import objective, route, targets, validation
 from oomech.datasets import measurements
 from oomech.discrepancy import workflow as discrepancy_workflow
 from oomech.errors import InputError
@@ -223,26 +223,25 @@ def run(folder, out, workers: int | None = None, progress=None) -> dict:
     val = [targets.load(paths[d.name]) for d in plan.of_use("validate")]
     label = {tg.tag: d.name for tg, d in zip(cal + val, plan.of_use("calibrate") + plan.of_use("validate"))}
     route.check_fom_runnable(cal + val)
-    sur = None
-    if plan.surrogate is not None:
-        sur = surrogate_file.load(plan.surrogate)
-    r = route.choose(sur, cal)
-    log.info("[calibrate] route: %s (%s)", r.name, r.reason)
+    sur = surrogate_file.load(plan.surrogate) if plan.surrogate is not None else None
     obj = objective.Objective(quantities=plan.quantities)
     t = time.perf_counter()
+    # the plan's mesh is the FOM route's; the surrogate route verifies on the coarse mesh
+    # its campaigns were made on
+    mesh = plan.mesh if route.choose(sur, cal).name == "fom" else "coarse"
+    res = route.calibrate(cal, sur, free=plan.free, objective=obj, mesh=mesh,
+                          workers=workers, max_nfev=plan.max_nfev, progress=progress, start_mesh=plan.start_mesh,
+                          verify="fom")
+    r = res.route
+    log.info("[calibrate] route: %s (%s)", r.name, r.reason)
     if r.name == "fom":
-        res = fom_fit.calibrate(cal, free=plan.free, objective=obj, mesh=plan.mesh, workers=workers,
-                                max_nfev=plan.max_nfev, progress=progress, start_mesh=plan.start_mesh)
-        cal_summary = fom_report.write(res, out / "calibration", r.reason)
-        space, u, fit, lap, mesh = res.space, res.fit.u, res.fit, res.laplace, plan.mesh
+        cal_summary = fom_report.write(res.result, out / "calibration", r.reason)
         estimates = cal_summary["estimates"]
     else:
-        res = workflow.run(sur, cal, free=plan.free, objective=obj, verify="fom", mesh="coarse", progress=progress)
-        table = surrogate_report.write(res, out / "calibration")
+        table = surrogate_report.write(res.result, out / "calibration")
         cal_summary = {"route": "surrogate search, FOM-verified", "why": r.reason, "table": table}
-        u = res.verification.u if res.verification is not None else res.fit.u
-        space, fit, lap, mesh = res.space, res.fit, res.laplace, "coarse"
         estimates = [{"name": n, "value": float(v)} for n, v in res.fit.values.items()]
+    space, u, fit, lap, mesh = res.space, res.u, res.fit, res.laplace, res.mesh
     timing["calibrate"] = time.perf_counter() - t
     sens = local_sensitivity(fit, lap, list(space.free))
     io.write_json(sens, out / "sensitivity.json")

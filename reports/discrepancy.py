@@ -132,6 +132,25 @@ def figure(f, path):
     plt.close(fig)
 
 
+def detection_figure(curves: dict, path, rate: float = 0.9):
+    """Detection rate against strength (a multiple of the reference), one line per
+    candidate, with the ``rate`` the limits are read at."""
+    matplotlib.use("Agg")
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    for name, pts in curves.items():
+        if pts:
+            ax.plot([p["factor"] for p in pts], [p["rate"] for p in pts], "o-", label=name)
+    ax.axhline(rate, color="0.5", ls="--", lw=1)
+    ax.set_xscale("log")
+    ax.set_ylim(-0.03, 1.03)
+    ax.set_xlabel("strength (multiple of the candidate's reference)")
+    ax.set_ylabel("named correctly (share of noise seeds)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    save_figure(fig, path, dpi=100)
+    plt.close(fig)
+
+
 def write(res, out_dir) -> dict:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

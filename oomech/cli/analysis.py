@@ -5,8 +5,8 @@ import logging
 from pathlib import Path
 
 from oomech.cli.common import float_assignments
-from oomech.progress import Progress
 from oomech.fom.mesh import LEVELS as MESH_LEVELS
+from oomech.progress import Progress
 
 log = logging.getLogger("oomech")
 
@@ -15,43 +15,49 @@ def cmd_calibrate(args) -> int:
     import json
 
     from oomech import io
-    from oomech.calibration import objective, route, targets, validation, workflow
+    from oomech.calibration import objective, route, targets, validation
     from oomech.errors import InputError
     from oomech.reports import calibration as report
+    from oomech.reports import fom_calibration as fom_report
     from oomech.surrogate import modelfile
 
-    if args.model not in ("surrogate", "fom"):
-        raise InputError("--model", f"must be 'surrogate' (search on a surrogate, the FOM verifies) or 'fom' (the "
-                                    f"FOM in the loop), got {args.model!r}")
-    tg = [targets.load(p) for p in args.data]
-    val = [targets.load(p) for p in (args.validate or [])]
-    route.check_fom_runnable(tg + val)                   # before any run
-    if args.model == "fom":
-        return _calibrate_fom(args, "--model fom")
-    sur = modelfile.load(args.surrogate) if args.surrogate else None
-    r = route.choose(sur, tg)
-    if r.name == "fom":
-        return _calibrate_fom(args, r.reason)
-    args.mesh = args.mesh or "coarse"
-    log.info("calibration route: surrogate search, FOM-verified (%s)", r.reason)
     quantities = tuple(q.strip() for q in args.quantities.split(","))
     for q in quantities:
         if q not in ("force", "volume_zp", "volume_op"):
             raise InputError("--quantities", f"entries must be force, volume_zp or volume_op; got {q!r}")
     free = tuple(f.strip() for f in args.free.split(",")) if args.free else None
-
+    tg = [targets.load(p) for p in args.data]
+    val = [targets.load(p) for p in (args.validate or [])]
+    route.check_fom_runnable(tg + val)                   # before any run
+    sur = modelfile.load(args.surrogate) if args.surrogate and args.model != "fom" else None
+    chosen = route.Route("fom", "--model fom") if args.model == "fom" else route.choose(sur, tg)
+    if chosen.name == "fom" and (args.per_specimen or args.validate or args.polish or args.mesh_error):
+        raise InputError("--model", "the FOM route fits the mean curves only (no --per-specimen, --validate, "
+                                    "--polish or --mesh-error yet)")
+    log.info("calibration route: %s (%s)", "the FOM in the loop" if chosen.name == "fom" else
+             "surrogate search, FOM-verified", chosen.reason)
+    obj = objective.Objective(quantities=quantities)
+    held = float_assignments(args.hold, "--hold")
     with Progress("calibrate: FOM runs", None, "runs") as bar:
         def progress(n, tag):
             bar.update(n, f"last {tag}")
         if args.per_specimen:
             return _calibrate_specimens(args, sur, free, quantities, progress)
-        res = workflow.run(sur, tg, free=free, held=float_assignments(args.hold, "--hold"),
-                           objective=objective.Objective(quantities=quantities), verify=args.verify, mesh=args.mesh,
-                           seed=args.seed, polish=args.polish, mesh_error=args.mesh_error, progress=progress)
-    table = report.write(res, args.out)
+        # the surrogate route's search options (verify, seed, polish, mesh_error) go to its search only
+        res = route.calibrate(tg, sur, args.model, free=free, held=held, objective=obj, mesh=args.mesh,
+                              workers=args.workers, start_mesh=None if args.start_mesh == "none" else args.start_mesh,
+                              progress=progress, verify=args.verify, seed=args.seed, polish=args.polish,
+                              mesh_error=args.mesh_error)
+    if chosen.name == "fom":
+        s = fom_report.write(res.result, args.out, chosen.reason)
+        for e in res.result.estimates:
+            print(f"  {e.name} = {e.value:.4g}  95 % [{e.interval[0]:.4g}, {e.interval[1]:.4g}]  {e.status}")
+        print(f"route: {s['route']} ({chosen.reason}); {res.result.fom_runs} FOM runs, {res.result.seconds:.0f} s; "
+              f"wrote {args.out}/parameters.toml, calibration.json, fit.png")
+        return 0
+    table = report.write(res.result, args.out)
     if val:
-        u = res.verification.u if res.verification is not None else res.fit.u
-        pv = validation.predict_protocols(res.space, u, val, mesh=args.mesh, surrogate=sur)
+        pv = validation.predict_protocols(res.space, res.u, val, mesh=res.mesh, surrogate=sur)
         io.write_json({k: {kk: vv for kk, vv in v.items() if not kk.endswith("pred")} for k, v in pv.items()},
                       Path(args.out) / "validation.json")
     print(report.markdown(table))
@@ -59,36 +65,8 @@ def cmd_calibrate(args) -> int:
         print("validation predictions (FOM at the calibrated parameters):")
         for k, v in pv.items():
             print(f"  {k}: " + json.dumps({kk: round(x, 4) for kk, x in v["fom"].items()}))
-    print(f"route: surrogate search, FOM-verified ({r.reason}); wrote {args.out}/parameters.toml, calibration.nc, "
-          f"verification.md/.json, fit.png")
-    return 0
-
-
-def _calibrate_fom(args, why) -> int:
-    from oomech.calibration import fom_fit, objective, targets
-    from oomech.errors import InputError
-    from oomech.reports import fom_calibration as report
-
-    if args.per_specimen or args.validate or args.polish or args.mesh_error:
-        raise InputError("--model", "the FOM route fits the mean curves only (no --per-specimen, --validate, "
-                                    "--polish or --mesh-error yet)")
-    tg = [targets.load(p) for p in args.data]
-    quantities = tuple(q.strip() for q in args.quantities.split(","))
-    free = tuple(f.strip() for f in args.free.split(",")) if args.free else ("c0", "k_ref")
-    mesh = args.mesh or "graded"
-    held = float_assignments(args.hold, "--hold")
-    log.info("calibration route: the FOM in the loop (%s); %d target(s), free %s, %s mesh", why, len(tg),
-             ", ".join(free), mesh)
-    with Progress("calibrate (FOM in the loop): FOM runs", None, "runs") as bar:
-        res = fom_fit.calibrate(tg, free=free, held=held, objective=objective.Objective(quantities=quantities),
-                                mesh=mesh, workers=args.workers,
-                                start_mesh=None if args.start_mesh == "none" else args.start_mesh,
-                                progress=lambda n, tag: bar.update(n, f"last {tag}"))
-    s = report.write(res, args.out, why)
-    for e in res.estimates:
-        print(f"  {e.name} = {e.value:.4g}  95 % [{e.interval[0]:.4g}, {e.interval[1]:.4g}]  {e.status}")
-    print(f"route: {s['route']} ({why}); {res.fom_runs} FOM runs, {res.seconds:.0f} s; wrote {args.out}/"
-          f"parameters.toml, calibration.json, fit.png")
+    print(f"route: surrogate search, FOM-verified ({chosen.reason}); wrote {args.out}/parameters.toml, "
+          f"calibration.nc, verification.md/.json, fit.png")
     return 0
 
 
@@ -105,7 +83,7 @@ def _calibrate_specimens(args, sur, free, quantities, progress) -> int:
     tg = targets.load_specimens(args.data[0])
     pop = population.calibrate_specimens(sur, tg, free=free, held=float_assignments(args.hold, "--hold"),
                                          objective=objective.Objective(quantities=quantities), verify=args.verify,
-                                         mesh=args.mesh, seed=args.seed, polish=args.polish,
+                                         mesh=args.mesh or "coarse", seed=args.seed, polish=args.polish,
                                          mesh_error=args.mesh_error, progress=progress,
                                          on_specimen=lambda k, n: log.info("specimens done: %d/%d", k, n))
     out = Path(args.out)
