@@ -204,7 +204,8 @@ def _correct(base, first, targets, objective, space, box, free, t0) -> FomCalibr
                      2 * len(targets), time.perf_counter() - t0,
                      f"least squares on a coarser mesh, then one Gauss-Newton step on the {base.mesh} mesh",
                      ((u0.copy(), float(r0 @ r0)),))
-    runs = (len(targets) * (3 if took else 4))
+    # the step grid's runs (one per target, not recorded by the copy) and every run on it
+    runs = len(targets) + len(fm.runs)
     return _finish(fit, fm, targets, objective, space, box, free, runs, t0, preds=preds)
 
 

@@ -78,8 +78,16 @@ class _LinearModel:
         return self
 
     def predict(self, U):
+        """Like the FOM's: every row's run recorded in ``runs`` (u, tag, its curves)."""
+        import types
         U = np.atleast_2d(U)
         f = (2.0 + U[:, :1] + 0.5 * U[:, 1:2]) * self.g + self.shift
+        t = self.targets[0]
+        for u, fu in zip(U, f):
+            arr = types.SimpleNamespace
+            ds = arr(step_time=arr(values=t.time), force_step=arr(values=fu), volume_zp_step=arr(values=t.time * 0 + 1),
+                     volume_op_step=arr(values=t.time * 0 + 1))
+            self.runs.append((u, t.tag, ds))
         return [{"force": f, "volume_zp": np.ones((U.shape[0], self.targets[0].image_time.size))}]
 
 
