@@ -105,12 +105,7 @@ def main(argv=None):
     logging.basicConfig(level=logging.WARNING)
     out = Path(a.out)
     jl = out.with_suffix(".jsonl")
-    done = {}
-    if jl.is_file():
-        for line in jl.read_text().splitlines():
-            if line.strip():
-                p = json.loads(line)
-                done[(p["candidate"], p["factor"])] = p
+    done = _drawn().read_jsonl(jl, lambda p: (p["candidate"], p["factor"]))
     factors = [float(x) for x in a.strengths.split(",")]
     lib = [c for c in candidates.LIBRARY if not a.only or any(o in c.name for o in a.only)]
     for c in lib:

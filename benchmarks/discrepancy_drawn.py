@@ -182,6 +182,18 @@ def summary(rows: list, limits: dict | None = None) -> dict:
             "limits": limits, "confusion": confusion}
 
 
+def read_jsonl(path: Path, key) -> dict:
+    """The rows a resumable run has written to ``path`` (one JSON object a line), by
+    ``key(row)``; empty where the file does not exist yet."""
+    done = {}
+    if path.is_file():
+        for line in path.read_text().splitlines():
+            if line.strip():
+                row = json.loads(line)
+                done[key(row)] = row
+    return done
+
+
 def interleaved(cases: list) -> list:
     """The run order: one case of each group (controls, each effect, each decoy kind) in
     turn, so that a partial run covers every group."""
@@ -208,12 +220,7 @@ def main(argv=None):
     logging.basicConfig(level=logging.WARNING)
     out = Path(a.out)
     jl = out.with_suffix(".jsonl")
-    done = {}
-    if jl.is_file():
-        for line in jl.read_text().splitlines():
-            if line.strip():
-                row = json.loads(line)
-                done[row["id"]] = row
+    done = read_jsonl(jl, lambda row: row["id"])
     cases = interleaved([c for c in draw(a.seed) if not a.only or any(o in c["id"] for o in a.only)])
     new = 0
     for c in cases:

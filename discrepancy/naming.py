@@ -27,6 +27,8 @@ import numpy as np
 from scipy import stats
 from scipy.optimize import lsq_linear
 
+from oomech.calibration.uncertainty import lag1
+
 RIDGE = 1e-6
 BOUND_TOL = 1e-3     # a strength this close (relative) to a non-zero bound counts as pinned there
 SHAPE_GRID = 16      # points per interval between two shape nodes in the interpolated search
@@ -137,16 +139,10 @@ def ar1_weights(residual, blocks) -> np.ndarray:
     row count of each block, in order."""
     w, a = [], 0
     for n in blocks:
-        rho = min(max(_lag1(residual[a:a + n]), 0.0), 0.999)
+        rho = min(max(lag1(residual[a:a + n]), 0.0), 0.999)
         w.append(np.full(n, (1 - rho) / (1 + rho)))
         a += n
     return np.concatenate(w) if w else np.zeros(0)
-
-
-def _lag1(r) -> float:
-    r = np.asarray(r, float) - np.mean(r)
-    den = float(np.sum(r * r))
-    return float(np.sum(r[1:] * r[:-1]) / den) if den > 0 and r.size > 2 else 0.0
 
 
 def weigh(baseline: Fit, fits: list, blocks, noise=None):
@@ -199,7 +195,7 @@ def whiteness(residual, blocks, kinds=None, min_rows: int = 20):
     out, a = [], 0
     for i, n in enumerate(blocks):
         if n >= min_rows and (kinds is None or kinds[i] == "force"):
-            rho = _lag1(residual[a:a + n])
+            rho = lag1(residual[a:a + n])
             out.append((i, rho, float(stats.norm.sf(rho * np.sqrt(n)))))
         a += n
     return out

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from oomech.io import atomic_path
 from oomech.reports import discrepancy as discrepancy_report
-from oomech.reports.html import CSS, _img, _table, estimate_rows, quality_rows
+from oomech.reports.html import CSS, _img, _table, discrepancy_evidence, estimate_rows, quality_rows
 from oomech.reports.tables import markdown_table
 
 
@@ -60,12 +60,7 @@ def write(out_dir, summary) -> Path:
     parts.append("<h2>Discrepancy</h2>")
     if d:
         parts += [f"<p><b>{e(d['answer'])}</b>: {e(d['reason'])}</p>"]
-        if d.get("scores"):
-            parts += [f"<p>{e(discrepancy_report.evidence_sentence(d))}</p>",
-                      _table(discrepancy_report.evidence_rows(d))]
-            if discrepancy_report.proposal_sentence(d):
-                parts += [f"<p><b>{e(discrepancy_report.proposal_sentence(d))}</b></p>",
-                          _table(discrepancy_report.proposal_rows(d))]
+        parts += discrepancy_evidence(d)
         parts.append(_img(out / "discrepancy" / "gap.png", "gap between data and model, before and after the addition"))
     else:
         parts.append("<p>(not run: needs two or more protocols)</p>")

@@ -42,6 +42,18 @@ def _table(rows, cols=None, fail=None):
     return f"<table><tr>{head}</tr>{body}</table>"
 
 
+def discrepancy_evidence(d) -> list:
+    """HTML of a discrepancy finding's evidence table and, where ambiguous, the proposed
+    experiment (nothing for a finding without scores)."""
+    if not d.get("scores"):
+        return []
+    out = [f"<p>{html.escape(discrepancy_report.evidence_sentence(d))}</p>", _table(discrepancy_report.evidence_rows(d))]
+    if discrepancy_report.proposal_sentence(d):
+        out += [f"<p><b>{html.escape(discrepancy_report.proposal_sentence(d))}</b></p>",
+                _table(discrepancy_report.proposal_rows(d))]
+    return out
+
+
 def _sig(v, digits: int = 4) -> str:
     """``digits`` significant digits: positional between 1e-3 and 1e5 (21530, 0.9997),
     else a short exponent (3.285e6, 6.506e-13)."""
@@ -219,12 +231,7 @@ def write_report(out, state, preset="") -> Path:
     if "answer" in dsc:
         parts += [f"<p>{html.escape(dsc.get('case', ''))}: <b>{html.escape(dsc['answer'])}</b> — "
                   f"{html.escape(dsc['reason'])}</p>"]
-        if dsc.get("scores"):
-            parts += [f"<p>{html.escape(discrepancy_report.evidence_sentence(dsc))}</p>",
-                      _table(discrepancy_report.evidence_rows(dsc))]
-            if discrepancy_report.proposal_sentence(dsc):
-                parts += [f"<p><b>{html.escape(discrepancy_report.proposal_sentence(dsc))}</b></p>",
-                          _table(discrepancy_report.proposal_rows(dsc))]
+        parts += discrepancy_evidence(dsc)
         parts += [_table(dsc.get("gap", [])),
                   _img(out / "discrepancy" / "gap.png", "systematic gap before and after the addition")]
     else:
