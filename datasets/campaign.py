@@ -66,14 +66,14 @@ def run_task(task: Task, spec, parts_dir: str, time_limit: float | None = DEFAUL
     t0 = time.perf_counter()
     try:
         params = Parameters(values)
-        prot = spec.protocols[task.protocol].build(geo.check().D)
+        prot = spec.protocols[task.protocol].build(geo.check().D, task.sample)
         want_fields = task.sample < spec.fields_samples
-        steps = spec.step_times(spec.protocols[task.protocol], prot)
+        steps = spec.step_times(spec.protocols[task.protocol], prot, task.sample)
         ds = simulate(task.case, prot, params, mesh=spec.mesh, geometry=geo, solver=dict(spec.solver),
                       fields=want_fields, step_times=steps, max_wall=time_limit)
         status, reason = ds.attrs["status"], ds.attrs["reason"]
         if want_fields:
-            nodes = spec.grid_nodes(spec.protocols[task.protocol])
+            nodes = spec.grid_nodes(spec.protocols[task.protocol], task.sample)
             _write_fields(ds, grid.times(prot, nodes), grid.breakpoint_index(nodes), spec,
                           Path(parts_dir).parent / "parts_fields" / f"{task.key(spec)}.nc")
     except Exception as exc:       # a sample that cannot run is a result, not a crash
@@ -81,7 +81,7 @@ def run_task(task: Task, spec, parts_dir: str, time_limit: float | None = DEFAUL
         status, reason = "failed", f"{type(exc).__name__}: {exc}"
     ps = spec.protocols[task.protocol]
     try:
-        t_out = grid.times(ps.build(geo.D), spec.grid_nodes(ps))
+        t_out = grid.times(ps.build(geo.D, task.sample), spec.grid_nodes(ps, task.sample))
     except Exception:          # invalid geometry: the failure above already says why
         t_out = np.zeros(0)
     n_ok, curves = 0, {}
@@ -330,15 +330,18 @@ def assemble(spec, out_dir) -> Path:
                     continue
                 with xr.open_dataset(p) as d:
                     dss.append(d.load())
-            nodes = spec.grid_nodes(ps)
-            t_ref = grid.times(ps.build(spec.reference_D), nodes)
-            nt = t_ref.size
             pdim = f"point_{tag}"
+            if ps.per_sample:
+                nt = _history_knots(spec, ps, tag, n, dv, data)
+            else:
+                nodes = spec.grid_nodes(ps)
+                t_ref = grid.times(ps.build(spec.reference_D), nodes)
+                nt = t_ref.size
+                coords[f"phase_{tag}"] = (pdim, t_ref, {"units": "s", "long_name": f"time of each point for the "
+                                                        f"reference D = {spec.reference_D:g} um ({tag})"})
+                coords[f"breakpoint_{tag}"] = (f"breakpoint_{tag}", grid.breakpoint_index(nodes),
+                                               {"units": "1", "long_name": f"point index of each protocol breakpoint ({tag})"})
             coords[pdim] = (pdim, np.arange(nt), {"units": "1", "long_name": f"output point of {tag}"})
-            coords[f"phase_{tag}"] = (pdim, t_ref, {"units": "s", "long_name": f"time of each point for the reference "
-                                                    f"D = {spec.reference_D:g} um ({tag})"})
-            coords[f"breakpoint_{tag}"] = (f"breakpoint_{tag}", grid.breakpoint_index(nodes),
-                                           {"units": "1", "long_name": f"point index of each protocol breakpoint ({tag})"})
             for var, unit, ln in (("time", "s", "time"), ("force", "uN", "reaction force"), ("volume_zp", "1", "ZP V/V0"),
                                   ("volume_op", "1", "OP V/V0"), ("delta", "1", "global strain")):
                 arr = np.full((n, nt), np.nan)
@@ -361,10 +364,37 @@ def assemble(spec, out_dir) -> Path:
     _assemble_fields(spec, out)
     path = out / "campaign.nc"
     enc = {v: {"dtype": "float32", "zlib": True, "complevel": 4} for v in ds.data_vars
-           if ds[v].dtype.kind == "f" and ds[v].ndim == 2 and not v.startswith("time_")}
-    enc |= {v: {"zlib": True, "complevel": 4} for v in ds.data_vars if v.startswith("time_")}
+           if ds[v].dtype.kind == "f" and ds[v].ndim == 2 and not v.startswith(("time_", "knot_"))}
+    enc |= {v: {"zlib": True, "complevel": 4} for v in ds.data_vars if v.startswith(("time_", "knot_"))}
     io.write_netcdf(ds, path, encoding=enc)
     return path
+
+
+def _history_knots(spec, ps, tag, n, dv, data) -> int:
+    """Each sample's own history (a drawn protocol) into ``data``: its breakpoints at the
+    sample's diameter (``knot_time_<tag>``, ``knot_delta_<tag>``) and their output-point
+    indices (``breakpoint_<tag>``), padded with NaN / -1 to the longest; returns the
+    longest output grid's point count (the curves' padded length)."""
+    D = dv.get("D", np.full(n, dict(spec.fixed).get("D", mesh_mod.Geometry().D)))
+    knots, bps, nt = [], [], 1
+    for i in range(n):
+        prot = ps.build(float(D[i]), i)
+        nodes = spec.grid_nodes(ps, i)
+        knots.append((prot.times, prot.delta))
+        bps.append(grid.breakpoint_index(nodes))
+        nt = max(nt, int(bps[-1][-1]) + 1)
+    nk = max(k[0].size for k in knots)
+    kdim = f"knot_{tag}"
+    t_k, d_k, b_k = np.full((n, nk), np.nan), np.full((n, nk), np.nan), np.full((n, nk), -1, dtype=np.int64)
+    for i, ((t, d), b) in enumerate(zip(knots, bps)):
+        t_k[i, : t.size], d_k[i, : d.size], b_k[i, : b.size] = t, d, b
+    data[f"knot_time_{tag}"] = (("sample", kdim), t_k, {"units": "s", "long_name": f"breakpoint times of each "
+                                                          f"sample's history, {tag} (NaN beyond its last)"})
+    data[f"knot_delta_{tag}"] = (("sample", kdim), d_k, {"units": "1", "long_name": f"global strain at each breakpoint "
+                                                           f"of each sample's history, {tag}"})
+    data[f"breakpoint_{tag}"] = (("sample", kdim), b_k, {"units": "1", "long_name": f"output point index of each "
+                                                           f"breakpoint, {tag} (-1 beyond the last)"})
+    return nt
 
 
 def _assemble_fields(spec, out):

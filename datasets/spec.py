@@ -49,11 +49,13 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import tomllib
 
 from oomech.datasets import grid
 from oomech.errors import InputError
 from oomech.fom import protocol as P
+from oomech.fom.histories import HistoryClass
 from oomech.fom.mesh import LEVELS, Geometry
 from oomech.fom.parameters import SPECS, Parameters
 from oomech.fom.solver_table import solver_settings
@@ -80,12 +82,29 @@ class ProtocolSpec:
     def label(self) -> str:
         if self.kind == "file":
             return Path(dict(self.options)["path"]).stem
+        if self.kind == "history":
+            return "history"
         if not self.options:
             return self.kind
         return self.kind + "_" + "_".join(f"{k}{v:g}" for k, v in self.options)
 
-    def build(self, D: float):
+    @property
+    def per_sample(self) -> bool:
+        """Whether each sample has a protocol of its own (a drawn history)."""
+        return self.kind == "history"
+
+    def history_class(self) -> HistoryClass:
+        return HistoryClass(**{k: v for k, v in self.options if k != "seed"})
+
+    def build(self, D: float, sample: int | None = None):
+        """The protocol for diameter ``D``; a history protocol is sample ``sample``'s own
+        draw (seeded by the spec's history seed and the sample index, so a grown campaign
+        keeps its earlier samples' histories)."""
         o = dict(self.options)
+        if self.kind == "history":
+            if sample is None:
+                raise ValueError("a history protocol is drawn per sample: give the sample index")
+            return self.history_class().draw(np.random.default_rng([int(o["seed"]), int(sample)]), D)
         if self.kind == "relaxation":
             return P.relaxation(D, **o)
         if self.kind == "cyclic":
@@ -153,20 +172,22 @@ class CampaignSpec:
                 return math.sqrt(r.low * r.high) if r.scale == "log" else 0.5 * (r.low + r.high)
         return Geometry().D
 
-    def grid_nodes(self, ps: "ProtocolSpec"):
-        return grid.unit_nodes(ps.build(self.reference_D), self.grid_rule())
+    def grid_nodes(self, ps: "ProtocolSpec", sample: int | None = None):
+        """The output grid's points per segment (fractions; ``sample``: for a history)."""
+        return grid.unit_nodes(ps.build(self.reference_D, sample), self.grid_rule())
 
     def grid_rule(self, **override):
         """The output grid's rule, with ``override`` (e.g. a [steps] table) replacing keys."""
         return grid.GridRule(**({"rate": self.output_rate, "min_points": self.min_points,
                                  "hold_points": self.hold_points, "hold_first": self.hold_first} | override))
 
-    def step_times(self, ps: "ProtocolSpec", protocol):
+    def step_times(self, ps: "ProtocolSpec", protocol, sample: int | None = None):
         """The FOM's step times on ``protocol`` (built from ``ps`` for one specimen) under
         ``[steps]``, or None for the adaptive step control."""
         if not self.steps:
             return None
-        return grid.times(protocol, grid.unit_nodes(ps.build(self.reference_D), self.grid_rule(**dict(self.steps))))
+        return grid.times(protocol, grid.unit_nodes(ps.build(self.reference_D, sample),
+                                                    self.grid_rule(**dict(self.steps))))
 
 
 def _require(table, key, kind, where):
@@ -201,9 +222,11 @@ def _protocol(entry, where) -> ProtocolSpec:
     if not isinstance(entry, dict):
         raise InputError(where, f"must be a name or a table, got {entry!r}")
     kind = entry.get("kind")
+    if kind == "history":
+        return _history(entry, where)
     allowed = {"relaxation": {"rate", "delta", "hold"}, "cyclic": {"rate", "delta", "cycles"}}
     if kind not in allowed:
-        raise InputError(f"{where}.kind", f"must be 'relaxation' or 'cyclic', got {kind!r}")
+        raise InputError(f"{where}.kind", f"must be 'relaxation', 'cyclic' or 'history', got {kind!r}")
     extra = set(entry) - allowed[kind] - {"kind"}
     if extra:
         raise InputError(f"{where}.{sorted(extra)[0]}", f"unknown option; allowed: {', '.join(sorted(allowed[kind]))}")
@@ -211,6 +234,34 @@ def _protocol(entry, where) -> ProtocolSpec:
     ps = ProtocolSpec(kind, opts)
     ps.build(142.71)                # validates rates and ranges now
     return ps
+
+
+def _history(entry, where) -> ProtocolSpec:
+    """A ``kind = "history"`` protocol table: the class (fom.histories.HistoryClass's
+    fields, its defaults where left out) and the draws' seed; every option is stored, so
+    the spec's identity covers the class."""
+    fields = {f.name: f for f in dataclasses.fields(HistoryClass)}
+    extra = set(entry) - set(fields) - {"kind", "seed"}
+    if extra:
+        raise InputError(f"{where}.{sorted(extra)[0]}", f"unknown option; allowed: {', '.join(sorted(fields))}, seed")
+    opts = {}
+    for k, v in entry.items():
+        if k == "kind":
+            continue
+        want = bool if k == "unloading" else int if k in ("ramps_max", "seed") else float
+        if want is bool and not isinstance(v, bool) or want is int and (isinstance(v, bool) or not isinstance(v, int)) \
+                or want is float and (isinstance(v, bool) or not isinstance(v, (int, float))):
+            raise InputError(f"{where}.{k}", f"must be {'true or false' if want is bool else want.__name__ + ' number'}, "
+                                             f"got {v!r}")
+        opts[k] = want(v)
+    if opts.get("seed", 0) < 0:
+        raise InputError(f"{where}.seed", f"must be an integer >= 0, got {opts['seed']!r}")
+    try:
+        cls = HistoryClass(**{k: v for k, v in opts.items() if k != "seed"})
+    except InputError as exc:
+        raise InputError(f"{where}.{exc.field.removeprefix('histories.')}", exc.message) from None
+    full = dataclasses.asdict(cls) | {"seed": opts.get("seed", -1)}       # -1: the campaign's seed
+    return ProtocolSpec("history", tuple(sorted(full.items())))
 
 
 def parse(data: dict, base_dir: Path | None = None) -> CampaignSpec:
@@ -248,6 +299,13 @@ def parse(data: dict, base_dir: Path | None = None) -> CampaignSpec:
     prots += [_protocol(p, f"protocol[{i}]") for i, p in enumerate(data.get("protocol", []))]
     if not prots:
         raise InputError("campaign.protocols", "at least one protocol is required")
+    if fields_samples_given := c.get("fields_samples", 0):
+        if any(p.kind == "history" for p in prots):
+            raise InputError("campaign.fields_samples", f"must be 0 with a history protocol (each sample's own "
+                                                        f"grid; field snapshots are for fixed protocols), got "
+                                                        f"{fields_samples_given!r}")
+    prots = [dataclasses.replace(p, options=tuple((k, seed if k == "seed" and v == -1 else v) for k, v in p.options))
+             if p.kind == "history" else p for p in prots]
     labels = [p.label for p in prots]
     if len(set(labels)) != len(labels):
         raise InputError("campaign.protocols", f"duplicate protocols: {labels}")

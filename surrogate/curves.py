@@ -106,6 +106,9 @@ def from_campaign(ds) -> CurveSet:
         for prot in json.loads(ds.attrs["protocols"]):
             tag = f"{case}_{prot}"
             prots[tag] = (case, prot)
+            if f"phase_{tag}" not in ds:
+                raise InputError("campaign", f"{tag} has a history of its own in every sample (a history campaign); "
+                                             f"the fixed-protocol surrogate learns fixed protocols only")
             phase[tag] = ds[f"phase_{tag}"].values.astype(float)
             bps[tag] = ds[f"breakpoint_{tag}"].values.astype(int)
             good &= ds[f"status_{tag}"].values == "ok"
