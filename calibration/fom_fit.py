@@ -149,7 +149,7 @@ def calibrate(targets, free=("c0", "k_ref"), held=None, bounds=None, objective=o
         raise InputError("start_mesh", f"must be one of {', '.join(LEVELS)} or None, got {start_mesh!r}")
     with Workers(default_count() if workers is None else workers) as pool:
         runs = 0
-        if start_mesh is not None and start_mesh != mesh:
+        if start_mesh is not None and _cells(start_mesh) < _cells(mesh):      # a start only on a coarser mesh
             pre = models.FomModel(box, targets, space, mesh=start_mesh, progress=progress, solver=solver, workers=pool)
             first = _fit(pre, targets, objective, space, box, free, u0, passes, diff_step, max_nfev, t0,
                          tol=START_TOL)
@@ -242,3 +242,9 @@ def _finish(fit, fm, targets, objective, space, box, free, runs, t0, preds=None)
     log.info("FOM-in-the-loop calibration: objective %.4g, %d FOM runs, %.0f s", fit.objective, runs, secs)
     return FomCalibration(list(targets), space, fit, lap, est, preds, objective_mod.fit_quality(targets, preds),
                           runs, secs, curves=curves)
+
+
+def _cells(level: str) -> int:
+    """A mesh level's arc cells times ZP layers (its size, to order the levels)."""
+    n, n_pole, m = LEVELS[level]
+    return (n + n_pole) * m

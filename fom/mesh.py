@@ -32,11 +32,12 @@ from oomech.errors import InputError
 #: (arc cells on the equator half, arc cells on the pole half, ZP layers) of each level.
 #: "graded" keeps the default mesh's equator half and layers and halves the pole half:
 #: under compression and indentation the mesh error sits where the ZP bulges at the
-#: equator, not under the platens (docs/studies/2026-12-22-mesh-grading.md)
-LEVELS = {"coarse": (8, 8, 4), "default": (16, 16, 8), "fine": (32, 32, 16),
+#: equator, not under the platens (docs/studies/2026-12-22-mesh-grading.md). "xcoarse"
+#: (two ZP layers) is for tests of workflows on the FOM's own discrete answer, not for answers
+LEVELS = {"xcoarse": (4, 4, 2), "coarse": (8, 8, 4), "default": (16, 16, 8), "fine": (32, 32, 16),
           "graded": (16, 8, 8), "graded-fine": (32, 16, 16)}
 #: each level's refinement (every cell halved in both directions), for mesh-error estimates
-FINER = {"coarse": "default", "default": "fine", "graded": "graded-fine"}
+FINER = {"xcoarse": "coarse", "coarse": "default", "default": "fine", "graded": "graded-fine"}
 CASES = ("compression", "indentation")
 
 

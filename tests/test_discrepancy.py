@@ -176,13 +176,14 @@ def drawn_case(case_id):
 
 
 # CI's share of the drawn blind benchmark (benchmarks/discrepancy_drawn.py): one drawn
-# effect and one control, each about 3-5 min on 2 cores; one class each, so that
-# pytest-xdist's --dist=loadscope runs them on two workers.
+# effect and one control, data and workflow on the extra-coarse mesh (the naming is tested
+# on the FOM's own discrete answer, so on any mesh; the benchmark runs on the coarse one);
+# one class each, so that pytest-xdist's --dist=loadscope runs them on two workers.
 @pytest.mark.slow
 class TestDrawnControl:
     def test_a_drawn_control_is_answered_none_needed(self):
         bench, case = drawn_case("control-0")
-        row = bench.run_case(case, workers=1)
+        row = bench.run_case(case, workers=1, mesh="xcoarse")
         assert row["answer"] == "none needed", row["reason"]
         assert row["baseline"]["c0"] == pytest.approx(2.0e4, rel=0.03)
         assert all(c["p"] >= row["evidence"]["level_per_candidate"] for c in row["evidence"]["candidates"])
@@ -197,7 +198,7 @@ class TestDrawnEffect:
         the held-out force gap at least halved."""
         bench, case = drawn_case("ooplasm viscoelasticity-2")
         assert case["hidden"]["op_visc_time"] == pytest.approx(22.0, rel=0.01)
-        row = bench.run_case(case, workers=1)
+        row = bench.run_case(case, workers=1, mesh="xcoarse")
         assert row["answer"] == "ooplasm viscoelasticity", row["reason"]
         (alt,) = row["alternatives"]
         assert 11.0 < alt["shape"] < 44.0

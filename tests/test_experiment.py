@@ -14,7 +14,7 @@ EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "own_experiment"
 CI_PLAN = """
 specimens = "specimens.csv"
 free = ["c0"]
-mesh = "coarse"
+mesh = "xcoarse"
 max_nfev = 4
 discrepancy = false
 

@@ -14,7 +14,8 @@ def lab_file(tmp_path_factory):
 
     d = tmp_path_factory.mktemp("lab")
     (d / "lab.txt").write_text("0 0\n4 0.35\n12 0.35\n")      # a lab's own ramp and hold
-    spec = synth.SynthSpec(n_specimens=1, case="compression", protocol=str(d / "lab.txt"), mesh="coarse", seed=3,
+    # the extra-coarse mesh for data and fit alike: the test is of the route, not of the mesh
+    spec = synth.SynthSpec(n_specimens=1, case="compression", protocol=str(d / "lab.txt"), mesh="xcoarse", seed=3,
                            scatter=(), D_sd=0.0, t_zp_sd=0.0, force_noise_uN=0.1)
     meas, _ = synth.generate(spec, truth=Parameters({"c0": 2.2e4, "k_ref": 9.0e-13}))
     return io.write_netcdf(meas, d / "lab.nc")
@@ -35,9 +36,9 @@ def test_calibrate_without_a_surrogate_takes_the_fom_route_and_recovers_the_trut
     out = tmp_path / "cal"
     # force only: with the imaged ZP volumes too the k_ref interval (+-1.3 %) missed the truth
     # by 4 % (the FOM route has no time-discretisation part in its uncertainty yet); the
-    # coarse mesh the data were made on (the route's default is graded)
+    # mesh the data were made on (the route's default is graded)
     assert cli.main(["calibrate", str(lab_file), "--free", "c0,k_ref", "--quantities", "force",
-                     "--mesh", "coarse", "--out", str(out)]) == 0
+                     "--mesh", "xcoarse", "--out", str(out)]) == 0
     s = json.loads((out / "calibration.json").read_text())
     assert s["route"] == "FOM in the loop" and s["why"] == "no surrogate given"
     truth = {"c0": 2.2e4, "k_ref": 9.0e-13}

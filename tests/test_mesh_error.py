@@ -25,7 +25,8 @@ def test_the_next_level_and_the_finest_refused():
 @pytest.fixture(scope="module")
 def short_case(tmp_path_factory):
     """A short compression relaxation (ramp 1.5 s to 0.3, hold to 3 s) as a measurement,
-    the FOM on the coarse mesh over a (c0, k_ref) box."""
+    the FOM on the extra-coarse mesh over a (c0, k_ref) box (the mechanism, not the mesh, is
+    under test: the cheapest pair of levels)."""
     from oomech.calibration import models, targets
     from oomech.surrogate import curves
 
@@ -38,12 +39,12 @@ def short_case(tmp_path_factory):
     box = curves.InputBox(BOX_NAMES, np.array([1.0e4, 3.0e-13, 130.0, 12.0]),
                           np.array([4.0e4, 1.2e-12, 160.0, 17.0]), np.array([True, True, False, False]))
     space = models.ParameterSpace(box, ("c0", "k_ref"), {})
-    return tg, models.FomModel(box, [tg], space, mesh="coarse", imaging=False)
+    return tg, models.FomModel(box, [tg], space, mesh="xcoarse", imaging=False)
 
 
 def test_mesh_error_is_the_two_grid_difference_on_the_same_steps(short_case):
-    """The error is the coarse residuals minus those of the default mesh marched on the
-    coarse run's own steps (computed here by hand with simulate); the shift is the
+    """The error is the extra-coarse residuals minus those of the coarse mesh marched on the
+    extra-coarse run's own steps (computed here by hand with simulate); the shift is the
     weighted least-squares response to it; the model it was given is left as it was."""
     from oomech.calibration import numerical, objective
     from oomech.fom import mesh as mesh_mod, protocol
@@ -57,14 +58,14 @@ def test_mesh_error_is_the_two_grid_difference_on_the_same_steps(short_case):
     J = np.random.default_rng(0).normal(size=(n, 2))
     w = np.linspace(0.5, 1.5, n)
     res = numerical.mesh_discretisation(fm, ob, u, J, w)
-    assert (res.mesh, res.finer) == ("coarse", "default")
-    assert fm.mesh == "coarse" and fm.step_times == (None,) and fm.imaging is False and fm.runs == []
+    assert (res.mesh, res.finer) == ("xcoarse", "coarse")
+    assert fm.mesh == "xcoarse" and fm.step_times == (None,) and fm.imaging is False and fm.runs == []
 
     vals = {k: v for k, v in zip(BOX_NAMES, fm.space.rows(u[None, :], {"D": tg.D, "t_zp": tg.t_zp})[0])}
     geo = mesh_mod.Geometry(vals.pop("D"), vals.pop("t_zp"))
     prot = protocol.named(tg.protocol, tg.D)
-    coarse = simulate("compression", prot, Parameters(vals), mesh="coarse", geometry=geo)
-    fine = simulate("compression", prot, Parameters(vals), mesh="default", geometry=geo,
+    coarse = simulate("compression", prot, Parameters(vals), mesh="xcoarse", geometry=geo)
+    fine = simulate("compression", prot, Parameters(vals), mesh="coarse", geometry=geo,
                     step_times=coarse.step_time.values[1:])
     np.testing.assert_array_equal(fine.step_time.values, coarse.step_time.values)
 
@@ -76,14 +77,14 @@ def test_mesh_error_is_the_two_grid_difference_on_the_same_steps(short_case):
     e = resid(coarse) - resid(fine)
     np.testing.assert_allclose(res.error, e, rtol=1e-9, atol=1e-12)
     assert np.max(np.abs(e)) > 0.0
-    # the ZP volume moves by a visible amount between the two meshes (0.14 pp at 3 s)
+    # the ZP volume moves by a visible amount between the two meshes
     dv = 100.0 * abs(float(coarse.volume_zp_step[-1]) - float(fine.volume_zp_step[-1]))
     assert 0.03 < dv < 1.0, dv
     np.testing.assert_allclose(res.shift, numerical.linear_shift(J, w, e), rtol=1e-9, atol=1e-14)
     np.testing.assert_allclose(res.cov_u, np.outer(res.shift, res.shift))
     assert res.force_error_rms[tg.tag] > 0.0
     with pytest.raises(InputError, match="finer"):
-        numerical.mesh_discretisation(fm, ob, u, J, w, finer="coarse")
+        numerical.mesh_discretisation(fm, ob, u, J, w, finer="xcoarse")
 
 
 def _estimates(cov_num, cov_mesh):
