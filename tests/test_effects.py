@@ -21,9 +21,9 @@ def test_anisotropy_is_the_identity_at_ratio_one():
     from oomech.fom.simulate import simulate
     from oomech.fom import protocol
     p = protocol.Protocol("short", np.array([0.0, 2.0, 4.0]), np.array([0.0, 0.1, 0.1]))
-    a = simulate("compression", p, {"k_ratio": 1.0}, mesh="coarse")
-    b = simulate("compression", p, {"k_ratio": 1.0 + 1e-9}, mesh="coarse")
-    c = simulate("compression", p, {"k_ratio": 3.0}, mesh="coarse")
+    a = simulate("compression", p, {"k_ratio": 1.0}, mesh="xcoarse")
+    b = simulate("compression", p, {"k_ratio": 1.0 + 1e-9}, mesh="xcoarse")
+    c = simulate("compression", p, {"k_ratio": 3.0}, mesh="xcoarse")
     np.testing.assert_allclose(b.force.values, a.force.values, rtol=0, atol=1e-5 * a.force.values.max())
     assert np.max(np.abs(c.volume_zp.values - a.volume_zp.values)) > 1e-4     # it does act
 
@@ -51,14 +51,14 @@ def test_friction_dissipates_resists_expansion_and_vanishes_at_zero():
     from oomech.fom import protocol
     from oomech.fom.simulate import simulate
     p = protocol.Protocol("short", np.array([0.0, 3.0, 5.0]), np.array([0.0, 0.15, 0.15]))
-    free = simulate("compression", p, {"mu_f": 0.0}, mesh="coarse")
-    fric = simulate("compression", p, {"mu_f": 0.5}, mesh="coarse")
+    free = simulate("compression", p, {"mu_f": 0.0}, mesh="xcoarse")
+    fric = simulate("compression", p, {"mu_f": 0.5}, mesh="xcoarse")
     assert np.all(free.friction_work_step.values == 0.0)
     W = fric.friction_work_step.values
     assert W[-1] > 0 and np.all(np.diff(W) >= -1e-12)            # dissipation, never negative
     # friction restrains the lateral expansion under the plate: a stiffer response
     assert fric.force_step.values.max() > free.force_step.values.max()
-    ind = simulate("indentation", p, {"mu_f": 0.5}, mesh="coarse")
+    ind = simulate("indentation", p, {"mu_f": 0.5}, mesh="xcoarse")
     assert ind.attrs["status"] == "ok" and ind.friction_work_step.values[-1] > 0
 
 
@@ -126,15 +126,16 @@ def test_damage_softens_the_second_cycle_below_the_previous_maximum():
     from oomech.fom.simulate import simulate
     t = np.array([0.0, 2.0, 4.0, 6.0, 8.0])
     p = protocol.Protocol("two cycles", t, np.array([0.0, 0.15, 0.0, 0.15, 0.0]))
-    base = simulate("compression", p, {"nu": float("inf")}, mesh="coarse")
-    dam = simulate("compression", p, {"nu": float("inf"), "damage_max": 0.5, "damage_energy": 300.0}, mesh="coarse")
+    base = simulate("compression", p, {"nu": float("inf")}, mesh="xcoarse")
+    dam = simulate("compression", p, {"nu": float("inf"), "damage_max": 0.5, "damage_energy": 300.0}, mesh="xcoarse")
     def at(ds, time):
         return float(np.interp(time, ds.step_time.values, ds.force_step.values))
     # elastic without damage: both cycles alike; with damage the reloading is softer
-    # (measured: 1.20 % at the default steps, 1.22 % at ramp steps of delta 0.0025; the old
-    # default steps of delta 0.02 overstated it, 4.0 %)
+    # (measured on the coarse mesh: 1.20 % at the default steps, 1.22 % at ramp steps of
+    # delta 0.0025, the old default steps of delta 0.02 overstated it, 4.0 %; on the
+    # extra-coarse mesh run here 1.15 %)
     assert at(base, 5.0) == pytest.approx(at(base, 1.0), rel=1e-3)
     assert at(dam, 5.0) < (1.0 - 0.008) * at(dam, 1.0)
     assert at(dam, 2.0) < at(base, 2.0)              # softening in the first loading too
-    zero = simulate("compression", p, {"nu": float("inf"), "damage_max": 0.0}, mesh="coarse")
+    zero = simulate("compression", p, {"nu": float("inf"), "damage_max": 0.0}, mesh="xcoarse")
     np.testing.assert_allclose(zero.force.values, base.force.values, rtol=1e-12, atol=1e-12)

@@ -11,7 +11,7 @@ def test_synth_writes_a_measurement_without_the_truth(tmp_path):
     prot.write_text("0, 0\n3, 0.3\n5, 0.3\n")
     out, rec = tmp_path / "m.nc", tmp_path / "rec.json"
     assert main(["synth", "--n", "2", "--protocol", str(prot), "--set", "c0=20000", "--out", str(out),
-                 "--record", str(rec)]) == 0
+                 "--record", str(rec), "--mesh", "xcoarse"]) == 0
     with xr.open_dataset(out) as m:
         assert m.sizes["specimen"] == 2
         for name, v in m.variables.items():
@@ -32,7 +32,7 @@ def test_a_hidden_effect_changes_the_data_but_is_never_written(tmp_path):
     prot = tmp_path / "ramp.csv"
     prot.write_text("0, 0\n3, 0.3\n5, 0.3\n")
     plain, hid, rec = tmp_path / "plain.nc", tmp_path / "hidden.nc", tmp_path / "rec.json"
-    args = ["synth", "--n", "1", "--protocol", str(prot), "--noise", "0", "--seed", "3"]
+    args = ["synth", "--n", "1", "--protocol", str(prot), "--noise", "0", "--seed", "3", "--mesh", "xcoarse"]
     assert main(args + ["--out", str(plain)]) == 0
     assert main(args + ["--out", str(hid), "--hidden", "mu_f=0.5", "--record", str(rec)]) == 0
     with xr.open_dataset(plain) as a, xr.open_dataset(hid) as b:
@@ -52,7 +52,7 @@ def test_synth_takes_the_fom_solver_table_into_the_record_only(tmp_path, capsys)
     prot = tmp_path / "ramp.csv"
     prot.write_text("0, 0\n3, 0.3\n5, 0.3\n")
     plain, acc, rec = tmp_path / "plain.nc", tmp_path / "acc.nc", tmp_path / "rec.json"
-    args = ["synth", "--n", "1", "--protocol", str(prot), "--noise", "0", "--seed", "3"]
+    args = ["synth", "--n", "1", "--protocol", str(prot), "--noise", "0", "--seed", "3", "--mesh", "xcoarse"]
     assert main(args + ["--out", str(plain), "--substeps", "1", "--fibre-scheme", "lagged", "--fibre-stretch", "end",
                         "--force-tol", "0", "--volume-tol", "0"]) == 0
     assert main(args + ["--out", str(acc), "--substeps", "8", "--force-tol", "0.5", "--volume-tol", "5e-4",
@@ -83,21 +83,21 @@ def test_fom_model_measures_volumes_like_the_data(tmp_path):
 
     (tmp_path / "p.txt").write_text("0 0\n3 0.4\n6 0.4\n")
     spec = synth.SynthSpec(n_specimens=1, protocol=str(tmp_path / "p.txt"), scatter=(), D_sd=0.0, t_zp_sd=0.0,
-                           force_noise_uN=0.0, pixel_um=1.0)
+                           force_noise_uN=0.0, pixel_um=1.0, mesh="xcoarse")
     meas, _ = synth.generate(spec, truth=Parameters({"c0": 2.0e4}))
     t = targets.from_measurement(meas)
     assert t.pixel_um == 1.0
     box = InputBox(("c0",), np.array([1e4]), np.array([4e4]), np.array([True]))
     space = models.ParameterSpace(box, ("c0",), {})
     u = space.unit_of({"c0": 2.0e4})
-    imaged = models.FomModel(box, [t], space).predict(u[None, :])[0]
-    exact = models.FomModel(box, [t], space, imaging=False).predict(u[None, :])[0]
+    imaged = models.FomModel(box, [t], space, mesh="xcoarse").predict(u[None, :])[0]
+    exact = models.FomModel(box, [t], space, mesh="xcoarse", imaging=False).predict(u[None, :])[0]
     assert np.allclose(imaged["volume_zp"][0], t.volume_zp, rtol=0, atol=1e-12)
     assert np.allclose(imaged["force"][0], t.force, rtol=0, atol=1e-9)
     bias = np.max(np.abs(exact["volume_zp"][0] - t.volume_zp))
     assert bias > 1e-4           # the imaging error the exact volumes would leave in the fit
     # the FOM of a solver table: every run and every derived copy use it
-    fm = models.FomModel(box, [t], space, imaging=False, solver={"viscous_substeps": 2})
+    fm = models.FomModel(box, [t], space, mesh="xcoarse", imaging=False, solver={"viscous_substeps": 2})
     fm.predict(u[None, :])
     assert fm.runs[-1][2].attrs["viscous_substeps"] == 2
     assert fm.on_steps([None]).solver == fm.with_exact_volumes().solver == {"viscous_substeps": 2}
