@@ -1,0 +1,240 @@
+"""A surrogate of loading histories (issue 49, item 2; first slice): a recurrent network
+whose hidden state plays the part of the model's internal variables (fibre relaxation,
+fluid pressure), stepped along a history's output grid.
+
+At output point k of a history the input is the strain delta_k, its rate over the step,
+the step's length (log), the sample's inputs in the unit box and the load case; the
+output is the force and the ZP and OP volumes at that point, standardised. The network is
+a gated recurrent unit (``torch.nn.GRU``) and a linear read-out; an ensemble of members
+that differ in their seeded initial weights gives the spread.
+
+:class:`Sequences` holds the training histories (any grid per history); :func:`train`
+fits an ensemble with early stopping on a validation set; :class:`HistoryModel` predicts
+the curves of new histories on their own points, and saves to / loads from an ``.npz``
+of plain arrays (no code in a file is ever executed).
+"""
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time as _time
+
+import numpy as np
+
+from oomech import npzfile
+from oomech.errors import InputError
+
+log = logging.getLogger(__name__)
+
+FORMAT = "oomech-history-surrogate"
+FORMAT_VERSION = 1
+OUTPUTS = ("force", "volume_zp", "volume_op")
+#: strain rate (1/s) of unit input: 10 um/s on a 130 um specimen is about 0.077 /s
+RATE_SCALE = 0.08
+#: step lengths enter as log10(dt + DT_FLOOR) / 3 (the first point's dt is 0)
+DT_FLOOR = 1e-3
+
+
+@dataclasses.dataclass(frozen=True)
+class Sequences:
+    """Histories with their responses: per history the case index (into ``cases``), its
+    inputs in the unit box ``u`` (n_in,), and over its own output points the time (s),
+    strain delta and the outputs (L, 3): force (uN), V_ZP / V0, V_OP / V0."""
+    cases: tuple
+    case: np.ndarray
+    u: np.ndarray
+    time: tuple
+    delta: tuple
+    outputs: tuple
+
+    @property
+    def n(self) -> int:
+        return len(self.time)
+
+    def subset(self, idx) -> "Sequences":
+        idx = list(np.asarray(idx, int))
+        return Sequences(self.cases, self.case[idx], self.u[idx], tuple(self.time[i] for i in idx),
+                         tuple(self.delta[i] for i in idx), tuple(self.outputs[i] for i in idx))
+
+
+def features(time, delta, u, case: int, n_cases: int) -> np.ndarray:
+    """The network's input at every output point of one history, (L, 3 + n_in + n_cases)."""
+    t, d = np.asarray(time, float), np.asarray(delta, float)
+    dt = np.diff(t, prepend=t[0])
+    rate = np.divide(np.diff(d, prepend=d[0]), dt, out=np.zeros_like(d), where=dt > 0)
+    onehot = np.zeros((t.size, n_cases))
+    onehot[:, case] = 1.0
+    return np.column_stack([d, rate / RATE_SCALE, np.log10(dt + DT_FLOOR) / 3.0,
+                            np.broadcast_to(np.asarray(u, float), (t.size, len(u))), onehot])
+
+
+@dataclasses.dataclass(frozen=True)
+class HistoryConfig:
+    members: int = 3
+    hidden: int = 64
+    layers: int = 2
+    lr: float = 3e-3
+    lr_final: float = 1e-4
+    max_epochs: int = 400
+    patience: int = 60
+    batch: int = 32
+    seed: int = 0
+    threads: int | None = 1             # torch intra-op threads while training (None: torch's default)
+
+
+def _padded(seqs: Sequences, mean, sd):
+    """Padded inputs (n, Lmax, n_feat), standardised targets (n, Lmax, 3) and the mask."""
+    L = max(t.size for t in seqs.time)
+    X = np.zeros((seqs.n, L, 3 + seqs.u.shape[1] + len(seqs.cases)), np.float32)
+    Y = np.zeros((seqs.n, L, len(OUTPUTS)), np.float32)
+    M = np.zeros((seqs.n, L), bool)
+    for i in range(seqs.n):
+        n = seqs.time[i].size
+        X[i, :n] = features(seqs.time[i], seqs.delta[i], seqs.u[i], int(seqs.case[i]), len(seqs.cases))
+        Y[i, :n] = (np.asarray(seqs.outputs[i], float) - mean) / sd
+        M[i, :n] = True
+    return X, Y, M
+
+
+def _module(n_feat, cfg: HistoryConfig):
+    import torch
+
+    class Net(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.gru = torch.nn.GRU(n_feat, cfg.hidden, num_layers=cfg.layers, batch_first=True)
+            self.out = torch.nn.Linear(cfg.hidden, len(OUTPUTS))
+
+        def forward(self, x):
+            h, _ = self.gru(x)
+            return self.out(h)
+
+    return Net()
+
+
+@dataclasses.dataclass(frozen=True)
+class HistoryModel:
+    """A trained ensemble: its members' weights (name -> array, torch's parameter names),
+    the output scaling, the cases and the input box's names (the unit box is the caller's)."""
+    cases: tuple
+    names: tuple
+    config: HistoryConfig
+    mean: np.ndarray
+    sd: np.ndarray
+    members: tuple                    # per member: dict of arrays
+    meta: dict = dataclasses.field(default_factory=dict)
+
+    def _nets(self):
+        import torch
+
+        n_feat = 3 + len(self.names) + len(self.cases)
+        nets = []
+        for w in self.members:
+            net = _module(n_feat, self.config)
+            net.load_state_dict({k: torch.from_numpy(np.asarray(v, np.float32)) for k, v in w.items()})
+            net.eval()
+            nets.append(net)
+        return nets
+
+    def predict(self, seqs: Sequences, spread: bool = False):
+        """Outputs (L_i, 3) of every history of ``seqs`` (its outputs unused), the ensemble
+        mean; with ``spread``, also the members' standard deviation."""
+        import torch
+
+        if tuple(seqs.cases) != tuple(self.cases):
+            raise InputError("case", f"the model knows the cases {list(self.cases)}, got {list(seqs.cases)}")
+        X, _, M = _padded(dataclasses.replace(seqs, outputs=tuple(np.zeros((t.size, 3)) for t in seqs.time)),
+                          self.mean, self.sd)
+        with torch.no_grad():
+            outs = np.stack([net(torch.from_numpy(X)).numpy() for net in self._nets()]) * self.sd + self.mean
+        mu, sd = outs.mean(axis=0), outs.std(axis=0)
+        cut = [int(m.sum()) for m in M]
+        mean = [mu[i, :n] for i, n in enumerate(cut)]
+        return (mean, [sd[i, :n] for i, n in enumerate(cut)]) if spread else mean
+
+    def save(self, path):
+        arrays = {"mean": self.mean, "sd": self.sd}
+        for j, w in enumerate(self.members):
+            for k, v in w.items():
+                arrays[f"m{j}:{k}"] = np.asarray(v, np.float32)
+        header = {"format": FORMAT, "format_version": FORMAT_VERSION, "cases": list(self.cases),
+                  "names": list(self.names), "config": dataclasses.asdict(self.config), "members": len(self.members),
+                  "keys": sorted(self.members[0]), "meta": self.meta}
+        return npzfile.write(path, arrays, header)
+
+
+def load(path) -> HistoryModel:
+    """Read a history-surrogate file (plain arrays and a JSON header; refused by name when
+    foreign, truncated or incomplete)."""
+    arrays, h = npzfile.read(path, "model", FORMAT, FORMAT_VERSION, "history surrogate")
+    npzfile.check_header(h, {"cases": list, "names": list, "config": dict, "members": int, "keys": list, "meta": dict},
+                         path, "model")
+    want = ["mean", "sd"] + [f"m{j}:{k}" for j in range(h["members"]) for k in h["keys"]]
+    npzfile.require(arrays, want, path, "model")
+    fields = {f.name for f in dataclasses.fields(HistoryConfig)}
+    if set(h["config"]) != fields:
+        raise InputError("model", f"{path}: config keys {sorted(h['config'])}, expected {sorted(fields)}")
+    members = tuple({k: arrays[f"m{j}:{k}"] for k in h["keys"]} for j in range(h["members"]))
+    return HistoryModel(tuple(h["cases"]), tuple(h["names"]), HistoryConfig(**h["config"]), arrays["mean"],
+                        arrays["sd"], members, h["meta"])
+
+
+def train(seqs: Sequences, val: Sequences, names, config: HistoryConfig = HistoryConfig(), progress=None):
+    """An ensemble fitted to ``seqs`` (Adam, cosine learning rate, masked mean squared error
+    on the standardised outputs), each member stopped at its best validation loss on
+    ``val``. Returns (HistoryModel, per-member best validation loss)."""
+    import torch
+
+    if seqs.n == 0 or val.n == 0:
+        raise InputError("train", "needs training and validation histories")
+    allv = np.concatenate([np.asarray(o, float) for o in seqs.outputs])
+    mean, sd = allv.mean(axis=0), np.maximum(allv.std(axis=0), 1e-9)
+    X, Y, M = (torch.from_numpy(a) for a in _padded(seqs, mean, sd))
+    Xv, Yv, Mv = (torch.from_numpy(a) for a in _padded(val, mean, sd))
+    t0 = _time.perf_counter()
+    before = torch.get_num_threads()
+    if config.threads:                 # torch's intra-op threads (small recurrent steps: 1 is fastest)
+        torch.set_num_threads(config.threads)
+    try:
+        members, best_losses = _fit(X, Y, M, Xv, Yv, Mv, config, progress, t0)
+    finally:
+        torch.set_num_threads(before)
+    return HistoryModel(tuple(seqs.cases), tuple(names), config, mean, sd, tuple(members)), best_losses
+
+
+def _fit(X, Y, M, Xv, Yv, Mv, config, progress, t0):
+    import torch
+
+    members, best_losses = [], []
+    for j in range(config.members):
+        torch.manual_seed(config.seed + j)
+        net = _module(X.shape[2], config)
+        opt = torch.optim.Adam(net.parameters(), lr=config.lr)
+        sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, config.max_epochs, eta_min=config.lr_final)
+        gen = torch.Generator().manual_seed(config.seed + 1000 + j)
+        best, best_state, since = np.inf, None, 0
+        for epoch in range(config.max_epochs):
+            net.train()
+            for b in torch.randperm(X.shape[0], generator=gen).split(config.batch):
+                opt.zero_grad()
+                e = (net(X[b]) - Y[b])[M[b]]
+                loss = (e ** 2).mean()
+                loss.backward()
+                opt.step()
+            sched.step()
+            net.eval()
+            with torch.no_grad():
+                v = float(((net(Xv) - Yv)[Mv] ** 2).mean())
+            if v < best:
+                best, since = v, 0
+                best_state = {k: t.detach().clone().numpy() for k, t in net.state_dict().items()}
+            else:
+                since += 1
+                if since >= config.patience:
+                    break
+            if progress is not None:
+                progress(j, epoch, v, _time.perf_counter() - t0)
+        members.append(best_state)
+        best_losses.append(best)
+        log.info("history member %d: best validation loss %.4g after %d epochs", j, best, epoch + 1)
+    return members, best_losses
