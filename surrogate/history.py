@@ -57,6 +57,43 @@ class Sequences:
                          tuple(self.delta[i] for i in idx), tuple(self.outputs[i] for i in idx))
 
 
+def from_campaign(ds):
+    """(Sequences, InputBox) of a validated history campaign (each sample's history of
+    kind "history", :mod:`oomech.datasets.campaign`): one sequence per converged (sample,
+    case), in sample order within each case; the inputs in the spec's unit box."""
+    import json
+
+    from oomech.surrogate.curves import InputBox
+
+    spec = json.loads(ds.attrs["spec"])
+    vary = spec["vary"]
+    names = tuple(v["name"] for v in vary)
+    box = InputBox(names, np.array([v["low"] for v in vary], float), np.array([v["high"] for v in vary], float),
+                   np.array([v["scale"] == "log" for v in vary], bool))
+    X = np.stack([ds[f"param_{n}"].values.astype(float) for n in names], axis=1)
+    U = box.to_unit(X)
+    cases = tuple(json.loads(ds.attrs["cases"]))
+    prots = json.loads(ds.attrs["protocols"])
+    if prots != ["history"]:
+        raise InputError("campaign", f"a history surrogate learns a campaign of one history protocol, got {prots}")
+    case, u, ts, dl, outs, split = [], [], [], [], [], []
+    for c, name in enumerate(cases):
+        tag = f"{name}_history"
+        for i in range(ds.sizes["sample"]):
+            L = int(ds[f"length_{tag}"].values[i])
+            if str(ds[f"status_{tag}"].values[i]) != "ok" or L < 2:
+                continue
+            case.append(c)
+            u.append(U[i])
+            ts.append(ds[f"time_{tag}"].values[i, :L].astype(float))
+            dl.append(ds[f"delta_{tag}"].values[i, :L].astype(float))
+            outs.append(np.column_stack([ds[f"{q}_{tag}"].values[i, :L].astype(float) for q in OUTPUTS]))
+            split.append(str(ds.split.values[i]))
+    seqs = Sequences(cases, np.array(case, int), np.array(u, float).reshape(-1, len(names)), tuple(ts), tuple(dl),
+                     tuple(outs))
+    return seqs, box, np.array(split)
+
+
 def features(time, delta, u, case: int, n_cases: int) -> np.ndarray:
     """The network's input at every output point of one history, (L, 3 + n_in + n_cases)."""
     t, d = np.asarray(time, float), np.asarray(delta, float)

@@ -156,3 +156,20 @@ def test_each_sample_runs_its_own_history_and_the_file_keeps_it(history_campaign
     from oomech.surrogate import curves
     with pytest.raises(InputError, match="history campaign"):
         curves.from_campaign(ds)
+
+
+def test_the_history_surrogate_reads_the_campaign_as_sequences(history_campaign):
+    """One sequence per converged sample and case, on the sample's own points, inputs in the
+    spec's unit box ([-1, 1], c0 log-scaled), with the sample's split."""
+    from oomech.surrogate import history
+
+    s, ds = history_campaign
+    seqs, box, split = history.from_campaign(ds)
+    assert seqs.n == 3 and seqs.cases == ("compression",) and box.names == ("c0", "D")
+    for i in range(3):
+        L = int(ds["length_compression_history"].values[i])
+        assert seqs.time[i].size == L and seqs.outputs[i].shape == (L, 3)
+        np.testing.assert_allclose(seqs.outputs[i][:, 0], ds["force_compression_history"].values[i, :L], rtol=1e-6)
+        c0 = float(ds.param_c0.values[i])
+        assert seqs.u[i, 0] == pytest.approx(2.0 * np.log(c0 / 1.5e4) / np.log(2.0) - 1.0)      # [-1, 1]
+    assert list(split) == [str(x) for x in ds.split.values]
