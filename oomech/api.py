@@ -9,10 +9,11 @@ from __future__ import annotations
 from oomech.errors import InputError
 from oomech.fom.simulate import simulate as fom_simulate
 from oomech.rom import galerkin, modelfile, regression
+from oomech.surrogate import history
 from oomech.surrogate import modelfile as surrogate_file
 from oomech.surrogate.model import Surrogate
 
-MODELS = ("fom", "rom", "surrogate")
+MODELS = ("fom", "rom", "surrogate", "history")
 
 
 def simulate(case="compression", protocol="relaxation", params=None, model="fom", **options):
@@ -29,6 +30,13 @@ def simulate(case="compression", protocol="relaxation", params=None, model="fom"
         return regression.to_dataset(which, case, protocol, _values(params), **options)
     if model == "surrogate":
         return _surrogate(options.pop("surrogate", None), options).to_dataset(case, protocol, _values(params), **options)
+    if model == "history":
+        which = options.pop("history", None)
+        if which is None:
+            raise InputError("history", "model='history' needs history=PATH (a history-surrogate file) or a "
+                                        "loaded model")
+        m = which if isinstance(which, history.HistoryModel) else history.load(which)
+        return m.to_dataset(case, protocol, _values(params), **options)
     raise InputError("model", f"must be one of {', '.join(MODELS)}, got {model!r}")
 
 

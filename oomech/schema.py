@@ -48,8 +48,10 @@ MODEL_ATTRS = {
     "fom": FOM_ATTRS,
     "rom": FOM_ATTRS + ("rom_kind", "rom_modes", "rom_sampling", "rom_sampled", "dataset_hash"),
     "surrogate": ("dataset_hash", "members", "out_of_box", "mesh_level"),
+    "history": ("dataset_hash", "members"),
 }
-_MODEL_TITLES = {"fom": "full-order finite-element model", "rom": "POD reduced model", "surrogate": "neural surrogate"}
+_MODEL_TITLES = {"fom": "full-order finite-element model", "rom": "POD reduced model", "surrogate": "neural surrogate",
+                 "history": "recurrent surrogate of loading histories"}
 
 
 def variable(dims, data, units: str, long_name: str):

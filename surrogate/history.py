@@ -152,7 +152,10 @@ def _module(n_feat, cfg: HistoryConfig):
 @dataclasses.dataclass(frozen=True)
 class HistoryModel:
     """A trained ensemble: its members' weights (name -> array, torch's parameter names),
-    the output scaling, the cases and the input box's names (the unit box is the caller's)."""
+    the output scaling, the cases, the input box (``box``: names, low, high, log; the unit
+    coordinates the network takes), the history class it learned (``history_class``: the
+    fields of :class:`oomech.fom.histories.HistoryClass`) and the output grid's rule
+    (``grid``: :class:`oomech.datasets.grid.GridRule`'s fields)."""
     cases: tuple
     names: tuple
     config: HistoryConfig
@@ -160,6 +163,51 @@ class HistoryModel:
     sd: np.ndarray
     members: tuple                    # per member: dict of arrays
     meta: dict = dataclasses.field(default_factory=dict)
+    box: object = None                # surrogate.curves.InputBox
+    history_class: dict = dataclasses.field(default_factory=dict)
+    grid: dict = dataclasses.field(default_factory=dict)
+
+    def to_dataset(self, case, protocol, params=None, sample_rate: float = 10.0):
+        """The run Dataset (:mod:`oomech.schema`) of one specimen under ``protocol`` (a
+        Protocol, a named protocol or a two-column file), with the ensemble spread
+        ``<output>_std``. Refused, naming what is outside: a case the model does not know,
+        inputs outside its box, a history outside its class."""
+        from oomech import schema
+        from oomech.datasets import grid as grid_mod
+        from oomech.datasets import inputs
+        from oomech.fom import protocol as protocol_mod
+        from oomech.fom.histories import HistoryClass
+        from oomech.fom.mesh import Geometry
+
+        if case not in self.cases:
+            raise InputError("case", f"the history model knows {', '.join(self.cases)}, got {case!r}")
+        vals = dict(params or {})
+        unknown = sorted(set(vals) - set(self.names))
+        if unknown:
+            raise InputError("params", f"{unknown[0]!r} is not an input of the history model (inputs: "
+                                       f"{', '.join(self.names)})")
+        vals = inputs.defaults([n for n in self.names if n not in vals]) | vals
+        X = np.array([[float(vals[n]) for n in self.names]])
+        outside = self.box.outside(X)
+        if outside:
+            raise InputError("params", "outside the history model's box: " + "; ".join(outside))
+        geo = inputs.defaults(["D", "t_zp"]) | {k: vals[k] for k in ("D", "t_zp") if k in vals}
+        geometry = Geometry(geo["D"], geo["t_zp"])
+        prot = protocol if isinstance(protocol, protocol_mod.Protocol) else protocol_mod.named(protocol, geometry.D)
+        HistoryClass(**self.history_class).check(prot, geometry.D)
+        ts = grid_mod.times(prot, grid_mod.unit_nodes(prot, grid_mod.GridRule(**self.grid)))
+        seqs = Sequences(self.cases, np.array([self.cases.index(case)]), self.box.to_unit(X), (ts,), (prot(ts),),
+                         (np.zeros((ts.size, 3)),))
+        (mean,), (sd,) = self.predict(seqs, spread=True)
+        outputs = {q: mean[:, j] for j, q in enumerate(OUTPUTS)}
+        t = np.arange(int(np.floor(ts[-1] * sample_rate + 1e-9)) + 1) / sample_rate
+        spread = {f"{q}_std": schema.variable("time", np.interp(t, ts, sd[:, j]), schema.OUTPUTS[q][0],
+                                              f"ensemble spread of {q}")
+                  for j, q in enumerate(OUTPUTS)}
+        table = {k: v for k, v in vals.items() if k not in ("D", "t_zp")}
+        return schema.run_dataset("history", case, prot, geometry, table, ts, outputs, sample_rate=sample_rate,
+                                  time_variables=spread, attrs={"members": len(self.members),
+                                                                "dataset_hash": self.meta.get("dataset_hash", "")})
 
     def _nets(self):
         import torch
@@ -190,13 +238,15 @@ class HistoryModel:
         return (mean, [sd[i, :n] for i, n in enumerate(cut)]) if spread else mean
 
     def save(self, path):
-        arrays = {"mean": self.mean, "sd": self.sd}
+        arrays = {"mean": self.mean, "sd": self.sd, "box_low": self.box.low, "box_high": self.box.high,
+                  "box_log": self.box.log.astype(np.int8)}
         for j, w in enumerate(self.members):
             for k, v in w.items():
                 arrays[f"m{j}:{k}"] = np.asarray(v, np.float32)
         header = {"format": FORMAT, "format_version": FORMAT_VERSION, "cases": list(self.cases),
                   "names": list(self.names), "config": dataclasses.asdict(self.config), "members": len(self.members),
-                  "keys": sorted(self.members[0]), "meta": self.meta}
+                  "keys": sorted(self.members[0]), "meta": self.meta, "history_class": self.history_class,
+                  "grid": self.grid}
         return npzfile.write(path, arrays, header)
 
 
@@ -204,22 +254,29 @@ def load(path) -> HistoryModel:
     """Read a history-surrogate file (plain arrays and a JSON header; refused by name when
     foreign, truncated or incomplete)."""
     arrays, h = npzfile.read(path, "model", FORMAT, FORMAT_VERSION, "history surrogate")
-    npzfile.check_header(h, {"cases": list, "names": list, "config": dict, "members": int, "keys": list, "meta": dict},
-                         path, "model")
-    want = ["mean", "sd"] + [f"m{j}:{k}" for j in range(h["members"]) for k in h["keys"]]
+    npzfile.check_header(h, {"cases": list, "names": list, "config": dict, "members": int, "keys": list, "meta": dict,
+                             "history_class": dict, "grid": dict}, path, "model")
+    want = ["mean", "sd", "box_low", "box_high", "box_log"]
+    want += [f"m{j}:{k}" for j in range(h["members"]) for k in h["keys"]]
     npzfile.require(arrays, want, path, "model")
     fields = {f.name for f in dataclasses.fields(HistoryConfig)}
     if set(h["config"]) != fields:
         raise InputError("model", f"{path}: config keys {sorted(h['config'])}, expected {sorted(fields)}")
     members = tuple({k: arrays[f"m{j}:{k}"] for k in h["keys"]} for j in range(h["members"]))
+    from oomech.surrogate.curves import InputBox
+
+    box = InputBox(tuple(h["names"]), arrays["box_low"], arrays["box_high"], arrays["box_log"].astype(bool))
     return HistoryModel(tuple(h["cases"]), tuple(h["names"]), HistoryConfig(**h["config"]), arrays["mean"],
-                        arrays["sd"], members, h["meta"])
+                        arrays["sd"], members, h["meta"], box, h["history_class"], h["grid"])
 
 
-def train(seqs: Sequences, val: Sequences, names, config: HistoryConfig = HistoryConfig(), progress=None):
+def train(seqs: Sequences, val: Sequences, box, config: HistoryConfig = HistoryConfig(), progress=None,
+          history_class: dict | None = None, grid: dict | None = None, meta: dict | None = None):
     """An ensemble fitted to ``seqs`` (Adam, cosine learning rate, masked mean squared error
     on the standardised outputs), each member stopped at its best validation loss on
-    ``val``. Returns (HistoryModel, per-member best validation loss)."""
+    ``val``. ``box``: the InputBox of the sequences' unit inputs; ``history_class`` and
+    ``grid``: the class and output-grid rule the model will answer for (default: the
+    campaign defaults). Returns (HistoryModel, per-member best validation loss)."""
     import torch
 
     if seqs.n == 0 or val.n == 0:
@@ -236,7 +293,13 @@ def train(seqs: Sequences, val: Sequences, names, config: HistoryConfig = Histor
         members, best_losses = _fit(X, Y, M, Xv, Yv, Mv, config, progress, t0)
     finally:
         torch.set_num_threads(before)
-    return HistoryModel(tuple(seqs.cases), tuple(names), config, mean, sd, tuple(members)), best_losses
+    from oomech.datasets.grid import GridRule
+    from oomech.fom.histories import HistoryClass
+
+    hc = dataclasses.asdict(HistoryClass(**(history_class or {})))
+    gr = dataclasses.asdict(GridRule(**(grid or {})))
+    return HistoryModel(tuple(seqs.cases), tuple(box.names), config, mean, sd, tuple(members), dict(meta or {}), box,
+                        hc, gr), best_losses
 
 
 def _fit(X, Y, M, Xv, Yv, Mv, config, progress, t0):

@@ -1,6 +1,8 @@
 """The history surrogate's learning machinery (issue 49, item 2, first slice) on an analytic
 stand-in: the hereditary toy response of conftest (a permeability-controlled relaxation
 time, a stiffness from c0 and D) over random histories of a small class."""
+import dataclasses
+
 import numpy as np
 import pytest
 from conftest import toy_response
@@ -9,19 +11,22 @@ from oomech.datasets import grid
 from oomech.errors import InputError
 from oomech.fom.histories import HistoryClass
 from oomech.surrogate import history as H
+from oomech.surrogate.curves import InputBox
 
 CLASS = HistoryClass(ramps_max=3, rate_min=5.0, rate_max=40.0, hold_max=20.0, delta_max=0.4, duration_max=60.0,
                      min_change=0.05, D_max=150.0)
 RULE = grid.GridRule(rate=1.0, min_points=8, hold_points=8, hold_first=0.2)
 NAMES = ("c0", "k_ref", "D")
+BOX = InputBox(NAMES, np.array([1e4, 3e-13, 130.0]), np.array([4e4, 1.2e-12, 150.0]), np.array([True, True, False]))
 
 
 def toy_histories(n, seed) -> H.Sequences:
-    """n histories of CLASS at inputs uniform in the unit box (c0 1e4-4e4 Pa and k_ref
+    """n histories of CLASS at inputs uniform in BOX (c0 1e4-4e4 Pa and k_ref
     3e-13-1.2e-12 m^4/(N s) log-scaled, D 130-150 um), on their protocol-aligned grids."""
     rng = np.random.default_rng(seed)
-    u = rng.random((n, 3))
-    c0, k, D = 1e4 * 4 ** u[:, 0], 3e-13 * 4 ** u[:, 1], 130 + 20 * u[:, 2]
+    v = rng.random((n, 3))
+    c0, k, D = 1e4 * 4 ** v[:, 0], 3e-13 * 4 ** v[:, 1], 130 + 20 * v[:, 2]
+    u = BOX.to_unit(np.column_stack([c0, k, D]))
     ts, ds, outs = [], [], []
     for i in range(n):
         p = CLASS.draw(np.random.default_rng([seed, i]), D[i])
@@ -36,17 +41,17 @@ def toy_histories(n, seed) -> H.Sequences:
 @pytest.fixture(scope="module")
 def trained():
     cfg = H.HistoryConfig(members=1, hidden=48, max_epochs=200, patience=50)
-    model, best = H.train(toy_histories(120, 1), toy_histories(20, 2), NAMES, cfg)
+    model, best = H.train(toy_histories(120, 1), toy_histories(20, 2), BOX, cfg,
+                          history_class=dataclasses.asdict(CLASS), grid=dataclasses.asdict(RULE))
     return model, best
 
 
 def test_the_recurrent_model_learns_a_hereditary_response_over_unseen_histories(trained):
     """Held-out histories (other draws, other inputs): median force NRMSE below 5 % of each
-    curve's peak with 120 training histories (measured 3.1 %; 200 histories and 300 epochs
-    of a 64-wide network: 1.3 %), and the relaxation over each hold of at least 5 s (its
-    force drop, which only the history explains: the strain is constant, so a model blind
-    to the history is 100 % off) within 40 % of the true drop in the median (measured 23 %
-    over 12 holds)."""
+    curve's peak with 120 training histories (measured 2.9 %), and the relaxation over each
+    hold of at least 5 s (its force drop, which only the history explains: the strain is
+    constant, so a model blind to the history is 100 % off) within 40 % of the true drop in
+    the median (measured 20 % over 12 holds)."""
     model, _ = trained
     te = toy_histories(20, 3)
     pred = model.predict(te)
@@ -56,7 +61,8 @@ def test_the_recurrent_model_learns_a_hereditary_response_over_unseen_histories(
     drops = []
     for i in range(te.n):
         t, d = te.time[i], te.delta[i]
-        for a, b, moving in CLASS.draw(np.random.default_rng([3, i]), 130 + 20 * te.u[i, 2]).segments():
+        D = float(BOX.from_unit(te.u[i:i + 1])[0, 2])
+        for a, b, moving in CLASS.draw(np.random.default_rng([3, i]), D).segments():
             ia, ib = np.searchsorted(t, [a, b])
             if not moving and b - a >= 5.0 and d[ia] > 0.05:
                 true = te.outputs[i][ia, 0] - te.outputs[i][ib, 0]
@@ -82,8 +88,48 @@ def test_a_model_file_round_trips_and_refuses_what_it_cannot_read(trained, tmp_p
 
 def test_an_ensemble_gives_a_spread():
     cfg = H.HistoryConfig(members=2, hidden=8, max_epochs=3, patience=3)
-    model, best = H.train(toy_histories(8, 1), toy_histories(4, 2), NAMES, cfg)
+    model, best = H.train(toy_histories(8, 1), toy_histories(4, 2), BOX, cfg)
     assert len(model.members) == 2 and len(best) == 2
     mean, sd = model.predict(toy_histories(3, 3), spread=True)
     assert all(np.all(s >= 0) for s in sd) and any(np.any(s > 0) for s in sd)
     assert all(m.shape == s.shape for m, s in zip(mean, sd))
+
+
+def test_one_history_answers_in_the_run_schema_and_outside_ones_are_refused(trained):
+    """``simulate(..., model="history")``: a history of the class at inputs in the box gives
+    the common run Dataset (units on every variable, the spread beside each output, the
+    force at the model's points equal to predict()'s); a case, an input or a history outside
+    what the model learned is refused naming it."""
+    from oomech.api import simulate
+    from oomech.fom import protocol
+
+    model, _ = trained
+    p = protocol.Protocol("lab", np.array([0.0, 4.0, 14.0, 16.0]), np.array([0.0, 0.2, 0.2, 0.3]))
+    ds = simulate("compression", p, {"c0": 2.0e4, "k_ref": 6e-13, "D": 140.0}, model="history", history=model)
+    assert ds.attrs["model"] == "history" and ds.attrs["D_um"] == 140.0 and ds.attrs["param_c0"] == 2.0e4
+    assert all("units" in ds[v].attrs for v in ds.variables) and "force_std" in ds
+    u = BOX.to_unit(np.array([[2.0e4, 6e-13, 140.0]]))
+    ts = ds.step_time.values
+    one = H.Sequences(("compression",), np.zeros(1, int), u, (ts,), (p(ts),), (np.zeros((ts.size, 3)),))
+    (ref,) = model.predict(one)
+    np.testing.assert_allclose(ds.force_step.values, ref[:, 0], rtol=1e-6)
+    # the common schema: the FOM's core variables and attributes, only the history model's own beside them
+    from oomech import schema
+    from oomech.fom.mesh import Geometry
+    fom = simulate("compression", p, {"c0": 2.0e4, "k_ref": 6e-13}, model="fom", mesh="xcoarse",
+                   geometry=Geometry(140.0, 14.43))
+    for v in schema.CORE_VARIABLES:
+        assert ds[v].attrs == fom[v].attrs, v
+    params = {k for k in ds.attrs if k.startswith("param_")}
+    assert params == {k for k in fom.attrs if k.startswith("param_")}
+    assert set(ds.attrs) - set(schema.CORE_ATTRS) - params <= set(schema.MODEL_ATTRS["history"])
+    assert schema.params_of(ds) == schema.params_of(fom)
+    with pytest.raises(InputError, match="case"):
+        simulate("indentation", p, {}, model="history", history=model)
+    with pytest.raises(InputError, match="c0"):
+        simulate("compression", p, {"c0": 1.0e5}, model="history", history=model)
+    with pytest.raises(InputError, match="outside the history class: ramps at 0.7"):
+        simulate("compression", protocol.Protocol("slow", np.array([0.0, 20.0]), np.array([0.0, 0.1])), {"D": 140.0},
+                 model="history", history=model)
+    with pytest.raises(InputError, match="nu"):
+        simulate("compression", p, {"nu": 1e6}, model="history", history=model)
