@@ -250,6 +250,18 @@ class HistoryModel:
         return npzfile.write(path, arrays, header)
 
 
+def is_history_file(path) -> bool:
+    """Whether ``path`` is a history-surrogate file (its header's format), without loading it."""
+    import json
+    import zipfile
+
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return "header" in z.files and json.loads(str(z["header"])).get("format") == FORMAT
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError, AttributeError):
+        return False
+
+
 def load(path) -> HistoryModel:
     """Read a history-surrogate file (plain arrays and a JSON header; refused by name when
     foreign, truncated or incomplete)."""
@@ -338,3 +350,41 @@ def _fit(X, Y, M, Xv, Yv, Mv, config, progress, t0):
         best_losses.append(best)
         log.info("history member %d: best validation loss %.4g after %d epochs", j, best, epoch + 1)
     return members, best_losses
+
+
+def metrics(model: HistoryModel, seqs: Sequences) -> dict:
+    """Errors of ``model`` on ``seqs`` (their outputs the reference): force NRMSE per history
+    (RMS error over the curve's peak |F|; median and max), force max error (% of the peak)
+    and the largest V_ZP error (pp); None where ``seqs`` is empty."""
+    if seqs.n == 0:
+        return None
+    pred = model.predict(seqs)
+    peak = [max(float(np.max(np.abs(o[:, 0]))), 1e-12) for o in seqs.outputs]
+    nr = [float(np.sqrt(np.mean((p[:, 0] - o[:, 0]) ** 2))) / f for p, o, f in zip(pred, seqs.outputs, peak)]
+    fmax = [float(np.max(np.abs(p[:, 0] - o[:, 0]))) / f for p, o, f in zip(pred, seqs.outputs, peak)]
+    vz = [float(np.max(np.abs(p[:, 1] - o[:, 1]))) for p, o in zip(pred, seqs.outputs)]
+    return {"histories": seqs.n, "force_nrmse_median": float(np.median(nr)), "force_nrmse_max": float(np.max(nr)),
+            "force_max_error": float(np.max(fmax)), "volume_zp_max_error_pp": 100.0 * float(np.max(vz))}
+
+
+def train_campaign(ds, config: HistoryConfig = HistoryConfig(), progress=None):
+    """A history model trained on a history campaign's training split, stopped on its
+    validation split, answering for the campaign's history class and output grid. Returns
+    (HistoryModel, metrics on the validation and test splits)."""
+    import json
+
+    spec = json.loads(ds.attrs["spec"])
+    seqs, box, split = from_campaign(ds)
+    (prot,) = spec["protocols"]
+    history_class = {k: v for k, v in prot["options"] if k != "seed"}
+    grid = {"rate": spec["output_rate"], "min_points": spec["min_points"], "hold_points": spec["hold_points"],
+            "hold_first": spec["hold_first"]}
+    parts = {k: seqs.subset(np.nonzero(split == k)[0]) for k in ("train", "validation", "test")}
+    for k in ("train", "validation"):
+        if parts[k].n == 0:
+            raise InputError("campaign", f"no converged {k} histories to train on")
+    meta = {"dataset_hash": str(ds.attrs.get("spec_hash", "")), "fom_revision": int(ds.attrs.get("fom_revision", 1)),
+            "solver": dict(spec.get("solver", [])), "mesh": spec.get("mesh"), "n_train": parts["train"].n}
+    model, best = train(parts["train"], parts["validation"], box, config, progress, history_class, grid, meta)
+    return model, {"validation": metrics(model, parts["validation"]), "test": metrics(model, parts["test"]),
+                   "n_train": parts["train"].n, "best_validation_loss": best}

@@ -78,14 +78,15 @@ def test_bad_class_options_are_refused_by_key(tmp_path):
 HISTORY_SPEC = """
 [campaign]
 name = "histories"
-samples = 3
+samples = 6
 seed = 11
-mesh = "coarse"
+mesh = "xcoarse"
 cases = ["compression"]
 protocols = []
 output_rate = 2.0
 min_points = 4
 hold_points = 4
+split = [0.5, 0.25, 0.25]
 
 [[protocol]]
 kind = "history"
@@ -134,7 +135,7 @@ def test_each_sample_runs_its_own_history_and_the_file_keeps_it(history_campaign
     and the fixed-protocol surrogate refuses the file by name."""
     s, ds = history_campaign
     tag = "compression_history"
-    assert list(ds[f"status_{tag}"].values) == ["ok"] * 3
+    assert list(ds[f"status_{tag}"].values) == ["ok"] * 6
     (ps,) = s.protocols
     shapes = set()
     for i in range(3):
@@ -165,7 +166,7 @@ def test_the_history_surrogate_reads_the_campaign_as_sequences(history_campaign)
 
     s, ds = history_campaign
     seqs, box, split = history.from_campaign(ds)
-    assert seqs.n == 3 and seqs.cases == ("compression",) and box.names == ("c0", "D")
+    assert seqs.n == 6 and seqs.cases == ("compression",) and box.names == ("c0", "D")
     for i in range(3):
         L = int(ds["length_compression_history"].values[i])
         assert seqs.time[i].size == L and seqs.outputs[i].shape == (L, 3)
@@ -173,3 +174,28 @@ def test_the_history_surrogate_reads_the_campaign_as_sequences(history_campaign)
         c0 = float(ds.param_c0.values[i])
         assert seqs.u[i, 0] == pytest.approx(2.0 * np.log(c0 / 1.5e4) / np.log(2.0) - 1.0)      # [-1, 1]
     assert list(split) == [str(x) for x in ds.split.values]
+
+
+def test_the_history_model_trains_and_predicts_from_the_command_line(history_campaign, tmp_path, capsys):
+    """``oomech surrogate train --history`` on the campaign, ``oomech surrogate predict
+    --protocol FILE`` of a history in its class; one outside it is refused (exit 2) naming
+    the breach, with nothing written."""
+    from oomech.cli import main
+
+    s, ds = history_campaign
+    path = tmp_path / "c.nc"
+    ds.to_netcdf(path)
+    model = tmp_path / "h.npz"
+    assert main(["surrogate", "train", str(path), "--history", "--members", "1", "--epochs", "5", "--hidden", "8",
+                 "--out", str(model), "--metrics", str(tmp_path / "m.json")]) == 0
+    n_train = int((ds.split.values == "train").sum())
+    assert f"trained 1 members on {n_train} histories" in capsys.readouterr().out
+    (tmp_path / "in.txt").write_text("0 0\n0.5 0.2\n1.5 0.2\n")          # 57 um/s at D = 142.71 um, a 1 s hold
+    out = tmp_path / "pred.nc"
+    assert main(["surrogate", "predict", str(model), "--protocol", str(tmp_path / "in.txt"), "--set", "c0=2e4",
+                 "--out", str(out)]) == 0
+    assert out.is_file()
+    (tmp_path / "slow.txt").write_text("0 0\n5 0.2\n")
+    assert main(["surrogate", "predict", str(model), "--protocol", str(tmp_path / "slow.txt"),
+                 "--out", str(tmp_path / "no.nc")]) == 2
+    assert "ramps at 5.708 um/s" in capsys.readouterr().err and not (tmp_path / "no.nc").exists()

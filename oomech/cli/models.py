@@ -14,6 +14,8 @@ log = logging.getLogger("oomech")
 
 
 def cmd_surrogate_train(args) -> int:
+    if args.history:
+        return _train_history(args)
     import json
 
     import numpy as np
@@ -79,13 +81,43 @@ def cmd_surrogate_train(args) -> int:
     return 0
 
 
+def _train_history(args) -> int:
+    from oomech import io
+    from oomech.datasets import store
+    from oomech.errors import InputError
+    from oomech.surrogate import history
+
+    out = Path(args.out)
+    if out.suffix != ".npz":
+        raise InputError("--out", f"the model file must end in .npz, got {out.name!r}")
+    hidden = 64 if args.hidden is None else args.hidden
+    if not str(hidden).isdigit() or not 1 <= int(hidden) <= 4096:
+        raise InputError("--hidden", f"one width in [1, 4096] for the history model, got {args.hidden!r}")
+    cfg = history.HistoryConfig(members=args.members, hidden=int(hidden), max_epochs=args.epochs, seed=args.seed,
+                                lr=args.lr)
+    model, m = history.train_campaign(store.open_campaign(args.dataset), cfg)
+    model.save(out)
+    print(f"trained {cfg.members} members on {m['n_train']} histories")
+    for split in ("validation", "test"):
+        r = m[split]
+        if r:
+            print(f"  {split}: force NRMSE median {100 * r['force_nrmse_median']:.3f} % (max "
+                  f"{100 * r['force_nrmse_max']:.3f} %), ZP volume max error {r['volume_zp_max_error_pp']:.3f} pp")
+    print(f"wrote {out}")
+    if args.metrics:
+        io.write_json(m, args.metrics)
+    return 0
+
+
 def cmd_surrogate_predict(args) -> int:
     import numpy as np
 
     from oomech import io
     from oomech.errors import InputError
-    from oomech.surrogate import modelfile
+    from oomech.surrogate import history, modelfile
 
+    if history.is_history_file(args.model):
+        return _predict_history(args)
     model = modelfile.load(args.model).with_out_of_box(args.out_of_box)
     values = float_assignments(args.set, "--set")
     tags = [model.tag_for(args.case, args.protocol)] if args.protocol else model.tags
@@ -102,6 +134,22 @@ def cmd_surrogate_predict(args) -> int:
                 raise InputError("--out", "writes one case/protocol; give --case and --protocol")
             io.write_netcdf(ds, args.out)
             print(f"wrote {args.out}")
+    return 0
+
+
+def _predict_history(args) -> int:
+    from oomech import io
+    from oomech.errors import InputError
+    from oomech.surrogate import history
+
+    if not args.protocol:
+        raise InputError("--protocol", "a history model predicts one history: give --protocol FILE or a name")
+    ds = history.load(args.model).to_dataset(args.case, args.protocol, float_assignments(args.set, "--set"))
+    print(f"{args.case} {ds.attrs['protocol']}: peak force {ds.force_step.values.max():.4g} uN, final force "
+          f"{ds.force_step.values[-1]:.4g} uN, ZP V/V0 at end {ds.volume_zp_step.values[-1]:.4f}")
+    if args.out:
+        io.write_netcdf(ds, args.out)
+        print(f"wrote {args.out}")
     return 0
 
 
@@ -218,12 +266,16 @@ def add_parsers(sub) -> None:
     s.add_argument("--train-size", dest="train_size", type=int, default=None, help="use the first N training samples")
     s.add_argument("--metrics", default=None, help="also write the model's metadata and metrics as JSON")
     s.add_argument("--quiet", action="store_true")
+    s.add_argument("--history", action="store_true",
+                   help="train the recurrent history model on a history campaign ([[protocol]] kind = 'history'); "
+                        "--hidden is then one width (default 64)")
     s.set_defaults(func=cmd_surrogate_train)
     s = ssub.add_parser("predict", help="curves for one parameter set, with ensemble spread")
     s.add_argument("model")
     s.add_argument("--set", action="append", metavar="NAME=VALUE", help="an input (SI; D and t_zp in um)")
     s.add_argument("--case", choices=["compression", "indentation"], default="compression")
-    s.add_argument("--protocol", default=None, help="one protocol label (default: all, summary only)")
+    s.add_argument("--protocol", default=None, help="one protocol label (default: all, summary only); for a history "
+                                                     "model a protocol file (time s, delta) or name")
     s.add_argument("--out-of-box", dest="out_of_box", choices=["refuse", "flag"], default="refuse")
     s.add_argument("--out", default=None, help="netCDF of the prediction (one case/protocol)")
     s.set_defaults(func=cmd_surrogate_predict)
