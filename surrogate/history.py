@@ -16,13 +16,21 @@ of plain arrays (no code in a file is ever executed).
 from __future__ import annotations
 
 import dataclasses
+import json
 import logging
 import time as _time
+import zipfile
 
 import numpy as np
 
-from oomech import npzfile
+from oomech import npzfile, schema
+from oomech.datasets import grid as grid_mod
+from oomech.datasets import inputs
 from oomech.errors import InputError
+from oomech.fom import protocol as protocol_mod
+from oomech.fom.histories import HistoryClass
+from oomech.fom.mesh import Geometry
+from oomech.surrogate.curves import InputBox
 
 log = logging.getLogger(__name__)
 
@@ -61,10 +69,6 @@ def from_campaign(ds):
     """(Sequences, InputBox) of a validated history campaign (each sample's history of
     kind "history", :mod:`oomech.datasets.campaign`): one sequence per converged (sample,
     case), in sample order within each case; the inputs in the spec's unit box."""
-    import json
-
-    from oomech.surrogate.curves import InputBox
-
     spec = json.loads(ds.attrs["spec"])
     vary = spec["vary"]
     names = tuple(v["name"] for v in vary)
@@ -172,13 +176,6 @@ class HistoryModel:
         Protocol, a named protocol or a two-column file), with the ensemble spread
         ``<output>_std``. Refused, naming what is outside: a case the model does not know,
         inputs outside its box, a history outside its class."""
-        from oomech import schema
-        from oomech.datasets import grid as grid_mod
-        from oomech.datasets import inputs
-        from oomech.fom import protocol as protocol_mod
-        from oomech.fom.histories import HistoryClass
-        from oomech.fom.mesh import Geometry
-
         if case not in self.cases:
             raise InputError("case", f"the history model knows {', '.join(self.cases)}, got {case!r}")
         vals = dict(params or {})
@@ -252,9 +249,6 @@ class HistoryModel:
 
 def is_history_file(path) -> bool:
     """Whether ``path`` is a history-surrogate file (its header's format), without loading it."""
-    import json
-    import zipfile
-
     try:
         with np.load(path, allow_pickle=False) as z:
             return "header" in z.files and json.loads(str(z["header"])).get("format") == FORMAT
@@ -275,8 +269,6 @@ def load(path) -> HistoryModel:
     if set(h["config"]) != fields:
         raise InputError("model", f"{path}: config keys {sorted(h['config'])}, expected {sorted(fields)}")
     members = tuple({k: arrays[f"m{j}:{k}"] for k in h["keys"]} for j in range(h["members"]))
-    from oomech.surrogate.curves import InputBox
-
     box = InputBox(tuple(h["names"]), arrays["box_low"], arrays["box_high"], arrays["box_log"].astype(bool))
     return HistoryModel(tuple(h["cases"]), tuple(h["names"]), HistoryConfig(**h["config"]), arrays["mean"],
                         arrays["sd"], members, h["meta"], box, h["history_class"], h["grid"])
@@ -305,11 +297,8 @@ def train(seqs: Sequences, val: Sequences, box, config: HistoryConfig = HistoryC
         members, best_losses = _fit(X, Y, M, Xv, Yv, Mv, config, progress, t0)
     finally:
         torch.set_num_threads(before)
-    from oomech.datasets.grid import GridRule
-    from oomech.fom.histories import HistoryClass
-
     hc = dataclasses.asdict(HistoryClass(**(history_class or {})))
-    gr = dataclasses.asdict(GridRule(**(grid or {})))
+    gr = dataclasses.asdict(grid_mod.GridRule(**(grid or {})))
     return HistoryModel(tuple(seqs.cases), tuple(box.names), config, mean, sd, tuple(members), dict(meta or {}), box,
                         hc, gr), best_losses
 
@@ -371,8 +360,6 @@ def train_campaign(ds, config: HistoryConfig = HistoryConfig(), progress=None):
     """A history model trained on a history campaign's training split, stopped on its
     validation split, answering for the campaign's history class and output grid. Returns
     (HistoryModel, metrics on the validation and test splits)."""
-    import json
-
     spec = json.loads(ds.attrs["spec"])
     seqs, box, split = from_campaign(ds)
     (prot,) = spec["protocols"]
