@@ -69,10 +69,18 @@ class Candidate:
         return out
 
 
+#: nuisance factors on the stated specimen geometry (1: as stated), with the relative bound
+#: of their refit: a systematic error of the measured ZP thickness and diameter, which a
+#: baseline may absorb instead of reading it as missing physics (``Settings.free``)
+GEOMETRY_SCALES = {"t_zp_scale": 0.2, "D_scale": 0.06}
+
+
 def value_of(values: dict, name: str) -> float:
-    """values[name], or the parameter's default (SI) where it is not given."""
+    """values[name], or the parameter's default (SI; a geometry scale: 1) where it is not given."""
     if name in values:
         return float(values[name])
+    if name in GEOMETRY_SCALES:
+        return 1.0
     return float(Parameters()[name])
 
 

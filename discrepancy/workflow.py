@@ -22,7 +22,6 @@ from oomech.discrepancy import experiments, naming
 from oomech.discrepancy import localise as loc_mod
 from oomech.errors import InputError
 from oomech.fom import protocol as protocol_mod
-from oomech.fom.parameters import Parameters
 from oomech.workers import Workers
 
 log = logging.getLogger(__name__)
@@ -30,7 +29,9 @@ log = logging.getLogger(__name__)
 
 @dataclasses.dataclass(frozen=True)
 class Settings:
-    free: tuple = ("c0", "k_ref")           # baseline parameters refitted with each candidate
+    #: baseline parameters refitted with each candidate; may include the geometry scales of
+    #: candidates.GEOMETRY_SCALES (t_zp_scale, D_scale: the stated geometry's systematic error)
+    free: tuple = ("c0", "k_ref")
     mesh: str = "coarse"
     step: float = 0.05                       # log step of the baseline derivatives
     calibration: str | None = None           # tag of the calibration protocol (default: first)
@@ -82,6 +83,10 @@ def fom_run(t, values, mesh, imaging: bool = True, solver=None) -> dict:
     ``pixel_um``), the run's are measured the same way, so the imaging's systematic error
     is shared by model and data instead of read as an effect. ``solver``: the FOM's
     solver table (``simulate(..., solver=...)``)."""
+    values = dict(values)
+    scales = {k: float(values.pop(k)) for k in cand_mod.GEOMETRY_SCALES if k in values}
+    if scales:                 # nuisance factors on the stated geometry (candidates.GEOMETRY_SCALES)
+        t = dataclasses.replace(t, D=t.D * scales.get("D_scale", 1.0), t_zp=t.t_zp * scales.get("t_zp_scale", 1.0))
     ds, d = calibration_models.fom_run(values, t, mesh, imaging, dict(solver or {}), None)
     return {"force": d["force"], "volume_zp": d["volume_zp"], "status": ds.attrs["status"]}
 
@@ -163,8 +168,12 @@ def calibrate_baseline(targets, settings: Settings, fom: FOM, surrogate=None) ->
         res = workflow.run(surrogate, cal, verify="fom", mesh=settings.mesh, numerical=False,   # values only
                            solver=dict(settings.solver) or None)
         return dict(res.space.held) | res.values | base
-    p0 = Parameters(base)
-    v0 = np.array([p0[n] for n in settings.free], float)
+    v0 = np.array([cand_mod.value_of(base, n) for n in settings.free], float)
+    # log bounds: a factor e^1.5 for the parameters, the stated relative bound for geometry scales
+    hi = np.array([np.log1p(cand_mod.GEOMETRY_SCALES[n]) if n in cand_mod.GEOMETRY_SCALES else 1.5
+                   for n in settings.free])
+    lo = np.array([np.log1p(-cand_mod.GEOMETRY_SCALES[n]) if n in cand_mod.GEOMETRY_SCALES else -1.5
+                   for n in settings.free])
     ob = objective.Objective()
 
     def vals(x):                    # x = ln(value / start), within a factor e^1.5 of the start
@@ -184,7 +193,7 @@ def calibrate_baseline(targets, settings: Settings, fom: FOM, surrogate=None) ->
         out = fom.batch([(t, vals(x + h * e)) for e in np.eye(x.size) for t in cal])
         n = len(cal)
         return np.column_stack([(ob.residuals(cal, out[i * n:(i + 1) * n]) - f0) / h for i in range(x.size)])
-    sol = least_squares(res, np.zeros(v0.size), jac=jac, bounds=(-1.5, 1.5), x_scale=1.0,
+    sol = least_squares(res, np.zeros(v0.size), jac=jac, bounds=(lo, hi), x_scale=1.0,
                         max_nfev=max(2, settings.max_fom_fit // (v0.size + 1)), xtol=settings.fit_xtol,
                         ftol=settings.fit_ftol)
     return base | {n: float(v * np.exp(xi)) for n, v, xi in zip(settings.free, v0, sol.x)}

@@ -219,6 +219,25 @@ def test_fom_volumes_are_measured_like_the_image_data(short_protocols):
     assert np.max(np.abs(exact - t.volume_zp)) > 1e-5
 
 
+def test_a_geometry_scale_runs_the_fom_on_the_scaled_stated_geometry(short_protocols):
+    """t_zp_scale and D_scale (candidates.GEOMETRY_SCALES) are nuisance factors on the stated
+    geometry: a run with them is the run of the target with its D and t_zp scaled; absent,
+    they are 1."""
+    import dataclasses
+
+    from oomech.discrepancy import candidates, workflow
+    t = blind_data(short_protocols[:1], {})[0]
+    truth = {"c0": 2.0e4, "k_ref": 8e-13}
+    scaled = workflow.fom_run(t, truth | {"t_zp_scale": 1.1, "D_scale": 0.97}, "xcoarse", imaging=False,
+                              solver=BLIND_SOLVER)
+    moved = workflow.fom_run(dataclasses.replace(t, D=0.97 * t.D, t_zp=1.1 * t.t_zp), truth, "xcoarse",
+                             imaging=False, solver=BLIND_SOLVER)
+    plain = workflow.fom_run(t, truth, "xcoarse", imaging=False, solver=BLIND_SOLVER)
+    np.testing.assert_array_equal(scaled["force"], moved["force"])
+    assert np.max(np.abs(scaled["force"] - plain["force"])) > 0.01 * np.max(plain["force"])
+    assert candidates.value_of(truth, "t_zp_scale") == 1.0 and candidates.value_of(truth, "c0") == 2.0e4
+
+
 def test_anisotropy_candidate_keeps_the_through_thickness_conductivity():
     """Switched on, the candidate raises the in-plane conductivity (the FOM's k_ref) by
     1 / k_ratio and leaves the through-thickness one (k_ref k_ratio) at the baseline's;
