@@ -138,15 +138,16 @@ def column(answer: str) -> str:
     return "ambiguous" if answer.startswith("ambiguous") else answer
 
 
-def run_case(case: dict, workers: int = 2, mesh: str = "coarse") -> dict:
+def run_case(case: dict, workers: int = 2, mesh: str = "coarse", free=("c0", "k_ref")) -> dict:
     """One case: its data and the workflow's answer, both on ``mesh`` (the benchmark's
-    coarse mesh; CI's share runs on the extra-coarse one)."""
+    coarse mesh; CI's share runs on the extra-coarse one); ``free``: the baseline's
+    refitted parameters (workflow.Settings.free)."""
     from oomech.discrepancy import workflow
 
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="oomech-drawn-") as tmp:
         tg = data(case, Path(tmp), mesh=mesh)
-        res = workflow.run(tg, workflow.Settings(free=("c0", "k_ref"), workers=workers, solver=SOLVER, mesh=mesh))
+        res = workflow.run(tg, workflow.Settings(free=tuple(free), workers=workers, solver=SOLVER, mesh=mesh))
     held = [g for g in res.gap if g["held_out"] and g["quantity"] == "force"]
     b, a = sum(g["before"] for g in held), sum(g["after"] for g in held)
     return case | score(case, res.answer) | {
