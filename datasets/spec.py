@@ -299,11 +299,10 @@ def parse(data: dict, base_dir: Path | None = None) -> CampaignSpec:
     prots += [_protocol(p, f"protocol[{i}]") for i, p in enumerate(data.get("protocol", []))]
     if not prots:
         raise InputError("campaign.protocols", "at least one protocol is required")
-    if fields_samples_given := c.get("fields_samples", 0):
-        if any(p.kind == "history" for p in prots):
-            raise InputError("campaign.fields_samples", f"must be 0 with a history protocol (each sample's own "
-                                                        f"grid; field snapshots are for fixed protocols), got "
-                                                        f"{fields_samples_given!r}")
+    if c.get("fields_samples", 0) and any(p.per_sample for p in prots):
+        raise InputError("campaign.fields_samples", f"must be 0 with a history protocol (each sample's own grid; "
+                                                    f"field snapshots are for fixed protocols), got "
+                                                    f"{c['fields_samples']!r}")
     prots = [dataclasses.replace(p, options=tuple((k, seed if k == "seed" and v == -1 else v) for k, v in p.options))
              if p.kind == "history" else p for p in prots]
     labels = [p.label for p in prots]

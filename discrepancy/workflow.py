@@ -170,10 +170,9 @@ def calibrate_baseline(targets, settings: Settings, fom: FOM, surrogate=None) ->
         return dict(res.space.held) | res.values | base
     v0 = np.array([cand_mod.value_of(base, n) for n in settings.free], float)
     # log bounds: a factor e^1.5 for the parameters, the stated relative bound for geometry scales
-    hi = np.array([np.log1p(cand_mod.GEOMETRY_SCALES[n]) if n in cand_mod.GEOMETRY_SCALES else 1.5
-                   for n in settings.free])
-    lo = np.array([np.log1p(-cand_mod.GEOMETRY_SCALES[n]) if n in cand_mod.GEOMETRY_SCALES else -1.5
-                   for n in settings.free])
+    rel = [cand_mod.GEOMETRY_SCALES.get(n) for n in settings.free]
+    lo = np.array([-1.5 if r is None else np.log1p(-r) for r in rel])
+    hi = np.array([1.5 if r is None else np.log1p(r) for r in rel])
     ob = objective.Objective()
 
     def vals(x):                    # x = ln(value / start), within a factor e^1.5 of the start

@@ -71,6 +71,11 @@ def parameter_attrs(params) -> dict:
     return out
 
 
+def output_times(t_end: float, sample_rate: float = 10.0) -> np.ndarray:
+    """The run Dataset's ``time`` coordinate: 0, 1/rate, ... up to ``t_end``."""
+    return np.arange(int(np.floor(float(t_end) * sample_rate + 1e-9)) + 1) / sample_rate
+
+
 def run_dataset(model: str, case: str, protocol, geometry, params, step_time, step_outputs: dict,
                 sample_rate: float = 10.0, delta_step=None, status: str = "ok", reason: str = "",
                 step_variables: dict | None = None, time_variables: dict | None = None, coords: dict | None = None,
@@ -87,7 +92,7 @@ def run_dataset(model: str, case: str, protocol, geometry, params, step_time, st
     if missing:
         raise ValueError(f"run_dataset: step_outputs lacks {', '.join(missing)}")
     t_end = float(t_step[-1])
-    time = np.arange(int(np.floor(t_end * sample_rate + 1e-9)) + 1) / sample_rate
+    time = output_times(t_end, sample_rate)
     delta = np.asarray(protocol(time), dtype=float)
     d_step = np.asarray(protocol(t_step) if delta_step is None else delta_step, dtype=float)
     D = float(geometry.D)

@@ -92,13 +92,18 @@ class CurveSet:
         return self.X.shape[0]
 
 
+def box_of(spec: dict) -> InputBox:
+    """The input box of a campaign's spec dictionary (its [vary] ranges and scales)."""
+    vary = spec["vary"]
+    return InputBox(tuple(v["name"] for v in vary), np.array([v["low"] for v in vary], float),
+                    np.array([v["high"] for v in vary], float), np.array([v["scale"] == "log" for v in vary], bool))
+
+
 def from_campaign(ds) -> CurveSet:
     """Learning arrays from a validated campaign Dataset (see :func:`oomech.datasets.store.open_campaign`)."""
     spec = json.loads(ds.attrs["spec"])
-    vary = spec["vary"]
-    names = tuple(v["name"] for v in vary)
-    box = InputBox(names, np.array([v["low"] for v in vary], float), np.array([v["high"] for v in vary], float),
-                   np.array([v["scale"] == "log" for v in vary], bool))
+    box = box_of(spec)
+    names = box.names
     X = np.stack([ds[f"param_{n}"].values.astype(float) for n in names], axis=1) if names else np.zeros((ds.sizes["sample"], 0))
     good = np.ones(ds.sizes["sample"], bool)
     blocks, phase, bps, prots = {}, {}, {}, {}

@@ -16,6 +16,7 @@ of plain arrays (no code in a file is ever executed).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import logging
 import time as _time
@@ -30,7 +31,8 @@ from oomech.errors import InputError
 from oomech.fom import protocol as protocol_mod
 from oomech.fom.histories import HistoryClass
 from oomech.fom.mesh import Geometry
-from oomech.surrogate.curves import InputBox
+from oomech.surrogate import metrics as metrics_mod
+from oomech.surrogate.curves import InputBox, box_of
 
 log = logging.getLogger(__name__)
 
@@ -69,11 +71,8 @@ def from_campaign(ds):
     """(Sequences, InputBox) of a validated history campaign (each sample's history of
     kind "history", :mod:`oomech.datasets.campaign`): one sequence per converged (sample,
     case), in sample order within each case; the inputs in the spec's unit box."""
-    spec = json.loads(ds.attrs["spec"])
-    vary = spec["vary"]
-    names = tuple(v["name"] for v in vary)
-    box = InputBox(names, np.array([v["low"] for v in vary], float), np.array([v["high"] for v in vary], float),
-                   np.array([v["scale"] == "log" for v in vary], bool))
+    box = box_of(json.loads(ds.attrs["spec"]))
+    names = box.names
     X = np.stack([ds[f"param_{n}"].values.astype(float) for n in names], axis=1)
     U = box.to_unit(X)
     cases = tuple(json.loads(ds.attrs["cases"]))
@@ -96,6 +95,11 @@ def from_campaign(ds):
     seqs = Sequences(cases, np.array(case, int), np.array(u, float).reshape(-1, len(names)), tuple(ts), tuple(dl),
                      tuple(outs))
     return seqs, box, np.array(split)
+
+
+def n_features(n_in: int, n_cases: int) -> int:
+    """The width of :func:`features`: strain, rate, log step, the inputs, the case one-hot."""
+    return 3 + n_in + n_cases
 
 
 def features(time, delta, u, case: int, n_cases: int) -> np.ndarray:
@@ -126,7 +130,7 @@ class HistoryConfig:
 def _padded(seqs: Sequences, mean, sd):
     """Padded inputs (n, Lmax, n_feat), standardised targets (n, Lmax, 3) and the mask."""
     L = max(t.size for t in seqs.time)
-    X = np.zeros((seqs.n, L, 3 + seqs.u.shape[1] + len(seqs.cases)), np.float32)
+    X = np.zeros((seqs.n, L, n_features(seqs.u.shape[1], len(seqs.cases))), np.float32)
     Y = np.zeros((seqs.n, L, len(OUTPUTS)), np.float32)
     M = np.zeros((seqs.n, L), bool)
     for i in range(seqs.n):
@@ -197,7 +201,7 @@ class HistoryModel:
                          (np.zeros((ts.size, 3)),))
         (mean,), (sd,) = self.predict(seqs, spread=True)
         outputs = {q: mean[:, j] for j, q in enumerate(OUTPUTS)}
-        t = np.arange(int(np.floor(ts[-1] * sample_rate + 1e-9)) + 1) / sample_rate
+        t = schema.output_times(ts[-1], sample_rate)
         spread = {f"{q}_std": schema.variable("time", np.interp(t, ts, sd[:, j]), schema.OUTPUTS[q][0],
                                               f"ensemble spread of {q}")
                   for j, q in enumerate(OUTPUTS)}
@@ -206,10 +210,12 @@ class HistoryModel:
                                   time_variables=spread, attrs={"members": len(self.members),
                                                                 "dataset_hash": self.meta.get("dataset_hash", "")})
 
-    def _nets(self):
+    @functools.cached_property
+    def _nets(self) -> list:
+        """The members as torch modules, built once per model."""
         import torch
 
-        n_feat = 3 + len(self.names) + len(self.cases)
+        n_feat = n_features(len(self.names), len(self.cases))
         nets = []
         for w in self.members:
             net = _module(n_feat, self.config)
@@ -228,7 +234,7 @@ class HistoryModel:
         X, _, M = _padded(dataclasses.replace(seqs, outputs=tuple(np.zeros((t.size, 3)) for t in seqs.time)),
                           self.mean, self.sd)
         with torch.no_grad():
-            outs = np.stack([net(torch.from_numpy(X)).numpy() for net in self._nets()]) * self.sd + self.mean
+            outs = np.stack([net(torch.from_numpy(X)).numpy() for net in self._nets]) * self.sd + self.mean
         mu, sd = outs.mean(axis=0), outs.std(axis=0)
         cut = [int(m.sum()) for m in M]
         mean = [mu[i, :n] for i, n in enumerate(cut)]
@@ -347,13 +353,12 @@ def metrics(model: HistoryModel, seqs: Sequences) -> dict:
     and the largest V_ZP error (pp); None where ``seqs`` is empty."""
     if seqs.n == 0:
         return None
-    pred = model.predict(seqs)
-    peak = [max(float(np.max(np.abs(o[:, 0]))), 1e-12) for o in seqs.outputs]
-    nr = [float(np.sqrt(np.mean((p[:, 0] - o[:, 0]) ** 2))) / f for p, o, f in zip(pred, seqs.outputs, peak)]
-    fmax = [float(np.max(np.abs(p[:, 0] - o[:, 0]))) / f for p, o, f in zip(pred, seqs.outputs, peak)]
-    vz = [float(np.max(np.abs(p[:, 1] - o[:, 1]))) for p, o in zip(pred, seqs.outputs)]
+    pairs = list(zip(model.predict(seqs), seqs.outputs))          # one history each: (1, L) curves
+    nr = [float(metrics_mod.force_nrmse(p[:, 0], o[:, 0])[0]) for p, o in pairs]
+    fmax = [float(metrics_mod.curve_errors(p[:, 0], o[:, 0], "force")[0]) for p, o in pairs]
+    vz = [float(metrics_mod.curve_errors(p[:, 1], o[:, 1], "volume_zp")[0]) for p, o in pairs]
     return {"histories": seqs.n, "force_nrmse_median": float(np.median(nr)), "force_nrmse_max": float(np.max(nr)),
-            "force_max_error": float(np.max(fmax)), "volume_zp_max_error_pp": 100.0 * float(np.max(vz))}
+            "force_max_error": float(np.max(fmax)), "volume_zp_max_error_pp": float(np.max(vz))}
 
 
 def train_campaign(ds, config: HistoryConfig = HistoryConfig(), progress=None):

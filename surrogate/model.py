@@ -458,7 +458,7 @@ class Surrogate:
         prot = ProtocolSpec(p["kind"], tuple((k, v) for k, v in p["options"])).build(geometry.D)
         prot = dataclasses.replace(prot, name=p["label"])
         outputs = {q: pred[(tag, q)][0] for q in ("force", "volume_zp", "volume_op")}
-        t = np.arange(int(np.floor(float(ts[-1]) * sample_rate + 1e-9)) + 1) / sample_rate
+        t = schema.output_times(ts[-1], sample_rate)
         spread = {f"{q}_std": schema.variable("time", np.interp(t, ts, pred[(tag, q, "std")][0]), schema.OUTPUTS[q][0],
                                               f"ensemble spread of {q}")
                   for q in outputs}
