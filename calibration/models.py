@@ -21,6 +21,7 @@ from oomech.fom import spaces
 from oomech.fom.parameters import Parameters
 from oomech.fom.simulate import simulate
 from oomech.fom.solver_table import solver_settings
+from oomech.surrogate import history
 from oomech.workers import Workers
 
 log = logging.getLogger(__name__)
@@ -110,6 +111,62 @@ class SurrogateModel:
                 d[q] = (1 - a) * Y[:, k - 1] + a * Y[:, k]
             out.append(d)
         return out
+
+
+class HistorySurrogateModel:
+    """The history surrogate (:class:`oomech.surrogate.history.HistoryModel`) at the same
+    unit vectors: each target under its own protocol, on the model's points for that
+    protocol, interpolated to the target's times. Refused by name where the model does
+    not cover a target (its case, its history's class, its geometry)."""
+    name = "surrogate"
+
+    def __init__(self, surrogate, targets, space: ParameterSpace, member: int | None = None):
+        self.s = surrogate
+        self.member = member
+        self.targets = list(targets)
+        self.space = space
+        self.n_evals = 0
+        self._plan = []
+        for t in self.targets:
+            prot = protocol_mod.named(t.protocol, t.D)
+            geo = {"D": t.D, "t_zp": t.t_zp}
+            why = surrogate.refusal(t.case, prot, geo)
+            bad = surrogate.box.outside(space.rows(np.zeros((1, space.dim)), geo))
+            if why or bad:
+                raise InputError("data", f"{t.tag}: " + "; ".join(([why] if why else []) + bad))
+            ts = surrogate.grid_times(prot)
+            self._plan.append((surrogate.cases.index(t.case), geo, ts, prot(ts),
+                               {q: _interp_weights(ts, tt) for q, tt in
+                                (("force", t.time), ("volume_zp", t.image_time), ("volume_op", t.image_time))}))
+
+    def predict(self, U) -> list:
+        U = np.atleast_2d(U)
+        n = U.shape[0]
+        self.n_evals += n
+        out = []
+        for case, geo, ts, delta, w in self._plan:
+            unit = self.s.box.to_unit(self.space.rows(U, geo))
+            seqs = history.Sequences(self.s.cases, np.full(n, case), unit, (ts,) * n, (delta,) * n,
+                                     (np.zeros((ts.size, 3)),) * n)
+            Y = np.stack(self.s.predict(seqs, member=self.member))          # (n, points, 3)
+            d = {}
+            for j, q in enumerate(history.OUTPUTS):
+                k, a = w[q]
+                d[q] = (1 - a) * Y[:, k - 1, j] + a * Y[:, k, j]
+            out.append(d)
+        return out
+
+
+def surrogate_model(surrogate, targets, space: ParameterSpace, member: int | None = None):
+    """The calibration model of ``surrogate``: :class:`HistorySurrogateModel` for a history
+    surrogate, else :class:`SurrogateModel`."""
+    cls = HistorySurrogateModel if isinstance(surrogate, history.HistoryModel) else SurrogateModel
+    return cls(surrogate, targets, space, member=member)
+
+
+def members(surrogate) -> int:
+    """The number of ensemble members of either kind of surrogate."""
+    return len(surrogate.members) if isinstance(surrogate, history.HistoryModel) else int(surrogate.ensemble.members)
 
 
 @functools.lru_cache(maxsize=8)

@@ -2,8 +2,8 @@
 
 * :func:`choose`: the surrogate search (FOM-verified) where a surrogate covers every
   target (its load case and protocol, the same breakpoints at the target's diameter, the
-  target's geometry inside its box or at its fixed value), else the FOM in the loop; the
-  answer says why.
+  target's geometry inside its box or at its fixed value; for a history surrogate, any
+  protocol inside its history class), else the FOM in the loop; the answer says why.
 * :func:`check_fom_runnable`: a target whose protocol the FOM cannot run is refused:
   a protocol that cannot be resolved, or one that compresses beyond :data:`MAX_DELTA`,
   the largest strain the FOM has been run to and converged on both load cases here.
@@ -22,6 +22,7 @@ from oomech.datasets.inputs import defaults
 from oomech.datasets.spec import ProtocolSpec
 from oomech.errors import InputError
 from oomech.fom import protocol as protocol_mod
+from oomech.surrogate import history
 
 #: the largest global strain delta = u/D a calibration's FOM runs are allowed to reach
 #: (the paper's protocols reach 0.6; coarse-mesh ramps at 5.25 um/s converge to 0.85 on
@@ -54,7 +55,16 @@ def check_fom_runnable(targets) -> None:
 
 
 def _covers(surrogate, t) -> str:
-    """'' if ``surrogate`` can stand for the FOM on target ``t``, else why not."""
+    """'' if ``surrogate`` can stand for the FOM on target ``t``, else why not. A history
+    surrogate covers a target whose case it knows and whose protocol is in its class; a
+    fixed-protocol one, a target of one of its protocols with the same breakpoints."""
+    if isinstance(surrogate, history.HistoryModel):
+        try:
+            prot = protocol_mod.named(t.protocol, t.D)
+        except InputError as exc:
+            return f"{t.tag}'s protocol cannot be read: {exc}"
+        why = surrogate.refusal(t.case, prot, {"D": t.D, "t_zp": t.t_zp}, rtol=GEOMETRY_RTOL)
+        return f"{t.tag}: {why}" if why else ""
     tags = list(surrogate.protocols)
     if t.tag not in surrogate.protocols:
         return f"it knows {', '.join(tags)}, not {t.tag}"

@@ -10,14 +10,29 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
-from oomech.calibration.observables import UNITS, surrogate_observables
+from oomech.calibration.observables import (
+    UNITS,
+    history_observables,
+    surrogate_observables,
+)
 from oomech.errors import InputError
+from oomech.surrogate import history
 
 METHODS = ("morris", "sobol")
 
 
 def screen(model, method: str = "morris", n: int | None = None, seed: int = 0, case: str = "compression",
-           conf_level: float = 0.95):
+           conf_level: float = 0.95, protocol=None):
+    """Morris or Sobol indices of every observable over the model's box. ``model``: a
+    fixed-protocol surrogate (the observables of its protocols of ``case``) or a history
+    surrogate, which needs ``protocol`` (a Protocol, a named protocol or a file: the
+    observables under that history, :func:`history_observables`)."""
+    is_history = isinstance(model, history.HistoryModel)
+    if is_history and protocol is None:
+        raise InputError("protocol", "a history surrogate screens under a given protocol (a name or a file)")
+    if not is_history and protocol is not None:
+        raise InputError("protocol", "a fixed-protocol surrogate screens its own protocols; a protocol needs a "
+                                     "history surrogate")
     if method not in METHODS:
         raise InputError("method", f"must be one of {', '.join(METHODS)}, got {method!r}")
     names = list(model.box.names)
@@ -35,7 +50,10 @@ def screen(model, method: str = "morris", n: int | None = None, seed: int = 0, c
             raise InputError("n", f"Sobol screening needs a power of two, got {n}")
         U = sample.sample(problem, n, calc_second_order=False, seed=seed)
     X = model.box.from_unit(U)
-    obs = surrogate_observables(model, X, case)
+    if is_history:
+        obs = history_observables(model, X, case, protocol)
+    else:
+        obs = surrogate_observables(model, X, case)
     if not obs:
         raise InputError("case", f"the surrogate has no {case} protocols")
     keys = list(obs)
@@ -61,6 +79,7 @@ def screen(model, method: str = "morris", n: int | None = None, seed: int = 0, c
                             "parameter": ("parameter", names, {"units": "1", "long_name": "surrogate input"}),
                             "observable_units": ("observable", [UNITS[k] for k in keys], {"units": "1", "long_name": "units of each observable"})},
                     attrs={"method": method, "samples": int(U.shape[0]), "base_n": int(n), "seed": seed, "case": case,
+                           "protocol": "" if protocol is None else str(getattr(protocol, "name", protocol)),
                            "conf_level": conf_level, "dataset_hash": model.meta.get("dataset_hash", "")})
     return ds
 

@@ -22,7 +22,7 @@ import numpy as np
 from scipy import stats
 from scipy.optimize import least_squares
 
-from oomech.calibration.models import SurrogateModel
+from oomech.calibration.models import members, surrogate_model
 from oomech.calibration.search import least_squares_from
 
 CHI2_95 = 3.841458820694124
@@ -125,10 +125,10 @@ class Profile:
 def member_spread(surrogate, targets, space, objective, fit) -> np.ndarray:
     """Covariance (unit coordinates) of the optima of the individual ensemble members,
     started from the ensemble optimum: the surrogate's own error carried to the parameters."""
-    M = surrogate.ensemble.members
+    M = members(surrogate)
     if M < 2:
         return np.zeros((fit.u.size, fit.u.size))
-    U = np.array([least_squares_from(SurrogateModel(surrogate, targets, space, member=m), objective, fit.u).x
+    U = np.array([least_squares_from(surrogate_model(surrogate, targets, space, member=m), objective, fit.u).x
                   for m in range(M)])
     return np.atleast_2d(np.cov(U, rowvar=False))
 

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from oomech.calibration import models, objective as objective_mod
+from oomech.calibration import models
+from oomech.calibration import objective as objective_mod
 from oomech.errors import InputError
 
 
@@ -20,7 +21,7 @@ def predict_protocols(space, u, targets, mesh: str = "coarse", surrogate=None, s
         entry = {"fom": objective_mod.fit_quality([t], pred)[t.tag], "pred": pred[0]}
         if surrogate is not None:
             try:
-                sm = models.SurrogateModel(surrogate, [t], space)
+                sm = models.surrogate_model(surrogate, [t], space)
                 sp = [{q: np.asarray(v)[0] for q, v in p.items()} for p in sm.predict(u[None, :])]
                 entry["surrogate"] = objective_mod.fit_quality([t], sp)[t.tag]
                 entry["surrogate_pred"] = sp[0]

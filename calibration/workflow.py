@@ -103,7 +103,7 @@ def run(surrogate, targets, free=None, held=None, objective=objective_mod.Object
     free = tuple(free) if free else tuple(n for n in surrogate.box.names if n not in ("D", "t_zp"))
     held = dict(default_held(surrogate, free), **(held or {}))
     space = models.ParameterSpace(surrogate.box, free, held)
-    sm = models.SurrogateModel(surrogate, targets, space)
+    sm = models.surrogate_model(surrogate, targets, space)
     t0 = time.perf_counter()
     fit = search.calibrate(sm, objective, seed=seed, starts=starts)
     t1 = time.perf_counter()

@@ -196,7 +196,7 @@ class HistoryModel:
         geometry = Geometry(geo["D"], geo["t_zp"])
         prot = protocol if isinstance(protocol, protocol_mod.Protocol) else protocol_mod.named(protocol, geometry.D)
         HistoryClass(**self.history_class).check(prot, geometry.D)
-        ts = grid_mod.times(prot, grid_mod.unit_nodes(prot, grid_mod.GridRule(**self.grid)))
+        ts = self.grid_times(prot)
         seqs = Sequences(self.cases, np.array([self.cases.index(case)]), self.box.to_unit(X), (ts,), (prot(ts),),
                          (np.zeros((ts.size, 3)),))
         (mean,), (sd,) = self.predict(seqs, spread=True)
@@ -209,6 +209,31 @@ class HistoryModel:
         return schema.run_dataset("history", case, prot, geometry, table, ts, outputs, sample_rate=sample_rate,
                                   time_variables=spread, attrs={"members": len(self.members),
                                                                 "dataset_hash": self.meta.get("dataset_hash", "")})
+
+    def grid_times(self, protocol) -> np.ndarray:
+        """The model's output points (s) on ``protocol``: its grid rule on the protocol's segments."""
+        return grid_mod.times(protocol, grid_mod.unit_nodes(protocol, grid_mod.GridRule(**self.grid)))
+
+    def refusal(self, case: str, protocol, geometry: dict, rtol: float = 0.02) -> str:
+        """'' where the model answers for ``case`` under ``protocol`` (a Protocol) at
+        ``geometry`` (D and t_zp, um), else why not: a case it does not know, a history
+        outside its class, a geometry outside its box (or, for a geometry the box does
+        not hold, off the value it was trained at by more than ``rtol``)."""
+        if case not in self.cases:
+            return f"it knows the cases {', '.join(self.cases)}, not {case}"
+        names = list(self.box.names)
+        for g, value in geometry.items():
+            if g in names:
+                j = names.index(g)
+                lo, hi = float(self.box.low[j]), float(self.box.high[j])
+                if not lo <= value <= hi:
+                    return f"{g} = {value:g} um is outside its box [{lo:g}, {hi:g}] um"
+            else:
+                held = inputs.defaults([g])[g]
+                if abs(value - held) > rtol * held:
+                    return f"{g} = {value:g} um, it was trained at {g} = {held:g} um only"
+        outside = HistoryClass(**self.history_class).outside(protocol, float(geometry.get("D", inputs.defaults(["D"])["D"])))
+        return "its history is outside the model's class: " + "; ".join(outside) if outside else ""
 
     @functools.cached_property
     def _nets(self) -> list:
@@ -224,17 +249,21 @@ class HistoryModel:
             nets.append(net)
         return nets
 
-    def predict(self, seqs: Sequences, spread: bool = False):
+    def predict(self, seqs: Sequences, spread: bool = False, member: int | None = None):
         """Outputs (L_i, 3) of every history of ``seqs`` (its outputs unused), the ensemble
-        mean; with ``spread``, also the members' standard deviation."""
+        mean (``member``: that member's alone); with ``spread``, also the members' standard
+        deviation."""
         import torch
 
         if tuple(seqs.cases) != tuple(self.cases):
             raise InputError("case", f"the model knows the cases {list(self.cases)}, got {list(seqs.cases)}")
+        if member is not None and not (isinstance(member, (int, np.integer)) and 0 <= member < len(self.members)):
+            raise InputError("member", f"allowed range is integers 0 to {len(self.members) - 1}, got {member!r}")
         X, _, M = _padded(dataclasses.replace(seqs, outputs=tuple(np.zeros((t.size, 3)) for t in seqs.time)),
                           self.mean, self.sd)
+        nets = self._nets if member is None else [self._nets[member]]
         with torch.no_grad():
-            outs = np.stack([net(torch.from_numpy(X)).numpy() for net in self._nets]) * self.sd + self.mean
+            outs = np.stack([net(torch.from_numpy(X)).numpy() for net in nets]) * self.sd + self.mean
         mu, sd = outs.mean(axis=0), outs.std(axis=0)
         cut = [int(m.sum()) for m in M]
         mean = [mu[i, :n] for i, n in enumerate(cut)]

@@ -13,7 +13,7 @@ import numpy as np
 
 from oomech import npzfile
 from oomech.errors import InputError
-from oomech.surrogate import warp
+from oomech.surrogate import history, warp
 from oomech.surrogate.curvepod import CurvePOD
 from oomech.surrogate.curves import InputBox
 from oomech.surrogate.model import Surrogate
@@ -47,6 +47,12 @@ def save(model, path) -> Path:
               "warp": {"knots": int(model.warp_knots), "quantities": list(model.warp_quantities),
                        "residual": list(model.residual_quantities), "smooth_modes": int(model.smooth_modes)}}
     return npzfile.write(path, arrays, header)
+
+
+def load_any(path):
+    """A fixed-protocol surrogate (:func:`load`) or a history surrogate
+    (:func:`oomech.surrogate.history.load`), as the file's header says."""
+    return history.load(path) if history.is_history_file(path) else load(path)
 
 
 def load(path):

@@ -199,3 +199,9 @@ def test_the_history_model_trains_and_predicts_from_the_command_line(history_cam
     assert main(["surrogate", "predict", str(model), "--protocol", str(tmp_path / "slow.txt"),
                  "--out", str(tmp_path / "no.nc")]) == 2
     assert "ramps at 5.708 um/s" in capsys.readouterr().err and not (tmp_path / "no.nc").exists()
+    # screening under a lab protocol through the same file; the fixed-protocol form refuses it
+    assert main(["screen", str(model), "--protocol", str(tmp_path / "in.txt"), "--n", "4",
+                 "--out", str(tmp_path / "scr")]) == 0
+    assert (tmp_path / "scr" / "screening_morris.nc").is_file()
+    assert main(["screen", str(model), "--n", "4", "--out", str(tmp_path / "scr2")]) == 2
+    assert "protocol" in capsys.readouterr().err and not (tmp_path / "scr2").exists()

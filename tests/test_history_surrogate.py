@@ -133,3 +133,78 @@ def test_one_history_answers_in_the_run_schema_and_outside_ones_are_refused(trai
                  model="history", history=model)
     with pytest.raises(InputError, match="nu"):
         simulate("compression", p, {"nu": 1e6}, model="history", history=model)
+
+
+def _lab_target(tmp_path, name, rows, model=None, D=140.0, truth=(2.3e4, 5e-13), seed=4, noise=0.2):
+    """A compression measurement under the protocol ``rows`` (time s, delta), written to
+    ``tmp_path/name.txt``: force every 0.1 s with ``noise`` uN noise, ZP volume at six image
+    times; the response is ``model``'s (a history model, at its own points, interpolated)
+    or, without one, the toy's."""
+    from oomech.api import simulate
+    from oomech.calibration import targets as T
+    from oomech.fom import protocol
+
+    path = tmp_path / f"{name}.txt"
+    path.write_text("".join(f"{a:g} {b:g}\n" for a, b in rows))
+    p = protocol.from_file(str(path))
+    t = np.arange(0.0, p.duration, 0.1)
+    ti = np.linspace(0.0, p.duration, 6)
+    if model is None:
+        F, _, _ = toy_response("history", t, p, truth[0], truth[1], D)
+        _, vz, vo = toy_response("history", ti, p, truth[0], truth[1], D)
+    else:
+        ds = simulate("compression", p, {"c0": truth[0], "k_ref": truth[1], "D": D}, model="history", history=model)
+        ts = ds.step_time.values
+        F = np.interp(t, ts, ds.force_step.values)
+        vz, vo = np.interp(ti, ts, ds.volume_zp_step.values), np.interp(ti, ts, ds.volume_op_step.values)
+    rng = np.random.default_rng(seed)
+    return T.Target("compression", str(path), t, F + rng.normal(0.0, noise, t.size), ti, vz, vo, D, 14.43)
+
+
+LAB = [(0, 0), (4.2, 0.3), (19.2, 0.3), (19.9, 0.35), (29.9, 0.35)]
+
+
+def test_calibration_goes_through_the_history_model_when_the_protocol_is_in_its_class(trained, tmp_path):
+    """A lab protocol none of the fixed-protocol surrogates knows (a ramp to 0.3 at 10 um/s,
+    a 15 s hold, a second ramp to 0.35): the route takes the history model, and the search
+    on it recovers the parameters of curves it made itself (c0 2.3e4 Pa, k_ref 5e-13):
+    within 0.1 % without noise (measured 1e-5), and with 0.2 uN force noise inside the
+    estimates' 95 % intervals, at force R^2 >= 0.99. A protocol outside the class (a ramp
+    at 1 um/s) goes to the FOM, and the route says why."""
+    from oomech.calibration import route, workflow
+
+    model, _ = trained
+    truth = {"c0": 2.3e4, "k_ref": 5e-13}
+    clean = _lab_target(tmp_path, "lab_ramps", LAB, model=model, noise=0.0)
+    assert route.choose(model, [clean]).name == "surrogate"
+    res = workflow.run(model, [clean], free=("c0", "k_ref"), verify="none", numerical=False, starts=2)
+    assert all(abs(res.values[k] / v - 1) < 1e-3 for k, v in truth.items()), res.values
+    noisy = _lab_target(tmp_path, "lab_ramps", LAB, model=model)
+    res = workflow.run(model, [noisy], free=("c0", "k_ref"), verify="none", numerical=False, starts=2)
+    for e in res.estimates:
+        assert e.interval[0] <= truth[e.name] <= e.interval[1], e
+    assert res.quality_surrogate[noisy.tag]["r2_force"] >= 0.99
+    slow = _lab_target(tmp_path, "slow", [(0, 0), (42.0, 0.3)])
+    r = route.choose(model, [slow])
+    assert r.name == "fom" and "ramps at 1 um/s" in r.reason, r.reason
+
+def test_screening_under_a_lab_protocol_ranks_the_toys_inputs(trained):
+    """Morris screening through the history model under a ramp-and-hold: the toy's peak
+    force depends on c0 and D (A ~ c0^0.8 D^1.5, c0 over a factor 4, D over 15 %), so c0
+    leads it; every observable comes with its units; a history outside the class, or
+    none, is refused."""
+    from oomech.calibration import screening
+    from oomech.fom import protocol
+
+    model, _ = trained
+    p = protocol.Protocol("ramp_hold", np.array([0.0, 4.0, 24.0]), np.array([0.0, 0.3, 0.3]))
+    ds = screening.screen(model, "morris", n=30, seed=1, protocol=p)
+    mu = ds.mu_star.sel(observable="peak_force")
+    assert str(mu.parameter.values[int(np.argmax(mu.values))]) == "c0", mu.values
+    assert set(ds.observable.values) == {"peak_force", "final_force", "volume_zp_min", "volume_zp_final", "work"}
+    assert ds.observable_units.sel(observable="work").item() == "pJ"
+    with pytest.raises(InputError, match="outside the model's class"):
+        screening.screen(model, "morris", n=4, protocol=protocol.Protocol("slow", np.array([0.0, 40.0]),
+                                                                         np.array([0.0, 0.3])))
+    with pytest.raises(InputError, match="protocol"):
+        screening.screen(model, "morris", n=4)

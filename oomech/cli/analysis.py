@@ -29,7 +29,7 @@ def cmd_calibrate(args) -> int:
     tg = [targets.load(p) for p in args.data]
     val = [targets.load(p) for p in (args.validate or [])]
     route.check_fom_runnable(tg + val)                   # before any run
-    sur = modelfile.load(args.surrogate) if args.surrogate and args.model != "fom" else None
+    sur = modelfile.load_any(args.surrogate) if args.surrogate and args.model != "fom" else None
     chosen = route.Route("fom", "--model fom") if args.model == "fom" else route.choose(sur, tg)
     if chosen.name == "fom" and (args.per_specimen or args.validate or args.polish or args.mesh_error):
         raise InputError("--model", "the FOM route fits the mean curves only (no --per-specimen, --validate, "
@@ -111,8 +111,8 @@ def cmd_screen(args) -> int:
     from oomech.reports import calibration as report
     from oomech.surrogate import modelfile
 
-    sur = modelfile.load(args.model)
-    ds = screening.screen(sur, args.method, n=args.n, seed=args.seed, case=args.case)
+    sur = modelfile.load_any(args.model)
+    ds = screening.screen(sur, args.method, n=args.n, seed=args.seed, case=args.case, protocol=args.protocol)
     out = Path(args.out)
     io.write_netcdf(ds, out / f"screening_{args.method}.nc")
     report.screening_figure(ds, out / f"screening_{args.method}.png")
@@ -186,8 +186,10 @@ def add_parsers(sub) -> None:
     s.set_defaults(func=cmd_calibrate)
 
     s = sub.add_parser("screen", help="Morris / Sobol screening of the observables on a surrogate (SALib)")
-    s.add_argument("model", help="surrogate model file")
+    s.add_argument("model", help="surrogate model file (fixed-protocol or history)")
     s.add_argument("--method", choices=["morris", "sobol"], default="morris")
+    s.add_argument("--protocol", default=None, help="with a history surrogate: the protocol to screen under (a name "
+                                                    "or a two-column file: time s, delta)")
     s.add_argument("--n", type=int, default=None, help="trajectories (Morris, default 200) or base samples (Sobol, 1024)")
     s.add_argument("--case", choices=["compression", "indentation"], default="compression")
     s.add_argument("--seed", type=int, default=0)
