@@ -24,7 +24,7 @@ import zipfile
 
 import numpy as np
 
-from oomech import npzfile, schema
+from oomech import jit, npzfile, schema
 from oomech.datasets import grid as grid_mod
 from oomech.datasets import inputs
 from oomech.errors import InputError
@@ -43,6 +43,9 @@ OUTPUTS = ("force", "volume_zp", "volume_op")
 RATE_SCALE = 0.08
 #: step lengths enter as log10(dt + DT_FLOOR) / 3 (the first point's dt is 0)
 DT_FLOOR = 1e-3
+#: histories per forward pass in :meth:`HistoryModel.predict` (sorted by length, so a pass
+#: pads little; bounds the memory of the padded arrays)
+PREDICT_CHUNK = 256
 
 
 @dataclasses.dataclass(frozen=True)
@@ -141,6 +144,15 @@ def _padded(seqs: Sequences, mean, sd):
     return X, Y, M
 
 
+def _forward(compiled, w: dict, X, lengths) -> np.ndarray:
+    """The member of packed weights ``w`` (:meth:`HistoryModel._packed`) on padded inputs X
+    (n, L, features), each history over its own ``lengths`` points only (compiled,
+    ``_history_jit``); rows beyond a history's length are zero (masked by the callers)."""
+    out = np.zeros(X.shape[:2] + (w["WoT"].shape[1],), np.float32)
+    compiled.forward(X, lengths, w["W0T"], w["WiT"], w["b_i"], w["WhT"], w["b_h"], w["WoT"], w["b_o"], out)
+    return out
+
+
 def _module(n_feat, cfg: HistoryConfig):
     import torch
 
@@ -236,6 +248,25 @@ class HistoryModel:
         return "its history is outside the model's class: " + "; ".join(outside) if outside else ""
 
     @functools.cached_property
+    def _packed(self) -> list:
+        """The members' weights packed for the compiled path: contiguous float32, every
+        matrix transposed, the layers stacked (see ``_history_jit.forward``)."""
+        L, H = self.config.layers, self.config.hidden
+
+        def f32(a):
+            return np.ascontiguousarray(np.asarray(a, np.float32))
+        out = []
+        for w in self.members:
+            out.append({"W0T": f32(w["gru.weight_ih_l0"].T),
+                        "WiT": f32(np.stack([w[f"gru.weight_ih_l{k}"].T for k in range(1, L)]) if L > 1
+                                   else np.zeros((0, H, 3 * H))),
+                        "b_i": f32(np.stack([w[f"gru.bias_ih_l{k}"] for k in range(L)])),
+                        "WhT": f32(np.stack([w[f"gru.weight_hh_l{k}"].T for k in range(L)])),
+                        "b_h": f32(np.stack([w[f"gru.bias_hh_l{k}"] for k in range(L)])),
+                        "WoT": f32(w["out.weight"].T), "b_o": f32(w["out.bias"])})
+        return out
+
+    @functools.cached_property
     def _nets(self) -> list:
         """The members as torch modules, built once per model."""
         import torch
@@ -259,15 +290,27 @@ class HistoryModel:
             raise InputError("case", f"the model knows the cases {list(self.cases)}, got {list(seqs.cases)}")
         if member is not None and not (isinstance(member, (int, np.integer)) and 0 <= member < len(self.members)):
             raise InputError("member", f"allowed range is integers 0 to {len(self.members) - 1}, got {member!r}")
-        X, _, M = _padded(dataclasses.replace(seqs, outputs=tuple(np.zeros((t.size, 3)) for t in seqs.time)),
-                          self.mean, self.sd)
-        nets = self._nets if member is None else [self._nets[member]]
-        with torch.no_grad():
-            outs = np.stack([net(torch.from_numpy(X)).numpy() for net in nets]) * self.sd + self.mean
-        mu, sd = outs.mean(axis=0), outs.std(axis=0)
-        cut = [int(m.sum()) for m in M]
-        mean = [mu[i, :n] for i, n in enumerate(cut)]
-        return (mean, [sd[i, :n] for i, n in enumerate(cut)]) if spread else mean
+        which = range(len(self.members)) if member is None else [member]
+        compiled = jit.module("oomech.surrogate._history_jit")
+        mean, spreads = [None] * seqs.n, [None] * seqs.n
+        order = np.argsort([t.size for t in seqs.time], kind="stable")
+        for lo in range(0, seqs.n, PREDICT_CHUNK):          # similar lengths together: little padding
+            idx = order[lo:lo + PREDICT_CHUNK]
+            sub = seqs.subset(idx)
+            X, _, M = _padded(dataclasses.replace(sub, outputs=tuple(np.zeros((t.size, 3)) for t in sub.time)),
+                              self.mean, self.sd)
+            if compiled is not None:
+                lengths = M.sum(axis=1).astype(np.int64)
+                outs = np.stack([_forward(compiled, self._packed[j], X, lengths) for j in which])
+            else:
+                with torch.no_grad():
+                    outs = np.stack([self._nets[j](torch.from_numpy(X)).numpy() for j in which])
+            outs = outs * self.sd + self.mean
+            mu, sd = outs.mean(axis=0), outs.std(axis=0)
+            for k, i in enumerate(idx):
+                n = sub.time[k].size
+                mean[i], spreads[i] = mu[k, :n], sd[k, :n]
+        return (mean, spreads) if spread else mean
 
     def save(self, path):
         arrays = {"mean": self.mean, "sd": self.sd, "box_low": self.box.low, "box_high": self.box.high,
@@ -280,6 +323,21 @@ class HistoryModel:
                   "keys": sorted(self.members[0]), "meta": self.meta, "history_class": self.history_class,
                   "grid": self.grid}
         return npzfile.write(path, arrays, header)
+
+
+def untrained(cases, box, config: HistoryConfig = HistoryConfig(), history_class: dict | None = None,
+              grid: dict | None = None) -> HistoryModel:
+    """A model of ``config``'s size with seeded initial weights and unit output scaling (its
+    predictions mean nothing): for timing a forward pass, which does not depend on the
+    weights' values, and for tests of the plumbing."""
+    import torch
+
+    torch.manual_seed(config.seed)
+    n_feat = n_features(len(box.names), len(cases))
+    members = tuple({k: v.detach().numpy().copy() for k, v in _module(n_feat, config).state_dict().items()}
+                    for _ in range(config.members))
+    return HistoryModel(tuple(cases), tuple(box.names), config, np.zeros(len(OUTPUTS)), np.ones(len(OUTPUTS)),
+                        members, {}, box, dict(history_class or {}), dict(grid or {}))
 
 
 def is_history_file(path) -> bool:

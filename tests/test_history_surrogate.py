@@ -208,3 +208,21 @@ def test_screening_under_a_lab_protocol_ranks_the_toys_inputs(trained):
                                                                          np.array([0.0, 0.3])))
     with pytest.raises(InputError, match="protocol"):
         screening.screen(model, "morris", n=4)
+
+
+def test_the_compiled_forward_pass_is_torchs_in_any_chunking(trained, monkeypatch):
+    """Prediction runs each history over its own points only (compiled, numba) in chunks
+    of similar lengths: on histories of different lengths it gives torch's padded forward
+    pass to float32 round-off (1e-5 of the force scale), in the caller's order, whatever
+    the chunk size."""
+    model, _ = trained
+    te = toy_histories(9, 6)
+    assert len({t.size for t in te.time}) > 2
+    ref = model.predict(te)
+    monkeypatch.setattr(H, "PREDICT_CHUNK", 2)
+    for a, b in zip(model.predict(te), ref):
+        np.testing.assert_array_equal(a, b)
+    monkeypatch.setenv("OOMECH_NO_JIT", "1")
+    scale = max(np.max(np.abs(r[:, 0])) for r in ref)
+    for a, b in zip(model.predict(te), ref):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-5 * scale)
