@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import platform
 import time
 
 import numpy as np
@@ -58,7 +57,7 @@ def main(argv=None):
     def rel(vals):
         return {k: float(vals[k] / TRUTH[k] - 1.0) for k in vals}
     fom_at_sur = models.FomModel(sur.box, tg, space, mesh="coarse").predict(full.fit.u[None, :])
-    res = {"machine": f"{platform.node()} ({__import__('os').cpu_count()} CPUs)", "truth": TRUTH,
+    res = {"truth": TRUTH,
            "surrogate_workflow": {"seconds": t_full, "seconds_search": full.seconds["search"],
                                   "seconds_uncertainty": full.seconds["uncertainty"], "evaluations": full.fit.n_evals,
                                   "objective": full.fit.objective, "relative_error": rel(full.fit.values),

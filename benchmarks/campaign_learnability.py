@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import platform
 
 import numpy as np
 
@@ -44,7 +43,7 @@ def main(argv=None):
     common = np.array(sorted(common))
     if common.size < 8:
         raise InputError("campaigns", f"only {common.size} samples are complete in every campaign; need 8")
-    out = {"machine": f"{platform.node()} ({platform.machine()})", "samples": common.tolist(), "campaigns": {}}
+    out = {"samples": common.tolist(), "campaigns": {}}
     split0 = None
     for path, cs in zip(a.campaigns, sets):
         sub = cs.subset(np.isin(cs.sample, common))

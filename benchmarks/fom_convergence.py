@@ -38,9 +38,6 @@ import argparse
 import datetime
 import json
 import logging
-import os
-import platform
-import subprocess
 import time
 from pathlib import Path
 
@@ -335,11 +332,7 @@ def cmd_reference(a):
 def cmd_score(a):
     points, curves = _selected(a)
     names = list(SETTINGS) if a.setting == "all" else a.setting.split(",")
-    out = {"question": __doc__.splitlines()[0], "command": "python benchmarks/fom_convergence.py score "
-           + " ".join(f"--{k.replace('_', '-')} {v}" for k, v in vars(a).items() if k in ("setting", "points", "curves"))
-           + (" --merge" if a.merge else ""),
-           "machine": f"{platform.node()} ({platform.machine()}, {os.cpu_count()} cores)",
-           "date": datetime.datetime.now().isoformat(timespec="seconds"), "commit": _commit(),
+    out = {"question": __doc__.splitlines()[0],
            "limits": {"force_error_max_pct": 1.0, "volume_zp_error_max_pp": 0.3}, "settings": {}}
     for name in names:
         mesh, tab = SETTINGS[name]
@@ -366,7 +359,8 @@ def cmd_score(a):
         for name, s in old.get("settings", {}).items():
             new = out["settings"].setdefault(name, {"mesh": s["mesh"], "solver": s["solver"], "curves": {}})
             new["curves"] = s["curves"] | new["curves"]
-        out["merged_from"] = sorted(set(old.get("merged_from", [old.get("commit", "?")])) | {old.get("commit", "?")})
+        was = old.get("commit") or (old.get("provenance") or {}).get("commit") or "?"   # older files: top-level
+        out["merged_from"] = sorted(set(old.get("merged_from", [was])) | {was})
     for s in out["settings"].values():
         rows = s["curves"]
         s.update({"force_error_max_pct": max(r["force_error_max_pct"] for r in rows.values()),
@@ -395,14 +389,6 @@ def cmd_score(a):
             s["cpu_ratio_curves"] = len(common)
     provenance.write(out, a.out)
     log.info("wrote %s", a.out)
-
-
-def _commit():
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                              cwd=HERE, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def main(argv=None):

@@ -18,10 +18,8 @@ update, the rest of the assembly and the linear solves.
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
 import os
-import platform
 import subprocess
 import sys
 import tempfile
@@ -112,14 +110,7 @@ def main(argv=None):
     names = a.settings.split(",")
     cross = {f"{n} (this tree) / {b} (baseline)": sum(rows[f"{n} {c}"]["this tree"]["cpu_s"] for c in _keys(curves))
              / sum(rows[f"{b} {c}"]["baseline"]["cpu_s"] for c in _keys(curves)) for n in names for b in names}
-    head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
-    dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
-                                capture_output=True, text=True).stdout.strip())
-    provenance.write({"question": __doc__.splitlines()[0],
-                   "command": "python benchmarks/fom_speedup.py " + " ".join(argv if argv is not None else sys.argv[1:]),
-                   "baseline": base_sha, "commit": head + ("+changes" if dirty else ""),
-                   "date": datetime.datetime.now().isoformat(timespec="seconds"),
-                   "machine": f"{platform.node()} ({platform.machine()}, {os.cpu_count()} cores)",
+    provenance.write({"question": __doc__.splitlines()[0], "baseline": base_sha,
                    "repeats": a.repeats, "runs": rows, "cpu_s": total,
                    "cpu_ratio": total["this tree"] / total["baseline"], "cpu_ratios": cross}, a.out)
 

@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import logging
-import platform
 import time
 
 import numpy as np
@@ -161,8 +160,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     rng = np.random.default_rng(0)
-    out = {"machine": f"{platform.node()} ({platform.machine()}, {__import__('os').cpu_count()} CPUs)",
-           "protocol": f"compression relaxation, ramp then {a.hold:g} s hold, accurate time integration",
+    out = {"protocol": f"compression relaxation, ramp then {a.hold:g} s hold, accurate time integration",
            "modes": dict(zip(("u", "mu", "p"), MODES)), "levels": {}}
     with limited(1):                       # as the ROM and the FOM march (Stepping.blas_threads)
         for level in a.levels:

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import subprocess
 import sys
 import time
@@ -81,7 +80,6 @@ def main(argv=None):
     rel = fs.get("relaxation", {})
     s = sb.get("surrogate", {})
     res = {
-        "machine": f"{platform.node()} ({platform.machine()}, {__import__('os').cpu_count()} CPUs)",
         "ran_now_seconds": ran, "reused": sorted(set(COMMANDS) - set(ran)),
         "fom.seconds_relaxation_coarse": rel.get("coarse", {}).get("wall_time_s"),
         "fom.seconds_relaxation_default": rel.get("default", {}).get("wall_time_s"),

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import platform
 import sys
 import time
 from pathlib import Path
@@ -67,7 +66,7 @@ def main(argv=None):
         res[q] = {"first_difference_max_per_point": d1.tolist(),
                   "second_difference_max_per_point": d2.tolist(),
                   "second_over_median_first": (d2 / np.median(d1)).tolist()}
-    out = {"machine": f"{platform.node()} ({platform.machine()})", "spec": a.spec, "spec_hash": spec.hash,
+    out = {"spec": a.spec, "spec_hash": spec.hash,
            "sample": a.sample, "case": a.case, "protocol": spec.protocols[a.protocol].label,
            "param": a.param, "base_value": base[a.param], "h_log": a.h, "points": a.points,
            "units": {"force": "% of peak", "volume_zp": "pp", "outflow_zp": "um3"},

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import platform
 import time
 
 import numpy as np
@@ -90,7 +89,7 @@ def main(argv=None):
     rng = np.random.default_rng(0)
     dirs = rng.standard_normal((a.directions, len(names)))
     dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
-    out = {"machine": f"{platform.node()} ({platform.machine()})", "spec": a.spec, "spec_hash": spec.hash,
+    out = {"spec": a.spec, "spec_hash": spec.hash,
            "sample": a.sample, "case": a.case, "protocol": spec.protocols[a.protocol].label, "h": a.h,
            "solver": dict(spec.solver), "settings": {}}
     log.info("reference: the output grid, every interval in 4 steps")

@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import platform
 import sys
 import time
 
@@ -146,9 +145,7 @@ def main(argv=None):
             simulate(p["case"], prot, Parameters(vals), mesh=cs.spec["mesh"], geometry=geo, solver=solver)
         fom_secs.append(time.perf_counter() - t0)
     fom = float(np.mean(fom_secs)) if fom_secs else None
-    res = {"machine": f"{platform.node()} ({platform.processor() or platform.machine()}, "
-                      f"{__import__('os').cpu_count()} CPUs)",
-           "campaign": a.campaign, "dataset_hash": cs.spec_hash, "usable_samples": int(cs.n),
+    res = {"campaign": a.campaign, "dataset_hash": cs.spec_hash, "usable_samples": int(cs.n),
            "dropped_samples": int(cs.dropped), "test_samples": int(te.n), "learning_curve": rows,
            "model": a.model or "", "test": test if a.model else None, "compared": compared,
            "surrogate": {"force_nrmse": test["force_nrmse"], "force_max_error": test["force_max_error"],

@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import logging
-import platform
 
 from oomech import provenance
 
@@ -37,7 +36,7 @@ def main(argv=None):
     if model.meta.get("dataset_hash") != cs.spec_hash:
         raise InputError("campaign", f"the model learned campaign {model.meta.get('dataset_hash')}, "
                                      f"{a.campaign} is {cs.spec_hash}")
-    out = {"machine": f"{platform.node()} ({platform.machine()})", "model": a.model, "campaign": a.campaign,
+    out = {"model": a.model, "campaign": a.campaign,
            "members": int(model.ensemble.members), "spread_scale": dict(model.spread_scale), "splits": {},
            "unscaled": {}}
     for split in ("train", "validation", "test"):

@@ -16,7 +16,6 @@ import argparse
 import dataclasses
 import json
 import logging
-import platform
 import sys
 import time
 
@@ -57,8 +56,7 @@ def main(argv=None):
     from oomech.rom import regression
     from oomech.surrogate import curves, metrics, network, train
 
-    out = {"machine": f"{platform.node()} ({platform.processor() or platform.machine()}, "
-                      f"{__import__('os').cpu_count()} CPUs)", "sizes": a.sizes, "campaigns": []}
+    out = {"sizes": a.sizes, "campaigns": []}
     for d in a.campaigns:
         cs = curves.from_campaign(store.open_campaign(f"{d}/campaign.nc"))
         n_train = int(np.sum(cs.split == "train"))

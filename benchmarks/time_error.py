@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import platform
 import time
 
 import numpy as np
@@ -52,7 +51,7 @@ def main(argv=None):
     ap.add_argument("--reference-tol", type=float, default=0.02, help="force_tol of the reference (uN)")
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
-    out = {"machine": f"{platform.node()} ({platform.machine()})", "mesh": "coarse", "cases": {}}
+    out = {"mesh": "coarse", "cases": {}}
     tols = [float(x) for x in a.tolerances.split(",") if x]
     for item in a.cases.split(","):
         case, prot = item.split(":")

@@ -10,7 +10,6 @@ time for that model's 1064 warped points.
 from __future__ import annotations
 
 import argparse
-import platform
 import time
 
 import numpy as np
@@ -65,8 +64,7 @@ def main(argv=None):
                             "seconds_numpy_rounds": times["numpy"], "seconds_compiled_rounds": times["compiled"]})
             print(f"{np.dtype(dt).name} {n:4d} rows: numpy {1e6 * med['numpy']:.1f} us, "
                   f"compiled {1e6 * med['compiled']:.1f} us, x{med['numpy'] / med['compiled']:.2f}", flush=True)
-    provenance.write({"machine": f"{platform.node()} ({platform.processor() or platform.machine()})",
-                   "model": a.model, "grids": [[list(bp), P] for bp, P in grids], "knots": m.warp_knots,
+    provenance.write({"model": a.model, "grids": [[list(bp), P] for bp, P in grids], "knots": m.warp_knots,
                    "rounds": a.rounds, "calls_per_round": a.calls, "results": results}, a.out)
 
 

@@ -28,8 +28,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import logging
-import os
-import platform
 import time
 
 import numpy as np
@@ -126,7 +124,6 @@ def main(argv=None):
     bps = grid.breakpoint_index(spec.grid_nodes(spec.protocols[pidx]))
     out = {"spec": a.spec, "model": a.model, "protocol": a.protocol, "beta_variants": a.betas,
            "family_variants": a.families,
-           "machine": f"{platform.node()} ({platform.machine()}, {os.cpu_count()} CPUs)",
            "samples": []}
     for i in np.argsort(E.max(axis=1))[::-1][:a.top]:
         sample = int(te.sample[i])

@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import logging
 import os
-import platform
 import sys
 import time
 
@@ -146,7 +145,6 @@ def main(argv=None):
 
     out = {"spec": a.spec, "campaign": a.campaign, "model": a.model, "protocol": a.protocol, "goal_pp": a.goal,
            "held_out": int(held.size), "seed": a.seed,
-           "machine": f"{platform.node()} ({platform.machine()}, {os.cpu_count()} CPUs)",
            "wall_s": time.perf_counter() - t0,
            "summary": {g: stats(g) for g in ("above_goal", "control")}, "samples": rows}
     provenance.write(out, a.out)

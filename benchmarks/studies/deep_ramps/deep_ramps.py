@@ -9,9 +9,6 @@ sets calibration.route.MAX_DELTA, the deepest protocol a calibration runs the FO
 from __future__ import annotations
 
 import argparse
-import datetime
-import platform
-import subprocess
 import tempfile
 from pathlib import Path
 
@@ -39,10 +36,7 @@ def main(argv=None):
                              "time_reached_s": float(ds.step_time[-1]), "ramp_end_s": d * D_UM / RATE_UM_S,
                              "peak_force_uN": float(ds.force_step.max()), "steps": int(ds.attrs["n_steps"])})
                 print(rows[-1], flush=True)
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
-    provenance.write({"question": __doc__.splitlines()[0], "command": "python benchmarks/studies/deep_ramps/deep_ramps.py",
-                   "date": datetime.datetime.now().isoformat(timespec="seconds"), "commit": commit,
-                   "machine": f"{platform.node()} ({platform.machine()})", "rate_um_s": RATE_UM_S, "D_um": D_UM,
+    provenance.write({"question": __doc__.splitlines()[0], "rate_um_s": RATE_UM_S, "D_um": D_UM,
                    "mesh": "coarse", "runs": rows}, a.out)
 
 

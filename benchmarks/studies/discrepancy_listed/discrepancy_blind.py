@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import platform
 import tempfile
 import time
 from pathlib import Path
@@ -101,8 +100,6 @@ def is_correct(hidden: str, named: str) -> bool:
 
 
 def summarise(rows) -> dict:
-    import os
-
     from oomech.discrepancy import candidates
     for r in rows:
         r["expected"], r["correct"] = expected_answer(r["hidden"]), is_correct(r["hidden"], r["named"])
@@ -110,7 +107,7 @@ def summarise(rows) -> dict:
     hidden_labels = ["none"] + [c.name for c in candidates.LIBRARY] + sorted({r["hidden"] for r in rows if r["hidden"].startswith("decoy")})
     matrix = {h: {n: sum(1 for r in rows if r["hidden"] == h and r["named"] == n) for n in labels} for h in hidden_labels}
     named = [r for r in rows if r["correct"] and r["expected"] not in ("none needed", "no candidate")]
-    return {"machine": f"{platform.node()} ({os.cpu_count()} CPUs)", "cases": rows, "confusion": matrix,
+    return {"cases": rows, "confusion": matrix,
             "accuracy": sum(r["correct"] for r in rows) / len(rows),
             "accuracy_per_hidden": {h: float(np.mean([r["correct"] for r in rows if r["hidden"] == h])) for h in hidden_labels
                                     if any(r["hidden"] == h for r in rows)},

@@ -20,11 +20,7 @@ committed references.
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
-import os
-import platform
-import subprocess
 import sys
 from pathlib import Path
 
@@ -79,15 +75,10 @@ def main(argv=None):
             "cpu_s": cpu, "steps": int(ds.step_time.size - 1),
             "newton_iterations_per_step": float(ds.attrs["newton_iterations_per_step"])}
         print(name, {k: v for k, v in rows[name].items() if k != "solver"}, flush=True)
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    now = provenance.stamp(argv)
     runs = old.get("runs", [{"commit": old["commit"], "date": old["date"]}] if "commit" in old else [])
     provenance.write({"question": __doc__.splitlines()[0],
-                   "command": "python benchmarks/studies/fibre_path/fibre_path.py" + (f" --variants '{a.variants}' --merge"
-                                                                           if a.merge else ""),
-                   "commit": commit, "date": datetime.datetime.now().isoformat(timespec="seconds"),
-                   "runs": runs + [{"commit": commit, "date": datetime.datetime.now().isoformat(timespec="seconds"),
-                                    "variants": names}],
-                   "machine": f"{platform.node()} ({platform.machine()}, {os.cpu_count()} cores)",
+                   "runs": runs + [{"commit": now["commit"], "date": now["date"], "variants": names}],
                    "mesh": "graded", "variants": rows}, a.out)
 
 

@@ -14,10 +14,7 @@ update differs; reference: the implicit update with 32 sub-steps per step. Error
 from __future__ import annotations
 
 import argparse
-import datetime
 import logging
-import platform
-import subprocess
 import time
 
 import numpy as np
@@ -58,10 +55,7 @@ def main(argv=None):
             "volume_zp_error_max_pp": float(100 * np.abs(ds.volume_zp.values - ref.volume_zp.values).max()),
             "newton_iterations_per_step": float(ds.attrs["newton_iterations_per_step"])}
         print(f"{scheme:8s} m={m}: {rows[f'{scheme}_{m}']}", flush=True)
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
-    provenance.write({"question": __doc__.splitlines()[0], "command": "python benchmarks/studies/fibre_scheme/fibre_scheme.py",
-                   "date": datetime.datetime.now().isoformat(timespec="seconds"), "commit": commit,
-                   "machine": f"{platform.node()} ({platform.machine()})", "case": a.case, "protocol": a.protocol,
+    provenance.write({"question": __doc__.splitlines()[0], "case": a.case, "protocol": a.protocol,
                    "mesh": a.mesh, "steps": int(grid.size), "reference": {"scheme": "implicit",
                    "viscous_substeps": a.ref_substeps, "cpu_s": cpu_ref}, "runs": rows}, a.out)
 

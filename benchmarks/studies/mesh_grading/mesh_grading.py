@@ -14,9 +14,6 @@ contact quadrature (16 points per facet instead of 6).
 from __future__ import annotations
 
 import argparse
-import datetime
-import platform
-import subprocess
 import sys
 from pathlib import Path
 
@@ -89,10 +86,7 @@ def main(argv=None):
         for label, patch in (("as is", None), ("every surface vertex drained", "drained"),
                              ("16 contact points per facet", "contact16")):
             checks[label] = _check("compression", "relaxation", label, patch)
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
-    provenance.write({"question": __doc__.splitlines()[0], "command": "python benchmarks/studies/mesh_grading/mesh_grading.py",
-                   "date": datetime.datetime.now().isoformat(timespec="seconds"), "commit": commit,
-                   "machine": f"{platform.node()} ({platform.machine()})", "integration": CANDIDATE,
+    provenance.write({"question": __doc__.splitlines()[0], "integration": CANDIDATE,
                    "reference": "benchmarks/fom_convergence/table1_*_relaxation.nc",
                    "meshes (equator arc / pole arc / ZP layers)": rows, "coarse_vs_24x24x12": checks,
                    "cpu_note": "process time, with other work on the machine"}, a.out)

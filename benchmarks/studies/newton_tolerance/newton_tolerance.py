@@ -16,11 +16,7 @@ about 15 % from run to run); the Newton iteration counts are exact.
 from __future__ import annotations
 
 import argparse
-import datetime
 import logging
-import os
-import platform
-import subprocess
 import time
 
 import numpy as np
@@ -65,10 +61,7 @@ def main(argv=None):
     first = next(iter(rows.values()))
     for r in rows.values():
         r["cpu_ratio"] = r["cpu_s"] / first["cpu_s"]
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
-    provenance.write({"question": __doc__.splitlines()[0], "command": "python benchmarks/studies/newton_tolerance/newton_tolerance.py",
-                   "commit": commit, "date": datetime.datetime.now().isoformat(timespec="seconds"),
-                   "machine": f"{platform.node()} ({platform.machine()}, {os.cpu_count()} cores)",
+    provenance.write({"question": __doc__.splitlines()[0],
                    "case": "compression", "protocol": "relaxation", "mesh": a.mesh, "solver": SOLVER,
                    "compared_with": next(iter(rows)), "repeats": a.repeats, "tolerances": rows}, a.out)
 

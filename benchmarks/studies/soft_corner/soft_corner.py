@@ -15,11 +15,7 @@ with the time of the largest force error and the steps the run took around it.
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
-import os
-import platform
-import subprocess
 import sys
 from pathlib import Path
 
@@ -65,10 +61,7 @@ def main(argv=None):
     # shows as a force drop while the platen still loads
     dFdt = np.gradient(F_ref, t)
     drops = t[(dFdt < 0) & (t < t[int(np.argmax(F_ref))])]
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
-    provenance.write({"question": __doc__.splitlines()[0], "command": "python benchmarks/studies/soft_corner/soft_corner.py",
-                   "commit": commit, "date": datetime.datetime.now().isoformat(timespec="seconds"),
-                   "machine": f"{platform.node()} ({platform.machine()}, {os.cpu_count()} cores)",
+    provenance.write({"question": __doc__.splitlines()[0],
                    "reference": {"peak_force_uN": peak, "time_of_peak_s": float(t[int(np.argmax(F_ref))]),
                                  "force_falls_before_the_peak_at_s": [float(drops.min()), float(drops.max())]
                                  if drops.size else None,

@@ -14,8 +14,6 @@ thread; the FOM's pattern changes with the contact set, so the analysis is not r
 from __future__ import annotations
 
 import argparse
-import datetime
-import platform
 import time
 
 import numpy as np
@@ -53,9 +51,7 @@ def main(argv=None):
     ap.add_argument("--out", default="benchmarks/studies/sparse_solvers/sparse_solvers.json")
     ap.add_argument("--repeats", type=int, default=10)
     a = ap.parse_args(argv)
-    out = {"question": __doc__.splitlines()[0], "command": "python benchmarks/studies/sparse_solvers/sparse_solvers.py",
-           "machine": f"{platform.node()} ({platform.machine()})", "date": datetime.date.today().isoformat(),
-           "cases": {}}
+    out = {"question": __doc__.splitlines()[0], "cases": {}}
     for case in ("compression", "indentation"):
         mats = capture(case)
         t = {"superlu_fom_order_s": [], "superlu_mmd_s": [], "pardiso_s": []}

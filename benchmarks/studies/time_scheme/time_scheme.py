@@ -13,9 +13,6 @@ and where the largest falls.
 from __future__ import annotations
 
 import argparse
-import datetime
-import platform
-import subprocess
 import time
 
 import numpy as np
@@ -60,11 +57,8 @@ def main(argv=None):
                 "force_ratio": dF[0] / dF[1], "volume_zp_ratio": dV[0] / dV[1], "force_difference_at_s": where}
             print(f"{fibres:20s} {scheme:15s} dF {dF[0]:.4f} {dF[1]:.4f} % (ratio {dF[0] / dF[1]:.2f})  "
                   f"dV {dV[0]:.4f} {dV[1]:.4f} pp (ratio {dV[0] / dV[1]:.2f})  at t = {where}", flush=True)
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
-    provenance.write({"question": __doc__.splitlines()[0], "command": "python benchmarks/studies/time_scheme/time_scheme.py",
-                   "ramp_end_s": float(base.times[1]), "hold_s": a.hold, "results": rows, "commit": commit,
-                   "machine": f"{platform.node()} ({platform.machine()})", "date": datetime.date.today().isoformat()},
-                  a.out)
+    provenance.write({"question": __doc__.splitlines()[0],
+                   "ramp_end_s": float(base.times[1]), "hold_s": a.hold, "results": rows}, a.out)
 
 
 if __name__ == "__main__":

@@ -11,10 +11,7 @@ errors on the 10 Hz output, CPU time per run.
 from __future__ import annotations
 
 import argparse
-import datetime
 import logging
-import platform
-import subprocess
 import time
 
 import numpy as np
@@ -77,10 +74,7 @@ def main(argv=None):
                       "time_of_force_error_max_s": float(t[int(np.argmax(np.abs(dF)))]),
                       "volume_zp_error_max_pp": float(100 * np.abs(dV).max())}
         print(name, rows[name], flush=True)
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
-    provenance.write({"question": __doc__.splitlines()[0], "command": "python benchmarks/studies/time_settings/time_settings.py",
-                   "date": datetime.datetime.now().isoformat(timespec="seconds"), "commit": commit,
-                   "machine": f"{platform.node()} ({platform.machine()})", "case": a.case, "protocol": a.protocol,
+    provenance.write({"question": __doc__.splitlines()[0], "case": a.case, "protocol": a.protocol,
                    "mesh": a.mesh, "reference": {"solver": ref_tab, "steps": [int(lv.step_time.size - 1) for lv in levels],
                                                  "cpu_s": cpu_ref, "error_estimate": est}, "settings": rows}, a.out)
 
