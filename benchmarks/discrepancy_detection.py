@@ -52,23 +52,25 @@ def point(candidate, factor: float, seeds: int, workers: int = 2) -> dict:
             "hidden": {k: v for k, v in candidate.apply(drawn.TRUTH, factor).items()
                        if k not in drawn.TRUTH or v != drawn.TRUTH[k]}, "noise_seed": 7}
     t0 = time.perf_counter()
+    settings = workflow.Settings(free=("c0", "k_ref"), workers=workers, solver=drawn.SOLVER, propose=False)
+    answers = []
+    # the targets name their protocol files in tmp: the workflow runs while it exists
     with tempfile.TemporaryDirectory(prefix="oomech-detect-") as tmp:
         clean = drawn.data(case, Path(tmp), noise_uN=0.0)
-    settings = workflow.Settings(free=("c0", "k_ref"), workers=workers, solver=drawn.SOLVER, propose=False)
 
-    def noisy(seed):
-        rng = np.random.default_rng(seed)
-        return [dataclasses.replace(t, force=t.force + rng.normal(0.0, drawn.NOISE_UN, t.force.size)) for t in clean]
-    answers = []
-    with workflow.FOM(settings.mesh, None, workers, settings.imaging, settings.solver) as fom:
-        first = noisy(0)
-        theta = workflow.calibrate_baseline(first, settings, fom)
-        lin = workflow.linearise(first, theta, settings, fom)
-        lin, fitted = workflow.refine(first, lin, settings, fom)
-        answers.append(workflow.name(first, lin, settings, fitted)[0].answer)
-        runs = fom.runs
-    for seed in range(1, seeds):
-        answers.append(workflow.name(noisy(seed), lin, settings)[0].answer)
+        def noisy(seed):
+            rng = np.random.default_rng(seed)
+            return [dataclasses.replace(t, force=t.force + rng.normal(0.0, drawn.NOISE_UN, t.force.size))
+                    for t in clean]
+        with workflow.FOM(settings.mesh, None, workers, settings.imaging, settings.solver) as fom:
+            first = noisy(0)
+            theta = workflow.calibrate_baseline(first, settings, fom)
+            lin = workflow.linearise(first, theta, settings, fom)
+            lin, fitted = workflow.refine(first, lin, settings, fom)
+            answers.append(workflow.name(first, lin, settings, fitted)[0].answer)
+            runs = fom.runs
+        for seed in range(1, seeds):
+            answers.append(workflow.name(noisy(seed), lin, settings)[0].answer)
     credit = [drawn.score(case, a)["credit"] for a in answers]
     counts = {}
     for a in answers:
