@@ -4,7 +4,7 @@ Question: how strong must each library effect be before the workflow names it in
 of noise seeds, at the blind benchmark's noise level (0.05 uN) and protocols?
 
 Run (resumable: finished (candidate, strength) points are kept in OUT with the suffix .jsonl):
-    python benchmarks/discrepancy_detection.py [--strengths 0.1,0.2,0.4,0.7,1.0] [--seeds 20]
+    python benchmarks/discrepancy_detection.py [--strengths 0.3,0.5,1.0,-0.3,-0.5,-1.0] [--seeds 20]
         [--out benchmarks/discrepancy_detection.json]
 
 Method. For each candidate at its reference shape and each strength (a multiple of the
@@ -16,7 +16,9 @@ new FOM run), so the rate is the naming's at the calibrated baseline; a seed's o
 calibration would shift theta by the noise's small share, which the naming's refit of the
 free parameters absorbs to first order. The detection rate counts the answer naming the
 candidate (1), or an ambiguous answer containing it (1/2); the limit is the smallest
-strength from which every larger one on the grid reaches 90 %.
+strength from which every larger one on the grid reaches 90 %. A log-scaled effect (the
+anisotropy: k_ratio = 0.1^s) is measured in both directions, s > 0 (in-plane flow easier)
+and s < 0 (through the thickness easier, ``<name> (reversed)``), each with its own limit.
 """
 from __future__ import annotations
 
@@ -80,14 +82,19 @@ def point(candidate, factor: float, seeds: int, workers: int = 2) -> dict:
             "seconds": time.perf_counter() - t0}
 
 
+def reversed_name(name: str) -> str:
+    """The detection-limit key of a log-scaled effect at negative strengths (reversed)."""
+    return f"{name} (reversed)"
+
+
 def limit(points: list, rate: float = 0.9) -> float | None:
-    """The smallest factor from which every larger one reaches ``rate`` (None if the
-    largest does not)."""
-    pts = sorted(points, key=lambda p: p["factor"])
+    """The smallest factor (by magnitude) from which every larger one reaches ``rate``
+    (None if the largest does not); ``points`` of one sign."""
+    pts = sorted(points, key=lambda p: abs(p["factor"]))
     lim = None
     for p in reversed(pts):
         if p["rate"] >= rate:
-            lim = p["factor"]
+            lim = abs(p["factor"])
         else:
             break
     return lim
@@ -98,7 +105,8 @@ def main(argv=None):
     from oomech.reports import discrepancy as report
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--strengths", default="0.1,0.2,0.4,0.7,1.0", help="multiples of the reference strength")
+    ap.add_argument("--strengths", default="0.3,0.5,1.0,-0.3,-0.5,-1.0",
+                    help="multiples of the reference strength (negative: reversed, for log-scaled effects only)")
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--only", action="append", default=[], help="only candidates whose name contains this")
@@ -112,18 +120,22 @@ def main(argv=None):
     lib = [c for c in candidates.LIBRARY if not a.only or any(o in c.name for o in a.only)]
     for c in lib:
         for f in factors:
-            if (c.name, f) in done:
+            if (c.name, f) in done or (f < 0 and not c.log):     # only a log-scaled effect reverses
                 continue
             p = point(c, f, a.seeds, a.workers)
             done[(c.name, f)] = p
             with jl.open("a") as fh:
                 fh.write(json.dumps(p, default=float) + "\n")
             print(f"{c.name} x{f:g}: rate {p['rate']:.2f} {p['answers']} ({p['seconds']:.0f} s)", flush=True)
-    curves = {c.name: sorted([p for (n, _), p in done.items() if n == c.name], key=lambda p: p["factor"])
-              for c in candidates.LIBRARY}
+    curves = {}
+    for c in candidates.LIBRARY:
+        for key, sign in ((c.name, 1.0), (reversed_name(c.name), -1.0)):
+            pts = sorted([p for (n, f), p in done.items() if n == c.name and f * sign > 0], key=lambda p: abs(p["factor"]))
+            if pts:
+                curves[key] = pts
     result = {"question": "smallest strength named in >= 90 % of noise seeds, per candidate",
               "noise_uN": _drawn().NOISE_UN, "seeds": a.seeds,
-              "limits": {n: limit(pts) for n, pts in curves.items() if pts}, "curves": curves}
+              "limits": {n: limit(pts) for n, pts in curves.items()}, "curves": curves}
     provenance.write(result, out, argv)
     report.detection_figure(curves, out.with_suffix(".png"))
     print(json.dumps(result["limits"], indent=1))

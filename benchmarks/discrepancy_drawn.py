@@ -168,8 +168,12 @@ def summary(rows: list, limits: dict | None = None) -> dict:
         key = r["name"] if r["kind"] != "decoy" else f"decoy: {r['name']}"
         confusion.setdefault(key, dict.fromkeys(cols, 0))[column(r["answer"])] += 1
     eff = [r for r in rows if r["kind"] == "effect"]
-    above = [r for r in eff if limits is None or r["name"] not in limits or limits[r["name"]] is None
-             or r["strength_factor"] >= limits[r["name"]]]
+    def lim(r):                 # a reversed (negative) strength has its own limit
+        key = r["name"] + (" (reversed)" if r.get("strength", 1.0) < 0 else "")
+        return None if limits is None else limits.get(key, limits.get(r["name"], 0.0))
+    # an effect counts above its limit when the limit is reached at or below its strength;
+    # never (None: not reached up to the largest measured strength) means below
+    above = [r for r in eff if limits is None or (lim(r) is not None and r["strength_factor"] >= lim(r))]
     quiet = [r for r in rows if r["kind"] in ("control", "decoy")]
     named = [r for r in eff if r["credit"] == 1.0]
     return {"cases": len(rows), "effects": len(eff), "controls": sum(r["kind"] == "control" for r in rows),

@@ -133,13 +133,14 @@ def figure(f, path):
 
 
 def detection_figure(curves: dict, path, rate: float = 0.9):
-    """Detection rate against strength (a multiple of the reference), one line per
-    candidate, with the ``rate`` the limits are read at."""
+    """Detection rate against strength (a multiple of the reference; its magnitude for a
+    reversed effect), one line per candidate and direction, with the ``rate`` the limits
+    are read at."""
     matplotlib.use("Agg")
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
     for name, pts in curves.items():
         if pts:
-            ax.plot([p["factor"] for p in pts], [p["rate"] for p in pts], "o-", label=name)
+            ax.plot([abs(p["factor"]) for p in pts], [p["rate"] for p in pts], "o-", label=name)
     ax.axhline(rate, color="0.5", ls="--", lw=1)
     ax.set_xscale("log")
     ax.set_ylim(-0.03, 1.03)

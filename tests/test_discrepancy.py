@@ -334,3 +334,22 @@ def test_menu_protocols_are_valid_histories_a_lab_can_run():
         np.testing.assert_allclose(again[:, 0], p.times, rtol=1e-5)
         np.testing.assert_allclose(again[:, 1], p.delta, rtol=1e-5)
         assert p.delta.max() <= 0.65 and p.duration <= 90.0
+
+
+def test_the_drawn_score_counts_only_effects_at_or_above_their_detection_limit():
+    """The drawn benchmark's summary: an effect counts towards the above-limit rate where
+    its strength reaches its candidate's limit; a reversed (negative) strength is read
+    against the reversed direction's own limit, and a limit never reached (None) leaves
+    the effect out."""
+    bench = drawn_benchmark()
+
+    def row(name, f, s, credit):
+        return {"kind": "effect", "name": name, "strength_factor": f, "strength": s, "credit": credit,
+                "claimed": False, "answer": name if credit else "none needed", "gap_shrink": 0.9, "seconds": 1.0}
+    aniso, fric = "anisotropic permeability", "contact friction"
+    rows = [row(fric, 0.4, 0.4, 0.0), row(fric, 0.8, 0.8, 1.0), row(aniso, 0.6, 0.6, 0.0),
+            row(aniso, 0.9, -0.9, 1.0), row(aniso, 0.4, -0.4, 0.0)]
+    limits = {fric: 0.5, aniso: None, f"{aniso} (reversed)": 0.5}
+    s = bench.summary(rows, limits)
+    assert s["effects_above_limit"] == 2 and s["effects_above_limit_named_rate"] == 1.0
+    assert s["effects_named_rate"] == 0.4
