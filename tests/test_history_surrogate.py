@@ -168,7 +168,7 @@ def test_calibration_goes_through_the_history_model_when_the_protocol_is_in_its_
     """A lab protocol none of the fixed-protocol surrogates knows (a ramp to 0.3 at 10 um/s,
     a 15 s hold, a second ramp to 0.35): the route takes the history model, and the search
     on it recovers the parameters of curves it made itself (c0 2.3e4 Pa, k_ref 5e-13):
-    within 0.1 % without noise (measured 1e-5), and with 0.2 uN force noise inside the
+    within 0.1 % without noise (measured 2e-6), and with 0.2 uN force noise inside the
     estimates' 95 % intervals, at force R^2 >= 0.99. A protocol outside the class (a ramp
     at 1 um/s) goes to the FOM, and the route says why."""
     from oomech.calibration import route, workflow
