@@ -7,7 +7,6 @@ sampled; both runs start from an empty folder, cluster start-up included.
 from __future__ import annotations
 
 import argparse
-import platform
 import tempfile
 import time
 from pathlib import Path
@@ -57,7 +56,7 @@ def main():
     a = ap.parse_args()
     t1 = run(a.samples, 1)
     t2 = run(a.samples, 2)
-    res = {"machine": platform.platform(), "samples": a.samples,
+    res = {"samples": a.samples,
            "wall_1_worker_s": t1, "wall_2_workers_s": t2,
            "samples_per_hour_1": 3600 * a.samples / t1, "samples_per_hour_2": 3600 * a.samples / t2,
            "parallel_efficiency_2": t1 / (2 * t2)}

@@ -13,8 +13,6 @@ partial pivoting).
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import time
 
 import numpy as np
@@ -96,8 +94,7 @@ def main():
     ap.add_argument("--levels", nargs="+", default=["coarse", "default"])
     ap.add_argument("--out", default="benchmarks/fom_speed.json")
     args = ap.parse_args()
-    out = {"machine": platform.platform(), "python": platform.python_version(), "cpus": os.cpu_count(),
-           "goals": {"coarse_wall_s": 5.0, "default_wall_s": 20.0, "newton_iterations_per_step": 5.0},
+    out = {"goals": {"coarse_wall_s": 5.0, "default_wall_s": 20.0, "newton_iterations_per_step": 5.0},
            "relaxation": {lvl: relaxation(lvl) for lvl in args.levels},
            "relaxation_numpy_reference": {lvl: relaxation(lvl, jit=False) for lvl in args.levels},
            "linear_solver_default_mesh": linear_solvers("default")}

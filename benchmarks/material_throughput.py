@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import time
 
 import numpy as np
@@ -43,8 +42,7 @@ def run(n, repeats=3):
         t = min(times)
         out[label] = {"points": n, "seconds": t, "points_per_second": n / t,
                       "converged_fraction": float(R.converged.mean()), "update_iterations": R.iterations}
-    out["machine"] = {"platform": platform.platform(), "processor": platform.processor(),
-                      "python": platform.python_version(), "numpy": np.__version__}
+    out["numpy"] = np.__version__          # commit, machine, python: the provenance record
     return out
 
 

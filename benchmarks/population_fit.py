@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import platform
 import time
 
 import numpy as np
@@ -52,7 +51,7 @@ def main(argv=None):
     pop = population.calibrate_specimens(m, targets.load_specimens(a.data), verify="none")
     t2 = time.perf_counter()
     idx = list(pop.indices)
-    out = {"surrogate": a.surrogate, "data": a.data, "machine": platform.platform(),
+    out = {"surrogate": a.surrogate, "data": a.data,
            "seconds": {"mean_curve": t1 - t0, "per_specimen": t2 - t1},
            "mean_curve": [{"name": e.name, "value": e.value, "interval95": list(e.interval), "status": e.status,
                            "truth": truth[e.name]} for e in mean_fit.estimates],

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import platform
 import time
 
 import numpy as np
@@ -164,7 +163,7 @@ def main(argv=None):
     def agg(key, name):
         return float(np.max([r[f"{name}_{key}"] for r in rows]))
 
-    out = {"machine": platform.platform(), "mesh": rom.level, "fields": args.fields, "case": rom.case,
+    out = {"mesh": rom.level, "fields": args.fields, "case": rom.case,
            "protocol": rom.protocol["label"], "fom_solver": fom_solver,
            "n_train": int(tr.X.shape[0]),
            "modes": rom.blocks, "supremizers": rom.n_supremizers, "inf_sup": rom.meta["inf_sup"],
