@@ -88,14 +88,21 @@ class SurrogateModel:
         self.n_evals = 0
         self._plan = []
         for t in self.targets:
-            tag = surrogate.tag_for(t.case, t.protocol)
             geo = {"D": t.D, "t_zp": t.t_zp}
             bad = surrogate.box.outside(space.rows(np.zeros((1, space.dim)), geo))
             if bad:
                 raise InputError("data", f"{t.tag}: " + "; ".join(bad))
-            tg = surrogate.times(tag, t.D)
-            self._plan.append((tag, geo, {q: _interp_weights(tg, tt) for q, tt in
-                                          (("force", t.time), ("volume_zp", t.image_time), ("volume_op", t.image_time))}))
+            self._plan.append(self._entry(t, geo))
+
+    @staticmethod
+    def _weights(t_grid, t) -> dict:
+        """Interpolation weights from the model's points ``t_grid`` to each quantity's times of target ``t``."""
+        return {q: _interp_weights(t_grid, tt) for q, tt in
+                (("force", t.time), ("volume_zp", t.image_time), ("volume_op", t.image_time))}
+
+    def _entry(self, t, geo):
+        tag = self.s.tag_for(t.case, t.protocol)
+        return tag, geo, self._weights(self.s.times(tag, t.D), t)
 
     def predict(self, U) -> list:
         U = np.atleast_2d(U)
@@ -105,39 +112,28 @@ class SurrogateModel:
             X = self.space.rows(U, geo)
             curves = self.s.predict(X, spread=False, check=False, member=self.member,
                                    precision="auto")   # float64 where least squares differences it
-            d = {}
-            for q, (k, a) in w.items():
-                Y = curves[(tag, q)]
-                d[q] = (1 - a) * Y[:, k - 1] + a * Y[:, k]
-            out.append(d)
+            out.append({q: _interpolated(curves[(tag, q)], k, a) for q, (k, a) in w.items()})
         return out
 
 
-class HistorySurrogateModel:
+def _interpolated(Y, k, a) -> np.ndarray:
+    """Rows of curves Y (n, points) at the times of the weights (k, a) of :func:`_interp_weights`."""
+    return (1 - a) * Y[:, k - 1] + a * Y[:, k]
+
+
+class HistorySurrogateModel(SurrogateModel):
     """The history surrogate (:class:`oomech.surrogate.history.HistoryModel`) at the same
     unit vectors: each target under its own protocol, on the model's points for that
     protocol, interpolated to the target's times. Refused by name where the model does
     not cover a target (its case, its history's class, its geometry)."""
-    name = "surrogate"
 
-    def __init__(self, surrogate, targets, space: ParameterSpace, member: int | None = None):
-        self.s = surrogate
-        self.member = member
-        self.targets = list(targets)
-        self.space = space
-        self.n_evals = 0
-        self._plan = []
-        for t in self.targets:
-            prot = protocol_mod.named(t.protocol, t.D)
-            geo = {"D": t.D, "t_zp": t.t_zp}
-            why = surrogate.refusal(t.case, prot, geo)
-            bad = surrogate.box.outside(space.rows(np.zeros((1, space.dim)), geo))
-            if why or bad:
-                raise InputError("data", f"{t.tag}: " + "; ".join(([why] if why else []) + bad))
-            ts = surrogate.grid_times(prot)
-            self._plan.append((surrogate.cases.index(t.case), geo, ts, prot(ts),
-                               {q: _interp_weights(ts, tt) for q, tt in
-                                (("force", t.time), ("volume_zp", t.image_time), ("volume_op", t.image_time))}))
+    def _entry(self, t, geo):
+        prot = protocol_mod.named(t.protocol, t.D)
+        why = self.s.refusal(t.case, prot, geo)
+        if why:
+            raise InputError("data", f"{t.tag}: {why}")
+        ts = self.s.grid_times(prot)
+        return self.s.cases.index(t.case), geo, ts, prot(ts), self._weights(ts, t)
 
     def predict(self, U) -> list:
         U = np.atleast_2d(U)
@@ -149,11 +145,7 @@ class HistorySurrogateModel:
             seqs = history.Sequences(self.s.cases, np.full(n, case), unit, (ts,) * n, (delta,) * n,
                                      (np.zeros((ts.size, 3)),) * n)
             Y = np.stack(self.s.predict(seqs, member=self.member))          # (n, points, 3)
-            d = {}
-            for j, q in enumerate(history.OUTPUTS):
-                k, a = w[q]
-                d[q] = (1 - a) * Y[:, k - 1, j] + a * Y[:, k, j]
-            out.append(d)
+            out.append({q: _interpolated(Y[:, :, j], *w[q]) for j, q in enumerate(history.OUTPUTS)})
         return out
 
 

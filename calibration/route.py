@@ -78,18 +78,9 @@ def _covers(surrogate, t) -> str:
                              or not np.allclose(want.times, have.times, rtol=PROTOCOL_RTOL)
                              or not np.allclose(want.delta, have.delta, rtol=PROTOCOL_RTOL, atol=1e-9)):
         return f"its {t.tag} has other breakpoints than the data's protocol"
-    names = list(surrogate.box.names)
-    for g, value in (("D", t.D), ("t_zp", t.t_zp)):
-        if g in names:
-            j = names.index(g)
-            lo, hi = float(surrogate.box.low[j]), float(surrogate.box.high[j])
-            if not lo <= value <= hi:
-                return f"{t.tag}'s {g} = {value:g} um is outside its box [{lo:g}, {hi:g}] um"
-        else:
-            held = float(surrogate.fixed.get(g, defaults([g])[g]))
-            if abs(value - held) > GEOMETRY_RTOL * held:
-                return f"{t.tag}'s {g} = {value:g} um, it was trained at {g} = {held:g} um only"
-    return ""
+    held = {g: float(surrogate.fixed.get(g, defaults([g])[g])) for g in ("D", "t_zp")}
+    why = surrogate.box.geometry_refusal({"D": t.D, "t_zp": t.t_zp}, held, GEOMETRY_RTOL)
+    return f"{t.tag}'s {why}" if why else ""
 
 
 def choose(surrogate, targets) -> Route:

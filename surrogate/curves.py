@@ -47,6 +47,21 @@ class InputBox:
         x[:, lg] = np.exp(x[:, lg])
         return x
 
+    def geometry_refusal(self, geometry: dict, held: dict, rtol: float) -> str:
+        """'' where every specimen geometry of ``geometry`` (name -> um) is inside the box,
+        or, for one the box does not hold, within ``rtol`` of the value ``held`` (name ->
+        um) the data were made at; else the first that is not."""
+        names = list(self.names)
+        for g, value in geometry.items():
+            if g in names:
+                j = names.index(g)
+                lo, hi = float(self.low[j]), float(self.high[j])
+                if not lo <= value <= hi:
+                    return f"{g} = {value:g} um is outside its box [{lo:g}, {hi:g}] um"
+            elif abs(value - held[g]) > rtol * held[g]:
+                return f"{g} = {value:g} um, it was trained at {g} = {held[g]:g} um only"
+        return ""
+
     def outside(self, X, rtol: float = 1e-9) -> list[str]:
         """Descriptions of every value outside the box (empty when all are inside)."""
         X = np.atleast_2d(np.asarray(X, float))

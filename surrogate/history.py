@@ -233,17 +233,9 @@ class HistoryModel:
         not hold, off the value it was trained at by more than ``rtol``)."""
         if case not in self.cases:
             return f"it knows the cases {', '.join(self.cases)}, not {case}"
-        names = list(self.box.names)
-        for g, value in geometry.items():
-            if g in names:
-                j = names.index(g)
-                lo, hi = float(self.box.low[j]), float(self.box.high[j])
-                if not lo <= value <= hi:
-                    return f"{g} = {value:g} um is outside its box [{lo:g}, {hi:g}] um"
-            else:
-                held = inputs.defaults([g])[g]
-                if abs(value - held) > rtol * held:
-                    return f"{g} = {value:g} um, it was trained at {g} = {held:g} um only"
+        why = self.box.geometry_refusal(geometry, inputs.defaults(list(geometry)), rtol)
+        if why:
+            return why
         outside = HistoryClass(**self.history_class).outside(protocol, float(geometry.get("D", inputs.defaults(["D"])["D"])))
         return "its history is outside the model's class: " + "; ".join(outside) if outside else ""
 
@@ -284,8 +276,6 @@ class HistoryModel:
         """Outputs (L_i, 3) of every history of ``seqs`` (its outputs unused), the ensemble
         mean (``member``: that member's alone); with ``spread``, also the members' standard
         deviation."""
-        import torch
-
         if tuple(seqs.cases) != tuple(self.cases):
             raise InputError("case", f"the model knows the cases {list(self.cases)}, got {list(seqs.cases)}")
         if member is not None and not (isinstance(member, (int, np.integer)) and 0 <= member < len(self.members)):
@@ -303,6 +293,8 @@ class HistoryModel:
                 lengths = M.sum(axis=1).astype(np.int64)
                 outs = np.stack([_forward(compiled, self._packed[j], X, lengths) for j in which])
             else:
+                import torch
+
                 with torch.no_grad():
                     outs = np.stack([self._nets[j](torch.from_numpy(X)).numpy() for j in which])
             outs = outs * self.sd + self.mean
