@@ -116,12 +116,71 @@ def g_fd_of(pw0, w, c3, c_fd):
 
 
 @njit
+def _joint_substep(lam, s0, X, lo, s, s_try, rr, DD, uu, g_lo, g_hi, g0, hs, w, c3, c_fd, pref, q, p, rtol,
+                   pw2, pw1, pw0, implicit, beta, joint_maxiter):
+    """Newton on the sub-step's coupled system (every family's residual r_i(s_i, g) and
+    phi = g - g0 - g_fd(s)) at once, from the s and powers held on entry; each update is
+    the exact solve of the bordered system (diagonal in s, one row and column for g) and
+    is kept inside the nested scheme's safe region (lo_i <= s_i <= s0_i, g in [g_lo, g_hi]).
+    Converged when every change is below rtol (s relative to s0, g relative to max(1, |g|));
+    then s and the powers are at the root. Returns (converged, iterations); on False the
+    caller restarts with the nested scheme."""
+    nf = lam.shape[0]
+    g = min(max(g0 + g_fd_of(pw0, w, c3, c_fd), g_lo), g_hi)
+    for it in range(joint_maxiter):
+        Eg = hs * np.exp(q * g)
+        phi = g - (g0 + g_fd_of(pw0, w, c3, c_fd))
+        num = -phi
+        den = 1.0
+        for i in range(nf):
+            if lo[i] == s0[i]:                       # no flow: s_i stays at s0_i
+                rr[i] = 0.0
+                DD[i] = 1.0
+                uu[i] = 0.0
+                continue
+            aC = Eg * (pref * c_fd) * X[i] * lam[i]
+            bp1, bp2 = pw1[i], pw2[i]
+            if implicit:
+                em1 = math.expm1(beta * (1.0 / s[i] - 1.0 / s0[i]))
+                rr[i] = -em1 / beta + aC * bp1
+                DD[i] = (em1 + 1.0) / (s[i] * s[i]) + aC * (p - 1.0) * bp2 * lam[i]
+                uu[i] = q * aC * bp1
+            else:
+                rr[i] = s[i] + aC * s[i] * s[i] * bp1 - s0[i]
+                DD[i] = 1.0 + aC * s[i] * (2.0 * bp1 + s[i] * (p - 1.0) * bp2 * lam[i])
+                uu[i] = q * aC * s[i] * s[i] * bp1
+            dg = 2.0 * c_fd * w[i] * bp1 * lam[i]          # -d phi / d s_i
+            num -= dg * rr[i] / DD[i]
+            den += dg * uu[i] / DD[i]
+        dgam = num / den
+        g_new = min(max(g + dgam, g_lo), g_hi)
+        small = abs(g_new - g) <= rtol * max(1.0, abs(g))
+        for i in range(nf):
+            if lo[i] == s0[i]:
+                s_try[i] = s0[i]
+                continue
+            v = s[i] - (rr[i] + uu[i] * dgam) / DD[i]
+            v = min(max(v, lo[i]), s0[i])
+            small = small and abs(v - s[i]) <= rtol * s0[i]
+            s_try[i] = v
+        g = g_new
+        for i in range(nf):
+            s[i] = s_try[i]
+        powers_at(lam, s, p, pw2, pw1, pw0)
+        if small:
+            return True, it + 1
+    return False, joint_maxiter
+
+
+@njit
 def _solve_substep(lam, s0, X, lo, s, s_try, s_guess, use_guess, g0, hs, w, c3, c_fd, pref, q, p, rtol, maxiter,
-                   pw2, pw1, pw0, implicit, beta):
-    """One backward-Euler sub-step of the fibre variables from s0 over hs, X = X(s0)
-    (nested monotone scheme of ``ZonaPellucida._update``); s holds the start on entry and
-    the root on return, and pw2, pw1, pw0 (``powers_at``) hold the powers at s0 on entry
-    and at the root on return. Returns (converged, iterations)."""
+                   pw2, pw1, pw0, implicit, beta, rr, DD, uu, joint_maxiter):
+    """One backward-Euler sub-step of the fibre variables from s0 over hs, X = X(s0); s
+    holds the start on entry and the root on return, and pw2, pw1, pw0 (``powers_at``)
+    hold the powers at s0 on entry and at the root on return. The joint Newton
+    (``_joint_substep``, at most ``joint_maxiter`` iterations) first; where it does not
+    converge, the nested monotone scheme of ``ZonaPellucida._update`` from the start again.
+    rr, DD, uu are scratch. Returns (converged, iterations)."""
     nf = lam.shape[0]
     ok = False
     its = 0
@@ -132,6 +191,19 @@ def _solve_substep(lam, s0, X, lo, s, s_try, s_guess, use_guess, g0, hs, w, c3, 
     for i in range(nf):
         acc += w[i] * (pw0[i] if lo[i] == s0[i] else pow3(lo[i] * lam[i] - 1.0, p)[2])
     g_lo = g0 + c_fd / c3 * acc
+    if use_guess:
+        for i in range(nf):
+            s[i] = min(max(s_guess[i], lo[i]), s0[i])
+        powers_at(lam, s, p, pw2, pw1, pw0)
+    ok, its = _joint_substep(lam, s0, X, lo, s, s_try, rr, DD, uu, g_lo, g_hi, g0, hs, w, c3, c_fd, pref, q, p,
+                             rtol, pw2, pw1, pw0, implicit, beta, joint_maxiter)
+    if ok:
+        return ok, its
+    joint_its = its
+    for i in range(nf):                              # the nested scheme, from the start again
+        s[i] = s0[i]
+    powers_at(lam, s, p, pw2, pw1, pw0)
+    ok = False
     g = g_hi
     if use_guess:
         # warm start (e.g. the previous Newton iterate): any g in the bracket
@@ -166,7 +238,7 @@ def _solve_substep(lam, s0, X, lo, s, s_try, s_guess, use_guess, g0, hs, w, c3, 
         g_lo, g_hi, g = lo_g, hi_g, g_new
         if ok:
             break
-    return ok, its
+    return ok, joint_its + its
 
 
 @njit
@@ -210,7 +282,11 @@ def _chain_substep(lam, mm, s, s0, X, ds, hs, g0, w, c1, c3, c_f, c_fd, Jm, Ci, 
 
 @njit
 def kernel(F, M, w, paired, s_n, s_guess, use_guess, dt, n_sub, viscous, implicit, mat, rtol, maxiter, VI, VJ, FULL,
-           S_out, P_out, sig_out, Cv_out, A_out, s_out, conv_out, it_out, F_n, path):
+           S_out, P_out, sig_out, Cv_out, A_out, s_out, conv_out, it_out, F_n, path, tangent, joint_maxiter):
+    """The ZP response at each point (see ``zona_kernel.response``); without ``tangent``
+    the stresses and fibre variables only (Cv_out and A_out are not written).
+    ``joint_maxiter``: iterations of the joint Newton of each fibre sub-step before the
+    nested scheme takes over (0: the nested scheme alone)."""
     phi, q, c0, c1, c2, c3, c_f, c_fd, nu, beta, N, c_U, xi_U = (
         mat[0], mat[1], mat[2], mat[3], mat[4], mat[5], mat[6], mat[7], mat[8], mat[9],
         mat[10], mat[11], mat[12])
@@ -247,6 +323,9 @@ def kernel(F, M, w, paired, s_n, s_guess, use_guess, dt, n_sub, viscous, implici
     lamk = np.empty(nf)
     lam2n = np.empty(nf)
     Cn = np.empty((3, 3))
+    rr = np.empty(nf)
+    DD = np.empty(nf)
+    uu = np.empty(nf)
     for pt in range(F.shape[0]):
         Fp = F[pt]
         # ---- kinematics
@@ -318,9 +397,11 @@ def kernel(F, M, w, paired, s_n, s_guess, use_guess, dt, n_sub, viscous, implici
                     powers_at(lamk, s, p, pw2, pw1, pw0)
                 ok_k, its_k = _solve_substep(lamk, s0, X, lo, s, s_try, s_guess[pt], use_guess and k == n_sub - 1,
                                              g0, hs, w, c3, c_fd, pref, q, p, rtol, maxiter, pw2, pw1, pw0,
-                                             implicit, beta)
+                                             implicit, beta, rr, DD, uu, joint_maxiter)
                 ok = ok and ok_k
                 its = max(its, its_k)
+                if not tangent:
+                    continue
                 _chain_substep(lamk, mm, s, s0, X, ds, hs, g0, w, c1, c3, c_f, c_fd, Jm, Ci, VI, VJ, eye_v,
                                ap1, pref, q, p, beta, k == 0, h, Dv, uv, vv, dS, pw2, pw1, pw0, implicit, share,
                                lam)
@@ -353,6 +434,26 @@ def kernel(F, M, w, paired, s_n, s_guess, use_guess, dt, n_sub, viscous, implici
             d2U = c_U * (6.0 * am / t + 6.0 * am * am / (t * t) + 2.0 * am ** 3 / t ** 3) * scale * scale
         Sv0 = phi * c0 * E
         Sv1 = phi * J * dU
+        # ---- S, P, sigma
+        for a in range(3):
+            for b in range(3):
+                v = FULL[a, b]
+                Sm[a, b] = Sv0 * h[v] + Sv1 * ci[v]
+        for i in range(3):
+            for jj in range(3):
+                acc = 0.0
+                for k in range(3):
+                    acc += Fp[i, k] * Sm[k, jj]
+                P_out[pt, i, jj] = acc
+                S_out[pt, i, jj] = Sm[i, jj]
+        for i in range(3):
+            for jj in range(3):
+                acc = 0.0
+                for k in range(3):
+                    acc += P_out[pt, i, k] * Fp[jj, k]
+                sig_out[pt, i, jj] = acc / J
+        if not tangent:
+            continue
         # ---- material tangent (``_material_tangent``)
         for a in range(6):
             for b in range(6):
@@ -390,24 +491,7 @@ def kernel(F, M, w, paired, s_n, s_guess, use_guess, dt, n_sub, viscous, implici
                     for i in range(nf):
                         acc += dS[i, a] * ds[i, b]
                     Cv[a, b] += 2.0 * acc
-        # ---- S, P, sigma, A
-        for a in range(3):
-            for b in range(3):
-                v = FULL[a, b]
-                Sm[a, b] = Sv0 * h[v] + Sv1 * ci[v]
-        for i in range(3):
-            for jj in range(3):
-                acc = 0.0
-                for k in range(3):
-                    acc += Fp[i, k] * Sm[k, jj]
-                P_out[pt, i, jj] = acc
-                S_out[pt, i, jj] = Sm[i, jj]
-        for i in range(3):
-            for jj in range(3):
-                acc = 0.0
-                for k in range(3):
-                    acc += P_out[pt, i, k] * Fp[jj, k]
-                sig_out[pt, i, jj] = acc / J
+        # ---- A
         for a in range(6):
             for b in range(6):
                 Cv_out[pt, a, b] = Cv[a, b]

@@ -182,7 +182,7 @@ class CellProblem:
         F_n = self._step_start_F(state) if self.zona.follows_path() else None
         r = self.zona.response(F.reshape(-1, 3, 3), self.M.reshape(-1, nf, 3), self.families,
                                state.s.reshape(-1, nf), dt,
-                               None if s_guess is None else s_guess.reshape(-1, nf), F_n)
+                               None if s_guess is None else s_guess.reshape(-1, nf), F_n, tangent=jacobian)
         t_const = _time.perf_counter() - tc
         shp = (ne, nq)
         J, cof5, dcof = forms.volume_map(F)

@@ -116,6 +116,22 @@ def solve_reduced(pattern, coo_values, b):
     return x
 
 
+#: a trial point whose extrapolated residual (quadratic convergence from the last two
+#: iterations, in units of the tolerance) is below this is evaluated without the
+#: Jacobian; if it then has not converged, the Jacobian is evaluated at it. Only the cost
+#: depends on it: the iterates are the same (to the local fibre update's tolerance).
+PREDICT_CONVERGED = 0.1
+
+
+def predicted_residual(z) -> float:
+    """The next residual, in units of the tolerance, extrapolated from the sequence ``z``
+    of Newton residuals (same units) as if convergence were quadratic:
+    z_(k+1) = z_k (z_k / z_(k-1))^2; infinite with fewer than two values or no decrease."""
+    if len(z) < 2 or not 0.0 < z[-1] < z[-2]:
+        return np.inf
+    return z[-1] * (z[-1] / z[-2]) ** 2
+
+
 def newton(problem: CellProblem, state: State, time: float, x0=None) -> NewtonResult:
     tol = tolerances.get()
     free = problem.free_mask(state)
@@ -129,6 +145,7 @@ def newton(problem: CellProblem, state: State, time: float, x0=None) -> NewtonRe
     fq = free.copy()
     fq[:nu] = False
     history = []
+    z = []                 # residuals in units of the tolerance (the larger of u and q)
     t_eval = t_solve = 0.0
 
     def norms(ev):
@@ -150,11 +167,19 @@ def newton(problem: CellProblem, state: State, time: float, x0=None) -> NewtonRe
             ref_u = tol.newton_atol_force / tol.newton_rtol
             ref_q = tol.newton_atol_volume / tol.newton_rtol
         ref_u, ref_q = max(ref_u, ev.scale_u), max(ref_q, ev.scale_q)
-        if ru <= max(tol.newton_rtol * ref_u, tol.newton_atol_force) and \
-                rq <= max(tol.newton_rtol * ref_q, tol.newton_atol_volume):
+        thr_u = max(tol.newton_rtol * ref_u, tol.newton_atol_force)
+        thr_q = max(tol.newton_rtol * ref_q, tol.newton_atol_volume)
+        if ru <= thr_u and rq <= thr_q:
             return NewtonResult(x, True, it, history, ev, "", {"evaluate": t_eval, "solve": t_solve})
         if it == tol.newton_maxiter:
             break
+        z.append(max(ru / thr_u, rq / thr_q))
+        if ev.coo is None:
+            # predicted to converge, but did not: the Jacobian at the same iterate
+            t0 = _time.perf_counter()
+            ev = problem.evaluate(x, state, time, s_guess=ev.s)
+            t_eval += _time.perf_counter() - t0
+        jacobian = predicted_residual(z) >= PREDICT_CONVERGED
         t0 = _time.perf_counter()
         try:
             dx_f = solve_reduced(pattern, ev.coo, -ev.residual[pattern.free])
@@ -168,7 +193,7 @@ def newton(problem: CellProblem, state: State, time: float, x0=None) -> NewtonRe
         alpha, best = 1.0, None
         t0 = _time.perf_counter()
         for k in range(tol.linesearch_max + 1):
-            trial = problem.evaluate(x + alpha * dx, state, time, s_guess=ev.s)
+            trial = problem.evaluate(x + alpha * dx, state, time, jacobian=jacobian, s_guess=ev.s)
             if np.all(np.isfinite(trial.residual)) and trial.viscous_ok:
                 tu, tq = norms(trial)
                 merit = tu / ref_u + tq / ref_q

@@ -448,7 +448,7 @@ class ZonaPellucida:
         start ``F_n``)."""
         return tolerances.get().viscous_stretch == "path"
 
-    def response(self, F, M, w, s_n, dt, s_guess=None, F_n=None) -> Response:
+    def response(self, F, M, w, s_n, dt, s_guess=None, F_n=None, tangent=True, joint_maxiter=None) -> Response:
         """Update s over dt (in ``tolerances.viscous_substeps`` sub-steps, see :meth:`update`),
         then return stresses and the consistent algorithmic tangent.
 
@@ -464,15 +464,21 @@ class ZonaPellucida:
         ``s_guess`` (same shape as s_n, optional) warm-starts the compiled viscous update;
         the root is unique, so it changes only the number of iterations.
 
+        ``tangent=False``: the compiled path skips the tangents (Cv and A are None; the
+        stresses and s are the same numbers); the numpy form always returns them.
+        ``joint_maxiter`` (compiled path; None: ``zona_kernel.JOINT_MAXITER``): iterations
+        of the joint Newton of each fibre sub-step before the nested scheme (0: nested only).
+
         Real float input runs through the compiled point loop of
         :mod:`oomech.fom.zona_kernel` (same algorithm, agrees to round-off); complex input
         (complex-step checks), or ``OOMECH_NO_JIT=1``, takes the vectorised numpy form
         :meth:`response_numpy`, the reference."""
         if not (np.iscomplexobj(F) or np.iscomplexobj(s_n)) and zona_kernel.enabled():
-            return self._response_compiled(F, M, w, s_n, dt, s_guess, F_n)
+            return self._response_compiled(F, M, w, s_n, dt, s_guess, F_n, tangent, joint_maxiter)
         return self.response_numpy(F, M, w, s_n, dt, F_n)
 
-    def _response_compiled(self, F, M, w, s_n, dt, s_guess=None, F_n=None) -> Response:
+    def _response_compiled(self, F, M, w, s_n, dt, s_guess=None, F_n=None, tangent=True,
+                           joint_maxiter=None) -> Response:
         tol = tolerances.get()
         F = np.asarray(F, dtype=float)
         shape = F.shape[:-2]
@@ -486,9 +492,10 @@ class ZonaPellucida:
             self, F.reshape(n, 3, 3), Mf, _weights(w), getattr(w, "paired", False), sf, float(dt),
             tol.viscous_rtol, tol.viscous_maxiter,
             None if s_guess is None else np.broadcast_to(np.asarray(s_guess, dtype=float), shape + (nf,)).reshape(n, nf),
-            Fn)
+            Fn, tangent, zona_kernel.JOINT_MAXITER if joint_maxiter is None else joint_maxiter)
         return Response(S.reshape(shape + (3, 3)), P.reshape(shape + (3, 3)), sigma.reshape(shape + (3, 3)),
-                        Cv.reshape(shape + (6, 6)), A.reshape(shape + (3, 3, 3, 3)), s.reshape(shape + (nf,)),
+                        None if Cv is None else Cv.reshape(shape + (6, 6)),
+                        None if A is None else A.reshape(shape + (3, 3, 3, 3)), s.reshape(shape + (nf,)),
                         conv.reshape(shape), int(its.max(initial=0)))
 
     def response_numpy(self, F, M, w, s_n, dt, F_n=None) -> Response:

@@ -122,3 +122,35 @@ def test_integrate_does_not_modify_its_inputs():
     tr = solver.integrate(P, prot, obstacles("compression", P.spaces.mesh.geometry))
     assert tr.status == "ok" and P.obstacles_at is before
     assert P.timers["constitutive"] > 0          # timing is still reported through the caller's object
+
+
+def test_newton_skips_only_unneeded_jacobians_and_keeps_its_iterates(setup, monkeypatch):
+    """Trial points predicted to converge are evaluated without the Jacobian; the
+    iterates, the iteration count and the answer are those of Newton with every Jacobian."""
+    S, P, st = setup
+    calls = []
+    evaluate = P.evaluate
+
+    def counted(*args, jacobian=True, **kw):
+        calls.append(jacobian)
+        return evaluate(*args, jacobian=jacobian, **kw)
+
+    monkeypatch.setattr(P, "evaluate", counted)
+    with tolerances.override(newton_rtol=1e-9):
+        lazy = solver.newton(P, st, 2.0)
+        n_lazy = list(calls)
+        calls.clear()
+        monkeypatch.setattr(solver, "PREDICT_CONVERGED", 0.0)     # never predicted: always the Jacobian
+        full = solver.newton(P, st, 2.0)
+    assert lazy.converged and full.converged and lazy.iterations == full.iterations
+    assert all(calls) and not all(n_lazy)       # the last trial went without its Jacobian
+    assert np.max(np.abs(lazy.x - full.x)) <= 1e-9 * np.max(np.abs(full.x))
+    np.testing.assert_allclose(lazy.evaluation.residual, full.evaluation.residual, rtol=0, atol=1e-9)
+
+
+def test_predicted_residual_of_quadratic_convergence():
+    assert solver.predicted_residual([1e4]) == np.inf
+    assert solver.predicted_residual([1e2, 1e3]) == np.inf            # no decrease: no prediction
+    # the ratio of the last two, squared, times the last: 1e8, 1e4 -> 1e4 (1e-4)^2
+    assert solver.predicted_residual([1e8, 1e4]) == pytest.approx(1e-4)
+    assert solver.predicted_residual([1e4, 1e2, 1.0]) == pytest.approx(1e-4)
