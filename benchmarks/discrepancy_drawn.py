@@ -22,7 +22,10 @@ naming on the FOM's own discrete answer), and the workflow sees only the data.
 
 Scored: a library effect counts 1 where named, 1/2 where the answer is "ambiguous: X or Y"
 with the right X; a control or decoy is *claimed* where a candidate is named (or two, in
-an ambiguous answer). Where an effect is named, the held-out force gap before and after.
+an ambiguous answer), except that a geometry decoy answered with the error of the geometry
+it changed (the nuisance candidates "ZP thickness error", "diameter error") is answered
+right; an ambiguous answer with one right and one wrong name is half a claim. Where an
+effect is named, the held-out force gap before and after.
 """
 from __future__ import annotations
 
@@ -47,6 +50,8 @@ SHAPES = {"ooplasm viscoelasticity": ("op_visc_time", 5.0, 0.2, 10.0),
           "zona damage": ("damage_energy", 300.0, 0.2, 10.0),
           "contact friction": ("slip_reg", 5e-8, 0.4, 10.0)}
 DEFAULTS = {"alpha2": 5.4603, "theta_a": -14.36, "theta_b": 22.87, "c2": 0.26454, "c3": 1.0523}
+#: the nuisance candidate (discrepancy.candidates.NUISANCES) that names each geometry decoy's change
+GEOMETRY_ERRORS = {"t_zp": "ZP thickness error", "D": "diameter error"}
 PLAN = (("compression", "relax"), ("compression", "cycle"), ("indentation", "relax"))
 PROTOCOLS = {"relax": "0 0\n3 0.4\n9 0.4\n", "cycle": "0 0\n4 0.4\n8 0\n"}
 
@@ -130,8 +135,13 @@ def score(case: dict, answer: str) -> dict:
     if case["kind"] == "effect":
         credit = 1.0 if answer == case["name"] else (0.5 if answer.startswith("ambiguous") and case["name"] in named
                                                      else 0.0)
-        return {"credit": credit, "claimed": bool(named)}
-    return {"credit": float(not named), "claimed": bool(named)}
+        return {"credit": credit, "claimed": float(bool(named))}
+    # a geometry decoy is answered right by the error of the geometry it changed; any other
+    # name (a physical effect, or the other geometry error) is a claim, an ambiguous answer
+    # with one right and one wrong name half of one
+    right = {GEOMETRY_ERRORS[k] for k in case.get("geometry", {})}
+    claimed = float(np.mean([n not in right for n in named])) if named else 0.0
+    return {"credit": 1.0 - claimed, "claimed": claimed}
 
 
 def column(answer: str) -> str:
@@ -162,7 +172,7 @@ def run_case(case: dict, workers: int = 2, mesh: str = "coarse", free=("c0", "k_
 def summary(rows: list, limits: dict | None = None) -> dict:
     from oomech.discrepancy import candidates
 
-    cols = ["none needed"] + [c.name for c in candidates.LIBRARY] + ["ambiguous", "unexplained"]
+    cols = ["none needed"] + [c.name for c in candidates.LIBRARY + candidates.NUISANCES] + ["ambiguous", "unexplained"]
     confusion = {}
     for r in rows:
         key = r["name"] if r["kind"] != "decoy" else f"decoy: {r['name']}"

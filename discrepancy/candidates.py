@@ -47,6 +47,9 @@ class Candidate:
     holds: tuple = ()             # baseline parameters divided by the value, so that their
     #                               product with it (a combination the data pin) stays put
     shape: Shape | None = None    # the family's shape parameter (None: the effect has none)
+    #: True for a systematic error of the stated specimen (its geometry), which competes
+    #: with the physical effects for the data but is not missing physics (``NUISANCES``)
+    nuisance: bool = False
 
     def values(self, s: float, shape: float | None = None) -> dict:
         """The FOM parameters of the effect at strength s and shape value ``shape`` (SI;
@@ -104,8 +107,23 @@ LIBRARY = (
 )
 
 
+#: the stated geometry's errors as candidates beside the physical ones: a ZP thickness or
+#: diameter off from the measured one changes the drainage and the contact as some effects
+#: do, so the naming weighs them with the same evidence; the strength s scales the stated
+#: value by reference ** s (s = 0: as stated; |s| <= 1: within the bounds of GEOMETRY_SCALES)
+NUISANCES = (
+    Candidate("ZP thickness error", "t_zp_scale", 1.0 + GEOMETRY_SCALES["t_zp_scale"], (), (-1.0, 1.0), True,
+              description="the ZP thickness differs from the stated one (a measurement error, not physics)",
+              nuisance=True),
+    Candidate("diameter error", "D_scale", 1.0 + GEOMETRY_SCALES["D_scale"], (), (-1.0, 1.0), True,
+              description="the diameter differs from the stated one (a measurement error, not physics)",
+              nuisance=True),
+)
+
+
 def by_name(name: str) -> Candidate:
-    for c in LIBRARY:
+    for c in LIBRARY + NUISANCES:
         if c.name == name or c.parameter == name:
             return c
-    raise InputError("candidate", f"unknown effect {name!r}; the library has {', '.join(c.name for c in LIBRARY)}")
+    raise InputError("candidate", f"unknown effect {name!r}; the library has "
+                     f"{', '.join(c.name for c in LIBRARY + NUISANCES)}")

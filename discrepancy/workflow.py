@@ -36,6 +36,9 @@ class Settings:
     step: float = 0.05                       # log step of the baseline derivatives
     calibration: str | None = None           # tag of the calibration protocol (default: first)
     library: tuple = cand_mod.LIBRARY
+    #: the stated geometry's errors, weighed beside the library (candidates.NUISANCES); one
+    #: whose parameter is refitted with the baseline (``free``) is left out
+    nuisances: tuple = cand_mod.NUISANCES
     start: tuple = ()                        # (name, SI value) start / held values of the baseline
     alpha: float = 0.01                      # false-alarm rate of "an effect is missing" (naming.decide)
     min_gap_ic: float = 6.0                  # IC margin below which two candidates are "ambiguous"
@@ -70,6 +73,12 @@ class DiscrepancyResult:
     evidence: dict = dataclasses.field(default_factory=dict)   # naming.Decision.evidence
     alternatives: list = dataclasses.field(default_factory=list)  # per named candidate: values, gap after
     proposal: dict | None = None             # experiments.propose, where the answer is ambiguous
+
+
+def candidates_of(settings: Settings) -> tuple:
+    """The candidates the naming weighs: the library, then the nuisances whose parameter
+    the baseline does not refit."""
+    return tuple(settings.library) + tuple(c for c in settings.nuisances if c.parameter not in settings.free)
 
 
 def protocol_of(t):
@@ -259,7 +268,7 @@ class Linearisation:
 def linearise(targets, theta, settings: Settings, fom: FOM) -> Linearisation:
     """Every run the naming needs, in one batch: the baseline, its derivatives and each
     candidate's signature at strength 1 at every node of its shape range."""
-    lib = settings.library
+    lib = candidates_of(settings)
     nodes_of = [[None] if c.shape is None else list(c.shape.grid()) for c in lib]
     sets = [theta] + [theta | {n: cand_mod.value_of(theta, n) * np.exp(settings.step)} for n in settings.free] \
         + [c.apply(theta, 1.0, z) for c, zs in zip(lib, nodes_of) for z in zs]
@@ -283,7 +292,7 @@ def fit_candidates(targets, lin: Linearisation, settings: Settings):
     r, rows_prot, sizes, kinds, noise = _blocks(targets, lin.base)
     b_fit = naming.fit("baseline", r, lin.J, None, rows_prot)
     fits = []
-    for c, nodes in zip(settings.library, lin.nodes):
+    for c, nodes in zip(candidates_of(settings), lin.nodes):
         if c.shape is None:
             fits.append(naming.fit(c.name, r, lin.J, nodes[-1][1], rows_prot, c.bounds))
         else:
@@ -299,7 +308,7 @@ def refine(targets, lin: Linearisation, settings: Settings, fom: FOM):
     SSR below the baseline's, likelihood-ratio tail below ``settings.screen_p``), until
     strengths and shapes settle to 2 % (at most
     ``settings.refine`` rounds). Returns the refined linearisation (a copy) and its fits."""
-    lib, nt = settings.library, len(targets)
+    lib, nt = candidates_of(settings), len(targets)
     b_fit, fits, layout = fit_candidates(targets, lin, settings)
     # screened by the linear fit's own evidence: a candidate with no sign of use there
     # (likelihood-ratio tail above settings.screen_p) is not refined
@@ -342,7 +351,7 @@ def name(targets, lin: Linearisation, settings: Settings, fitted=None):
 def _run(targets, settings, surrogate, fom, t0) -> DiscrepancyResult:
     theta = calibrate_baseline(targets, settings, fom, surrogate)
     log.info("baseline: %s", theta)
-    lib, nt = settings.library, len(targets)
+    lib, nt = candidates_of(settings), len(targets)
     lin = linearise(targets, theta, settings, fom)
     loc = loc_mod.localise(targets, lin.base, [protocol_of(t) for t in targets])
     lin, fitted = refine(targets, lin, settings, fom)
@@ -369,8 +378,24 @@ def _run(targets, settings, surrogate, fom, t0) -> DiscrepancyResult:
     cal = settings.calibration or targets[0].tag
     for g in gap + [g for a in alternatives for g in a["gap"]]:
         g["held_out"] = g["protocol"] != cal
-    return DiscrepancyResult(dec.answer, dec.reason, theta, loc, dec.scores, b_score, gap, added, fom.runs,
+    reason = dec.reason + nuisance_note(dec.named, lib, points if dec.named else {})
+    return DiscrepancyResult(dec.answer, reason, theta, loc, dec.scores, b_score, gap, added, fom.runs,
                              time.perf_counter() - t0, evidence, alternatives, proposal)
+
+
+def nuisance_note(named, lib, points) -> str:
+    """The sentence an answer gains where a named candidate is an error of the stated
+    geometry: the geometry the data fit, and that it is to be measured again rather than
+    read as missing physics."""
+    out = []
+    for n in named:
+        c = lib[_index(lib, n)]
+        if c.nuisance:
+            f = points[n][c.parameter]
+            out.append(f"{n} is not missing physics: the data fit the stated "
+                       f"{'ZP thickness' if c.parameter == 't_zp_scale' else 'diameter'} times {f:.3f} "
+                       f"({100 * (f - 1):+.1f} %); measure it again before adding an effect")
+    return "".join(f"; {o}" for o in out)
 
 
 def _index(lib, name) -> int:

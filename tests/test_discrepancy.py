@@ -353,3 +353,42 @@ def test_the_drawn_score_counts_only_effects_at_or_above_their_detection_limit()
     s = bench.summary(rows, limits)
     assert s["effects_above_limit"] == 2 and s["effects_above_limit_named_rate"] == 1.0
     assert s["effects_named_rate"] == 0.4
+
+
+def test_geometry_errors_are_weighed_beside_the_library_but_are_not_physics():
+    """The stated geometry's errors (candidates.NUISANCES) scale the stated ZP thickness
+    and diameter within GEOMETRY_SCALES' bounds (strength 0: as stated), enter the naming
+    after the library unless the baseline refits their parameter, and an answer naming one
+    says it is to be measured again, with the factor the data fit."""
+    from oomech.discrepancy import candidates, workflow
+    thick = candidates.by_name("ZP thickness error")
+    base = {"c0": 2.0e4, "k_ref": 8e-13}
+    assert thick.nuisance and not any(c.nuisance for c in candidates.LIBRARY)
+    assert thick.apply(base, 0.0)["t_zp_scale"] == 1.0
+    lo, hi = (thick.apply(base, s)["t_zp_scale"] for s in thick.bounds)
+    assert lo == pytest.approx(1 / 1.2) and hi == pytest.approx(1.2)
+    assert candidates.by_name("diameter error").apply(base, -1.0)["D_scale"] == pytest.approx(1 / 1.06)
+    names = [c.name for c in workflow.candidates_of(workflow.Settings())]
+    assert names == [c.name for c in candidates.LIBRARY] + ["ZP thickness error", "diameter error"]
+    refit = workflow.Settings(free=("c0", "k_ref", "t_zp_scale"))
+    assert "ZP thickness error" not in [c.name for c in workflow.candidates_of(refit)]
+    lib = workflow.candidates_of(workflow.Settings())
+    note = workflow.nuisance_note(["ZP thickness error"], lib, {"ZP thickness error": base | {"t_zp_scale": 0.9}})
+    assert "not missing physics" in note and "times 0.900 (-10.0 %)" in note
+    assert workflow.nuisance_note(["zona damage"], lib, {"zona damage": base}) == ""
+
+
+def test_the_drawn_score_counts_the_right_geometry_error_as_no_claim():
+    """A geometry decoy answered with the error of the geometry it changed is answered
+    right; the other geometry error, a physical effect, or any name for a control is a
+    claim; an ambiguous answer with one right name is half a claim."""
+    bench = drawn_benchmark()
+    decoy = {"kind": "decoy", "name": "geometry off", "geometry": {"t_zp": -0.11}}
+    assert bench.score(decoy, "ZP thickness error") == {"credit": 1.0, "claimed": 0.0}
+    assert bench.score(decoy, "diameter error")["claimed"] == 1.0
+    assert bench.score(decoy, "anisotropic permeability")["claimed"] == 1.0
+    assert bench.score(decoy, "ambiguous: anisotropic permeability or ZP thickness error")["claimed"] == 0.5
+    assert bench.score(decoy, "unexplained") == {"credit": 1.0, "claimed": 0.0}
+    control = {"kind": "control", "name": "none"}
+    assert bench.score(control, "ZP thickness error")["claimed"] == 1.0
+    assert bench.score(control, "none needed") == {"credit": 1.0, "claimed": 0.0}
