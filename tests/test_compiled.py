@@ -40,12 +40,15 @@ def test_compiled_response_matches_numpy(paired, dt, substeps, scheme, stretch):
         x, y = getattr(a, name), getattr(b, name)
         assert np.max(np.abs(x - y)) <= 1e-12 * np.max(np.abs(y)), name
     assert np.array_equal(a.converged, b.converged) and a.converged.all()
-    # the nested scheme alone (no joint Newton): the same root
-    with tolerances.override(viscous_substeps=substeps, viscous_scheme=scheme, viscous_stretch=stretch):
-        e = law.response(F, M, fam, s_n, dt, F_n=F_n, joint_maxiter=0)
-    for name in ("S", "P", "sigma", "Cv", "A", "s"):
-        x, y = getattr(e, name), getattr(a, name)
-        assert np.max(np.abs(x - y)) <= 1e-12 * np.max(np.abs(y)), name
+    # the nested scheme alone (no joint Newton), and as the fallback of a joint Newton cut
+    # after two iterations: the same root
+    for joint in (0, 2):
+        with tolerances.override(viscous_substeps=substeps, viscous_scheme=scheme, viscous_stretch=stretch):
+            e = law.response(F, M, fam, s_n, dt, F_n=F_n, joint_maxiter=joint)
+        for name in ("S", "P", "sigma", "Cv", "A", "s"):
+            x, y = getattr(e, name), getattr(a, name)
+            assert np.max(np.abs(x - y)) <= 1e-12 * np.max(np.abs(y)), (joint, name)
+        assert e.converged.all()
     # without the tangents: the same stresses and fibre variables, no tangents
     with tolerances.override(viscous_substeps=substeps, viscous_scheme=scheme, viscous_stretch=stretch):
         d = law.response(F, M, fam, s_n, dt, F_n=F_n, tangent=False)
