@@ -149,6 +149,10 @@ def _joint_substep(lam, s0, X, lo, s, s_try, rr, DD, uu, g_lo, g_hi, g0, hs, w, 
                 rr[i] = s[i] + aC * s[i] * s[i] * bp1 - s0[i]
                 DD[i] = 1.0 + aC * s[i] * (2.0 * bp1 + s[i] * (p - 1.0) * bp2 * lam[i])
                 uu[i] = q * aC * s[i] * s[i] * bp1
+            if not (0.0 < DD[i] < math.inf and math.isfinite(rr[i])):
+                # e.g. exp(a) underflowed where the family sits at its collapse bound
+                # (<s lam - 1> = 0): no Newton step; the nested scheme takes over
+                return False, it + 1
             dg = 2.0 * c_fd * w[i] * bp1 * lam[i]          # -d phi / d s_i
             num -= dg * rr[i] / DD[i]
             den += dg * uu[i] / DD[i]

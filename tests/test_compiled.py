@@ -138,3 +138,25 @@ def test_compiled_point_forms_match_numpy(ratio):
     for x, y in pairs:
         assert x.shape == y.shape
         assert np.max(np.abs(x - y)) <= 1e-12 * np.max(np.abs(y))
+
+
+@pytest.mark.skipif(not zona_kernel.enabled(), reason="numba not installed")
+@pytest.mark.parametrize("dt", [0.05, 3.0, 300.0])
+def test_compiled_update_at_large_fibre_stretch_matches_numpy(dt):
+    """Fibres stretched up to 3x (families collapsing to s = 1/lam): the compiled loop's
+    joint update converges everywhere and returns the reference's root."""
+    law = zona.from_params(Parameters().solver())
+    fam = fibres.fibre_families(law.N, True)
+    stretch = np.linspace(1.0, 3.0, 60)
+    F = np.zeros((stretch.size, 3, 3))
+    F[:, 0, 0], F[:, 1, 1], F[:, 2, 2] = stretch, 1.0 / np.sqrt(stretch), 1.0 / np.sqrt(stretch)
+    th = np.linspace(0.0, np.pi, fam.n)
+    M = np.broadcast_to(np.stack([np.cos(th), np.zeros_like(th), np.sin(th)], axis=-1), (stretch.size, fam.n, 3))
+    s_n = np.ones((stretch.size, fam.n))
+    a = law.response(F, M, fam, s_n, dt)
+    b = law.response_numpy(F, M, fam, s_n, dt)
+    assert a.converged.all() and b.converged.all() and np.all(np.isfinite(a.P))
+    assert np.any(a.s < 0.4)                                   # families near collapse
+    for name in ("P", "s"):
+        x, y = getattr(a, name), getattr(b, name)
+        assert np.max(np.abs(x - y)) <= 1e-12 * np.max(np.abs(y)), name
