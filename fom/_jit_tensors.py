@@ -5,14 +5,14 @@ changing this file, delete fom/__pycache__/*.nbi and *.nbc (a fresh clone has no
 from numba import njit
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def det3(A):
     return (A[0, 0] * (A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1])
             - A[0, 1] * (A[1, 0] * A[2, 2] - A[1, 2] * A[2, 0])
             + A[0, 2] * (A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0]))
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def cofactor_scaled(A, s, out):
     """out = cof(A) * s, with cof A = det(A) A^{-T} (s = 1/det A gives A^{-T})."""
     out[0, 0] = (A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1]) * s

@@ -8,7 +8,10 @@ from numba import njit as _njit
 
 from oomech.fom._jit_tensors import cofactor_scaled, det3
 
-njit = _njit(cache=True, nogil=True)
+#: numpy's error model: a division by zero gives inf or nan instead of raising, so that an
+#: extreme trial point reaches Newton as a non-finite residual (a failed step, cut and
+#: retried) rather than as an exception out of the point loop
+njit = _njit(cache=True, nogil=True, error_model="numpy")
 
 
 @njit

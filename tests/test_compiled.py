@@ -160,3 +160,19 @@ def test_compiled_update_at_large_fibre_stretch_matches_numpy(dt):
     for name in ("P", "s"):
         x, y = getattr(a, name), getattr(b, name)
         assert np.max(np.abs(x - y)) <= 1e-12 * np.max(np.abs(y)), name
+
+
+@pytest.mark.skipif(not zona_kernel.enabled(), reason="numba not installed")
+def test_a_degenerate_point_gives_non_finite_stress_not_an_exception():
+    """A collapsed element (F = 0, det C = 0) divides by zero inside the compiled loop: the
+    point's stress is non-finite, which Newton rejects as a failed trial, and the other
+    points are unaffected."""
+    law = zona.from_params(Parameters().solver())
+    fam = fibres.fibre_families(law.N, True)
+    F = np.stack([np.zeros((3, 3)), np.diag([1.1, 0.95, 0.96])])
+    M = np.broadcast_to(np.array([0.6, 0.0, 0.8]), (2, fam.n, 3))
+    s_n = np.full((2, fam.n), 0.9)
+    a = law.response(F, M, fam, s_n, 0.3)
+    b = law.response_numpy(F[1:], M[1:], fam, s_n[1:], 0.3)
+    assert not np.isfinite(a.P[0]).all()
+    np.testing.assert_allclose(a.P[1:], b.P, rtol=1e-12, atol=0)
