@@ -281,6 +281,30 @@ def test_a_false_alarm_rate_outside_its_range_is_refused_before_any_work(tmp_pat
     assert "--alpha" in capsys.readouterr().err and not out.exists()
 
 
+def test_the_cli_can_leave_the_geometry_errors_out(tmp_path, monkeypatch):
+    """``--no-geometry-errors`` hands the workflow settings without the nuisance candidates;
+    by default they are in."""
+    import types
+
+    from oomech.cli import main
+    from oomech.discrepancy import candidates, workflow
+    seen = []
+
+    class Stop(Exception):
+        pass
+
+    def fake(tg, settings, surrogate=None, progress=None):
+        seen.append(settings.nuisances)
+        raise Stop
+
+    monkeypatch.setattr(workflow, "run", fake)
+    monkeypatch.setattr("oomech.calibration.targets.load", lambda p: types.SimpleNamespace(tag=p))
+    for extra in ([], ["--no-geometry-errors"]):
+        with pytest.raises(Stop):
+            main(["discrepancy", "a.nc", "b.nc", "--out", str(tmp_path / "out"), *extra])
+    assert seen == [candidates.NUISANCES, ()]
+
+
 class _FakeFOM:
     """The FOM's batch interface with a closed-form answer: force = k * delta(t) * D for
     values {"k": ...}, plus 1 uN for model "B" on indentation only; ZP volume constant."""

@@ -144,7 +144,7 @@ def cmd_discrepancy(args) -> int:
         sur = modelfile.load(args.surrogate)
     free = tuple(f.strip() for f in args.free.split(","))
     settings = workflow.Settings(free=free, mesh=args.mesh, calibration=args.calibration, alpha=args.alpha,
-                                 propose=not args.no_propose)
+                                 propose=not args.no_propose, **({"nuisances": ()} if args.no_geometry_errors else {}))
     res = workflow.run(tg, settings, surrogate=sur, progress=lambda n, tag: log.info("FOM run %d (%s)", n, tag))
     f = report.write(res, args.out)
     print(report.markdown(f))
@@ -207,5 +207,8 @@ def add_parsers(sub) -> None:
     s.add_argument("--no-propose", action="store_true",
                    help="where two candidates explain the data alike, do not rank the experiments that would "
                         "separate them (about 16 more FOM runs)")
+    s.add_argument("--no-geometry-errors", action="store_true",
+                   help="do not weigh errors of the stated ZP thickness and diameter beside the physical effects "
+                        "(where the geometry is known exactly; 6 or more fewer FOM runs)")
     s.add_argument("--out", default="out/discrepancy")
     s.set_defaults(func=cmd_discrepancy)
