@@ -50,8 +50,6 @@ SHAPES = {"ooplasm viscoelasticity": ("op_visc_time", 5.0, 0.2, 10.0),
           "zona damage": ("damage_energy", 300.0, 0.2, 10.0),
           "contact friction": ("slip_reg", 5e-8, 0.4, 10.0)}
 DEFAULTS = {"alpha2": 5.4603, "theta_a": -14.36, "theta_b": 22.87, "c2": 0.26454, "c3": 1.0523}
-#: the nuisance candidate (discrepancy.candidates.NUISANCES) that names each geometry decoy's change
-GEOMETRY_ERRORS = {"t_zp": "ZP thickness error", "D": "diameter error"}
 PLAN = (("compression", "relax"), ("compression", "cycle"), ("indentation", "relax"))
 PROTOCOLS = {"relax": "0 0\n3 0.4\n9 0.4\n", "cycle": "0 0\n4 0.4\n8 0\n"}
 
@@ -139,7 +137,10 @@ def score(case: dict, answer: str) -> dict:
     # a geometry decoy is answered right by the error of the geometry it changed; any other
     # name (a physical effect, or the other geometry error) is a claim, an ambiguous answer
     # with one right and one wrong name half of one
-    right = {GEOMETRY_ERRORS[k] for k in case.get("geometry", {})}
+    from oomech.discrepancy import candidates
+
+    # the nuisance candidate of each changed geometry: the one scaling "<geometry>_scale"
+    right = {candidates.by_name(f"{k}_scale").name for k in case.get("geometry", {})}
     claimed = float(np.mean([n not in right for n in named])) if named else 0.0
     return {"credit": 1.0 - claimed, "claimed": claimed}
 

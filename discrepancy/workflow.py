@@ -359,7 +359,7 @@ def _run(targets, settings, surrogate, fom, t0) -> DiscrepancyResult:
     before = gap_table(targets, lin.base)
     gap = [{"protocol": b["protocol"], "quantity": b["quantity"], "before": b["gap"], "after": b["gap"]}
            for b in before]
-    added, alternatives, proposal = {}, [], None
+    added, alternatives, proposal, points = {}, [], None, {}
     if dec.named:
         points = {n: _point(theta, settings.free, lib[_index(lib, n)], fits[_index(lib, n)]) for n in dec.named}
         flat = fom.batch([(t, points[n]) for n in dec.named for t in targets])
@@ -378,7 +378,7 @@ def _run(targets, settings, surrogate, fom, t0) -> DiscrepancyResult:
     cal = settings.calibration or targets[0].tag
     for g in gap + [g for a in alternatives for g in a["gap"]]:
         g["held_out"] = g["protocol"] != cal
-    reason = dec.reason + nuisance_note(dec.named, lib, points if dec.named else {})
+    reason = dec.reason + nuisance_note(dec.named, lib, points)
     return DiscrepancyResult(dec.answer, reason, theta, loc, dec.scores, b_score, gap, added, fom.runs,
                              time.perf_counter() - t0, evidence, alternatives, proposal)
 
@@ -393,7 +393,7 @@ def nuisance_note(named, lib, points) -> str:
         if c.nuisance:
             f = points[n][c.parameter]
             out.append(f"{n} is not missing physics: the data fit the stated "
-                       f"{'ZP thickness' if c.parameter == 't_zp_scale' else 'diameter'} times {f:.3f} "
+                       f"{n.removesuffix(' error')} times {f:.3f} "
                        f"({100 * (f - 1):+.1f} %); measure it again before adding an effect")
     return "".join(f"; {o}" for o in out)
 

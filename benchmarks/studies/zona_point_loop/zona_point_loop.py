@@ -59,15 +59,16 @@ def capture():
 NAMES = ("F, M, w, paired, s_n, s_guess, use_guess, dt, n_sub, viscous, implicit, mat, rtol, maxiter, VI, VJ, "
          "FULL, S_out, P_out, sig_out, Cv_out, A_out, s_out, conv_out, it_out, F_n, path, tangent, "
          "joint_maxiter").split(", ")
+#: position of each kernel argument
+IX = {n: i for i, n in enumerate(NAMES)}
 
 
 def time_kernel(args, repeats, **over) -> float:
     """Best time (ms) of one call with the named arguments replaced."""
     from oomech.fom import _zona_jit
-    ix = {n: i for i, n in enumerate(NAMES)}
     b = list(args)
     for k, v in over.items():
-        b[ix[k]] = v
+        b[IX[k]] = v
     _zona_jit.kernel(*b)
     best = np.inf
     for _ in range(repeats):
@@ -120,7 +121,7 @@ def gmres_iterations(systems, lags=(1, 2, 4)) -> dict:
 
 
 def main(argv=None):
-    from oomech.fom import zona_kernel
+    from oomech.fom import _zona_jit, zona_kernel
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeats", type=int, default=7)
@@ -129,7 +130,6 @@ def main(argv=None):
     calls, systems = capture()
     rows = []
     for k, args in zip(CAPTURE, calls):
-        ix = {n: i for i, n in enumerate(NAMES)}
         row = {"evaluation": k, "points": int(args[0].shape[0]), "families": int(args[2].shape[0])}
         for label, over in (("as run", {}), ("no tangent", {"tangent": False}), ("no viscous update", {"viscous": False}),
                             ("neither", {"viscous": False, "tangent": False}),
@@ -137,10 +137,9 @@ def main(argv=None):
                             ("nested scheme only, no tangent", {"joint_maxiter": 0, "tangent": False})):
             row[label] = time_kernel(args, a.repeats, **over)
         out = list(args)
-        out[ix["it_out"]] = np.zeros_like(args[ix["it_out"]])
-        from oomech.fom import _zona_jit
+        out[IX["it_out"]] = np.zeros_like(args[IX["it_out"]])
         _zona_jit.kernel(*out)
-        its = out[ix["it_out"]]
+        its = out[IX["it_out"]]
         row["points_updated"] = int((its > 0).sum())
         row["joint_iterations_max"] = int(its.max())
         row["fallbacks"] = int((its > zona_kernel.JOINT_MAXITER).sum())
