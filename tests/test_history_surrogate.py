@@ -226,3 +226,19 @@ def test_the_compiled_forward_pass_is_torchs_in_any_chunking(trained, monkeypatc
     scale = max(np.max(np.abs(r[:, 0])) for r in ref)
     for a, b in zip(model.predict(te), ref):
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-5 * scale)
+
+
+def test_the_compiled_gates_exponential_is_exact_to_float32():
+    """The forward pass's vectorised exp (2^n times a degree-6 Taylor polynomial) is within
+    5e-7 relative of exp over the range the gates see, and saturates (no inf or NaN) where
+    a pre-activation is huge: the sigmoid built on it reaches 0 and 1 (to 1e-30)."""
+    J = pytest.importorskip("oomech.surrogate._history_jit")
+    x = np.concatenate([np.linspace(-87.0, 88.0, 200001), [-1e30, -200.0, 200.0, 1e30]]).astype(np.float32)
+    v = x.copy()
+    bits = np.empty(x.size, np.int32)
+    J._exp_into(v, x.size, bits, bits.view(np.float32))
+    ref = np.exp(np.clip(x.astype(np.float64), -87.0, 88.0))
+    assert np.all(np.isfinite(v))
+    assert np.max(np.abs(v / ref - 1.0)) < 5e-7
+    sig = 1.0 / (1.0 + v[-4:])                  # sigmoid(-x) at x = -1e30, -200, 200, 1e30
+    np.testing.assert_allclose(sig, [1.0, 1.0, 0.0, 0.0], rtol=0, atol=1e-30)
