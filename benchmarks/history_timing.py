@@ -2,7 +2,7 @@
 <= 5 ms, 10^4 histories in <= 10 s on CPU).
 
 Run: python benchmarks/history_timing.py [--spec datasets/reference/histories/spec.toml]
-         [--histories 10000] [--batch 1000] [--repeats 20] [--threads 0]
+         [--histories 10000] [--batch 1000] [--repeats 20] [--many-repeats 3] [--threads 0]
          [--out benchmarks/history_timing.json]
 
 The model is the committed architecture (oomech.surrogate.history.HistoryConfig: 3 GRU
@@ -13,8 +13,8 @@ model="history")`` of the paper's compression relaxation (316 s at D = 142.71 um
 and a 300 s hold), the whole call from parameters to the run Dataset (median of
 ``--repeats`` after one warm-up call); and ``HistoryModel.predict`` of ``--histories``
 histories drawn from the spec's class at inputs drawn in its box, in batches of
-``--batch`` (the histories' own grids, padded within a batch), once after a warm-up
-batch. ``--threads``: torch's intra-op threads (0: torch's default).
+``--batch`` (the histories' own grids, padded within a batch), ``--many-repeats`` times
+after a warm-up batch (median and all kept: this machine's times vary by 10-20 %). ``--threads``: torch's intra-op threads (0: torch's default).
 """
 from __future__ import annotations
 
@@ -56,6 +56,7 @@ def main(argv=None):
     ap.add_argument("--histories", type=int, default=10000)
     ap.add_argument("--batch", type=int, default=1000)
     ap.add_argument("--repeats", type=int, default=20)
+    ap.add_argument("--many-repeats", type=int, default=3)
     ap.add_argument("--threads", type=int, default=0)
     ap.add_argument("--out", default="benchmarks/history_timing.json")
     a = ap.parse_args(argv)
@@ -90,10 +91,12 @@ def main(argv=None):
         return H.Sequences(model.cases, case[lo:hi], U[lo:hi], tuple(ts[i] for i in idx),
                            tuple(dl[i] for i in idx), tuple(np.zeros((ts[i].size, 3)) for i in idx))
     model.predict(batch(0, min(a.batch, a.histories)))
-    t0 = time.perf_counter()
-    for lo in range(0, a.histories, a.batch):
-        model.predict(batch(lo, min(lo + a.batch, a.histories)))
-    many = time.perf_counter() - t0
+    many = []
+    for _ in range(a.many_repeats):
+        t0 = time.perf_counter()
+        for lo in range(0, a.histories, a.batch):
+            model.predict(batch(lo, min(lo + a.batch, a.histories)))
+        many.append(time.perf_counter() - t0)
     points = np.array([t.size for t in ts])
     durations = np.array([t[-1] for t in ts])
     result = {"question": "time per prediction of the history surrogate (goal: one 300 s history <= 5 ms, "
@@ -104,7 +107,8 @@ def main(argv=None):
                               "points": points_one, "seconds_median": float(np.median(one)),
                               "seconds_min": float(np.min(one)), "repeats": a.repeats,
                               "what": "simulate(model='history'): parameters to run Dataset"},
-              "many_histories": {"histories": a.histories, "batch": a.batch, "seconds": many,
+              "many_histories": {"histories": a.histories, "batch": a.batch, "seconds": float(np.median(many)),
+                                 "seconds_each": many,
                                  "points_median": float(np.median(points)), "points_max": int(points.max()),
                                  "duration_median_s": float(np.median(durations)),
                                  "what": "HistoryModel.predict, drawn class histories on their own grids"}}

@@ -4,9 +4,10 @@ imported only when the compiled path is used. Cached on disk next to this file.
 
 Each history runs over its own points only (no padding), every layer and the read-out
 of a point in one pass, so nothing but the states leaves the cache; histories go in
-pairs, whose common points share each load of the weights (:func:`_gates2`), the gates'
-exponentials in loops that vectorise (:func:`_exp_into`: numba without Intel's SVML calls
-the scalar exp); a batch runs its pairs in parallel threads, a few histories in the
+fours (the callers sort them by length), which share each load of the weights
+(:func:`_gates4`), the last one to three in a pair and alone; the gates' exponentials
+run in loops that vectorise (:func:`_exp_into`: numba without Intel's SVML calls the
+scalar exp); a batch runs its groups in parallel threads, a few histories in the
 calling thread (a thread team costs milliseconds to start, a 100-point history about
 0.1 ms a layer)."""
 import numpy as np
@@ -148,22 +149,87 @@ def _pair(X, na, nb, W0T, WiT, b_i, WhT, b_h, WoT, b_o, out, a, b):
         _readout(h[layers - 1], WoT, b_o, out, k, t)
 
 
+@njit(cache=True, nogil=True, fastmath=True, inline="always")
+def _gates4(x0, x1, x2, x3, WT, g0, g1, g2, g3):
+    """g_p += x_p WT for four histories p together: each weight is loaded once for all four."""
+    n2 = x0.size - x0.size % 4
+    for k in range(0, n2, 4):
+        a0, a1, a2, a3 = x0[k], x1[k], x2[k], x3[k]
+        b0, b1, b2, b3 = x0[k + 1], x1[k + 1], x2[k + 1], x3[k + 1]
+        c0, c1, c2, c3 = x0[k + 2], x1[k + 2], x2[k + 2], x3[k + 2]
+        d0, d1, d2, d3 = x0[k + 3], x1[k + 3], x2[k + 3], x3[k + 3]
+        for j in range(g0.size):
+            w, v, u, q = WT[k, j], WT[k + 1, j], WT[k + 2, j], WT[k + 3, j]
+            g0[j] += w * a0 + v * b0 + u * c0 + q * d0
+            g1[j] += w * a1 + v * b1 + u * c1 + q * d1
+            g2[j] += w * a2 + v * b2 + u * c2 + q * d2
+            g3[j] += w * a3 + v * b3 + u * c3 + q * d3
+    for k in range(n2, x0.size):
+        a0, a1, a2, a3 = x0[k], x1[k], x2[k], x3[k]
+        for j in range(g0.size):
+            w = WT[k, j]
+            g0[j] += w * a0
+            g1[j] += w * a1
+            g2[j] += w * a2
+            g3[j] += w * a3
+
+
+@njit(cache=True, nogil=True, fastmath=True)
+def _quad(X, lengths, W0T, WiT, b_i, WhT, b_h, WoT, b_o, out, a):
+    """Histories a .. a + 3 together over the longest one's points (the shorter ones run on
+    over their zero padding, their outputs there not written): of similar lengths (the
+    callers sort them), they share each load of the weights."""
+    layers, H, H3 = WhT.shape
+    hs = np.zeros((4, layers, H), np.float32)
+    gi = np.empty((4, H3), np.float32)
+    gh = np.empty((4, H3), np.float32)
+    e = np.empty(2 * H, np.float32)
+    bits = np.empty(2 * H, np.int32)
+    scale = bits.view(np.float32)
+    n = max(max(lengths[a], lengths[a + 1]), max(lengths[a + 2], lengths[a + 3]))
+    for t in range(n):
+        for layer in range(layers):
+            for p in range(4):
+                for j in range(H3):
+                    gi[p, j] = b_i[layer, j]
+                    gh[p, j] = b_h[layer, j]
+            if layer == 0:
+                _gates4(X[a, t], X[a + 1, t], X[a + 2, t], X[a + 3, t], W0T, gi[0], gi[1], gi[2], gi[3])
+            else:
+                _gates4(hs[0, layer - 1], hs[1, layer - 1], hs[2, layer - 1], hs[3, layer - 1], WiT[layer - 1],
+                        gi[0], gi[1], gi[2], gi[3])
+            _gates4(hs[0, layer], hs[1, layer], hs[2, layer], hs[3, layer], WhT[layer], gh[0], gh[1], gh[2], gh[3])
+            for p in range(4):
+                _cell(gi[p], gh[p], hs[p, layer], H, e, bits, scale)
+        for p in range(4):
+            if t < lengths[a + p]:
+                _readout(hs[p, layers - 1], WoT, b_o, out, a + p, t)
+
+
+@njit(cache=True, nogil=True, fastmath=True)
+def _group(X, lengths, W0T, WiT, b_i, WhT, b_h, WoT, b_o, out, i, B):
+    """Group ``i`` of a batch of ``B``: four histories, or the last one to three."""
+    a = 4 * i
+    if a + 4 <= B:
+        _quad(X, lengths, W0T, WiT, b_i, WhT, b_h, WoT, b_o, out, a)
+        return
+    for c in range(a, B, 2):
+        b = min(c + 1, B - 1)
+        _pair(X, lengths[c], lengths[b], W0T, WiT, b_i, WhT, b_h, WoT, b_o, out, c, b)
+
+
 @njit(cache=True, nogil=True, parallel=True)
 def _parallel(X, lengths, W0T, WiT, b_i, WhT, b_h, WoT, b_o, out):
     B = X.shape[0]
-    for i in prange((B + 1) // 2):
-        a = 2 * i
-        b = min(a + 1, B - 1)
-        _pair(X, lengths[a], lengths[b], W0T, WiT, b_i, WhT, b_h, WoT, b_o, out, a, b)
+    for i in prange((B + 3) // 4):
+        _group(X, lengths, W0T, WiT, b_i, WhT, b_h, WoT, b_o, out, i, B)
 
 
 @njit(cache=True, nogil=True)
 def _serial(X, lengths, W0T, WiT, b_i, WhT, b_h, WoT, b_o, out):
     B = X.shape[0]
-    for i in range((B + 1) // 2):
-        a = 2 * i
-        b = min(a + 1, B - 1)
-        _pair(X, lengths[a], lengths[b], W0T, WiT, b_i, WhT, b_h, WoT, b_o, out, a, b)
+    for i in range((B + 3) // 4):
+        _group(X, lengths, W0T, WiT, b_i, WhT, b_h, WoT, b_o, out, i, B)
 
 
 def forward(X, lengths, W0T, WiT, b_i, WhT, b_h, WoT, b_o, out):

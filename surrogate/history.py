@@ -105,15 +105,21 @@ def n_features(n_in: int, n_cases: int) -> int:
     return 3 + n_in + n_cases
 
 
-def features(time, delta, u, case: int, n_cases: int) -> np.ndarray:
-    """The network's input at every output point of one history, (L, 3 + n_in + n_cases)."""
+def features(time, delta, u, case: int, n_cases: int, out=None) -> np.ndarray:
+    """The network's input at every output point of one history, (L, 3 + n_in + n_cases),
+    written into ``out`` where given (an array of that shape)."""
     t, d = np.asarray(time, float), np.asarray(delta, float)
     dt = np.diff(t, prepend=t[0])
     rate = np.divide(np.diff(d, prepend=d[0]), dt, out=np.zeros_like(d), where=dt > 0)
-    onehot = np.zeros((t.size, n_cases))
-    onehot[:, case] = 1.0
-    return np.column_stack([d, rate / RATE_SCALE, np.log10(dt + DT_FLOOR) / 3.0,
-                            np.broadcast_to(np.asarray(u, float), (t.size, len(u))), onehot])
+    u = np.asarray(u, float)
+    X = np.empty((t.size, n_features(u.size, n_cases))) if out is None else out
+    X[:, 0] = d
+    X[:, 1] = rate / RATE_SCALE
+    X[:, 2] = np.log10(dt + DT_FLOOR) / 3.0
+    X[:, 3:3 + u.size] = u
+    X[:, 3 + u.size:] = 0.0
+    X[:, 3 + u.size + case] = 1.0
+    return X
 
 
 @dataclasses.dataclass(frozen=True)
@@ -130,16 +136,18 @@ class HistoryConfig:
     threads: int | None = 1             # torch intra-op threads while training (None: torch's default)
 
 
-def _padded(seqs: Sequences, mean, sd):
-    """Padded inputs (n, Lmax, n_feat), standardised targets (n, Lmax, 3) and the mask."""
+def _padded(seqs: Sequences, mean, sd, targets: bool = True):
+    """Padded inputs (n, Lmax, n_feat), standardised targets (n, Lmax, 3; None without
+    ``targets``) and the mask."""
     L = max(t.size for t in seqs.time)
     X = np.zeros((seqs.n, L, n_features(seqs.u.shape[1], len(seqs.cases))), np.float32)
-    Y = np.zeros((seqs.n, L, len(OUTPUTS)), np.float32)
+    Y = np.zeros((seqs.n, L, len(OUTPUTS)), np.float32) if targets else None
     M = np.zeros((seqs.n, L), bool)
     for i in range(seqs.n):
         n = seqs.time[i].size
-        X[i, :n] = features(seqs.time[i], seqs.delta[i], seqs.u[i], int(seqs.case[i]), len(seqs.cases))
-        Y[i, :n] = (np.asarray(seqs.outputs[i], float) - mean) / sd
+        features(seqs.time[i], seqs.delta[i], seqs.u[i], int(seqs.case[i]), len(seqs.cases), out=X[i, :n])
+        if targets:
+            Y[i, :n] = (np.asarray(seqs.outputs[i], float) - mean) / sd
         M[i, :n] = True
     return X, Y, M
 
@@ -287,8 +295,7 @@ class HistoryModel:
         for lo in range(0, seqs.n, PREDICT_CHUNK):          # similar lengths together: little padding
             idx = order[lo:lo + PREDICT_CHUNK]
             sub = seqs.subset(idx)
-            X, _, M = _padded(dataclasses.replace(sub, outputs=tuple(np.zeros((t.size, 3)) for t in sub.time)),
-                              self.mean, self.sd)
+            X, _, M = _padded(sub, self.mean, self.sd, targets=False)
             if compiled is not None:
                 lengths = M.sum(axis=1).astype(np.int64)
                 outs = np.stack([_forward(compiled, self._packed[j], X, lengths) for j in which])
