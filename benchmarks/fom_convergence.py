@@ -104,6 +104,18 @@ SETTINGS = {
     "implicit2-path-ramp0.005-tol0.5-graded": ("graded", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 2,
                                                           "viscous_stretch": "path", "max_delta_step": 0.005,
                                                           "force_tol": 0.5, "volume_tol": 5e-4}),
+    # the defaults' integration on the default and the fine mesh: how much of a curve's
+    # miss is the graded mesh's
+    "implicit2-path-ramp0.005-tol0.5-default": ("default", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 2,
+                                                           "viscous_stretch": "path", "max_delta_step": 0.005,
+                                                           "force_tol": 0.5, "volume_tol": 5e-4}),
+    "implicit2-path-ramp0.005-tol0.5-fine": ("fine", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 2,
+                                                        "viscous_stretch": "path", "max_delta_step": 0.005,
+                                                        "force_tol": 0.5, "volume_tol": 5e-4}),
+    # a tighter local force error at the soft corner, whose peak force (23 uN) makes 0.5 uN large
+    "implicit2-path-ramp0.005-tol0.1-graded": ("graded", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 2,
+                                                          "viscous_stretch": "path", "max_delta_step": 0.005,
+                                                          "force_tol": 0.1, "volume_tol": 1e-4}),
     "implicit4-path-ramp0.005-tol0.5-graded": ("graded", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 4,
                                                           "viscous_stretch": "path", "max_delta_step": 0.005,
                                                           "force_tol": 0.5, "volume_tol": 5e-4}),
@@ -131,6 +143,7 @@ SETTINGS = {
 STEP_RULES = {
     "defaults-grid120": {"rate": 0.15, "min_points": 120, "hold_points": 60, "hold_first": 0.05, "move_first": 0.05},
     "defaults-grid120h80": {"rate": 0.15, "min_points": 120, "hold_points": 80, "hold_first": 0.05, "move_first": 0.05},
+    "defaults-grid240h80": {"rate": 0.15, "min_points": 240, "hold_points": 80, "hold_first": 0.05, "move_first": 0.05},
 }
 for _name in STEP_RULES:
     SETTINGS[_name] = (None, None)
