@@ -1,12 +1,14 @@
-"""One command for the benchmarks: runs each one (or reuses its JSON with --reuse) and
-writes benchmarks/results.json with the keys other tools read.
+"""One command for the benchmarks behind the README's goals table: runs each (or reuses
+its JSON with --reuse) and writes benchmarks/results.json, one flat key per number the
+README and docs/status.md quote, each from the file they cite.
 
-Run: python benchmarks/run_all.py [--reuse] [--skip discrepancy,...]
-Sub-benchmarks (each writes its own JSON beside this file): fom_speed (coarse, default),
-campaign_throughput, surrogate_benchmark (reference campaign), surrogate_spread (the committed
-model's ensemble spread against its errors), calibration_benchmark,
-discrepancy_drawn (the drawn blind benchmark, about 3 h), and the ROM's held-out metrics and online time (from its model file,
-timed here against one FOM run of the same protocol).
+Run: python benchmarks/run_all.py [--reuse] [--skip NAME,...] [--out FILE]
+
+SOURCES lists each sub-benchmark's JSON and the command that writes it (run from the
+checkout's root; the whole set takes about 6 h on 2 cores, most of it the drawn blind
+discrepancy cases and the FOM's convergence scoring). ``--reuse`` runs nothing and only
+collects the committed files; ``--skip`` leaves some out of a full run (their files are
+collected as they are).
 """
 from __future__ import annotations
 
@@ -21,44 +23,104 @@ from oomech import provenance
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
-COMMANDS = {
-    "fom_speed": [sys.executable, str(HERE / "fom_speed.py"), "--out", str(HERE / "fom_speed.json")],
-    "campaign_throughput": [sys.executable, str(HERE / "campaign_throughput.py"), "--out", str(HERE / "campaign_throughput.json")],
-    "surrogate_benchmark": [sys.executable, str(HERE / "surrogate_benchmark.py"), "datasets/reference/run/campaign.nc",
-                            "--out", str(HERE / "surrogate_benchmark.json")],
-    "surrogate_spread": [sys.executable, str(HERE / "surrogate_spread.py"), "--out", str(HERE / "surrogate_spread.json")],
-    "calibration_benchmark": [sys.executable, str(HERE / "calibration_benchmark.py"), "--fom-evals", "28",
-                              "--out", str(HERE / "calibration_benchmark.json")],
-    "discrepancy_drawn": [sys.executable, str(HERE / "discrepancy_drawn.py"), "--out", str(HERE / "discrepancy_drawn.json")],
-    "rom_galerkin": [sys.executable, str(HERE / "rom_galerkin.py"), "--out", str(HERE / "rom_galerkin.json")],
+PY = sys.executable
+GRIDDED = "datasets/reference/gridded"
+#: name -> (JSON beside this file, the command that writes it)
+SOURCES = {
+    "fom_convergence": ("fom_convergence_path.json", [
+        PY, "benchmarks/fom_convergence.py", "score", "--points", "all", "--curves", "all",
+        "--setting", "implicit2-path-ramp0.005-tol0.5-graded", "--out", "benchmarks/fom_convergence_path.json"]),
+    "fom_speedup": ("fom_speedup_defaults.json", [
+        PY, "benchmarks/fom_speedup.py", "--baseline", "e36f543", "--settings", "defaults,accurate-coarse", "--curves",
+        "table1:compression:relaxation,table1:compression:cyclic,table1:indentation:relaxation,"
+        "table1:indentation:cyclic", "--repeats", "1", "--out", "benchmarks/fom_speedup_defaults.json"]),
+    "campaign_throughput": ("campaign_throughput.json", [
+        PY, "benchmarks/campaign_throughput.py", "--out", "benchmarks/campaign_throughput.json"]),
+    "rom_galerkin": ("rom_galerkin.json", [PY, "benchmarks/rom_galerkin.py", "--out", "benchmarks/rom_galerkin.json"]),
+    "surrogate_benchmark": ("surrogate_benchmark_gridded.json", [
+        PY, "benchmarks/surrogate_benchmark.py", f"{GRIDDED}/run/campaign.nc", "--sizes", "full", "--hidden",
+        "256,256,256,256,256", "--model-out", f"{GRIDDED}/surrogate.npz", "--out",
+        "benchmarks/surrogate_benchmark_gridded.json"]),
+    "surrogate_splits": ("surrogate_splits_rwarp8.json", [
+        PY, "benchmarks/surrogate_splits.py", f"{GRIDDED}/surrogate_rwarp8.npz", f"{GRIDDED}/surrogate_warp8.npz",
+        "--out", "benchmarks/surrogate_splits_rwarp8.json"]),
+    "surrogate_timing": ("surrogate_timing_gridded_rwarp8.json", [
+        PY, "benchmarks/surrogate_benchmark.py", f"{GRIDDED}/run/campaign.nc", "--model", f"{GRIDDED}/surrogate_rwarp8.npz",
+        "--compare", f"{GRIDDED}/surrogate_warp8.npz", "--repeats", "8", "--out",
+        "benchmarks/surrogate_timing_gridded_rwarp8.json"]),
+    "history_timing": ("history_timing.json", [PY, "benchmarks/history_timing.py", "--out",
+                                              "benchmarks/history_timing.json"]),
+    "calibration_benchmark": ("calibration_benchmark.json", [
+        PY, "benchmarks/calibration_benchmark.py", "--fom-evals", "28", "--out", "benchmarks/calibration_benchmark.json"]),
+    "discrepancy_drawn": ("discrepancy_drawn.json", [
+        PY, "benchmarks/discrepancy_drawn.py", "--limits", "benchmarks/discrepancy_detection.json", "--out",
+        "benchmarks/discrepancy_drawn.json"]),
 }
+SPLITS_MODEL = f"{GRIDDED}/surrogate_rwarp8.npz"
 
 
-def rom_numbers():
-    from oomech.fom.simulate import simulate
-    from oomech.pipeline import rom_summary
-    rom = rom_summary()
-    if "seconds_online_with_fields" not in rom:
-        return {}
-    t0 = time.perf_counter()
-    simulate("compression", "relaxation", None, mesh="coarse")
-    fom = time.perf_counter() - t0
-    online = rom["seconds_online_with_fields"]
-    test = rom["test"]
-    return {"kind": "POD regression (RBF)", "online_seconds": online, "fom_seconds": fom,
-            "speedup": fom / online, "force_error_max": test.get("force_max_error"),
-            "force_nrmse": test.get("force_nrmse"), "volume_zp_max_error_pp": test.get("volume_zp_max_error_pp")}
+def _get(d: dict, *path):
+    for k in path:
+        if not isinstance(d, dict):
+            return None
+        d = d.get(k)
+    return d
+
+
+def collect(load) -> dict:
+    """The flat keys from the sub-benchmarks' results (``load(name)``: its JSON, {} when absent)."""
+    conv, speed, ct, rg = load("fom_convergence"), load("fom_speedup"), load("campaign_throughput"), load("rom_galerkin")
+    sb, ss, st = load("surrogate_benchmark"), load("surrogate_splits"), load("surrogate_timing")
+    ht, cb, dd = load("history_timing"), load("calibration_benchmark"), load("discrepancy_drawn")
+    curves = next(iter(conv.get("settings", {}).values()), {}).get("curves", {})
+    galerkin = _get(rg, "summary", "galerkin") or {}
+    surr, splits = sb.get("surrogate", {}), _get(ss, "models", SPLITS_MODEL) or {}
+    disc = dd.get("summary", {})
+    return {
+        "fom.curves_scored": len(curves),
+        "fom.curves_within_limits": sum(bool(c.get("within_limits")) for c in curves.values()),
+        "fom.force_error_max_pct": max((c["force_error_max_pct"] for c in curves.values()), default=None),
+        "fom.volume_zp_error_max_pp": max((c["volume_zp_error_max_pp"] for c in curves.values()), default=None),
+        "fom.cpu_ratio_defaults_to_accurate_coarse": _get(speed, "cpu_ratios",
+                                                          "defaults (this tree) / accurate-coarse (baseline)"),
+        "dataset.samples_per_hour_1": ct.get("samples_per_hour_1"), "dataset.samples_per_hour_2": ct.get("samples_per_hour_2"),
+        "dataset.parallel_efficiency_2": ct.get("parallel_efficiency_2"),
+        "rom.galerkin.force_error_max": galerkin.get("force_error_max"),
+        "rom.galerkin.volume_zp_error_pp": galerkin.get("volume_zp_error_pp"),
+        "rom.galerkin.speedup": galerkin.get("speedup_mean"),
+        "surrogate.force_nrmse": surr.get("force_nrmse"), "surrogate.gp_force_nrmse": surr.get("gp_force_nrmse"),
+        "surrogate.force_max_error": surr.get("force_max_error"),
+        "surrogate.volume_zp_max_error_pp": surr.get("volume_zp_max_error_pp"),
+        "surrogate.gp_volume_zp_max_error_pp": surr.get("gp_volume_zp_max_error_pp"),
+        "surrogate.accurate.held_out_above_0.3pp": sum(_get(splits, s, "above_goal") or 0 for s in ("validation", "test")),
+        "surrogate.accurate.volume_zp_max_pp": max((_get(splits, s, "volume_zp_max_pp") or 0.0
+                                                    for s in ("validation", "test")), default=None),
+        "surrogate.seconds_one_prediction": _get(st, "surrogate", "seconds_one_prediction_4_protocols_with_spread"),
+        "surrogate.seconds_10000_predictions": _get(st, "surrogate", "seconds_10000_predictions"),
+        "history.seconds_one": _get(ht, "one_history", "seconds_median"),
+        "history.seconds_10000": _get(ht, "many_histories", "seconds"),
+        "calibration.fom_r2_force": _get(cb, "surrogate_workflow", "fom_r2_force"),
+        "calibration.seconds": cb.get("calibration.seconds"),
+        "discrepancy.cases": disc.get("cases"),
+        "discrepancy.effects_above_limit_named_rate": disc.get("effects_above_limit_named_rate"),
+        "discrepancy.controls_and_decoys_claimed_rate": disc.get("controls_and_decoys_claimed_rate"),
+        "discrepancy.seconds_per_case_median": disc.get("seconds_per_case_median"),
+        "discrepancy.seconds_per_case_max": disc.get("seconds_per_case_max"),
+    }
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--reuse", action="store_true", help="use the sub-benchmarks' existing JSON files")
-    ap.add_argument("--skip", default="", help="comma-separated sub-benchmarks not to run")
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--reuse", action="store_true", help="run nothing: collect the sub-benchmarks' committed files")
+    ap.add_argument("--skip", default="", help=f"comma-separated of {', '.join(SOURCES)} not to run")
     ap.add_argument("--out", default=str(HERE / "results.json"))
     a = ap.parse_args(argv)
     skip = set(filter(None, a.skip.split(",")))
+    unknown = skip - set(SOURCES)
+    if unknown:
+        ap.error(f"--skip: unknown {', '.join(sorted(unknown))}; allowed: {', '.join(SOURCES)}")
     ran = {}
-    for name, cmd in COMMANDS.items():
+    for name, (_, cmd) in SOURCES.items():
         if a.reuse or name in skip:
             continue
         t0 = time.perf_counter()
@@ -66,46 +128,13 @@ def main(argv=None):
         ran[name] = time.perf_counter() - t0
 
     def load(name):
-        p = HERE / f"{name}.json"
+        p = HERE / SOURCES[name][0]
         return json.loads(p.read_text()) if p.exists() else {}
-    fs, ct, sb, cb, db, rg, ss = (load(n) for n in ("fom_speed", "campaign_throughput", "surrogate_benchmark",
-                                                    "calibration_benchmark", "discrepancy_drawn", "rom_galerkin",
-                                                    "surrogate_spread"))
-    spread = ss.get("splits", {}).get("test", {})
-    rom = rom_numbers()
 
-    def ecsw(unit):       # element sampling was the only one (key "ecsw") before point sampling
-        summ = rg.get("summary", {})
-        return summ.get(f"ecsw_{unit}", summ.get("ecsw", {}) if unit == "element" else {})
-    rel = fs.get("relaxation", {})
-    s = sb.get("surrogate", {})
-    res = {
-        "ran_now_seconds": ran, "reused": sorted(set(COMMANDS) - set(ran)),
-        "fom.seconds_relaxation_coarse": rel.get("coarse", {}).get("wall_time_s"),
-        "fom.seconds_relaxation_default": rel.get("default", {}).get("wall_time_s"),
-        "rom.speedup": rom.get("speedup"), "rom.force_error_max": rom.get("force_error_max"), "rom": rom,
-        "rom.galerkin.force_error_max": rg.get("summary", {}).get("galerkin", {}).get("force_error_max"),
-        "rom.galerkin.volume_zp_error_pp": rg.get("summary", {}).get("galerkin", {}).get("volume_zp_error_pp"),
-        "rom.galerkin.speedup": rg.get("summary", {}).get("galerkin", {}).get("speedup_mean"),
-        "rom.ecsw.force_error_max": ecsw("element").get("force_error_max"),
-        "rom.ecsw.speedup": ecsw("element").get("speedup_mean"),
-        "rom.ecsw_points.force_error_max": ecsw("point").get("force_error_max"),
-        "rom.ecsw_points.speedup": ecsw("point").get("speedup_mean"),
-        "surrogate.force_nrmse": s.get("force_nrmse"), "surrogate.gp_force_nrmse": s.get("gp_force_nrmse"),
-        "surrogate.speedup": s.get("speedup"), "surrogate.volume_zp_max_error_pp": s.get("volume_zp_max_error_pp"),
-        # RMS of error / ensemble spread on the test split (1: the spread is the error's size)
-        "surrogate.spread_rms_z_force": spread.get("force", {}).get("rms_z"),
-        "surrogate.spread_rms_z_volume_zp": spread.get("volume_zp", {}).get("rms_z"),
-        "calibration.fom_r2_force": cb.get("surrogate_workflow", {}).get("fom_r2_force"),
-        "calibration.seconds": cb.get("calibration.seconds"),
-        "calibration.speedup_local_vs_fom": cb.get("speedup_local"),
-        "discrepancy.effects_named_rate": db.get("summary", {}).get("effects_named_rate"),
-        "discrepancy.controls_and_decoys_claimed_rate": db.get("summary", {}).get("controls_and_decoys_claimed_rate"),
-        "dataset.samples_per_hour_1": ct.get("samples_per_hour_1"), "dataset.samples_per_hour_2": ct.get("samples_per_hour_2"),
-        "dataset.parallel_efficiency_2": ct.get("parallel_efficiency_2"),
-    }
-    provenance.write(res, a.out)
-    print(json.dumps({k: v for k, v in res.items() if k != "rom"}, indent=1))
+    res = {"ran_now_seconds": ran, "reused": sorted(set(SOURCES) - set(ran)),
+           "sources": {n: f"benchmarks/{f}" for n, (f, _) in SOURCES.items()}, **collect(load)}
+    provenance.write(res, a.out, argv)
+    print(json.dumps(res, indent=1))
 
 
 if __name__ == "__main__":
