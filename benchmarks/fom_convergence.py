@@ -116,6 +116,9 @@ SETTINGS = {
     "implicit2-path-ramp0.005-tol0.1-graded": ("graded", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 2,
                                                           "viscous_stretch": "path", "max_delta_step": 0.005,
                                                           "force_tol": 0.1, "volume_tol": 1e-4}),
+    "implicit2-path-ramp0.0025-tol0.5-graded-layers": ("graded-layers", _OLD | {
+        "viscous_scheme": "implicit", "viscous_substeps": 2, "viscous_stretch": "path", "max_delta_step": 0.0025,
+        "force_tol": 0.5, "volume_tol": 5e-4}),
     "implicit4-path-ramp0.005-tol0.5-graded": ("graded", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 4,
                                                           "viscous_stretch": "path", "max_delta_step": 0.005,
                                                           "force_tol": 0.5, "volume_tol": 5e-4}),
@@ -144,9 +147,15 @@ STEP_RULES = {
     "defaults-grid120": {"rate": 0.15, "min_points": 120, "hold_points": 60, "hold_first": 0.05, "move_first": 0.05},
     "defaults-grid120h80": {"rate": 0.15, "min_points": 120, "hold_points": 80, "hold_first": 0.05, "move_first": 0.05},
     "defaults-grid240h80": {"rate": 0.15, "min_points": 240, "hold_points": 80, "hold_first": 0.05, "move_first": 0.05},
+    # the ramp grid doubled on the mesh with graded's ZP layers doubled: the soft large
+    # corner's needs (docs/studies/2026-12-24-soft-corner-fine-reference.md)
+    "grid240h80-graded-layers": {"rate": 0.15, "min_points": 240, "hold_points": 80, "hold_first": 0.05,
+                                 "move_first": 0.05},
 }
+#: the mesh of a STEP_RULES setting where it is not the defaults'
+STEP_MESH = {"grid240h80-graded-layers": "graded-layers"}
 for _name in STEP_RULES:
-    SETTINGS[_name] = (None, None)
+    SETTINGS[_name] = (STEP_MESH.get(_name), None)
 
 
 def _grid_steps(name, case, protocol, point):

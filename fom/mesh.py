@@ -33,9 +33,13 @@ from oomech.errors import InputError
 #: "graded" keeps the default mesh's equator half and layers and halves the pole half:
 #: under compression and indentation the mesh error sits where the ZP bulges at the
 #: equator, not under the platens (docs/studies/2026-12-22-mesh-grading.md). "xcoarse"
-#: (two ZP layers) is for tests of workflows on the FOM's own discrete answer, not for answers
+#: (two ZP layers) is for tests of workflows on the FOM's own discrete answer, not for answers.
+#: "graded-layers" doubles graded's ZP layers: at the soft large corner of the reference box
+#: (c0 8 kPa, D 154 um, t_ZP 12.85 um) graded is 2.2 % of the peak force from the fine
+#: mesh, graded-layers 0.6 %, and more arc cells do not help
+#: (docs/studies/2026-12-24-soft-corner-fine-reference.md)
 LEVELS = {"xcoarse": (4, 4, 2), "coarse": (8, 8, 4), "default": (16, 16, 8), "fine": (32, 32, 16),
-          "graded": (16, 8, 8), "graded-fine": (32, 16, 16)}
+          "graded": (16, 8, 8), "graded-fine": (32, 16, 16), "graded-layers": (16, 8, 16)}
 #: each level's refinement (every cell halved in both directions), for mesh-error estimates
 FINER = {"xcoarse": "coarse", "coarse": "default", "default": "fine", "graded": "graded-fine"}
 CASES = ("compression", "indentation")
