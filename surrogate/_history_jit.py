@@ -151,9 +151,10 @@ def _pair(X, na, nb, W0T, WiT, b_i, WhT, b_h, WoT, b_o, out, a, b):
 
 @njit(cache=True, nogil=True, fastmath=True, inline="always")
 def _gates4(x0, x1, x2, x3, WT, g0, g1, g2, g3):
-    """g_p += x_p WT for four histories p together: each weight is loaded once for all four."""
-    n2 = x0.size - x0.size % 4
-    for k in range(0, n2, 4):
+    """g_p += x_p WT for four histories p together, four rows of WT a pass: each weight is
+    loaded once for all four."""
+    n4 = x0.size - x0.size % 4
+    for k in range(0, n4, 4):
         a0, a1, a2, a3 = x0[k], x1[k], x2[k], x3[k]
         b0, b1, b2, b3 = x0[k + 1], x1[k + 1], x2[k + 1], x3[k + 1]
         c0, c1, c2, c3 = x0[k + 2], x1[k + 2], x2[k + 2], x3[k + 2]
@@ -164,7 +165,7 @@ def _gates4(x0, x1, x2, x3, WT, g0, g1, g2, g3):
             g1[j] += w * a1 + v * b1 + u * c1 + q * d1
             g2[j] += w * a2 + v * b2 + u * c2 + q * d2
             g3[j] += w * a3 + v * b3 + u * c3 + q * d3
-    for k in range(n2, x0.size):
+    for k in range(n4, x0.size):
         a0, a1, a2, a3 = x0[k], x1[k], x2[k], x3[k]
         for j in range(g0.size):
             w = WT[k, j]
