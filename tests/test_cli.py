@@ -1,9 +1,8 @@
 import json
 import subprocess
-
-import numpy as np
 import sys
 
+import numpy as np
 import pytest
 
 from oomech.cli import main
@@ -129,3 +128,22 @@ def test_every_option_help_shows_its_default_or_choices():
     text = _with_defaults_in_help(build_parser())._subparsers._group_actions[0].choices["simulate"].format_help()
     assert "(default: 142.71)" in " ".join(text.split())
     assert "one of compression, indentation (default: compression)" in " ".join(text.split())
+
+
+def test_missing_optional_dependency_exits_5_naming_its_extra(monkeypatch, capsys):
+    """A command that needs an optional package not installed (SALib, say) stops with
+    exit code 5 and one line naming the extra that installs it; a missing module that is
+    no optional dependency stays a traceback (a bug, not a set-up step)."""
+    from oomech.cli import fom as cli_fom
+
+    def needs(name):
+        def cmd(args):
+            raise ModuleNotFoundError(f"No module named {name!r}", name=name)
+        return cmd
+    monkeypatch.setattr(cli_fom, "cmd_params", needs("SALib.analyze"))
+    assert main(["params"]) == 5
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "SALib" in err and "pip install 'oomech[screen]'" in err
+    monkeypatch.setattr(cli_fom, "cmd_params", needs("no_such_module_anywhere"))
+    with pytest.raises(ModuleNotFoundError):
+        main(["params"])

@@ -13,6 +13,11 @@ from oomech.errors import OomechError
 OUTPUT_OPTIONS = ("out", "record")
 #: exit code of an operating-system I/O failure (a disk full, a file vanished)
 IO_EXIT_CODE = 4
+#: exit code of a command that needs an optional dependency that is not installed
+MISSING_EXIT_CODE = 5
+#: top-level module -> the extra of pyproject.toml that installs it
+OPTIONAL_MODULES = {"torch": "ml", "sklearn": "ml", "threadpoolctl": "ml", "dask": "campaign",
+                    "distributed": "campaign", "SALib": "screen", "numba": "fast", "pymetis": "fast", "rich": "cli"}
 #: the verb groups, in the order of ``oomech --help``
 GROUPS = (fom, data, models, analysis, jobs)
 
@@ -66,6 +71,14 @@ def main(argv=None) -> int:
     except OomechError as exc:
         print(f"oomech: error: {exc}", file=sys.stderr)
         return exc.exit_code
+    except ModuleNotFoundError as exc:       # an optional dependency: one line naming its extra
+        top = (exc.name or "").split(".")[0]
+        if top not in OPTIONAL_MODULES:
+            raise
+        extra = OPTIONAL_MODULES[top]
+        print(f"oomech: error: this command needs {top}, an optional dependency: "
+              f"pip install 'oomech[{extra}]' (or 'oomech[all]')", file=sys.stderr)
+        return MISSING_EXIT_CODE
     except OSError as exc:                   # I/O failures: one line, not a traceback
         where = f": {exc.filename}" if getattr(exc, "filename", None) else ""
         print(f"oomech: error: {exc.strerror or exc}{where}", file=sys.stderr)
