@@ -71,6 +71,21 @@ _OLD = {"viscous_scheme": "lagged", "viscous_substeps": 1, "viscous_stretch": "e
         "force_tol": 0, "volume_tol": 0}
 
 
+def _implicit(mesh, substeps, ramp=None, tol=None, path=False):
+    """A named setting of the implicit fibre update: (mesh, solver table over _OLD) with
+    ``substeps`` fibre sub-steps, the ramp cap ``ramp`` (None: _OLD's), the local-error
+    tolerances ``tol`` = (uN, V/V0) (None: off) and the sub-steps along the stretch path."""
+    tab = {"viscous_scheme": "implicit", "viscous_substeps": substeps}
+    if path:
+        tab["viscous_stretch"] = "path"
+    if ramp is not None:
+        tab["max_delta_step"] = ramp
+    if tol is not None:
+        tab["force_tol"], tab["volume_tol"] = tol
+    return mesh, _OLD | tab
+
+
+_TOL05 = (0.5, 5e-4)
 #: named solver settings: (mesh, solver table); "defaults" is simulate() with no solver flags
 #: (since FOM revision 3 the graded mesh, 2 implicit fibre sub-steps along the path, ramp
 #: steps of delta 0.005 and the local-error control at 0.5 uN / 5e-4)
@@ -80,64 +95,35 @@ SETTINGS = {
     "accurate-coarse": ("coarse", _OLD | {"viscous_substeps": 8, "force_tol": 0.5, "volume_tol": 5e-4}),
     "default-default": ("default", _OLD | {"viscous_substeps": 1}),
     "accurate-default": ("default", _OLD | {"viscous_substeps": 8, "force_tol": 0.5, "volume_tol": 5e-4}),
-    "implicit-coarse": ("coarse", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 1}),
-    "implicit-default": ("default", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 1}),
-    "implicit2-tol0.5-default": ("default", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 2, "force_tol": 0.5,
-                                             "volume_tol": 5e-4}),
-    "implicit2-tol0.2-default": ("default", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 2, "force_tol": 0.2,
-                                             "volume_tol": 2e-4}),
+    "implicit-coarse": _implicit("coarse", 1),
+    "implicit-default": _implicit("default", 1),
+    "implicit2-tol0.5-default": _implicit("default", 2, tol=_TOL05),
+    "implicit2-tol0.2-default": _implicit("default", 2, tol=(0.2, 2e-4)),
     # finer ramp steps with the error control (benchmarks/studies/ramp_steps/ramp_steps.py: 1.06 % on the coarse mesh's time)
-    "implicit2-ramp0.005-tol0.5-default": ("default", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 2,
-                                                       "max_delta_step": 0.005, "force_tol": 0.5,
-                                                       "volume_tol": 5e-4}),
+    "implicit2-ramp0.005-tol0.5-default": _implicit("default", 2, 0.005, _TOL05),
     # the same integration on the mesh graded towards the equator (docs/studies/2026-12-22-mesh-grading.md)
-    "implicit2-ramp0.005-tol0.5-graded": ("graded", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 2,
-                                                     "max_delta_step": 0.005, "force_tol": 0.5,
-                                                     "volume_tol": 5e-4}),
+    "implicit2-ramp0.005-tol0.5-graded": _implicit("graded", 2, 0.005, _TOL05),
     # ramp steps halved: the slow corner's compression cycle and the soft large corner are
     # first order in the ramp step (docs/studies/2026-12-23-time-error-at-the-soft-corner.md)
-    "implicit2-ramp0.0025-tol0.5-graded": ("graded", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 2,
-                                                      "max_delta_step": 0.0025, "force_tol": 0.5,
-                                                      "volume_tol": 5e-4}),
+    "implicit2-ramp0.0025-tol0.5-graded": _implicit("graded", 2, 0.0025, _TOL05),
     # fibre sub-steps along the step's stretch path (tolerances.viscous_stretch = "path",
     # benchmarks/studies/fibre_path/fibre_path.py): the ramp's error falls with the sub-steps
-    "implicit2-path-ramp0.005-tol0.5-graded": ("graded", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 2,
-                                                          "viscous_stretch": "path", "max_delta_step": 0.005,
-                                                          "force_tol": 0.5, "volume_tol": 5e-4}),
+    "implicit2-path-ramp0.005-tol0.5-graded": _implicit("graded", 2, 0.005, _TOL05, path=True),
     # the defaults' integration on the default and the fine mesh: how much of a curve's
     # miss is the graded mesh's
-    "implicit2-path-ramp0.005-tol0.5-default": ("default", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 2,
-                                                           "viscous_stretch": "path", "max_delta_step": 0.005,
-                                                           "force_tol": 0.5, "volume_tol": 5e-4}),
-    "implicit2-path-ramp0.005-tol0.5-fine": ("fine", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 2,
-                                                        "viscous_stretch": "path", "max_delta_step": 0.005,
-                                                        "force_tol": 0.5, "volume_tol": 5e-4}),
+    "implicit2-path-ramp0.005-tol0.5-default": _implicit("default", 2, 0.005, _TOL05, path=True),
+    "implicit2-path-ramp0.005-tol0.5-fine": _implicit("fine", 2, 0.005, _TOL05, path=True),
     # a tighter local force error at the soft corner, whose peak force (23 uN) makes 0.5 uN large
-    "implicit2-path-ramp0.005-tol0.1-graded": ("graded", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 2,
-                                                          "viscous_stretch": "path", "max_delta_step": 0.005,
-                                                          "force_tol": 0.1, "volume_tol": 1e-4}),
-    "implicit2-path-ramp0.0025-tol0.5-graded-layers": ("graded-layers", _OLD | {
-        "viscous_scheme": "implicit", "viscous_substeps": 2, "viscous_stretch": "path", "max_delta_step": 0.0025,
-        "force_tol": 0.5, "volume_tol": 5e-4}),
-    "implicit4-path-ramp0.005-tol0.5-graded": ("graded", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 4,
-                                                          "viscous_stretch": "path", "max_delta_step": 0.005,
-                                                          "force_tol": 0.5, "volume_tol": 5e-4}),
+    "implicit2-path-ramp0.005-tol0.1-graded": _implicit("graded", 2, 0.005, (0.1, 1e-4), path=True),
+    "implicit2-path-ramp0.0025-tol0.5-graded-layers": _implicit("graded-layers", 2, 0.0025, _TOL05, path=True),
+    "implicit4-path-ramp0.005-tol0.5-graded": _implicit("graded", 4, 0.005, _TOL05, path=True),
     # ramp steps doubled back with the path sub-steps (fewer steps: the ramp cap sets most of them)
-    "implicit2-path-ramp0.01-tol0.5-graded": ("graded", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 2,
-                                                         "viscous_stretch": "path", "max_delta_step": 0.01,
-                                                         "force_tol": 0.5, "volume_tol": 5e-4}),
-    "implicit4-path-ramp0.01-tol0.5-graded": ("graded", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 4,
-                                                         "viscous_stretch": "path", "max_delta_step": 0.01,
-                                                         "force_tol": 0.5, "volume_tol": 5e-4}),
-    "implicit2-ramp0.01-tol0.5-graded": ("graded", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 2,
-                                                    "max_delta_step": 0.01, "force_tol": 0.5, "volume_tol": 5e-4}),
-    "implicit2-tol0.5-graded": ("graded", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 2, "force_tol": 0.5,
-                                           "volume_tol": 5e-4}),
-    "implicit1-ramp0.005-tol0.5-default": ("default", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 1,
-                                                       "max_delta_step": 0.005, "force_tol": 0.5,
-                                                       "volume_tol": 5e-4}),
-    "implicit1-ramp0.0025-default": ("default", _OLD | {"viscous_scheme": "implicit", "viscous_substeps": 1,
-                                                 "max_delta_step": 0.0025}),
+    "implicit2-path-ramp0.01-tol0.5-graded": _implicit("graded", 2, 0.01, _TOL05, path=True),
+    "implicit4-path-ramp0.01-tol0.5-graded": _implicit("graded", 4, 0.01, _TOL05, path=True),
+    "implicit2-ramp0.01-tol0.5-graded": _implicit("graded", 2, 0.01, _TOL05),
+    "implicit2-tol0.5-graded": _implicit("graded", 2, tol=_TOL05),
+    "implicit1-ramp0.005-tol0.5-default": _implicit("default", 1, 0.005, _TOL05),
+    "implicit1-ramp0.0025-default": _implicit("default", 1, 0.0025),
 }
 
 #: settings whose FOM steps lie on a fixed grid (datasets.grid rules, as a campaign's
@@ -147,11 +133,10 @@ STEP_RULES = {
     "defaults-grid120": {"rate": 0.15, "min_points": 120, "hold_points": 60, "hold_first": 0.05, "move_first": 0.05},
     "defaults-grid120h80": {"rate": 0.15, "min_points": 120, "hold_points": 80, "hold_first": 0.05, "move_first": 0.05},
     "defaults-grid240h80": {"rate": 0.15, "min_points": 240, "hold_points": 80, "hold_first": 0.05, "move_first": 0.05},
-    # the ramp grid doubled on the mesh with graded's ZP layers doubled: the soft large
-    # corner's needs (docs/studies/2026-12-24-soft-corner-fine-reference.md)
-    "grid240h80-graded-layers": {"rate": 0.15, "min_points": 240, "hold_points": 80, "hold_first": 0.05,
-                                 "move_first": 0.05},
 }
+# the ramp grid doubled on the mesh with graded's ZP layers doubled: the soft large
+# corner's needs (docs/studies/2026-12-24-soft-corner-fine-reference.md)
+STEP_RULES["grid240h80-graded-layers"] = STEP_RULES["defaults-grid240h80"]
 #: the mesh of a STEP_RULES setting where it is not the defaults'
 STEP_MESH = {"grid240h80-graded-layers": "graded-layers"}
 for _name in STEP_RULES:
