@@ -22,6 +22,7 @@ from oomech.datasets.inputs import defaults
 from oomech.datasets.spec import ProtocolSpec
 from oomech.errors import InputError
 from oomech.fom import protocol as protocol_mod
+from oomech.fom.mesh import DEFAULT_LEVEL
 from oomech.surrogate import history
 
 #: the largest global strain delta = u/D a calibration's FOM runs are allowed to reach
@@ -130,7 +131,7 @@ def calibrate(targets, surrogate=None, model: str = "auto", free=None, held=None
     surrogate search (FOM-verified; ``search``: the options of
     :func:`oomech.calibration.workflow.run`) where ``surrogate`` covers every target and
     ``model`` is not "fom", else the FOM in the loop (:func:`oomech.calibration.fom_fit.calibrate`:
-    ``free`` default c0, k_ref; ``mesh`` default graded, fitted on ``start_mesh`` first).
+    ``free`` default c0, k_ref; ``mesh`` default ``fom.mesh.DEFAULT_LEVEL``, fitted on ``start_mesh`` first).
     ``mesh`` of the surrogate route is its verification's (default coarse); ``search``
     is not used on the FOM route."""
     if model not in ("auto", "surrogate", "fom"):
@@ -139,7 +140,7 @@ def calibrate(targets, surrogate=None, model: str = "auto", free=None, held=None
     check_fom_runnable(targets)
     r = Route("fom", "--model fom") if model == "fom" else choose(surrogate, targets)
     if r.name == "fom":
-        mesh = mesh or "graded"
+        mesh = mesh or DEFAULT_LEVEL
         res = fom_fit.calibrate(targets, free=tuple(free) if free else ("c0", "k_ref"), held=held, objective=objective,
                                 mesh=mesh, workers=workers, max_nfev=max_nfev, progress=progress,
                                 start_mesh=start_mesh)

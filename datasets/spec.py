@@ -56,7 +56,7 @@ from oomech.datasets import grid
 from oomech.errors import InputError
 from oomech.fom import protocol as P
 from oomech.fom.histories import HistoryClass
-from oomech.fom.mesh import LEVELS, Geometry
+from oomech.fom.mesh import DEFAULT_LEVEL, LEVELS, Geometry
 from oomech.fom.parameters import SPECS, Parameters
 from oomech.fom.solver_table import solver_settings
 
@@ -287,7 +287,7 @@ def parse(data: dict, base_dir: Path | None = None) -> CampaignSpec:
     seed = c.get("seed", 0)
     if not isinstance(seed, int) or seed < 0:
         raise InputError("campaign.seed", f"must be an integer >= 0, got {seed!r}")
-    mesh = c.get("mesh", "graded")
+    mesh = c.get("mesh", DEFAULT_LEVEL)
     if mesh not in LEVELS:
         raise InputError("campaign.mesh", f"must be one of {', '.join(LEVELS)}, got {mesh!r}")
     cases = tuple(c.get("cases", ["compression"]))

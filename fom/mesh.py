@@ -42,6 +42,9 @@ LEVELS = {"xcoarse": (4, 4, 2), "coarse": (8, 8, 4), "default": (16, 16, 8), "fi
           "graded": (16, 8, 8), "graded-fine": (32, 16, 16), "graded-layers": (16, 8, 16)}
 #: each level's refinement (every cell halved in both directions), for mesh-error estimates
 FINER = {"xcoarse": "coarse", "coarse": "default", "default": "fine", "graded": "graded-fine"}
+#: the level ``simulate()``, ``oomech simulate``, a campaign spec without ``mesh`` and the
+#: FOM route of a calibration take when none is named
+DEFAULT_LEVEL = "graded"
 CASES = ("compression", "indentation")
 
 

@@ -54,7 +54,7 @@ def relaxation_problem(level="coarse", params=None, penalty=DEFAULT_PENALTY):
                                lambda t: place(float(prot(t))))
 
 
-def simulate(case="compression", protocol="relaxation", params=None, mesh="graded", fields=False,
+def simulate(case="compression", protocol="relaxation", params=None, mesh=mesh_mod.DEFAULT_LEVEL, fields=False,
              geometry=None, penalty=DEFAULT_PENALTY, stepping=None, sample_rate=10.0, progress=None,
              step_times=None, solver=None, max_wall=DEFAULT_MAX_WALL):
     """Run the FOM and return an :class:`xarray.Dataset` (see module docstring).

@@ -4,7 +4,8 @@ Data path: ``oomech.fom`` (full finite-element model and material laws) ->
 ``oomech.datasets`` -> ``oomech.rom`` / ``oomech.surrogate`` -> calibration and
 discrepancy -> ``oomech.reports``.
 """
-from importlib.metadata import PackageNotFoundError, version as _version
+from importlib.metadata import PackageNotFoundError
+from importlib.metadata import version as _version
 
 try:
     __version__ = _version("oomech")

@@ -4,7 +4,7 @@ The folder holds the lab's CSV exports and ``experiment.toml``, which names them
 
     specimens = "specimens.csv"          # specimen, D_um, t_zp_um [, t0_s]
     free = ["c0", "c_f", "k_ref"]        # calibrated (default c0, k_ref)
-    mesh = "graded"                      # FOM mesh of the calibration (default graded)
+    mesh = "graded-layers"               # FOM mesh of the calibration (default: the converged one)
     start_mesh = "coarse"                # fit on this mesh first (default coarse; "none": mesh only)
     discrepancy = true                   # name a missing effect (needs >= 2 protocols)
 
@@ -40,6 +40,7 @@ from oomech.calibration import objective, route, targets, validation
 from oomech.datasets import measurements
 from oomech.discrepancy import workflow as discrepancy_workflow
 from oomech.errors import InputError
+from oomech.fom.mesh import DEFAULT_LEVEL
 from oomech.fom.mesh import LEVELS as MESH_LEVELS
 from oomech.fom.parameters import SPECS
 from oomech.reports import calibration as surrogate_report
@@ -75,7 +76,7 @@ class Plan:
     specimens: Path
     data: tuple
     free: tuple = ("c0", "k_ref")
-    mesh: str = "graded"
+    mesh: str = DEFAULT_LEVEL
     start_mesh: str | None = "coarse"       # fit on this mesh first (fom_fit.calibrate); None: on mesh only
     discrepancy: bool = True
     discrepancy_free: tuple = ("c0", "k_ref")

@@ -39,8 +39,8 @@ class Progress:
         self._last = -math.inf
         if self.rich:
             from rich.console import Console
-            from rich.progress import (BarColumn, Progress as RichProgress, TextColumn, TimeElapsedColumn,
-                                       TimeRemainingColumn)
+            from rich.progress import BarColumn, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+            from rich.progress import Progress as RichProgress
             self._bar = RichProgress(TextColumn("{task.description}"), BarColumn(),
                                      TextColumn("{task.completed:.4g}/{task.total:.4g} " + self.unit),
                                      TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(),

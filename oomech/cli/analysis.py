@@ -5,6 +5,7 @@ import logging
 from pathlib import Path
 
 from oomech.cli.common import float_assignments
+from oomech.fom.mesh import DEFAULT_LEVEL
 from oomech.fom.mesh import LEVELS as MESH_LEVELS
 from oomech.progress import Progress
 
@@ -162,7 +163,7 @@ def add_parsers(sub) -> None:
     s.add_argument("--surrogate", required=False, help="surrogate model file")
     s.add_argument("--verify", choices=["fom", "none"], default="fom")
     s.add_argument("--mesh", choices=list(MESH_LEVELS), default=None,
-                   help="FOM mesh: of the fits on the FOM route (default graded, the converged default) and of the "
+                   help=f"FOM mesh: of the fits on the FOM route (default {DEFAULT_LEVEL}, converged) and of the "
                         "verification on the surrogate route (default coarse, the committed surrogates' campaigns')")
     s.add_argument("--mesh-error", action="store_true",
                    help="add the verifying FOM's mesh-discretisation error to the uncertainty (the FOM at the "

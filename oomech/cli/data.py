@@ -37,7 +37,8 @@ def cmd_import(args) -> int:
 
 
 def cmd_dataset_generate(args) -> int:
-    from oomech.datasets import campaign, spec as spec_mod, store
+    from oomech.datasets import campaign, store
+    from oomech.datasets import spec as spec_mod
 
     spec = spec_mod.load(args.spec)
     if args.workers is not None and not 1 <= args.workers <= 256:
@@ -73,7 +74,8 @@ def cmd_dataset_enrich(args) -> int:
     import numpy as np
 
     from oomech import io
-    from oomech.datasets import spec as specmod, store
+    from oomech.datasets import spec as specmod
+    from oomech.datasets import store
     from oomech.surrogate import acquisition, curves, modelfile
 
     base = specmod.load(args.spec)

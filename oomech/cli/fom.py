@@ -8,6 +8,7 @@ from pathlib import Path
 
 from oomech import schema
 from oomech.cli.common import add_solver_options, load_params, max_wall, solver_options, solver_table
+from oomech.fom.mesh import DEFAULT_LEVEL
 from oomech.fom.mesh import LEVELS as MESH_LEVELS
 from oomech.progress import Progress
 
@@ -18,8 +19,8 @@ def cmd_strip(args) -> int:
     from oomech import __version__, io
     from oomech.errors import InputError
     from oomech.fom import zona
-    from oomech.reports.strip import strip_dataset, strip_figure, strip_summary
     from oomech.fom.strip import strip_benchmark
+    from oomech.reports.strip import strip_dataset, strip_figure, strip_summary
 
     if not (1.0 < args.stretch <= 2.0):
         raise InputError("--stretch", f"allowed range is (1, 2], got {args.stretch}")
@@ -158,9 +159,8 @@ def add_parsers(sub) -> None:
                    help="relaxation, cyclic, or a file of (time s, delta) breakpoints")
     s.add_argument("--params", help="TOML file of parameters (SI units)")
     s.add_argument("--set", action="append", metavar="NAME=VALUE", help="override one parameter (SI)")
-    s.add_argument("--mesh", choices=list(MESH_LEVELS), default="graded",
-                   help="mesh level (default %(default)s: the default mesh's equator half and layers, the pole half "
-                        "halved)")
+    s.add_argument("--mesh", choices=list(MESH_LEVELS), default=DEFAULT_LEVEL,
+                   help="mesh level (default %(default)s, the converged default; oomech.fom.mesh.LEVELS)")
     s.add_argument("--D", type=float, default=142.71, help="outer diameter, um")
     s.add_argument("--t-zp", dest="t_zp", type=float, default=14.43, help="zona thickness, um")
     s.add_argument("--penalty", type=float, default=1.0, help="contact penalty, MPa/um")
