@@ -87,8 +87,10 @@ def _implicit(mesh, substeps, ramp=None, tol=None, path=False):
 
 _TOL05 = (0.5, 5e-4)
 #: named solver settings: (mesh, solver table); "defaults" is simulate() with no solver flags
-#: (since FOM revision 3 the graded mesh, 2 implicit fibre sub-steps along the path, ramp
-#: steps of delta 0.005 and the local-error control at 0.5 uN / 5e-4)
+#: (since FOM revision 4 the graded-layers mesh, 2 implicit fibre sub-steps along the path,
+#: ramp steps of delta 0.0025 and the local-error control at 0.5 uN / 5e-4: the same as
+#: "implicit2-path-ramp0.0025-tol0.5-graded-layers"; revision 3's are
+#: "implicit2-path-ramp0.005-tol0.5-graded")
 SETTINGS = {
     "defaults": (None, None),
     "default-coarse": ("coarse", _OLD | {"viscous_substeps": 1}),
@@ -115,6 +117,7 @@ SETTINGS = {
     "implicit2-path-ramp0.005-tol0.5-fine": _implicit("fine", 2, 0.005, _TOL05, path=True),
     # a tighter local force error at the soft corner, whose peak force (23 uN) makes 0.5 uN large
     "implicit2-path-ramp0.005-tol0.1-graded": _implicit("graded", 2, 0.005, (0.1, 1e-4), path=True),
+    # the defaults of FOM revision 4, by name
     "implicit2-path-ramp0.0025-tol0.5-graded-layers": _implicit("graded-layers", 2, 0.0025, _TOL05, path=True),
     "implicit4-path-ramp0.005-tol0.5-graded": _implicit("graded", 4, 0.005, _TOL05, path=True),
     # ramp steps doubled back with the path sub-steps (fewer steps: the ramp cap sets most of them)

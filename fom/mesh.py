@@ -39,12 +39,14 @@ from oomech.errors import InputError
 #: mesh, graded-layers 0.6 %, and more arc cells do not help
 #: (docs/studies/2026-12-24-soft-corner-fine-reference.md)
 LEVELS = {"xcoarse": (4, 4, 2), "coarse": (8, 8, 4), "default": (16, 16, 8), "fine": (32, 32, 16),
-          "graded": (16, 8, 8), "graded-fine": (32, 16, 16), "graded-layers": (16, 8, 16)}
+          "graded": (16, 8, 8), "graded-fine": (32, 16, 16), "graded-layers": (16, 8, 16),
+          "graded-layers-fine": (32, 16, 32)}
 #: each level's refinement (every cell halved in both directions), for mesh-error estimates
-FINER = {"xcoarse": "coarse", "coarse": "default", "default": "fine", "graded": "graded-fine"}
+FINER = {"xcoarse": "coarse", "coarse": "default", "default": "fine", "graded": "graded-fine",
+         "graded-layers": "graded-layers-fine"}
 #: the level ``simulate()``, ``oomech simulate``, a campaign spec without ``mesh`` and the
-#: FOM route of a calibration take when none is named
-DEFAULT_LEVEL = "graded"
+#: FOM route of a calibration take when none is named ("graded" before FOM revision 4)
+DEFAULT_LEVEL = "graded-layers"
 CASES = ("compression", "indentation")
 
 

@@ -35,8 +35,9 @@ log = logging.getLogger(__name__)
 class Stepping:
     """Adaptive time-step control (s, unless stated)."""
 
-    #: largest change of delta per step on moving segments (0.02 before FOM revision 3)
-    max_delta_step: float = 0.005
+    #: largest change of delta per step on moving segments (0.02 before FOM revision 3,
+    #: 0.005 before revision 4)
+    max_delta_step: float = 0.0025
     dt_hold_initial: float = 0.05    # first step after a change of direction / into a hold
     dt_max: float = 30.0
     growth: float = 1.5              # after an easy step (<= easy_iterations)

@@ -65,9 +65,17 @@ FAST = {"viscous_scheme": "lagged", "viscous_substeps": 1, "viscous_stretch": "e
         "force_tol": 0, "volume_tol": 0}
 
 
+#: what revision 3's defaults differ by from today's (revision 4 halved the ramp steps;
+#: its mesh change is the mesh's, recorded by every run and campaign)
+REVISION3 = {"max_delta_step": 0.005}
+
+
 def of_revision(table, revision: int) -> dict:
     """The solver table that reproduces runs made by FOM revision ``revision`` with
-    ``table`` (a campaign's [solver], a model's FOM table): before revision 3 the defaults
-    were :data:`FAST`'s, so those fill what ``table`` leaves out."""
+    ``table`` (a campaign's [solver], a model's FOM table): the defaults of that revision
+    (before 3 :data:`FAST`'s, at 3 :data:`REVISION3`'s) fill what ``table`` leaves out."""
     table = dict(table or {})
-    return FAST | table if int(revision) < 3 else table
+    revision = int(revision)
+    if revision < 3:
+        return FAST | table
+    return REVISION3 | table if revision == 3 else table

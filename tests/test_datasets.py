@@ -4,6 +4,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -98,8 +99,9 @@ def test_solver_table_splits_into_tolerances_and_stepping(tmp_path):
 def test_a_zero_tolerance_switches_the_error_control_off_and_old_tables_get_their_defaults():
     """0 for force_tol / volume_tol is "off" (None); a negative value is refused naming the
     field and the allowed values. A table of FOM revision 1 or 2 is completed with that
-    revision's defaults (solver_table.FAST), one of revision 3 is itself."""
-    from oomech.fom.solver_table import FAST, of_revision, solver_settings
+    revision's defaults (solver_table.FAST), one of revision 3 with its ramp steps
+    (REVISION3), one of revision 4 is itself."""
+    from oomech.fom.solver_table import FAST, REVISION3, of_revision, solver_settings
     assert solver_settings({"force_tol": 0, "volume_tol": 0.0})[1] == {"force_tol": None, "volume_tol": None}
     with pytest.raises(InputError, match=r"solver\.force_tol.*or 0 \(off\)"):
         solver_settings({"force_tol": -1.0})
@@ -108,23 +110,51 @@ def test_a_zero_tolerance_switches_the_error_control_off_and_old_tables_get_thei
     acc = {"viscous_substeps": 8, "force_tol": 0.5}
     old = of_revision(acc, 1)
     assert old == FAST | acc and old["viscous_scheme"] == "lagged" and old["max_delta_step"] == 0.02
-    assert of_revision(acc, 3) == acc and of_revision(None, 3) == {}
+    assert of_revision(acc, 3) == REVISION3 | acc and of_revision(None, 3) == {"max_delta_step": 0.005}
+    assert of_revision({"max_delta_step": 0.01}, 3) == {"max_delta_step": 0.01}
+    assert of_revision(acc, 4) == acc and of_revision(None, 4) == {}
+
+
+def test_the_scored_setting_of_the_defaults_is_the_defaults():
+    """benchmarks/fom_convergence.py scores the defaults by a name; that name's mesh and
+    solver table give the same tolerances and Stepping as simulate() without flags, so
+    its JSON is the defaults' score (and revision 3's name gives revision 3's)."""
+    import dataclasses
+    import importlib.util
+
+    from oomech import tolerances
+    from oomech.fom import mesh, solver
+    from oomech.fom.solver_table import REVISION3, solver_settings
+    path = Path(__file__).resolve().parent.parent / "benchmarks" / "fom_convergence.py"
+    spec = importlib.util.spec_from_file_location("fom_convergence_settings", path)
+    fc = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(fc)
+
+    def resolved(level, table):
+        tol, step = solver_settings(table)
+        with tolerances.override(**tol):
+            return level, dataclasses.asdict(tolerances.get()), dataclasses.replace(solver.Stepping(), **step)
+
+    defaults = resolved(mesh.DEFAULT_LEVEL, None)
+    assert resolved(*fc.SETTINGS["implicit2-path-ramp0.0025-tol0.5-graded-layers"]) == defaults
+    assert resolved(*fc.SETTINGS["implicit2-path-ramp0.005-tol0.5-graded"]) == resolved("graded", REVISION3)
+    assert resolved("graded", REVISION3) != defaults
 
 
 def test_the_defaults_are_the_converged_setting_and_are_recorded(tmp_path):
-    """simulate() without solver flags runs the graded mesh, 2 implicit fibre sub-steps
-    along the path, ramp steps of delta 0.005 and the local-error control (FOM revision
-    3), and says so in the attributes; FAST's table restores the old ones."""
+    """simulate() without solver flags runs the graded-layers mesh, 2 implicit fibre
+    sub-steps along the path, ramp steps of delta 0.0025 and the local-error control (FOM
+    revision 4), and says so in the attributes; FAST's table restores the old ones."""
     from oomech.fom import REVISION, protocol
     from oomech.fom.simulate import simulate
     from oomech.fom.solver_table import FAST
     prot = protocol.Protocol("short", np.array([0.0, 1.0]), np.array([0.0, 0.05]))
     ds = simulate("compression", prot)
     a = ds.attrs
-    assert REVISION == 3 and a["status"] == "ok" and a["mesh_level"] == "graded"
+    assert REVISION == 4 and a["status"] == "ok" and a["mesh_level"] == "graded-layers"
     assert (a["viscous_scheme"], a["viscous_substeps"], a["viscous_stretch"]) == ("implicit", 2, "path")
     assert a["step_force_tol_uN"] == 0.5 and a["step_volume_tol"] == 5e-4
-    assert ds.sizes["step_time"] - 1 >= 10                  # delta 0.05 in steps of at most 0.005
+    assert ds.sizes["step_time"] - 1 >= 20                  # delta 0.05 in steps of at most 0.0025
     b = simulate("compression", prot, mesh="coarse", solver=FAST).attrs
     assert (b["viscous_scheme"], b["viscous_substeps"], b["viscous_stretch"]) == ("lagged", 1, "end")
     assert b["step_force_tol_uN"] == 0.0 and b["step_volume_tol"] == 0.0

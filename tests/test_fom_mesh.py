@@ -40,7 +40,9 @@ def test_tags_and_levels():
         sizes[level] = spaces.build_spaces(cm).n_dofs
     assert sizes["coarse"] < sizes["graded"] < sizes["default"] < sizes["fine"]
     assert 3500 < sizes["default"] < 6500          # "default" is the ~5k-dof level
+    assert sizes["graded"] < sizes["graded-layers"] < sizes["graded-layers-fine"]
     assert mesh.refinements("coarse") == ["default", "fine"] and mesh.finer("graded") == "graded-fine"
+    assert mesh.finer(mesh.DEFAULT_LEVEL) == "graded-layers-fine"   # the default has a refinement
 
 
 @pytest.mark.parametrize("case", ["compression", "indentation"])
