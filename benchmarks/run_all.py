@@ -27,13 +27,14 @@ PY = sys.executable
 GRIDDED = "datasets/reference/gridded"
 #: name -> (JSON beside this file, the command that writes it)
 SOURCES = {
-    "fom_convergence": ("fom_convergence_path.json", [
+    "fom_convergence": ("fom_convergence_layers_adaptive.json", [
         PY, "benchmarks/fom_convergence.py", "score", "--points", "all", "--curves", "all",
-        "--setting", "implicit2-path-ramp0.005-tol0.5-graded", "--out", "benchmarks/fom_convergence_path.json"]),
-    "fom_speedup": ("fom_speedup_defaults.json", [
+        "--setting", "implicit2-path-ramp0.0025-tol0.5-graded-layers", "--out",
+        "benchmarks/fom_convergence_layers_adaptive.json"]),
+    "fom_speedup": ("fom_speedup_rev4.json", [
         PY, "benchmarks/fom_speedup.py", "--baseline", "e36f543", "--settings", "defaults,accurate-coarse", "--curves",
         "table1:compression:relaxation,table1:compression:cyclic,table1:indentation:relaxation,"
-        "table1:indentation:cyclic", "--repeats", "1", "--out", "benchmarks/fom_speedup_defaults.json"]),
+        "table1:indentation:cyclic", "--repeats", "1", "--out", "benchmarks/fom_speedup_rev4.json"]),
     "campaign_throughput": ("campaign_throughput.json", [
         PY, "benchmarks/campaign_throughput.py", "--out", "benchmarks/campaign_throughput.json"]),
     "rom_galerkin": ("rom_galerkin.json", [PY, "benchmarks/rom_galerkin.py", "--out", "benchmarks/rom_galerkin.json"]),
