@@ -1,11 +1,19 @@
 """The ``oomech`` command line: it parses and calls; each verb group lives in its module
-(:mod:`.fom`, :mod:`.data`, :mod:`.models`, :mod:`.analysis`, :mod:`.jobs`)."""
+(:mod:`.fom`, :mod:`.data`, :mod:`.models`, :mod:`.analysis`, :mod:`.jobs`).
+
+The verb modules import the stages they call at module level. Only the modules that draw
+or write reports (``oomech.reports``, ``pipeline``, ``experiment``, ``export`` and the
+stages that import them: matplotlib, rich and meshio take about a second to load) are
+imported by the commands that use them, so that ``oomech --help`` and a command that
+draws nothing do not load them; optional dependencies (torch, dask, SALib) are imported
+by the stages where they are used."""
 from __future__ import annotations
 
 import argparse
 import logging
 import sys
 
+from oomech import __version__, io
 from oomech.cli import analysis, data, fom, jobs, models
 from oomech.errors import OomechError
 
@@ -23,8 +31,6 @@ GROUPS = (fom, data, models, analysis, jobs)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from oomech import __version__
-
     p = argparse.ArgumentParser(prog="oomech", description="oomech: reduced-order and surrogate modelling of oocyte mechanics.")
     p.add_argument("--version", action="version", version=f"oomech {__version__}")
     p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
@@ -63,7 +69,6 @@ def main(argv=None) -> int:
     logging.getLogger("skfem").setLevel(logging.WARNING)
     logging.getLogger("distributed").setLevel(logging.WARNING)
     try:
-        from oomech import io
         for name in OUTPUT_OPTIONS:          # every output path is checked before any work
             if getattr(args, name, None):
                 io.check_output(getattr(args, name), f"--{name}")

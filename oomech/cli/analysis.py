@@ -4,10 +4,14 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
+from oomech import io
+from oomech.calibration import screening, targets
 from oomech.cli.common import float_assignments
+from oomech.errors import InputError
 from oomech.fom.mesh import DEFAULT_LEVEL
 from oomech.fom.mesh import LEVELS as MESH_LEVELS
 from oomech.progress import Progress
+from oomech.surrogate import modelfile
 
 log = logging.getLogger("oomech")
 
@@ -15,12 +19,9 @@ log = logging.getLogger("oomech")
 def cmd_calibrate(args) -> int:
     import json
 
-    from oomech import io
-    from oomech.calibration import objective, route, targets, validation
-    from oomech.errors import InputError
+    from oomech.calibration import objective, route, validation
     from oomech.reports import calibration as report
     from oomech.reports import fom_calibration as fom_report
-    from oomech.surrogate import modelfile
 
     quantities = tuple(q.strip() for q in args.quantities.split(","))
     for q in quantities:
@@ -74,9 +75,7 @@ def cmd_calibrate(args) -> int:
 def _calibrate_specimens(args, sur, free, quantities, progress) -> int:
     """``calibrate --per-specimen``: every specimen of one measurement file at its own
     geometry, then the population (calibration.population)."""
-    from oomech import io
-    from oomech.calibration import objective, population, targets
-    from oomech.errors import InputError
+    from oomech.calibration import objective, population
     from oomech.reports import calibration as report
 
     if len(args.data) != 1 or args.validate:
@@ -107,10 +106,7 @@ def _calibrate_specimens(args, sur, free, quantities, progress) -> int:
 
 
 def cmd_screen(args) -> int:
-    from oomech import io
-    from oomech.calibration import screening
     from oomech.reports import calibration as report
-    from oomech.surrogate import modelfile
 
     sur = modelfile.load_any(args.model)
     ds = screening.screen(sur, args.method, n=args.n, seed=args.seed, case=args.case, protocol=args.protocol)
@@ -127,9 +123,7 @@ def cmd_screen(args) -> int:
 
 
 def cmd_discrepancy(args) -> int:
-    from oomech.calibration import targets
     from oomech.discrepancy import workflow
-    from oomech.errors import InputError
     from oomech.reports import discrepancy as report
 
     if not 0.0 < args.alpha <= 0.5:
@@ -141,7 +135,6 @@ def cmd_discrepancy(args) -> int:
         raise InputError("data", "needs at least two protocols (one to calibrate, others to compare)")
     sur = None
     if args.surrogate:
-        from oomech.surrogate import modelfile
         sur = modelfile.load(args.surrogate)
     free = tuple(f.strip() for f in args.free.split(","))
     settings = workflow.Settings(free=free, mesh=args.mesh, calibration=args.calibration, alpha=args.alpha,

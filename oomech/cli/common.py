@@ -4,12 +4,13 @@ from __future__ import annotations
 import contextlib
 import logging
 
+from oomech.errors import InputError
+from oomech.fom.parameters import Parameters, parse_assignments
+
 log = logging.getLogger("oomech")
 
 
 def load_params(args):
-    from oomech.fom.parameters import Parameters, parse_assignments
-
     overrides = parse_assignments(getattr(args, "set", None))
     if getattr(args, "params", None):
         return Parameters.from_toml(args.params, **overrides)
@@ -57,14 +58,12 @@ def max_wall(value, flag):
     if value is None:
         return None
     if not (math.isfinite(value) and value >= 0):
-        from oomech.errors import InputError
         raise InputError(flag, f"allowed range is [0, inf) s (0: no limit), got {value!r}")
     return None if value == 0 else float(value)
 
 
 def float_assignments(items, option):
     """NAME=VALUE strings to floats (names checked by the model that takes them)."""
-    from oomech.errors import InputError
     out = {}
     for item in items or []:
         if "=" not in item:
@@ -81,7 +80,6 @@ def float_assignments(items, option):
 def option_names(names):
     """An input error of a library field is reported under the option that set it;
     ``names``: field -> option, a dict or a function (None: keep the field)."""
-    from oomech.errors import InputError
     rename = names.get if isinstance(names, dict) else names
     try:
         yield

@@ -3,9 +3,15 @@ from __future__ import annotations
 
 import logging
 
+from oomech import io
 from oomech.cli.common import add_solver_options, load_params, max_wall, option_names, solver_options, solver_table
+from oomech.datasets import campaign, compare, measurements, store
+from oomech.datasets import spec as spec_mod
+from oomech.errors import InputError
 from oomech.fom.mesh import LEVELS as MESH_LEVELS
+from oomech.fom.parameters import parse_assignments
 from oomech.progress import Progress
+from oomech.surrogate import acquisition, curves, modelfile
 
 log = logging.getLogger("oomech")
 
@@ -13,15 +19,12 @@ log = logging.getLogger("oomech")
 def cmd_import(args) -> int:
     import numpy as np
 
-    from oomech import io
-    from oomech.datasets import measurements
 
     t0 = args.t0
     if t0 != "auto":
         try:
             t0 = float(t0)
         except ValueError:
-            from oomech.errors import InputError
             raise InputError("--t0", f"must be 'auto' or a time in s, got {args.t0!r}") from None
     meas = measurements.import_csv(args.force, args.specimens, args.volumes, case=args.case, protocol=args.protocol,
                                    t0=t0, baseline=not args.keep_baseline, rate_hz=args.rate, pixel_um=args.pixel)
@@ -37,12 +40,8 @@ def cmd_import(args) -> int:
 
 
 def cmd_dataset_generate(args) -> int:
-    from oomech.datasets import campaign, store
-    from oomech.datasets import spec as spec_mod
-
     spec = spec_mod.load(args.spec)
     if args.workers is not None and not 1 <= args.workers <= 256:
-        from oomech.errors import InputError
         raise InputError("--workers", f"allowed range is [1, 256], got {args.workers}")
 
     with Progress(f"campaign {spec.name}", None, "runs") as bar:
@@ -63,8 +62,6 @@ def cmd_dataset_generate(args) -> int:
 
 
 def cmd_dataset_info(args) -> int:
-    from oomech.datasets import store
-
     ds = store.open_campaign(args.file)
     print(store.info(ds))
     return 0
@@ -73,12 +70,8 @@ def cmd_dataset_info(args) -> int:
 def cmd_dataset_enrich(args) -> int:
     import numpy as np
 
-    from oomech import io
-    from oomech.datasets import spec as specmod
-    from oomech.datasets import store
-    from oomech.surrogate import acquisition, curves, modelfile
 
-    base = specmod.load(args.spec)
+    base = spec_mod.load(args.spec)
     model = modelfile.load(args.surrogate)
     if model.meta.get("dataset_hash") != base.hash:
         log.warning("the surrogate learned campaign %s, the spec is %s (same box: scoring anyway)",
@@ -93,7 +86,7 @@ def cmd_dataset_enrich(args) -> int:
     if sel.index.size < args.samples:
         log.warning("only %d of %d samples keep --min-distance %g: pass a smaller distance or more candidates",
                     sel.index.size, args.samples, args.min_distance)
-    io.write_text(specmod.dumps(prop.spec), args.out)
+    io.write_text(spec_mod.dumps(prop.spec), args.out)
     print(f"picked {sel.index.size} of {args.candidates} candidates ({prop.what} "
           f"{sel.score.max():.4g} .. {sel.score.min():.4g}; candidates' median {np.median(prop.candidate_scores):.4g}; "
           f"{sel.skipped_close} passed over as too close); wrote {args.out}")
@@ -101,9 +94,6 @@ def cmd_dataset_enrich(args) -> int:
 
 
 def cmd_dataset_compare(args) -> int:
-    from oomech import io
-    from oomech.datasets import compare, store
-
     cmp = compare.compare(store.open_campaign(args.a), store.open_campaign(args.b))
     res = compare.summary(cmp)
     for tag, r in res.items():
@@ -117,17 +107,13 @@ def cmd_dataset_compare(args) -> int:
 
 
 def cmd_synth(args) -> int:
-    from oomech import io
     from oomech.datasets import synth
 
     if not 1 <= args.n <= 1000:
-        from oomech.errors import InputError
         raise InputError("--n", f"allowed range is [1, 1000], got {args.n}")
     if not 0.05 <= args.pixel <= 10.0:
-        from oomech.errors import InputError
         raise InputError("--pixel", f"allowed range is [0.05, 10] um, got {args.pixel}")
     params = load_params(args)
-    from oomech.fom.parameters import parse_assignments
     hidden = parse_assignments(args.hidden)
     if hidden:
         params.replace(**hidden)                      # validates names and ranges now

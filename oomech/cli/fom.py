@@ -6,20 +6,26 @@ import sys
 import time
 from pathlib import Path
 
-from oomech import schema
+from oomech import __version__, io, schema
 from oomech.cli.common import add_solver_options, load_params, max_wall, solver_options, solver_table
-from oomech.fom.mesh import DEFAULT_LEVEL
+from oomech.datasets.spec import GEOMETRY
+from oomech.errors import InputError
+from oomech.fom import mesh as mesh_mod
+from oomech.fom import postprocess, zona
+from oomech.fom import protocol as protocol_mod
+from oomech.fom.mesh import DEFAULT_LEVEL, Geometry
 from oomech.fom.mesh import LEVELS as MESH_LEVELS
+from oomech.fom.parameters import SPECS, Parameters
+from oomech.fom.simulate import simulate, summary
+from oomech.fom.strip import strip_benchmark
+from oomech.fom.verification import run_suite
 from oomech.progress import Progress
+from oomech.reports.verification import markdown
 
 log = logging.getLogger("oomech")
 
 
 def cmd_strip(args) -> int:
-    from oomech import __version__, io
-    from oomech.errors import InputError
-    from oomech.fom import zona
-    from oomech.fom.strip import strip_benchmark
     from oomech.reports.strip import strip_dataset, strip_figure, strip_summary
 
     if not (1.0 < args.stretch <= 2.0):
@@ -44,11 +50,6 @@ def cmd_strip(args) -> int:
 
 
 def cmd_simulate(args) -> int:
-    from oomech import io
-    from oomech.fom import mesh as mesh_mod
-    from oomech.fom import protocol as protocol_mod
-    from oomech.fom.simulate import simulate, summary
-
     params = load_params(args)
     geo = mesh_mod.Geometry(args.D, args.t_zp).check()
     prot = protocol_mod.named(args.protocol, geo.D)
@@ -67,11 +68,7 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_params(args) -> int:
-    from oomech.fom.parameters import SPECS
-
     rows = [(s.name, f"{s.default:g}", s.unit, s.range_text(), s.description) for s in SPECS.values()]
-    from oomech.datasets.spec import GEOMETRY
-    from oomech.fom.mesh import Geometry
     g = Geometry()
     rows += [(n, f"{getattr(g, n):g}", "um", f"[{GEOMETRY[n][0]:g}, {GEOMETRY[n][1]:g}] um", d) for n, d in
              (("D", "outer diameter (geometry; simulate --D)"), ("t_zp", "zona thickness (geometry; simulate --t-zp)"))]
@@ -79,7 +76,6 @@ def cmd_params(args) -> int:
         rows = [r for r in rows if r[0] in args.name]
         unknown = sorted(set(args.name) - {r[0] for r in rows})
         if unknown:
-            from oomech.errors import InputError
             raise InputError("name", f"unknown parameter {unknown[0]!r}; 'oomech params' lists them")
     w = [max(len(r[i]) for r in rows + [("name", "default", "unit", "allowed", "")]) for i in range(4)]
     print("  ".join(h.ljust(w[i]) for i, h in enumerate(("name", "default", "unit", "allowed"))) + "  description")
@@ -93,10 +89,7 @@ def cmd_fields(args) -> int:
     import numpy as np
     import xarray as xr
 
-    from oomech import export, io
-    from oomech.errors import InputError
-    from oomech.fom import postprocess
-    from oomech.fom.parameters import Parameters
+    from oomech import export
     from oomech.reports.fields import derived_dataset, j_figure
 
     path = Path(args.run)
@@ -127,10 +120,6 @@ def cmd_fields(args) -> int:
 
 
 def cmd_verify(args) -> int:
-    from oomech import io
-    from oomech.fom.verification import run_suite
-    from oomech.reports.verification import markdown
-
     t0 = time.perf_counter()
     result = run_suite(quick=args.quick, progress=lambda msg: log.info("verify: %s (%.0f s)", msg, time.perf_counter() - t0))
     result["wall_time_s"] = time.perf_counter() - t0

@@ -4,6 +4,7 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
+from oomech.errors import InputError
 from oomech.progress import Progress
 
 log = logging.getLogger("oomech")
@@ -48,7 +49,6 @@ def _pipeline_data(args) -> int:
 def cmd_report(args) -> int:
     import json
 
-    from oomech.errors import InputError
     from oomech.reports import html
 
     d = Path(args.dir)

@@ -7,8 +7,14 @@ import sys
 import time
 from pathlib import Path
 
+from oomech import io
 from oomech.cli.common import float_assignments
+from oomech.datasets import store
+from oomech.errors import InputError
 from oomech.progress import Progress, epoch_progress
+from oomech.rom import galerkin, regression
+from oomech.rom import modelfile as rom_modelfile
+from oomech.surrogate import curves, history, modelfile, network, train
 
 log = logging.getLogger("oomech")
 
@@ -20,11 +26,7 @@ def cmd_surrogate_train(args) -> int:
 
     import numpy as np
 
-    from oomech import io
-    from oomech.datasets import store
-    from oomech.errors import InputError
     from oomech.reports import learning
-    from oomech.surrogate import curves, modelfile, network, train
 
     try:
         hidden = network.TrainConfig.hidden if args.hidden is None else tuple(int(h) for h in args.hidden.split(","))
@@ -82,11 +84,6 @@ def cmd_surrogate_train(args) -> int:
 
 
 def _train_history(args) -> int:
-    from oomech import io
-    from oomech.datasets import store
-    from oomech.errors import InputError
-    from oomech.surrogate import history
-
     out = Path(args.out)
     if out.suffix != ".npz":
         raise InputError("--out", f"the model file must end in .npz, got {out.name!r}")
@@ -112,9 +109,6 @@ def _train_history(args) -> int:
 def cmd_surrogate_predict(args) -> int:
     import numpy as np
 
-    from oomech import io
-    from oomech.errors import InputError
-    from oomech.surrogate import history, modelfile
 
     if history.is_history_file(args.model):
         return _predict_history(args)
@@ -138,10 +132,6 @@ def cmd_surrogate_predict(args) -> int:
 
 
 def _predict_history(args) -> int:
-    from oomech import io
-    from oomech.errors import InputError
-    from oomech.surrogate import history
-
     if not args.protocol:
         raise InputError("--protocol", "a history model predicts one history: give --protocol FILE or a name")
     ds = history.load(args.model).to_dataset(args.case, args.protocol, float_assignments(args.set, "--set"))
@@ -156,8 +146,6 @@ def _predict_history(args) -> int:
 def cmd_rom_build(args) -> int:
     import json
 
-    from oomech import io
-    from oomech.rom import modelfile, regression
 
     snap = regression.load_snapshots(args.dataset, args.case, args.protocol)
     if args.kind == "galerkin":
@@ -171,7 +159,7 @@ def cmd_rom_build(args) -> int:
         if part.X.shape[0]:
             res[split] = regression.output_errors(model, part) | regression.field_errors(model, part)
     model = dataclasses.replace(model, meta=model.meta | {"metrics": res})
-    modelfile.save(model, args.out)
+    rom_modelfile.save(model, args.out)
     _singular_values_png(args.out, {f: (b.singular_values, b.k) for f, b in model.bases.items()},
                          f"POD regression ROM of {model.tag}")
     print(f"POD regression ROM of {model.tag}: modes {model.meta['modes']}, {model.meta['n_train']} training samples, "
@@ -201,8 +189,6 @@ def _singular_values_png(out, bases, title):
 def _rom_build_galerkin(args, snap) -> int:
     import numpy as np
 
-    from oomech.errors import InputError
-    from oomech.rom import galerkin, modelfile
 
     if not (0.0 < args.tolerance < 1.0):
         raise InputError("--tolerance", f"allowed range is (0, 1), got {args.tolerance}")
@@ -215,7 +201,7 @@ def _rom_build_galerkin(args, snap) -> int:
         rom = galerkin.train_ecsw(rom, pl, gl, tol=args.ecsw, unit=args.sampling,
                                   progress=lambda i, n: log.info("ECSW training run %d/%d", i, n))
     rom = dataclasses.replace(rom, meta=rom.meta | {"offline_seconds": time.perf_counter() - t0, "basis_seconds": secs})
-    modelfile.save_galerkin(rom, args.out)
+    rom_modelfile.save_galerkin(rom, args.out)
     _singular_values_png(args.out, {f: (v["singular_values"], v["modes"]) for f, v in rom.meta["pod"].items()},
                          f"POD-Galerkin ROM of {rom.case} (first 60 singular values)")
     e = rom.meta.get("ecsw")
