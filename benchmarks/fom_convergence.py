@@ -119,6 +119,9 @@ SETTINGS = {
     "implicit2-path-ramp0.005-tol0.1-graded": _implicit("graded", 2, 0.005, (0.1, 1e-4), path=True),
     # the defaults of FOM revision 4, by name
     "implicit2-path-ramp0.0025-tol0.5-graded-layers": _implicit("graded-layers", 2, 0.0025, _TOL05, path=True),
+    # revision 3's ramp steps on revision 4's mesh: do the slow cyclic legs (0.2 um/s) need
+    # the halved steps that the fast relaxation ramps (5.25 um/s) do?
+    "implicit2-path-ramp0.005-tol0.5-graded-layers": _implicit("graded-layers", 2, 0.005, _TOL05, path=True),
     "implicit4-path-ramp0.005-tol0.5-graded": _implicit("graded", 4, 0.005, _TOL05, path=True),
     # ramp steps doubled back with the path sub-steps (fewer steps: the ramp cap sets most of them)
     "implicit2-path-ramp0.01-tol0.5-graded": _implicit("graded", 2, 0.01, _TOL05, path=True),
