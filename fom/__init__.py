@@ -15,7 +15,7 @@ Modules: ``parameters`` (Table 1, validated), ``units`` (solver unit system),
 #: 3: converged defaults (issue 45): the implicit fibre update in 2 sub-steps along the step's
 #: stretch path, ramp steps of delta 0.005, the local-error control on (0.5 uN, 5e-4), the
 #: graded mesh (``simulate``; a campaign spec names its mesh); solver_table.FAST is the old
-#: 4: the converged defaults of 2026-12-25 (issue 45): the "graded-layers" mesh (graded's
+#: 4: the converged defaults of 2026-12-24 (issue 45): the "graded-layers" mesh (graded's
 #: ZP layers doubled) and ramp steps of delta 0.0025; runs of revision 3 are reproduced
 #: with its mesh (recorded) and solver_table.REVISION3
 REVISION = 4
