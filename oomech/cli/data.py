@@ -19,7 +19,6 @@ log = logging.getLogger("oomech")
 def cmd_import(args) -> int:
     import numpy as np
 
-
     t0 = args.t0
     if t0 != "auto":
         try:
@@ -69,7 +68,6 @@ def cmd_dataset_info(args) -> int:
 
 def cmd_dataset_enrich(args) -> int:
     import numpy as np
-
 
     base = spec_mod.load(args.spec)
     model = modelfile.load(args.surrogate)

@@ -109,7 +109,6 @@ def _train_history(args) -> int:
 def cmd_surrogate_predict(args) -> int:
     import numpy as np
 
-
     if history.is_history_file(args.model):
         return _predict_history(args)
     model = modelfile.load(args.model).with_out_of_box(args.out_of_box)
@@ -145,7 +144,6 @@ def _predict_history(args) -> int:
 
 def cmd_rom_build(args) -> int:
     import json
-
 
     snap = regression.load_snapshots(args.dataset, args.case, args.protocol)
     if args.kind == "galerkin":
@@ -188,7 +186,6 @@ def _singular_values_png(out, bases, title):
 
 def _rom_build_galerkin(args, snap) -> int:
     import numpy as np
-
 
     if not (0.0 < args.tolerance < 1.0):
         raise InputError("--tolerance", f"allowed range is (0, 1), got {args.tolerance}")
