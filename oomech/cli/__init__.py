@@ -6,7 +6,9 @@ or write reports (``oomech.reports``, ``pipeline``, ``experiment``, ``export`` a
 stages that import them: matplotlib, rich and meshio take about a second to load) are
 imported by the commands that use them, so that ``oomech --help`` and a command that
 draws nothing do not load them; optional dependencies (torch, dask, SALib) are imported
-by the stages where they are used."""
+by the stages where they are used. The price: importing this package loads the stages'
+scipy, xarray and scikit-fem, 1.6-1.9 s on the 2-core machine against 0.8-0.9 s when every
+command imported its stage itself (2026-12-25, three imports each, nothing else running)."""
 from __future__ import annotations
 
 import argparse
