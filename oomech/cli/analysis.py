@@ -1,6 +1,7 @@
 """``oomech calibrate | screen | discrepancy``: from measurements to parameters and missing physics."""
 from __future__ import annotations
 
+import json
 import logging
 from pathlib import Path
 
@@ -17,8 +18,6 @@ log = logging.getLogger("oomech")
 
 
 def cmd_calibrate(args) -> int:
-    import json
-
     from oomech.calibration import objective, route, validation
     from oomech.reports import calibration as report
     from oomech.reports import fom_calibration as fom_report

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import math
 
 from oomech.errors import InputError
 from oomech.fom.parameters import Parameters, parse_assignments
@@ -53,8 +54,6 @@ def add_solver_options(s):
 
 def max_wall(value, flag):
     """A wall-time budget option (s; 0: no limit) as simulate()'s ``max_wall``."""
-    import math
-
     if value is None:
         return None
     if not (math.isfinite(value) and value >= 0):

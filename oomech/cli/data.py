@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import logging
 
+import numpy as np
+
 from oomech import io
 from oomech.cli.common import add_solver_options, load_params, max_wall, option_names, solver_options, solver_table
 from oomech.datasets import campaign, compare, measurements, store
@@ -17,8 +19,6 @@ log = logging.getLogger("oomech")
 
 
 def cmd_import(args) -> int:
-    import numpy as np
-
     t0 = args.t0
     if t0 != "auto":
         try:
@@ -67,8 +67,6 @@ def cmd_dataset_info(args) -> int:
 
 
 def cmd_dataset_enrich(args) -> int:
-    import numpy as np
-
     base = spec_mod.load(args.spec)
     model = modelfile.load(args.surrogate)
     if model.meta.get("dataset_hash") != base.hash:

@@ -6,6 +6,9 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+import xarray as xr
+
 from oomech import __version__, io, schema
 from oomech.cli.common import add_solver_options, load_params, max_wall, solver_options, solver_table
 from oomech.datasets.spec import GEOMETRY
@@ -86,9 +89,6 @@ def cmd_params(args) -> int:
 
 
 def cmd_fields(args) -> int:
-    import numpy as np
-    import xarray as xr
-
     from oomech import export
     from oomech.reports.fields import derived_dataset, j_figure
 

@@ -1,6 +1,7 @@
 """``oomech pipeline | report``: the main job and its HTML report."""
 from __future__ import annotations
 
+import json
 import logging
 from pathlib import Path
 
@@ -47,8 +48,6 @@ def _pipeline_data(args) -> int:
 
 
 def cmd_report(args) -> int:
-    import json
-
     from oomech.reports import html
 
     d = Path(args.dir)

@@ -2,10 +2,13 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import logging
 import sys
 import time
 from pathlib import Path
+
+import numpy as np
 
 from oomech import io
 from oomech.cli.common import float_assignments
@@ -22,9 +25,7 @@ log = logging.getLogger("oomech")
 def cmd_surrogate_train(args) -> int:
     if args.history:
         return _train_history(args)
-    import json
 
-    import numpy as np
 
     from oomech.reports import learning
 
@@ -107,8 +108,6 @@ def _train_history(args) -> int:
 
 
 def cmd_surrogate_predict(args) -> int:
-    import numpy as np
-
     if history.is_history_file(args.model):
         return _predict_history(args)
     model = modelfile.load(args.model).with_out_of_box(args.out_of_box)
@@ -143,8 +142,6 @@ def _predict_history(args) -> int:
 
 
 def cmd_rom_build(args) -> int:
-    import json
-
     snap = regression.load_snapshots(args.dataset, args.case, args.protocol)
     if args.kind == "galerkin":
         return _rom_build_galerkin(args, snap)
@@ -176,8 +173,6 @@ def cmd_rom_build(args) -> int:
 
 def _singular_values_png(out, bases, title):
     """The singular-value decay of a ROM's bases beside its file (ROM.singular_values.png)."""
-    from pathlib import Path
-
     from oomech.reports.pod import singular_value_figure
     png = Path(out).with_suffix(".singular_values.png")
     singular_value_figure(bases, png, title)
@@ -185,8 +180,6 @@ def _singular_values_png(out, bases, title):
 
 
 def _rom_build_galerkin(args, snap) -> int:
-    import numpy as np
-
     if not (0.0 < args.tolerance < 1.0):
         raise InputError("--tolerance", f"allowed range is (0, 1), got {args.tolerance}")
     t0 = time.perf_counter()
