@@ -68,14 +68,17 @@ CURVES = [("compression", "relaxation"), ("compression", "cyclic"), ("indentatio
 #: the solver before FOM revision 3 (solver_table.FAST): the named settings below start
 #: from it, so that they mean what they meant when they were scored
 _OLD = {"viscous_scheme": "lagged", "viscous_substeps": 1, "viscous_stretch": "end", "max_delta_step": 0.02,
-        "force_tol": 0, "volume_tol": 0}
+        "slow_factor": 1.0, "force_tol": 0, "volume_tol": 0}
 
 
-def _implicit(mesh, substeps, ramp=None, tol=None, path=False):
+def _implicit(mesh, substeps, ramp=None, tol=None, path=False, slow=None):
     """A named setting of the implicit fibre update: (mesh, solver table over _OLD) with
     ``substeps`` fibre sub-steps, the ramp cap ``ramp`` (None: _OLD's), the local-error
-    tolerances ``tol`` = (uN, V/V0) (None: off) and the sub-steps along the stretch path."""
+    tolerances ``tol`` = (uN, V/V0) (None: off), the sub-steps along the stretch path and
+    the ramp cap's factor ``slow`` on slow moving segments (None: 1, every segment alike)."""
     tab = {"viscous_scheme": "implicit", "viscous_substeps": substeps}
+    if slow is not None:
+        tab["slow_factor"] = slow
     if path:
         tab["viscous_stretch"] = "path"
     if ramp is not None:
@@ -87,9 +90,10 @@ def _implicit(mesh, substeps, ramp=None, tol=None, path=False):
 
 _TOL05 = (0.5, 5e-4)
 #: named solver settings: (mesh, solver table); "defaults" is simulate() with no solver flags
-#: (since FOM revision 4 the graded-layers mesh, 2 implicit fibre sub-steps along the path,
-#: ramp steps of delta 0.0025 and the local-error control at 0.5 uN / 5e-4: the same as
-#: "implicit2-path-ramp0.0025-tol0.5-graded-layers"; revision 3's are
+#: (since FOM revision 5 the graded-layers mesh, 2 implicit fibre sub-steps along the path,
+#: ramp steps of delta 0.0025, doubled on slow moving segments, and the local-error control
+#: at 0.5 uN / 5e-4: the same as "implicit2-path-ramp0.0025-slow2-tol0.5-graded-layers";
+#: revision 4's are "implicit2-path-ramp0.0025-tol0.5-graded-layers", revision 3's
 #: "implicit2-path-ramp0.005-tol0.5-graded")
 SETTINGS = {
     "defaults": (None, None),
@@ -117,11 +121,14 @@ SETTINGS = {
     "implicit2-path-ramp0.005-tol0.5-fine": _implicit("fine", 2, 0.005, _TOL05, path=True),
     # a tighter local force error at the soft corner, whose peak force (23 uN) makes 0.5 uN large
     "implicit2-path-ramp0.005-tol0.1-graded": _implicit("graded", 2, 0.005, (0.1, 1e-4), path=True),
-    # the defaults of FOM revision 4, by name
+    # the defaults of FOM revision 4, by name (solver_table.REVISION4)
     "implicit2-path-ramp0.0025-tol0.5-graded-layers": _implicit("graded-layers", 2, 0.0025, _TOL05, path=True),
     # revision 3's ramp steps on revision 4's mesh: do the slow cyclic legs (0.2 um/s) need
     # the halved steps that the fast relaxation ramps (5.25 um/s) do?
     "implicit2-path-ramp0.005-tol0.5-graded-layers": _implicit("graded-layers", 2, 0.005, _TOL05, path=True),
+    # the defaults of FOM revision 5, by name: revision 4's with the cap doubled on the slow legs
+    "implicit2-path-ramp0.0025-slow2-tol0.5-graded-layers": _implicit("graded-layers", 2, 0.0025, _TOL05, path=True,
+                                                                      slow=2.0),
     "implicit4-path-ramp0.005-tol0.5-graded": _implicit("graded", 4, 0.005, _TOL05, path=True),
     # ramp steps doubled back with the path sub-steps (fewer steps: the ramp cap sets most of them)
     "implicit2-path-ramp0.01-tol0.5-graded": _implicit("graded", 2, 0.01, _TOL05, path=True),
@@ -145,6 +152,12 @@ STEP_RULES = {
 STEP_RULES["grid240h80-graded-layers"] = STEP_RULES["defaults-grid240h80"]
 #: the mesh of a STEP_RULES setting where it is not the defaults'
 STEP_MESH = {"grid240h80-graded-layers": "graded-layers"}
+# half the intervals on the slow moving segments (the cyclic legs, |d delta / dt| below
+# 0.005 /s; datasets.grid.GridRule.slow_rate): on the ramp and hold the same step times as
+# grid240h80 (tests/test_grid.py), on the cycles 120 a leg (benchmarks/studies/ramp_cap_by_rate/)
+STEP_RULES["grid240s120h80-graded-layers"] = STEP_RULES["defaults-grid240h80"] | {"slow_rate": 0.005,
+                                                                                 "slow_points": 120}
+STEP_MESH["grid240s120h80-graded-layers"] = "graded-layers"
 for _name in STEP_RULES:
     SETTINGS[_name] = (STEP_MESH.get(_name), None)
 

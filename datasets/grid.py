@@ -28,6 +28,13 @@ class GridRule:
     #: as the adaptive step control restarts after a start or reversal
     move_first: float = 0.0
     growth: float = 1.5
+    #: 1/s: a moving segment whose |d delta / dt| (of the reference protocol) is below this
+    #: is slow and takes ``slow_points`` intervals instead of ``min_points`` (0: no segment
+    #: is slow). The FOM's time error per step falls with the loading rate: the paper's
+    #: cyclic legs (0.0014 /s) keep 1 % of the peak force on half the intervals its fast
+    #: ramps (0.037 /s) need (benchmarks/studies/ramp_cap_by_rate/)
+    slow_rate: float = 0.0
+    slow_points: int = 0
 
 
 def _geometric(n: int, T: float, h0: float) -> np.ndarray:
@@ -63,7 +70,8 @@ def unit_nodes(reference, rule: GridRule) -> list[np.ndarray]:
     for t0, t1, moving in reference.segments():
         T = t1 - t0
         if moving:
-            n = max(rule.min_points, math.ceil(rule.rate * T - 1e-9))
+            slow = abs(reference(t1) - reference(t0)) / T < rule.slow_rate
+            n = max(rule.slow_points if slow else rule.min_points, math.ceil(rule.rate * T - 1e-9))
             out.append(_graded(n, T, rule.move_first, rule.growth) if rule.move_first > 0 else np.linspace(0.0, 1.0, n + 1))
         else:
             out.append(_geometric(rule.hold_points, T, rule.hold_first))

@@ -372,6 +372,10 @@ def parse(data: dict, base_dir: Path | None = None) -> CampaignSpec:
     if grown and sampler != "sobol":
         raise InputError("campaign.grown_from", "only a Sobol design can grow (its points are prefix-stable)")
     steps = _checked_grid_table(data.get("steps"), "steps") if data.get("steps") is not None else {}
+    if ("slow_rate" in steps) != ("slow_points" in steps):
+        missing = "slow_points" if "slow_rate" in steps else "slow_rate"
+        raise InputError(f"steps.{missing}", "is required with " + ({"slow_points": "slow_rate", "slow_rate": "slow_points"}[missing])
+                         + ": a slow moving segment needs both its rate bound and its interval count")
     design = _checked_design(data.get("design"), sampler, samples, vary)
     return CampaignSpec(name, samples, sampler, seed, mesh, cases, tuple(prots), tuple(vary),
                         tuple(sorted((k, float(v)) for k, v in fixed.items())), split,
@@ -452,7 +456,9 @@ def dumps(spec: CampaignSpec) -> str:
 #: keys of a grid rule (datasets.grid.GridRule) with their allowed ranges, integral where ints
 _GRID_KEYS = {"rate": (0.0, 100.0, "points per second"), "min_points": (1, 100000, "intervals"),
               "hold_points": (1, 100000, "intervals"), "hold_first": (0.0, 1000.0, "s"),
-              "move_first": (0.0, 1000.0, "s"), "growth": (1.0, 10.0, "")}
+              "move_first": (0.0, 1000.0, "s"), "growth": (1.0, 10.0, ""),
+              "slow_rate": (0.0, 10.0, "1/s (|d delta / dt| below which a moving segment is slow)"),
+              "slow_points": (1, 100000, "intervals (on each slow moving segment)")}
 
 
 def _checked_grid_table(table, where: str, keys=tuple(_GRID_KEYS)) -> dict:

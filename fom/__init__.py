@@ -18,4 +18,7 @@ Modules: ``parameters`` (Table 1, validated), ``units`` (solver unit system),
 #: 4: the converged defaults of 2026-12-24 (issue 45): the "graded-layers" mesh (graded's
 #: ZP layers doubled) and ramp steps of delta 0.0025; runs of revision 3 are reproduced
 #: with its mesh (recorded) and solver_table.REVISION3
-REVISION = 4
+#: 5: the ramp cap doubled on slow moving segments (|d delta / dt| < 0.005 /s: the paper's
+#: cyclic legs; Stepping.slow_rate, slow_factor), the fast ramps' cap unchanged; runs of
+#: revision 4 are reproduced with solver_table.REVISION4
+REVISION = 5

@@ -38,6 +38,13 @@ class Stepping:
     #: largest change of delta per step on moving segments (0.02 before FOM revision 3,
     #: 0.005 before revision 4)
     max_delta_step: float = 0.0025
+    #: 1/s: a moving segment whose |d delta / dt| is below this is slow, and its steps may
+    #: change delta by ``slow_factor`` times ``max_delta_step`` (since FOM revision 5; 1:
+    #: every segment alike). The time error per step falls with the loading rate: the
+    #: paper's cyclic legs (0.0014 /s) keep 1 % of the peak force at twice the cap its
+    #: fast ramps (0.037 /s) need (benchmarks/studies/ramp_cap_by_rate/)
+    slow_rate: float = 0.005
+    slow_factor: float = 2.0
     dt_hold_initial: float = 0.05    # first step after a change of direction / into a hold
     dt_max: float = 30.0
     growth: float = 1.5              # after an easy step (<= easy_iterations)
@@ -335,7 +342,8 @@ def _next_time(t, seg, dt, protocol, stepping):
     t0, t1, moving = seg
     if moving:
         rate = abs(protocol.delta[np.searchsorted(protocol.times, t1)] - protocol(t0)) / (t1 - t0)
-        dt = min(dt, stepping.max_delta_step / rate)
+        cap = stepping.max_delta_step * (stepping.slow_factor if rate < stepping.slow_rate else 1.0)
+        dt = min(dt, cap / rate)
     dt = min(dt, stepping.dt_max)
     remaining = t1 - t
     if remaining <= dt * (1.0 + 1e-9):

@@ -12,7 +12,8 @@ from oomech.errors import InputError
 #: (SOLVER_TOLERANCES) and fields of Stepping (the rest; force_tol in uN and volume_tol in
 #: V/V0 switch on the local-error step control)
 SOLVER_RANGES = {"newton_maxiter": (1, 1000), "newton_rtol": (1e-16, 1e-2), "linesearch_max": (0, 100),
-                 "viscous_substeps": (1, 1000), "max_delta_step": (1e-6, 1.0), "dt_hold_initial": (1e-8, 1e4),
+                 "viscous_substeps": (1, 1000), "max_delta_step": (1e-6, 1.0), "slow_rate": (0.0, 100.0),
+                 "slow_factor": (1.0, 100.0), "dt_hold_initial": (1e-8, 1e4),
                  "dt_max": (1e-6, 1e6), "max_cuts": (0, 100), "dt_min": (1e-15, 1.0), "force_tol": (1e-9, 1e6), "volume_tol": (1e-12, 1.0)}
 SOLVER_TOLERANCES = ("newton_maxiter", "newton_rtol", "linesearch_max", "viscous_substeps", "viscous_scheme",
                      "viscous_stretch", "time_scheme")
@@ -62,20 +63,24 @@ ACCURATE = {"viscous_substeps": 8, "force_tol": 0.5, "volume_tol": 5e-4}
 #: the converged curve, several times cheaper; for tests and quick looks, and to
 #: reproduce campaigns made before revision 3 (with their mesh)
 FAST = {"viscous_scheme": "lagged", "viscous_substeps": 1, "viscous_stretch": "end", "max_delta_step": 0.02,
-        "force_tol": 0, "volume_tol": 0}
+        "slow_factor": 1.0, "force_tol": 0, "volume_tol": 0}
 
 
+#: what revision 4's defaults differ by from today's (revision 5 doubled the ramp cap on
+#: slow moving segments)
+REVISION4 = {"slow_factor": 1.0}
 #: what revision 3's defaults differ by from today's (revision 4 halved the ramp steps;
 #: its mesh change is the mesh's, recorded by every run and campaign)
-REVISION3 = {"max_delta_step": 0.005}
+REVISION3 = {"max_delta_step": 0.005, "slow_factor": 1.0}
 
 
 def of_revision(table, revision: int) -> dict:
     """The solver table that reproduces runs made by FOM revision ``revision`` with
     ``table`` (a campaign's [solver], a model's FOM table): the defaults of that revision
-    (before 3 :data:`FAST`'s, at 3 :data:`REVISION3`'s) fill what ``table`` leaves out."""
+    (before 3 :data:`FAST`'s, at 3 :data:`REVISION3`'s, at 4 :data:`REVISION4`'s) fill
+    what ``table`` leaves out."""
     table = dict(table or {})
     revision = int(revision)
     if revision < 3:
         return FAST | table
-    return REVISION3 | table if revision == 3 else table
+    return {3: REVISION3, 4: REVISION4}.get(revision, {}) | table

@@ -66,7 +66,7 @@ def terzaghi(nz=16, steps_per_ramp=20, strain=1e-3, limit=0.03, k_ratio=1.0, ste
     tau = H**2 / c_v
     t_ramp, t_end = 0.2 * tau, 2.0 * tau
     prot = protocol_mod.Protocol("terzaghi", np.array([0.0, t_ramp, t_end]), np.array([0.0, strain, strain]))
-    st = Stepping(max_delta_step=strain / steps_per_ramp, dt_hold_initial=t_ramp / steps_per_ramp,
+    st = Stepping(max_delta_step=strain / steps_per_ramp, slow_factor=1.0, dt_hold_initial=t_ramp / steps_per_ramp,
                   dt_max=2 * tau / steps_per_ramp, growth=1.1) if stepping is None else stepping(t_ramp, tau)
     ds = simulate("column", prot, params, mesh=mesh_mod.column(radius=a, height=H, nz=nz), stepping=st, penalty=1e3)
     t, F = ds.step_time.values, ds.force_step.values

@@ -100,8 +100,9 @@ def test_a_zero_tolerance_switches_the_error_control_off_and_old_tables_get_thei
     """0 for force_tol / volume_tol is "off" (None); a negative value is refused naming the
     field and the allowed values. A table of FOM revision 1 or 2 is completed with that
     revision's defaults (solver_table.FAST), one of revision 3 with its ramp steps
-    (REVISION3), one of revision 4 is itself."""
-    from oomech.fom.solver_table import FAST, REVISION3, of_revision, solver_settings
+    (REVISION3), one of revision 4 with its ramp cap on slow segments (REVISION4), one of
+    revision 5 is itself."""
+    from oomech.fom.solver_table import FAST, REVISION3, REVISION4, of_revision, solver_settings
     assert solver_settings({"force_tol": 0, "volume_tol": 0.0})[1] == {"force_tol": None, "volume_tol": None}
     with pytest.raises(InputError, match=r"solver\.force_tol.*or 0 \(off\)"):
         solver_settings({"force_tol": -1.0})
@@ -110,21 +111,22 @@ def test_a_zero_tolerance_switches_the_error_control_off_and_old_tables_get_thei
     acc = {"viscous_substeps": 8, "force_tol": 0.5}
     old = of_revision(acc, 1)
     assert old == FAST | acc and old["viscous_scheme"] == "lagged" and old["max_delta_step"] == 0.02
-    assert of_revision(acc, 3) == REVISION3 | acc and of_revision(None, 3) == {"max_delta_step": 0.005}
-    assert of_revision({"max_delta_step": 0.01}, 3) == {"max_delta_step": 0.01}
-    assert of_revision(acc, 4) == acc and of_revision(None, 4) == {}
+    assert of_revision(acc, 3) == REVISION3 | acc and of_revision(None, 3) == {"max_delta_step": 0.005, "slow_factor": 1.0}
+    assert of_revision(None, 4) == {"slow_factor": 1.0} and of_revision(acc, 5) == acc
+    assert of_revision({"max_delta_step": 0.01}, 3) == {"max_delta_step": 0.01, "slow_factor": 1.0}
+    assert of_revision(acc, 4) == REVISION4 | acc
 
 
 def test_the_scored_setting_of_the_defaults_is_the_defaults():
     """benchmarks/fom_convergence.py scores the defaults by a name; that name's mesh and
     solver table give the same tolerances and Stepping as simulate() without flags, so
-    its JSON is the defaults' score (and revision 3's name gives revision 3's)."""
+    its JSON is the defaults' score (and revisions 3's and 4's names give theirs)."""
     import dataclasses
     import importlib.util
 
     from oomech import tolerances
     from oomech.fom import mesh, solver
-    from oomech.fom.solver_table import REVISION3, solver_settings
+    from oomech.fom.solver_table import REVISION3, REVISION4, solver_settings
     path = Path(__file__).resolve().parent.parent / "benchmarks" / "fom_convergence.py"
     spec = importlib.util.spec_from_file_location("fom_convergence_settings", path)
     fc = importlib.util.module_from_spec(spec)
@@ -136,25 +138,54 @@ def test_the_scored_setting_of_the_defaults_is_the_defaults():
             return level, dataclasses.asdict(tolerances.get()), dataclasses.replace(solver.Stepping(), **step)
 
     defaults = resolved(mesh.DEFAULT_LEVEL, None)
-    assert resolved(*fc.SETTINGS["implicit2-path-ramp0.0025-tol0.5-graded-layers"]) == defaults
+    assert resolved(*fc.SETTINGS["implicit2-path-ramp0.0025-slow2-tol0.5-graded-layers"]) == defaults
+    assert resolved(*fc.SETTINGS["implicit2-path-ramp0.0025-tol0.5-graded-layers"]) == resolved(mesh.DEFAULT_LEVEL,
+                                                                                                  REVISION4)
     assert resolved(*fc.SETTINGS["implicit2-path-ramp0.005-tol0.5-graded"]) == resolved("graded", REVISION3)
     assert resolved("graded", REVISION3) != defaults
 
 
+def test_the_reference_campaign_steps_on_a_scored_grid():
+    """datasets/reference/converged/spec.toml's [steps] and mesh are the setting
+    grid240s120h80-graded-layers of benchmarks/fom_convergence.py, whose relaxation step
+    times are grid240h80's (so that setting's relaxation scores are this grid's), and whose
+    cycles take half the intervals."""
+    import importlib.util
+
+    from oomech.datasets import grid
+    root = Path(__file__).resolve().parent.parent
+    spec = importlib.util.spec_from_file_location("fom_convergence_grid", root / "benchmarks" / "fom_convergence.py")
+    fc = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(fc)
+    s = spec_mod.load(root / "datasets" / "reference" / "converged" / "spec.toml")
+    name = "grid240s120h80-graded-layers"
+    assert dict(s.steps) == fc.STEP_RULES[name] and s.mesh == fc.STEP_MESH[name]
+    new, old = grid.GridRule(**fc.STEP_RULES[name]), grid.GridRule(**fc.STEP_RULES["grid240h80-graded-layers"])
+    for ps in s.protocols:
+        prot = ps.build(s.reference_D)
+        a, b = grid.unit_nodes(prot, new), grid.unit_nodes(prot, old)
+        if ps.label.endswith("relaxation"):
+            assert all(np.array_equal(x, y) for x, y in zip(a, b))
+        else:
+            assert [len(x) - 1 for x in a] == [(len(y) - 1) // 2 for y in b] == [120, 120]
+
+
 def test_the_defaults_are_the_converged_setting_and_are_recorded(tmp_path):
     """simulate() without solver flags runs the graded-layers mesh, 2 implicit fibre
-    sub-steps along the path, ramp steps of delta 0.0025 and the local-error control (FOM
-    revision 4), and says so in the attributes; FAST's table restores the old ones."""
+    sub-steps along the path, ramp steps of delta 0.0025 (0.005 on slow moving segments) and
+    the local-error control (FOM revision 5), and says so in the attributes; FAST's table
+    restores the old ones."""
     from oomech.fom import REVISION, protocol
     from oomech.fom.simulate import simulate
     from oomech.fom.solver_table import FAST
     prot = protocol.Protocol("short", np.array([0.0, 1.0]), np.array([0.0, 0.05]))
     ds = simulate("compression", prot)
     a = ds.attrs
-    assert REVISION == 4 and a["status"] == "ok" and a["mesh_level"] == "graded-layers"
+    assert REVISION == 5 and a["status"] == "ok" and a["mesh_level"] == "graded-layers"
     assert (a["viscous_scheme"], a["viscous_substeps"], a["viscous_stretch"]) == ("implicit", 2, "path")
     assert a["step_force_tol_uN"] == 0.5 and a["step_volume_tol"] == 5e-4
     assert ds.sizes["step_time"] - 1 >= 20                  # delta 0.05 in steps of at most 0.0025
+    assert (a["step_max_delta"], a["step_slow_rate_per_s"], a["step_slow_factor"]) == (0.0025, 0.005, 2.0)
     b = simulate("compression", prot, mesh="coarse", solver=FAST).attrs
     assert (b["viscous_scheme"], b["viscous_substeps"], b["viscous_stretch"]) == ("lagged", 1, "end")
     assert b["step_force_tol_uN"] == 0.0 and b["step_volume_tol"] == 0.0
@@ -526,7 +557,10 @@ def test_steps_table_is_validated_and_absent_keeps_the_hash(tmp_path):
     assert t.size == 32 + 60 + 1 and t[32] == pytest.approx(ramp) and t[-1] == pytest.approx(prot.duration)
     assert t[33] - t[32] == pytest.approx(0.025) and np.all(np.diff(t) > 0)
     for bad, msg in (("min_points = 0", r"steps\.min_points.*\[1, 100000\]"), ("rate = -1.0", r"steps\.rate.*\(0, 100\]"),
-                     ("hold_first = true", r"steps\.hold_first"), ("dt = 0.1", r"steps\.dt.*unknown key")):
+                     ("hold_first = true", r"steps\.hold_first"), ("dt = 0.1", r"steps\.dt.*unknown key"),
+                     ("slow_rate = 0.005", r"steps\.slow_points.*required with slow_rate"),
+                     ("slow_points = 120", r"steps\.slow_rate.*required with slow_points"),
+                     ("slow_rate = 0.005\nslow_points = 0", r"steps\.slow_points.*\[1, 100000\]")):
         with pytest.raises(InputError, match=msg):
             spec_mod.load(write_spec(tmp_path, extra=f"[steps]\n{bad}"))
 

@@ -99,6 +99,20 @@ def test_newton_converges_quadratically(setup):
     assert res[-1] < 1e-8
 
 
+def test_the_ramp_cap_doubles_on_slow_moving_segments_only():
+    """Stepping.slow_rate / slow_factor (FOM revision 5): the relaxation's ramp (0.037 /s)
+    keeps steps of delta <= max_delta_step, the cyclic legs (0.0014 /s) take twice that;
+    slow_factor 1 (revision 4) steps both alike."""
+    st = solver.Stepping()
+    for prot, cap in ((protocol.relaxation(142.71), st.max_delta_step), (protocol.cyclic(142.71), 2 * st.max_delta_step)):
+        seg = prot.segments()[0]
+        rate = abs(prot(seg[1]) - prot(seg[0])) / (seg[1] - seg[0])
+        t_new = solver._next_time(seg[0], seg, 1e9, prot, st)
+        assert (t_new - seg[0]) * rate == pytest.approx(cap, rel=1e-9)
+        old = solver._next_time(seg[0], seg, 1e9, prot, dataclasses.replace(st, slow_factor=1.0))
+        assert (old - seg[0]) * rate == pytest.approx(st.max_delta_step, rel=1e-9)
+
+
 def test_step_sequence_has_no_sliver_at_breakpoints():
     prot = protocol.relaxation(142.71, hold=10.0)
     st = solver.Stepping(max_delta_step=0.07)

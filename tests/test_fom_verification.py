@@ -71,9 +71,9 @@ def test_time_error_control_meets_the_series_solution():
     from oomech.fom.solver import Stepping
 
     def controlled(tol):
-        return lambda tr, tau: Stepping(max_delta_step=2e-4, dt_hold_initial=tr / 1000, dt_max=tau, force_tol=tol)
+        return lambda tr, tau: Stepping(max_delta_step=2e-4, slow_factor=1.0, dt_hold_initial=tr / 1000, dt_max=tau, force_tol=tol)
     fixed = verification.terzaghi(nz=32, steps_per_ramp=20)
-    free = verification.terzaghi(nz=32, stepping=lambda tr, tau: Stepping(max_delta_step=2e-4, dt_hold_initial=tr / 1000,
+    free = verification.terzaghi(nz=32, stepping=lambda tr, tau: Stepping(max_delta_step=2e-4, slow_factor=1.0, dt_hold_initial=tr / 1000,
                                                                             dt_max=tau))
     ctl = verification.terzaghi(nz=32, stepping=controlled(5e-6))
     assert ctl.value < 0.01 and ctl.value < 0.4 * fixed.value and ctl.value < 0.5 * free.value, \

@@ -62,3 +62,18 @@ def test_graded_moving_segments_restart_small_and_grow():
     assert hb[0] == pytest.approx(0.05) and t[-1] == pytest.approx(t2)
     flat = grid.unit_nodes(prot, grid.GridRule(rate=0.15, min_points=64, hold_points=10))
     np.testing.assert_allclose(flat[0], np.linspace(0.0, 1.0, n1 + 1))
+
+
+def test_slow_moving_segments_take_their_own_interval_count():
+    """slow_rate / slow_points: the relaxation's ramp (0.037 /s at D = 142.71) keeps
+    min_points, the cyclic legs (0.0014 /s) take slow_points; without slow_rate nothing is slow."""
+    rule = grid.GridRule(rate=0.15, min_points=240, hold_points=80, move_first=0.05, slow_rate=0.005, slow_points=120)
+    ramp = grid.unit_nodes(protocol.relaxation(142.71), rule)
+    legs = grid.unit_nodes(protocol.cyclic(142.71), rule)
+    assert [len(u) - 1 for u in ramp] == [240, 80]
+    assert [len(u) - 1 for u in legs] == [120, 120]
+    plain = grid.GridRule(rate=0.15, min_points=240, hold_points=80, move_first=0.05)
+    assert [len(u) - 1 for u in grid.unit_nodes(protocol.cyclic(142.71), plain)] == [240, 240]
+    # the rate bound is on |d delta / dt|: the same cycle at 50x the speed is not slow
+    fast = grid.unit_nodes(protocol.cyclic(142.71, rate=10.0), rule)
+    assert [len(u) - 1 for u in fast] == [240, 240]
