@@ -68,17 +68,20 @@ CURVES = [("compression", "relaxation"), ("compression", "cyclic"), ("indentatio
 #: the solver before FOM revision 3 (solver_table.FAST): the named settings below start
 #: from it, so that they mean what they meant when they were scored
 _OLD = {"viscous_scheme": "lagged", "viscous_substeps": 1, "viscous_stretch": "end", "max_delta_step": 0.02,
-        "slow_factor": 1.0, "force_tol": 0, "volume_tol": 0}
+        "slow_factor": 1.0, "force_tol": 0, "volume_tol": 0, "force_rtol": 0}
 
 
-def _implicit(mesh, substeps, ramp=None, tol=None, path=False, slow=None):
+def _implicit(mesh, substeps, ramp=None, tol=None, path=False, slow=None, rtol=None):
     """A named setting of the implicit fibre update: (mesh, solver table over _OLD) with
     ``substeps`` fibre sub-steps, the ramp cap ``ramp`` (None: _OLD's), the local-error
     tolerances ``tol`` = (uN, V/V0) (None: off), the sub-steps along the stretch path and
-    the ramp cap's factor ``slow`` on slow moving segments (None: 1, every segment alike)."""
+    the ramp cap's factor ``slow`` on slow moving segments (None: 1, every segment alike)
+    and the force tolerance's bound ``rtol`` relative to the peak force (None: off)."""
     tab = {"viscous_scheme": "implicit", "viscous_substeps": substeps}
     if slow is not None:
         tab["slow_factor"] = slow
+    if rtol is not None:
+        tab["force_rtol"] = rtol
     if path:
         tab["viscous_stretch"] = "path"
     if ramp is not None:
@@ -92,7 +95,8 @@ _TOL05 = (0.5, 5e-4)
 #: named solver settings: (mesh, solver table); "defaults" is simulate() with no solver flags
 #: (since FOM revision 5 the graded-layers mesh, 2 implicit fibre sub-steps along the path,
 #: ramp steps of delta 0.0025, doubled on slow moving segments, and the local-error control
-#: at 0.5 uN / 5e-4: the same as "implicit2-path-ramp0.0025-slow2-tol0.5-graded-layers";
+#: at 0.5 uN (at most 2 % of the peak force) / 2.5e-4: the same as
+#: "implicit2-path-ramp0.0025-slow2-tol0.5r0.02v2.5e-4-graded-layers";
 #: revision 4's are "implicit2-path-ramp0.0025-tol0.5-graded-layers", revision 3's
 #: "implicit2-path-ramp0.005-tol0.5-graded")
 SETTINGS = {
@@ -126,9 +130,18 @@ SETTINGS = {
     # revision 3's ramp steps on revision 4's mesh: do the slow cyclic legs (0.2 um/s) need
     # the halved steps that the fast relaxation ramps (5.25 um/s) do?
     "implicit2-path-ramp0.005-tol0.5-graded-layers": _implicit("graded-layers", 2, 0.005, _TOL05, path=True),
-    # the defaults of FOM revision 5, by name: revision 4's with the cap doubled on the slow legs
+    # the defaults of FOM revision 5, by name: the above with the volume tolerance halved
+    # (the soft large corner's indentation hold is volume-controlled,
+    # docs/studies/2026-12-25-slow-legs-and-small-forces.md)
+    "implicit2-path-ramp0.0025-slow2-tol0.5r0.02v2.5e-4-graded-layers": (
+        "graded-layers", _implicit("graded-layers", 2, 0.0025, (0.5, 2.5e-4), path=True, slow=2.0, rtol=0.02)[1]),
+    # revision 4's with the cap doubled on the slow legs only (its relaxations are revision 4's runs)
     "implicit2-path-ramp0.0025-slow2-tol0.5-graded-layers": _implicit("graded-layers", 2, 0.0025, _TOL05, path=True,
                                                                       slow=2.0),
+    # revision 4's with the cap doubled on the slow legs and the force tolerance at most 2 %
+    # of the peak force
+    "implicit2-path-ramp0.0025-slow2-tol0.5r0.02-graded-layers": _implicit("graded-layers", 2, 0.0025, _TOL05,
+                                                                           path=True, slow=2.0, rtol=0.02),
     "implicit4-path-ramp0.005-tol0.5-graded": _implicit("graded", 4, 0.005, _TOL05, path=True),
     # ramp steps doubled back with the path sub-steps (fewer steps: the ramp cap sets most of them)
     "implicit2-path-ramp0.01-tol0.5-graded": _implicit("graded", 2, 0.01, _TOL05, path=True),

@@ -25,16 +25,17 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 PY = sys.executable
 GRIDDED = "datasets/reference/gridded"
+#: the FOM defaults' setting in fom_convergence.py (FOM revision 5)
+DEFAULTS_SETTING = "implicit2-path-ramp0.0025-slow2-tol0.5r0.02v2.5e-4-graded-layers"
 #: name -> (JSON beside this file, the command that writes it)
 SOURCES = {
     "fom_convergence": ("fom_convergence_layers_adaptive.json", [
         PY, "benchmarks/fom_convergence.py", "score", "--points", "all", "--curves", "all",
-        "--setting", "implicit2-path-ramp0.0025-tol0.5-graded-layers", "--out",
-        "benchmarks/fom_convergence_layers_adaptive.json"]),
-    "fom_speedup": ("fom_speedup_rev4.json", [
+        "--setting", DEFAULTS_SETTING, "--out", "benchmarks/fom_convergence_layers_adaptive.json", "--merge"]),
+    "fom_speedup": ("fom_speedup_rev5.json", [
         PY, "benchmarks/fom_speedup.py", "--baseline", "e36f543", "--settings", "defaults,accurate-coarse", "--curves",
         "table1:compression:relaxation,table1:compression:cyclic,table1:indentation:relaxation,"
-        "table1:indentation:cyclic", "--repeats", "1", "--out", "benchmarks/fom_speedup_rev4.json"]),
+        "table1:indentation:cyclic", "--repeats", "1", "--out", "benchmarks/fom_speedup_rev5.json"]),
     "campaign_throughput": ("campaign_throughput.json", [
         PY, "benchmarks/campaign_throughput.py", "--out", "benchmarks/campaign_throughput.json"]),
     "rom_galerkin": ("rom_galerkin.json", [PY, "benchmarks/rom_galerkin.py", "--out", "benchmarks/rom_galerkin.json"]),
@@ -73,7 +74,7 @@ def collect(load) -> dict:
     conv, speed, ct, rg = load("fom_convergence"), load("fom_speedup"), load("campaign_throughput"), load("rom_galerkin")
     sb, ss, st = load("surrogate_benchmark"), load("surrogate_splits"), load("surrogate_timing")
     ht, cb, dd = load("history_timing"), load("calibration_benchmark"), load("discrepancy_drawn")
-    curves = next(iter(conv.get("settings", {}).values()), {}).get("curves", {})
+    curves = _get(conv, "settings", DEFAULTS_SETTING, "curves") or {}
     galerkin = _get(rg, "summary", "galerkin") or {}
     surr, splits = sb.get("surrogate", {}), _get(ss, "models", SPLITS_MODEL) or {}
     disc = dd.get("summary", {})

@@ -19,6 +19,7 @@ Modules: ``parameters`` (Table 1, validated), ``units`` (solver unit system),
 #: ZP layers doubled) and ramp steps of delta 0.0025; runs of revision 3 are reproduced
 #: with its mesh (recorded) and solver_table.REVISION3
 #: 5: the ramp cap doubled on slow moving segments (|d delta / dt| < 0.005 /s: the paper's
-#: cyclic legs; Stepping.slow_rate, slow_factor), the fast ramps' cap unchanged; runs of
-#: revision 4 are reproduced with solver_table.REVISION4
+#: cyclic legs; Stepping.slow_rate, slow_factor), the fast ramps' cap unchanged; the local
+#: force tolerance at most 2 % of the peak force (force_rtol) and the volume tolerance
+#: 5e-4 -> 2.5e-4; runs of revision 4 are reproduced with solver_table.REVISION4
 REVISION = 5

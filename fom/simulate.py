@@ -127,6 +127,7 @@ def time_integration_attrs(stepping, fixed_steps: bool = False) -> dict:
             "time_scheme": str(tolerances.get().time_scheme),
             "step_force_tol_uN": 0.0 if fixed_steps or stepping.force_tol is None else float(stepping.force_tol),
             "step_volume_tol": 0.0 if fixed_steps or stepping.volume_tol is None else float(stepping.volume_tol),
+            "step_force_rtol": 0.0 if fixed_steps or stepping.force_rtol is None else float(stepping.force_rtol),
             "step_max_delta": 0.0 if fixed_steps else float(stepping.max_delta_step),
             "step_slow_rate_per_s": 0.0 if fixed_steps else float(stepping.slow_rate),
             "step_slow_factor": 0.0 if fixed_steps else float(stepping.slow_factor),

@@ -63,7 +63,17 @@ class Stepping:
     #: error per step of the reaction force (uN) and of the ZP and OP volumes (V/V0); see
     #: :func:`local_error_ratio`
     force_tol: float | None = 0.5
-    volume_tol: float | None = 5e-4
+    #: (5e-4 before FOM revision 5: the soft large corner's indentation hold, which this
+    #: tolerance governs, was 1.04 % of its peak force off with it, 0.65 % with 2.5e-4)
+    volume_tol: float | None = 2.5e-4
+    #: the force tolerance is also at most this fraction of the largest reaction force
+    #: reached so far in the run (None: off; off before FOM revision 5), and at least
+    #: ``force_tol_min`` (uN): the accuracy is judged relative to the peak force, and 0.5 uN
+    #: is 9-16 % of the 3-5.5 uN indentation peaks of the box's soft corners, where the
+    #: absolute tolerance alone no longer controls anything. On the 17 converged references
+    #: it takes no extra step (docs/studies/2026-12-25-slow-legs-and-small-forces.md)
+    force_rtol: float | None = 0.02              # (a bound on force_tol: no control without it)
+    force_tol_min: float = 0.01
     #: converged steps rejected in a row by the error control before the run fails (a
     #: model whose estimate does not fall with the step, e.g. a too small reduced basis)
     max_rejections: int = 30
@@ -451,22 +461,40 @@ def _march(protocol, stepping, attempt, accept, progress, step_times, max_wall, 
     return status, reason, n_cuts
 
 
+def force_tolerance(stepping: Stepping, peak: float) -> float:
+    """The local force-error tolerance (uN) of a step after a largest |force| ``peak`` (uN):
+    ``force_tol``, or ``force_rtol`` times the peak where that is smaller, but not below
+    ``force_tol_min``; infinite when ``force_tol`` is off (the force control is off)."""
+    if stepping.force_tol is None:
+        return float(np.inf)
+    ftol = stepping.force_tol
+    if stepping.force_rtol is not None:
+        ftol = min(ftol, max(stepping.force_rtol * peak, stepping.force_tol_min))
+    return float(ftol)
+
+
 def local_error_control(stepping: Stepping, records, observe):
     """The step-error estimate ``error(t_next, result, t_segment_start)`` of :func:`march`
-    from ``stepping.force_tol`` (uN, reaction forces) and ``volume_tol`` (V/V0 of ZP and
-    OP), or None when both are unset. ``records``: the StepRecord list of the run (read
-    when called); ``observe(result)`` -> (forces, volumes) of an attempted step."""
+    from ``stepping.force_tol`` (uN, reaction forces), ``force_rtol`` (of the largest
+    force so far, see :func:`force_tolerance`) and ``volume_tol`` (V/V0 of ZP and OP), or
+    None when all are unset. ``records``: the StepRecord list of the run (read when
+    called); ``observe(result)`` -> (forces, volumes) of an attempted step."""
     if stepping.force_tol is None and stepping.volume_tol is None:
         return None
-    ftol = np.inf if stepping.force_tol is None else stepping.force_tol
     vtol = np.inf if stepping.volume_tol is None else stepping.volume_tol
+    peak = [0.0]                          # the largest |force| of the records seen so far
+    seen = [0]
 
     def outputs(forces, volumes):          # reaction forces (uN) and V/V0 of ZP and OP
         return np.concatenate([np.atleast_1d(np.asarray(forces, float)), [v / v0 for v, v0 in volumes[:2]]])
 
     def error(t_next, res, t_seg):
         prev = [r for r in records[-2:] if r.time >= t_seg - 1e-12]
+        for r in records[seen[0]:]:
+            peak[0] = max(peak[0], float(np.max(np.abs(r.forces), initial=0.0)))
+        seen[0] = len(records)
         f = outputs(*observe(res))
+        ftol = force_tolerance(stepping, peak[0])
         tol = np.concatenate([np.full(f.size - 2, ftol), [vtol, vtol]])
         return local_error_ratio([outputs(r.forces, r.volumes) for r in prev], tuple(r.time for r in prev),
                                  t_next, f, tol)

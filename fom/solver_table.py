@@ -14,11 +14,12 @@ from oomech.errors import InputError
 SOLVER_RANGES = {"newton_maxiter": (1, 1000), "newton_rtol": (1e-16, 1e-2), "linesearch_max": (0, 100),
                  "viscous_substeps": (1, 1000), "max_delta_step": (1e-6, 1.0), "slow_rate": (0.0, 100.0),
                  "slow_factor": (1.0, 100.0), "dt_hold_initial": (1e-8, 1e4),
-                 "dt_max": (1e-6, 1e6), "max_cuts": (0, 100), "dt_min": (1e-15, 1.0), "force_tol": (1e-9, 1e6), "volume_tol": (1e-12, 1.0)}
+                 "dt_max": (1e-6, 1e6), "max_cuts": (0, 100), "dt_min": (1e-15, 1.0), "force_tol": (1e-9, 1e6), "volume_tol": (1e-12, 1.0),
+                 "force_rtol": (1e-9, 1.0), "force_tol_min": (0.0, 1e6)}
 SOLVER_TOLERANCES = ("newton_maxiter", "newton_rtol", "linesearch_max", "viscous_substeps", "viscous_scheme",
                      "viscous_stretch", "time_scheme")
 #: Stepping fields that a solver table switches off with 0
-SWITCHABLE = ("force_tol", "volume_tol")
+SWITCHABLE = ("force_tol", "volume_tol", "force_rtol")
 #: keys of a solver table that take one of a few words (overrides of oomech.tolerances)
 SOLVER_CHOICES = {"viscous_scheme": ("lagged", "implicit"), "viscous_stretch": ("end", "path"),
                   "time_scheme": ("backward_euler", "bdf2")}
@@ -63,15 +64,16 @@ ACCURATE = {"viscous_substeps": 8, "force_tol": 0.5, "volume_tol": 5e-4}
 #: the converged curve, several times cheaper; for tests and quick looks, and to
 #: reproduce campaigns made before revision 3 (with their mesh)
 FAST = {"viscous_scheme": "lagged", "viscous_substeps": 1, "viscous_stretch": "end", "max_delta_step": 0.02,
-        "slow_factor": 1.0, "force_tol": 0, "volume_tol": 0}
+        "slow_factor": 1.0, "force_tol": 0, "volume_tol": 0, "force_rtol": 0}
 
 
 #: what revision 4's defaults differ by from today's (revision 5 doubled the ramp cap on
-#: slow moving segments)
-REVISION4 = {"slow_factor": 1.0}
+#: slow moving segments, bounded the force tolerance by 2 % of the peak force and halved the
+#: volume tolerance)
+REVISION4 = {"slow_factor": 1.0, "force_rtol": 0, "volume_tol": 5e-4}
 #: what revision 3's defaults differ by from today's (revision 4 halved the ramp steps;
 #: its mesh change is the mesh's, recorded by every run and campaign)
-REVISION3 = {"max_delta_step": 0.005, "slow_factor": 1.0}
+REVISION3 = {"max_delta_step": 0.005, "slow_factor": 1.0, "force_rtol": 0, "volume_tol": 5e-4}
 
 
 def of_revision(table, revision: int) -> dict:

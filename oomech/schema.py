@@ -41,7 +41,7 @@ CORE_ATTRS = ("model", "case", "protocol", "protocol_times", "protocol_delta", "
 FOM_ATTRS = ("mesh_level", "n_elements", "n_dofs", "penalty_MPa_per_um", "n_steps", "n_step_cuts",
              "newton_iterations_per_step", "wall_time_s", "time_evaluate_s", "time_solve_s", "time_constitutive_s",
              "time_assembly_s", "n_newton_iterations", "linear_solver", "viscous_substeps", "viscous_scheme",
-             "viscous_stretch", "time_scheme", "step_force_tol_uN", "step_volume_tol", "step_max_delta", "step_slow_rate_per_s",
+             "viscous_stretch", "time_scheme", "step_force_tol_uN", "step_volume_tol", "step_force_rtol", "step_max_delta", "step_slow_rate_per_s",
              "step_slow_factor", "fixed_step_times")
 #: the attributes each model may add to :data:`CORE_ATTRS` and ``param_*``; the ROMs' set
 #: holds the POD-Galerkin ROM's, which marches the FOM's solver and reports its statistics

@@ -111,9 +111,10 @@ def test_a_zero_tolerance_switches_the_error_control_off_and_old_tables_get_thei
     acc = {"viscous_substeps": 8, "force_tol": 0.5}
     old = of_revision(acc, 1)
     assert old == FAST | acc and old["viscous_scheme"] == "lagged" and old["max_delta_step"] == 0.02
-    assert of_revision(acc, 3) == REVISION3 | acc and of_revision(None, 3) == {"max_delta_step": 0.005, "slow_factor": 1.0}
-    assert of_revision(None, 4) == {"slow_factor": 1.0} and of_revision(acc, 5) == acc
-    assert of_revision({"max_delta_step": 0.01}, 3) == {"max_delta_step": 0.01, "slow_factor": 1.0}
+    assert of_revision(acc, 3) == REVISION3 | acc and of_revision(None, 3) == REVISION3
+    assert of_revision(None, 4) == {"slow_factor": 1.0, "force_rtol": 0, "volume_tol": 5e-4}
+    assert of_revision(acc, 5) == acc
+    assert of_revision({"max_delta_step": 0.01}, 3) == REVISION3 | {"max_delta_step": 0.01}
     assert of_revision(acc, 4) == REVISION4 | acc
 
 
@@ -138,7 +139,7 @@ def test_the_scored_setting_of_the_defaults_is_the_defaults():
             return level, dataclasses.asdict(tolerances.get()), dataclasses.replace(solver.Stepping(), **step)
 
     defaults = resolved(mesh.DEFAULT_LEVEL, None)
-    assert resolved(*fc.SETTINGS["implicit2-path-ramp0.0025-slow2-tol0.5-graded-layers"]) == defaults
+    assert resolved(*fc.SETTINGS["implicit2-path-ramp0.0025-slow2-tol0.5r0.02v2.5e-4-graded-layers"]) == defaults
     assert resolved(*fc.SETTINGS["implicit2-path-ramp0.0025-tol0.5-graded-layers"]) == resolved(mesh.DEFAULT_LEVEL,
                                                                                                   REVISION4)
     assert resolved(*fc.SETTINGS["implicit2-path-ramp0.005-tol0.5-graded"]) == resolved("graded", REVISION3)
@@ -183,9 +184,10 @@ def test_the_defaults_are_the_converged_setting_and_are_recorded(tmp_path):
     a = ds.attrs
     assert REVISION == 5 and a["status"] == "ok" and a["mesh_level"] == "graded-layers"
     assert (a["viscous_scheme"], a["viscous_substeps"], a["viscous_stretch"]) == ("implicit", 2, "path")
-    assert a["step_force_tol_uN"] == 0.5 and a["step_volume_tol"] == 5e-4
+    assert a["step_force_tol_uN"] == 0.5 and a["step_volume_tol"] == 2.5e-4
     assert ds.sizes["step_time"] - 1 >= 20                  # delta 0.05 in steps of at most 0.0025
     assert (a["step_max_delta"], a["step_slow_rate_per_s"], a["step_slow_factor"]) == (0.0025, 0.005, 2.0)
+    assert a["step_force_rtol"] == 0.02
     b = simulate("compression", prot, mesh="coarse", solver=FAST).attrs
     assert (b["viscous_scheme"], b["viscous_substeps"], b["viscous_stretch"]) == ("lagged", 1, "end")
     assert b["step_force_tol_uN"] == 0.0 and b["step_volume_tol"] == 0.0

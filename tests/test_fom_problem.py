@@ -113,6 +113,19 @@ def test_the_ramp_cap_doubles_on_slow_moving_segments_only():
         assert (old - seg[0]) * rate == pytest.approx(st.max_delta_step, rel=1e-9)
 
 
+def test_the_force_tolerance_is_bounded_by_the_peak_force():
+    """Stepping.force_rtol (FOM revision 5): the local force tolerance is force_tol (0.5 uN)
+    or 2 % of the largest force so far where smaller, never below force_tol_min; no
+    force control without force_tol."""
+    st = solver.Stepping()
+    assert solver.force_tolerance(st, 100.0) == 0.5
+    assert solver.force_tolerance(st, 5.0) == pytest.approx(0.1)
+    assert solver.force_tolerance(st, 0.0) == st.force_tol_min == 0.01
+    assert solver.force_tolerance(dataclasses.replace(st, force_rtol=None), 5.0) == 0.5
+    assert solver.force_tolerance(dataclasses.replace(st, force_tol=2.0), 20.0) == pytest.approx(0.4)
+    assert solver.force_tolerance(dataclasses.replace(st, force_tol=None), 1.0) == np.inf      # the control is off
+
+
 def test_step_sequence_has_no_sliver_at_breakpoints():
     prot = protocol.relaxation(142.71, hold=10.0)
     st = solver.Stepping(max_delta_step=0.07)

@@ -47,9 +47,10 @@ def add_solver_options(s):
                    help="time integration: backward Euler (first order, the default) or variable-step BDF2 (second "
                         "order; with --fibre-scheme implicit and --substeps 1)")
     s.add_argument("--force-tol", dest="force_tol", type=float, default=None,
-                   help="local-error step control: largest local error of the force per step, uN (default 0.5; 0: off)")
+                   help="local-error step control: largest local error of the force per step, uN (default 0.5, "
+                        "at most 2 %% of the peak force so far; 0: off)")
     s.add_argument("--volume-tol", dest="volume_tol", type=float, default=None,
-                   help="local-error step control: largest local error of the volumes per step, V/V0 (default 5e-4; 0: off)")
+                   help="local-error step control: largest local error of the volumes per step, V/V0 (default 2.5e-4; 0: off)")
 
 
 def max_wall(value, flag):
