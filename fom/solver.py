@@ -70,9 +70,10 @@ class Stepping:
     #: reached so far in the run (None: off; off before FOM revision 5), and at least
     #: ``force_tol_min`` (uN): the accuracy is judged relative to the peak force, and 0.5 uN
     #: is 9-16 % of the 3-5.5 uN indentation peaks of the box's soft corners, where the
-    #: absolute tolerance alone no longer controls anything. On the 17 converged references
-    #: it takes no extra step (docs/studies/2026-12-25-slow-legs-and-small-forces.md)
-    force_rtol: float | None = 0.02              # (a bound on force_tol: no control without it)
+    #: absolute tolerance alone no longer controls anything. A bound on force_tol only (no
+    #: force control without it). On the 17 converged references it takes no extra step
+    #: (docs/studies/2026-12-25-slow-legs-and-small-forces.md)
+    force_rtol: float | None = 0.02
     force_tol_min: float = 0.01
     #: converged steps rejected in a row by the error control before the run fails (a
     #: model whose estimate does not fall with the step, e.g. a too small reduced basis)
@@ -477,8 +478,8 @@ def local_error_control(stepping: Stepping, records, observe):
     """The step-error estimate ``error(t_next, result, t_segment_start)`` of :func:`march`
     from ``stepping.force_tol`` (uN, reaction forces), ``force_rtol`` (of the largest
     force so far, see :func:`force_tolerance`) and ``volume_tol`` (V/V0 of ZP and OP), or
-    None when all are unset. ``records``: the StepRecord list of the run (read when
-    called); ``observe(result)`` -> (forces, volumes) of an attempted step."""
+    None when force_tol and volume_tol are both unset. ``records``: the StepRecord list of
+    the run (read when called); ``observe(result)`` -> (forces, volumes) of an attempted step."""
     if stepping.force_tol is None and stepping.volume_tol is None:
         return None
     vtol = np.inf if stepping.volume_tol is None else stepping.volume_tol
