@@ -133,8 +133,8 @@ SETTINGS = {
     # the defaults of FOM revision 5, by name: the above with the volume tolerance halved
     # (the soft large corner's indentation hold is volume-controlled,
     # docs/studies/2026-12-25-slow-legs-and-small-forces.md)
-    "implicit2-path-ramp0.0025-slow2-tol0.5r0.02v2.5e-4-graded-layers": (
-        "graded-layers", _implicit("graded-layers", 2, 0.0025, (0.5, 2.5e-4), path=True, slow=2.0, rtol=0.02)[1]),
+    "implicit2-path-ramp0.0025-slow2-tol0.5r0.02v2.5e-4-graded-layers": _implicit(
+        "graded-layers", 2, 0.0025, (0.5, 2.5e-4), path=True, slow=2.0, rtol=0.02),
     # revision 4's with the cap doubled on the slow legs only (its relaxations are revision 4's runs)
     "implicit2-path-ramp0.0025-slow2-tol0.5-graded-layers": _implicit("graded-layers", 2, 0.0025, _TOL05, path=True,
                                                                       slow=2.0),

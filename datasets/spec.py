@@ -373,9 +373,9 @@ def parse(data: dict, base_dir: Path | None = None) -> CampaignSpec:
         raise InputError("campaign.grown_from", "only a Sobol design can grow (its points are prefix-stable)")
     steps = _checked_grid_table(data.get("steps"), "steps") if data.get("steps") is not None else {}
     if ("slow_rate" in steps) != ("slow_points" in steps):
-        missing = "slow_points" if "slow_rate" in steps else "slow_rate"
-        raise InputError(f"steps.{missing}", "is required with " + ({"slow_points": "slow_rate", "slow_rate": "slow_points"}[missing])
-                         + ": a slow moving segment needs both its rate bound and its interval count")
+        given, missing = ("slow_rate", "slow_points") if "slow_rate" in steps else ("slow_points", "slow_rate")
+        raise InputError(f"steps.{missing}", f"is required with {given}: a slow moving segment needs both its "
+                                             "rate bound and its interval count")
     design = _checked_design(data.get("design"), sampler, samples, vary)
     return CampaignSpec(name, samples, sampler, seed, mesh, cases, tuple(prots), tuple(vary),
                         tuple(sorted((k, float(v)) for k, v in fixed.items())), split,

@@ -483,19 +483,19 @@ def local_error_control(stepping: Stepping, records, observe):
     if stepping.force_tol is None and stepping.volume_tol is None:
         return None
     vtol = np.inf if stepping.volume_tol is None else stepping.volume_tol
-    peak = [0.0]                          # the largest |force| of the records seen so far
-    seen = [0]
+    peak, seen = 0.0, 0                   # the largest |force| of the first ``seen`` records
 
     def outputs(forces, volumes):          # reaction forces (uN) and V/V0 of ZP and OP
         return np.concatenate([np.atleast_1d(np.asarray(forces, float)), [v / v0 for v, v0 in volumes[:2]]])
 
     def error(t_next, res, t_seg):
+        nonlocal peak, seen
         prev = [r for r in records[-2:] if r.time >= t_seg - 1e-12]
-        for r in records[seen[0]:]:
-            peak[0] = max(peak[0], float(np.max(np.abs(r.forces), initial=0.0)))
-        seen[0] = len(records)
+        for r in records[seen:]:
+            peak = max(peak, float(np.max(np.abs(r.forces), initial=0.0)))
+        seen = len(records)
         f = outputs(*observe(res))
-        ftol = force_tolerance(stepping, peak[0])
+        ftol = force_tolerance(stepping, peak)
         tol = np.concatenate([np.full(f.size - 2, ftol), [vtol, vtol]])
         return local_error_ratio([outputs(r.forces, r.volumes) for r in prev], tuple(r.time for r in prev),
                                  t_next, f, tol)
