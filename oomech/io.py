@@ -114,6 +114,13 @@ def _json_default(o):
     raise TypeError(f"not JSON serialisable: {type(o)}")
 
 
+#: the child process of :func:`probe_netcdf` gets this many seconds, plus one for every
+#: ``PROBE_BYTES_PER_S`` bytes of the file, before the file is refused: the HDF5 library can
+#: loop forever on a damaged file (one flipped bit in a B-tree node is enough), while an intact
+#: 7.7 MB campaign is read in 0.6 s, the interpreter's start included
+PROBE_TIMEOUT_S = 30.0
+PROBE_BYTES_PER_S = 10e6
+
 #: reads every variable of a netCDF file in a child process (see :func:`probe_netcdf`)
 _PROBE = ("import sys, netCDF4\n"
           "with netCDF4.Dataset(sys.argv[1]) as d:\n"
@@ -125,11 +132,14 @@ _PROBE = ("import sys, netCDF4\n"
 def probe_netcdf(path, field: str) -> None:
     """Read ``path`` once in a child process before this one opens it: the HDF5 library can
     crash the process on a damaged file (flipped bits in its metadata), which no exception
-    handler catches. A child killed by a signal means a damaged file: InputError naming
-    ``field``; any other outcome leaves the reading (and its error message) to the caller."""
+    handler catches, or loop in it forever. A child killed by a signal or still reading after
+    the time limit means a damaged file: InputError naming ``field``; any other outcome leaves
+    the reading (and its error message) to the caller."""
+    limit = PROBE_TIMEOUT_S + Path(path).stat().st_size / PROBE_BYTES_PER_S
     try:
-        r = subprocess.run([sys.executable, "-c", _PROBE, str(path)], capture_output=True, timeout=300)
+        r = subprocess.run([sys.executable, "-c", _PROBE, str(path)], capture_output=True, timeout=limit)
     except subprocess.TimeoutExpired:
-        raise InputError(field, f"{path}: reading it did not finish in 300 s (damaged file?)") from None
+        raise InputError(field, f"{path} is damaged: the netCDF library was still reading it after "
+                                f"{limit:.0f} s (it loops on damaged metadata)") from None
     if r.returncode < 0:
         raise InputError(field, f"{path} is damaged: the netCDF library crashed reading it (signal {-r.returncode})")

@@ -7,11 +7,13 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from unittest import mock
 
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
+from oomech import io
 from oomech.errors import InputError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -159,7 +161,6 @@ def test_a_folder_of_another_fom_revision_is_refused(tmp_path, monkeypatch):
 def test_a_truncated_part_is_set_aside_and_recomputed(tmp_path):
     import xarray as xr
 
-    from oomech import io
     from oomech.datasets import campaign
 
     parts = tmp_path / "parts"
@@ -204,7 +205,6 @@ def test_an_output_in_a_read_only_folder_is_refused_before_the_work(tmp_path):
     ro.chmod(0o555)
     try:
         with pytest.raises(InputError, match="cannot write"):
-            from oomech import io
             io.check_output(ro / "x" / "run.nc", "--out")
     finally:
         ro.chmod(0o755)
@@ -286,7 +286,6 @@ def test_dataset_info_peak_force_comes_from_converged_runs_only(toy_campaign):
 
 def _loaders(tmp_path):
     """name -> (original bytes, loader(path) returning a comparable summary of the result)."""
-    from oomech import io
     from oomech.calibration import targets
     from oomech.datasets import spec as spec_mod, store
     from oomech.fom import protocol as P
@@ -323,8 +322,8 @@ def loaders(tmp_path_factory):
 
 @pytest.mark.parametrize("name", ["campaign", "measurement", "model", "rom", "spec", "protocol"])
 # derandomize: the same examples on every run (OOMECH_FUZZ_SEED=random draws new ones). A
-# randomly drawn bit flip of the campaign file once hung the HDF5 library inside
-# netCDF4's open (CI of 2026-12-25), which no loader can refuse from inside the process
+# randomly drawn bit flip of the campaign file once made the HDF5 library loop (CI of
+# 2026-12-25); the netCDF probe refuses such a file after its time limit, cut here to 5 s
 @settings(max_examples=int(os.environ.get("OOMECH_FUZZ_EXAMPLES", "12")), deadline=None,
           derandomize=os.environ.get("OOMECH_FUZZ_SEED") != "random",
           suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -349,11 +348,37 @@ def test_loaders_refuse_damaged_bytes_cleanly(name, loaders, tmp_path, data):
     p = tmp_path / f"damaged{suffix}"
     p.write_bytes(b)
     try:
-        result = load(p)
+        with mock.patch.object(io, "PROBE_TIMEOUT_S", 5.0):
+            result = load(p)
     except InputError:
         return
     if name in ("model", "rom"):
         assert result == load_original(loaders, name, tmp_path)
+
+
+def test_a_campaign_the_netcdf_library_loops_on_is_refused_after_the_probe_time_limit(tmp_path):
+    """One flipped bit (byte 4038, bit 3 of a committed campaign) makes the HDF5 library read
+    forever; the loader refuses the file naming the campaign instead of hanging."""
+    from oomech.datasets import store
+
+    b = bytearray((ROOT / "datasets/reference/substepped/fields/campaign.nc").read_bytes())
+    b[4038] ^= 1 << 3
+    p = tmp_path / "loops.nc"
+    p.write_bytes(bytes(b))
+    with mock.patch.object(io, "PROBE_TIMEOUT_S", 3.0), \
+            pytest.raises(InputError, match=r"campaign: .*loops.nc is damaged: the netCDF library was still reading"):
+        store.open_campaign(p)
+
+
+def test_the_probe_time_limit_grows_with_the_file_size(tmp_path, monkeypatch):
+    """A reader slower than the limit is stopped at PROBE_TIMEOUT_S + size / PROBE_BYTES_PER_S."""
+    monkeypatch.setattr(io, "_PROBE", "import time; time.sleep(30)")
+    monkeypatch.setattr(io, "PROBE_TIMEOUT_S", 0.5)
+    monkeypatch.setattr(io, "PROBE_BYTES_PER_S", 1000.0)
+    p = tmp_path / "big.nc"
+    p.write_bytes(bytes(1500))
+    with pytest.raises(InputError, match=r"data: .* after 2 s"):
+        io.probe_netcdf(p, "data")
 
 
 def load_original(loaders, name, tmp_path):
