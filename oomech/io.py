@@ -122,7 +122,13 @@ PROBE_TIMEOUT_S = 30.0
 PROBE_BYTES_PER_S = 10e6
 
 #: reads every variable of a netCDF file in a child process (see :func:`probe_netcdf`)
-_PROBE = ("import sys, netCDF4\n"
+_PROBE = ("import sys\n"
+          "try:\n"                   # a CPU budget: a child left behind by a killed parent ends too
+          "    import resource\n"
+          "    resource.setrlimit(resource.RLIMIT_CPU, (int(sys.argv[2]), int(sys.argv[2]) + 1))\n"
+          "except (ImportError, ValueError, OSError):\n"
+          "    pass\n"
+          "import netCDF4\n"
           "with netCDF4.Dataset(sys.argv[1]) as d:\n"
           "    for g in [d, *d.groups.values()]:\n"
           "        for v in g.variables.values():\n"
@@ -137,7 +143,8 @@ def probe_netcdf(path, field: str) -> None:
     the reading (and its error message) to the caller."""
     limit = PROBE_TIMEOUT_S + Path(path).stat().st_size / PROBE_BYTES_PER_S
     try:
-        r = subprocess.run([sys.executable, "-c", _PROBE, str(path)], capture_output=True, timeout=limit)
+        r = subprocess.run([sys.executable, "-c", _PROBE, str(path), str(int(np.ceil(limit)) + 1)],
+                           capture_output=True, timeout=limit)
     except subprocess.TimeoutExpired:
         raise InputError(field, f"{path} is damaged: the netCDF library was still reading it after "
                                 f"{limit:.0f} s (it loops on damaged metadata)") from None

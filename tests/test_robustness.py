@@ -370,6 +370,20 @@ def test_a_campaign_the_netcdf_library_loops_on_is_refused_after_the_probe_time_
         store.open_campaign(p)
 
 
+def test_a_probe_left_behind_by_a_killed_parent_ends_on_its_cpu_budget(tmp_path):
+    """The probe's child caps its own CPU time (RLIMIT_CPU), so a reader looping on a damaged
+    file ends with SIGXCPU even where no parent is left to stop it."""
+    import signal
+
+    pytest.importorskip("resource")
+    b = bytearray((ROOT / "datasets/reference/substepped/fields/campaign.nc").read_bytes())
+    b[4038] ^= 1 << 3
+    p = tmp_path / "loops.nc"
+    p.write_bytes(bytes(b))
+    r = subprocess.run([sys.executable, "-c", io._PROBE, str(p), "2"], capture_output=True, timeout=60)
+    assert r.returncode == -signal.SIGXCPU
+
+
 def test_the_probe_time_limit_grows_with_the_file_size(tmp_path, monkeypatch):
     """A reader slower than the limit is stopped at PROBE_TIMEOUT_S + size / PROBE_BYTES_PER_S."""
     monkeypatch.setattr(io, "_PROBE", "import time; time.sleep(30)")
