@@ -73,6 +73,11 @@ def families_at_g(lam, s_n, X, lo, g, dt, s_prev, pw2, pw1, s_out, pref, c_fd, q
                 s_new = lo[i]
             if s_new > s:
                 s_new = s
+            if s_new != s_new:
+                # NaN: exp overflowed at an extreme trial point (a fibre stretched several
+                # times); no iteration recovers from it, so stop here, unconverged
+                s = s_new
+                break
             fin = abs(s_new - s) <= rtol * s_n[i]
             s = s_new
             if fin:
@@ -227,6 +232,9 @@ def _solve_substep(lam, s0, X, lo, s, s_try, s_guess, use_guess, g0, hs, w, c3, 
             s[i] = s_try[i]
         powers_at(lam, s, p, pw2, pw1, pw0)
         phi_g = g - (g0 + g_fd_of(pw0, w, c3, c_fd))
+        if phi_g != phi_g:                           # NaN (see families_at_g): unconverged, at once
+            ok = False
+            break
         ok = inner_ok and abs(phi_g) <= rtol * max(1.0, abs(g))
         lo_g = g if phi_g < 0.0 else g_lo
         hi_g = g if phi_g > 0.0 else g_hi

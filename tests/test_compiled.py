@@ -163,6 +163,31 @@ def test_compiled_update_at_large_fibre_stretch_matches_numpy(dt):
 
 
 @pytest.mark.skipif(not zona_kernel.enabled(), reason="numba not installed")
+@pytest.mark.parametrize("dt", [0.05, 3.0])
+def test_an_overflowing_fibre_update_stops_unconverged_before_the_iteration_limit(dt):
+    """Fibres stretched 4-6x, as at an overshooting Newton trial point: exp(q g) overflows
+    and the update has no root to find. Those points are reported unconverged (Newton
+    rejects the trial) as soon as the overflow appears, instead of after every one of the
+    nested scheme's iterations (each running the families' own to their limit: 0.5-1.3 s a
+    call at such trials, against 2 ms); the points below are unaffected."""
+    from oomech import tolerances
+
+    law = zona.from_params(Parameters().solver())
+    fam = fibres.fibre_families(law.N, True)
+    stretch = np.linspace(1.0, 6.0, 11)
+    F = np.zeros((stretch.size, 3, 3))
+    F[:, 0, 0], F[:, 1, 1], F[:, 2, 2] = stretch, 1.0 / np.sqrt(stretch), 1.0 / np.sqrt(stretch)
+    th = np.linspace(0.0, np.pi, fam.n)
+    M = np.broadcast_to(np.stack([np.cos(th), np.zeros_like(th), np.sin(th)], axis=-1), (stretch.size, fam.n, 3))
+    s_n = np.ones((stretch.size, fam.n))
+    a = law.response(F, M, fam, s_n, dt)
+    b = law.response(F[:6], M[:6], fam, s_n[:6], dt)
+    assert a.converged[:6].all() and not a.converged[6:].any()
+    assert a.iterations < tolerances.get().viscous_maxiter          # 101 before the early stop
+    np.testing.assert_array_equal(a.P[:6], b.P)
+
+
+@pytest.mark.skipif(not zona_kernel.enabled(), reason="numba not installed")
 def test_a_degenerate_point_gives_non_finite_stress_not_an_exception():
     """A collapsed element (F = 0, det C = 0) divides by zero inside the compiled loop: the
     point's stress is non-finite, which Newton rejects as a failed trial, and the other
