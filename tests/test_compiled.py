@@ -140,6 +140,16 @@ def test_compiled_point_forms_match_numpy(ratio):
         assert np.max(np.abs(x - y)) <= 1e-12 * np.max(np.abs(y))
 
 
+def _isochoric_stretch(stretch, fam):
+    """F (isochoric uniaxial stretch along e1), fibre directions M fanned from e1 to e3 and
+    unrelaxed fibre variables s_n = 1, one point per value of ``stretch``."""
+    F = np.zeros((stretch.size, 3, 3))
+    F[:, 0, 0], F[:, 1, 1], F[:, 2, 2] = stretch, 1.0 / np.sqrt(stretch), 1.0 / np.sqrt(stretch)
+    th = np.linspace(0.0, np.pi, fam.n)
+    M = np.broadcast_to(np.stack([np.cos(th), np.zeros_like(th), np.sin(th)], axis=-1), (stretch.size, fam.n, 3))
+    return F, M, np.ones((stretch.size, fam.n))
+
+
 @pytest.mark.skipif(not zona_kernel.enabled(), reason="numba not installed")
 @pytest.mark.parametrize("dt", [0.05, 3.0, 300.0])
 def test_compiled_update_at_large_fibre_stretch_matches_numpy(dt):
@@ -147,12 +157,7 @@ def test_compiled_update_at_large_fibre_stretch_matches_numpy(dt):
     joint update converges everywhere and returns the reference's root."""
     law = zona.from_params(Parameters().solver())
     fam = fibres.fibre_families(law.N, True)
-    stretch = np.linspace(1.0, 3.0, 60)
-    F = np.zeros((stretch.size, 3, 3))
-    F[:, 0, 0], F[:, 1, 1], F[:, 2, 2] = stretch, 1.0 / np.sqrt(stretch), 1.0 / np.sqrt(stretch)
-    th = np.linspace(0.0, np.pi, fam.n)
-    M = np.broadcast_to(np.stack([np.cos(th), np.zeros_like(th), np.sin(th)], axis=-1), (stretch.size, fam.n, 3))
-    s_n = np.ones((stretch.size, fam.n))
+    F, M, s_n = _isochoric_stretch(np.linspace(1.0, 3.0, 60), fam)
     a = law.response(F, M, fam, s_n, dt)
     b = law.response_numpy(F, M, fam, s_n, dt)
     assert a.converged.all() and b.converged.all() and np.all(np.isfinite(a.P))
@@ -174,12 +179,7 @@ def test_an_overflowing_fibre_update_stops_unconverged_before_the_iteration_limi
 
     law = zona.from_params(Parameters().solver())
     fam = fibres.fibre_families(law.N, True)
-    stretch = np.linspace(1.0, 6.0, 11)
-    F = np.zeros((stretch.size, 3, 3))
-    F[:, 0, 0], F[:, 1, 1], F[:, 2, 2] = stretch, 1.0 / np.sqrt(stretch), 1.0 / np.sqrt(stretch)
-    th = np.linspace(0.0, np.pi, fam.n)
-    M = np.broadcast_to(np.stack([np.cos(th), np.zeros_like(th), np.sin(th)], axis=-1), (stretch.size, fam.n, 3))
-    s_n = np.ones((stretch.size, fam.n))
+    F, M, s_n = _isochoric_stretch(np.linspace(1.0, 6.0, 11), fam)
     a = law.response(F, M, fam, s_n, dt)
     b = law.response(F[:6], M[:6], fam, s_n[:6], dt)
     assert a.converged[:6].all() and not a.converged[6:].any()

@@ -356,15 +356,21 @@ def test_loaders_refuse_damaged_bytes_cleanly(name, loaders, tmp_path, data):
         assert result == load_original(loaders, name, tmp_path)
 
 
+def _looping_campaign(tmp_path):
+    """A committed campaign with one bit flipped (byte 4038, bit 3) that the HDF5 library reads forever."""
+    b = bytearray((ROOT / "datasets/reference/substepped/fields/campaign.nc").read_bytes())
+    b[4038] ^= 1 << 3
+    p = tmp_path / "loops.nc"
+    p.write_bytes(bytes(b))
+    return p
+
+
 def test_a_campaign_the_netcdf_library_loops_on_is_refused_after_the_probe_time_limit(tmp_path):
     """One flipped bit (byte 4038, bit 3 of a committed campaign) makes the HDF5 library read
     forever; the loader refuses the file naming the campaign instead of hanging."""
     from oomech.datasets import store
 
-    b = bytearray((ROOT / "datasets/reference/substepped/fields/campaign.nc").read_bytes())
-    b[4038] ^= 1 << 3
-    p = tmp_path / "loops.nc"
-    p.write_bytes(bytes(b))
+    p = _looping_campaign(tmp_path)
     with mock.patch.object(io, "PROBE_TIMEOUT_S", 3.0), \
             pytest.raises(InputError, match=r"campaign: .*loops.nc is damaged: the netCDF library was still reading"):
         store.open_campaign(p)
@@ -376,10 +382,7 @@ def test_a_probe_left_behind_by_a_killed_parent_ends_on_its_cpu_budget(tmp_path)
     import signal
 
     pytest.importorskip("resource")
-    b = bytearray((ROOT / "datasets/reference/substepped/fields/campaign.nc").read_bytes())
-    b[4038] ^= 1 << 3
-    p = tmp_path / "loops.nc"
-    p.write_bytes(bytes(b))
+    p = _looping_campaign(tmp_path)
     r = subprocess.run([sys.executable, "-c", io._PROBE, str(p), "2"], capture_output=True, timeout=60)
     assert r.returncode == -signal.SIGXCPU
 
