@@ -56,6 +56,21 @@ class Settings:
     refine: int = 3                          # chord refinements of each candidate's fit (at most)
     screen_p: float = 0.2                    # ... of those whose linear fit's LR tail is below this
     solver: tuple = ()                       # FOM solver table of every run (pairs; empty: the defaults)
+    #: failed steps a FOM run may take before it stops (Stepping.max_failures; None: no
+    #: limit), unless ``solver`` sets it. The candidates' fits try values far from the data
+    #: (zona damage at its bound), where a run can fail at a softening step dozens of times
+    #: before it gives up; what it returns, a curve that ends seconds into the protocol, is
+    #: the same in kind either way.
+    max_failures: int | None = 8
+
+
+def solver_table(settings: Settings) -> dict | None:
+    """The solver table of the workflow's FOM runs: ``settings.solver`` with its
+    ``max_failures`` (None where neither sets anything)."""
+    table = dict(settings.solver)
+    if settings.max_failures is not None:
+        table.setdefault("max_failures", settings.max_failures)
+    return table or None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -175,7 +190,7 @@ def calibrate_baseline(targets, settings: Settings, fom: FOM, surrogate=None) ->
     base = dict(settings.start)
     if surrogate is not None:
         res = workflow.run(surrogate, cal, verify="fom", mesh=settings.mesh, numerical=False,   # values only
-                           solver=dict(settings.solver) or None)
+                           solver=solver_table(settings))
         return dict(res.space.held) | res.values | base
     v0 = np.array([cand_mod.value_of(base, n) for n in settings.free], float)
     # log bounds: a factor e^1.5 for the parameters, the stated relative bound for geometry scales
@@ -250,7 +265,7 @@ def gap_table(targets, preds, window: int = 21) -> list:
 
 
 def run(targets, settings: Settings = Settings(), surrogate=None, progress=None) -> DiscrepancyResult:
-    with FOM(settings.mesh, progress, settings.workers, settings.imaging, settings.solver) as fom:
+    with FOM(settings.mesh, progress, settings.workers, settings.imaging, solver_table(settings)) as fom:
         return _run(targets, settings, surrogate, fom, time.perf_counter())
 
 

@@ -78,6 +78,13 @@ class Stepping:
     #: converged steps rejected in a row by the error control before the run fails (a
     #: model whose estimate does not fall with the step, e.g. a too small reduced basis)
     max_rejections: int = 30
+    #: failed step attempts (Newton or the fibre update not converged, each cut and tried
+    #: again) in the whole run before it stops as failed, with what converged kept (None:
+    #: no limit, only ``max_cuts`` in a row). For callers that try parameters far from any
+    #: data (a fit's trial points): where the material softens, a run can fail, cut and
+    #: creep on in tiny steps dozens of times, each failure 25 Newton iterations, before a
+    #: step falls below ``dt_min``; the converged part it then returns is as short.
+    max_failures: int | None = None
 
 
 @dataclasses.dataclass
@@ -439,6 +446,9 @@ def _march(protocol, stepping, attempt, accept, progress, step_times, max_wall, 
                          t_next - t, (t_next - t) * stepping.cut)
                 if cuts_here > stepping.max_cuts:
                     return "failed", f"at t = {t:.6g} s: {why} after {stepping.max_cuts} step cuts", n_cuts
+                if stepping.max_failures is not None and n_cuts > stepping.max_failures:
+                    return "failed", (f"at t = {t:.6g} s: {why}; {n_cuts} failed steps in the run, more than "
+                                      f"max_failures = {stepping.max_failures}"), n_cuts
                 dt = (t_next - t) * stepping.cut
                 if dt < stepping.dt_min:
                     return "failed", (f"at t = {t:.6g} s: {why}; the step was cut below the floor "

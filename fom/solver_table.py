@@ -15,11 +15,11 @@ SOLVER_RANGES = {"newton_maxiter": (1, 1000), "newton_rtol": (1e-16, 1e-2), "lin
                  "viscous_substeps": (1, 1000), "max_delta_step": (1e-6, 1.0), "slow_rate": (0.0, 100.0),
                  "slow_factor": (1.0, 100.0), "dt_hold_initial": (1e-8, 1e4),
                  "dt_max": (1e-6, 1e6), "max_cuts": (0, 100), "dt_min": (1e-15, 1.0), "force_tol": (1e-9, 1e6), "volume_tol": (1e-12, 1.0),
-                 "force_rtol": (1e-9, 1.0), "force_tol_min": (0.0, 1e6)}
+                 "force_rtol": (1e-9, 1.0), "force_tol_min": (0.0, 1e6), "max_failures": (1, 100000)}
 SOLVER_TOLERANCES = ("newton_maxiter", "newton_rtol", "linesearch_max", "viscous_substeps", "viscous_scheme",
                      "viscous_stretch", "time_scheme")
 #: Stepping fields that a solver table switches off with 0
-SWITCHABLE = ("force_tol", "volume_tol", "force_rtol")
+SWITCHABLE = ("force_tol", "volume_tol", "force_rtol", "max_failures")
 #: keys of a solver table that take one of a few words (overrides of oomech.tolerances)
 SOLVER_CHOICES = {"viscous_scheme": ("lagged", "implicit"), "viscous_stretch": ("end", "path"),
                   "time_scheme": ("backward_euler", "bdf2")}

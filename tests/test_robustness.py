@@ -48,6 +48,49 @@ def test_a_step_that_converges_only_ever_shorter_stops_at_the_floor():
     assert accepted and accepted[-1] < 1.0 and cuts > 0          # what converged is kept
 
 
+def test_a_run_that_keeps_failing_stops_after_max_failures_with_what_converged():
+    """Every step longer than 0.02 s fails (each failure cut and retried, then the steps
+    grow again: never max_cuts in a row): without a cap the run gets through with dozens
+    of failures; with max_failures = 4 it stops at the fifth, failed, with the steps before
+    it accepted."""
+    from oomech.fom import protocol as P, solver
+
+    prot = P.Protocol("p", np.array([0.0, 1.0]), np.array([0.0, 0.1]))
+
+    def run(stepping):
+        calls, accepted = {"n": 0}, []
+
+        def attempt(t, t_next, moving, history):
+            calls["n"] += 1
+            return t_next - t <= 0.02, 3, "no convergence", None
+
+        def accept(t, t_next, result):
+            accepted.append(t_next)
+
+        return solver.march(prot, stepping, attempt, accept), accepted
+
+    (status, _, cuts), accepted = run(solver.Stepping())
+    assert status == "ok" and cuts > 20 and accepted[-1] == 1.0
+    full = accepted
+    (status, reason, cuts), accepted = run(solver.Stepping(max_failures=4))
+    assert status == "failed" and cuts == 5 and "more than max_failures = 4" in reason
+    assert 5 <= len(accepted) < len(full) and accepted == full[:len(accepted)]   # what converged, kept
+
+
+def test_max_failures_in_a_solver_table_is_checked_and_0_switches_it_off():
+    from oomech.discrepancy import workflow
+    from oomech.fom.solver_table import solver_settings
+
+    assert solver_settings({"max_failures": 8}) == ({}, {"max_failures": 8})
+    assert solver_settings({"max_failures": 0}) == ({}, {"max_failures": None})
+    with pytest.raises(InputError, match="solver.max_failures"):
+        solver_settings({"max_failures": 2.5})
+    # the discrepancy workflow caps its runs unless its solver table says otherwise
+    assert workflow.solver_table(workflow.Settings()) == {"max_failures": 8}
+    assert workflow.solver_table(workflow.Settings(solver=(("max_failures", 0),))) == {"max_failures": 0}
+    assert workflow.solver_table(workflow.Settings(max_failures=None)) is None
+
+
 def test_a_run_over_its_wall_budget_stops_failed_with_what_converged(tmp_path):
     import xarray as xr
 
