@@ -22,6 +22,7 @@ from oomech.discrepancy import experiments, naming
 from oomech.discrepancy import localise as loc_mod
 from oomech.errors import InputError
 from oomech.fom import protocol as protocol_mod
+from oomech.fom.solver_table import solver_settings
 from oomech.workers import Workers
 
 log = logging.getLogger(__name__)
@@ -123,6 +124,7 @@ class FOM:
     def __init__(self, mesh, progress=None, workers: int = 1, imaging: bool = True, solver=None):
         self.mesh, self.runs, self.progress, self.workers, self.imaging = mesh, 0, progress, workers, imaging
         self.solver = dict(solver or {})
+        solver_settings(self.solver)                # checked now, not in a worker at the first run
         self._pool = Workers(workers)
 
     def __call__(self, t, values) -> dict:

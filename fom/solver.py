@@ -83,7 +83,7 @@ class Stepping:
     #: no limit, only ``max_cuts`` in a row). For callers that try parameters far from any
     #: data (a fit's trial points): where the material softens, a run can fail, cut and
     #: creep on in tiny steps dozens of times, each failure 25 Newton iterations, before a
-    #: step falls below ``dt_min``; the converged part it then returns is as short.
+    #: step falls below ``dt_min``, and its curve ends early either way.
     max_failures: int | None = None
 
 

@@ -89,6 +89,8 @@ def test_max_failures_in_a_solver_table_is_checked_and_0_switches_it_off():
     assert workflow.solver_table(workflow.Settings()) == {"max_failures": 8}
     assert workflow.solver_table(workflow.Settings(solver=(("max_failures", 0),))) == {"max_failures": 0}
     assert workflow.solver_table(workflow.Settings(max_failures=None)) is None
+    with pytest.raises(InputError, match="solver.max_failures"):      # before any run
+        workflow.run([], workflow.Settings(max_failures=-1))
 
 
 def test_a_run_over_its_wall_budget_stops_failed_with_what_converged(tmp_path):
