@@ -146,6 +146,28 @@ def test_the_scored_setting_of_the_defaults_is_the_defaults():
     assert resolved("graded", REVISION3) != defaults
 
 
+def test_the_committed_score_of_the_defaults_covers_every_reference_and_is_within_the_goal():
+    """benchmarks/fom_convergence_layers_adaptive.json scores the defaults' setting on every
+    reference committed in benchmarks/fom_convergence/ (a new reference must be scored
+    before the README's count can grow), each curve within 1 % of the peak force and
+    0.3 pp of ZP volume, as its own flag and the README's goal row say; and the campaign
+    grid's score (fom_convergence_layers.json) covers them too."""
+    import json
+    import re
+
+    root = Path(__file__).resolve().parent.parent / "benchmarks"
+    name = re.compile(r"^(.+)_((?:compression|indentation)_(?:relaxation|cyclic))$")
+    refs = {"/".join(name.match(p.stem).groups()) for p in (root / "fom_convergence").glob("*.nc")}
+    scored = json.loads((root / "fom_convergence_layers_adaptive.json").read_text())
+    curves = scored["settings"]["implicit2-path-ramp0.0025-slow2-tol0.5r0.02v2.5e-4-graded-layers"]["curves"]
+    assert refs and set(curves) == refs == set(scored["reference"])
+    assert all(r["force_error_max_pct"] <= 1.0 and r["volume_zp_error_max_pp"] <= 0.3 for r in curves.values())
+    grid_scores = json.loads((root / "fom_convergence_layers.json").read_text())["settings"]
+    on_grid = set(grid_scores["grid240s120h80-graded-layers"]["curves"]) | set(
+        c for c in grid_scores["grid240h80-graded-layers"]["curves"] if c.endswith("relaxation"))
+    assert refs <= on_grid
+
+
 def test_the_reference_campaign_steps_on_a_scored_grid():
     """datasets/reference/converged/spec.toml's [steps] and mesh are the setting
     grid240s120h80-graded-layers of benchmarks/fom_convergence.py, whose relaxation step
