@@ -394,12 +394,19 @@ def cmd_score(a):
                 {"steps": STEP_RULES[name]} if name in STEP_RULES else {})
     if a.merge and Path(a.out).is_file():
         # curves scored earlier (other references, other runs) are kept where this run has none
+        scored = set(out["settings"])
         old = json.loads(Path(a.out).read_text())
         for name, s in old.get("settings", {}).items():
             new = out["settings"].setdefault(name, {"mesh": s["mesh"], "solver": s["solver"], "curves": {}})
             new["curves"] = s["curves"] | new["curves"]
         was = old.get("commit") or (old.get("provenance") or {}).get("commit") or "?"   # older files: top-level
         out["merged_from"] = sorted(set(old.get("merged_from", [was])) | {was})
+        # the commands whose curves a merged file holds, by setting, this run's added
+        runs = dict(old.get("merged_runs", {}))
+        for name in out["settings"]:
+            if name in scored:
+                runs[name] = list(runs.get(name, [])) + [provenance.command()]
+        out["merged_runs"] = runs
     for s in out["settings"].values():
         rows = s["curves"]
         s.update({"force_error_max_pct": max(r["force_error_max_pct"] for r in rows.values()),
