@@ -403,9 +403,8 @@ def cmd_score(a):
         out["merged_from"] = sorted(set(old.get("merged_from", [was])) | {was})
         # the commands whose curves a merged file holds, by setting, this run's added
         runs = dict(old.get("merged_runs", {}))
-        for name in out["settings"]:
-            if name in scored:
-                runs[name] = list(runs.get(name, [])) + [provenance.command()]
+        for name in sorted(scored):
+            runs[name] = list(runs.get(name, [])) + [provenance.command()]
         out["merged_runs"] = runs
     for s in out["settings"].values():
         rows = s["curves"]
