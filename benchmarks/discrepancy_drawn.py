@@ -6,7 +6,7 @@ candidate for?
 
 Run (resumable: finished cases are kept in OUT with the suffix .jsonl and skipped on a rerun):
     python benchmarks/discrepancy_drawn.py [--seed 2026] [--out benchmarks/discrepancy_drawn.json]
-        [--limits benchmarks/discrepancy_detection.json] [--only KIND] [--max-cases N]
+        [--limits benchmarks/discrepancy_detection.json ...] [--only KIND] [--max-cases N]
 
 The cases are drawn, not listed (numpy Generator, ``--seed``): each library effect with its
 strength log-uniform in 0.3-2x the candidate's reference and its shape (relaxation time,
@@ -170,7 +170,21 @@ def run_case(case: dict, workers: int = 2, mesh: str = "coarse", free=("c0", "k_
         "evidence": res.evidence, "fom_runs": res.fom_runs, "seconds": time.perf_counter() - t0}
 
 
-def summary(rows: list, limits: dict | None = None) -> dict:
+def limit_at(row: dict, limits: dict, by_shape: dict | None = None) -> float | None:
+    """The detection limit an effect case is read against: its candidate's (a reversed,
+    negative, strength: the reversed direction's own), at the measured shape nearest the
+    case's shape factor in log scale where the limits were measured at several shapes
+    (``by_shape``: name -> {shape factor: limit}), else at the reference shape. None: not
+    reached up to the largest strength measured; a candidate without a measured limit: 0."""
+    key = row["name"] + (" (reversed)" if row.get("strength", 1.0) < 0 else "")
+    shapes = (by_shape or {}).get(key)
+    if shapes and "shape_factor" in row:
+        sf = min(shapes, key=lambda k: abs(np.log(float(k)) - np.log(row["shape_factor"])))
+        return shapes[sf]
+    return limits.get(key, limits.get(row["name"], 0.0))
+
+
+def summary(rows: list, limits: dict | None = None, by_shape: dict | None = None) -> dict:
     from oomech.discrepancy import candidates
 
     cols = ["none needed"] + [c.name for c in candidates.LIBRARY + candidates.NUISANCES] + ["ambiguous", "unexplained"]
@@ -179,9 +193,8 @@ def summary(rows: list, limits: dict | None = None) -> dict:
         key = r["name"] if r["kind"] != "decoy" else f"decoy: {r['name']}"
         confusion.setdefault(key, dict.fromkeys(cols, 0))[column(r["answer"])] += 1
     eff = [r for r in rows if r["kind"] == "effect"]
-    def lim(r):                 # a reversed (negative) strength has its own limit
-        key = r["name"] + (" (reversed)" if r.get("strength", 1.0) < 0 else "")
-        return None if limits is None else limits.get(key, limits.get(r["name"], 0.0))
+    def lim(r):
+        return None if limits is None else limit_at(r, limits, by_shape)
     # an effect counts above its limit when the limit is reached at or below its strength;
     # never (None: not reached up to the largest measured strength) means below
     above = [r for r in eff if limits is None or (lim(r) is not None and r["strength_factor"] >= lim(r))]
@@ -197,7 +210,7 @@ def summary(rows: list, limits: dict | None = None) -> dict:
             "named_gap_shrink_median": float(np.median([r["gap_shrink"] for r in named])) if named else None,
             "seconds_per_case_max": max((r["seconds"] for r in rows), default=None),
             "seconds_per_case_median": float(np.median([r["seconds"] for r in rows])) if rows else None,
-            "limits": limits, "confusion": confusion}
+            "limits": limits, "limits_by_shape": by_shape or None, "confusion": confusion}
 
 
 def read_jsonl(path: Path, key) -> dict:
@@ -210,6 +223,23 @@ def read_jsonl(path: Path, key) -> dict:
                 row = json.loads(line)
                 done[key(row)] = row
     return done
+
+
+def read_limits(paths) -> tuple:
+    """(limits, limits_by_shape) of detection-limit JSON files (None, None: no file); a
+    later file's entries replace an earlier one's, candidate by candidate (a candidate's
+    shapes are replaced together)."""
+    if not paths:
+        return None, None
+    limits, by_shape = {}, {}
+    for path in paths:
+        d = json.loads(Path(path).read_text())
+        shapes = d.get("limits_by_shape") or {}
+        for name in d["limits"]:
+            by_shape.pop(name, None)
+        limits |= d["limits"]
+        by_shape |= shapes
+    return limits, by_shape
 
 
 def interleaved(cases: list) -> list:
@@ -231,7 +261,9 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=2026)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default="benchmarks/discrepancy_drawn.json")
-    ap.add_argument("--limits", default=None, help="detection limits (benchmarks/discrepancy_detection.py's JSON)")
+    ap.add_argument("--limits", action="append", default=[],
+                    help="detection limits (benchmarks/discrepancy_detection.py's JSON); given more than once, "
+                         "a later file's limits replace an earlier one's, candidate by candidate")
     ap.add_argument("--only", action="append", default=[], help="run only cases whose id contains this")
     ap.add_argument("--max-cases", type=int, default=None, help="stop after this many new cases (resumable)")
     a = ap.parse_args(argv)
@@ -253,12 +285,10 @@ def main(argv=None):
             fh.write(json.dumps(row, default=float) + "\n")
         print(f"{c['id']}: {row['answer']} (credit {row['credit']}, {row['seconds']:.0f} s, {row['fom_runs']} runs)",
               flush=True)
-    limits = None
-    if a.limits:
-        limits = json.loads(Path(a.limits).read_text())["limits"]
+    limits, by_shape = read_limits(a.limits)
     rows = [done[c["id"]] for c in draw(a.seed) if c["id"] in done]
     result = {"question": "drawn blind cases: effects named, controls and decoys not claimed, gap shrink",
-              "seed": a.seed, "noise_uN": NOISE_UN, "summary": summary(rows, limits), "rows": rows}
+              "seed": a.seed, "noise_uN": NOISE_UN, "summary": summary(rows, limits, by_shape), "rows": rows}
     provenance.write(result, out, argv)
     print(json.dumps({k: v for k, v in result["summary"].items() if k != "confusion"}, indent=1))
 

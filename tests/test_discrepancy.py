@@ -1,6 +1,7 @@
 """Discrepancy workflow: the naming rule and its evidence on linear problems, and blind tests on FOM data
 with a hidden effect (short protocols, coarse mesh, one virtual oocyte per protocol)."""
 import dataclasses
+import json
 from pathlib import Path
 
 import numpy as np
@@ -377,6 +378,57 @@ def test_the_drawn_score_counts_only_effects_at_or_above_their_detection_limit()
     s = bench.summary(rows, limits)
     assert s["effects_above_limit"] == 2 and s["effects_above_limit_named_rate"] == 1.0
     assert s["effects_named_rate"] == 0.4
+
+
+def test_a_drawn_effect_is_read_against_the_limit_measured_at_the_shape_nearest_its_own(tmp_path):
+    """With limits measured at several shapes (limits_by_shape), a case's limit is the one at
+    the measured shape nearest its shape factor in log scale; a family measured at its
+    reference shape only, and a case without a shape, keep the reference limit; a later
+    limits file replaces an earlier one's entries, a candidate's shapes with them."""
+    bench = drawn_benchmark()
+    fric, damage = "contact friction", "zona damage"
+    limits = {fric: 0.5, damage: 1.0}
+    by_shape = {fric: {"0.4": 0.3, "1": 0.5, "10": 2.0}}
+    def row(name, f, sf=None):
+        return {"kind": "effect", "name": name, "strength_factor": f, "strength": f, "credit": 0.0,
+                "answer": "none needed", "claimed": False, "gap_shrink": 0.0, "seconds": 1.0} | (
+                    {} if sf is None else {"shape_factor": sf})
+    assert bench.limit_at(row(fric, 0.58, 8.4), limits, by_shape) == 2.0      # log-nearest: 10
+    assert bench.limit_at(row(fric, 0.58, 3.0), limits, by_shape) == 0.5      # 3 is nearer 1 than 10 in log
+    assert bench.limit_at(row(fric, 0.58, 3.3), limits, by_shape) == 2.0
+    assert bench.limit_at(row(fric, 0.58, 0.5), limits, by_shape) == 0.3
+    assert bench.limit_at(row(fric, 0.58), limits, by_shape) == 0.5
+    assert bench.limit_at(row(damage, 0.58, 8.4), limits, by_shape) == 1.0
+    s = bench.summary([row(fric, 0.58, 8.4), row(fric, 0.58, 0.5)], limits, by_shape)
+    assert s["effects_above_limit"] == 1
+    a, b = tmp_path / "a.json", tmp_path / "b.json"
+    a.write_text(json.dumps({"limits": limits, "limits_by_shape": by_shape}))
+    b.write_text(json.dumps({"limits": {fric: 0.7}}))
+    assert bench.read_limits([a]) == (limits, by_shape)
+    assert bench.read_limits([a, b]) == ({fric: 0.7, damage: 1.0}, {})
+    assert bench.read_limits([]) == (None, None)
+
+
+def test_detection_limits_are_tabulated_per_shape_and_rows_without_a_shape_are_at_the_reference():
+    """benchmarks/discrepancy_detection.py's table: a limit per candidate at its reference
+    shape (rows written before shapes were measured count as that), and a limit per shape
+    factor for a family measured at several; a reversed strength is its own curve."""
+    import importlib.util
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "discrepancy_detection.py"
+    spec = importlib.util.spec_from_file_location("discrepancy_detection", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    fric, aniso = "contact friction", "anisotropic permeability"
+    def pt(name, f, rate, sf=None):
+        return {"candidate": name, "factor": f, "rate": rate} | ({} if sf is None else {"shape_factor": sf})
+    pts = [pt(fric, 0.3, 0.5), pt(fric, 0.5, 0.9), pt(fric, 1.0, 0.95),
+           pt(fric, 0.5, 0.2, 10.0), pt(fric, 1.0, 0.95, 10.0), pt(fric, 2.0, 1.0, 10.0),
+           pt(aniso, -0.5, 0.1), pt(aniso, -1.0, 0.95), pt(aniso, 1.0, 0.0)]
+    t = bench.tabulate(pts)
+    assert t["limits"] == {fric: 0.5, aniso: None, f"{aniso} (reversed)": 1.0}
+    assert t["limits_by_shape"] == {fric: {"1": 0.5, "10": 1.0}}
+    assert [p["factor"] for p in t["shape_curves"][fric]["10"]] == [0.5, 1.0, 2.0]
+    assert set(bench.figure_curves(t)) == {fric, aniso, f"{aniso} (reversed)", f"{fric}, shape x10"}
 
 
 def test_geometry_errors_are_weighed_beside_the_library_but_are_not_physics():
