@@ -7,6 +7,7 @@ candidate for?
 Run (resumable: finished cases are kept in OUT with the suffix .jsonl and skipped on a rerun):
     python benchmarks/discrepancy_drawn.py [--seed 2026] [--out benchmarks/discrepancy_drawn.json]
         [--limits benchmarks/discrepancy_detection.json ...] [--only KIND] [--max-cases N]
+        [--rows EARLIER.jsonl]   (score an earlier run's cases against other limits; runs none)
 
 The cases are drawn, not listed (numpy Generator, ``--seed``): each library effect with its
 strength log-uniform in 0.3-2x the candidate's reference and its shape (relaxation time,
@@ -266,14 +267,16 @@ def main(argv=None):
                          "a later file's limits replace an earlier one's, candidate by candidate")
     ap.add_argument("--only", action="append", default=[], help="run only cases whose id contains this")
     ap.add_argument("--max-cases", type=int, default=None, help="stop after this many new cases (resumable)")
+    ap.add_argument("--rows", default=None,
+                    help="score the finished cases of this .jsonl (an earlier run's) against --limits; run none")
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
     out = Path(a.out)
     jl = out.with_suffix(".jsonl")
-    done = read_jsonl(jl, lambda row: row["id"])
+    done = read_jsonl(Path(a.rows) if a.rows else jl, lambda row: row["id"])
     cases = interleaved([c for c in draw(a.seed) if not a.only or any(o in c["id"] for o in a.only)])
     new = 0
-    for c in cases:
+    for c in [] if a.rows else cases:
         if c["id"] in done:
             continue
         if a.max_cases is not None and new >= a.max_cases:
