@@ -168,7 +168,8 @@ def run_case(case: dict, workers: int = 2, mesh: str = "coarse", free=("c0", "k_
         "gap_shrink": (1 - a / b) if res.added and b > 0 else 0.0,
         "alternatives": [{k: v for k, v in alt.items() if k != "gap"} for alt in res.alternatives],
         "proposal": res.proposal and {"best": res.proposal["best"], "models": res.proposal["models"]},
-        "evidence": res.evidence, "fom_runs": res.fom_runs, "seconds": time.perf_counter() - t0}
+        "evidence": res.evidence, "detection": res.detection, "fom_runs": res.fom_runs,
+        "seconds": time.perf_counter() - t0}
 
 
 def limit_at(row: dict, limits: dict, by_shape: dict | None = None) -> float | None:

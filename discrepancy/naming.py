@@ -25,7 +25,7 @@ import dataclasses
 
 import numpy as np
 from scipy import stats
-from scipy.optimize import lsq_linear
+from scipy.optimize import brentq, lsq_linear
 
 from oomech.calibration.uncertainty import lag1
 
@@ -174,6 +174,31 @@ def weigh(baseline: Fit, fits: list, blocks, noise=None):
                      lr, p, float(explained), float(gain))
     return score(baseline), [score(f) for f in fits], {"n_eff": Ne, "n": int(baseline.residual.size),
                                                          "weights_from": best.name}
+
+
+def detectable(J, S, residual, blocks, df: int, level: float, power: float = 0.9) -> float:
+    """The smallest strength (a multiple of the signature ``S``'s) at which the likelihood-
+    ratio test at ``level`` flags an effect of signature S in ``power`` of noise draws,
+    linearised: after the baseline's refit the effect leaves a S_perp (S without its least-
+    squares part in the span of J), and LR is then noncentral chi-squared with ``df``
+    degrees of freedom and noncentrality N_eff a^2 |S_perp|_w^2 / |residual|_w^2 (the
+    statistic of :func:`weigh`, on the AR(1) weights w of ``residual``, the noise's
+    stand-in). A necessary condition of naming, not a sufficient one (the naming also asks
+    for a margin over the other candidates). inf where S lies in the span of J."""
+    S = np.asarray(S, float)
+    if J.shape[1]:
+        S = S - J @ np.linalg.lstsq(J, S, rcond=None)[0]
+    w = ar1_weights(residual, blocks)
+    Ne = max(float(np.sum(w)), 2.0)
+    per_unit = Ne * float(np.sum(w * S ** 2)) / max(float(np.sum(w * residual ** 2)), 1e-300)
+    if per_unit <= 1e-12:
+        return float("inf")
+    crit = stats.chi2.isf(level, df)
+    hi = 1.0
+    while stats.ncx2.sf(crit, df, hi) < power:
+        hi *= 2.0
+    lam = brentq(lambda nc: stats.ncx2.sf(crit, df, nc) - power, 0.0, hi)
+    return float(np.sqrt(lam / per_unit))
 
 
 def _share(ss, excess0, noise_ss, allowance) -> float:

@@ -89,6 +89,8 @@ class DiscrepancyResult:
     evidence: dict = dataclasses.field(default_factory=dict)   # naming.Decision.evidence
     alternatives: list = dataclasses.field(default_factory=list)  # per named candidate: values, gap after
     proposal: dict | None = None             # experiments.propose, where the answer is ambiguous
+    #: per candidate and shape node, the strength these data would flag (:func:`detection`)
+    detection: list = dataclasses.field(default_factory=list)
 
 
 def candidates_of(settings: Settings) -> tuple:
@@ -369,10 +371,11 @@ def _run(targets, settings, surrogate, fom, t0) -> DiscrepancyResult:
     theta = calibrate_baseline(targets, settings, fom, surrogate)
     log.info("baseline: %s", theta)
     lib, nt = candidates_of(settings), len(targets)
-    lin = linearise(targets, theta, settings, fom)
-    loc = loc_mod.localise(targets, lin.base, [protocol_of(t) for t in targets])
-    lin, fitted = refine(targets, lin, settings, fom)
+    lin0 = linearise(targets, theta, settings, fom)
+    loc = loc_mod.localise(targets, lin0.base, [protocol_of(t) for t in targets])
+    lin, fitted = refine(targets, lin0, settings, fom)
     dec, b_score, evidence, fits = name(targets, lin, settings, fitted)
+    detect = detection(lin0, fitted, settings)
     before = gap_table(targets, lin.base)
     gap = [{"protocol": b["protocol"], "quantity": b["quantity"], "before": b["gap"], "after": b["gap"]}
            for b in before]
@@ -397,7 +400,30 @@ def _run(targets, settings, surrogate, fom, t0) -> DiscrepancyResult:
         g["held_out"] = g["protocol"] != cal
     reason = dec.reason + nuisance_note(dec.named, lib, points)
     return DiscrepancyResult(dec.answer, reason, theta, loc, dec.scores, b_score, gap, added, fom.runs,
-                             time.perf_counter() - t0, evidence, alternatives, proposal)
+                             time.perf_counter() - t0, evidence, alternatives, proposal, detect)
+
+
+def detection(lin: Linearisation, fitted, settings: Settings, power: float = 0.9) -> list:
+    """What these data can detect: per candidate and node of its shape range, the smallest
+    strength (a multiple of the reference's; for a log-scaled one, in either direction) at
+    which the likelihood-ratio test at the naming's level flags it in ``power`` of noise
+    draws (:func:`naming.detectable` on the signatures of ``lin``, the linearisation at
+    strength 1, with the best-fitting model's residuals as the noise). A necessary
+    condition of naming: the naming also asks for a margin over the other candidates.
+    Rows: name, shape_parameter, shape (SI; None without one), strength (None: not
+    detectable at any strength, its signature lies in the baseline's span)."""
+    b_fit, fits, (sizes, _, _) = fitted
+    best = min([b_fit] + list(fits), key=lambda f: f.ssr)
+    lib = candidates_of(settings)
+    level = settings.alpha / max(len(lib), 1)
+    out = []
+    for c, nodes in zip(lib, lin.nodes):
+        for z, S in nodes:
+            a = naming.detectable(lin.J, S, best.residual, sizes, 1 if c.shape is None else 2, level, power)
+            out.append({"name": c.name, "shape_parameter": None if c.shape is None else c.shape.parameter,
+                        "shape": None if z is None else float(np.exp(z)),
+                        "strength": float(a) if np.isfinite(a) else None})
+    return out
 
 
 def nuisance_note(named, lib, points) -> str:

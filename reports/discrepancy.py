@@ -19,7 +19,8 @@ def findings(res) -> dict:
                         "lopo_gain": s.lopo_gain, "extra_parameters": s.n_extra}
                        for s in [res.baseline_score] + list(res.scores)],
             "evidence": res.evidence, "alternatives": res.alternatives, "proposal": res.proposal,
-            "localisation": res.localisation, "gap": res.gap, "fom_runs": res.fom_runs, "seconds": res.seconds}
+            "localisation": res.localisation, "gap": res.gap, "fom_runs": res.fom_runs, "seconds": res.seconds,
+            "detection": list(res.detection)}
 
 
 def _g(x) -> str:
@@ -75,6 +76,14 @@ def proposal_rows(f) -> list:
              "max ZP volume difference (pp)": f"{r['max_volume_difference_pp']:.2g}"} for r in prop.get("table", [])]
 
 
+def detection_rows(f) -> list:
+    """What the data can detect: one row per candidate and shape node."""
+    return [{"candidate": d["name"],
+             "shape": "-" if d.get("shape") is None else f"{d['shape_parameter']} = {d['shape']:.3g}",
+             "smallest strength flagged in 9 of 10 noise draws (x reference)":
+                 "not detectable" if d["strength"] is None else f"{d['strength']:.2g}"} for d in f.get("detection") or []]
+
+
 def gap_rows(f) -> list:
     return [{"protocol": g["protocol"], "quantity": g["quantity"], "gap before": f"{g['before']:.3g}",
              "gap after": f"{g['after']:.3g}"} for g in f["gap"]]
@@ -94,6 +103,13 @@ def markdown(f) -> str:
         out += ["", f"Fit with {a['name']}: strength {a['strength']:.3g}{shape}."]
     if proposal_sentence(f):
         out += ["", f"**{proposal_sentence(f)}**", "", *markdown_table(proposal_rows(f))]
+    if detection_rows(f):
+        ev = f.get("evidence") or {}
+        out += ["", "What these data can detect: the smallest strength of each candidate (a multiple of its "
+                "reference; a log-scaled one in either direction) at which the likelihood-ratio test at "
+                f"{ev.get('level_per_candidate', float('nan')):.2g} would flag it in 9 of 10 noise draws, "
+                "linearised at the baseline, with the best fit's residuals as the noise. It is a necessary "
+                "condition of naming an effect, not a sufficient one.", "", *markdown_table(detection_rows(f))]
     rows = [{"protocol": r["protocol"], "phase": r["phase"], "quantity": r["quantity"], "RMS": f"{r['rms']:.3g}",
              "bias": f"{r['bias']:.3g}", "lag-1": f"{r['lag1']:.2f}"}
             for r in sorted(f["localisation"]["rows"], key=lambda r: -r["rms"])]

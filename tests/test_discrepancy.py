@@ -94,6 +94,39 @@ def test_false_alarms_on_white_noise_stay_near_the_stated_rate():
     assert claimed <= 12 and unexplained <= 16, (claimed, unexplained)
 
 
+def test_the_predicted_detection_limit_is_where_the_likelihood_ratio_test_flags_nine_in_ten():
+    """naming.detectable on the linear problem (signature "one", level 0.01 / 2, one degree of
+    freedom; the noise's stand-in a white draw of exactly SIGMA's RMS): the limit is at or just
+    above the strength the white-noise power puts at 0.9 (up to 0.95: the AR(1) weights of a
+    white residual are a little below 1, which makes it conservative), and over 400 noise
+    draws at 0.6 and 1 x the limit the share the test flags matches that power to 0.06
+    (binomial sd at most 0.025). A signature inside the baseline's span is never detectable."""
+    from scipy import stats
+    t, prot, J, _ = _linear_problem(7)
+    S = _signatures(t)["one"]
+    blocks, level = [N_LIN // 3] * 3, 0.01 / 2
+    stand_in = np.random.default_rng(3).standard_normal(N_LIN)
+    stand_in *= SIGMA / np.sqrt(np.mean(stand_in ** 2))
+    a_star = naming.detectable(J, S, stand_in, blocks, 1, level)
+    crit = stats.chi2.isf(level, 1)
+    S_perp = S - J @ np.linalg.lstsq(J, S, rcond=None)[0]
+
+    def power(a):               # the unweighted statistic's, white noise of variance SIGMA^2
+        return stats.ncx2.sf(crit, 1, a ** 2 * np.sum(S_perp ** 2) / SIGMA ** 2)
+    assert 0.9 <= power(a_star) <= 0.95
+    for factor in (0.6, 1.0):
+        a = factor * a_star
+        flagged = 0
+        for seed in range(400):
+            _, _, _, r = _linear_problem(1000 + seed)
+            r = r + a * S
+            base = naming.fit("baseline", r, J, None, prot)
+            b, (sc,), _ = naming.weigh(base, [naming.fit("one", r, J, S, prot)], blocks, np.full(N_LIN, SIGMA ** 2))
+            flagged += sc.p < level
+        assert abs(flagged / 400 - power(a)) <= 0.06, (factor, flagged / 400, power(a))
+    assert naming.detectable(J, J @ np.array([1.0, 2.0]), stand_in, blocks, 1, level) == np.inf
+
+
 def test_a_family_recovers_its_shape_and_pays_for_it():
     """The hidden effect exp(-t / 0.3) at strength 0.05, a family over tau in [0.05, 0.8]
     (9 log-spaced nodes, piecewise-linear between them): the fitted tau is within 10 % of
