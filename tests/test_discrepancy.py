@@ -237,6 +237,13 @@ class TestDrawnEffect:
         (alt,) = row["alternatives"]
         assert 11.0 < alt["shape"] < 44.0
         assert row["gap_shrink"] >= 0.5, row
+        # what the data can detect: a row per candidate and shape node, and the effect found
+        # is above its predicted limit at every node
+        from oomech.discrepancy import candidates
+        det = row["detection"]
+        assert {d["name"] for d in det} == {c.name for c in candidates.LIBRARY + candidates.NUISANCES}
+        visc = [d for d in det if d["name"] == "ooplasm viscoelasticity"]
+        assert len(visc) == 3 and all(0 < d["strength"] < case["strength"] for d in visc), visc
 
 
 def test_fom_volumes_are_measured_like_the_image_data(short_protocols):
