@@ -70,3 +70,21 @@ def test_failed_verification_rows_are_highlighted():
     page = html._table([{"check": "a", "passed": True}, {"check": "b", "passed": False}],
                        fail=lambda r: r["passed"] is False)
     assert page.count("<tr class='fail'>") == 1 and page.index("<tr class='fail'>") > page.index(">a<")
+
+
+def test_the_discrepancy_report_states_what_the_data_can_detect():
+    """reports.discrepancy.markdown: the table of the smallest strengths the data would flag,
+    one row per candidate and shape node, "not detectable" where a signature lies in the
+    baseline's span, with the naming's level in the sentence above it."""
+    from oomech.reports import discrepancy as report
+    f = {"answer": "none needed", "reason": "r", "added": {},
+         "scores": [{"name": "baseline", "strength": 0.0, "ic": 1.0}],
+         "evidence": {"alpha": 0.01, "level_per_candidate": 0.01 / 6, "n_eff": 100.0, "n": 200, "candidates": []},
+         "localisation": {"rows": []}, "gap": [],
+         "detection": [{"name": "ooplasm viscoelasticity", "shape_parameter": "op_visc_time", "shape": 7.07,
+                        "strength": 0.04}, {"name": "anisotropic permeability", "shape_parameter": None,
+                                            "shape": None, "strength": None}]}
+    md = report.markdown(f)
+    assert "What these data can detect" in md and "0.0017" in md
+    assert "| ooplasm viscoelasticity | op_visc_time = 7.07 | 0.04 |" in md
+    assert "| anisotropic permeability | - | not detectable |" in md
