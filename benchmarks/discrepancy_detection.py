@@ -77,7 +77,7 @@ def point(candidate, factor: float, seeds: int, workers: int = 2, shape_factor: 
             rng = np.random.default_rng(seed)
             return [dataclasses.replace(t, force=t.force + rng.normal(0.0, drawn.NOISE_UN, t.force.size))
                     for t in clean]
-        with workflow.FOM(settings.mesh, None, workers, settings.imaging, settings.solver) as fom:
+        with workflow.FOM(settings.mesh, None, workers, settings.imaging, workflow.solver_table(settings)) as fom:
             first = noisy(0)
             theta = workflow.calibrate_baseline(first, settings, fom)
             lin = workflow.linearise(first, theta, settings, fom)
