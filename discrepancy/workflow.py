@@ -403,13 +403,15 @@ def _run(targets, settings, surrogate, fom, t0) -> DiscrepancyResult:
                              time.perf_counter() - t0, evidence, alternatives, proposal, detect)
 
 
-def detection(lin: Linearisation, fitted, settings: Settings, power: float = 0.9) -> list:
+def detection(lin: Linearisation, fitted, settings: Settings, power: float = 0.9, shapes: dict | None = None) -> list:
     """What these data can detect: per candidate and node of its shape range, the smallest
     strength (a multiple of the reference's; for a log-scaled one, in either direction) at
     which the likelihood-ratio test at the naming's level flags it in ``power`` of noise
     draws (:func:`naming.detectable` on the signatures of ``lin``, the linearisation at
     strength 1, with the best-fitting model's residuals as the noise). A necessary
     condition of naming: the naming also asks for a margin over the other candidates.
+    ``shapes`` (candidate name -> SI shape values): at these shapes instead of the nodes,
+    on the signature interpolated between them (:func:`naming.interpolate`).
     Rows: name, shape_parameter, shape (SI; None without one), strength (None: not
     detectable at any strength, its signature lies in the baseline's span)."""
     b_fit, fits, (sizes, _, _) = fitted
@@ -418,6 +420,9 @@ def detection(lin: Linearisation, fitted, settings: Settings, power: float = 0.9
     level = settings.alpha / max(len(lib), 1)
     out = []
     for c, nodes in zip(lib, lin.nodes):
+        if c.shape is not None and shapes and c.name in shapes:
+            at = [float(np.log(v)) for v in shapes[c.name]]
+            nodes = [(z, naming.interpolate(sorted(nodes, key=lambda n: n[0]), z)) for z in at]
         for z, S in nodes:
             a = naming.detectable(lin.J, S, best.residual, sizes, 1 if c.shape is None else 2, level, power)
             out.append({"name": c.name, "shape_parameter": None if c.shape is None else c.shape.parameter,

@@ -127,6 +127,28 @@ def test_the_predicted_detection_limit_is_where_the_likelihood_ratio_test_flags_
     assert naming.detectable(J, J @ np.array([1.0, 2.0]), stand_in, blocks, 1, level) == np.inf
 
 
+def test_what_the_data_can_detect_is_given_at_the_nodes_or_at_shapes_between_them():
+    """workflow.detection on a one-family library over the linear problem: a row per node;
+    at a node's own shape the interpolated signature gives the node's limit, and halfway
+    (in log shape) between signatures S and 2 S it gives the limit of 1.5 S (2/3 of S's:
+    the limit scales inversely with the signature)."""
+    from oomech.discrepancy import candidates, workflow
+    t, prot, J, r = _linear_problem(4)
+    S = _signatures(t)["one"]
+    fam = candidates.Candidate("fam", "op_visc_modulus", 300.0, shape=candidates.Shape("op_visc_time", 1.0, 4.0, 2))
+    settings = workflow.Settings(library=(fam,), nuisances=())
+    lin = workflow.Linearisation({}, [], J, (((0.0, S), (np.log(4.0), 2.0 * S)),))
+    base = naming.fit("baseline", r, J, None, prot)
+    fitted = (base, [naming.fit_family("fam", r, J, list(lin.nodes[0]), prot)], ([N_LIN // 3] * 3, None, None))
+    rows = workflow.detection(lin, fitted, settings)
+    assert [row["shape"] for row in rows] == pytest.approx([1.0, 4.0])
+    a1, a4 = (row["strength"] for row in rows)
+    assert a4 == pytest.approx(a1 / 2, rel=1e-9)
+    at = workflow.detection(lin, fitted, settings, shapes={"fam": [1.0, 2.0]})
+    assert at[0]["strength"] == pytest.approx(a1, rel=1e-9)
+    assert at[1]["strength"] == pytest.approx(a1 / 1.5, rel=1e-9) and at[1]["shape"] == pytest.approx(2.0)
+
+
 def test_a_family_recovers_its_shape_and_pays_for_it():
     """The hidden effect exp(-t / 0.3) at strength 0.05, a family over tau in [0.05, 0.8]
     (9 log-spaced nodes, piecewise-linear between them): the fitted tau is within 10 % of

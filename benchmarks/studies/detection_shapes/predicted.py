@@ -7,6 +7,7 @@ tell, from one control's data, the strengths benchmarks/discrepancy_detection.py
 Run:
     python benchmarks/studies/detection_shapes/predicted.py \
         [--measured benchmarks/discrepancy_detection_shapes.json] [--out benchmarks/studies/detection_shapes/predicted.json]
+        [--again]   (compare the predictions already in OUT with the measured limits anew)
 
 Method: the drawn benchmark's control-0 data (truth, 0.05 uN noise, its three short
 protocols, coarse mesh, the FOM's fast integration), the workflow's baseline calibration and
@@ -26,6 +27,9 @@ from pathlib import Path
 from oomech import provenance
 
 BENCH = Path(__file__).resolve().parents[2]
+#: the shape factors the limits are measured at
+FACTORS = {"ooplasm viscoelasticity": (0.2, 1.0, 10.0), "zona damage": (0.2, 1.0, 10.0),
+           "contact friction": (0.4, 1.0, 10.0)}
 
 
 def _load(name):
@@ -42,18 +46,30 @@ def main(argv=None):
     ap.add_argument("--measured", default="benchmarks/discrepancy_detection_shapes.json")
     ap.add_argument("--out", default="benchmarks/studies/detection_shapes/predicted.json")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--again", action="store_true",
+                    help="take the predictions of an earlier run from OUT and compare them anew (no FOM run)")
     a = ap.parse_args(argv)
     drawn = _load("discrepancy_drawn")
-    (case,) = [c for c in drawn.draw() if c["id"] == "control-0"]
-    settings = workflow.Settings(free=("c0", "k_ref"), workers=a.workers, solver=drawn.SOLVER, propose=False)
-    with tempfile.TemporaryDirectory(prefix="oomech-predicted-") as tmp:
-        tg = drawn.data(case, Path(tmp))
-        with workflow.FOM(settings.mesh, None, a.workers, settings.imaging, workflow.solver_table(settings)) as fom:
-            theta = workflow.calibrate_baseline(tg, settings, fom)
-            lin = workflow.linearise(tg, theta, settings, fom)
-            fitted = workflow.fit_candidates(tg, lin, settings)
-            runs = fom.runs
-    predicted = workflow.detection(lin, fitted, settings)
+    if a.again:
+        old = json.loads(Path(a.out).read_text())
+        theta, runs = old["baseline"], old["fom_runs"]
+        predicted = [{k: r[k] for k in ("name", "shape_parameter", "shape", "strength", "interpolated") if k in r}
+                     for r in old["rows"]]
+    else:
+        (case,) = [c for c in drawn.draw() if c["id"] == "control-0"]
+        settings = workflow.Settings(free=("c0", "k_ref"), workers=a.workers, solver=drawn.SOLVER, propose=False)
+        with tempfile.TemporaryDirectory(prefix="oomech-predicted-") as tmp:
+            tg = drawn.data(case, Path(tmp))
+            with workflow.FOM(settings.mesh, None, a.workers, settings.imaging, workflow.solver_table(settings)) as fom:
+                theta = workflow.calibrate_baseline(tg, settings, fom)
+                lin = workflow.linearise(tg, theta, settings, fom)
+                fitted = workflow.fit_candidates(tg, lin, settings)
+                runs = fom.runs
+        predicted = workflow.detection(lin, fitted, settings)
+        # and at the shapes the limits are measured at (the signature interpolated between nodes)
+        at = {n: [ref * f for f in FACTORS[n]] for n, (_, ref, _, _) in drawn.SHAPES.items()}
+        predicted += [r | {"interpolated": True} for r in workflow.detection(lin, fitted, settings, shapes=at)
+                      if r["name"] in at]
     measured = json.loads(Path(a.measured).read_text()) if Path(a.measured).is_file() else {}
     shapes = drawn.SHAPES
     rows = []
@@ -69,7 +85,8 @@ def main(argv=None):
         if sf is None and p["name"] in (measured.get("limits") or {}):
             meas = {"shape_factor": 1.0, "limit": measured["limits"][p["name"]]}
         rows.append(p | {"shape_factor": sf, "measured": meas})
-        print(p["name"], p["shape"], "predicted", p["strength"], "measured", meas, flush=True)
+        print(p["name"], p["shape"], "(interpolated)" if p.get("interpolated") else "(node)", "predicted",
+              p["strength"], "measured", meas, flush=True)
     provenance.write({"question": __doc__.splitlines()[0], "baseline": theta, "fom_runs": runs, "rows": rows},
                      Path(a.out), argv)
 
