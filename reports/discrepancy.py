@@ -150,22 +150,42 @@ def figure(f, path):
 
 def detection_figure(curves: dict, path, rate: float = 0.9):
     """Detection rate against strength (a multiple of the reference; its magnitude for a
-    reversed effect), one line per candidate and direction, with the ``rate`` the limits
-    are read at."""
+    reversed effect), one panel per candidate and one line per direction and shape (keys
+    ``"<name>"``, ``"<name> (reversed)"``, ``"<name>, shape x<f>"``), with the ``rate`` the
+    limits are read at."""
     matplotlib.use("Agg")
-    fig, ax = plt.subplots(figsize=(6.4, 4.0))
-    for name, pts in curves.items():
+    panels = {}
+    for key, pts in curves.items():
         if pts:
-            ax.plot([abs(p["factor"]) for p in pts], [p["rate"] for p in pts], "o-", label=name)
-    ax.axhline(rate, color="0.5", ls="--", lw=1)
-    ax.set_xscale("log")
-    ticks = sorted({abs(p["factor"]) for pts in curves.values() for p in pts})
-    ax.set_xticks(ticks, [f"{t:g}" for t in ticks])
-    ax.minorticks_off()
-    ax.set_ylim(-0.03, 1.03)
-    ax.set_xlabel("strength (multiple of the candidate's reference)")
-    ax.set_ylabel("named correctly (share of noise seeds)")
-    ax.legend(fontsize=8)
+            name, _, shape = key.partition(", shape ")
+            base = name.removesuffix(" (reversed)")
+            label = ("reversed" if name != base else "reference shape") if not shape else f"shape {shape.replace('x', '×')}"
+            panels.setdefault(base, []).append((label, pts))
+    for base, lines in panels.items():           # a direction, not a shape, where one is reversed
+        if any(label == "reversed" for label, _ in lines):
+            panels[base] = [("forward" if label == "reference shape" else label, pts) for label, pts in lines]
+    n = max(len(panels), 1)
+    cols = min(n, 2)
+    rows = -(-n // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.0 * rows), squeeze=False, sharey=True)
+    for ax, (base, lines) in zip(axes.flat, panels.items()):
+        for i, (label, pts) in enumerate(lines):
+            ax.plot([abs(p["factor"]) for p in pts], [p["rate"] for p in pts], "o-", label=label,
+                    ms=6 - i, lw=1.5)
+        ax.axhline(rate, color="0.5", ls="--", lw=1)
+        ax.set_xscale("log")
+        ticks = sorted({abs(p["factor"]) for _, pts in lines for p in pts})
+        ax.set_xticks(ticks, [f"{t:g}" for t in ticks])
+        ax.minorticks_off()
+        ax.set_ylim(-0.03, 1.03)
+        ax.set_title(base, fontsize=10)
+        ax.legend(fontsize=7, loc="lower right")
+    for ax in axes.flat[len(panels):]:
+        ax.set_visible(False)
+    for ax in axes[-1]:
+        ax.set_xlabel("strength (× the candidate's reference)")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("named correctly (share of seeds)")
     fig.tight_layout()
     save_figure(fig, path, dpi=100)
     plt.close(fig)
