@@ -55,8 +55,8 @@ SOURCES = {
     "calibration_benchmark": ("calibration_benchmark.json", [
         PY, "benchmarks/calibration_benchmark.py", "--fom-evals", "28", "--out", "benchmarks/calibration_benchmark.json"]),
     "discrepancy_drawn": ("discrepancy_drawn.json", [
-        PY, "benchmarks/discrepancy_drawn.py", "--limits", "benchmarks/discrepancy_detection.json", "--out",
-        "benchmarks/discrepancy_drawn.json"]),
+        PY, "benchmarks/discrepancy_drawn.py", "--limits", "benchmarks/discrepancy_detection.json",
+        "--limits", "benchmarks/discrepancy_detection_shapes.json", "--out", "benchmarks/discrepancy_drawn.json"]),
 }
 SPLITS_MODEL = f"{GRIDDED}/surrogate_rwarp8.npz"
 
