@@ -116,9 +116,7 @@ def limit(points: list, rate: float = 0.9) -> float | None:
 
 def figure_curves(result: dict) -> dict:
     """The figure's lines: each curve at the reference shape, and each further shape's."""
-    out = {}
-    for name, pts in result["curves"].items():
-        out[name] = pts
+    out = dict(result["curves"])
     for name, shapes in result.get("shape_curves", {}).items():
         for sf, pts in shapes.items():
             if float(sf) != 1.0:
@@ -167,9 +165,10 @@ def main(argv=None):
     done = _drawn().read_jsonl(jl, lambda p: (p["candidate"], p["factor"], p.get("shape_factor", 1.0)))
     factors = [float(x) for x in a.strengths.split(",")]
     shapes = [float(x) for x in a.shapes.split(",")]
+    families = _drawn().SHAPES
     lib = [c for c in candidates.LIBRARY if not a.only or any(o in c.name for o in a.only)]
     for c in lib:
-        for sf in shapes if c.name in _drawn().SHAPES else [1.0]:
+        for sf in shapes if c.name in families else [1.0]:
             for f in factors:
                 if (c.name, f, sf) in done or (f < 0 and not c.log):     # only a log-scaled effect reverses
                     continue

@@ -27,9 +27,6 @@ from pathlib import Path
 from oomech import provenance
 
 BENCH = Path(__file__).resolve().parents[2]
-#: the shape factors the limits are measured at
-FACTORS = {"ooplasm viscoelasticity": (0.2, 1.0, 10.0), "zona damage": (0.2, 1.0, 10.0),
-           "contact friction": (0.4, 1.0, 10.0)}
 
 
 def _load(name):
@@ -66,8 +63,9 @@ def main(argv=None):
                 fitted = workflow.fit_candidates(tg, lin, settings)
                 runs = fom.runs
         predicted = workflow.detection(lin, fitted, settings)
-        # and at the shapes the limits are measured at (the signature interpolated between nodes)
-        at = {n: [ref * f for f in FACTORS[n]] for n, (_, ref, _, _) in drawn.SHAPES.items()}
+        # and at the shapes the limits are measured at, the drawn range's ends and the
+        # reference (the signature interpolated between nodes)
+        at = {n: [ref * lo, ref, ref * hi] for n, (_, ref, lo, hi) in drawn.SHAPES.items()}
         predicted += [r | {"interpolated": True} for r in workflow.detection(lin, fitted, settings, shapes=at)
                       if r["name"] in at]
     measured = json.loads(Path(a.measured).read_text()) if Path(a.measured).is_file() else {}
