@@ -63,14 +63,20 @@ class Settings:
     #: before it gives up; what it returns, a curve that ends seconds into the protocol, is
     #: the same in kind either way.
     max_failures: int | None = 8
+    #: Newton iterations a step may take before it is cut (oomech.tolerances' newton_maxiter,
+    #: 25; None: that), unless ``solver`` sets it. The FOM's converged steps take at most 11
+    #: on the four protocols (coarse mesh, Table 1); the iterations past that are spent by
+    #: the fits far from the data on steps that fail anyway.
+    newton_maxiter: int | None = 12
 
 
 def solver_table(settings: Settings) -> dict | None:
     """The solver table of the workflow's FOM runs: ``settings.solver`` with its
-    ``max_failures`` (None where neither sets anything)."""
+    ``max_failures`` and ``newton_maxiter`` (None where none sets anything)."""
     table = dict(settings.solver)
-    if settings.max_failures is not None:
-        table.setdefault("max_failures", settings.max_failures)
+    for key in ("max_failures", "newton_maxiter"):
+        if getattr(settings, key) is not None:
+            table.setdefault(key, getattr(settings, key))
     return table or None
 
 

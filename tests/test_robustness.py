@@ -86,11 +86,27 @@ def test_max_failures_in_a_solver_table_is_checked_and_0_switches_it_off():
     with pytest.raises(InputError, match="solver.max_failures"):
         solver_settings({"max_failures": 2.5})
     # the discrepancy workflow caps its runs unless its solver table says otherwise
-    assert workflow.solver_table(workflow.Settings()) == {"max_failures": 8}
-    assert workflow.solver_table(workflow.Settings(solver=(("max_failures", 0),))) == {"max_failures": 0}
-    assert workflow.solver_table(workflow.Settings(max_failures=None)) is None
+    assert workflow.solver_table(workflow.Settings()) == {"max_failures": 8, "newton_maxiter": 12}
+    assert workflow.solver_table(workflow.Settings(solver=(("max_failures", 0),), newton_maxiter=None)) == \
+        {"max_failures": 0}
+    assert workflow.solver_table(workflow.Settings(max_failures=None, newton_maxiter=None)) is None
     with pytest.raises(InputError, match="solver.max_failures"):      # before any run
         workflow.run([], workflow.Settings(max_failures=-1))
+    with pytest.raises(InputError, match="solver.newton_maxiter"):
+        workflow.run([], workflow.Settings(newton_maxiter=0))
+
+
+def test_the_discrepancy_runs_newton_cap_cuts_no_step_of_a_converging_run():
+    """The workflow's runs cut a step after 12 Newton iterations, not 25. On the coarse
+    mesh at Table 1 no step needs more, so none is cut: the run is the uncapped one,
+    step for step."""
+    from oomech.discrepancy import workflow
+    from oomech.fom.simulate import simulate
+
+    table = workflow.solver_table(workflow.Settings())
+    capped = simulate("compression", "relaxation", mesh="coarse", solver=table)
+    assert capped.attrs["status"] == "ok" and capped.attrs["n_step_cuts"] == 0
+    assert int(capped["newton_iterations"].max()) <= table["newton_maxiter"]
 
 
 def test_a_run_over_its_wall_budget_stops_failed_with_what_converged(tmp_path):
