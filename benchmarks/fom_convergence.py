@@ -171,6 +171,13 @@ STEP_MESH = {"grid240h80-graded-layers": "graded-layers"}
 STEP_RULES["grid240s120h80-graded-layers"] = STEP_RULES["defaults-grid240h80"] | {"slow_rate": 0.005,
                                                                                  "slow_points": 120}
 STEP_MESH["grid240s120h80-graded-layers"] = "graded-layers"
+# tried, not kept (docs/studies/2026-12-25-step-grid-ends.md): half the ramp intervals,
+# graded down to 0.01 s at the ramp's end (growth 1.2 away from it), and 120 hold intervals
+# from 0.01 s; the cycles' legs graded the same way at their ends. The soft large corner's
+# compression ramp needs its 240 (1.58 % of the peak force at 120)
+STEP_RULES["grid120l01s120h120f01-graded-layers"] = STEP_RULES["grid240s120h80-graded-layers"] | {
+    "min_points": 120, "move_last": 0.01, "last_growth": 1.2, "hold_points": 120, "hold_first": 0.01}
+STEP_MESH["grid120l01s120h120f01-graded-layers"] = "graded-layers"
 for _name in STEP_RULES:
     SETTINGS[_name] = (STEP_MESH.get(_name), None)
 

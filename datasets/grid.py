@@ -28,6 +28,12 @@ class GridRule:
     #: as the adaptive step control restarts after a start or reversal
     move_first: float = 0.0
     growth: float = 1.5
+    #: s, last interval of a moving segment (0: not graded there); the intervals grow by
+    #: ``growth`` away from the end too. The time error of a relaxation ramp sits in its
+    #: last second, where the fibres are stretched most, and at the start of the hold
+    move_last: float = 0.0
+    #: the growth of the intervals away from the end (0: ``growth``)
+    last_growth: float = 0.0
     #: 1/s: a moving segment whose |d delta / dt| (of the reference protocol) is below this
     #: is slow and takes ``slow_points`` intervals instead of ``min_points`` (0: no segment
     #: is slow). The FOM's time error per step falls with the loading rate: the paper's
@@ -64,6 +70,20 @@ def _graded(n: int, T: float, h0: float, g: float) -> np.ndarray:
     return u / u[-1]
 
 
+def _graded_both(n: int, T: float, h0: float, h1: float, g0: float, g1: float) -> np.ndarray:
+    """n intervals over [0, 1]: h0/T at the start growing by g0 and h1/T at the end growing
+    by g1 (backwards; 0: not graded there) up to the cap H at which they fill it."""
+    i = np.arange(n)
+    start = (h0 / T) * g0 ** i if h0 > 0 else np.full(n, np.inf)
+    end = (h1 / T) * g1 ** (n - 1 - i) if h1 > 0 else np.full(n, np.inf)
+    ramp = np.minimum(start, end)
+    if ramp.sum() <= 1.0:               # growing too slowly to fill it even uncapped: equal intervals
+        return np.linspace(0.0, 1.0, n + 1)
+    H = brentq(lambda H: np.minimum(ramp, H).sum() - 1.0, 1e-300, 1.0, xtol=1e-15)
+    u = np.concatenate([[0.0], np.cumsum(np.minimum(ramp, H))])
+    return u / u[-1]
+
+
 def unit_nodes(reference, rule: GridRule) -> list[np.ndarray]:
     """Point positions in [0, 1] for each segment of the reference protocol."""
     out = []
@@ -72,7 +92,12 @@ def unit_nodes(reference, rule: GridRule) -> list[np.ndarray]:
         if moving:
             slow = abs(reference(t1) - reference(t0)) / T < rule.slow_rate
             n = max(rule.slow_points if slow else rule.min_points, math.ceil(rule.rate * T - 1e-9))
-            out.append(_graded(n, T, rule.move_first, rule.growth) if rule.move_first > 0 else np.linspace(0.0, 1.0, n + 1))
+            if rule.move_last > 0:
+                out.append(_graded_both(n, T, rule.move_first, rule.move_last, rule.growth,
+                                        rule.last_growth or rule.growth))
+            else:
+                out.append(_graded(n, T, rule.move_first, rule.growth) if rule.move_first > 0
+                           else np.linspace(0.0, 1.0, n + 1))
         else:
             out.append(_geometric(rule.hold_points, T, rule.hold_first))
     return out

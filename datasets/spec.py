@@ -457,6 +457,8 @@ def dumps(spec: CampaignSpec) -> str:
 _GRID_KEYS = {"rate": (0.0, 100.0, "points per second"), "min_points": (1, 100000, "intervals"),
               "hold_points": (1, 100000, "intervals"), "hold_first": (0.0, 1000.0, "s"),
               "move_first": (0.0, 1000.0, "s"), "growth": (1.0, 10.0, ""),
+              "move_last": (0.0, 1000.0, "s (last interval of a moving segment)"),
+              "last_growth": (1.0, 10.0, "(of the intervals away from a moving segment's end)"),
               "slow_rate": (0.0, 10.0, "1/s (|d delta / dt| below which a moving segment is slow)"),
               "slow_points": (1, 100000, "intervals (on each slow moving segment)")}
 

@@ -580,11 +580,17 @@ def test_steps_table_is_validated_and_absent_keeps_the_hash(tmp_path):
     # 32 equal steps on the ramp, then the hold graded from 0.025 s in the output grid's 60 steps
     assert t.size == 32 + 60 + 1 and t[32] == pytest.approx(ramp) and t[-1] == pytest.approx(prot.duration)
     assert t[33] - t[32] == pytest.approx(0.025) and np.all(np.diff(t) > 0)
+    ends = spec_mod.load(write_spec(tmp_path, extra="[steps]\nmin_points = 32\nmove_last = 0.01\nlast_growth = 1.2"))
+    te = ends.step_times(ends.protocols[0], prot)
+    h = np.diff(te[:33])            # the ramp's intervals, graded down towards its end by 1.2
+    assert te.size == t.size and h[-2] / h[-1] == pytest.approx(1.2) and h[-1] < 0.3 * h[0]
     for bad, msg in (("min_points = 0", r"steps\.min_points.*\[1, 100000\]"), ("rate = -1.0", r"steps\.rate.*\(0, 100\]"),
                      ("hold_first = true", r"steps\.hold_first"), ("dt = 0.1", r"steps\.dt.*unknown key"),
                      ("slow_rate = 0.005", r"steps\.slow_points.*required with slow_rate"),
                      ("slow_points = 120", r"steps\.slow_rate.*required with slow_points"),
-                     ("slow_rate = 0.005\nslow_points = 0", r"steps\.slow_points.*\[1, 100000\]")):
+                     ("slow_rate = 0.005\nslow_points = 0", r"steps\.slow_points.*\[1, 100000\]"),
+                     ("move_last = 0.0", r"steps\.move_last.*\(0, 1000\]"),
+                     ("last_growth = 0.5", r"steps\.last_growth.*\(1, 10\]")):
         with pytest.raises(InputError, match=msg):
             spec_mod.load(write_spec(tmp_path, extra=f"[steps]\n{bad}"))
 

@@ -1,4 +1,6 @@
 """Protocol-aligned output grids."""
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -77,3 +79,29 @@ def test_slow_moving_segments_take_their_own_interval_count():
     # the rate bound is on |d delta / dt|: the same cycle at 50x the speed is not slow
     fast = grid.unit_nodes(protocol.cyclic(142.71, rate=10.0), rule)
     assert [len(u) - 1 for u in fast] == [240, 240]
+
+
+def test_moving_segments_graded_at_both_ends():
+    """move_last: a moving segment also ends with that interval, growing by last_growth
+    away from the end; the point count is unchanged, and without move_last the grid is
+    the one graded at the start only, point for point."""
+    prot = protocol.relaxation(142.71)
+    rule = grid.GridRule(rate=0.15, min_points=120, hold_points=120, hold_first=0.01, move_first=0.05,
+                         move_last=0.01, last_growth=1.2)
+    nodes = grid.unit_nodes(prot, rule)
+    t = grid.times(prot, nodes)
+    (t0, t1, _), (_, t2, _) = prot.segments()
+    n1 = len(nodes[0]) - 1
+    assert n1 == 120 and t[n1] == pytest.approx(t1) and t[-1] == pytest.approx(t2)
+    h = np.diff(t[: n1 + 1])
+    assert h[0] == pytest.approx(0.05) and h[1] == pytest.approx(0.075)
+    assert h[-1] == pytest.approx(0.01) and h[-2] == pytest.approx(0.012)
+    k = int(np.argmax(h))
+    assert np.all(np.diff(h[: k + 1]) >= -1e-12) and np.all(np.diff(h[k:]) <= 1e-12)   # up, capped, down
+    assert np.diff(t[n1:])[0] == pytest.approx(0.01)                                   # the hold's first
+    start_only = grid.GridRule(rate=0.15, min_points=120, hold_points=120, hold_first=0.01, move_first=0.05)
+    both = grid.unit_nodes(prot, grid.GridRule(**(dataclasses.asdict(start_only) | {"move_last": 0.0})))
+    for a, b in zip(both, grid.unit_nodes(prot, start_only)):
+        np.testing.assert_array_equal(a, b)
+    # intervals too large to grade fall back to equal ones
+    np.testing.assert_allclose(grid._graded_both(4, 1.0, 0.5, 0.5, 1.5, 1.5), np.linspace(0.0, 1.0, 5))
