@@ -63,10 +63,13 @@ class Settings:
     #: before it gives up; what it returns, a curve that ends seconds into the protocol, is
     #: the same in kind either way.
     max_failures: int | None = 8
-    #: Newton iterations a step may take before it is cut (oomech.tolerances' newton_maxiter,
-    #: 25; None: that), unless ``solver`` sets it. The FOM's converged steps take at most 11
-    #: on the four protocols (coarse mesh, Table 1); the iterations past that are spent by
-    #: the fits far from the data on steps that fail anyway.
+    #: Newton iterations a step may take before it is cut and retried at half the step, as a
+    #: failed one is (oomech.tolerances' newton_maxiter, 25; None: that), unless ``solver``
+    #: sets it. At the FOM's defaults no converged step of the four protocols takes more
+    #: than 11 (coarse mesh, Table 1); on the fast integration (solver_table.FAST: steps of
+    #: delta 0.02) a few take 13-22 and are then taken in two. The iterations past 12 are
+    #: mostly spent by the fits far from the data (zona damage at its bound) on steps that
+    #: fail anyway (benchmarks/studies/newton_cap/).
     newton_maxiter: int | None = 12
 
 
