@@ -86,3 +86,13 @@ def darcy(F, J, k, dk, G, N, ratio, aniso, II, JJ, Q, dQ5, dQG):
         for i in range(2):
             for c in range(nc):
                 dQ5[p, i, c] = dQ[i, II[c], JJ[c]]
+
+
+@njit(cache=True, nogil=True)
+def tangent55(A, s, dcof, II, JJ, out):
+    """out[p, c, d] = A[p, i_c, J_c, i_d, J_d] + s[p] dcof[p, c, d] (``forms.tangent55``)."""
+    nc = II.shape[0]
+    for p in range(A.shape[0]):
+        for c in range(nc):
+            for d in range(nc):
+                out[p, c, d] = A[p, II[c], JJ[c], II[d], JJ[d]] + s[p] * dcof[p, c, d]

@@ -64,6 +64,20 @@ def to55(A):
     return A[..., _I[:, None], _J[:, None], _I[None, :], _J[None, :]]
 
 
+def tangent55(A, s, dcof):
+    """``to55(A) + s dcof``: a material tangent (..., 3, 3, 3, 3) in five components plus a
+    pressure-like scalar (...) times the cofactor's derivative (..., 5, 5)."""
+    if not _use(A, s, dcof):
+        return to55(A) + s[..., None, None] * dcof
+    lead = dcof.shape[:-2]
+    n = int(np.prod(lead))
+    out = np.empty((n, 5, 5))
+    _compiled().tangent55(np.ascontiguousarray(A, dtype=float).reshape(n, 3, 3, 3, 3),
+                          np.ascontiguousarray(s, dtype=float).reshape(n),
+                          np.ascontiguousarray(dcof, dtype=float).reshape(n, 5, 5), _I, _J, out)
+    return out.reshape(lead + (5, 5))
+
+
 def volume_map(F):
     """J, the cofactor J F^{-T} (five components) and its derivative (..., 5, 5)."""
     if not _use(F):

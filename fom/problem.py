@@ -200,7 +200,7 @@ class CellProblem:
         P5 = forms.to5(P_m) - mu[..., None] * cof5
         k, dk = self.perm.k_and_derivative(J)
         Q, dQ5, dQG = forms.darcy(F, J, k, dk, G, self.N_thick, self.perm.ratio)
-        A = forms.to55(A_m) - mu[..., None, None] * dcof if jacobian else None
+        A = forms.tangent55(A_m, -mu, dcof) if jacobian else None
         ru, rq, au, aq, K = element_blocks.mixed(zp.w, zp.Bu, zp.Nq, P5, cof5, J - state.J, np.abs(J - state.J), -1.0,
                                                  A, flux=(zp.Gq, Q, dQ5, dQG, dt))
         res += scatter_vector(n, zp.udofs, ru) + scatter_vector(n, zp.qdofs, rq)
@@ -222,7 +222,7 @@ class CellProblem:
         t_const += _time.perf_counter() - tc
         P5o = forms.to5(Pdev) + pr[..., None] * cof5o
         kappa = self.ooplasm.kappa
-        A = forms.to55(Adev) + pr[..., None, None] * dcofo if jacobian else None
+        A = forms.tangent55(Adev, pr, dcofo) if jacobian else None
         ru, rp, au, ap, K = element_blocks.mixed(op.w, op.Bu, op.Nq, P5o, cof5o, (Jo - 1.0) - pr / kappa,
                                                  np.abs(Jo - 1.0) + np.abs(pr) / kappa, 1.0, A, mass=-1.0 / kappa)
         res += scatter_vector(n, op.udofs, ru) + scatter_vector(n, op.qdofs, rp)

@@ -119,8 +119,9 @@ def test_compiled_element_blocks_match_numpy(field, jacobian):
 @pytest.mark.skipif(not zona_kernel.enabled(), reason="numba not installed")
 @pytest.mark.parametrize("ratio", [1.0, 3.5])
 def test_compiled_point_forms_match_numpy(ratio):
-    """F from the dofs, the volume map and the Darcy term with its derivatives (isotropic
-    and transversely isotropic conductivity) against their numpy forms."""
+    """F from the dofs, the volume map, the Darcy term with its derivatives (isotropic
+    and transversely isotropic conductivity) and the five-component tangent with its
+    pressure term against their numpy forms."""
     from oomech.fom import forms
 
     rng = np.random.default_rng(11)
@@ -135,6 +136,8 @@ def test_compiled_point_forms_match_numpy(ratio):
     N = rng.standard_normal((ne, nq, 2))
     N /= np.linalg.norm(N, axis=-1, keepdims=True)
     pairs += list(zip(forms.darcy(F, J, k, dk, G, N, ratio), forms.darcy_numpy(F, J, k, dk, G, N, ratio)))
+    A, dcof = rng.standard_normal((ne, nq, 3, 3, 3, 3)), forms.volume_map_numpy(F)[2]
+    pairs.append((forms.tangent55(A, -k, dcof), forms.to55(A) - k[..., None, None] * dcof))
     for x, y in pairs:
         assert x.shape == y.shape
         assert np.max(np.abs(x - y)) <= 1e-12 * np.max(np.abs(y))
