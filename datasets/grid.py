@@ -29,8 +29,9 @@ class GridRule:
     move_first: float = 0.0
     growth: float = 1.5
     #: s, last interval of a moving segment (0: not graded there); the intervals grow by
-    #: ``growth`` away from the end too. The time error of a relaxation ramp sits in its
-    #: last second, where the fibres are stretched most, and at the start of the hold
+    #: ``last_growth`` away from the end. A relaxation's time error sits in the last two
+    #: seconds of its ramp and the first seconds of its hold; no committed setting uses it
+    #: (docs/studies/2026-12-25-step-grid-ends.md)
     move_last: float = 0.0
     #: the growth of the intervals away from the end (0: ``growth``)
     last_growth: float = 0.0
